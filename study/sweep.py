@@ -177,8 +177,11 @@ def dask_client(scheduler: str | None, workers: int | None):
                                 "'dask scheduler' and workers with 'dask worker ADDRESS'") from None
     if workers is None or workers < 1:
         raise ScenarioError(f"--workers must be at least 1, got {workers}")
-    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
-                           processes=True)
+    # the scheduler's and the workers' HTTP servers (health and metrics routes) on free loopback ports: by
+    # default the scheduler's asks for port 8787 and prints a warning whenever another program holds it
+    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, host="127.0.0.1",
+                           dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0",
+                           scheduler_kwargs={"dashboard": False}, processes=True)
     client = Client(cluster)
     client._abhsmc_cluster = cluster  # closed together with the client
     return client

@@ -69,9 +69,47 @@ def test_cli_errors_are_messages(tmp_path, capsys):
          "not both"),
         ([src, "--set", "controller.gains.kk=10", "--out", out], "did you mean 'k2'"),
         ([src, "--set", "simulation.seed=-1", "--out", out], "simulation.seed: must be a whole number >= 0"),
+        ([src, "--set", "plant.mass_kg=10,20", "--out", out], "goes under true_params (plant.true_params.mass_kg)"),
     ]
     for argv, needle in cases:
         assert main(["sweep", *argv]) == 2
         err = capsys.readouterr().err
         assert needle in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()  # nothing written before the grid is valid
+
+
+@pytest.mark.slow
+def test_scheduler_of_a_running_cluster_gives_the_in_process_files(tmp_path, capsys):
+    """`--scheduler tcp://...` of `abhsmc sweep` and `abhsmc montecarlo` against a Dask LocalCluster on loopback
+    (worker processes, chunks sent over TCP): the same records as one process."""
+    from distributed import LocalCluster
+
+    from abhsmc.cli import main
+
+    scen = tmp_path / "s.yaml"
+    scen.write_text(json.dumps(SHORT))
+    spec = tmp_path / "mc.yaml"
+    spec.write_text("runs: 3\nseed: 4\nduration_s: 3.0\ncontrollers: [bhsmc, {id: abhsmc, gains: {k2: 40}}]\n"
+                    "distributions: {dx_m: {normal: [0, 0.1]}, noise_scale: {value: 1.0}}\n")
+    sweep = ["sweep", str(scen), "--set", "controller.gains.k2=10,25,40", "--set", "plant.true_params.mass_kg=10,15",
+             "--quiet", "--out"]
+    mc = ["montecarlo", "--spec", str(spec), "--quiet", "--out"]
+    assert main([*sweep, str(tmp_path / "sw_here")]) == 0
+    assert main([*mc, str(tmp_path / "mc_here")]) == 0
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                      processes=True) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        assert main([*sweep, str(tmp_path / "sw_there"), "--scheduler", address]) == 0
+        assert main([*mc, str(tmp_path / "mc_there"), "--scheduler", address]) == 0
+    printed = capsys.readouterr().out
+    assert f"sweep: 6 runs on {address}" in printed
+
+    def load(d, name):
+        return json.loads((tmp_path / d / name).read_text())
+
+    here, there = load("sw_here", "sweep.json"), load("sw_there", "sweep.json")
+    assert len(here["records"]) == 6 and there["records"] == here["records"]
+    assert (tmp_path / "sw_there" / "sweep.csv").read_text() == (tmp_path / "sw_here" / "sweep.csv").read_text()
+    here, there = load("mc_here", "montecarlo.json"), load("mc_there", "montecarlo.json")
+    assert len(here["runs"]) == 6 and there["runs"] == here["runs"] and there["summary"] == here["summary"]
