@@ -28,6 +28,8 @@ A scenario file looks like (every section optional, defaults shown in ``examples
       seed: 0              # disturbance and sensor-noise seed
     metrics:
       within_m: 0.01       # band of time_to_within_s [m]
+      settling_fraction: 0.02  # settling band of settling_time_s: max(fraction * e(0), floor)
+      settling_floor_m: 0.005
       divergence_m: 10.0   # position error that counts as diverged [m]
 
 Unknown keys anywhere are refused with a "did you mean" hint; every problem is reported with its
@@ -215,10 +217,13 @@ class SimulationConfig(StrictModel):
 
 class MetricsConfig(StrictModel):
     """Bands of the run's metrics: ``within_m`` [m] of ``time_to_within_s`` (the first time after which the
-    position error stays below it) and ``divergence_m`` [m], the position error beyond which a run counts
-    as diverged and is stopped."""
+    position error stays below it); the settling band ``max(settling_fraction * e_p(0), settling_floor_m)``
+    [m] of ``settling_time_s`` and of the metrics after settling; ``divergence_m`` [m], the position error
+    beyond which a run counts as diverged and is stopped."""
 
     within_m: PositiveNumber = 0.01
+    settling_fraction: Annotated[Number, Field(ge=0.0, le=1.0)] = 0.02
+    settling_floor_m: PositiveNumber = 0.005
     divergence_m: PositiveNumber = 10.0
 
 
@@ -249,7 +254,25 @@ def parse_scenario(data: Any, source: str = "scenario") -> ScenarioConfig:
     ScenarioError
         Listing every problem, each with its location and a hint.
     """
-    return parse(ScenarioConfig, yaml12_numbers(data), ScenarioError, source, "scenario")
+    try:
+        return parse(ScenarioConfig, yaml12_numbers(data), ScenarioError, source, "scenario")
+    except ScenarioError as exc:
+        raise ScenarioError(_ROBOT_PARAM_IN_PLANT.sub(_robot_param_hint, str(exc))) from None
+
+
+_ROBOT_PARAM_IN_PLANT = re.compile(r"^(\s*)plant\.(\w+): unknown key;.*$", re.M)
+
+
+def _robot_param_hint(m: re.Match) -> str:
+    """The line of an unknown key ``plant.<name>`` that is a robot parameter: where such a parameter goes."""
+    from sim.dynamics import RobotParams
+
+    name = m.group(2)
+    if name not in {f.name for f in dataclasses.fields(RobotParams)} | {"m"}:
+        return m.group(0)
+    return (f"{m.group(1)}plant.{name}: unknown key; a parameter of the simulated robot goes under true_params "
+            f"(plant.true_params.{name}), of the controller's model under nominal_params "
+            f"(plant.nominal_params.{name})")
 
 
 def load_scenario(path: str | Path) -> ScenarioConfig:

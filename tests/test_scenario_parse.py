@@ -167,3 +167,24 @@ def test_timed_waypoints_csv_rows(tmp_path):
     spec = scenario_spec(sc.load_scenario(tmp_path / "s.yaml"))  # turn on the spot, then on: theta given
     q, _, _ = spec.trajectory.sample(np.array([0.0, 2.0, 4.0]))
     assert np.allclose(q, [[0, 0, 0], [0, 0, 1.5], [1, 0, 1.5]], atol=1e-12)
+
+
+def test_plant_step_longer_than_the_default_control_period_names_the_bound():
+    """`plant_dt_s: 0.1` alone (the control period left to the mode's default) is refused with the bound."""
+    from study.runspec import scenario_spec
+
+    with pytest.raises(sc.ScenarioError, match=r"simulation.plant_dt_s: 0.1 s is longer than the paper mode's "
+                                               r"default control period 0.001 s.* at most 0.0256 s"):
+        scenario_spec(sc.parse_scenario({"simulation": {"plant_dt_s": 0.1}}))
+    with pytest.raises(sc.ScenarioError, match=r"0.0003 s does not divide the paper mode's default control period"):
+        scenario_spec(sc.parse_scenario({"simulation": {"plant_dt_s": 0.0003}}))
+    assert scenario_spec(sc.parse_scenario({"simulation": {"plant_dt_s": 0.0005}})).control_dt_s == 0.001
+
+
+def test_a_robot_parameter_directly_under_plant_says_where_it_goes():
+    with pytest.raises(sc.ScenarioError) as exc:
+        sc.parse_scenario({"plant": {"mass_kg": 20.0, "mdoe": "paper"}})
+    msg = str(exc.value)
+    assert ("plant.mass_kg: unknown key; a parameter of the simulated robot goes under true_params "
+            "(plant.true_params.mass_kg)") in msg
+    assert "plant.mdoe: unknown key; did you mean 'mode'?" in msg  # other keys keep their hint
