@@ -205,15 +205,22 @@ def scenario_spec(cfg: ScenarioConfig):
     sim = cfg.simulation
     mode = cfg.plant.mode
     dt_c = sim.control_dt_s if sim.control_dt_s is not None else default_control_dt_s(mode)
+    gains = make_gains(cfg.controller.id, cfg.controller.gains)
     if dt_c < sim.plant_dt_s - 1e-12 or abs(dt_c / sim.plant_dt_s - round(dt_c / sim.plant_dt_s)) > 1e-6:
-        raise ScenarioError(f"simulation.control_dt_s: the {mode} default {dt_c} s is not a whole multiple of "
-                            f"plant_dt_s {sim.plant_dt_s} s; set control_dt_s explicitly")
+        # only the mode's default control period can get here (an explicit one is checked by SimulationConfig)
+        bound = min(plant_step_bound_s(robot_params(cfg.plant.true_params, "plant.true_params"),
+                                       mode == "realistic"), control_period_bound_s(cfg.controller.id, gains))
+        what = "is longer than" if dt_c < sim.plant_dt_s else "does not divide"
+        raise ScenarioError(f"simulation.plant_dt_s: {sim.plant_dt_s:g} s {what} the {mode} mode's default control "
+                            f"period {dt_c:g} s, which must be a whole multiple of it; use plant_dt_s {dt_c:g} s "
+                            f"(or a whole fraction of it), or set control_dt_s to a whole multiple of plant_dt_s, "
+                            f"both at most {bound:.3g} s (the stability bound of the integrator and of the sampled "
+                            "law with these gains)")
     n_ctrl = int(round(sim.duration_s / dt_c))
     if sim.record_every > n_ctrl:
         raise ScenarioError(f"simulation.record_every: {sim.record_every} control steps of {dt_c} s is longer than "
                             f"the run ({sim.duration_s} s = {n_ctrl} steps), so nothing after t = 0 would be "
                             f"recorded; use at most {max(n_ctrl, 1)}")
-    gains = make_gains(cfg.controller.id, cfg.controller.gains)
     spec = make_spec(
         trajectory=traj, controller_id=cfg.controller.id, variant=cfg.controller.variant, gains=gains,
         true_overrides=cfg.plant.true_params, nominal_overrides=cfg.plant.nominal_params, mode=mode,
@@ -320,7 +327,9 @@ def scenario_record(cfg: ScenarioConfig, spec, res, source: str = "") -> dict[st
                            "case": scenario_case(cfg, spec), "mode": cfg.plant.mode,
                            "controller": cfg.controller.id, "variant": cfg.controller.variant}
     rec.update(run_metrics(res.t_s, res.state, res.reference, res.torque, res.diverged, control=res.control,
-                           within_m=cfg.metrics.within_m, diverged_at_s=res.diverged_at_s))
+                           within_m=cfg.metrics.within_m, diverged_at_s=res.diverged_at_s,
+                           settling_fraction=cfg.metrics.settling_fraction,
+                           settling_floor_m=cfg.metrics.settling_floor_m))
     rec["config"] = cfg.model_dump(mode="json")
     return rec
 
