@@ -6,7 +6,8 @@ signals with known answers.  Conventions (see ``docs/paper-reproduction.md``):
 * position error ``e_p(t) = ||[x - x_r, y - y_r]||`` [m]; heading error
   ``e_theta = wrap(theta - theta_r)`` [rad] (the error convention of the wire messages, protocol/messages.py);
 * settling time: the earliest recorded time after which ``e_p`` stays within
-  ``max(2 % of e_p(0), 5 mm)`` up to the end of the run; ``None`` if the last sample is outside;
+  ``max(2 % of e_p(0), 5 mm)`` up to the end of the run (a scenario's ``metrics.settling_fraction`` and
+  ``metrics.settling_floor_m`` change the 2 % and the 5 mm); ``None`` if the last sample is outside;
 * integrals over time use the trapezoidal rule on the recorded samples, except the control effort
   whose torques are zero-order held: ``sum_k (T1_k^2 + T2_k^2) * (t_{k+1} - t_k)``.
 """
@@ -82,17 +83,19 @@ def tracking_errors(state: np.ndarray, reference: np.ndarray) -> tuple[np.ndarra
     return ex, ey, eth
 
 
-def settling_index(err: np.ndarray) -> int | None:
+def settling_index(err: np.ndarray, fraction: float = SETTLING_FRACTION,
+                   floor_m: float = SETTLING_FLOOR_M) -> int | None:
     """Index of the first sample after which ``err`` stays within the settling band.
 
-    The band is ``max(SETTLING_FRACTION * err[0], SETTLING_FLOOR_M)``.  Non-finite samples count as
-    outside.  Returns ``None`` when the final sample is outside the band (never settled).
+    The band is ``max(fraction * err[0], floor_m)`` (defaults :data:`SETTLING_FRACTION`,
+    :data:`SETTLING_FLOOR_M` [m]).  Non-finite samples count as outside.  Returns ``None`` when the final
+    sample is outside the band (never settled).
     """
     err = np.asarray(err, dtype=float)
     if err.size == 0:
         return None
     e0 = err[0] if np.isfinite(err[0]) else np.inf
-    band = max(SETTLING_FRACTION * e0, SETTLING_FLOOR_M)
+    band = max(fraction * e0, floor_m)
     outside = ~(np.isfinite(err) & (err <= band))
     if outside[-1]:
         return None
@@ -115,6 +118,8 @@ def run_metrics(
     control: dict[str, Any] | None = None,
     within_m: float = WITHIN_M,
     diverged_at_s: float | None = None,
+    settling_fraction: float = SETTLING_FRACTION,
+    settling_floor_m: float = SETTLING_FLOOR_M,
 ) -> dict[str, Any]:
     """Metrics of one run, as a JSON-ready dict (keys :data:`METRIC_KEYS`).
 
@@ -141,6 +146,9 @@ def run_metrics(
         Band [m] of ``time_to_within_s``.
     diverged_at_s : float or None
         The engine's time of divergence (reported as it is).
+    settling_fraction, settling_floor_m : float
+        The settling band ``max(settling_fraction * e_p(0), settling_floor_m)`` [m] of ``settling_time_s``
+        and of the after-settling metrics (:func:`settling_index`).
     """
     t = np.asarray(t_s, dtype=float)
     torque = np.asarray(torque, dtype=float)
@@ -159,7 +167,7 @@ def run_metrics(
             out["diverged_at_s"] = _f(t[max(int(bad[0]) - 1, 0)]) if bad.size else None
     if diverged or t.size < 2:
         return out
-    k = settling_index(ep)
+    k = settling_index(ep, settling_fraction, settling_floor_m)
     if k is not None:
         out["settling_time_s"] = _f(t[k] - t[0])
         out["rms_position_after_settling_m"] = _f(np.sqrt(np.mean(ep[k:] ** 2)))

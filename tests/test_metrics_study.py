@@ -146,3 +146,34 @@ def test_divergence_threshold_is_configurable():
     m = metrics.run_metrics(r.t_s, r.state, r.reference, r.torque, r.diverged, control=r.control,
                             diverged_at_s=r.diverged_at_s)
     assert m["diverged"] and m["diverged_at_s"] == 0.0
+
+
+def test_settling_band_is_configurable():
+    t = np.linspace(0.0, 20.0, 20001)
+    state, ref, tq = _signals(0.5 * np.exp(-t), t)
+    # default band max(2 % of 0.5 m, 5 mm) = 1 cm: settled from ln(50); a 5 cm floor: from ln(10)
+    assert metrics.run_metrics(t, state, ref, tq)["settling_time_s"] == pytest.approx(math.log(50.0), abs=1e-3)
+    m = metrics.run_metrics(t, state, ref, tq, settling_floor_m=0.05)
+    assert m["settling_time_s"] == pytest.approx(math.log(10.0), abs=1e-3)
+    m = metrics.run_metrics(t, state, ref, tq, settling_fraction=0.5, settling_floor_m=0.001)
+    assert m["settling_time_s"] == pytest.approx(math.log(2.0), abs=1e-3)  # band 25 cm
+
+
+def test_scenario_metrics_section_reaches_the_record():
+    """metrics.within_m, the settling band and metrics.divergence_m of a scenario file change its record."""
+    from study.runspec import run_scenario
+    from study.scenario import parse_scenario
+
+    base = {"initial_state": {"x_m": -0.2, "y_m": 0.2}, "controller": {"id": "bhsmc"},
+            "simulation": {"duration_s": 4.0}}
+    ref = run_scenario(parse_scenario(base))
+    assert ref["within_m"] == 0.01 and ref["diverged"] is False and ref["diverged_at_s"] is None
+    wide = run_scenario(parse_scenario({**base, "metrics": {"within_m": 0.05, "settling_floor_m": 0.05,
+                                                             "settling_fraction": 0.0}}))
+    assert wide["within_m"] == 0.05
+    assert wide["time_to_within_s"] < ref["time_to_within_s"] and wide["settling_time_s"] < ref["settling_time_s"]
+    # a 5 cm band is both time_to_within_s's and the settling band here: the same first time inside
+    assert wide["settling_time_s"] == pytest.approx(wide["time_to_within_s"], abs=0.011)
+    # the start is 0.283 m off the line: beyond a 0.1 m threshold the run stops at once
+    tight = run_scenario(parse_scenario({**base, "metrics": {"divergence_m": 0.1}}))
+    assert tight["diverged"] is True and tight["diverged_at_s"] == 0.0 and tight["iae_position_m_s"] is None
