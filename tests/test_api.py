@@ -51,3 +51,14 @@ def test_bad_scenario_is_a_clear_error():
 
     with pytest.raises(ScenarioError, match=r"trajectory.kind"):
         abhsmc.simulate({"trajectory": {"kind": "spiral"}})
+
+
+def test_to_dataframe_without_pandas_says_what_to_do(monkeypatch):
+    import sys
+
+    r = abhsmc.simulate({"simulation": {"duration_s": 0.05}})
+    monkeypatch.setitem(sys.modules, "pandas", None)  # as if pandas were not installed
+    with pytest.raises(ImportError, match=r"needs pandas .*trace\(\) gives the same columns"):
+        r.to_dataframe()
+    cols = r.trace()
+    assert list(cols)[:3] == ["t_s", "x_m", "y_m"] and np.array_equal(cols["x_m"], r.state[:, 0])

@@ -65,3 +65,38 @@ def test_unwritable_output_paths_fail_before_any_simulation(capsys, tmp_path):
         assert code == 2, (argv, err)
         assert needle in err and "Traceback" not in err
         assert out == ""  # nothing was simulated (the study/run would print its summary)
+
+
+def test_bad_scenario_inputs_seen_in_use_exit_2_with_their_message(capsys, tmp_path):
+    """Each bad input once accepted or answered with a traceback: exit 2, one message, nothing simulated."""
+    cases = {
+        "empty.yaml": ("", "the scenario file is empty (or only comments)"),
+        "comments.yaml": ("# a comment\n# and another\n", "the scenario file is empty (or only comments)"),
+        "seed_realistic.yaml": ("plant: {mode: realistic}\nsimulation: {seed: -1, duration_s: 0.1}\n",
+                                "simulation.seed: must be a whole number >= 0"),
+        "seed_disturbance.yaml": ("disturbance: {enabled: true}\nsimulation: {seed: -1, duration_s: 0.1}\n",
+                                  "simulation.seed: must be a whole number >= 0"),
+        "nan_duration.yaml": ("simulation: {duration_s: .nan}\n", "simulation.duration_s: must be finite, got nan"),
+        "nan_waypoint.yaml": ("trajectory: {kind: waypoints, waypoints_m: [[0, 0], [.nan, 1]], speed_mps: 0.3}\n",
+                              "trajectory.waypoints_m[1][0]: must be finite, got nan"),
+        "big_step.yaml": ("simulation: {plant_dt_s: 0.1}\n", "at most 0.0256 s"),
+        "big_steps_realistic.yaml": ("plant: {mode: realistic}\nsimulation: {plant_dt_s: 0.1, control_dt_s: 0.1}\n",
+                                     "beyond the RK4 stability bound 0.0669 s"),
+    }
+    for name, (text, needle) in cases.items():
+        f = tmp_path / name
+        f.write_text(text)
+        code = cli.main(["run", str(f), "--quiet", "--out", str(tmp_path / "m.json")])
+        out, err = capsys.readouterr()
+        assert code == 2, (name, err)
+        assert needle in err and "Traceback" not in err and out == "", (name, err)
+        assert not (tmp_path / "m.json").exists()
+
+
+def test_a_gain_written_5e1_is_the_number_50(capsys, tmp_path):
+    import json
+
+    f = tmp_path / "g.yaml"
+    f.write_text("controller: {id: bhsmc, gains: {c1: 5e1, k2: 2.5e+1}}\nsimulation: {duration_s: 0.1}\n")
+    assert cli.main(["run", str(f), "--quiet", "--out", str(tmp_path / "m.json")]) == 0
+    assert json.loads((tmp_path / "m.json").read_text())["config"]["controller"]["gains"] == {"c1": 50.0, "k2": 25.0}
