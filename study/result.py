@@ -102,7 +102,11 @@ def run_figure(t_s, state, reference, torque_nm, title: str = "run") -> dict:
                         subplot_titles=("path in the plane", "x, y [m], θ [rad]", "errors [m, m, rad]",
                                         "v [m/s], ω [rad/s]", "wheel torques [N m]"),
                         horizontal_spacing=0.08, vertical_spacing=0.07)
-    fig.add_scatter(x=ref[:, 0], y=ref[:, 1], name="reference", line={"dash": "dash", "color": "black"}, row=1, col=1)
+    # a reference that stays at one point (turning on the spot) is drawn as a marker: a line there has no length
+    still = bool(len(ref)) and float(np.ptp(ref[:, 0]) + np.ptp(ref[:, 1])) < 1e-9
+    fig.add_scatter(x=ref[:, 0], y=ref[:, 1], name="reference", mode="markers" if still else "lines",
+                    line={"dash": "dash", "color": "black"}, marker={"symbol": "x", "size": 12, "color": "black"},
+                    row=1, col=1)
     fig.add_scatter(x=st[:, 0], y=st[:, 1], name="robot", line={"color": "#d62728"}, row=1, col=1)
     colors = ("#1f77b4", "#2ca02c", "#9467bd")
     for j, nm in enumerate(("x", "y", "θ")):

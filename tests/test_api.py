@@ -42,6 +42,9 @@ def test_simulate_dict_and_sweep():
          "controller": {"id": "bhsmc"}, "simulation": {"duration_s": 3.0}}
     r = abhsmc.simulate(d)
     assert abs(r.error[-1, 2]) < 1e-2 and np.hypot(*r.error[-1, :2]) < 1e-3  # turned on the spot
+    (ref,) = [tr for tr in r.figure().data if tr.name == "reference"]
+    assert ref.mode == "markers"  # the reference is a point, drawn as one
+    assert abhsmc.simulate({"simulation": {"duration_s": 0.1}}).figure().data[0].mode == "lines"
     recs = abhsmc.sweep(d, {"controller.gains.k2": [10, 25]})
     assert [x["params"] for x in recs] == [{"controller.gains.k2": 10}, {"controller.gains.k2": 25}]
 
