@@ -75,3 +75,23 @@ def test_example_spec_parses(repo_root):
     spec = mc.load_spec(repo_root / "examples" / "montecarlo" / "heavy_robots.yaml")
     assert [c.name for c in spec.controller_list()] == ["abhsmc", "bhsmc_k2_25", "bhsmc_k2_50"]
     assert [label for label, _ in spec.trajectory_list()] == ["line", "sine"]
+
+
+def test_spec_noise_scale_and_a_reference_of_ones_own_reach_the_runs():
+    """With every draw fixed and neither noise nor disturbance, samples differ only in their seed and give the
+    same run; the sensor noise of the spec makes them differ. The reference is a spec's trajectory section."""
+    fixed = {"mass_kg": {"value": 12.0}, "disturbance_scale": {"value": 0.0}, "dx_m": {"value": 0.1},
+             "dy_m": {"value": 0.0}, "dtheta_rad": {"value": 0.0}}
+
+    def iae(noise_scale):
+        spec = mc.parse_spec({"runs": 3, "duration_s": 2.0, "mode": "realistic", "controllers": ["bhsmc"],
+                              "trajectories": [{"kind": "lemniscate", "size_m": 1.0, "period_s": 20.0}],
+                              "distributions": {**fixed, "noise_scale": {"value": noise_scale}}})
+        recs = mc.run_montecarlo_spec(spec)
+        assert [r["trajectory"] for r in recs] == ["lemniscate"] * 3 and len({r["seed"] for r in recs}) == 3
+        return [r["iae_position_m_s"] for r in recs]
+
+    quiet = iae(0.0)
+    assert quiet[0] == quiet[1] == quiet[2]
+    noisy = iae(1.0)
+    assert len(set(noisy)) == 3 and all(v != quiet[0] for v in noisy)

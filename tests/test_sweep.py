@@ -113,3 +113,18 @@ def test_scheduler_of_a_running_cluster_gives_the_in_process_files(tmp_path, cap
     assert (tmp_path / "sw_there" / "sweep.csv").read_text() == (tmp_path / "sw_here" / "sweep.csv").read_text()
     here, there = load("mc_here", "montecarlo.json"), load("mc_there", "montecarlo.json")
     assert len(here["runs"]) == 6 and there["runs"] == here["runs"] and there["summary"] == here["summary"]
+
+
+def test_a_grid_is_one_engine_batch(monkeypatch):
+    import sim.engine
+
+    calls = []
+    real = sim.engine.simulate
+
+    def counting(specs, **kw):
+        calls.append(len(specs))
+        return real(specs, **kw)
+
+    monkeypatch.setattr(sim.engine, "simulate", counting)
+    recs = sw.run_sweep(SHORT, {"controller.gains.k2": [10, 25], "plant.true_params.mass_kg": [10, 15, 20]})
+    assert calls == [6] and len(recs) == 6
