@@ -206,3 +206,18 @@ def test_back_and_forth_waypoints_refused_without_heading():
 def test_nan_waypoint_is_named():
     with pytest.raises(ValueError, match=r"waypoints_m\[1\]\[0\] is nan"):
         WaypointSplineTrajectory([[0, 0], [float("nan"), 1]])
+
+
+def test_timed_waypoints_are_c2_through_their_inner_points():
+    times = np.array([0.0, 2.0, 5.0, 6.0, 9.0])
+    pts = np.array([[0, 0], [1, 0.5], [2, 0], [2.2, -0.4], [3, 0]], dtype=float)
+    traj = WaypointSplineTrajectory(pts, times_s=times)
+    h = 1e-7
+    _, dl, ddl = traj.sample(times[1:-1] - h)
+    _, dr, ddr = traj.sample(times[1:-1] + h)
+    # x and y: velocity and acceleration do not jump at the points (a jump would be of order 0.1 here)
+    assert np.max(np.abs(dr[:, :2] - dl[:, :2])) < 1e-6 and np.max(np.abs(ddr[:, :2] - ddl[:, :2])) < 1e-6
+    # the heading of the velocity: its rate is continuous; its second derivative takes the spline's jerk, which
+    # a cubic spline changes at its knots, so it jumps there (the limit of a C2 interpolant)
+    assert np.max(np.abs(dr[:, 2] - dl[:, 2])) < 1e-5
+    assert np.max(np.abs(ddr[:, 2] - ddl[:, 2])) > 0.1
