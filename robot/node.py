@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from common.angles import wrap_angle
 from controller.specs import gain_specs
 from protocol import keys
 from protocol.messages import (
@@ -351,7 +352,7 @@ class RobotNode:
             d["e_y_m"] = _finite(y - d["y_r_m"])
         if d.get("theta_r_rad") is not None:
             e = th - d["theta_r_rad"]
-            d["e_theta_rad"] = _finite(math.atan2(math.sin(e), math.cos(e)))
+            d["e_theta_rad"] = _finite(float(wrap_angle(e)))
         goal = self.sim.status().get("goal")
         if goal is not None and d.get("distance_to_goal_m") is not None:
             d["distance_to_goal_m"] = _finite(math.hypot(x - float(goal[0]), y - float(goal[1])))

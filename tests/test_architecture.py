@@ -53,6 +53,9 @@ VIOLATIONS = [
     ("backend/__init__.py", "import controller", "the service never loads the simulator or the control law"),
     ("study/__init__.py", "import abhsmc.errors", "only the CLI imports the CLI"),
     ("common/__init__.py", "import planner", "common imports nothing of ours"),
+    ("sim/dynamics.py", "import plotly", "algorithm code imports no I/O package"),
+    ("interop/__init__.py", "import sim", "interop imports only the wire contract"),
+    ("nav/__init__.py", "import zenoh", "only the robot process talks zenoh on the robot side"),
 ]
 
 
@@ -104,7 +107,7 @@ def test_no_import_guard_around_our_own_packages():
 
 TEXT_SUFFIXES = {".py", ".md", ".js", ".html", ".css", ".yml", ".yaml", ".toml", ".sh", ".ino", ".txt"}
 # owner tags, issue numbers and files that live outside the repository
-FORBIDDEN = re.compile(r"\bH\d{1,2}'s\b|owner H\d|\bCONTRACT\.md\b|DESIGN\.md|\b[Ii]ssue #?\d+\b")
+FORBIDDEN = re.compile(r"\bH\d{1,2}\b|\bCONTRACT\.md\b|DESIGN\.md|\b[Ii]ssue #?\d+\b|\b[Tt]he issue\b|\b[Tt]eams?\b")
 
 
 def _text_files():
@@ -113,6 +116,20 @@ def _text_files():
         if path.is_file() and not (skip & set(path.relative_to(REPO_ROOT).parts)) and (
                 path.suffix in TEXT_SUFFIXES or path.name in ("Dockerfile", "run")):
             yield path
+
+
+@pytest.mark.parametrize(("line", "caught"), [
+    ("backend package (H7): the service", True),
+    ("see coord/CONTRACT.md for the keys", True),
+    ("the design is in ../shared/DESIGN.md", True),
+    ("added for issue #8", True),
+    ("selection hysteresis 0.9 as the issue asks", True),
+    ("the team's choice", True),
+    ("an HTTP 429 after the <h2> heading", False),
+    ("exact round trips; issue a goal", False),
+])
+def test_the_word_check_knows_what_it_refuses(line: str, caught: bool):
+    assert bool(FORBIDDEN.search(line)) is caught
 
 
 def test_the_product_speaks_only_of_itself():

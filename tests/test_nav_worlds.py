@@ -1,5 +1,5 @@
 """Closed-loop integration: every shipped world reaches its goal without collision (headless, faster than
-real time). The paper experiment also has the issue's required outcome: within 5 cm and 0.1 rad of the
+real time). The paper experiment also meets its required outcome: within 5 cm and 0.1 rad of the
 goal, no overshoot, in at most 26 s, with the tracking errors reported."""
 
 from __future__ import annotations

@@ -159,8 +159,10 @@ def test_scan_plans_status_and_gains_are_published(robot):
     statuses = [Status.from_bytes(p) for p in rec.of(keys.STATUS)]
     assert statuses and all(s.kind == "sim" for s in statuses)
     with rec.lock:
-        times = [t for t, k, _ in rec.msgs if k == keys.status(RID)]
-    assert max(np.diff(times)) < 1.5, "a status at least every second (a change or the heartbeat)"
+        # from the first control step on: a status sent at start may precede a long first compilation
+        first_step = min(t for t, k, _ in rec.msgs if k == keys.telemetry(RID))
+        times = [t for t, k, _ in rec.msgs if k == keys.status(RID) and t >= first_step]
+    assert len(times) >= 2 and max(np.diff(times)) < 1.5, "a status at least every second (a change or the heartbeat)"
     gains = Gains.from_bytes(rec.wait_for(keys.GAINS))
     assert gains.controller_id == "abhsmc" and gains.values == {
         k: v for k, v in sim.current_gains().items() if isinstance(v, (int, float, str, bool))

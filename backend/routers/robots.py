@@ -15,6 +15,7 @@ from backend.auth import ViewerAuth
 from backend.deps import ComponentsDep, GatewayDep, LatestDep, MapsDep, RegistryDep, RobotId, StorageDep
 from backend.downsample import minmax_downsample
 from backend.storage import NUMERIC_COLUMNS, TELEMETRY_COLUMNS, TelemetryCursor
+from common.angles import wrap_angle
 from common.hints import closest
 
 router = APIRouter(prefix="/api", tags=["read"])
@@ -32,8 +33,11 @@ CSV_FIELDS: tuple[str, ...] = (*(c for c in TELEMETRY_COLUMNS if c != "t_wall_s"
 
 
 def wrap_heading(a):
-    """Angle(s) [rad] wrapped to (-pi, pi] (pi stays pi, -pi becomes pi); NaN stays NaN."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2.0 * np.pi)
+    """Angle(s) [rad] wrapped to (-pi, pi] (pi stays pi, -pi becomes pi); NaN stays NaN.
+
+    The mirror image of :func:`common.angles.wrap_angle`'s [-pi, pi): ``pi - ((pi - a) mod 2 pi)``.
+    """
+    return 0.0 - wrap_angle(-np.asarray(a, dtype=float))  # 0.0 - x, not -x: a heading of 0 stays +0.0
 
 
 def _column_of(field: str) -> str:

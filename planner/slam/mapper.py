@@ -29,26 +29,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common.angles import wrap_angle
 from planner.maps import OccupancyMap
 from planner.slam.grid import MultiResolutionGrid, static_match_levels
 from planner.slam.matcher import MatcherConfig, MatchResult, ScanMatcher, scan_to_points
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def compose(a, b) -> np.ndarray:
     """SE(2) composition ``a * b`` of poses ``(x_m, y_m, theta_rad)``."""
     c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2])])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], float(wrap_angle(a[2] + b[2]))])
 
 
 def relative(a, b) -> np.ndarray:
     """The pose of ``b`` in the frame of ``a``: ``a^{-1} * b``."""
     c, s = math.cos(a[2]), math.sin(a[2])
     dx, dy = b[0] - a[0], b[1] - a[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2])])
+    return np.array([c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(b[2] - a[2]))])
 
 
 def _pose3(p, what: str) -> np.ndarray:
