@@ -267,12 +267,13 @@ class NavSimulation:
         self.true_params = world.plant.true_params()
         # the study engine's plant row: friction only in realistic mode (P_REAL)
         self._plant_row = _plant_row(self.true_params, self.realistic)
-        # the closed-loop core of the study engine: measure, (navigator and controller), hold, saturate, integrate
-        self._loop = ClosedLoop(self._plant_row, self.plant_dt_s, self._substeps)
         # as RunSpec.controller_torque_limit_nm: the corrected law allocates within the known actuator
         # limit (heading priority); the plant clips to it (PlantConfig.saturate_torque, always in realistic
         # mode); only the ideal actuator (saturate_torque: false) has no limit
         self.torque_limit_nm = world.plant.torque_limit
+        # the closed-loop core of the study engine: measure, (navigator and controller), hold, saturate, integrate
+        self._loop = ClosedLoop(self._plant_row, self.plant_dt_s, self._substeps,
+                                actuator_limit_nm=self.torque_limit_nm)
         self.controller_torque_limit_nm = self.torque_limit_nm
         self._noise_std = np.asarray(self.true_params.noise_std, dtype=float) if self.realistic else None
         # own stream, so the lidar noise (self.rng) is the same in both modes
@@ -579,8 +580,8 @@ class NavSimulation:
         return min(d_static, d_dyn) - self.cfg.robot_radius_m
 
     def _plant_advance(self, x: np.ndarray, torque: np.ndarray) -> np.ndarray:
-        """The state one control period after ``x`` under the applied ``torque`` (clipped by :meth:`step`
-        to ``torque_limit_nm`` unless the actuator is ideal): the closed-loop core's hold, saturate,
+        """The state one control period after ``x`` under the applied ``torque`` (clipped by the core's
+        :meth:`sim.engine.ClosedLoop.saturate` in :meth:`step` unless the actuator is ideal): the closed-loop core's hold, saturate,
         integrate (:meth:`sim.engine.ClosedLoop.advance`, held over ``substeps`` RK4 steps of the plant,
         paper eqs. 1-2)."""
         return self._loop.advance(np.array(x, dtype=float), torque, self.t_s)
@@ -665,8 +666,7 @@ class NavSimulation:
         # the navigator checks the state it gets, its reference and the torques (fault: brake law instead)
         torque, ref = nav.control(self.t_s, self._xm)
         self._torque = torque
-        if self.torque_limit_nm is not None:  # the actuators (the realistic core clips the same way again)
-            torque = np.clip(torque, -self.torque_limit_nm, self.torque_limit_nm)
+        torque = self._loop.saturate(torque)  # the actuators (the realistic plant row clips the same way again)
         x_prev = self._x
         x_new = self._plant_advance(self._x, torque)
         # too fast but finite and on the map is left to the navigator (the brake of the fault state slows it)

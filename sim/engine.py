@@ -413,11 +413,16 @@ class ClosedLoop:
     disturbance : DisturbanceSpec or None
         External wheel-torque disturbance.  Its tones advance with every :meth:`advance`, so with a
         disturbance call :meth:`advance` once per control period, in order.
+    actuator_limit_nm : float or None
+        Per-wheel torque limit [N m] of the robot's actuators applied by :meth:`saturate` in every
+        mode (the navigation simulation's robot); None (default): the plant row alone decides, as in
+        the batch loop (clipped in realistic mode, the ideal actuator of paper eqs. 1-2 otherwise).
     """
 
     def __init__(self, plant_row: np.ndarray, plant_dt_s: float, n_sub: int,
-                 disturbance: DisturbanceSpec | None = None):
+                 disturbance: DisturbanceSpec | None = None, actuator_limit_nm: float | None = None):
         self.plant_row = np.ascontiguousarray(plant_row, dtype=float)
+        self.actuator_limit_nm = None if actuator_limit_nm is None else float(actuator_limit_nm)
         self.plant_dt_s = float(plant_dt_s)
         self.n_sub = int(n_sub)
         if disturbance is not None:
@@ -436,6 +441,13 @@ class ClosedLoop:
         xm = np.empty(5)
         SK.measure(np.asarray(x, dtype=float), np.asarray(noise_row, dtype=float).reshape(1, 5), 0, True, xm)
         return xm
+
+    def saturate(self, torque: np.ndarray) -> np.ndarray:
+        """The torques [N m] the actuators apply: ``torque`` clipped to ``actuator_limit_nm`` per wheel,
+        or ``torque`` itself when no actuator limit was given."""
+        if self.actuator_limit_nm is None:
+            return torque
+        return np.clip(torque, -self.actuator_limit_nm, self.actuator_limit_nm)
 
     def advance(self, x: np.ndarray, torque: np.ndarray, t_s: float) -> np.ndarray:
         """Advance ``x`` (float64 (5,), in place) over the control period starting at ``t_s`` [s] with

@@ -43,6 +43,15 @@ def test_hold_clips_the_commanded_torque_in_realistic_mode_only():
         assert np.max(np.abs(held - exact)) < 1e-12
 
 
+def test_saturate_is_the_actuator_limit_given_to_the_core():
+    """The navigation simulation's actuators: clipped per wheel in paper mode too; none given, unchanged."""
+    row = _plant_row(RobotParams(), False)
+    u = np.array([40.0, -7.0])
+    assert ClosedLoop(row, 1e-3, 10).saturate(u) is u
+    assert ClosedLoop(row, 1e-3, 10, actuator_limit_nm=5.0).saturate(u).tolist() == [5.0, -5.0]
+    assert ClosedLoop(row, 1e-3, 10, actuator_limit_nm=5.0).saturate(np.array([4.0, -4.5])).tolist() == [4.0, -4.5]
+
+
 def test_measure_adds_the_noise_row_of_the_step():
     x = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
     noise = np.arange(15.0).reshape(3, 5) * 0.1
