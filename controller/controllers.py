@@ -150,12 +150,6 @@ class Controller:
         if int(self._G[K.G_N_NEURONS]) != old_m or self._G[K.G_INPUTS] != old_inputs:
             self.reset()
 
-    def with_gains(self, gains=None, **changes) -> Controller:
-        """New controller (fresh state) with ``gains`` or the current gains with ``changes``."""
-        if gains is None:
-            gains = self._gains.replace(**changes) if changes else self._gains
-        return type(self)(gains, self.variant, self.model, self.control_dt_s, self.torque_limit_nm)
-
     # -- state ---------------------------------------------------------------------------------
     def reset(self) -> None:
         """Reset the adaptive/integrator state to its initial value."""

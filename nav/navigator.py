@@ -61,7 +61,7 @@ from planner.costmap import INSCRIBED_INFLATED_OBSTACLE
 from planner.errors import NoPathFound, NoValidControl, PlannerError, StartOccupied
 from planner.teb import TebTrajectory, TrajectorySampler
 from planner.types import Path, Pose2D
-from sim.dynamics import RobotParams
+from sim.dynamics import RobotParams, wheel_torques
 
 
 class NavState(enum.StrEnum):
@@ -246,7 +246,7 @@ class Brake:
             return np.zeros(2)
         u2 = -self.rate_per_s * v / self.b2   # T1 + T2
         u1 = -self.rate_per_s * w / self.b1   # T1 - T2
-        t = np.array([0.5 * (u2 + u1), 0.5 * (u2 - u1)])
+        t = wheel_torques(u1, u2)
         peak = float(np.max(np.abs(t)))
         if peak > self.torque_limit_nm:
             t *= self.torque_limit_nm / peak

@@ -273,9 +273,6 @@ class WorldConfig:
     def with_goal(self, x_m: float, y_m: float, theta_rad: float | None = None) -> WorldConfig:
         return replace(self, goal=(float(x_m), float(y_m), None if theta_rad is None else float(theta_rad)))
 
-    def with_controller(self, controller_id: str) -> WorldConfig:
-        return replace(self, controller=check_controller_id(controller_id))
-
 
 def check_controller_id(controller_id: str) -> str:
     """``controller_id`` if it names one of :data:`sim.world.CONTROLLER_IDS`, else ``ValueError`` with a hint."""

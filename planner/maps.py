@@ -186,26 +186,9 @@ class OccupancyMap:
         return self.grid >= OCCUPIED
 
     @property
-    def free_mask(self) -> np.ndarray:
-        """Cells that are free (value 0)."""
-        return self.grid == FREE
-
-    @property
     def unknown_mask(self) -> np.ndarray:
         """Cells that are unknown (value -1)."""
         return self.grid == UNKNOWN
-
-    def with_grid(self, grid: np.ndarray) -> OccupancyMap:
-        """A copy with another grid of the same metadata."""
-        return OccupancyMap(
-            grid=grid,
-            resolution_m=self.resolution_m,
-            origin=self.origin,
-            negate=self.negate,
-            occupied_thresh=self.occupied_thresh,
-            free_thresh=self.free_thresh,
-            mode=self.mode,
-        )
 
 
 # ============================================================== pixel rules

@@ -210,8 +210,6 @@ def test_object_interface_state_and_gains():
     with pytest.raises(GainError):
         c.set_gains({"k2": -1.0})
     assert c.gains.k2 == 30.0
-    fresh = c.with_gains(eta2=4.0)
-    assert fresh.gains.eta2 == 4.0 and not np.any(fresh.state["rbf_weights"])
     c.reset()
     assert not np.any(c.state["rbf_weights"])
     assert np.all(np.isnan(make_controller("bhsmc").estimates()))
