@@ -1,7 +1,10 @@
-"""What many tests need: free loopback ports and waiting for a condition with a time-out."""
+"""What many tests need: free loopback ports, waiting for a condition with a time-out, and an ASGI app
+served by uvicorn on a free loopback port."""
 
 from __future__ import annotations
 
+import socket
+import threading
 import time
 from collections.abc import Callable
 from typing import TypeVar
@@ -29,4 +32,45 @@ def wait_for(predicate: Callable[[], T], timeout_s: float = 10.0, what: str = "c
         time.sleep(interval_s)
 
 
-__all__ = ["free_port", "free_ports", "wait_for"]
+class AppServer:
+    """Run an ASGI app with :func:`backend.http11.build_config` (Title-Case h11) on a free 127.0.0.1 port
+    in a thread; a context manager."""
+
+    def __init__(self, app, **kwargs) -> None:
+        import uvicorn
+
+        from backend.http11 import build_config
+
+        self.app = app
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind(("127.0.0.1", 0))
+        self.port = self.sock.getsockname()[1]
+        kwargs.setdefault("log_level", "warning")
+        self.server = uvicorn.Server(build_config(app, "127.0.0.1", self.port, **kwargs))
+        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def start(self) -> AppServer:
+        self.thread.start()
+        wait_for(lambda: self.server.started or not self.thread.is_alive(), 20, "uvicorn to start")
+        if not self.server.started:
+            raise RuntimeError("uvicorn did not start")
+        return self
+
+    def stop(self) -> None:
+        self.server.should_exit = True
+        self.thread.join(15)
+        self.sock.close()
+
+    def __enter__(self) -> AppServer:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+__all__ = ["AppServer", "free_port", "free_ports", "wait_for"]

@@ -14,14 +14,12 @@ import asyncio
 import base64
 import json
 import math
-import socket
 import struct
-import threading
 from pathlib import Path
 
 import httpx
 import pytest
-from support import free_port, wait_for
+from support import AppServer, free_port, wait_for
 
 from backend.foxglove import ROBOT_CHANNELS, TF_TOPIC, robot_topic
 from protocol import keys
@@ -38,10 +36,7 @@ class Service:
     """The whole service under uvicorn on free loopback ports (HTTP, zenoh, Foxglove)."""
 
     def __init__(self, tmp: Path, **overrides):
-        import uvicorn
-
         from backend.app import create_app
-        from backend.http11 import build_config
         from backend.settings import Settings
 
         self.zenoh_endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -50,16 +45,9 @@ class Service:
                       zenoh_listen=[self.zenoh_endpoint], retention_days=0, foxglove_port=self.foxglove_port)
         values.update(overrides)
         self.app = create_app(Settings(**values))
-        self.sock = socket.socket()
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind(("127.0.0.1", 0))
-        self.port = self.sock.getsockname()[1]
-        self.server = uvicorn.Server(build_config(self.app, "127.0.0.1", self.port, log_level="warning"))
-        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
-        self.thread.start()
-        wait_for(lambda: self.server.started or not self.thread.is_alive(), 30, "uvicorn to start")
-        assert self.server.started
-        self.http = httpx.Client(base_url=f"http://127.0.0.1:{self.port}", timeout=10.0)
+        self.server = AppServer(self.app).start()
+        self.port = self.server.port
+        self.http = httpx.Client(base_url=self.server.url, timeout=10.0)
 
     @property
     def foxglove(self):
@@ -67,9 +55,7 @@ class Service:
 
     def stop(self) -> None:
         self.http.close()
-        self.server.should_exit = True
-        self.thread.join(20)
-        self.sock.close()
+        self.server.stop()
 
 
 class Robot:

@@ -14,15 +14,13 @@ import csv
 import io
 import json
 import math
-import socket
-import threading
 import time
 from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
-from support import wait_for
+from support import AppServer
 
 from interop import ros2msg
 from interop.mcap_export import ROS_TOPICS, write_recording
@@ -253,29 +251,18 @@ def test_writer_yields_the_file_in_pieces_while_it_writes():
 
 class Service:
     def __init__(self, tmp: Path):
-        import uvicorn
-
         from backend.app import create_app
-        from backend.http11 import build_config
         from backend.settings import Settings
 
         self.app = create_app(Settings(data_dir=tmp, ingest_token=INGEST, control_token="control-mcap",
                                        viewer_token=VIEWER, zenoh_enabled=False, retention_days=0,
                                        ingest_rate_hz=0, ingest_token_rate_hz=0, foxglove_enabled=False))
-        self.sock = socket.socket()
-        self.sock.bind(("127.0.0.1", 0))
-        self.server = uvicorn.Server(build_config(self.app, "127.0.0.1", self.sock.getsockname()[1],
-                                                  log_level="warning"))
-        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
-        self.thread.start()
-        wait_for(lambda: self.server.started or not self.thread.is_alive(), 30, "uvicorn to start")
-        self.http = httpx.Client(base_url=f"http://127.0.0.1:{self.sock.getsockname()[1]}", timeout=30.0)
+        self.server = AppServer(self.app).start()
+        self.http = httpx.Client(base_url=self.server.url, timeout=30.0)
 
     def stop(self):
         self.http.close()
-        self.server.should_exit = True
-        self.thread.join(20)
-        self.sock.close()
+        self.server.stop()
 
 
 RUN_A, RUN_B = "20261216T100000Z-aaaaaa", "20261216T110000Z-bbbbbb"

@@ -1,5 +1,5 @@
 """The backend tests' servers and clients, in one place: an ASGI app under uvicorn on a free loopback
-port (:class:`AppServer`), the whole service with a real zenoh peer and a temporary SQLite file
+port (:class:`support.AppServer`, shared with the interop tests), the whole service with a real zenoh peer and a temporary SQLite file
 (:class:`LiveServer`), a raw-socket client that reads responses like the Firebase-ESP-Client library
 (:class:`EspClient`) and a synthetic robot (publisher + command queryables) standing in for the robot
 process (:class:`FakeRobot`)."""
@@ -7,13 +7,12 @@ process (:class:`FakeRobot`)."""
 from __future__ import annotations
 
 import socket
-import threading
 from collections.abc import Callable
 from pathlib import Path
 
 import httpx
 import pytest
-from support import free_port, wait_for
+from support import AppServer, free_port, wait_for
 
 from protocol import keys
 from protocol.messages import CommandReply, Gains, GainSpec, Message, OccupancyGrid, Pose2D
@@ -21,47 +20,6 @@ from protocol.messages import CommandReply, Gains, GainSpec, Message, OccupancyG
 HOLD = object()
 INGEST = "ingest-secret"
 CONTROL = "control-secret"
-
-
-class AppServer:
-    """Run an ASGI app with :func:`backend.http11.build_config` (Title-Case h11) on a free 127.0.0.1 port
-    in a thread; a context manager."""
-
-    def __init__(self, app, **kwargs) -> None:
-        import uvicorn
-
-        from backend.http11 import build_config
-
-        self.app = app
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind(("127.0.0.1", 0))
-        self.port = self.sock.getsockname()[1]
-        kwargs.setdefault("log_level", "warning")
-        self.server = uvicorn.Server(build_config(app, "127.0.0.1", self.port, **kwargs))
-        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}"
-
-    def start(self) -> AppServer:
-        self.thread.start()
-        wait_for(lambda: self.server.started or not self.thread.is_alive(), 20, "uvicorn to start")
-        if not self.server.started:
-            raise RuntimeError("uvicorn did not start")
-        return self
-
-    def stop(self) -> None:
-        self.server.should_exit = True
-        self.thread.join(15)
-        self.sock.close()
-
-    def __enter__(self) -> AppServer:
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
 
 
 class LiveServer(AppServer):
