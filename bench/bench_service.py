@@ -5,6 +5,7 @@ Usage::
     .venv/bin/python bench/bench_service.py            # both parts (about 40 s)
     .venv/bin/python bench/bench_service.py --part ingest --seconds 5 --rate 25000
     .venv/bin/python bench/bench_service.py --part latency --seconds 10
+    .venv/bin/python bench/bench_service.py --part encode            # outgoing JSON only (a few seconds)
 
 Part 1 (ingest): the real service (``create_app`` under uvicorn, zenoh bridge in peer mode on a loopback
 port, SQLite WAL file) receives telemetry from a publisher in a **separate process** (10 robot keys,
@@ -16,12 +17,16 @@ with one commit per sample (``writer_max_batch=1``, the naive ingest).
 Part 2 (latency): 10 robots x 50 Hz from a publisher process, 5 websocket "browsers" in another process
 subscribed to all robots (default per-client limit 30 Hz per robot). Latency = browser receipt time -
 the sample's ``t_wall_s`` stamped just before ``put`` (same host clock). Targets p50 <= 5 ms, p99 <= 30 ms.
+
+Part 3 (encode): the websocket messages' JSON as the hub makes it (pydantic-core ``to_json``,
+:mod:`protocol.live`) against its peer, ``json.dumps`` after ``model_dump`` of the same message.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import socket
 import subprocess
@@ -324,9 +329,54 @@ def part_latency(seconds: float, ws_hz: float = 30.0) -> bool:
     return ok
 
 
+def part_encode(n: int = 50_000, repeats: int = 5) -> bool:
+    """Outgoing websocket JSON: pydantic-core's one-call serialisation (protocol.live, what the hub sends)
+    against ``json.dumps`` after ``model_dump`` of the same message, in the same process; best of
+    ``repeats`` runs of ``n`` messages each. Both texts must parse to the same object."""
+    from protocol.live import StatusUpdate, TelemetryUpdate, dumps, telemetry_text
+    from protocol.messages import Status, Telemetry
+
+    sample = Telemetry(seq=12, t_robot_s=3.25, t_wall_s=1.8e9, x_m=1.25, y_m=-0.5, theta_rad=0.785, v_mps=0.3,
+                       omega_radps=0.05, x_r_m=1.26, y_r_m=-0.49, theta_r_rad=0.78, v_r_mps=0.31,
+                       omega_r_radps=0.04, e_x_m=-0.01, e_y_m=-0.01, e_theta_rad=0.005, e_v_mps=-0.01,
+                       e_omega_radps=0.01, distance_to_goal_m=2.5, nav_state="following",
+                       controller_id="abhsmc").model_dump(exclude_none=True)
+    status = StatusUpdate(robot_id="bench0", status=Status(nav_state="following", controller_id="abhsmc"))
+
+    def fast_telemetry():
+        return telemetry_text("bench0", "zenoh", sample)
+
+    def dumps_telemetry():
+        m = TelemetryUpdate.model_construct(type="telemetry", robot_id="bench0", source="zenoh", sample=sample)
+        return json.dumps(m.model_dump(mode="json"), separators=(",", ":"))
+
+    def fast_status():
+        return dumps(status)
+
+    def dumps_status():
+        return json.dumps(status.model_dump(mode="json"), separators=(",", ":"))
+
+    ok = True
+    print(f"== outgoing JSON: best of {repeats} x {n} messages")
+    for label, fast, peer in (("telemetry", fast_telemetry, dumps_telemetry), ("status", fast_status, dumps_status)):
+        same = json.loads(fast()) == json.loads(peer())
+        ok &= same
+        best = {fast: math.inf, peer: math.inf}
+        for _ in range(repeats):  # interleaved, so a busy moment of the machine hits both alike
+            for fn in best:
+                t0 = time.perf_counter()
+                for _ in range(n):
+                    fn()
+                best[fn] = min(best[fn], (time.perf_counter() - t0) / n)
+        f, p = best[fast], best[peer]
+        print(f"  {label:9s}: to_json {f * 1e6:.2f} us, model_dump + json.dumps {p * 1e6:.2f} us per message "
+              f"-> peer / to_json = {p / f:.2f}; same JSON: {same}")
+    return ok
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["all", "ingest", "latency"], default="all")
+    ap.add_argument("--part", choices=["all", "ingest", "latency", "encode"], default="all")
     ap.add_argument("--rate", type=float, default=25_000.0, help="offered ingest rate [samples/s]")
     ap.add_argument("--seconds", type=float, default=None)
     ap.add_argument("--ws-hz", type=float, default=30.0, help="per-client websocket telemetry limit (0 = off)")
@@ -348,6 +398,8 @@ def main() -> int:
         ok &= part_ingest(a.rate, a.seconds or 5.0)
     if a.part in ("all", "latency"):
         ok &= part_latency(a.seconds or 10.0, a.ws_hz)
+    if a.part in ("all", "encode"):
+        ok &= part_encode()
     return 0 if ok else 1
 
 
