@@ -7,6 +7,7 @@ The import rule is enforced with import-linter's contracts in ``pyproject.toml``
 from __future__ import annotations
 
 import ast
+import json
 import re
 import shutil
 import subprocess
@@ -73,6 +74,51 @@ def test_a_violation_breaks_its_contract(tree_copy: Path, path: str, line: str, 
     assert contract in broken, res.stdout[-3000:]
 
 
+# the package graph (grimp, import-linter's graph builder): which package imports which, and its cycles
+GRAPH_SCRIPT = """
+import itertools, json, sys
+import grimp
+pkgs = sys.argv[1:]
+g = grimp.build_graph(*pkgs, cache_dir=None)
+edges = {a: sorted(b for b in pkgs if b != a and g.direct_import_exists(importer=a, imported=b, as_packages=True))
+         for a in pkgs}
+def reach(start):
+    seen, todo = set(), [start]
+    while todo:
+        for b in edges[todo.pop()]:
+            if b not in seen:
+                seen.add(b)
+                todo.append(b)
+    return seen
+print(json.dumps({"edges": edges, "in_a_cycle": [p for p in pkgs if p in reach(p)]}))
+"""
+
+
+def _package_graph(root: Path) -> dict:
+    res = subprocess.run([sys.executable, "-c", GRAPH_SCRIPT, *PACKAGES], cwd=root, capture_output=True, text=True,
+                         env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"}, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_no_two_packages_import_each_other():
+    """The package graph has no cycle (the contracts above forbid single directions; this is the whole rule)."""
+    graph = _package_graph(REPO_ROOT)
+    assert graph["in_a_cycle"] == [], graph["edges"]
+    assert "sim" in graph["edges"]["nav"] and "controller" in graph["edges"]["sim"]  # the graph was read
+
+
+def test_a_cycle_between_two_packages_is_found(tree_copy: Path):
+    target = tree_copy / "sim" / "__init__.py"
+    original = target.read_text()
+    target.write_text(original + "\nimport nav  # violation under test\n")  # nav imports sim already
+    try:
+        graph = _package_graph(tree_copy)
+    finally:
+        target.write_text(original)
+    assert set(graph["in_a_cycle"]) == {"nav", "sim"}, graph
+
+
 def _python_files():
     for pkg in (*PACKAGES, "tests", "bench", "scripts", "examples"):
         yield from sorted((REPO_ROOT / pkg).rglob("*.py"))
@@ -119,10 +165,10 @@ def _text_files():
 
 
 @pytest.mark.parametrize(("line", "caught"), [
-    ("backend package (H7): the service", True),
+    ("backend package (H9): the service", True),
     ("see coord/CONTRACT.md for the keys", True),
     ("the design is in ../shared/DESIGN.md", True),
-    ("added for issue #8", True),
+    ("added for issue #42", True),
     ("selection hysteresis 0.9 as the issue asks", True),
     ("the team's choice", True),
     ("an HTTP 429 after the <h2> heading", False),
