@@ -63,7 +63,6 @@ SNAPSHOT_SHARE_S = 1.0
 SNAPSHOT_CACHE_MAX = 256
 #: latest-state topics replaced continuously; they do not invalidate a shared snapshot
 STREAMED_TOPICS = ("scan", "plan/local")
-CONTROL_TYPES = ("status", "event", "robot", "snapshot", "error", "hello", "subscribed", "pong", "command")
 
 
 def compact_sample(sample: dict[str, Any]) -> dict[str, Any]:

@@ -117,7 +117,6 @@ _LN2_HI = 6.93147180369123816490e-01
 _LN2_LO = 1.90821492927058770002e-10
 _INV_LN2 = 1.44269504088896338700e00
 _MAGIC = 6755399441055744.0  # 1.5 * 2**52: n + _MAGIC holds the integer n in its low mantissa bits
-_MAGIC_BITS = 0x4338000000000000
 
 
 @njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)

@@ -70,7 +70,6 @@ ROS_TOPICS: dict[str, str] = {
     "/reference": ros2msg.POSE_STAMPED, "/map": ros2msg.OCCUPANCY_GRID, "/plan": ros2msg.PATH,
     "/local_plan": ros2msg.PATH, "/scan": ros2msg.LASER_SCAN,
 }
-JSON_TOPICS: tuple[str, ...] = ("/telemetry", "/events", "/status", "/gains")
 #: the same topics' types when ``records="cdr"``
 TELEMETRY_TYPE = "abhsmc_msgs/msg/Telemetry"
 RECORD_TOPICS_CDR: dict[str, str] = {"/telemetry": TELEMETRY_TYPE, "/events": "rcl_interfaces/msg/Log",

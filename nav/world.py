@@ -62,9 +62,6 @@ from sim.world import CONTROLLER_IDS, ControllerId, ObstacleConfig, PlantConfig,
 TOP_KEYS = ("map", "map_crop", "robot", "goal", "controller", "lidar", "navigator", "plant", "teb", "obstacles",
             "localization", "mapping", "max_time_s", "name", "description")
 
-#: localisation modes: the true pose, dead reckoning from the wheel odometry, or scan matching
-#: (on the world's map; while mapping, on the map built so far)
-LOCALIZATION_MODES = ("ground_truth", "odometry", "scan_matching")
 
 #: fewest lidar beams per revolution scan matching accepts: the matcher needs at least
 #: ``MatcherConfig.min_points`` (20) end points on the map, and in a room a third of the beams or

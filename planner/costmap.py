@@ -44,7 +44,6 @@ from scipy import ndimage
 
 from planner.maps import OccupancyMap
 
-FREE_SPACE = 0
 MAX_NON_OBSTACLE = 252
 INSCRIBED_INFLATED_OBSTACLE = 253
 LETHAL_OBSTACLE = 254

@@ -51,8 +51,6 @@ from sim.dynamics import RobotParams
 ControllerId = Literal["abhsmc", "bhsmc", "rbfn_sosmc"]
 #: the tracking controllers a world or scenario may name
 CONTROLLER_IDS: tuple[str, ...] = get_args(ControllerId)
-SHAPES = ("circle", "box")
-MOTION_MODES = ("loop", "pingpong", "once")
 
 
 #: plant modes, as in the study (:data:`sim.engine.MODES`): ideal plant, or torque limit + friction + noise

@@ -309,11 +309,6 @@ def is_prefix(a: Path, b: Path) -> bool:
     return len(a) <= len(b) and b[: len(a)] == a
 
 
-def put_updates(path: Path, value: Any, now_ms: int, root: Node | None) -> list[Update]:
-    """The updates of ``PUT path`` with body ``value``."""
-    return [(path, normalize(value, path, now_ms, get_node(root, path)))]
-
-
 def patch_updates(path: Path, value: Any, now_ms: int, root: Node | None) -> list[Update]:
     """The updates of ``PATCH path`` with body ``value`` (an object; keys may be multi-segment)."""
     if not isinstance(value, dict):

@@ -59,9 +59,6 @@ TELEMETRY_COLUMNS: tuple[str, ...] = tuple(f for f in TELEMETRY_FIELDS if f != "
 #: numeric telemetry columns (what can be plotted / downsampled)
 TEXT_COLUMNS: tuple[str, ...] = ("robot_id", "controller_id", "nav_state", "run_id")
 NUMERIC_COLUMNS: tuple[str, ...] = tuple(c for c in TELEMETRY_COLUMNS if c not in TEXT_COLUMNS)
-#: topics of the ``latest`` table
-LATEST_TOPICS: tuple[str, ...] = ("map", "plan/global", "plan/local", "status", "gains", "scan")
-KINDS = ("sim", "real")
 SOURCES = ("zenoh", "http", "firebase", "ros2")
 
 

@@ -17,7 +17,7 @@ def run(ops, root=None):
     for method, path, body in ops:
         p = T.parse_path(path)
         if method == "PUT":
-            ups = T.put_updates(p, body, NOW_MS, root)
+            ups = [(p, T.normalize(body, p, NOW_MS, T.get_node(root, p)))]  # as the service's PUT
         elif method == "PATCH":
             ups = T.patch_updates(p, body, NOW_MS, root)
         elif method == "DELETE":
@@ -137,7 +137,7 @@ def test_value_after_does_not_modify_and_matches_apply():
     after = T.value_after(root, ups, target)
     assert after == {"v": 2, "t": 0, "w": 3}
     assert T.get_node(root, target) == {"v": 1, "t": 0}
-    ups2 = T.put_updates(("robots",), {"r1": {"state": {"t": 5}}}, NOW_MS, root)
+    ups2 = [(("robots",), T.normalize({"r1": {"state": {"t": 5}}}, ("robots",), NOW_MS, T.get_node(root, ("robots",))))]
     assert T.value_after(root, ups2, target) == {"t": 5}
 
 
