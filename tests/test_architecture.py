@@ -153,7 +153,7 @@ def test_no_import_guard_around_our_own_packages():
 
 TEXT_SUFFIXES = {".py", ".md", ".js", ".html", ".css", ".yml", ".yaml", ".toml", ".sh", ".ino", ".txt"}
 # owner tags, issue numbers and files that live outside the repository
-FORBIDDEN = re.compile(r"\bH\d{1,2}\b|\bCONTRACT\.md\b|DESIGN\.md|\b[Ii]ssue #?\d+\b|\b[Tt]he issue\b|\b[Tt]eams?\b")
+FORBIDDEN = re.compile(r"\bH\d{1,2}\b|\bCONTRACT\.md\b|DESIGN\.md|\b[Ii]ssue #?\d+\b|\b[Tt]he issue\b|\b[Tt]eams?\b|\bhelpers'")
 
 
 def _text_files():
@@ -171,6 +171,7 @@ def _text_files():
     ("added for issue #42", True),
     ("selection hysteresis 0.9 as the issue asks", True),
     ("the team's choice", True),
+    ("load from other helpers' test suites", True),
     ("an HTTP 429 after the <h2> heading", False),
     ("exact round trips; issue a goal", False),
 ])
