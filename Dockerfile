@@ -8,13 +8,15 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     NUMBA_CACHE_DIR=/tmp/numba-cache
 
 WORKDIR /app
-# Dependencies first, so that code changes do not re-install them.
-COPY pyproject.toml README.md ./
+# Dependencies first, so that code changes do not re-install them; pinned like every install
+# (constraints.txt, refreshed by scripts/dev.sh lock).
+COPY pyproject.toml README.md constraints.txt ./
 COPY abhsmc/__init__.py abhsmc/__init__.py
-RUN pip install --no-cache-dir . && pip uninstall -y abhsmc
+RUN pip install --no-cache-dir -c constraints.txt . && pip uninstall -y abhsmc
 
 COPY abhsmc abhsmc
 COPY protocol protocol
+COPY interop interop
 COPY common common
 COPY sim sim
 COPY nav nav

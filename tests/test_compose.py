@@ -68,6 +68,26 @@ def test_build_context_and_dockerfile_exist(name):
     assert workdir == "/app", "commands use paths relative to /app, the repository root in the image"
 
 
+def test_the_image_has_every_package_and_installs_through_the_constraints():
+    """Every package pyproject.toml installs is copied into the image (the service imports interop/, for
+    one), and the image's dependencies are pinned by constraints.txt like every other install."""
+    import tomllib
+
+    include = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]["find"]["include"]
+    packages = {pattern.rstrip("*") for pattern in include}
+    copied, installs = set(), []
+    for line in (REPO / "Dockerfile").read_text().splitlines():
+        parts = line.split()
+        if parts[:1] == ["COPY"] and not parts[1].startswith("--"):
+            copied |= {src.split("/")[0] for src in parts[1:-1]}
+        if parts[:2] == ["RUN", "pip"] and "install" in parts:
+            installs.append(line)
+    assert packages - copied == set(), f"packages not copied into the image: {sorted(packages - copied)}"
+    assert "constraints.txt" in copied
+    pulls = [line for line in installs if "--no-deps" not in line]
+    assert pulls and all("-c constraints.txt" in line for line in pulls), pulls
+
+
 def test_backend_command_port_and_healthcheck_agree_with_the_app(tmp_path):
     backend = SERVICES["backend"]
     args = _parse_command(backend)
