@@ -7,6 +7,7 @@ The import rule is enforced with import-linter's contracts in ``pyproject.toml``
 from __future__ import annotations
 
 import ast
+import json
 import re
 import shutil
 import subprocess
@@ -53,6 +54,9 @@ VIOLATIONS = [
     ("backend/__init__.py", "import controller", "the service never loads the simulator or the control law"),
     ("study/__init__.py", "import abhsmc.errors", "only the CLI imports the CLI"),
     ("common/__init__.py", "import planner", "common imports nothing of ours"),
+    ("sim/dynamics.py", "import plotly", "algorithm code imports no I/O package"),
+    ("interop/__init__.py", "import sim", "interop imports only the wire contract"),
+    ("nav/__init__.py", "import zenoh", "only the robot process talks zenoh on the robot side"),
 ]
 
 
@@ -68,6 +72,51 @@ def test_a_violation_breaks_its_contract(tree_copy: Path, path: str, line: str, 
     assert res.returncode == 1, res.stdout[-3000:] + res.stderr[-2000:]
     broken = res.stdout.split("Broken contracts", 1)[-1]
     assert contract in broken, res.stdout[-3000:]
+
+
+# the package graph (grimp, import-linter's graph builder): which package imports which, and its cycles
+GRAPH_SCRIPT = """
+import itertools, json, sys
+import grimp
+pkgs = sys.argv[1:]
+g = grimp.build_graph(*pkgs, cache_dir=None)
+edges = {a: sorted(b for b in pkgs if b != a and g.direct_import_exists(importer=a, imported=b, as_packages=True))
+         for a in pkgs}
+def reach(start):
+    seen, todo = set(), [start]
+    while todo:
+        for b in edges[todo.pop()]:
+            if b not in seen:
+                seen.add(b)
+                todo.append(b)
+    return seen
+print(json.dumps({"edges": edges, "in_a_cycle": [p for p in pkgs if p in reach(p)]}))
+"""
+
+
+def _package_graph(root: Path) -> dict:
+    res = subprocess.run([sys.executable, "-c", GRAPH_SCRIPT, *PACKAGES], cwd=root, capture_output=True, text=True,
+                         env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"}, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_no_two_packages_import_each_other():
+    """The package graph has no cycle (the contracts above forbid single directions; this is the whole rule)."""
+    graph = _package_graph(REPO_ROOT)
+    assert graph["in_a_cycle"] == [], graph["edges"]
+    assert "sim" in graph["edges"]["nav"] and "controller" in graph["edges"]["sim"]  # the graph was read
+
+
+def test_a_cycle_between_two_packages_is_found(tree_copy: Path):
+    target = tree_copy / "sim" / "__init__.py"
+    original = target.read_text()
+    target.write_text(original + "\nimport nav  # violation under test\n")  # nav imports sim already
+    try:
+        graph = _package_graph(tree_copy)
+    finally:
+        target.write_text(original)
+    assert set(graph["in_a_cycle"]) == {"nav", "sim"}, graph
 
 
 def _python_files():
@@ -104,7 +153,7 @@ def test_no_import_guard_around_our_own_packages():
 
 TEXT_SUFFIXES = {".py", ".md", ".js", ".html", ".css", ".yml", ".yaml", ".toml", ".sh", ".ino", ".txt"}
 # owner tags, issue numbers and files that live outside the repository
-FORBIDDEN = re.compile(r"\bH\d{1,2}'s\b|owner H\d|\bCONTRACT\.md\b|DESIGN\.md|\b[Ii]ssue #?\d+\b")
+FORBIDDEN = re.compile(r"\bH\d{1,2}\b|\bCONTRACT\.md\b|DESIGN\.md|\b[Ii]ssue #?\d+\b|\b[Tt]he issue\b|\b[Tt]eams?\b|\bhelpers'")
 
 
 def _text_files():
@@ -113,6 +162,21 @@ def _text_files():
         if path.is_file() and not (skip & set(path.relative_to(REPO_ROOT).parts)) and (
                 path.suffix in TEXT_SUFFIXES or path.name in ("Dockerfile", "run")):
             yield path
+
+
+@pytest.mark.parametrize(("line", "caught"), [
+    ("backend package (H9): the service", True),
+    ("see coord/CONTRACT.md for the keys", True),
+    ("the design is in ../shared/DESIGN.md", True),
+    ("added for issue #42", True),
+    ("selection hysteresis 0.9 as the issue asks", True),
+    ("the team's choice", True),
+    ("load from other helpers' test suites", True),
+    ("an HTTP 429 after the <h2> heading", False),
+    ("exact round trips; issue a goal", False),
+])
+def test_the_word_check_knows_what_it_refuses(line: str, caught: bool):
+    assert bool(FORBIDDEN.search(line)) is caught
 
 
 def test_the_product_speaks_only_of_itself():
