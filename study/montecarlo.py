@@ -347,15 +347,6 @@ def run_montecarlo_spec(spec: MonteCarloSpec, progress=None, scheduler: str | No
     return [r for ch in out for r in ch]  # type: ignore[union-attr]
 
 
-def run_montecarlo(runs: int, seed: int, trajectory: str = "line", mode: str = "paper",
-                   variant: str = "corrected", duration_s: float = 20.0, progress=None,
-                   controllers=CONTROLLERS) -> list[dict[str, Any]]:
-    """:func:`run_montecarlo_spec` of the default spec with these settings."""
-    spec = MonteCarloSpec(runs=runs, seed=seed, trajectories=[trajectory], mode=mode, variant=variant,
-                          duration_s=duration_s, controllers=list(controllers))
-    return run_montecarlo_spec(spec, progress=progress)
-
-
 def _bins(edges) -> list[tuple[float, float, str]]:
     return [(lo, hi, f"{lo:g}-{hi:g}") for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -293,8 +293,3 @@ def write_index(out_dir: Path, figure_paths: list[str], records: list[dict[str, 
     path = out_dir / "index.html"
     path.write_text(doc, encoding="utf-8")
     return path
-
-
-def grid_as_dicts(grid: list[StudyRun]) -> list[dict[str, Any]]:
-    """The grid as plain dicts (for logging and tests)."""
-    return [asdict(r) for r in grid]
