@@ -7,7 +7,6 @@ import contextlib
 import functools
 import json
 import time
-from typing import Any
 
 from fastapi import APIRouter, WebSocket
 from starlette.concurrency import run_in_threadpool
@@ -20,11 +19,24 @@ from backend.hub import Client
 from backend.latest import LatestState
 from backend.registry import RobotRegistry
 from backend.settings import Settings
-from protocol.keys import is_valid_robot_id
-from protocol.live import Error, Hello, Pong, RobotInfo, Subscribed, dumps
+from protocol.live import (
+    AuthRequest,
+    ClientMessageError,
+    Error,
+    Hello,
+    PingRequest,
+    Pong,
+    RobotInfo,
+    Subscribed,
+    SubscribeRequest,
+    UnsubscribeRequest,
+    dumps,
+    parse_client_message,
+)
 
 router = APIRouter(tags=["websocket"])
 
+#: the longest text frame a client may send [characters]; longer ones are refused with an error
 MAX_CLIENT_MESSAGE = 64 * 1024
 #: how long a socket that must authenticate may take to send its auth message
 AUTH_TIMEOUT_S = 10.0
@@ -36,7 +48,8 @@ async def _authenticate(ws: WebSocket) -> str | None:
     """None if the socket may read, else the reason to close it with 4401.
 
     A token in the URL is always refused; when reading needs a token and the upgrade request carried no
-    good ``Authorization`` header, the first message must be ``{"type": "auth", "token": "..."}``."""
+    good ``Authorization`` header, the first message must be ``{"type": "auth", "token": "..."}``
+    (:class:`protocol.live.AuthRequest`)."""
     if token_in_url(ws.scope.get("query_string", b"")):
         return "tokens in URLs are refused: send {\"type\": \"auth\", \"token\": ...} as the first message"
     if not websocket_needs_token(ws):
@@ -52,9 +65,15 @@ async def _authenticate(ws: WebSocket) -> str | None:
     if isinstance(text, str) and len(text) <= MAX_CLIENT_MESSAGE:
         with contextlib.suppress(ValueError, RecursionError):
             msg = json.loads(text)
-    if not isinstance(msg, dict) or msg.get("type") != "auth":
+    try:
+        request = parse_client_message(msg)
+    except ClientMessageError as exc:
+        if exc.message_type == "auth":  # an auth message with a malformed token: say what is wrong with it
+            return str(exc)
+        request = None
+    if not isinstance(request, AuthRequest):
         return "the first message must be {\"type\": \"auth\", \"token\": ...} (reading needs the viewer token)"
-    return websocket_token_ok(ws, msg.get("token"))
+    return websocket_token_ok(ws, request.token)
 
 
 def _error(client: Client, message: str) -> None:
@@ -62,26 +81,12 @@ def _error(client: Client, message: str) -> None:
 
 
 async def _subscribe(settings: Settings, registry: RobotRegistry, latest: LatestState, client: Client,
-                     msg: dict[str, Any]) -> None:
+                     request: SubscribeRequest) -> None:
+    """Add ``request.robots`` to the client's subscription, answer ``subscribed``, queue the snapshots."""
     hub = client.hub
-    robots = msg.get("robots", ["*"])
-    if isinstance(robots, str):
-        robots = [r for r in robots.split(",") if r]
-    if not isinstance(robots, list) or not all(isinstance(r, str) for r in robots) or len(robots) > 1000:
-        _error(client, "subscribe: 'robots' must be a list of robot ids or [\"*\"] for all")
-        return
-    bad = [r for r in robots if r != "*" and not is_valid_robot_id(r)]
-    if bad:
-        _error(client, f"subscribe: invalid robot id(s) {bad[:5]}")
-        return
-    seconds = msg.get("snapshot_s", settings.ws_snapshot_s)
-    if not isinstance(seconds, (int, float)) or isinstance(seconds, bool) or not 0 <= seconds <= 3600:
-        _error(client, "subscribe: snapshot_s must be a number in [0, 3600]")
-        return
-    enc = msg.get("map_encoding", client.map_encoding)
-    if enc not in ("list", "zlib_b64"):
-        _error(client, "subscribe: map_encoding must be 'list' or 'zlib_b64'")
-        return
+    robots = request.robots
+    seconds = settings.ws_snapshot_s if request.snapshot_s is None else request.snapshot_s
+    enc = client.map_encoding if request.map_encoding is None else request.map_encoding
     client.map_encoding = enc
     if "*" in robots:
         client.all_robots = True
@@ -153,47 +158,49 @@ async def _serve(ws: WebSocket, settings: Settings, hub, registry: RobotRegistry
     async def receive_loop() -> None:
         q = ws.query_params.get("robots")
         if q:
-            await _subscribe(settings, registry, latest, client, {"robots": q.split(",")})
+            try:
+                first = parse_client_message({"type": "subscribe", "robots": q.split(",")})
+            except ClientMessageError as exc:
+                _error(client, f"?robots=: {exc}")
+            else:
+                await _subscribe(settings, registry, latest, client, first)
         while True:
             event = await ws.receive()
             if event["type"] == "websocket.disconnect":
                 return
             text = event.get("text")
             if text is None:
-                _error(client, "send JSON text frames")
+                _error(client, "binary frames are not read: send each message as a JSON text frame")
                 continue
             if len(text) > MAX_CLIENT_MESSAGE:
-                _error(client, "message too large")
+                _error(client, f"message too large: {len(text)} characters, the limit is {MAX_CLIENT_MESSAGE}; "
+                               "send shorter messages (e.g. fewer robot ids per subscribe)")
                 continue
             try:
                 msg = json.loads(text)
-            except (ValueError, RecursionError):  # RecursionError: nested too deeply to parse
-                _error(client, "invalid JSON")
+            except (ValueError, RecursionError) as exc:  # RecursionError: nested too deeply to parse
+                where = f" at line {exc.lineno} column {exc.colno}" if isinstance(exc, json.JSONDecodeError) else ""
+                _error(client, f"invalid JSON{where}: send one JSON object per text frame, e.g. "
+                               "{\"type\": \"ping\"}")
                 continue
-            if not isinstance(msg, dict):
-                _error(client, "messages must be JSON objects with a type")
+            try:
+                request = parse_client_message(msg)
+            except ClientMessageError as exc:
+                _error(client, str(exc))
                 continue
-            t = msg.get("type")
-            if t == "subscribe":
-                await _subscribe(settings, registry, latest, client, msg)
-            elif t == "unsubscribe":
-                robots = msg.get("robots", [])
-                if robots == ["*"] or robots == "*":
+            if isinstance(request, SubscribeRequest):
+                await _subscribe(settings, registry, latest, client, request)
+            elif isinstance(request, UnsubscribeRequest):
+                if request.robots == ["*"]:
                     client.all_robots = False
                     client.robots.clear()
-                elif isinstance(robots, list) and all(isinstance(r, str) for r in robots):
-                    for r in robots:
-                        client.robots.discard(r)
                 else:
-                    _error(client, "unsubscribe: 'robots' must be a list of robot ids or [\"*\"] for all")
-                    continue
+                    for r in request.robots:
+                        client.robots.discard(r)
                 client.offer_control(dumps(Subscribed(robots=sorted(client.robots)), exclude_none=True))
-            elif t == "auth":
-                pass  # already allowed to read (a page sends the token it holds whether or not it is needed)
-            elif t == "ping":
-                client.offer_control(dumps(Pong(server_time_s=time.time(), id=msg.get("id"))))
-            else:
-                _error(client, f"unknown message type {t!r}; use auth, subscribe, unsubscribe or ping")
+            elif isinstance(request, PingRequest):
+                client.offer_control(dumps(Pong(server_time_s=time.time(), id=request.id)))
+            # AuthRequest: already allowed to read (a page sends the token it holds whether or not it is needed)
 
     receiver = asyncio.create_task(receive_loop())
     closer = asyncio.create_task(client.done.wait())

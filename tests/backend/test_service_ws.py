@@ -276,6 +276,82 @@ def test_open_reading_websocket_ignores_auth_and_refuses_url_tokens(live):
         assert ei.value.rcvd.code == 4401
 
 
+def test_bad_client_messages_get_their_refusal_and_the_socket_stays_usable(live, robot_factory):
+    """Over a real socket: each bad message is answered by one ``error`` with the text of its field (the
+    models of protocol.live), nothing is subscribed by a refused subscribe, and good messages still work."""
+    robot_factory("wsbad1")
+    hint = "use auth, subscribe, unsubscribe or ping"
+    cases = [
+        (b"\x00binary", "binary frames are not read: send each message as a JSON text frame"),
+        ("x" * 70_000, "message too large: 70000 characters, the limit is 65536; send shorter messages "
+                       "(e.g. fewer robot ids per subscribe)"),
+        ("{", 'invalid JSON at line 1 column 2: send one JSON object per text frame, e.g. {"type": "ping"}'),
+        ("[" * 20_000 + "]" * 20_000, 'invalid JSON: send one JSON object per text frame, e.g. {"type": "ping"}'),
+        ("[1]", 'messages must be JSON objects with a "type", got [1]; ' + hint),
+        ("{}", 'a message needs a "type": ' + hint),
+        ('{"type": "goal", "x_m": 1}', 'unknown message type "goal"; ' + hint),
+        ('{"type": "subscribe", "robots": 5}',
+         "subscribe: 'robots' must be a list of at most 1000 robot ids, or [\"*\"] for all, got 5"),
+        ('{"type": "subscribe", "robots": ["wsbad1", "../x"]}',
+         'subscribe: invalid robot id(s) ["../x"]: use 1 to 64 characters of letters, digits, \'_\' or \'-\', '
+         "starting with a letter or digit (e.g. 'robot1'), or \"*\" for all"),
+        ('{"type": "subscribe", "robots": ["wsbad1"], "snapshot_s": NaN}',
+         "subscribe: snapshot_s must be a number in [0, 3600] (seconds of telemetry in the snapshot; leave it out "
+         "for the default), got NaN"),
+        ('{"type": "subscribe", "robots": ["wsbad1"], "map_encoding": "gzip"}',
+         "subscribe: map_encoding must be 'list' or 'zlib_b64', got \"gzip\""),
+        ('{"type": "unsubscribe", "robots": 7}',
+         "unsubscribe: 'robots' must be a list of robot ids or [\"*\"] for all, got 7"),
+        ('{"type": "auth", "token": 5}',
+         "auth: token must be a string of 1 to 4096 characters (the viewer or control token), got 5"),
+    ]
+    with connect(live.ws_url, open_timeout=5, max_size=None) as ws:
+        assert json.loads(ws.recv(timeout=5))["type"] == "hello"
+        for i, (frame, text) in enumerate(cases):
+            ws.send(frame)
+            ws.send(json.dumps({"type": "ping", "id": i}))
+            got = _recv_until(ws, lambda m, i=i: m["type"] == "pong" and m["id"] == i)
+            assert [m for m in got if m["type"] != "pong"] == [{"type": "error", "message": text}], frame[:60]
+        ws.send(json.dumps({"type": "unsubscribe", "robots": ["nobody"]}))
+        assert json.loads(ws.recv(timeout=5)) == {"type": "subscribed", "robots": []}  # no refused subscribe took
+        ws.send(json.dumps({"type": "subscribe", "robots": "wsbad1", "snapshot_s": 0, "ignored": True}))
+        got = _recv_until(ws, lambda m: m["type"] == "snapshot")
+        assert got[0] == {"type": "subscribed", "robots": ["wsbad1"], "snapshots": ["wsbad1"], "unknown": []}
+        assert got[-1]["robot_id"] == "wsbad1" and got[-1]["map_encoding"] == "list"
+        ws.send(json.dumps({"type": "unsubscribe", "robots": "*"}))
+        assert _recv_until(ws, lambda m: m["type"] == "subscribed")[-1] == {"type": "subscribed", "robots": []}
+    with connect(live.ws_url + "?robots=wsbad1,bad%20id", open_timeout=5) as ws:
+        got = _recv_until(ws, lambda m: m["type"] == "error")
+        assert got[-1]["message"].startswith('?robots=: subscribe: invalid robot id(s) ["bad id"]: use 1 to 64')
+
+
+def test_first_message_auth_with_a_malformed_token_is_closed_with_what_is_wrong(tmp_path):
+    """A viewer token is set: an auth message whose token is not a string of 1..4096 characters closes
+    the socket with 4401 and the field's refusal; a first message of another type keeps its own reason."""
+    from websockets.exceptions import ConnectionClosed
+
+    srv = LiveServer(tmp_path, viewer_token="view-secret", zenoh_enabled=False)
+    try:
+        for first, reason in [
+            ({"type": "auth", "token": 5},
+             "auth: token must be a string of 1 to 4096 characters (the viewer or control token), got 5"),
+            ({"type": "auth", "token": "v" * 5000},
+             "auth: token must be a string of 1 to 4096 characters (the viewer or control token), got 5000 characters"),
+            ({"type": "ping"}, "the first message must be {\"type\": \"auth\", \"token\": ...} (reading needs the "
+                               "viewer token)"),
+        ]:
+            with connect(srv.ws_url, open_timeout=5) as ws:
+                ws.send(json.dumps(first))
+                with pytest.raises(ConnectionClosed) as ei:
+                    ws.recv(timeout=15)
+                assert (ei.value.rcvd.code, ei.value.rcvd.reason) == (4401, reason)
+        with connect(srv.ws_url, open_timeout=5) as ws:
+            ws.send(json.dumps({"type": "auth", "token": "view-secret", "client": "newer page"}))
+            assert json.loads(ws.recv(timeout=5))["type"] == "hello"
+    finally:
+        srv.stop()
+
+
 def test_subscribe_during_publishing_has_no_gap_and_no_duplicate(tmp_path):
     """Snapshot (from the in-memory ring) + live messages = every sample exactly once, in order."""
     import threading
