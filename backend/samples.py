@@ -190,7 +190,7 @@ def _jsonable(value: Any) -> bool:
 
 def validate_robot_id(robot_id: str) -> None:
     """Raise :class:`SampleValidationError` when ``robot_id`` does not match the contract's pattern."""
-    if not re.match(ROBOT_ID_PATTERN, robot_id):
+    if not re.fullmatch(ROBOT_ID_PATTERN, robot_id):
         raise SampleValidationError([{"loc": ["path", "robot_id"], "msg": f"robot id {robot_id!r} must match "
                                       f"{ROBOT_ID_PATTERN} (letters, digits, '_' and '-', at most 64)",
                                       "type": "string_pattern_mismatch"}])

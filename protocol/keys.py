@@ -67,7 +67,7 @@ def validate_robot_id(robot_id: str) -> str:
     robot_id : str
         1..64 characters of ``A-Z a-z 0-9 _ -``, starting with a letter or a digit.
     """
-    if not isinstance(robot_id, str) or not _ROBOT_ID_RE.match(robot_id):
+    if not isinstance(robot_id, str) or not _ROBOT_ID_RE.fullmatch(robot_id):
         raise InvalidRobotId(
             f"invalid robot id {robot_id!r}: use 1 to 64 characters of letters, digits, '_' or '-', "
             "starting with a letter or digit (e.g. 'robot1')"
@@ -77,7 +77,7 @@ def validate_robot_id(robot_id: str) -> str:
 
 def is_valid_robot_id(robot_id: object) -> bool:
     """True if ``robot_id`` passes :func:`validate_robot_id`."""
-    return isinstance(robot_id, str) and bool(_ROBOT_ID_RE.match(robot_id))
+    return isinstance(robot_id, str) and bool(_ROBOT_ID_RE.fullmatch(robot_id))
 
 
 def key(robot_id: str, topic: str) -> str:

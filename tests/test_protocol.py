@@ -226,7 +226,8 @@ def test_keys():
     assert keys.plan_local("r") == "robots/r/plan/local"
     assert keys.ALL_TELEMETRY == "robots/*/telemetry"
     assert keys.parse("robots/robot_7/plan/global") == ("robot_7", "plan/global")
-    for bad in ["", "a/b", "*", "a*", "$x", "-lead", "x" * 65, "a b", "é"]:
+    # "robot1\n": a pattern ending in $ also matches before a final newline unless the whole text is matched
+    for bad in ["", "a/b", "*", "a*", "$x", "-lead", "x" * 65, "a b", "é", "robot1\n", "robot1\n\n"]:
         with pytest.raises(keys.InvalidRobotId):
             keys.telemetry(bad)
         assert not keys.is_valid_robot_id(bad)
@@ -408,3 +409,11 @@ def test_map_revision_round_trips_in_the_grid_and_the_status():
         with pytest.raises(ValidationError) as ei:
             OccupancyGrid.model_validate_json(json.dumps({**json.loads(g.to_bytes()), "revision": bad}))
         assert _loc(ei.value) == [("revision",)]
+
+
+def test_a_robot_id_ending_in_a_newline_is_refused_by_the_service_too():
+    from backend.samples import SampleValidationError, validate_robot_id
+
+    validate_robot_id("robot1")
+    with pytest.raises(SampleValidationError, match="must match"):
+        validate_robot_id("robot1\n")
