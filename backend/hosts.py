@@ -47,7 +47,7 @@ WILDCARD_BINDS = frozenset({"0.0.0.0", "::", ""})
 CLOSE_FORBIDDEN_ORIGIN = 4403
 SETTING = "ABHSMC_ALLOWED_HOSTS"
 
-_NAME_RE = re.compile(r"^[a-z0-9_]([a-z0-9_-]{0,62})(\.[a-z0-9_]([a-z0-9_-]{0,62}))*$")
+_NAME_RE = re.compile(r"^[a-z0-9_]([a-z0-9_-]{0,62})(\.[a-z0-9_]([a-z0-9_-]{0,62}))*\Z")
 _MAX_HOST_HEADER = 300
 
 

@@ -58,10 +58,10 @@ ENTITY_KINDS = ("NN", "MP", "MS", "SS", "SC")
 #: length of a GID [bytes]
 GID_LEN = 16
 
-_ROS_TYPE_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)/(msg|srv|action)/([A-Za-z][A-Za-z0-9_]*)$")
-_DDS_TYPE_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)::(msg|srv|action)::dds_::([A-Za-z][A-Za-z0-9_]*)_$")
-_HASH_RE = re.compile(r"^(RIHS01_[0-9a-f]{64}|TypeHashNotSupported)$")
-_NAME_TOKEN_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_ROS_TYPE_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)/(msg|srv|action)/([A-Za-z][A-Za-z0-9_]*)\Z")
+_DDS_TYPE_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)::(msg|srv|action)::dds_::([A-Za-z][A-Za-z0-9_]*)_\Z")
+_HASH_RE = re.compile(r"^(RIHS01_[0-9a-f]{64}|TypeHashNotSupported)\Z")
+_NAME_TOKEN_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
 class RmwZenohError(ValueError):

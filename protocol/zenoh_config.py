@@ -50,9 +50,9 @@ ENV_TLS_CERT = "ABHSMC_ZENOH_TLS_CERT"
 ENV_TLS_KEY = "ABHSMC_ZENOH_TLS_KEY"
 _DOCS = "see docs/zenoh.md"
 
-_ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/[^\s]+$")
+_ENDPOINT_RE = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/[^\s]+\Z")
 #: a zenoh user name: no ':' (the users file separates user and password with it), no blanks
-_USER_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.@-]{0,63}$")
+_USER_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.@-]{0,63}\Z")
 #: largest password file accepted [bytes]; anything bigger is the wrong file (a key, a log)
 _MAX_SECRET_BYTES = 4096
 

@@ -303,7 +303,7 @@ def scenario_from_data(data: Any, source: str = "scenario", base_dir: str | Path
 
 #: keys whose text values stay text (names, ids, expressions, paths)
 _TEXT_KEYS = frozenset({"name", "kind", "id", "variant", "mode", "relative_to", "x", "y", "theta", "csv"})
-_YAML12_FLOAT = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)$")
+_YAML12_FLOAT = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)\Z")
 
 
 def yaml12_numbers(data: Any, key: str | None = None) -> Any:

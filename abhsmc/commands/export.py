@@ -20,7 +20,7 @@ from typing import Any
 
 from abhsmc.errors import UserError
 
-_RUN_ID = re.compile(r"^[A-Za-z0-9_.:-]{1,64}$")
+_RUN_ID = re.compile(r"^[A-Za-z0-9_.:-]{1,64}\Z")
 
 
 def _seconds(text: str) -> float:

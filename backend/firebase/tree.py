@@ -48,8 +48,8 @@ MAX_KEY_BYTES = 768
 """Maximum length of one key, in UTF-8 bytes."""
 
 _FORBIDDEN_KEY_CHARS = frozenset(".$#[]/") | frozenset(chr(c) for c in range(0x20)) | {"\x7f"}
-_ARRAY_INDEX_RE = re.compile(r"^(0|[1-9][0-9]*)$")
-_INT_KEY_RE = re.compile(r"^-?(0|[1-9][0-9]*)$")
+_ARRAY_INDEX_RE = re.compile(r"^(0|[1-9][0-9]*)\Z")
+_INT_KEY_RE = re.compile(r"^-?(0|[1-9][0-9]*)\Z")
 _INT32_MAX = 2**31 - 1
 _INT32_MIN = -(2**31)
 
