@@ -328,7 +328,8 @@ const KIND_LABEL = {
   controller_switched: "controller", obstacle_added: "obstacle", obstacle_moved: "obstacle",
   obstacle_removed: "obstacle", obstacle_appeared: "obstacle", obstacles: "obstacles", goal: "goal",
   cancel: "goal", command: "command", command_refused: "command", command_failed: "command",
-  invalid_message: "invalid message", fault: "fault",
+  invalid_message: "invalid message", fault: "fault", run_started: "run", restarted: "restart",
+  localization_lost: "localisation", localization_recovered: "localisation",
 };
 
 /** A plain-language line for an event (the raw detail is shown on demand). */
@@ -394,6 +395,19 @@ export function eventText(ev) {
       return `invalid ${str(d.topic)} message from the robot`;
     case "fault":
       return `FAULT${d.reason ? `: ${fmtDetail(d.reason)}` : ""}`;
+    case "run_started":
+      return `robot process started, run ${str(d.run_id) || "without an id"} (robot time starts again at 0)`;
+    case "restarted": {
+      const code = d.exit_code;
+      const sig = { 2: "SIGINT", 6: "SIGABRT", 9: "SIGKILL", 11: "SIGSEGV", 15: "SIGTERM" }[-Number(code)];
+      const how = code == null ? "" : Number(code) < 0 ? ` after it was killed by ${sig || `signal ${-Number(code)}`}` :
+        ` after it exited with status ${str(code)}`;
+      return `robot process started again${how}${d.restart != null ? ` (restart ${str(d.restart)})` : ""}`;
+    }
+    case "localization_lost":
+      return `localisation lost${d.reason ? `: ${fmtDetail(d.reason)}` : ""}${d.scans != null ? ` (${str(d.scans)} scans in a row)` : ""}`;
+    case "localization_recovered":
+      return `localisation recovered${Array.isArray(d.pose) && d.pose.length >= 2 ? ` at ${xy(d.pose[0], d.pose[1])}` : ""}`;
     default: {
       const text = fmtDetail(d);
       return text || "(no details)";
@@ -910,8 +924,10 @@ async function showHistory(ev) {
   }
   try {
     const fields = PLOT_FIELDS.filter((f) => f !== "t_robot_s");
+    // one run on its robot time; a wall-clock range on the wall clock, where runs follow each other
+    const axis = run ? "robot" : "wall";
     const res = await api.history(id, {
-      ...historyQuery(), fields: fields.join(","), max_points: 1000, time: "robot",
+      ...historyQuery(), fields: fields.join(","), max_points: 1000, time: axis,
     });
     app.mode = "history";
     setPaused(true);
@@ -920,7 +936,7 @@ async function showHistory(ev) {
     $("live-btn").hidden = false;
     $("layout").classList.add("hist");
     $("plots-title").textContent = `History of ${id}`;
-    const n = await historyPlot.showSeries(res.series || {});
+    const n = await historyPlot.showSeries(res.series || {}, axis);
     const marks = historyPlot.marks; // values left out of the panels' scale (non-finite or outliers)
     $("hist-marks").hidden = !marks.text;
     $("hist-marks").textContent = marks.text || "";

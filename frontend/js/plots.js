@@ -71,7 +71,9 @@ function axesOf(i) {
 
 const axisKey = (name) => name.replace(/^x/, "xaxis").replace(/^y/, "yaxis");
 
-function layoutFor(range, cols) {
+const X_TITLE = { robot: "robot time t [s]", wall: "wall-clock time (local)" };
+
+function layoutFor(range, cols, axis = "robot") {
   const rows = Math.ceil(PANELS.length / cols);
   const gapX = cols > 1 ? 0.11 : 0;
   const gapY = cols > 1 ? 0.1 : 0.06;
@@ -95,7 +97,8 @@ function layoutFor(range, cols) {
     const ax = axesOf(i);
     layout[axisKey(ax.x)] = {
       domain: [x0, x0 + w], anchor: ax.y, range: range.slice(), zeroline: false,
-      title: { text: "robot time t [s]", standoff: 4, font: { size: 11 } },
+      title: { text: X_TITLE[axis], standoff: 4, font: { size: 11 } },
+      ...(axis === "wall" ? { type: "date" } : {}),
     };
     layout[axisKey(ax.y)] = {
       domain: [y1 - h, y1], anchor: ax.x, title: { text: p.y, font: { size: 11 } }, zeroline: true,
@@ -209,6 +212,19 @@ function guard(series) {
   return { ranges, markTraces, counts };
 }
 
+/** Unix seconds as the milliseconds a Plotly date axis shows as this browser's local time. */
+function localMs(tS) {
+  const ms = tS * 1000;
+  return ms - new Date(ms).getTimezoneOffset() * 60_000;
+}
+
+/** The series with their x values (unix s) as local-time milliseconds for a date axis. */
+function wallClockSeries(series) {
+  const out = {};
+  for (const [k, s] of Object.entries(series)) out[k] = s && s.t ? { ...s, t: s.t.map(localMs) } : s;
+  return out;
+}
+
 export class TimePlots {
   /** @param {HTMLElement} el the figure's element */
   constructor(el) {
@@ -225,8 +241,15 @@ export class TimePlots {
     await window.Plotly.react(this.el, this.data, this.layout, CONFIG);
   }
 
-  /** Draw a past range from the REST history ({field: {t: [...], v: [...]}}, robot time); returns #points. */
-  async showSeries(series) {
+  /**
+   * Draw a past range from the REST history ({field: {t: [...], v: [...]}}); returns #points.
+   * `axis` "robot": t is robot time [s] (one run); "wall": t is wall-clock time [unix s], drawn on a date
+   * axis in local time, so the runs of a range that spans a restart follow each other instead of
+   * being drawn on top of each other (robot time starts again at 0 in each run).
+   */
+  async showSeries(series, axis = "robot") {
+    if (axis === "wall") series = wallClockSeries(series);
+    this.axis = axis;
     let tMin = Infinity;
     let tMax = -Infinity;
     let total = 0;
@@ -258,7 +281,9 @@ export class TimePlots {
     this.cols = this.el.parentElement && this.el.parentElement.clientWidth < 700 ? 1 : 2;
     const rows = Math.ceil(PANELS.length / this.cols);
     this.el.style.height = `${rows * (this.cols > 1 ? 270 : 250) + 90}px`;
-    this.layout = layoutFor(Number.isFinite(tMin) ? [tMin, Math.max(tMax, tMin + 1)] : [0, this.windowS], this.cols);
+    const minSpan = axis === "wall" ? 1000 : 1; // 1 s (wall-clock x values are in ms)
+    const empty = axis === "wall" ? [localMs(Date.now() / 1000 - this.windowS), localMs(Date.now() / 1000)] : [0, this.windowS];
+    this.layout = layoutFor(Number.isFinite(tMin) ? [tMin, Math.max(tMax, tMin + minSpan)] : empty, this.cols, axis);
     const g = guard(series);
     PANELS.forEach((p, pi) => {
       const ax = axesOf(pi);
