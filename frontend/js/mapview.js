@@ -107,6 +107,7 @@ export class MapView {
     this.dirty = true;
     this.frameRequested = false;
     this.gridDraws = 0; // how many times the grid was rendered (tests assert it stays at 1 per map)
+    this.mapsSet = 0; // how many maps were handed to setMap (a robot selection or a map message)
     this.overlayDraws = 0;
     this.inflationRadius = 0.35;
     this.robotRadius = 0.2;
@@ -122,6 +123,7 @@ export class MapView {
   setMap(msg) {
     const grid = normaliseGrid(msg);
     if (!grid) return false;
+    this.mapsSet += 1;
     if (grid.inflationRadius > 0) this.inflationRadius = grid.inflationRadius;
     if (grid.robotRadius > 0) this.robotRadius = grid.robotRadius;
     const sameMap = this.grid && this.grid.width === grid.width && this.grid.height === grid.height &&

@@ -231,8 +231,19 @@ def test_valid_gain_change_is_reported_back_by_the_robot(dashboard):
     new = 27.5 if old != 27.5 else 26.0
     open_gains(page)
     page.fill("#gain-k2", str(new))
+    bodies: list[dict] = []
+
+    def on_request(req):
+        if req.method == "POST" and req.url.endswith("/gains"):
+            bodies.append({"url": req.url, "body": json.loads(req.post_data)})
+
+    page.on("request", on_request)
     page.click("#gains-form button[type=submit]")
     wait_until(page, lambda: "accepted" in page.inner_text("#gains-feedback"), 15, "Apply accepted")
+    page.remove_listener("request", on_request)
+    # only the field the user changed, for this robot and the controller shown
+    assert bodies == [{"url": f"{page.url.split('#')[0]}api/robots/{ROBOT}/gains",
+                       "body": {"values": {"k2": new}, "controller_id": robot_state(page)["gains"]["controller_id"]}}]
     wait_until(page, lambda: robot_state(page)["gains"]["values"]["k2"] == new, 15,
                "the robot's gains message with the new k2")
     assert page.inner_text("#gain-k2-err") == ""
@@ -429,6 +440,91 @@ def test_history_by_run(dashboard):
     wait_until(page, lambda: not js(page, "() => document.getElementById('charts').hidden"), 5, "back to live")
 
 
+def _runs(demo, rid: str) -> list[dict]:
+    import urllib.request
+
+    with urllib.request.urlopen(f"{demo.url}api/robots/{rid}/runs", timeout=10) as resp:
+        return json.loads(resp.read())["runs"]
+
+
+def _shown_x(page) -> dict:
+    """The history figure's x axis type and the x values of its first series."""
+    return js(page, """() => { const g = document.getElementById('plots'); const x = g.data[0].x;
+        return {type: g._fullLayout.xaxis.type, title: g._fullLayout.xaxis.title.text, x: Array.from(x)}; }""")
+
+
+def test_a_robot_restart_is_a_second_run_shown_apart(dashboard, demo):
+    """robot2's process SIGKILLed on the same data directory: the demo starts it again and the page
+    lists two runs, newest first. Each run's history is that run alone on its own robot time (the new one
+    from 0), a wall-clock range over both draws them one after the other on a wall-clock axis, the CSV
+    tells the runs apart (seq starts again, run_id differs) and the events list says why it started again."""
+    import csv
+    import io
+    import urllib.request
+
+    page, _ = dashboard
+    rid = "robot2"
+    before = _runs(demo, rid)
+    assert before, "robot2 has stored samples"
+    pid = int(re.findall(rf"{rid} (?:restarted \()?pid (\d+)", demo.output())[-1])
+    os.kill(pid, signal.SIGKILL)
+    wait_until(page, lambda: f"demo: {rid} restarted" in demo.output(), 30, "the demo restarting robot2")
+    runs = wait_until(page, lambda: (r := _runs(demo, rid)) and len(r) == len(before) + 1 and r[-1]["samples"] > 150
+                      and r, 90, "the new run's samples", poll_s=0.5)
+    old, new = runs[-2], runs[-1]
+    assert old["run_id"] != new["run_id"] and old["last_s"] < new["first_s"], runs
+    select_robot(page, rid)
+    # the events list says the process was started again, and why
+    wait_until(page, lambda: re.search(r"robot process started again after it was killed by SIGKILL \(restart \d+\)",
+                                       page.inner_text("#events")), 20, "the restart in the events list")
+    page.focus("#hist-run")
+    wait_until(page, lambda: js(page, "() => document.getElementById('hist-run').options.length") >= len(runs) + 1,
+               15, "both runs in the picker")
+    ids = js(page, "() => [...document.getElementById('hist-run').options].map(o => o.value)")
+    assert ids[1:3] == [new["run_id"], old["run_id"]], ids
+    shown = {}
+    for run in (old, new):
+        page.select_option("#hist-run", run["run_id"])
+        page.click("#history-form button[type=submit]")
+        wait_until(page, lambda r=run: f"of the run {r['run_id']}" in page.inner_text("#hist-info"), 20,
+                   f"the history of {run['run_id']}")
+        shown[run["run_id"]] = _shown_x(page)
+    for sx in shown.values():
+        assert sx["type"] == "linear" and sx["title"] == "robot time t [s]", sx["title"]
+        assert all(b >= a for a, b in zip(sx["x"], sx["x"][1:], strict=False)), "one run: robot time only grows"
+    new_x = shown[new["run_id"]]["x"]
+    assert new_x[0] < 5.0, f"the new run starts at robot time 0, not after the old one: {new_x[:3]}"
+    # a wall-clock range over both runs: one after the other on the wall clock
+    page.select_option("#hist-run", "")
+    page.fill("#hist-from", js(page, "(t) => { const d = new Date(t * 1000); const p = n => String(n).padStart(2, '0');"
+                                     " return `${d.getFullYear()}-${p(d.getMonth()+1)}-${p(d.getDate())}T${p(d.getHours())}:"
+                                     "${p(d.getMinutes())}:${p(d.getSeconds())}`; }", old["last_s"] - 30))
+    page.click("#history-form button[type=submit]")
+    wait_until(page, lambda: (t := page.inner_text("#hist-info")).startswith("history:") and "of the run" not in t, 20,
+               "the range's history")
+    wall = _shown_x(page)
+    assert wall["type"] == "date" and wall["title"] == "wall-clock time (local)", wall["title"]
+    local_ms = "(t) => t * 1000 - new Date(t * 1000).getTimezoneOffset() * 60000"
+    restart_ms = js(page, local_ms, new["first_s"])
+    xs = wall["x"]
+    assert all(b >= a for a, b in zip(xs, xs[1:], strict=False)), "the runs follow each other"
+    assert xs[0] < restart_ms < xs[-1], (xs[0], restart_ms, xs[-1])
+    # the CSV: seq starts again in the new run; run_id keeps the rows apart
+    with urllib.request.urlopen(f"{demo.url}api/robots/{rid}/telemetry.csv?fields=seq,run_id&start_s={old['first_s']}",
+                                timeout=30) as resp:
+        rows = list(csv.DictReader(io.StringIO(resp.read().decode())))
+    by_run: dict[str, list[int]] = {}
+    for row in rows:
+        by_run.setdefault(row["run_id"], []).append(int(row["seq"]))
+    assert {old["run_id"], new["run_id"]} <= set(by_run)
+    assert by_run[new["run_id"]][0] < by_run[old["run_id"]][-1], "seq starts again: the run id tells the rows apart"
+    for seqs in by_run.values():
+        assert all(b > a for a, b in zip(seqs, seqs[1:], strict=False)), "within a run, seq never repeats"
+    page.click("#live-btn")
+    wait_until(page, lambda: not js(page, "() => document.getElementById('charts').hidden"), 5, "back to live")
+    select_robot(page, ROBOT)
+
+
 def test_service_killed_and_restarted_page_reconnects(dashboard, demo):
     page, watch = dashboard
     if page.is_visible("#live-btn"):
@@ -559,12 +655,15 @@ def box(page, selector: str) -> dict:
               selector)
 
 
-@pytest.mark.parametrize("screen", ["laptop", "phone"])
+FIRST_SCREENS = {"laptop": (1366, 768), "large-laptop": (1440, 900), "phone": (390, 844)}
+
+
+@pytest.mark.parametrize("screen", list(FIRST_SCREENS))
 def test_first_screen_shows_the_map_and_the_live_plots(demo, browser, screen):
-    """1366 x 768: the map and the v, ω and both error panels are inside the first screen (no scrolling),
-    the gains editor is folded. 390 x 844 (phone): one column, no horizontal scroll, the map's height
-    follows its aspect ratio (no blank bands) and its axis labels sit next to the axes."""
-    w, h = (1366, 768) if screen == "laptop" else (390, 844)
+    """1366 x 768 and 1440 x 900: the map and the v, ω and both error panels are inside the first screen
+    (no scrolling), the gains editor is folded. 390 x 844 (phone): one column, no horizontal scroll, the
+    map's height follows its aspect ratio (no blank bands) and its axis labels sit next to the axes."""
+    w, h = FIRST_SCREENS[screen]
     context, page = open_page(demo, browser, w, h, mobile=screen == "phone")
     try:
         wait_until(page, lambda: js(page, "() => window.__abhsmc.map.gridDraws") >= 1, 30, "the map")
@@ -576,7 +675,7 @@ def test_first_screen_shows_the_map_and_the_live_plots(demo, browser, screen):
         map_box = box(page, "#map-wrap")
         assert map_box["left"] >= 0 and map_box["right"] <= vw and map_box["height"] >= 200, map_box
         panels = {p: box(page, f'#charts figure[data-panel="{p}"] canvas') for p in ("v", "w", "ev", "exy")}
-        if screen == "laptop":
+        if screen != "phone":
             assert map_box["top"] >= 0 and map_box["bottom"] <= vh, f"map below the fold: {map_box}"
             for name, b in panels.items():
                 assert b["top"] >= 0 and b["bottom"] <= vh and b["right"] <= vw, f"panel {name} not in view: {b}"
@@ -619,13 +718,14 @@ def test_two_axis_panels_share_zero_and_readouts_are_rounded(dashboard):
 
 
 def test_one_absurd_value_is_clipped_and_marked_live_and_in_history(dashboard, demo):
-    """A robot posting one v = 1e80 among normal samples: the panels keep the scale of the normal data,
-    say how many values are outside the view and mark them; the history does the same."""
+    """A robot posting one v = 1e108 (what a diverging law once sent) among normal samples: the panels
+    keep the scale of the normal data, say how many values are outside the view and mark them; the
+    history does the same."""
     import urllib.request
 
     page, _ = dashboard
     t0 = time.time() - 6.0
-    samples = [{"t": 0.02 * i, "v": 1e80 if i == 120 else 0.2 + 0.0005 * i, "vr": 0.25, "w": 0.1, "wr": 0.1,
+    samples = [{"t": 0.02 * i, "v": 1e108 if i == 120 else 0.2 + 0.0005 * i, "vr": 0.25, "w": 0.1, "wr": 0.1,
                 "ex": 0.01, "ey": -0.01, "etheta": 0.001, "dist": 2.0 - 0.004 * i, "x": 0.004 * i, "y": 0.0,
                 "theta": 0.0, "t_wall_s": t0 + 0.02 * i} for i in range(250)]
 
@@ -654,14 +754,14 @@ def test_one_absurd_value_is_clipped_and_marked_live_and_in_history(dashboard, d
         c = js(page, "() => window.__abhsmc.charts.charts.map(c => [c.panel.id, c.clip.count, c.clip.yr])")
         return c if dict((i, n) for i, n, _ in c).get("v", 0) >= 1 else None
 
-    panels = wait_until(page, clipped, 10, "the 1e80 sample clipped in the v panel")
+    panels = wait_until(page, clipped, 10, "the 1e108 sample clipped in the v panel")
     yr = {pid: r for pid, _, r in panels}
     assert yr["v"][0][1] < 1.0, f"the v panel kept the normal scale: {yr['v']}"
     assert yr["ev"][0][1] < 1.0, f"e_v (derived) too: {yr['ev']}"
     # the caption is redrawn with the legend, at most 4 times a second: it follows within that
     mark = wait_until(page, lambda: (t := page.inner_text('#charts figure[data-panel="v"] .chart-clip'))
                       and "outside the view" in t and t, 5, "the clip caption of the v panel")
-    assert "1.00e80" in mark, mark
+    assert "1.00e108" in mark, mark
     # history of the same data: marked, not scaled into the panel
     page.fill("#hist-from", js(page, "(t) => { const d = new Date(t * 1000); const p = n => String(n).padStart(2, '0');"
                                      " return `${d.getFullYear()}-${p(d.getMonth()+1)}-${p(d.getDate())}T${p(d.getHours())}:"
@@ -883,6 +983,18 @@ def test_event_lines_are_plain_language_collapsed_and_filterable(dashboard):
     js(page, send, [{"t_wall_s": t, "t_robot_s": 9010.0, "kind": "nav_state",
                      "detail": {"previous": "planning", "state": "following"}, "source": "robot"}])
     assert "planning → following" in page.inner_text("#events")
+    # the process's own events: a new run, a restart by the demo's supervisor, a lost localisation
+    js(page, send, [{"t_wall_s": t, "t_robot_s": 0.0, "kind": "run_started",
+                     "detail": {"run_id": "20261216T233050Z-74ee1e"}, "source": "robot"},
+                    {"t_wall_s": t, "t_robot_s": 0.0, "kind": "restarted", "detail": {"restart": 1, "exit_code": -9},
+                     "source": "robot"},
+                    {"t_wall_s": t, "t_robot_s": 3.5, "kind": "localization_lost",
+                     "detail": {"reason": "too few beams matched", "scans": 3, "pose": [1.0, 2.0, 0.1]},
+                     "source": "robot"}])
+    text = page.inner_text("#events")
+    assert "robot process started, run 20261216T233050Z-74ee1e" in text, text
+    assert "robot process started again after it was killed by SIGKILL (restart 1)" in text, text
+    assert "localisation lost: too few beams matched (3 scans in a row)" in text, text
     # filter by kind
     page.select_option("#events-filter", "navigator")
     kinds = js(page, "() => [...document.querySelectorAll('#events li')].map(li => li.dataset.kind)")
@@ -924,6 +1036,8 @@ def test_map_pan_follow_clear_trail_and_all_robots(dashboard):
                10, "robot2 drawn on robot1's map")
     colours = {o["id"]: o["colour"] for o in js(page, "() => window.__abhsmc.map.layers.others")}
     assert len(set(colours.values())) == len(colours)
+    # the selected robot is not one of the others: it is drawn on top in the paper's colours
+    assert ROBOT not in colours and js(page, "() => window.__abhsmc.map.layers.robot") is not None
     # pan: drag in pan mode, with the middle button, and with Shift in goal mode (no goal is sent)
     overlay = box(page, "#map-overlay")
     cx, cy = overlay["left"] + overlay["width"] / 2, overlay["top"] + overlay["height"] / 2
@@ -1010,12 +1124,14 @@ def test_receipt_to_draw_latency_and_bounded_memory(dashboard):
         ringCap: [...window.__abhsmc.app.robots.values()][0].ring.capacity,
         events: Math.max(...[...window.__abhsmc.app.robots.values()].map(r => r.events.length)),
         gridDraws: window.__abhsmc.map.gridDraws,
+        mapsSet: window.__abhsmc.map.mapsSet,
         overlayDraws: window.__abhsmc.map.overlayDraws,
         heapBytes: performance.memory.usedJSHeapSize,
     })""")
     assert caps["ring"] <= caps["ringCap"] and caps["events"] <= 200, caps
-    # the grid is rendered once per map message (robot selection, snapshot), the overlays every frame
-    assert caps["gridDraws"] < 20 < caps["overlayDraws"], caps
+    # the grid is rendered at most once per map shown (a robot selection or a map message), the overlays
+    # every frame
+    assert caps["gridDraws"] <= caps["mapsSet"] < caps["overlayDraws"] / 10, caps
     assert caps["heapBytes"] < 150e6, caps
     page.screenshot(path=str(ARTIFACTS / "dashboard.png"))
     elapsed = time.monotonic() - MEASURE.get("t0", time.monotonic())
