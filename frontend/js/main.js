@@ -84,6 +84,7 @@ const app = {
   selected: null,
   mode: "live", // "live" | "history"
   runs: [], // the selected robot's runs (GET /api/robots/{id}/runs), for the history's run picker
+  userPicked: false, // the user chose a robot in the selector (until then an online one is preferred)
   conn: null,
   serverOffsetS: 0, // service clock minus the page's clock [s], from the hello message
 };
@@ -141,6 +142,16 @@ function refreshRobotSelect() {
   const want = app.selected && ids.includes(app.selected) ? app.selected : current && ids.includes(current) ? current : ids[0];
   if (want) sel.value = want;
   if (want && want !== app.selected) selectRobot(want);
+}
+
+/** Until the user picks a robot, show one that is online: the first robot by name may be one known only
+ *  from the database (an ESP32 that posted once, a robot of an earlier demo). */
+function preferOnline() {
+  if (app.userPicked) return;
+  const isOnline = (id) => Boolean(app.robots.get(id)?.info?.online);
+  if (app.selected && isOnline(app.selected)) return;
+  const online = [...app.robots.keys()].sort().find(isOnline);
+  if (online) selectRobot(online);
 }
 
 function showStatus(r) {
@@ -634,6 +645,7 @@ function onMessage(msg, receivedAt) {
       }
       app.robots.get(id).info = info;
     }
+    preferOnline();
     return;
   }
   if (type === "subscribed" || type === "pong" || type === "dropped") return;
@@ -1103,7 +1115,11 @@ $("goal-form").addEventListener("submit", (ev) => {
   const theta = thText === "" ? null : Number(thText);
   command(`goal (${x}, ${y})`, (id) => api.setGoal(id, x, y, theta), "goal-feedback");
 });
-$("robot-select").addEventListener("change", (ev) => ev.target.value && selectRobot(ev.target.value));
+$("robot-select").addEventListener("change", (ev) => {
+  if (!ev.target.value) return;
+  app.userPicked = true; // from now on the page shows the robot the user picked, online or not
+  selectRobot(ev.target.value);
+});
 $("events-filter").addEventListener("change", () => {
   const r = app.selected && app.robots.get(app.selected);
   if (r) renderEvents(r);

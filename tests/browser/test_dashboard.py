@@ -680,6 +680,9 @@ def test_first_screen_shows_the_map_and_the_live_plots(demo, browser, screen):
             for name, b in panels.items():
                 assert b["top"] >= 0 and b["bottom"] <= vh and b["right"] <= vw, f"panel {name} not in view: {b}"
                 assert b["height"] >= 150 and b["width"] >= 300, f"panel {name} too small: {b}"
+            # the two plots of a row line up, however many lines each legend wraps to
+            for a, b in (("v", "w"), ("ev", "exy")):
+                assert abs(panels[a]["top"] - panels[b]["top"]) <= 1, (a, panels[a], b, panels[b])
         else:
             assert map_box["width"] > 0.85 * vw
             for name, b in panels.items():
@@ -935,6 +938,26 @@ def test_obstacles_in_the_robot_state_are_drawn(dashboard):
     select_robot(page, "statebot")
     assert [o["id"] for o in js(page, "() => window.__abhsmc.map.layers.obstacles")] == ["sudden_box", "obs1"]
     select_robot(page, ROBOT)
+
+
+def test_a_fresh_page_shows_an_online_robot_first(demo, browser):
+    """A robot known only from the database ("esp32", which posted over HTTP minutes ago) sorts before
+    robot1: a page opened now shows robot1, which is online, not the robot that went quiet."""
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    context.route(re.compile(r"^(?!https?://(127\.0\.0\.1|localhost)[:/]).*"), lambda route: route.abort())
+    page = context.new_page()
+    try:
+        page.goto(demo.url)
+        page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
+        wait_until(page, lambda: js(page, "() => window.__abhsmc.app.robots.has('esp32')"), 15, "esp32 listed")
+        ids = js(page, "() => [...document.querySelectorAll('#robot-select option')].map(o => o.value)")
+        assert ids[0] == "esp32" and ROBOT in ids, ids
+        assert js(page, "() => window.__abhsmc.app.robots.get('esp32').info.online") is False
+        wait_until(page, lambda: js(page, "() => window.__abhsmc.app.selected") == ROBOT, 10, "robot1 shown")
+        assert page.input_value("#robot-select") == ROBOT
+        wait_until(page, lambda: js(page, "() => window.__abhsmc.map.gridDraws") >= 1, 30, "robot1's map drawn")
+    finally:
+        context.close()
 
 
 def test_a_reload_shows_the_current_obstacles_and_past_events(dashboard, demo, browser):
