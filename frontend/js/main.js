@@ -66,7 +66,8 @@ class RobotState {
     this.obstacles = [];
     this.info = null; // robot row from the service (kind sim|real, source, online)
     this.events = [];
-    this.eventKeys = new Set(); // recent event identities, for de-duplication (bounded)
+    this.eventKeys = new Set(); // recent event identities of the current run, for de-duplication (bounded)
+    this.lastEventT = null; // robot time of the newest event applied [s] (a smaller one starts a new run)
     this.lastSample = null;
     this.stateLog = []; // navigator states in the order seen (bounded)
     this.trailFrom = -Infinity; // robot time from which the map draws the trajectories ("clear trail")
@@ -507,6 +508,20 @@ function eventKey(ev) {
   return `${ev.t_s ?? ev.t_robot_s}|${ev.kind}|${JSON.stringify(ev.detail ?? {})}`;
 }
 
+/** Robot time of an event [s], or null (an event of the service may carry only the wall clock). */
+function eventT(ev) {
+  const t = ev.t_s ?? ev.t_robot_s;
+  return typeof t === "number" && Number.isFinite(t) ? t : null;
+}
+
+/** Whether an event belongs to a new run of the robot process: its clock went back (as in telemetry).
+ *  A simulated run repeats the last one's events at the same robot times with the same details, so an
+ *  event identity only holds within a run. */
+function startsRun(ev, prevT) {
+  const t = eventT(ev);
+  return t != null && prevT != null && t < prevT - 1.0;
+}
+
 function applyEvents(r, events) {
   let added = 0;
   for (const ev of events || []) {
@@ -514,6 +529,8 @@ function applyEvents(r, events) {
     // the same robot event can arrive inside a status message and as a separate event message
     const key = eventKey(ev);
     if (r.eventKeys.has(key)) continue;
+    if (startsRun(ev, r.lastEventT)) r.eventKeys.clear(); // a new run: the last one's identities do not apply
+    if (eventT(ev) != null) r.lastEventT = eventT(ev);
     r.eventKeys.add(key);
     if (r.eventKeys.size > 400) r.eventKeys.delete(r.eventKeys.values().next().value);
     added += 1;
@@ -599,6 +616,7 @@ function onSnapshot(msg, receivedAt) {
   if (!id) return;
   const r = robot(id);
   if (msg.robot) r.info = msg.robot;
+  if (r.id === app.selected) loadPastEvents(r); // (once per robot; it needs the robot's row)
   if (msg.map) setMap(r, msg.map);
   const plans = msg.plans || {};
   if (plans.global) onPlan(r, plans.global, "global");
@@ -644,6 +662,8 @@ function onMessage(msg, receivedAt) {
         if (type === "robot") subscribeNew(id);
       }
       app.robots.get(id).info = info;
+      // a robot selected before the service described it gets its stored events now
+      if (id === app.selected) loadPastEvents(app.robots.get(id));
     }
     preferOnline();
     return;
@@ -776,14 +796,18 @@ async function loadPastEvents(r) {
   r.eventsFetched = true;
   try {
     const res = await api.events(r.id, { start_s: (Date.now() / 1000 - 900).toFixed(3), limit: 200 });
-    const older = [];
-    for (const ev of (res && res.events) || []) {
-      if (!ev || typeof ev !== "object") continue;
-      const key = eventKey(ev);
-      if (r.eventKeys.has(key)) continue;
-      r.eventKeys.add(key);
-      older.push(ev);
-    }
+    const stored = ((res && res.events) || []).filter((ev) => ev && typeof ev === "object"); // oldest first
+    // the stored rows are distinct; only those of the newest run can also have arrived live since the
+    // page opened (an earlier run repeats the same events at the same robot times)
+    let lastRun = 0; // index of the newest run's first stored event
+    let prevT = null;
+    stored.forEach((ev, i) => {
+      if (startsRun(ev, prevT)) lastRun = i;
+      if (eventT(ev) != null) prevT = eventT(ev);
+    });
+    const live = new Set(r.events.map(eventKey));
+    const older = stored.filter((ev, i) => i < lastRun || !live.has(eventKey(ev)));
+    for (const ev of stored.slice(lastRun)) r.eventKeys.add(eventKey(ev)); // later live copies are skipped
     if (!older.length) return;
     r.events = [...older, ...r.events].slice(-200);
     for (const ev of older) {

@@ -960,6 +960,42 @@ def test_a_fresh_page_shows_an_online_robot_first(demo, browser):
         context.close()
 
 
+def test_stored_events_of_two_runs_are_all_listed(demo, browser):
+    """The service's stored events of two runs whose events repeat at the same robot times with the same
+    details (a simulated run does): a fresh page lists both runs' events, none taken for a duplicate."""
+    now = time.time()
+
+    def run(run_id, t0):
+        return [{"t_wall_s": t0, "t_robot_s": 0.0, "kind": "run_started", "detail": {"run_id": run_id}, "source": "robot"},
+                {"t_wall_s": t0 + 3.5, "t_robot_s": 3.52, "kind": "obstacle_appeared", "detail": {"id": "sudden_box"},
+                 "source": "robot"},
+                {"t_wall_s": t0 + 3.6, "t_robot_s": 3.6, "kind": "path_blocked", "detail": {}, "source": "robot"}]
+
+    stored = run("20261216T232832Z-2933ff", now - 300) + run("20261216T233050Z-74ee1e", now - 100)
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    context.route(re.compile(r"^(?!https?://(127\.0\.0\.1|localhost)[:/]).*"), lambda route: route.abort())
+    # the service's answer for robot1's stored events (every other request goes to the demo)
+    context.route(re.compile(r".*/api/robots/robot1/events\?.*"), lambda route: route.fulfill(
+        status=200, content_type="application/json", body=json.dumps({"robot_id": ROBOT, "events": stored})))
+    page = context.new_page()
+    try:
+        page.goto(demo.url)
+        page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
+        wait_until(page, lambda: js(page, "() => window.__abhsmc.app.selected") == ROBOT, 15, "robot1 shown")
+
+        def listed():
+            evs = robot_state(page)["events"]
+            return [e["kind"] for e in evs if e.get("t_robot_s") in (0.0, 3.52, 3.6) and e.get("t_wall_s", 0) < now - 50]
+
+        kinds = wait_until(page, lambda: len(listed()) >= 6 and listed(), 15, "the stored events of both runs")
+        assert kinds == [e["kind"] for e in stored], kinds
+        text = page.inner_text("#events")
+        assert text.count("obstacle sudden_box appeared in the world") == 2, text
+        assert "run 20261216T232832Z-2933ff" in text and "run 20261216T233050Z-74ee1e" in text, text
+    finally:
+        context.close()
+
+
 def test_a_reload_shows_the_current_obstacles_and_past_events(dashboard, demo, browser):
     """A page opened now (a reload) gets the robot's stored events of the last minutes: the events list
     is not empty and the obstacles are those the long-open page saw appear (its newest list)."""
@@ -999,7 +1035,7 @@ def test_event_lines_are_plain_language_collapsed_and_filterable(dashboard):
     assert not any("new global path (periodic)" in line for line in lines[:3]), "collapsed, not one line each"
     # the full details on demand
     js(page, "() => { const d = [...document.querySelectorAll('#events details')].find(d => "
-             "d.textContent.includes('approaching')); d.open = true; }")
+             "d.textContent.includes('0.582 m to go')); d.open = true; }")
     pre = js(page, "() => [...document.querySelectorAll('#events details[open] pre')].map(p => p.textContent).join('')")
     assert "0.5815497386311914" in pre, pre
     # the navigator's own transitions (previous/state) read the same way
@@ -1018,6 +1054,13 @@ def test_event_lines_are_plain_language_collapsed_and_filterable(dashboard):
     assert "robot process started, run 20261216T233050Z-74ee1e" in text, text
     assert "robot process started again after it was killed by SIGKILL (restart 1)" in text, text
     assert "localisation lost: too few beams matched (3 scans in a row)" in text, text
+    # a new run repeats the last one's events at the same robot times with the same details: both are
+    # listed; a copy of the same event within a run (status and event message) is still shown once
+    plan = {"t_wall_s": t, "t_robot_s": 9020.0, "kind": "global_plan", "detail": {"reason": "new_goal", "length_m": 4.44},
+            "source": "robot"}
+    js(page, send, [plan, {"t_wall_s": t, "t_robot_s": 0.0, "kind": "run_started", "detail": {"run_id": "r2"},
+                           "source": "robot"}, plan, plan])
+    assert page.inner_text("#events").count("new global path (new goal), 4.44 m long") == 2
     # filter by kind
     page.select_option("#events-filter", "navigator")
     kinds = js(page, "() => [...document.querySelectorAll('#events li')].map(li => li.dataset.kind)")
