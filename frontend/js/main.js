@@ -66,7 +66,8 @@ class RobotState {
     this.obstacles = [];
     this.info = null; // robot row from the service (kind sim|real, source, online)
     this.events = [];
-    this.eventKeys = new Set(); // recent event identities, for de-duplication (bounded)
+    this.eventKeys = new Set(); // recent event identities of the current run, for de-duplication (bounded)
+    this.lastEventT = null; // robot time of the newest event applied [s] (a smaller one starts a new run)
     this.lastSample = null;
     this.stateLog = []; // navigator states in the order seen (bounded)
     this.trailFrom = -Infinity; // robot time from which the map draws the trajectories ("clear trail")
@@ -84,6 +85,7 @@ const app = {
   selected: null,
   mode: "live", // "live" | "history"
   runs: [], // the selected robot's runs (GET /api/robots/{id}/runs), for the history's run picker
+  userPicked: false, // the user chose a robot in the selector (until then an online one is preferred)
   conn: null,
   serverOffsetS: 0, // service clock minus the page's clock [s], from the hello message
 };
@@ -141,6 +143,16 @@ function refreshRobotSelect() {
   const want = app.selected && ids.includes(app.selected) ? app.selected : current && ids.includes(current) ? current : ids[0];
   if (want) sel.value = want;
   if (want && want !== app.selected) selectRobot(want);
+}
+
+/** Until the user picks a robot, show one that is online: the first robot by name may be one known only
+ *  from the database (an ESP32 that posted once, a robot of an earlier demo). */
+function preferOnline() {
+  if (app.userPicked) return;
+  const isOnline = (id) => Boolean(app.robots.get(id)?.info?.online);
+  if (app.selected && isOnline(app.selected)) return;
+  const online = [...app.robots.keys()].sort().find(isOnline);
+  if (online) selectRobot(online);
 }
 
 function showStatus(r) {
@@ -328,7 +340,8 @@ const KIND_LABEL = {
   controller_switched: "controller", obstacle_added: "obstacle", obstacle_moved: "obstacle",
   obstacle_removed: "obstacle", obstacle_appeared: "obstacle", obstacles: "obstacles", goal: "goal",
   cancel: "goal", command: "command", command_refused: "command", command_failed: "command",
-  invalid_message: "invalid message", fault: "fault",
+  invalid_message: "invalid message", fault: "fault", run_started: "run", restarted: "restart",
+  localization_lost: "localisation", localization_recovered: "localisation",
 };
 
 /** A plain-language line for an event (the raw detail is shown on demand). */
@@ -394,6 +407,19 @@ export function eventText(ev) {
       return `invalid ${str(d.topic)} message from the robot`;
     case "fault":
       return `FAULT${d.reason ? `: ${fmtDetail(d.reason)}` : ""}`;
+    case "run_started":
+      return `robot process started, run ${str(d.run_id) || "without an id"} (robot time starts again at 0)`;
+    case "restarted": {
+      const code = d.exit_code;
+      const sig = { 2: "SIGINT", 6: "SIGABRT", 9: "SIGKILL", 11: "SIGSEGV", 15: "SIGTERM" }[-Number(code)];
+      const how = code == null ? "" : Number(code) < 0 ? ` after it was killed by ${sig || `signal ${-Number(code)}`}` :
+        ` after it exited with status ${str(code)}`;
+      return `robot process started again${how}${d.restart != null ? ` (restart ${str(d.restart)})` : ""}`;
+    }
+    case "localization_lost":
+      return `localisation lost${d.reason ? `: ${fmtDetail(d.reason)}` : ""}${d.scans != null ? ` (${str(d.scans)} scans in a row)` : ""}`;
+    case "localization_recovered":
+      return `localisation recovered${Array.isArray(d.pose) && d.pose.length >= 2 ? ` at ${xy(d.pose[0], d.pose[1])}` : ""}`;
     default: {
       const text = fmtDetail(d);
       return text || "(no details)";
@@ -482,6 +508,20 @@ function eventKey(ev) {
   return `${ev.t_s ?? ev.t_robot_s}|${ev.kind}|${JSON.stringify(ev.detail ?? {})}`;
 }
 
+/** Robot time of an event [s], or null (an event of the service may carry only the wall clock). */
+function eventT(ev) {
+  const t = ev.t_s ?? ev.t_robot_s;
+  return typeof t === "number" && Number.isFinite(t) ? t : null;
+}
+
+/** Whether an event belongs to a new run of the robot process: its clock went back (as in telemetry).
+ *  A simulated run repeats the last one's events at the same robot times with the same details, so an
+ *  event identity only holds within a run. */
+function startsRun(ev, prevT) {
+  const t = eventT(ev);
+  return t != null && prevT != null && t < prevT - 1.0;
+}
+
 function applyEvents(r, events) {
   let added = 0;
   for (const ev of events || []) {
@@ -489,6 +529,8 @@ function applyEvents(r, events) {
     // the same robot event can arrive inside a status message and as a separate event message
     const key = eventKey(ev);
     if (r.eventKeys.has(key)) continue;
+    if (startsRun(ev, r.lastEventT)) r.eventKeys.clear(); // a new run: the last one's identities do not apply
+    if (eventT(ev) != null) r.lastEventT = eventT(ev);
     r.eventKeys.add(key);
     if (r.eventKeys.size > 400) r.eventKeys.delete(r.eventKeys.values().next().value);
     added += 1;
@@ -574,6 +616,7 @@ function onSnapshot(msg, receivedAt) {
   if (!id) return;
   const r = robot(id);
   if (msg.robot) r.info = msg.robot;
+  if (r.id === app.selected) loadPastEvents(r); // (once per robot; it needs the robot's row)
   if (msg.map) setMap(r, msg.map);
   const plans = msg.plans || {};
   if (plans.global) onPlan(r, plans.global, "global");
@@ -619,7 +662,10 @@ function onMessage(msg, receivedAt) {
         if (type === "robot") subscribeNew(id);
       }
       app.robots.get(id).info = info;
+      // a robot selected before the service described it gets its stored events now
+      if (id === app.selected) loadPastEvents(app.robots.get(id));
     }
+    preferOnline();
     return;
   }
   if (type === "subscribed" || type === "pong" || type === "dropped") return;
@@ -750,14 +796,18 @@ async function loadPastEvents(r) {
   r.eventsFetched = true;
   try {
     const res = await api.events(r.id, { start_s: (Date.now() / 1000 - 900).toFixed(3), limit: 200 });
-    const older = [];
-    for (const ev of (res && res.events) || []) {
-      if (!ev || typeof ev !== "object") continue;
-      const key = eventKey(ev);
-      if (r.eventKeys.has(key)) continue;
-      r.eventKeys.add(key);
-      older.push(ev);
-    }
+    const stored = ((res && res.events) || []).filter((ev) => ev && typeof ev === "object"); // oldest first
+    // the stored rows are distinct; only those of the newest run can also have arrived live since the
+    // page opened (an earlier run repeats the same events at the same robot times)
+    let lastRun = 0; // index of the newest run's first stored event
+    let prevT = null;
+    stored.forEach((ev, i) => {
+      if (startsRun(ev, prevT)) lastRun = i;
+      if (eventT(ev) != null) prevT = eventT(ev);
+    });
+    const live = new Set(r.events.map(eventKey));
+    const older = stored.filter((ev, i) => i < lastRun || !live.has(eventKey(ev)));
+    for (const ev of stored.slice(lastRun)) r.eventKeys.add(eventKey(ev)); // later live copies are skipped
     if (!older.length) return;
     r.events = [...older, ...r.events].slice(-200);
     for (const ev of older) {
@@ -910,8 +960,10 @@ async function showHistory(ev) {
   }
   try {
     const fields = PLOT_FIELDS.filter((f) => f !== "t_robot_s");
+    // one run on its robot time; a wall-clock range on the wall clock, where runs follow each other
+    const axis = run ? "robot" : "wall";
     const res = await api.history(id, {
-      ...historyQuery(), fields: fields.join(","), max_points: 1000, time: "robot",
+      ...historyQuery(), fields: fields.join(","), max_points: 1000, time: axis,
     });
     app.mode = "history";
     setPaused(true);
@@ -920,7 +972,7 @@ async function showHistory(ev) {
     $("live-btn").hidden = false;
     $("layout").classList.add("hist");
     $("plots-title").textContent = `History of ${id}`;
-    const n = await historyPlot.showSeries(res.series || {});
+    const n = await historyPlot.showSeries(res.series || {}, axis);
     const marks = historyPlot.marks; // values left out of the panels' scale (non-finite or outliers)
     $("hist-marks").hidden = !marks.text;
     $("hist-marks").textContent = marks.text || "";
@@ -1087,7 +1139,11 @@ $("goal-form").addEventListener("submit", (ev) => {
   const theta = thText === "" ? null : Number(thText);
   command(`goal (${x}, ${y})`, (id) => api.setGoal(id, x, y, theta), "goal-feedback");
 });
-$("robot-select").addEventListener("change", (ev) => ev.target.value && selectRobot(ev.target.value));
+$("robot-select").addEventListener("change", (ev) => {
+  if (!ev.target.value) return;
+  app.userPicked = true; // from now on the page shows the robot the user picked, online or not
+  selectRobot(ev.target.value);
+});
 $("events-filter").addEventListener("change", () => {
   const r = app.selected && app.robots.get(app.selected);
   if (r) renderEvents(r);
