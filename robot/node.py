@@ -220,7 +220,8 @@ class RobotNode:
         self._last_status_key: tuple | None = None
         self._pending_events: list[dict] = []
         self._announced: list[dict] = []
-        self._event("run_started", run_id=self.run_id)
+        # held until the service links, like a restart: published before that, it would be lost
+        self.announce("run_started", run_id=self.run_id)
         self._last_global: np.ndarray | None = None
         self._last_scan_id: int | None = None
         self._last_obstacle_ids: tuple | None = None

@@ -389,6 +389,11 @@ def test_robot_process_survives_service_restart_and_stops_on_sigterm(repo_root, 
     try:
         rec = Recorder(ep)  # the "service" comes up after the robot
         first = Telemetry.from_bytes(rec.wait_for(keys.TELEMETRY, timeout=180))
+        # the run's start reaches the service whenever it linked: held until a status subscriber matched
+        started = rec.wait_for(keys.STATUS, lambda p: any(e.kind == "run_started" for e in Status.from_bytes(p).events),
+                               timeout=30)
+        ev = next(e for e in Status.from_bytes(started).events if e.kind == "run_started")
+        assert ev.detail["run_id"] == first.run_id
         rec.close()  # service down for ALONE_S: the scenario itself, not a wait for something
         time.sleep(ALONE_S)
         assert proc.poll() is None, "the robot keeps running without the service"
