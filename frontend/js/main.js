@@ -2,7 +2,7 @@
 import { api, ApiError, authMessage, fieldErrors, getToken, routes, setToken } from "./api.js";
 import { fmtDetail, fmtNum } from "./format.js";
 import { GainsEditor } from "./gains.js";
-import { MapView, ROBOT_COLOURS } from "./mapview.js";
+import { MapView, mapFrame, ROBOT_COLOURS } from "./mapview.js";
 import { LiveCharts } from "./charts.js";
 import { PLOT_FIELDS, TimePlots } from "./plots.js";
 import { RingBuffer } from "./ring.js";
@@ -169,7 +169,7 @@ function showStatus(r) {
     parts.push(`goal (${g.x_m.toFixed(2)}, ${g.y_m.toFixed(2)}${g.theta_rad != null ? `, ${g.theta_rad.toFixed(2)} rad` : ""})`);
   }
   if (st && st.failure_reason) parts.push(`failure: ${st.failure_reason}`);
-  const others = [...app.robots.values()].filter((o) => o !== r && o.lastSample && o.lastSample.x_m != null);
+  const others = r.id === app.selected ? otherRobots() : [];
   if (others.length) parts.push(`also on the map: ${others.map((o) => o.id).join(", ")}`);
   if (st && st.kind) parts.push(st.kind === "sim" ? "simulated" : "real robot");
   $("robot-info").textContent = parts.join(" · ");
@@ -224,10 +224,16 @@ function robotColour(id) {
   return ROBOT_COLOURS[Math.max(0, ids.indexOf(id)) % ROBOT_COLOURS.length];
 }
 
+/** The robots drawn beside the selected one: those whose map has the selected robot's frame (same size,
+ * resolution and origin), so their coordinates mean the same place. A robot without a map (an ESP32
+ * posting over HTTP) has a frame of its own and is left off every other robot's map. */
 function otherRobots() {
   const out = [];
+  const sel = app.robots.get(app.selected);
+  const frame = sel ? sel.mapFrame : null;
+  if (!frame) return out;
   for (const o of app.robots.values()) {
-    if (o.id === app.selected) continue;
+    if (o.id === app.selected || o.mapFrame !== frame) continue;
     const s = o.lastSample;
     if (!s || s.x_m == null) continue;
     out.push({ id: o.id, colour: robotColour(o.id), ring: o.ring, trailFrom: o.trailFrom,
@@ -279,6 +285,7 @@ async function setMap(r, m) {
   const decoded = await decodeMap(m);
   if (seq !== r.mapSeq) return;
   r.map = decoded;
+  r.mapFrame = mapFrame(decoded);
   if (r.id === app.selected) {
     mapView.setMap(decoded);
     showMapInfo();

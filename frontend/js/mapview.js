@@ -41,6 +41,13 @@ export function normaliseGrid(m) {
   return grid;
 }
 
+/** A key naming a map's frame (size in cells, resolution, origin): two maps with the same key place a
+ * coordinate at the same cell. null for no map or one that does not normalise. */
+export function mapFrame(m) {
+  const g = normaliseGrid(m);
+  return g ? `${g.width}x${g.height}@${g.resolution}:${g.x0},${g.y0}` : null;
+}
+
 /** Chamfer (3-4) distance transform from occupied cells, in metres; capped at capM. */
 function distanceToObstacles(grid, capM) {
   const { width: w, height: h, data, resolution: r } = grid;

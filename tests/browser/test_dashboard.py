@@ -1092,16 +1092,27 @@ def test_wrong_token_is_shown_and_a_pasted_link_works_without_reload(demo, brows
         context.close()
 
 
-def test_map_pan_follow_clear_trail_and_all_robots(dashboard):
+def test_map_pan_follow_clear_trail_and_all_robots(dashboard, demo):
+    import urllib.request
+
     page, _ = dashboard
     select_robot(page, ROBOT)
     set_mode(page, "goal")
     page.click("#zoom-fit")
-    # every robot on one map, each in its own colour
+    # a robot posting over HTTP, with no map: its coordinates are in a frame of its own
+    sample = {"t": 0.0, "x": 1.8, "y": 0.0, "theta": 0.0, "v": 0.0, "vr": 0.0, "w": 0.0, "wr": 0.0}
+    req = urllib.request.Request(f"{demo.url}api/robots/nomap/telemetry", data=json.dumps(sample).encode(),
+                                 headers={"Authorization": f"Bearer {demo.ingest_token}"}, method="POST")
+    with urllib.request.urlopen(req, timeout=10) as resp:
+        assert resp.status in (200, 201, 202)
+    wait_until(page, lambda: (robot_state(page, "nomap") or {}).get("last") is not None, 15, "the page has nomap")
+    # every robot of the same map on one map, each in its own colour
     wait_until(page, lambda: "robot2" in [o["id"] for o in js(page, "() => window.__abhsmc.map.layers.others || []")],
                10, "robot2 drawn on robot1's map")
     colours = {o["id"]: o["colour"] for o in js(page, "() => window.__abhsmc.map.layers.others")}
     assert len(set(colours.values())) == len(colours)
+    assert "nomap" not in colours, "a robot without this map is not drawn on it"
+    assert "nomap" not in page.inner_text("#robot-info") and "robot2" in page.inner_text("#robot-info")
     # the selected robot is not one of the others: it is drawn on top in the paper's colours
     assert ROBOT not in colours and js(page, "() => window.__abhsmc.map.layers.robot") is not None
     # pan: drag in pan mode, with the middle button, and with Shift in goal mode (no goal is sent)
