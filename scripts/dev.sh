@@ -56,6 +56,11 @@ setup_browser() {
     need_sudo apt-get update -qq
     DEBIAN_FRONTEND=noninteractive need_sudo apt-get install -y -qq chromium >/dev/null
   fi
+  if ! command -v node >/dev/null; then
+    echo "== installing Debian nodejs for the tests of the page's number and scale modules"
+    need_sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive need_sudo apt-get install -y -qq nodejs >/dev/null
+  fi
 }
 
 cmd=${1:-}
