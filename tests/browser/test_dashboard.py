@@ -584,17 +584,10 @@ def test_esp32_http_telemetry_shows_up_like_a_zenoh_robot(dashboard, demo):
 def test_laptop_and_tablet_layouts_have_no_horizontal_scroll(demo, browser, screen):
     """A 1366 x 768 laptop and a 768 x 1024 touch tablet: nothing wider than the screen; on the tablet the
     panels stack in one column under a full-width map."""
-    if screen == "tablet":
-        context = browser.new_context(viewport={"width": 768, "height": 1024}, has_touch=True, is_mobile=True)
-    else:
-        context = browser.new_context(viewport={"width": 1366, "height": 768})
-    context.route(re.compile(r"^(?!https?://(127\.0\.0\.1|localhost)[:/]).*"), lambda route: route.abort())
-    page = context.new_page()
+    tablet = screen == "tablet"
+    # robot1 selected: the esp32 robot of the previous test has no map
+    context, page = open_page(demo, browser, 768 if tablet else 1366, 1024 if tablet else 768, mobile=tablet)
     try:
-        page.goto(demo.url)
-        page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
-        wait_until(page, lambda: js(page, "() => window.__abhsmc.app.robots.has('robot1')"), 30, "robot1")
-        select_robot(page, ROBOT)  # (the esp32 robot of the previous test has no map)
         wait_until(page, lambda: js(page, "() => window.__abhsmc.map.gridDraws") >= 1, 30, "the map")
         wait_until(page, lambda: sum(trace_points(page)) > 0, 30, "the panels drawn")
         widths = js(page, "() => [document.documentElement.scrollWidth, window.innerWidth]")
@@ -637,15 +630,18 @@ def test_api_docs_render_with_no_request_leaving_the_machine(demo, browser):
         context.close()
 
 
-def open_page(demo, browser, width: int, height: int, token: str | None = None, mobile: bool = False):
-    """A fresh context and page at this viewport (nothing outside the machine), connected."""
+def open_page(demo, browser, width: int, height: int, token: str | None = None, mobile: bool = False,
+              select: bool = True):
+    """A fresh context and page at this viewport (nothing outside the machine), connected; robot1 selected
+    unless ``select`` is false (then the page's own choice stands)."""
     context = browser.new_context(viewport={"width": width, "height": height}, has_touch=mobile, is_mobile=mobile)
     context.route(re.compile(r"^(?!https?://(127\.0\.0\.1|localhost)[:/]).*"), lambda route: route.abort())
     page = context.new_page()
     page.goto(demo.url + (f"#token={token}" if token else ""))
     page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
     wait_until(page, lambda: js(page, "() => window.__abhsmc.app.robots.has('robot1')"), 30, "robot1")
-    select_robot(page, ROBOT)
+    if select:
+        select_robot(page, ROBOT)
     return context, page
 
 
@@ -943,12 +939,21 @@ def test_obstacles_in_the_robot_state_are_drawn(dashboard):
 def test_a_fresh_page_shows_an_online_robot_first(demo, browser):
     """A robot known only from the database ("esp32", which posted over HTTP minutes ago) sorts before
     robot1: a page opened now shows robot1, which is online, not the robot that went quiet."""
-    context = browser.new_context(viewport={"width": 1366, "height": 768})
-    context.route(re.compile(r"^(?!https?://(127\.0\.0\.1|localhost)[:/]).*"), lambda route: route.abort())
-    page = context.new_page()
+    import urllib.request
+
+    def esp32_online():
+        with urllib.request.urlopen(f"{demo.url}api/robots", timeout=10) as resp:
+            robots = {r["robot_id"]: r for r in json.loads(resp.read())["robots"]}
+        return robots["esp32"]["online"] if "esp32" in robots else None
+
+    if esp32_online() is None:  # run on its own: the robot that posted over HTTP is made here
+        sample = {"t": 0.0, "x": 0.0, "y": 0.0, "theta": 0.0, "v": 0.0, "vr": 0.0, "w": 0.0, "wr": 0.0}
+        req = urllib.request.Request(f"{demo.url}api/robots/esp32/telemetry", data=json.dumps(sample).encode(),
+                                     headers={"Authorization": f"Bearer {demo.ingest_token}"}, method="POST")
+        urllib.request.urlopen(req, timeout=10).close()
+    wait_for(lambda: esp32_online() is False, 30, "esp32 to go quiet (the service's online time-out)")
+    context, page = open_page(demo, browser, 1366, 768, select=False)
     try:
-        page.goto(demo.url)
-        page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
         wait_until(page, lambda: js(page, "() => window.__abhsmc.app.robots.has('esp32')"), 15, "esp32 listed")
         ids = js(page, "() => [...document.querySelectorAll('#robot-select option')].map(o => o.value)")
         assert ids[0] == "esp32" and ROBOT in ids, ids
