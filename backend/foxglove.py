@@ -134,6 +134,8 @@ class FoxgloveLive:
         self._context = None
         self._channels: dict[str, Any] = {}
         self._robots: set[str] = set()
+        #: robots whose channels were asked of the worker (set on the producer threads)
+        self._offered: set[str] = set()
         self._refused_robots = False
 
     # ------------------------------------------------------------------ life cycle
@@ -214,7 +216,30 @@ class FoxgloveLive:
         except queue.Full:
             self.dropped += 1
 
+    def _wants_telemetry(self, robot_id: str) -> bool:
+        """True if a client listens to one of the channels a robot's samples go to. A robot without
+        channels yet gets them made by the worker (no client can listen before they exist)."""
+        if robot_id not in self._robots:
+            if robot_id not in self._offered:
+                self._offered.add(robot_id)
+                self._offer(("robot", robot_id))
+            return False
+        chs = self._channels
+        return any(ch is not None and ch.has_sinks() for ch in (
+            chs.get(robot_topic(robot_id, "telemetry")), chs.get(robot_topic(robot_id, "pose")), chs.get(TF_TOPIC)))
+
     def on_telemetry(self, items: list[tuple[str, dict[str, Any]]]) -> None:
+        # on the ingest thread: samples nobody listens to are left here, so a server without clients
+        # costs the ingest path one check per robot and batch, not a hand-over per sample
+        wanted: dict[str, bool] = {}
+        for robot_id, _ in items:
+            if robot_id not in wanted:
+                wanted[robot_id] = self._wants_telemetry(robot_id)
+        if not any(wanted.values()):
+            return
+        items = [it for it in items if wanted[it[0]]]
+        if not items:
+            return
         n = len(items)
         with self._pending_lock:
             if self._pending + n > MAX_PENDING_SAMPLES:

@@ -407,8 +407,14 @@ def test_a_stalled_worker_costs_bounded_memory_and_counts_what_it_drops():
     from backend.hub import Hub
     from backend.settings import Settings
 
+    class Listened:  # a channel a client subscribed to
+        def has_sinks(self) -> bool:
+            return True
+
     settings = Settings(zenoh_enabled=False)
     fg = FoxgloveLive(settings, Hub(settings), latest=None, registry=None)
+    fg._robots.add("r1")
+    fg._channels[robot_topic("r1", "telemetry")] = Listened()
     batch = [("r1", {"t_robot_s": 0.0})] * 1000
     for _ in range(MAX_PENDING_SAMPLES // 1000):
         fg.on_telemetry(batch)
@@ -417,6 +423,22 @@ def test_a_stalled_worker_costs_bounded_memory_and_counts_what_it_drops():
     fg.on_telemetry([("r1", {"t_robot_s": 0.0})])
     assert fg.dropped == 1001 and fg._pending == MAX_PENDING_SAMPLES
     assert fg._queue.qsize() == MAX_PENDING_SAMPLES // 1000
+
+
+def test_samples_no_client_listens_to_stay_on_the_ingest_thread(service):
+    """With no Foxglove client, a robot's samples are not handed to the worker at all (the ingest path pays
+    one check per robot and batch); a robot not seen before still gets its channels, once."""
+    fg = service.foxglove
+    batch = [("quiet", {"t_robot_s": 0.01 * i, "x_m": 0.0, "y_m": 0.0, "theta_rad": 0.0}) for i in range(100)]
+    fg.on_telemetry(batch)
+    assert fg._pending == 0
+    wait_for(lambda: "quiet" in fg._robots, 10, "the new robot's channels")
+    assert robot_topic("quiet", "telemetry") in fg._channels
+    offered = fg._queue.qsize()
+    logged = fg.logged
+    for _ in range(50):
+        fg.on_telemetry(batch)
+    assert fg._pending == 0 and fg._queue.qsize() <= offered and fg.logged == logged
 
 
 def test_a_stored_robot_has_its_channels_and_stored_map_at_start(tmp_path):
