@@ -31,16 +31,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from abhsmc.launcher import free_ports
+
 TARGET_RPS = 1500.0
 FIREBASE_ANCHOR_WPS = 1000.0
 TOKEN = "bench-token"
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def start_server(data_dir: str, port: int) -> subprocess.Popen:
@@ -152,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     load = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="abhsmc-bench-") as data_dir:
-        port = free_port()
+        port = free_ports(1)[0]
         proc = start_server(data_dir, port)
         try:
             results = []

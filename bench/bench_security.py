@@ -42,17 +42,13 @@ from pathlib import Path
 
 import httpx
 
+from abhsmc.launcher import free_ports
+
 TOKEN = "bench-token"
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_MB = 50.0
 GOAL_MS = 100.0
 ROBOTS = [f"bench-r{i}" for i in range(4)]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def raise_fd_limit(need: int) -> int:
@@ -275,7 +271,7 @@ def sample_rss(pid: int, seconds: float) -> float:
 
 
 def run_ws(args, loop: Loop) -> None:
-    port = free_port()
+    port = free_ports(1)[0]
     with tempfile.TemporaryDirectory() as d:
         proc = start_server(d, port, {"ABHSMC_MAX_WEBSOCKETS": str(args.websockets + 10),
                                       "ABHSMC_WS_QUEUE_BYTES": str(args.ws_queue_bytes)})
@@ -314,7 +310,7 @@ def run_ws(args, loop: Loop) -> None:
 
 
 def run_sse(args, loop: Loop) -> None:
-    port = free_port()
+    port = free_ports(1)[0]
     with tempfile.TemporaryDirectory() as d:
         proc = start_server(d, port, {"ABHSMC_MAX_STREAMS": str(args.streams + 10)})
         try:
@@ -346,7 +342,7 @@ def run_sse(args, loop: Loop) -> None:
 
 
 def run_slow(args, loop: Loop) -> None:
-    port = free_port()
+    port = free_ports(1)[0]
     with tempfile.TemporaryDirectory() as d:
         proc = start_server(d, port, {})
         try:
@@ -396,7 +392,7 @@ class RssSampler(threading.Thread):
 
 
 def run_reads(args, loop: Loop) -> None:
-    port = free_port()
+    port = free_ports(1)[0]
     with tempfile.TemporaryDirectory() as d:
         proc = start_server(d, port, {})
         try:

@@ -28,7 +28,6 @@ import argparse
 import json
 import math
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -39,12 +38,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
+from abhsmc.launcher import free_ports  # noqa: E402
 
 # ----------------------------------------------------------------------------- child: publisher
 EXPRESS = os.environ.get("BENCH_EXPRESS", "0") == "1"
@@ -133,8 +127,8 @@ class Service:
         from backend.app import create_app
         from backend.settings import Settings
 
-        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
-        self.port = _free_port()
+        self.endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+        self.port = free_ports(1)[0]
         self.settings = Settings(data_dir=tmp, port=self.port, zenoh_listen=[self.endpoint], retention_days=0,
                                  **overrides)
         self.app = create_app(self.settings)
@@ -171,7 +165,7 @@ def naive_run(rate: float, seconds: float) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         storage = SqliteStorage(Path(tmp) / "naive.sqlite3")
-        endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
         session = zenoh.open(make_config("peer", listen=[endpoint]))
         count = [0]
 
@@ -265,7 +259,7 @@ def bare_zenoh_latency(seconds: float):
     from protocol import keys
     from protocol.zenoh_config import make_config
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
     session = zenoh.open(make_config("peer", listen=[endpoint]))
     sub = session.declare_subscriber(keys.ALL_TELEMETRY, zenoh.handlers.FifoChannel(65536))
     lat: list[float] = []

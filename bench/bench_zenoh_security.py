@@ -24,7 +24,6 @@ ratio to the open one.
 from __future__ import annotations
 
 import argparse
-import socket
 import subprocess
 import sys
 import tempfile
@@ -34,12 +33,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
+from abhsmc.launcher import free_ports  # noqa: E402
 
 SETTINGS = {"open": "open (tcp, no auth)", "tls": "tls + usrpwd, no ACL", "secured": "tls + usrpwd + ACL"}
 
@@ -50,10 +44,10 @@ def _sessions(setting: str, creds: Path):
     from protocol import zenoh_config as zc
 
     if setting == "open":
-        endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
         return (zenoh.open(zc.make_config("peer", listen=[endpoint])),
                 zenoh.open(zc.make_config("peer", connect=[endpoint])))
-    endpoint = f"tls/127.0.0.1:{_free_port()}"
+    endpoint = f"tls/127.0.0.1:{free_ports(1)[0]}"
     service_sec = zc.load_security(users_file=creds / "users.txt", tls_root_ca=creds / "ca.pem",
                                    tls_cert=creds / "service.pem", tls_key=creds / "service.key")
     robot_sec = zc.load_security(user="robot1", password_file=creds / "robot1.password", tls_root_ca=creds / "ca.pem")
