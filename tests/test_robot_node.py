@@ -7,6 +7,7 @@ as a real subprocess through a service restart and a SIGTERM.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -16,6 +17,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -91,20 +93,26 @@ class Recorder:
         self.session.close()
 
 
-@pytest.fixture(scope="module")
-def robot(repo_root):
+@contextlib.contextmanager
+def running_node(world: Path, robot_id: str, route=None, **node_options):
+    """A robot node on its own thread, linked to a :class:`Recorder` standing for the service; yields
+    ``(recorder, node, sim)`` once the first telemetry arrived, and stops and closes everything after.
+    ``route`` (waypoints of the world's mapping drive) is driven as auto-goals."""
     from nav.navsim import NavSimulation
     from robot.node import RobotNode
 
     svc_port, robot_port = free_ports(2)
     svc_ep, robot_ep = f"tcp/127.0.0.1:{svc_port}", f"tcp/127.0.0.1:{robot_port}"
     rec = Recorder(svc_ep)
-    sim = NavSimulation.from_file(repo_root / WORLD, record=False)
+    sim = NavSimulation.from_file(world, record=False)
+    if route is not None:
+        node_options["auto_goals"] = route(sim)
     session = zenoh.open(make_config("peer", listen=[robot_ep], connect=[svc_ep]))
-    node = RobotNode(sim, RID, session, speed=SPEED, latch_period_s=2.0, log=lambda m: None)
+    node = RobotNode(sim, robot_id, session, speed=SPEED, log=lambda m: None, **node_options)
     thread = threading.Thread(target=node.run, daemon=True)
     thread.start()
-    rec.wait_for(keys.TELEMETRY, timeout=180)  # the first step may compile numba kernels (fresh machine)
+    # the first step may compile numba kernels (fresh machine)
+    rec.wait_for(keys.TELEMETRY, timeout=180, robot_id=robot_id)
     yield rec, node, sim
     node.stop()
     thread.join(10)
@@ -112,6 +120,12 @@ def robot(repo_root):
     session.close()
     rec.close()
     assert not thread.is_alive()
+
+
+@pytest.fixture(scope="module")
+def robot(repo_root):
+    with running_node(repo_root / WORLD, RID, latch_period_s=2.0) as r:
+        yield r
 
 
 def test_telemetry_at_50_hz_robot_time_with_contract_fields(robot):
@@ -197,27 +211,11 @@ MAPPING_RID = "mapper"
 @pytest.fixture(scope="module")
 def mapping_robot(repo_root):
     """The robot process driving the mapping world's route on its own (as the demo does), sped up."""
-    from nav.navsim import NavSimulation
-    from robot.node import RobotNode
+    def route(sim):
+        return [(float(x), float(y), None) for x, y in sim.world.mapping.route]
 
-    svc_port, robot_port = free_ports(2)
-    svc_ep, robot_ep = f"tcp/127.0.0.1:{svc_port}", f"tcp/127.0.0.1:{robot_port}"
-    rec = Recorder(svc_ep)
-    sim = NavSimulation.from_file(repo_root / MAPPING_WORLD, record=False)
-    route = [(float(x), float(y), None) for x, y in sim.world.mapping.route]
-    session = zenoh.open(make_config("peer", listen=[robot_ep], connect=[svc_ep]))
-    node = RobotNode(sim, MAPPING_RID, session, speed=SPEED, auto_goals=route, auto_goal_pause_s=0.5,
-                     log=lambda m: None)
-    thread = threading.Thread(target=node.run, daemon=True)
-    thread.start()
-    rec.wait_for(keys.TELEMETRY, timeout=180, robot_id=MAPPING_RID)
-    yield rec, node, sim
-    node.stop()
-    thread.join(10)
-    node.close()
-    session.close()
-    rec.close()
-    assert not thread.is_alive()
+    with running_node(repo_root / MAPPING_WORLD, MAPPING_RID, route=route, auto_goal_pause_s=0.5) as r:
+        yield r
 
 
 def _revision_at_least(n: int):
