@@ -1,9 +1,11 @@
-"""What many tests need: free loopback ports, waiting for a condition with a time-out, and an ASGI app
-served by uvicorn on a free loopback port."""
+"""What many tests need: free loopback ports, waiting for a condition with a time-out, stopping a child
+process, and an ASGI app served by uvicorn on a free loopback port."""
 
 from __future__ import annotations
 
+import signal
 import socket
+import subprocess
 import threading
 import time
 from collections.abc import Callable
@@ -17,6 +19,16 @@ T = TypeVar("T")
 def free_port() -> int:
     """One free TCP port on 127.0.0.1 (:func:`abhsmc.launcher.free_ports`, the one implementation)."""
     return free_ports(1)[0]
+
+
+def terminate(proc: subprocess.Popen, timeout_s: float = 15.0) -> None:
+    """Ask a child process to stop (SIGTERM); kill it if it has not exited within ``timeout_s``."""
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def wait_for(predicate: Callable[[], T], timeout_s: float = 10.0, what: str = "condition",

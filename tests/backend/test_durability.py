@@ -22,7 +22,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from support import free_port, wait_for
+from support import free_port, terminate, wait_for
 
 TOKEN = "durability-token"
 REPO = Path(__file__).resolve().parents[2]
@@ -133,8 +133,4 @@ def test_sigkill_during_ingest_loses_nothing_acknowledged(tmp_path):
                 assert tree[f"w{w}"][f"k{n}"] == {"n": n}
         assert acked_fb <= {v["seq"] for v in pushes.values()}  # the tree nodes of the pushes survived too
     finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        terminate(proc)

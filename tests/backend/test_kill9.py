@@ -18,13 +18,12 @@ import os
 import signal
 import socket
 import sqlite3
-import subprocess
 import threading
 import time
 
 import httpx
 import pytest
-from support import free_port, wait_for
+from support import free_port, terminate, wait_for
 from test_durability import TOKEN, _start
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -152,8 +151,4 @@ def test_kill9_while_streaming_loses_no_acknowledged_sample(tmp_path):
         assert sorted(seqs) == sorted(stored) and len(seqs) == len(set(seqs))
         assert sizes[:-1] == [7000] * (len(sizes) - 1) and 0 < sizes[-1] <= 7000
     finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        terminate(proc)
