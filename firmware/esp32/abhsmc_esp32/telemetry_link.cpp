@@ -12,6 +12,7 @@ namespace {
 const uint8_t kHaveMotion = 1u;
 const uint8_t kHaveErrors = 2u;
 const uint8_t kHaveStatus = 4u;
+const uint8_t kTooLong = 0xFFu;  // RxSlot::len of a transaction longer than RxSlot::bytes
 
 const char *controller_name(uint8_t code) {
   switch (code) {
@@ -89,12 +90,16 @@ void TelemetryLink::on_i2c(const uint8_t *data, size_t len) {
   rx_count_.fetch_add(1, std::memory_order_relaxed);
   uint16_t head = rx_head_.load(std::memory_order_relaxed);
   uint16_t next = (uint16_t)((head + 1u) % ABHSMC_LINK_RX_SLOTS);
-  if (len > sizeof rx_[0].bytes || next == rx_tail_.load(std::memory_order_acquire)) {
-    rx_overflow_.fetch_add(1, std::memory_order_relaxed);
+  if (next == rx_tail_.load(std::memory_order_acquire)) {
+    rx_overflow_.fetch_add(1, std::memory_order_relaxed);  // poll() has not kept up
     return;
   }
-  rx_[head].len = (uint8_t)len;
-  memcpy(rx_[head].bytes, data, len);
+  if (len > sizeof rx_[0].bytes) {
+    rx_[head].len = kTooLong;  // longer than any frame: poll() counts it as a bad length
+  } else {
+    rx_[head].len = (uint8_t)len;
+    memcpy(rx_[head].bytes, data, len);
+  }
   rx_head_.store(next, std::memory_order_release);
 }
 

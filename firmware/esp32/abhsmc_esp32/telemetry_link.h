@@ -54,7 +54,7 @@ struct LinkConfig {
 
 struct LinkCounters {
   uint32_t i2c_transactions;  // transactions received
-  uint32_t i2c_overflow;      // transactions lost: queue full or longer than 32 bytes
+  uint32_t i2c_overflow;      // transactions lost: the queue was full (poll() did not keep up)
   uint32_t frames_ok;
   uint32_t frames_bad;        // the sum of the five below
   uint32_t bad_length, bad_version, bad_kind, bad_crc, bad_value;
