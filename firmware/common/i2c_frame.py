@@ -139,6 +139,18 @@ def encode_sample(seq: int, t_ms: int, sample: dict[str, float], *, flags: int =
     ]
 
 
+def host_records(transactions) -> bytes:
+    """I2C write transactions as the ESP32 host build reads them on its input (``firmware/esp32/host``):
+    per transaction one length byte, then its bytes."""
+    out = bytearray()
+    for t in transactions:
+        if len(t) > 255:
+            raise FrameError(f"an I2C transaction of {len(t)} bytes does not fit the host record (at most 255)")
+        out.append(len(t))
+        out += t
+    return bytes(out)
+
+
 def decode(data: bytes) -> Frame:
     """Validate and decode one frame, as the ESP32 does.
 
@@ -173,5 +185,5 @@ __all__ = [
     "CONTROLLERS", "CONTROLLER_CODES", "ERROR_FIELDS", "FLAG_BRAKING", "FLAG_GOAL", "FLAG_LINK_LOST",
     "FLAG_OVERRUN", "FRAME_BYTES", "I2C_ADDRESS", "KIND_ERRORS", "KIND_MOTION", "KIND_STATUS", "MOTION_FIELDS",
     "STATUS_FIELDS", "TELEMETRY_RATE_HZ", "VERSION", "Frame", "FrameError", "crc16", "decode", "encode_sample",
-    "encode_status", "encode_values",
+    "encode_status", "encode_values", "host_records",
 ]

@@ -51,6 +51,12 @@ def test_round_trip_is_exact_in_float32():
     assert fr.status == {k: i * 1000 + 7 for i, k in enumerate(F.STATUS_FIELDS)}
 
 
+def test_host_records_are_length_prefixed():
+    assert F.host_records([b"ab", b"", bytes(27)]) == b"\x02ab\x00\x1b" + bytes(27)
+    with pytest.raises(F.FrameError, match="at most 255"):
+        F.host_records([bytes(256)])
+
+
 def _bad_frames() -> dict[str, bytes]:
     good = F.encode_values(F.KIND_MOTION, 1, 2, [0.1, 0.2, 0.3, 0.4])
 

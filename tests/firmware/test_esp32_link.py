@@ -105,7 +105,7 @@ class Link:
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
     def send(self, *transactions: bytes) -> None:
-        self.proc.stdin.write(b"".join(bytes([len(t)]) + t for t in transactions))
+        self.proc.stdin.write(F.host_records(transactions))
         self.proc.stdin.flush()
 
     def finish(self, timeout_s: float = 60) -> dict:
@@ -275,3 +275,30 @@ def test_usage_errors_say_what_is_wrong(link_exe):
     assert r.returncode == 2 and b"--api is 'rest' or 'firebase'" in r.stderr
     r = run("--port", "8000", "--bogus", "1")
     assert r.returncode == 2 and b"unknown option: --bogus" in r.stderr
+
+
+def test_refused_samples_are_dropped_and_counted_but_a_wrong_token_keeps_them(link_exe, service):
+    service.start()
+    samples = make_samples(7, seed=7)
+    # a robot id the service refuses (over 64 characters): 422 for every post, which resending cannot
+    # change; the batch is retried one sample at a time, then each is dropped as rejected
+    link = Link(link_exe, service.port, "r" * 65, "--batch", "5", "--status-period-ms", "0")
+    try:
+        feed(link, samples)
+        esp = link.finish()["esp32"]
+    finally:
+        link.kill()
+    assert esp["samples_rejected"] == 7 and esp["samples_posted"] == 0 and esp["samples_dropped"] == 0
+
+    # a wrong token (401) is the operator's to fix: the samples stay buffered, nothing is dropped
+    proc = subprocess.Popen([str(link_exe), "--port", str(service.port), "--robot", "esp32-token",
+                             "--backoff-max-ms", "200", "--drain-timeout-s", "2", "--status-period-ms", "0"],
+                            env={**os.environ, "ABHSMC_INGEST_TOKEN": "not-the-token"}, stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    frames = F.host_records(f for s in samples for f in F.encode_sample(*s))
+    out, err = proc.communicate(frames, timeout=60)
+    assert proc.returncode == 3, err.decode(errors="replace")  # 3: samples still buffered at the end
+    esp = json.loads(out)["esp32"]
+    assert esp["buffered"] == 7 and esp["samples_rejected"] == 0 and esp["posts_failed"] >= 2
+    assert b"HTTP 401" in err
+    assert service.rows("esp32-token") == []
