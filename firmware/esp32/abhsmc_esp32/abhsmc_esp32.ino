@@ -45,6 +45,6 @@ void setup() {
 }
 
 void loop() {
-  link_->poll();  // frames arrive in the Wire task meanwhile; samples wait in the FIFO while WiFi is down
+  link_->poll();  // frames arrive in the Wire thread meanwhile; samples wait in the FIFO while WiFi is down
   delay(2);
 }

@@ -17,7 +17,7 @@ struct HttpHeader {
 };
 
 // Called with the bytes of one I2C write transaction (START ... STOP) addressed to this slave. On the
-// ESP32 it runs in the Wire library's task, not in loop(): keep it short (TelemetryLink only copies).
+// ESP32 it runs in the Wire library's own FreeRTOS thread, not in loop(): keep it short (TelemetryLink only copies).
 typedef void (*I2cReceiveFn)(void *ctx, const uint8_t *data, size_t len);
 
 class Board {

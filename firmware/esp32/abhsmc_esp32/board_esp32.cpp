@@ -12,7 +12,7 @@ namespace {
 I2cReceiveFn g_fn = nullptr;
 void *g_ctx = nullptr;
 
-// Wire calls this in its slave task after the master's STOP, with the transaction's byte count.
+// Wire calls this in its slave thread after the master's STOP, with the transaction's byte count.
 void on_receive(int n) {
   uint8_t buf[64];
   size_t len = 0;

@@ -2,7 +2,7 @@
 // telemetry frames (abhsmc_i2c_frame.h), validate them, assemble samples, buffer them and post them
 // to the service, in batches, with retries and back-off.
 //
-//   I2C task:  on_i2c() copies each transaction into a small lock-free queue (single producer).
+//   Wire thread: on_i2c() copies each transaction into a small lock-free queue (single producer).
 //   loop():    poll() decodes the queue (bad frames counted, never used), assembles the motion and
 //              errors frames of one sequence number into a sample, keeps samples in a bounded FIFO
 //              (the oldest dropped and counted when full) and posts them:

@@ -1,5 +1,5 @@
 // board_host.h - board.h on a POSIX host: I2C transactions read from a file descriptor (stdin or a
-// pipe) by a thread, as the ESP32's Wire task delivers them; HTTP/1.1 over a TCP socket; stderr log.
+// pipe) by a thread, as the ESP32's Wire slave thread delivers them; HTTP/1.1 over a TCP socket; stderr log.
 //
 // Input format, one I2C write transaction per record: one length byte n (0..255), then n bytes.
 #ifndef ABHSMC_ESP32_BOARD_HOST_H
