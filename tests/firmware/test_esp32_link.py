@@ -140,25 +140,35 @@ def make_samples(n: int, seed: int, first_seq: int = 0) -> list[tuple[int, int, 
     return out
 
 
-def feed(link: Link, samples, bad: dict[int, bytes] | None = None, controller: int = 2) -> None:
-    """Each sample's three frames, one sample per SAMPLE_PERIOD_S; ``bad[i]`` is sent before sample i."""
+def feed(link: Link, samples, bad: dict[int, bytes] | None = None, lost: dict[int, int] | None = None) -> None:
+    """Each sample's three frames, one sample per SAMPLE_PERIOD_S; ``bad[i]`` is sent before sample i,
+    and frame ``lost[i]`` (0 motion, 1 errors, 2 status) of sample i never reaches the ESP32."""
     for i, (seq, t_ms, values) in enumerate(samples):
         if bad and i in bad:
             link.send(bad[i])
-        link.send(*F.encode_sample(seq, t_ms, values, controller=controller, neurons=30, load_permille=400 + i,
-                                   step_us_max=8000 + i, serial_ok=10 * i, serial_bad=3, overruns=0))
+        frames = F.encode_sample(seq, t_ms, values, controller=2, neurons=30, load_permille=400 + i,
+                                 step_us_max=8000 + i, serial_ok=10 * i, serial_bad=3, overruns=0)
+        if lost and i in lost:
+            del frames[lost[i]]
+        link.send(*frames)
         time.sleep(SAMPLE_PERIOD_S)
 
 
-def assert_stored_exactly(rows: list[dict[str, str]], samples) -> None:
-    """The stored rows are these samples, every value the float32 that was sent."""
+def assert_stored_exactly(rows: list[dict[str, str]], samples, missing: dict[int, tuple[str, ...]] | None = None):
+    """The stored rows are these samples, every value the float32 that was sent, the 16-bit counter
+    unwrapped; ``missing[i]`` are the fields sample i was posted without (its frame was lost)."""
     by_seq = {int(r["seq"]): r for r in rows}
     assert len(rows) == len(by_seq) == len(samples), (len(rows), len(by_seq), len(samples))
-    for seq, t_ms, values in samples:
+    for i, (seq16, t_ms, values) in enumerate(samples):
+        seq = (t_ms - 5000) // 100  # make_samples' unwrapped counter
+        assert seq % 65536 == seq16
         row = by_seq[seq]
         assert float(row["t_robot_s"]) == t_ms / 1000
         for k, v in values.items():
-            assert f32(float(row[k])) == f32(v), (seq, k, row[k], v)
+            if missing and k in missing.get(i, ()):
+                assert row[k] == "", (seq, k, row[k])
+            else:
+                assert f32(float(row[k])) == f32(v), (seq, k, row[k], v)
         assert row["controller_id"] == "abhsmc"
 
 
@@ -187,18 +197,19 @@ def test_samples_reach_the_service_history_and_bad_frames_are_counted_not_posted
             F.decode(frame)
     link = Link(link_exe, service.port, "esp32-live", "--batch", "5", "--status-period-ms", "300")
     try:
-        feed(link, samples, bad)
+        feed(link, samples, bad, lost={41: 1, 47: 0, 53: 2})  # errors, motion, status frames lost
         counters = link.finish()
     finally:
         link.kill()
     esp = counters["esp32"]
     assert esp["frames_bad"] == len(bad)
     assert (esp["bad_length"], esp["bad_version"], esp["bad_kind"], esp["bad_crc"], esp["bad_value"]) == (2, 1, 1, 2, 3)
-    assert esp["frames_ok"] == 3 * len(samples) and esp["i2c_overflow"] == 0
+    assert esp["frames_ok"] == 3 * len(samples) - 3 and esp["i2c_overflow"] == 0
     assert esp["samples"] == esp["samples_posted"] == len(samples)
-    assert esp["samples_partial"] == esp["samples_dropped"] == esp["samples_rejected"] == 0
+    assert esp["samples_partial"] == 2  # a missing status frame leaves the sample whole
+    assert esp["samples_dropped"] == esp["samples_rejected"] == 0
     assert esp["posts_ok"] >= len(samples) // 5  # batches: up to 5 samples per post
-    assert_stored_exactly(service.rows("esp32-live"), samples)
+    assert_stored_exactly(service.rows("esp32-live"), samples, missing={41: F.ERROR_FIELDS, 47: F.MOTION_FIELDS})
 
     # the Mega's status and the link's counters, in the firmware node of the Firebase-compatible tree
     node = httpx.get(f"{service.url}/robots/esp32-live/firmware.json", timeout=10).json()
@@ -212,7 +223,7 @@ def test_samples_reach_the_service_history_and_bad_frames_are_counted_not_posted
 
 def test_firebase_path_pushes_every_sample(link_exe, service):
     service.start()
-    samples = make_samples(15, seed=2)
+    samples = make_samples(15, seed=2, first_seq=65530)  # the Mega's 16-bit counter wraps
     link = Link(link_exe, service.port, "esp32-fb", "--api", "firebase", "--status-period-ms", "0")
     try:
         feed(link, samples)
@@ -222,7 +233,7 @@ def test_firebase_path_pushes_every_sample(link_exe, service):
     assert counters["esp32"]["samples_posted"] == len(samples) == counters["esp32"]["posts_ok"]
     assert_stored_exactly(service.rows("esp32-fb"), samples)
     pushes = httpx.get(f"{service.url}/robots/esp32-fb/telemetry.json", timeout=10).json()
-    assert sorted(p["seq"] for p in pushes.values()) == [s for s, _, _ in samples]
+    assert sorted(p["seq"] for p in pushes.values()) == list(range(65530, 65545))
 
 
 def test_a_service_that_goes_down_and_comes_back_loses_nothing_within_the_buffer(link_exe, service):
