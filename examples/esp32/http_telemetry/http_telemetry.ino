@@ -1,5 +1,9 @@
 // ESP32 -> abhsmc telemetry service, plain HTTP JSON POST (Arduino core's HTTPClient).
 //
+// This sketch posts values it computes itself (an ESP32-only robot). In the paper's robot the Arduino
+// Mega 2560 runs the law and hands its telemetry to the ESP32 over I2C; that ESP32 runs
+// firmware/esp32/abhsmc_esp32 instead (docs/esp32.md).
+//
 // Posts one telemetry sample every 100 ms to
 //     POST http://<SERVICE_HOST>:<SERVICE_PORT>/api/robots/<ROBOT_ID>/telemetry
 // with the ingest token as "Authorization: Bearer <token>". The body uses the short aliases
