@@ -1,9 +1,9 @@
 // ESP32 firmware written for Firebase Realtime Database (mobizt Firebase-ESP-Client library),
+// pointed at the abhsmc telemetry service instead of Google's servers.
 //
 // This sketch posts values it computes itself (an ESP32-only robot). In the paper's robot the Arduino
 // Mega 2560 runs the law and hands its telemetry to the ESP32 over I2C; that ESP32 runs
 // firmware/esp32/abhsmc_esp32 instead (docs/esp32.md).
-// pointed at the abhsmc telemetry service instead of Google's servers.
 //
 // What changes compared with a Firebase project:
 //   * DATABASE_URL is the host of the abhsmc service (through a TLS reverse proxy on port 443,
