@@ -38,6 +38,14 @@
  *
  * A receiver validates each frame (length, version, kind, CRC, finite floats, distance >= 0) and
  * counts the bad ones; it never acts on a frame that failed.
+ *
+ * Sending one frame from the Mega (Arduino Wire, master):
+ *
+ *   uint8_t buf[ABHSMC_FRAME_BYTES];
+ *   abhsmc_frame_encode(&fr, buf);
+ *   Wire.beginTransmission(ABHSMC_I2C_ADDRESS);
+ *   Wire.write(buf, ABHSMC_FRAME_BYTES);
+ *   if (Wire.endTransmission() != 0) i2c_failed++;   // NACK or bus error: counted, next frame goes on
  */
 #ifndef ABHSMC_I2C_FRAME_H
 #define ABHSMC_I2C_FRAME_H

@@ -172,6 +172,7 @@ def assert_stored_exactly(rows: list[dict[str, str]], samples, missing: dict[int
         assert row["controller_id"] == "abhsmc"
 
 
+@pytest.mark.slow
 def test_samples_reach_the_service_history_and_bad_frames_are_counted_not_posted(link_exe, service):
     service.start()
     samples = make_samples(60, seed=1)
@@ -221,6 +222,7 @@ def test_samples_reach_the_service_history_and_bad_frames_are_counted_not_posted
                             "serial_bad": 3, "overruns": 0, "link_losses": 0, "i2c_failed": 0}
 
 
+@pytest.mark.slow
 def test_firebase_path_pushes_every_sample(link_exe, service):
     service.start()
     samples = make_samples(15, seed=2, first_seq=65530)  # the Mega's 16-bit counter wraps
@@ -236,6 +238,7 @@ def test_firebase_path_pushes_every_sample(link_exe, service):
     assert sorted(p["seq"] for p in pushes.values()) == list(range(65530, 65545))
 
 
+@pytest.mark.slow
 def test_a_service_that_goes_down_and_comes_back_loses_nothing_within_the_buffer(link_exe, service):
     service.start()
     before, during = make_samples(5, seed=4), make_samples(25, seed=5, first_seq=5)
@@ -256,6 +259,7 @@ def test_a_service_that_goes_down_and_comes_back_loses_nothing_within_the_buffer
     assert_stored_exactly(service.rows("esp32-outage"), before + during)
 
 
+@pytest.mark.slow
 def test_beyond_the_buffer_bound_the_oldest_samples_are_dropped_and_counted(link_exe, service):
     samples = make_samples(25, seed=6)
     link = Link(link_exe, service.port, "esp32-full", "--buffer", "10", "--batch", "5", "--backoff-min-ms", "50",
@@ -288,6 +292,7 @@ def test_usage_errors_say_what_is_wrong(link_exe):
     assert r.returncode == 2 and b"unknown option: --bogus" in r.stderr
 
 
+@pytest.mark.slow
 def test_refused_samples_are_dropped_and_counted_but_a_wrong_token_keeps_them(link_exe, service):
     service.start()
     samples = make_samples(7, seed=7)
