@@ -8,7 +8,7 @@ q_r1 for 20 s from a 5 cm offset, nominal robot, no disturbance.
 Peer: ``control.input_output_response`` (python-control) on ONE ``NonlinearIOSystem`` holding the
 plant and the controller's adaptive states (the continuous-time form of eq. 43: W' = gamma lambda S2 h,
 c' = gamma_c c S2, b' = gamma_b b S2), integrated by ``solve_ivp`` (RK45, rtol 1e-6).  To be generous
-to the peer its right-hand side calls our compiled control law (``controller._kernels.control_step``
+to the peer its right-hand side calls our compiled control law (``controller.kernel_abi.compiled_law().control_step``
 with dt = 0, i.e. no discrete update) instead of a numpy re-implementation.
 
 Ours: :func:`sim.engine.simulate` with control period = plant step (the controller is then the
@@ -37,10 +37,11 @@ def scenario():
 def python_control_run(duration_s: float, reps: int = 3):
     import control
 
-    from controller import _kernels as K
+    from controller import kernel_abi as K
     from controller.gains import ABHSMCGains
     from sim.dynamics import RobotParams, dynamics
 
+    law = K.compiled_law()
     traj, x0 = scenario()
     g = ABHSMCGains()
     G = g.to_array("corrected")
@@ -62,7 +63,7 @@ def python_control_run(duration_s: float, reps: int = 3):
         B = X[5 + 2 * m + m * d:].copy()
         q, dq, ddq = traj.sample(t)
         ref = np.concatenate((q, dq, ddq))
-        K.control_step(K.KIND_ABHSMC, K.VARIANT_CORRECTED, G, b1, b2, x, ref, 0.0, W, Cfull, B, st, h, z, out)
+        law.control_step(K.KIND_ABHSMC, K.VARIANT_CORRECTED, G, b1, b2, x, ref, 0.0, W, Cfull, B, st, h, z, out)
         S2 = out[K.OUT_S2]
         cp, sp = math.cos(q[2]), math.sin(q[2])
         dW = np.concatenate(((g.gamma1 * (lam1 * cp - beta1 * sp) * S2) * h[:m],

@@ -3,8 +3,9 @@
 :func:`control_step` implements all three laws in both variants for ONE robot and one control
 period.  The controller objects (:mod:`controller.controllers`) call it directly and the batch
 kernel of the simulator inlines it in its loop, so both paths evaluate the very same arithmetic.
-Equations: ``docs/controllers.md``; comments give the paper's equation numbers.  Gain vector layout
-(float64, length :data:`NG`): the ``G_*`` index constants; output vector: the ``OUT_*`` constants.
+Equations: ``docs/controllers.md``; comments give the paper's equation numbers.  The layout of the
+arrays it reads and writes (gain vector ``G_*``, output vector ``OUT_*``, ``KIND_*``, sizes) is the public
+module :mod:`controller.kernel_abi`; it is re-exported here for the law's own use.
 
 Why compiled: a control step is ~100 scalar operations, far too little work per call for numpy
 vectorisation to pay off at one robot, and the RBF arithmetic is branchy.
@@ -14,8 +15,9 @@ Speed notes (measured, ``docs/controllers.md`` §5): the law's functions never a
 step); the hidden layer accepts RBF arrays padded to whole SIMD vectors (:func:`rbf_hidden_padded`)
 so the neuron loops have no scalar remainder, and fuses distance and exponent and the exp with its sum.
 
-This module inlines only functions defined in it, so numba's own cache stamp (the hash of this
-file) is honest for it; modules that inline it declare it (:mod:`common.jitcache`).
+This module inlines only functions defined in it and reads the layout's constants from
+:mod:`controller.kernel_abi`, which it declares for numba's cache stamp; modules that inline it
+declare it (:mod:`common.jitcache`).
 """
 
 from __future__ import annotations
@@ -25,30 +27,56 @@ import math
 import numpy as np
 from numba import njit
 
-KIND_BHSMC = 0
-KIND_ABHSMC = 1
-KIND_SOSMC = 2
-VARIANT_LITERAL = 0
-VARIANT_CORRECTED = 1
-INPUTS_PAPER = 0  # RBF inputs [x, y, theta, x', y', theta'] (paper eq. 31, raw)
-INPUTS_HEADING_VELOCITY = 1  # RBF inputs [cos theta, sin theta, v/v_s, omega/omega_s]
+from common.jitcache import stamp_covers
+from controller import kernel_abi
+from controller.kernel_abi import (
+    FASTMATH,
+    G_A1,
+    G_A2,
+    G_B_MAX,
+    G_B_MIN,
+    G_BETA1,
+    G_BOUNDARY,
+    G_C1,
+    G_C2,
+    G_C_MAX,
+    G_DEN_FLOOR,
+    G_ETA2,
+    G_GAMMA1,
+    G_GAMMA2,
+    G_GAMMA_B,
+    G_GAMMA_C,
+    G_INPUTS,
+    G_K2,
+    G_K_LAT,
+    G_LAM1,
+    G_N_NEURONS,
+    G_ST_K1_HEAD,
+    G_ST_K1_POS,
+    G_ST_K2_HEAD,
+    G_ST_K2_POS,
+    G_STEER_MAX,
+    G_TLIM,
+    G_V_SCALE,
+    G_W_MAX,
+    G_W_SCALE,
+    INPUTS_PAPER,
+    KIND_BHSMC,
+    KIND_SOSMC,
+    OUT_DEN,
+    OUT_F1,
+    OUT_F2,
+    OUT_S2,
+    OUT_T1,
+    OUT_T2,
+    OUT_WNORM,
+    OUT_Z1,
+    VARIANT_CORRECTED,
+)
 
-G_A1, G_A2, G_C1, G_C2, G_K2, G_ETA2, G_LAM1, G_BETA1 = 0, 1, 2, 3, 4, 5, 6, 7
-G_GAMMA1, G_GAMMA2, G_GAMMA_C, G_GAMMA_B = 8, 9, 10, 11
-G_K_LAT, G_STEER_MAX = 12, 13
-G_W_MAX, G_C_MAX, G_B_MIN, G_B_MAX = 14, 15, 16, 17
-G_ST_K1_POS, G_ST_K2_POS, G_ST_K1_HEAD, G_ST_K2_HEAD = 18, 19, 20, 21
-G_BOUNDARY, G_INPUTS, G_N_NEURONS, G_N_INPUTS, G_DEN_FLOOR, G_V_SCALE, G_W_SCALE = 22, 23, 24, 25, 26, 27, 28
-#: known per-wheel actuator limit [N m] for heading-priority allocation (inf = none, the paper's law)
-G_TLIM = 29
-NG = 32
-#: LLVM fast-math flags of the kernels: reassociation/contraction/reciprocals (lets the neuron loops
-#: vectorise) but NOT "nnan"/"ninf", so non-finite values still propagate and divergence is detected
-#: (a set, the type numba's ``fastmath=`` takes; never modified)
-FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
-#: length of the ``out`` vector written by :func:`control_step`
-N_OUT = 8
-OUT_T1, OUT_T2, OUT_F1, OUT_F2, OUT_WNORM, OUT_S2, OUT_Z1, OUT_DEN = 0, 1, 2, 3, 4, 5, 6, 7
+# before the first @njit(cache=True): the law reads the layout's constants, frozen in at compile time
+stamp_covers(__file__, kernel_abi.__file__)
+
 #: heading-first gate of the corrected position loop on the heading-loop error z1: full sliding law
 #: for |z1| <= 30 deg, pure speed brake for |z1| >= 60 deg (see control_step)
 _GATE_COS_ON = math.cos(math.radians(30.0))
@@ -57,9 +85,6 @@ _GATE_Z_ON = math.radians(30.0)
 #: rate of the gate's speed brake v' = -BRAKE_RATE_PER_S v [1/s] (same for all three laws; the SOSMC has
 #: no k2; 25 /s = Table 2's reaching rate k2): time constant 40 ms, 10 m/s^2 at 0.4 m/s
 BRAKE_RATE_PER_S = 25.0
-#: maximum RBF sizes supported by the compiled kernels
-M_MAX = 64
-D_MAX = 6
 
 
 @njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)

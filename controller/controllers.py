@@ -2,9 +2,10 @@
 
 Each satisfies :class:`controller.interface.TrackingController` (Nav2's controller plugins):
 ``step(state, reference)`` -> wheel torques ``[T1 (right), T2 (left)]`` [N m], ``reset()``,
-``set_gains()``, explicit inspectable state.  :data:`CONTROLLERS` is the registry (id -> class) and
-:func:`make_controller` creates one by id.  The arithmetic is :func:`controller._kernels.control_step`
-(compiled), which the simulator's batch loop inlines.
+``set_gains()``, explicit inspectable state.  They are registered in :mod:`controller.registry`
+(:data:`CONTROLLERS`: id -> class; :func:`controller.registry.register` adds another) and
+:func:`make_controller` creates one by id.  The arithmetic is the compiled law's ``control_step``
+(:mod:`controller.kernel_abi` gives the layout of its arrays), which the simulator's batch loop inlines.
 
 Laws (see docs/controllers.md for the full derivation):
 
@@ -27,13 +28,14 @@ heading step) u2 blends into a speed brake so the robot turns before the positio
 
 from __future__ import annotations
 
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from common.hints import did_you_mean
-from controller import _kernels as K
+from controller import _kernels as law
+from controller import kernel_abi as K
+from controller import registry
 from controller.errors import GainError
 from controller.gains import (
     ABHSMCGains,
@@ -41,9 +43,9 @@ from controller.gains import (
     RBFNSOSMCGains,
     check_sampled,
     gains_from_dict,
-    gains_type,
 )
 from controller.model import NominalModel
+from controller.registry import CONTROLLERS, PAPER_CONTROLLER_IDS
 
 VARIANTS = ("corrected", "literal")
 
@@ -127,9 +129,7 @@ class Controller:
         return gains
 
     def _gain_vector(self, gains) -> np.ndarray:
-        G = gains.to_array(self.variant)
-        G[K.G_TLIM] = np.inf if self.torque_limit_nm is None else self.torque_limit_nm
-        return G
+        return K.gain_vector(self.controller_id, gains, self.variant, self.torque_limit_nm)
 
     @property
     def gains(self):
@@ -211,7 +211,7 @@ class Controller:
         if not (dt > 0 and np.isfinite(dt)):  # a negative period would run the adaptation laws backwards
             raise ValueError(f"dt_s must be a finite control period > 0 [s], got {dt_s!r}")
         model = self.model
-        K.control_step(self._kind, K.VARIANT_CORRECTED if self.variant == "corrected" else K.VARIANT_LITERAL,
+        law.control_step(self._kind, K.VARIANT_OF[self.variant],
                        self._G, model.b1, model.b2, xm, ref, dt, self._W, self._C, self._B, self._st,
                        self._h, self._z, self._out)
         return self._out[:2].copy()
@@ -247,17 +247,18 @@ class RBFNSOSMC(Controller):
     _gains_cls = RBFNSOSMCGains
 
 
-#: the registry of tracking controllers by id (read-only); :func:`make_controller` creates one
-CONTROLLERS = MappingProxyType({"bhsmc": BHSMC, "abhsmc": ABHSMC, "rbfn_sosmc": RBFNSOSMC})
-#: kernel id (``KIND_*`` of :mod:`controller._kernels`) of each controller id
-KIND_OF = MappingProxyType({"bhsmc": K.KIND_BHSMC, "abhsmc": K.KIND_ABHSMC, "rbfn_sosmc": K.KIND_SOSMC})
+for _cls, _label in ((ABHSMC, "ABHSMC"), (BHSMC, "BHSMC"), (RBFNSOSMC, "RBFN-SOSMC (reconstruction)")):
+    registry.register(_cls.controller_id, _cls._gains_cls, _cls, label=_label, replace=True)
+#: kernel law (``KIND_*`` of :mod:`controller.kernel_abi`) of each controller id with a compiled law
+KIND_OF = K.KIND_OF
 
 
 def make_controller(controller_id: str, gains=None, variant: str = "corrected",
                     robot_params: object | None = None, control_dt_s: float = 0.01,
                     torque_limit_nm: float | None = None) -> Controller:
     """Create a controller by id from the registry :data:`CONTROLLERS` (``"bhsmc"``, ``"abhsmc"``,
-    ``"rbfn_sosmc"``); the result satisfies :class:`controller.interface.TrackingController`.
+    ``"rbfn_sosmc"`` and any added by :func:`controller.registry.register`); the result satisfies
+    :class:`controller.interface.TrackingController`.
 
     See :class:`Controller` for the arguments (``torque_limit_nm``: optional heading-priority
     allocation within a known actuator limit).
@@ -267,5 +268,9 @@ def make_controller(controller_id: str, gains=None, variant: str = "corrected",
     GainError
         Unknown id (with a hint), unknown variant, or invalid gains.
     """
-    gains_type(controller_id)
-    return CONTROLLERS[controller_id](gains, variant, robot_params, control_dt_s, torque_limit_nm)
+    factory = registry.entry(controller_id).factory
+    return factory(gains, variant, robot_params, control_dt_s, torque_limit_nm)
+
+
+__all__ = ["ABHSMC", "BHSMC", "CONTROLLERS", "KIND_OF", "PAPER_CONTROLLER_IDS", "RBFNSOSMC", "VARIANTS",
+           "Controller", "make_controller"]

@@ -1,33 +1,40 @@
-"""Validated, immutable gain objects for the three controllers (paper Table 2 defaults).
+"""The gains of the three controllers: one validated, frozen pydantic model per controller.
 
-Every gain object is a frozen dataclass; construction checks the stability conditions of the
-laws (positive gains) and raises :class:`GainError` naming the gain and the condition.
-:func:`gains_from_dict` builds one from a plain mapping, refusing unknown keys with a
-"did you mean" hint.
+Each model (:class:`BHSMCGains`, :class:`ABHSMCGains`, :class:`RBFNSOSMCGains`) is THE specification of
+its controller's gains: every field carries its default (paper Table 2), its single-gain bounds
+(``gt`` / ``lt`` / ``ge`` / ``le``), a description, and in ``json_schema_extra`` its ``unit``, its value in
+the paper's Table 2 (``paper``, None for the gains the paper does not give) and its symbol. The spec the
+robot announces (:mod:`controller.specs`), the service's check and the documentation's gain table are
+derived from ``model_json_schema()``. Conditions that tie gains together are model validators
+(``b_min <= width0 <= b_max``); the conditions at a control period are :func:`sampled_conditions`.
+
+Construction raises :class:`GainError` naming the gain, the broken condition and the value;
+:func:`gains_from_dict` builds one from a plain mapping, refusing unknown keys with a "did you mean" hint.
 """
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import asdict, dataclass, fields, replace
-from types import MappingProxyType
-from typing import Any
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
 
 import numpy as np
+from pydantic import Field, ValidationError, model_validator
 
+from common.config import StrictModel
 from common.hints import did_you_mean
-from controller import _kernels as K
+from controller import kernel_abi as K
 from controller.errors import GainError
 
 
-def _positive(obj, names):
-    for name in names:
-        val = getattr(obj, name)
-        if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
-            raise GainError(f"gain {name} must be a finite number > 0 (stability condition {name} > 0), got {val!r}",
-                            name)
-        if val <= 0:
-            raise GainError(f"gain {name} = {val!r} violates the stability condition {name} > 0", name)
+def _gain(default: Any, description: str, *, unit: str | None = None, paper: float | None = None,
+          symbol: str | None = None, **bounds: float) -> Any:
+    """A gain field: its default, bounds (``gt``, ``ge``, ``lt``, ``le``), description and, in the JSON
+    schema, its ``unit``, ``paper`` (Table 2) value and ``symbol``."""
+    return Field(default, description=description, json_schema_extra={"unit": unit, "paper": paper, "symbol": symbol},
+                 **bounds)
 
 
 def levant_gains(lipschitz: float) -> tuple[float, float]:
@@ -41,7 +48,7 @@ def levant_gains(lipschitz: float) -> tuple[float, float]:
     -------
     (k1, k2) : tuple of float
     """
-    return 1.5 * math.sqrt(lipschitz), 1.1 * lipschitz
+    return K.levant(lipschitz)
 
 
 def disturbance_lipschitz(
@@ -67,170 +74,162 @@ def disturbance_lipschitz(
 DEFAULT_LIPSCHITZ_POS = disturbance_lipschitz()
 DEFAULT_LIPSCHITZ_HEAD = disturbance_lipschitz(input_gain=0.19 / (0.07 * 3.818))
 
+#: the values of ``rbf_inputs``
+RBF_INPUTS = ("auto", "paper", "heading_velocity")
+_RBF_INPUTS = RBF_INPUTS
+#: the largest heading correction [rad]: with Table 2's lambda1, beta1 the position-loop denominator
+#: vanishes at atan(lambda1/beta1) = 84.8 deg
+STEER_MAX_LIMIT_RAD = math.radians(84.0)
 
-@dataclass(frozen=True)
-class _Common:
-    """Fields of the corrected variant shared by all controllers.
+_OPS = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
 
-    Parameters
-    ----------
-    k_lat_per_m : float
-        Corrected variant: cross-track gain k [1/m] of the heading reference
-        ``theta_cmd = theta_r - sgn(v_r) (2 steer_max/pi) atan(k e_lat)``.
-    steer_max_rad : float
-        Corrected variant: largest heading correction [rad]; must be < 84 deg (1.466 rad): with
-        Table 2's lambda1, beta1 the position-loop denominator vanishes at atan(lambda1/beta1) = 84.8 deg.
-    den_floor : float
-        Corrected variant: lower bound of the position-loop denominator as a fraction of
-        ``b2 sqrt(lambda1^2 + beta1^2)`` (only reached if the heading error exceeds ~84 deg), and
-        the point where the heading-first gate has fully replaced the sliding law by a speed brake
-        (see ``docs/controllers.md``, flaw 1); must be < 0.5 so the gate can open fully.
-    """
 
-    k_lat_per_m: float = 6.0
-    steer_max_rad: float = math.pi / 3.0
-    den_floor: float = 0.1
+def _bounds_of(model: type, name: str) -> list[tuple[str, float]]:
+    """``[(operator, bound), ...]`` of field ``name`` of ``model`` (from its ``gt``/``ge``/``lt``/``le``)."""
+    out = []
+    for meta in model.model_fields[name].metadata:
+        for key, op in _OPS.items():
+            bound = getattr(meta, key, None)
+            if bound is not None:
+                out.append((op, bound))
+    return out
 
-    def _check_common(self):
-        _positive(self, ("k_lat_per_m", "steer_max_rad", "den_floor"))
-        if self.steer_max_rad >= math.radians(84.0):
-            raise GainError(f"gain steer_max_rad = {self.steer_max_rad} must be < 84 deg (1.466 rad) "
-                            "so that the position-loop denominator stays positive", "steer_max_rad")
-        if self.den_floor >= 0.5:
-            raise GainError(f"gain den_floor = {self.den_floor} must be < 0.5 (a fraction of the largest "
-                            "position-loop denominator; at >= 0.5 the heading-first gate never opens fully)", "den_floor")
+
+def _condition_text(model: type, name: str) -> str:
+    return " and ".join(f"{name} {op} {bound:g}" for op, bound in _bounds_of(model, name)) or f"{name} valid"
+
+
+def _gain_error(model: type, exc: ValidationError) -> GainError:
+    """The first error of a validation of ``model`` as a :class:`GainError` naming the gain."""
+    names = list(model.model_fields)
+    err = exc.errors()[0]
+    kind, value, ctx = err["type"], err.get("input"), err.get("ctx") or {}
+    original = ctx.get("error")
+    if isinstance(original, GainError):
+        return original
+    name = str(err["loc"][0]) if err["loc"] else None
+    if kind in ("extra_forbidden", "unexpected_keyword_argument"):
+        return GainError(f"unknown gain {name!r} for {model.__name__}{did_you_mean(name, names)}; "
+                         f"known gains: {', '.join(names)}", name)
+    if name is None:  # pragma: no cover - a model-level error other than a GainError
+        return GainError(str(exc))
+    field = model.model_fields[name]
+    unit = (field.json_schema_extra or {}).get("unit")
+    cond = _condition_text(model, name)
+    if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        key = {"greater_than": "gt", "greater_than_equal": "ge", "less_than": "lt", "less_than_equal": "le"}[kind]
+        bound = ctx.get(key)
+        unit_text = f" {unit}" if unit and bound != 0 else ""
+        what = "stability condition" if (key == "gt" and bound == 0) else "condition"
+        return GainError(f"gain {name} = {value!r} violates the {what} {name} {_OPS[key]} {bound:g}{unit_text} "
+                         f"({field.description})", name)
+    if kind == "literal_error":
+        return GainError(f"gain {name} must be one of {', '.join(RBF_INPUTS)}, got {value!r}"
+                         f"{did_you_mean(value, RBF_INPUTS)}", name)
+    if field.annotation is int:
+        return GainError(f"gain {name} must be a whole number ({cond}), got {value!r}", name)
+    return GainError(f"gain {name} must be a finite number ({cond}), got {value!r}", name)
+
+
+class _GainsModel(StrictModel):
+    """Base of the gain models: errors as :class:`GainError`, plain-dict round trip, validated copies."""
+
+    def __init__(self, **values: Any):
+        try:
+            super().__init__(**values)
+        except ValidationError as exc:
+            raise _gain_error(type(self), exc) from None
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict of the gains (round-trips through :func:`gains_from_dict`)."""
-        return asdict(self)
+        """Plain dict of the gains in field order (round-trips through :func:`gains_from_dict`)."""
+        return self.model_dump()
 
-    def replace(self, **changes) -> _Common:
-        """Copy with some gains changed (validated again)."""
-        return replace(self, **changes)
+    def replace(self, **changes: Any) -> _GainsModel:
+        """Copy with some gains changed (validated again; :class:`GainError` if a change breaks a condition)."""
+        return type(self)(**{**self.model_dump(), **changes})
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"gains are frozen: {type(self).__name__}.replace({name}=...) makes a validated copy")
 
 
-@dataclass(frozen=True)
+class _Common(_GainsModel):
+    """Gains of the corrected variant shared by all controllers."""
+
+    k_lat_per_m: float = _gain(
+        6.0, "cross-track gain k of the heading reference θ_cmd = θ_r − sgn(v_r)(2 steer_max/π) atan(k e_lat) "
+        "(corrected law)", unit="1/m", gt=0.0)
+    steer_max_rad: float = _gain(
+        math.pi / 3.0, "largest heading correction of the corrected law; below 84° (1.466 rad), where the "
+        "position-loop denominator vanishes with Table 2's λ₁, β₁ (atan(λ₁/β₁) = 84.8°)", unit="rad",
+        gt=0.0, lt=STEER_MAX_LIMIT_RAD)
+    den_floor: float = _gain(
+        0.1, "floor of the position-loop denominator, as a fraction of b₂√(λ₁² + β₁²) (only reached beyond "
+        "~84° of heading error), and the point where the heading-first gate has fully replaced the sliding law "
+        "by a speed brake; below 0.5 so the gate can open fully", gt=0.0, lt=0.5)
+
+
 class BHSMCGains(_Common):
-    """BHSMC gains (paper §3, Table 2).
+    """BHSMC gains (paper §3, Table 2)."""
 
-    Parameters
-    ----------
-    a1, a2 : float
-        Backstepping heading-loop gains [1/s] (eq. 11); > 0.
-    c1, c2 : float
-        Sliding-surface slopes [1/s] of S1 = c1 e1 + e2, s2 = c2 e3 + e4 (eqs. 18-19); > 0.
-    k2 : float
-        Proportional reaching gain [1/s] of S2 (eq. 25); > 0.
-    eta2 : float
-        Switching gain [m/s^2] (eq. 25): the constant rate at which the reaching law drives S2, a
-        velocity, to zero outside the boundary layer; > 0.
-    lam1, beta1 : float
-        Weights of S2 = lam1 S1 + beta1 s2 (eq. 20); > 0.
-    boundary_layer : float
-        Width of the saturation boundary layer (sat(S2/boundary_layer)); paper uses 1.
-    """
+    a1: float = _gain(1.0, "backstepping heading-loop gain of α₁ = −a₁z₁ + θ̇_c (eq. 11)", unit="1/s", paper=1.0,
+                      symbol="a₁", gt=0.0)
+    a2: float = _gain(10.0, "backstepping heading-loop gain of u₁ = (−z₁ − a₂z₂ + α̇₁)/b₁ (eq. 11)", unit="1/s",
+                      paper=10.0, symbol="a₂", gt=0.0)
+    c1: float = _gain(50.0, "slope of the sliding surface S₁ = c₁e₁ + e₂ (eq. 18)", unit="1/s", paper=50.0,
+                      symbol="c₁", gt=0.0)
+    c2: float = _gain(25.0, "slope of the sliding surface s₂ = c₂e₃ + e₄ (eq. 19)", unit="1/s", paper=25.0,
+                      symbol="c₂", gt=0.0)
+    k2: float = _gain(25.0, "proportional reaching gain of S₂ (eq. 25)", unit="1/s", paper=25.0, symbol="k₂",
+                      gt=0.0)
+    eta2: float = _gain(3.15, "switching gain of the reaching law of S₂ (eq. 25): the constant rate at which it "
+                        "drives S₂, a velocity, to zero outside the boundary layer", unit="m/s^2", paper=3.15,
+                        symbol="η₂", gt=0.0)
+    lam1: float = _gain(5.5, "weight of S₁ in S₂ = λ₁S₁ + β₁s₂ (eq. 20)", paper=5.5, symbol="λ₁", gt=0.0)
+    beta1: float = _gain(0.5, "weight of s₂ in S₂ = λ₁S₁ + β₁s₂ (eq. 20)", paper=0.5, symbol="β₁", gt=0.0)
+    boundary_layer: float = _gain(1.0, "width φ of the saturation boundary layer sat(S₂/φ)", unit="m/s", paper=1.0,
+                                  gt=0.0)
 
-    a1: float = 1.0
-    a2: float = 10.0
-    c1: float = 50.0
-    c2: float = 25.0
-    k2: float = 25.0
-    eta2: float = 3.15
-    lam1: float = 5.5
-    beta1: float = 0.5
-    boundary_layer: float = 1.0
-
-    def __post_init__(self):
-        _positive(self, ("a1", "a2", "c1", "c2", "k2", "eta2", "lam1", "beta1", "boundary_layer"))
-        self._check_common()
-
-    def _fill(self, G: np.ndarray) -> None:
-        G[K.G_A1], G[K.G_A2], G[K.G_C1], G[K.G_C2] = self.a1, self.a2, self.c1, self.c2
-        G[K.G_K2], G[K.G_ETA2], G[K.G_LAM1], G[K.G_BETA1] = self.k2, self.eta2, self.lam1, self.beta1
-        G[K.G_BOUNDARY] = self.boundary_layer
-        G[K.G_K_LAT], G[K.G_STEER_MAX], G[K.G_DEN_FLOOR] = self.k_lat_per_m, self.steer_max_rad, self.den_floor
-        G[K.G_N_NEURONS] = 0
+    #: the built-in controller whose compiled law reads these gains
+    kernel_id: ClassVar[str] = "bhsmc"
 
     def to_array(self, variant: str = "corrected") -> np.ndarray:
-        """Pack into the compiled kernels' gain vector (layout in :mod:`controller._kernels`)."""
-        G = np.zeros(K.NG)
-        G[K.G_TLIM] = np.inf
-        self._fill(G)
-        return G
+        """The compiled law's gain vector (:func:`controller.kernel_abi.gain_vector`, no torque limit)."""
+        return K.gain_vector(self.kernel_id, self, variant)
 
 
-_RBF_INPUTS = ("auto", "paper", "heading_velocity")
+class _RBF(_GainsModel):
+    """RBF network settings (paper eqs. 31-32, 43) with our projection bounds."""
 
+    gamma1: float = _gain(1.5, "adaptation rate of the RBF output weights W₁ (eq. 43)", paper=1.5, symbol="γ₁",
+                          gt=0.0)
+    gamma2: float = _gain(0.25, "adaptation rate of the RBF output weights W₂ (eq. 43)", paper=0.25, symbol="γ₂",
+                          gt=0.0)
+    gamma_c: float = _gain(0.25, "adaptation rate of the RBF centres (eq. 43)", symbol="γ_c", gt=0.0)
+    gamma_b: float = _gain(0.25, "adaptation rate of the RBF widths (eq. 43)", symbol="γ_b", gt=0.0)
+    n_neurons: int = _gain(30, "hidden neurons of the RBF network", paper=30, ge=1, le=K.M_MAX)
+    rbf_inputs: Literal["auto", "paper", "heading_velocity"] = _gain(
+        "auto", "network inputs: paper = [x, y, θ, ẋ, ẏ, θ̇] raw (eq. 31); heading_velocity = [cos θ, sin θ, v, ω] "
+        "scaled (bounded, translation invariant: f₁, f₂ depend only on these); auto = paper for the literal law, "
+        "heading_velocity for the corrected one")
+    width0: float = _gain(1.0, "initial width b of every neuron (within [b_min, b_max])", gt=0.0)
+    w_max: float = _gain(20.0, "projection bound on the norm of each weight vector |W_i| <= w_max", unit="m/s^2",
+                         gt=0.0)
+    c_max: float = _gain(10.0, "projection bound on each centre coordinate |c_ji| <= c_max", gt=0.0)
+    b_min: float = _gain(0.1, "lower projection bound on the widths", gt=0.0)
+    b_max: float = _gain(10.0, "upper projection bound on the widths", gt=0.0)
+    v_scale_m_s: float = _gain(1.0, "scale of v in the heading_velocity inputs", unit="m/s", gt=0.0)
+    omega_scale_rad_s: float = _gain(1.0, "scale of ω in the heading_velocity inputs", unit="rad/s", gt=0.0)
 
-@dataclass(frozen=True)
-class _RBF:
-    """RBF network settings (paper eqs. 31-32, 43) with our projection bounds.
-
-    Parameters
-    ----------
-    gamma1, gamma2 : float
-        Weight adaptation rates (eq. 43); > 0.
-    gamma_c, gamma_b : float
-        Centre / width adaptation rates (eq. 43); > 0.
-    n_neurons : int
-        Hidden neurons (paper: 30).
-    rbf_inputs : str
-        ``"paper"``: raw ``[x, y, theta, x', y', theta']`` (eq. 31 as written); ``"heading_velocity"``:
-        ``[cos theta, sin theta, v/v_scale, omega/omega_scale]`` (bounded, translation invariant:
-        f1, f2 depend only on these); ``"auto"``: paper for the literal variant, heading_velocity
-        for the corrected one.
-    width0 : float
-        Initial width b of every neuron.
-    w_max : float
-        Projection bound on each weight vector's norm |W_i| <= w_max [m/s^2].
-    c_max : float
-        Projection bound on each centre coordinate |c_ji| <= c_max.
-    b_min, b_max : float
-        Projection bounds on the widths.
-    v_scale_m_s, omega_scale_rad_s : float
-        Input scaling of the heading_velocity inputs.
-    """
-
-    gamma1: float = 1.5
-    gamma2: float = 0.25
-    gamma_c: float = 0.25
-    gamma_b: float = 0.25
-    n_neurons: int = 30
-    rbf_inputs: str = "auto"
-    width0: float = 1.0
-    w_max: float = 20.0
-    c_max: float = 10.0
-    b_min: float = 0.1
-    b_max: float = 10.0
-    v_scale_m_s: float = 1.0
-    omega_scale_rad_s: float = 1.0
-
-    def _check_rbf(self):
-        _positive(self, ("gamma1", "gamma2", "gamma_c", "gamma_b", "width0", "w_max", "c_max", "b_min",
-                         "b_max", "v_scale_m_s", "omega_scale_rad_s"))
-        if isinstance(self.n_neurons, bool) or int(self.n_neurons) != self.n_neurons or not (
-                1 <= self.n_neurons <= K.M_MAX):
-            raise GainError(f"gain n_neurons must be an integer in [1, {K.M_MAX}], got {self.n_neurons!r}", "n_neurons")
-        if self.rbf_inputs not in _RBF_INPUTS:
-            raise GainError(f"gain rbf_inputs must be one of {_RBF_INPUTS}, got {self.rbf_inputs!r}", "rbf_inputs")
+    @model_validator(mode="after")
+    def _width_inside(self) -> _RBF:
         if not self.b_min <= self.width0 <= self.b_max:
             raise GainError(f"gain width0 = {self.width0} must lie in [b_min, b_max] = [{self.b_min}, {self.b_max}]",
                             "width0")
+        return self
 
     def resolved_inputs(self, variant: str) -> str:
-        if self.rbf_inputs != "auto":
-            return self.rbf_inputs
-        return "paper" if variant == "literal" else "heading_velocity"
-
-    def _fill_rbf(self, G: np.ndarray, variant: str) -> None:
-        G[K.G_GAMMA1], G[K.G_GAMMA2], G[K.G_GAMMA_C], G[K.G_GAMMA_B] = (
-            self.gamma1, self.gamma2, self.gamma_c, self.gamma_b)
-        G[K.G_W_MAX], G[K.G_C_MAX], G[K.G_B_MIN], G[K.G_B_MAX] = self.w_max, self.c_max, self.b_min, self.b_max
-        G[K.G_N_NEURONS] = self.n_neurons
-        paper = self.resolved_inputs(variant) == "paper"
-        G[K.G_INPUTS] = K.INPUTS_PAPER if paper else K.INPUTS_HEADING_VELOCITY
-        G[K.G_N_INPUTS] = 6 if paper else 4
-        G[K.G_V_SCALE], G[K.G_W_SCALE] = self.v_scale_m_s, self.omega_scale_rad_s
+        """``"paper"`` or ``"heading_velocity"``: what ``rbf_inputs`` means for ``variant``."""
+        return K.resolved_inputs(self.rbf_inputs, variant)
 
     def initial_network(self, variant: str) -> tuple[np.ndarray, np.ndarray]:
         """Initial centres ``(M, D)`` and widths ``(M,)``.
@@ -255,53 +254,38 @@ class _RBF:
         return C, np.full(m, float(self.width0))
 
 
-@dataclass(frozen=True)
 class ABHSMCGains(_RBF, BHSMCGains):
     """ABHSMC gains: BHSMC gains plus the RBF network's (paper §4, Table 2)."""
 
-    def __post_init__(self):
-        BHSMCGains.__post_init__(self)
-        self._check_rbf()
-
-    def to_array(self, variant: str = "corrected") -> np.ndarray:
-        G = np.zeros(K.NG)
-        G[K.G_TLIM] = np.inf
-        self._fill(G)
-        self._fill_rbf(G, variant)
-        return G
+    kernel_id: ClassVar[str] = "abhsmc"
 
 
-@dataclass(frozen=True)
+def _same_as_bhsmc(name: str) -> Any:
+    """A copy of the BHSMC field ``name`` (default, bounds, description, unit, paper value, symbol)."""
+    return copy.deepcopy(BHSMCGains.model_fields[name])
+
+
 class RBFNSOSMCGains(_RBF, _Common):
     """Gains of our RBFN-SOSMC **reconstruction** (the paper's reference [23] was unavailable).
 
     Same surfaces and RBF estimator as ABHSMC; the reaching laws are super-twisting
     ``u_st = -k1 |s|^(1/2) sgn s + v, v' = -k2 sgn s`` on S2 (position) and on the heading
-    backstepping error z2, with (k1, k2) from :func:`levant_gains` of the Lipschitz bounds.
-
-    Parameters
-    ----------
-    a1 : float
-        Heading-loop gain of alpha1 = -a1 z1 + theta_r' (as BHSMC).
-    c1, c2, lam1, beta1 : float
-        Surface parameters (as BHSMC).
-    lipschitz_pos, lipschitz_head : float
-        Bounds C on the derivative of the perturbation in S2' and z2' (default: the default
-        disturbance through :func:`disturbance_lipschitz`).
+    backstepping error z2, with (k1, k2) from :func:`levant_gains` of the Lipschitz bounds (defaults: the
+    default disturbance through :func:`disturbance_lipschitz`).
     """
 
-    a1: float = 1.0
-    c1: float = 50.0
-    c2: float = 25.0
-    lam1: float = 5.5
-    beta1: float = 0.5
-    lipschitz_pos: float = DEFAULT_LIPSCHITZ_POS
-    lipschitz_head: float = DEFAULT_LIPSCHITZ_HEAD
-
-    def __post_init__(self):
-        _positive(self, ("a1", "c1", "c2", "lam1", "beta1", "lipschitz_pos", "lipschitz_head"))
-        self._check_common()
-        self._check_rbf()
+    a1: float = _gain(1.0, "heading-loop gain of α₁ = −a₁z₁ + θ̇_c (eq. 11, as BHSMC)", unit="1/s", paper=1.0,
+                      symbol="a₁", gt=0.0)
+    c1: float = _same_as_bhsmc("c1")
+    c2: float = _same_as_bhsmc("c2")
+    lam1: float = _same_as_bhsmc("lam1")
+    beta1: float = _same_as_bhsmc("beta1")
+    lipschitz_pos: float = _gain(
+        DEFAULT_LIPSCHITZ_POS, "bound C on the derivative of the perturbation of S₂; super-twisting gains "
+        "k₁ = 1.5√C, k₂ = 1.1C", gt=0.0)
+    lipschitz_head: float = _gain(
+        DEFAULT_LIPSCHITZ_HEAD, "bound C on the derivative of the perturbation of the heading error z₂; gains as "
+        "for S₂", gt=0.0)
 
     @property
     def st_pos(self) -> tuple[float, float]:
@@ -314,46 +298,59 @@ class RBFNSOSMCGains(_RBF, _Common):
         return levant_gains(self.lipschitz_head)
 
     def to_array(self, variant: str = "corrected") -> np.ndarray:
-        G = np.zeros(K.NG)
-        G[K.G_TLIM] = np.inf
-        G[K.G_A1], G[K.G_C1], G[K.G_C2], G[K.G_LAM1], G[K.G_BETA1] = self.a1, self.c1, self.c2, self.lam1, self.beta1
-        G[K.G_A2], G[K.G_K2], G[K.G_ETA2], G[K.G_BOUNDARY] = 1.0, 0.0, 0.0, 1.0
-        G[K.G_K_LAT], G[K.G_STEER_MAX], G[K.G_DEN_FLOOR] = self.k_lat_per_m, self.steer_max_rad, self.den_floor
-        G[K.G_ST_K1_POS], G[K.G_ST_K2_POS] = self.st_pos
-        G[K.G_ST_K1_HEAD], G[K.G_ST_K2_HEAD] = self.st_head
-        self._fill_rbf(G, variant)
-        return G
+        """The compiled law's gain vector (:func:`controller.kernel_abi.gain_vector`, no torque limit)."""
+        return K.gain_vector("rbfn_sosmc", self, variant)
+
+#: the gain models of the built-in controllers, by id (the registry, :mod:`controller.registry`, holds
+#: these and any registered later)
+BUILTIN_GAINS: Mapping[str, type] = {"abhsmc": ABHSMCGains, "bhsmc": BHSMCGains, "rbfn_sosmc": RBFNSOSMCGains}
 
 
-GAINS_TYPES = MappingProxyType({"bhsmc": BHSMCGains, "abhsmc": ABHSMCGains, "rbfn_sosmc": RBFNSOSMCGains})
+class _GainsTypes(Mapping):
+    """Read-only view ``controller id -> gains model`` of the registry (registered ids included)."""
+
+    def __getitem__(self, key: str) -> type:
+        from controller import registry
+
+        if key not in registry.controller_ids():
+            raise KeyError(key)
+        return registry.entry(key).gains_model
+
+    def __iter__(self) -> Iterator[str]:
+        from controller import registry
+
+        return iter(registry.controller_ids())
+
+    def __len__(self) -> int:
+        from controller import registry
+
+        return len(registry.controller_ids())
+
+
+GAINS_TYPES: Mapping[str, type] = _GainsTypes()
 
 
 def gains_type(controller_id: str) -> type:
-    """Gain class of a controller id; unknown ids raise :class:`GainError` with a hint."""
-    try:
-        return GAINS_TYPES[controller_id]
-    except (KeyError, TypeError):
-        raise GainError(f"unknown controller id {controller_id!r}{did_you_mean(controller_id, GAINS_TYPES)}; "
-                        f"choose one of {sorted(GAINS_TYPES)}") from None
+    """Gains model of a controller id; unknown ids raise :class:`GainError` with a hint."""
+    from controller import registry
+
+    return registry.entry(controller_id).gains_model
 
 
 def gains_from_dict(controller_id: str, values: dict[str, Any] | None = None):
     """Build the validated gain object of ``controller_id`` from a mapping.
 
     Missing keys take Table 2 defaults; unknown keys raise :class:`GainError` with a
-    "did you mean" hint; values are validated by the gain class.
+    "did you mean" hint; values are validated by the gains model.
     """
     cls = gains_type(controller_id)
     values = dict(values or {})
-    names = [f.name for f in fields(cls)]
+    names = list(cls.model_fields)
     for key in values:
         if key not in names:
             raise GainError(f"unknown gain {key!r} for controller {controller_id!r}{did_you_mean(key, names)}; "
                             f"known gains: {', '.join(names)}", str(key))
-    try:
-        return cls(**values)
-    except TypeError as exc:  # pragma: no cover - defensive
-        raise GainError(str(exc)) from None
+    return cls(**values)
 
 
 # -- sampled-data conditions: what the gains must meet at a control period -----------------------------
@@ -487,7 +484,7 @@ def sampled_conditions(gains, control_period_s: float, b1: float | None = None, 
 
 def _feasible(gains, name: str, value: float, kwargs: dict) -> bool:
     try:
-        trial = replace(gains, **{name: value})
+        trial = gains.replace(**{name: value})
     except GainError:
         return False
     return all(c.holds for c in sampled_conditions(trial, **kwargs))
@@ -551,7 +548,7 @@ def check_sampled(gains, control_period_s: float, **envelope) -> None:
         defaults = type(gains)()
         # the gain to blame: the first of the condition's gains that differs from its default
         name = next((n for n in cond.gains if getattr(gains, n) != getattr(defaults, n)), cond.gains[0])
-        others = replace(gains, **{name: getattr(defaults, name)})
+        others = gains.replace(**{name: getattr(defaults, name)})
         lo, hi = sampled_range(others, name, control_period_s, **envelope)
         span = f"({'0' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'})"
         raise GainError(

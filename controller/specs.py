@@ -1,84 +1,55 @@
-"""The gain specification of each controller, derived from its frozen gain dataclass.
+"""The gain specification of each controller, derived from the JSON schema of its gains model.
 
-:func:`gain_specs` lists, per gain of a controller, its JSON type, unit, description, default and the
-admissible range the gain class enforces. The robot process sends it with its gains message, so a
-receiver (the service, a page) can check a value and show the range without importing the law.
+:func:`gain_specs` lists, per gain of a controller, its JSON type, unit, description, default, the
+admissible range, its Table 2 value and its symbol. The robot process sends it with its gains message,
+so a receiver (the service, a page) can check a value and show the range without importing the law;
+the documentation's gain table (:func:`gain_table_markdown`) is made from the same specification.
 
 Where each part comes from
 --------------------------
-* names, defaults and types: :func:`dataclasses.fields` of :data:`controller.gains.GAINS_TYPES`;
-* descriptions and units: the numpydoc ``Parameters`` sections of the gain classes and their bases
-  (the unit is the first ``[...]`` of the description, e.g. ``[1/s]``);
-* bounds: the single-gain conditions the gain classes check in ``__post_init__`` (listed in
-  :data:`SINGLE_GAIN_BOUNDS`; every other number gain must be ``> 0``, the positivity condition), and,
-  given the control period, the sampled-data stability and envelope conditions of
+* everything about one gain: ``model_json_schema()`` of the gains model (:mod:`controller.gains`):
+  ``type``, ``default``, ``description``, the bounds (``minimum`` / ``exclusiveMinimum`` /
+  ``maximum`` / ``exclusiveMaximum``, from the fields' ``gt`` / ``ge`` / ``lt`` / ``le``), the choices of a
+  string gain (``enum``) and the extra keys ``unit``, ``paper`` and ``symbol``;
+* given the control period, the sampled-data stability and envelope conditions of
   :func:`controller.gains.sampled_conditions`, solved for each gain with the others as they are.
-  Other conditions that tie gains together (``b_min <= width0 <= b_max``) are left to the gain class.
+  Other conditions that tie gains together (``b_min <= width0 <= b_max``) are left to the gains model.
 
 The values are plain data (dicts of str, float, bool, list), keyed like ``protocol.messages.GainSpec``.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import inspect
-import math
-import re
 from typing import Any
 
 from controller import gains as G
+from controller import registry
 
-#: bounds beyond positivity, as the gain classes check them: name -> (min, max, exclusive_min, exclusive_max)
-SINGLE_GAIN_BOUNDS: dict[str, tuple[float | None, float | None, bool, bool]] = {
-    # stability of the position loop: its denominator vanishes at 84.8 deg (see _Common)
-    "steer_max_rad": (0.0, math.radians(84.0), True, True),
-    # a fraction of the largest position-loop denominator; >= 0.5 keeps the heading-first gate shut
-    "den_floor": (0.0, 0.5, True, True),
-    # hidden neurons of the RBF network: an integer in [1, M_MAX]
-    "n_neurons": (1.0, float(G.K.M_MAX), False, False),
-}
-
-_UNIT = re.compile(r"\[([^\]]+)\]")
+#: the keys of one spec, in the order of ``protocol.messages.GainSpec``
+SPEC_KEYS = ("name", "type", "unit", "description", "default", "minimum", "maximum", "exclusive_minimum",
+             "exclusive_maximum", "choices", "paper", "symbol")
 
 
-def _documented(cls: type) -> dict[str, str]:
-    """``name -> description`` from the ``Parameters`` sections of ``cls`` and its bases (nearest wins)."""
-    out: dict[str, str] = {}
-    for klass in reversed(cls.__mro__):
-        lines = inspect.cleandoc(klass.__dict__.get("__doc__") or "").splitlines()
-        try:
-            start = next(i for i, ln in enumerate(lines) if ln.strip() == "Parameters") + 2
-        except StopIteration:
-            continue
-        names: list[str] = []
-        text: list[str] = []
-        for ln in [*lines[start:], "END"]:
-            if ln.startswith(" "):
-                text.append(ln.strip())
-                continue
-            for n in names:
-                out[n] = " ".join(text).strip()
-            if " : " not in ln:
-                if ln.strip():
-                    break  # the next section's heading
-                continue
-            names = [n.strip() for n in ln.split(" : ")[0].split(",")]
-            text = []
-    return out
-
-
-def _spec(name: str, field: dataclasses.Field, doc: str) -> dict[str, Any]:
-    default = field.default
-    unit_match = _UNIT.search(doc)
-    spec: dict[str, Any] = {"name": name, "unit": unit_match.group(1) if unit_match else None,
-                            "description": doc, "default": default}
-    if isinstance(default, str):
-        spec.update(type="string", choices=list(G._RBF_INPUTS))
-        return spec
-    spec["type"] = "integer" if isinstance(default, int) else "number"
-    lo, hi, xlo, xhi = SINGLE_GAIN_BOUNDS.get(name, (0.0, None, True, False))
-    spec.update(minimum=lo, maximum=hi, exclusive_minimum=xlo, exclusive_maximum=xhi)
+def _spec(name: str, prop: dict[str, Any]) -> dict[str, Any]:
+    """One gain's spec from its property in the model's JSON schema."""
+    spec: dict[str, Any] = {"name": name, "unit": prop.get("unit"), "description": prop.get("description", ""),
+                            "default": prop.get("default")}
+    if "enum" in prop:
+        spec.update(type="string", choices=list(prop["enum"]))
+    else:
+        spec["type"] = prop.get("type", "number")
+        lo, xlo = (prop["exclusiveMinimum"], True) if "exclusiveMinimum" in prop else (prop.get("minimum"), False)
+        hi, xhi = (prop["exclusiveMaximum"], True) if "exclusiveMaximum" in prop else (prop.get("maximum"), False)
+        spec.update(minimum=None if lo is None else float(lo), maximum=None if hi is None else float(hi),
+                    exclusive_minimum=xlo, exclusive_maximum=xhi)
+    spec.update(paper=prop.get("paper"), symbol=prop.get("symbol"))
     return spec
+
+
+def model_specs(model: type) -> dict[str, dict[str, Any]]:
+    """``{gain name: spec dict}`` of a gains model, in field order, from its ``model_json_schema()``."""
+    props = model.model_json_schema()["properties"]
+    return {name: _spec(name, props[name]) for name in model.model_fields}
 
 
 def gain_specs(controller_id: str, control_period_s: float | None = None, current: dict[str, Any] | None = None,
@@ -103,8 +74,7 @@ def gain_specs(controller_id: str, control_period_s: float | None = None, curren
         For an unknown controller id (with a "did you mean" hint), or ``current`` gains that are not valid.
     """
     cls = G.gains_type(controller_id)
-    docs = _documented(cls)
-    specs = {f.name: _spec(f.name, f, docs.get(f.name, "")) for f in dataclasses.fields(cls)}
+    specs = model_specs(cls)
     if control_period_s is None:
         return specs
     gains = G.gains_from_dict(controller_id, current)
@@ -121,4 +91,44 @@ def gain_specs(controller_id: str, control_period_s: float | None = None, curren
     return specs
 
 
-__all__ = ["SINGLE_GAIN_BOUNDS", "gain_specs"]
+def _range_text(spec: dict[str, Any]) -> str:
+    if spec["type"] == "string":
+        return ", ".join(f"`{c}`" for c in spec["choices"])
+    lo, hi = spec["minimum"], spec["maximum"]
+    left = "(" if lo is None or spec["exclusive_minimum"] else "["
+    right = ")" if hi is None or spec["exclusive_maximum"] else "]"
+    return f"{left}{'-∞' if lo is None else f'{lo:.4g}'}, {'∞' if hi is None else f'{hi:.4g}'}{right}"
+
+
+def _value_text(value: Any) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return f"`{value}`" if isinstance(value, str) else str(value)
+
+
+def gain_table_markdown(controller_ids: tuple[str, ...] | None = None) -> str:
+    """The documentation's gain table (Markdown), one row per gain of the given controllers (default: the
+    paper's three), in the order of the first controller that has the gain.
+
+    Columns: gain, symbol, unit, Table 2 value, default, range the gains model enforces (without a control
+    period), the controllers that have it, description.
+    """
+    ids = controller_ids or registry.PAPER_CONTROLLER_IDS
+    rows: dict[str, dict[str, Any]] = {}
+    owners: dict[str, list[str]] = {}
+    for cid in ids:
+        for name, spec in gain_specs(cid).items():
+            rows.setdefault(name, spec)
+            owners.setdefault(name, []).append(cid)
+    lines = ["| gain | symbol | unit | Table 2 | default | range | controllers | description |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, spec in rows.items():
+        desc = spec["description"].replace("|", "\\|")
+        lines.append(f"| `{name}` | {spec['symbol'] or ''} | {spec['unit'] or '–'} | {_value_text(spec['paper'])} | "
+                     f"{_value_text(spec['default'])} | {_range_text(spec)} | {', '.join(owners[name])} | {desc} |")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["SPEC_KEYS", "gain_specs", "gain_table_markdown", "model_specs"]

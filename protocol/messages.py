@@ -605,7 +605,7 @@ class GainSpec(BaseModel):
     """What one gain of a controller may be: its type, unit, meaning, default and admissible range.
 
     The robot announces one per gain with its :class:`Gains`, so a receiver (the service, a page) can
-    check a value and show the range without knowing the control law. ``minimum`` / ``maximum`` are
+    check a value and show the range, the paper's value and the symbol without knowing the control law. ``minimum`` / ``maximum`` are
     inclusive unless ``exclusive_minimum`` / ``exclusive_maximum`` say otherwise (JSON Schema's
     convention); a ``string`` gain takes one of ``choices``. Conditions that tie several gains
     together (e.g. ``b_min <= width0 <= b_max``) are not expressed here; the robot still enforces them.
@@ -624,6 +624,9 @@ class GainSpec(BaseModel):
     exclusive_maximum: bool = Field(False, description="True: the value must be < maximum (not <=)")
     choices: list[Annotated[str, Field(max_length=64)]] | None = Field(
         None, max_length=64, description="the admissible values of a string gain")
+    paper: float | None = Field(
+        None, description="the gain's value in the paper's Table 2 (None: the paper does not give it)")
+    symbol: str | None = Field(None, max_length=16, description="the gain's symbol in the paper, e.g. 'c₁', 'η₂'")
 
     @model_validator(mode="after")
     def _consistent(self) -> GainSpec:

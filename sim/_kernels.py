@@ -1,9 +1,9 @@
 """Compiled plant and closed loop: RK4 plant, the closed-loop core, the batch loop.
 
-The control law is :func:`controller._kernels.control_step` (its home is :mod:`controller`); the
-batch loop here inlines it, so this module declares the files it inlines for numba's cache
-(:func:`common.jitcache.stamp_covers`): an edit of the law or of the plant constants recompiles
-the kernels below.
+The control law is ``control_step`` of :func:`controller.kernel_abi.compiled_law` (its home is
+:mod:`controller`, the layout of its arrays :mod:`controller.kernel_abi`); the batch loop here inlines
+it, so this module declares the files it inlines for numba's cache (:func:`common.jitcache.stamp_covers`):
+an edit of the law, of its layout or of the plant constants recompiles the kernels below.
 
 Closed-loop core
 ----------------
@@ -34,8 +34,8 @@ import numpy as np
 from numba import njit, prange
 
 from common.jitcache import stamp_covers
-from controller import _kernels as law
-from controller._kernels import (
+from controller import kernel_abi
+from controller.kernel_abi import (
     D_MAX,
     FASTMATH,
     M_MAX,
@@ -45,11 +45,12 @@ from controller._kernels import (
     OUT_T1,
     OUT_T2,
     OUT_WNORM,
-    control_step,
 )
 from sim import dynamics
 from sim.dynamics import COULOMB_SMOOTHING_RAD_S
 
+law = kernel_abi.compiled_law()
+control_step = law.control_step
 # before the first @njit(cache=True): the kernels inline the law and read the plant constants
 stamp_covers(__file__, law.__file__, dynamics.__file__)
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from common.angles import wrap_angle
-from controller import _kernels as CK
+from controller import kernel_abi as CK
 from controller.controllers import KIND_OF, VARIANTS, make_controller
 from controller.gains import gains_from_dict, gains_type
 from sim import _kernels as SK
@@ -199,14 +199,18 @@ class SimResult:
         return e
 
 
-def _plant_row(p: RobotParams, realistic: bool) -> np.ndarray:
-    """The compiled plant's parameter row (``sim._kernels.P_*``) of robot ``p``; friction and torque
-    saturation only if ``realistic``."""
+def plant_row(p: RobotParams, realistic: bool) -> np.ndarray:
+    """The compiled plant's parameter row (``sim._kernels.P_*``, length ``sim._kernels.NP``) of robot
+    ``p``; friction and torque saturation only if ``realistic``."""
     row = np.zeros(SK.NP)
     row[SK.P_B1], row[SK.P_B2], row[SK.P_R], row[SK.P_L] = p.b1, p.b2, p.wheel_radius_m, p.half_track_m
     row[SK.P_VISC], row[SK.P_COUL], row[SK.P_TLIM] = p.viscous_nm_s_rad, p.coulomb_nm, p.torque_limit_nm
     row[SK.P_REAL] = 1.0 if realistic else 0.0
     return row
+
+
+#: the former private name, kept for callers not yet moved to :func:`plant_row`
+_plant_row = plant_row
 
 
 def control_rate_stats(torque_nm: np.ndarray, control_dt_s: float, torque_limit_nm: float | None) -> dict:
@@ -295,7 +299,7 @@ def _run_group(specs: list[RunSpec], progress, done: list[int], total: int) -> l
     models = [sp.nominal_params.nominal_model() for sp in specs]
     b1n = np.array([m.b1 for m in models])
     b2n = np.array([m.b2 for m in models])
-    P = np.stack([_plant_row(sp.true_params, sp.mode == "realistic") for sp in specs])
+    P = np.stack([plant_row(sp.true_params, sp.mode == "realistic") for sp in specs])
     x0 = np.stack([sp.x0 for sp in specs])
     noise_idx = np.full(n, -1, dtype=np.int64)
     noises = []
@@ -405,7 +409,7 @@ class ClosedLoop:
     Parameters
     ----------
     plant_row : ndarray (NP,)
-        The true plant (:func:`_plant_row`): input gains, friction, torque limit, realistic flag.
+        The true plant (:func:`plant_row`): input gains, friction, torque limit, realistic flag.
     plant_dt_s : float
         RK4 step [s].
     n_sub : int
@@ -469,7 +473,7 @@ def simulate_reference(spec: RunSpec) -> SimResult:
     t_ctrl = spec.control_times_s()
     ref = reference_array(spec.trajectory, t_ctrl)
     noise = spec.measurement_noise()
-    loop = ClosedLoop(_plant_row(spec.true_params, spec.mode == "realistic"), spec.plant_dt_s, spec.n_sub,
+    loop = ClosedLoop(plant_row(spec.true_params, spec.mode == "realistic"), spec.plant_dt_s, spec.n_sub,
                       spec.disturbance)
     x = np.array(spec.x0, dtype=float)
     n_ctrl, rec = spec.n_ctrl, int(spec.record_every)

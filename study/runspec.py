@@ -247,9 +247,9 @@ def plant_step_bound_s(true_params, realistic: bool) -> float:
     if not realistic:
         return math.inf
     from sim import _kernels as SK
-    from sim.engine import _plant_row
+    from sim.engine import plant_row
 
-    row = _plant_row(true_params, True)
+    row = plant_row(true_params, True)
     eps = 1e-7
     jac = np.zeros((2, 2))
     for j in range(2):

@@ -17,6 +17,7 @@ from controller import (
     make_controller,
 )
 from controller import _kernels as K
+from controller import kernel_abi as abi
 from sim.disturbance import DisturbanceSpec
 from sim.dynamics import RobotParams
 from sim.engine import RunSpec, simulate
@@ -184,10 +185,10 @@ def test_rbf_parameters_stay_in_bounds_200s_disturbed(cid, variant):
 
 def test_normalised_rbf_is_stable_for_huge_inputs():
     """eq. 31 via log-sum-exp: finite, sums to 1, even 1e4 m from every centre (naive form gives 0/0)."""
-    C = np.zeros((K.D_MAX, 30))
+    C = np.zeros((abi.D_MAX, 30))
     C[0] = np.linspace(-1, 1, 30)
     B = np.full(30, 0.5)
-    h = np.zeros(2 * K.M_MAX)
+    h = np.zeros(2 * abi.M_MAX)
     z = np.array([1e4, 0, 0, 0, 0, 0.0])
     K.rbf_hidden(z, 6, C, B, 30, h)
     assert np.all(np.isfinite(h[:30])) and h[:30].sum() == pytest.approx(1.0)

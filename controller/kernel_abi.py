@@ -1,0 +1,302 @@
+"""The public layout of the compiled control law: the arrays it reads and writes, index by index.
+
+The compiled law (:func:`controller._kernels.control_step`) takes its gains as one float64 vector and
+writes its result into another; the batch engine (:mod:`sim._kernels`), the study, the navigation
+simulation and the C port of the law (``firmware/``) all use the same layout. This module is that
+layout, and the only place it is written:
+
+* the gain vector: length :data:`NG`, float64; slot ``G_X`` holds what :data:`GAIN_SLOTS` says;
+  :func:`gain_vector_layout` lists the slots one controller fills, in index order, with the C type of
+  each; :func:`gain_vector` fills the vector from a gains model (:mod:`controller.gains`);
+* the output vector: length :data:`N_OUT`, slots ``OUT_*``;
+* the enumerations the law branches on: ``KIND_*`` (which law), ``VARIANT_*`` (paper or corrected),
+  ``INPUTS_*`` (which RBF inputs);
+* the array sizes: :data:`M_MAX` neurons, :data:`D_MAX` RBF inputs;
+* :data:`FASTMATH`, the compile flags of the law, which a compiled caller that inlines it uses too;
+* :func:`compiled_law`, the module of the compiled law, for a compiled caller (it declares that module's
+  file for numba's cache, :func:`common.jitcache.stamp_covers`, and calls ``control_step``).
+
+For code generation (a C header)::
+
+    from controller import kernel_abi as abi
+    for slot in abi.gain_vector_layout("abhsmc"):
+        print(f"#define G_{slot.name.upper()} {slot.index}  /* {slot.ctype}: {slot.description} */")
+    print(f"#define NG {abi.NG}")
+
+The constants are plain Python integers; :func:`c_defines` returns every one of them as
+``(macro name, value, comment)`` so a generator needs no knowledge of this module's names.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+# -- enumerations -----------------------------------------------------------------------------------
+
+#: which law :func:`control_step` evaluates (its ``kind`` argument)
+KIND_BHSMC = 0
+KIND_ABHSMC = 1
+KIND_SOSMC = 2
+#: the paper's law as written (world-frame errors, theta_c = theta_r) (the ``variant`` argument)
+VARIANT_LITERAL = 0
+#: the corrected law: errors in the reference-heading frame, cross-track heading reference, heading gate
+VARIANT_CORRECTED = 1
+#: RBF inputs [x, y, theta, x', y', theta'] (paper eq. 31, raw); the value of slot ``G_INPUTS``
+INPUTS_PAPER = 0
+#: RBF inputs [cos theta, sin theta, v/v_scale, omega/omega_scale]; the value of slot ``G_INPUTS``
+INPUTS_HEADING_VELOCITY = 1
+
+#: kernel law (``KIND_*``) of each built-in controller id
+KIND_OF: dict[str, int] = {"abhsmc": KIND_ABHSMC, "bhsmc": KIND_BHSMC, "rbfn_sosmc": KIND_SOSMC}
+#: ``VARIANT_*`` of each variant name
+VARIANT_OF: dict[str, int] = {"corrected": VARIANT_CORRECTED, "literal": VARIANT_LITERAL}
+
+# -- gain vector ------------------------------------------------------------------------------------
+
+G_A1, G_A2, G_C1, G_C2, G_K2, G_ETA2, G_LAM1, G_BETA1 = 0, 1, 2, 3, 4, 5, 6, 7
+G_GAMMA1, G_GAMMA2, G_GAMMA_C, G_GAMMA_B = 8, 9, 10, 11
+G_K_LAT, G_STEER_MAX = 12, 13
+G_W_MAX, G_C_MAX, G_B_MIN, G_B_MAX = 14, 15, 16, 17
+G_ST_K1_POS, G_ST_K2_POS, G_ST_K1_HEAD, G_ST_K2_HEAD = 18, 19, 20, 21
+G_BOUNDARY, G_INPUTS, G_N_NEURONS, G_N_INPUTS, G_DEN_FLOOR, G_V_SCALE, G_W_SCALE = 22, 23, 24, 25, 26, 27, 28
+#: known per-wheel actuator limit [N m] for heading-priority allocation (inf = none, the paper's law)
+G_TLIM = 29
+#: length of the gain vector (slots 30 and 31 are unused, zero)
+NG = 32
+
+# -- output vector ----------------------------------------------------------------------------------
+
+#: length of the ``out`` vector written by :func:`control_step`
+N_OUT = 8
+OUT_T1, OUT_T2, OUT_F1, OUT_F2, OUT_WNORM, OUT_S2, OUT_Z1, OUT_DEN = 0, 1, 2, 3, 4, 5, 6, 7
+
+#: what each output slot holds (name -> (index, meaning with unit))
+OUT_SLOTS: dict[str, tuple[int, str]] = {
+    "t1": (OUT_T1, "right-wheel torque T1 [N m]"),
+    "t2": (OUT_T2, "left-wheel torque T2 [N m]"),
+    "f1": (OUT_F1, "estimate of f1 [m/s^2] (NaN for BHSMC, which uses the model)"),
+    "f2": (OUT_F2, "estimate of f2 [m/s^2] (NaN for BHSMC)"),
+    "wnorm": (OUT_WNORM, "Frobenius norm of the RBF output weights |W|_F"),
+    "s2": (OUT_S2, "position sliding surface S2 = lambda1 S1 + beta1 s2 [m/s] (eq. 20)"),
+    "z1": (OUT_Z1, "heading-loop error z1 = theta - theta_c [rad] (eq. 11)"),
+    "den": (OUT_DEN, "position-loop denominator b2 (lambda1 cos e + beta1 sin e)"),
+}
+
+# -- sizes and compile flags ------------------------------------------------------------------------
+
+#: most RBF neurons the compiled law supports (rows of the weight / centre / width arrays)
+M_MAX = 64
+#: most RBF inputs (rows of the centre array ``C``: (D_MAX, M))
+D_MAX = 6
+#: LLVM fast-math flags of the kernels: reassociation/contraction/reciprocals (lets the neuron loops
+#: vectorise) but NOT "nnan"/"ninf", so non-finite values still propagate and divergence is detected
+#: (a set, the type numba's ``fastmath=`` takes; never modified)
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+@dataclass(frozen=True)
+class GainSlot:
+    """One slot of the gain vector.
+
+    Attributes
+    ----------
+    name : str
+        The slot's name; its index constant is ``"G_" + name.upper()`` (``"c1"`` -> ``G_C1``).
+    index : int
+        Position in the float64 vector of length :data:`NG`.
+    ctype : str
+        The C type of the value in a gain struct: ``"double"``, or ``"int32_t"`` for a whole number
+        (the vector stores it as a float64 either way).
+    description : str
+        What the slot holds, with its unit.
+    source : str
+        Where its value comes from in :func:`gain_vector`: the name of a gain of the controller's gains
+        model, ``"=<number>"`` for a fixed value, or a formula over the gains (``"levant(lipschitz_pos)[0]"``).
+    """
+
+    name: str
+    index: int
+    ctype: str
+    description: str
+    source: str = ""
+
+
+#: every slot of the gain vector: name -> (index, C type, description)
+GAIN_SLOTS: dict[str, tuple[int, str, str]] = {
+    "a1": (G_A1, "double", "heading-loop gain a1 [1/s] (eq. 11)"),
+    "a2": (G_A2, "double", "heading-loop gain a2 [1/s] (eq. 11)"),
+    "c1": (G_C1, "double", "slope c1 [1/s] of S1 = c1 e1 + e2 (eq. 18)"),
+    "c2": (G_C2, "double", "slope c2 [1/s] of s2 = c2 e3 + e4 (eq. 19)"),
+    "k2": (G_K2, "double", "proportional reaching gain k2 [1/s] (eq. 25)"),
+    "eta2": (G_ETA2, "double", "switching gain eta2 [m/s^2] (eq. 25)"),
+    "lam1": (G_LAM1, "double", "weight lambda1 of S1 in S2 (eq. 20)"),
+    "beta1": (G_BETA1, "double", "weight beta1 of s2 in S2 (eq. 20)"),
+    "gamma1": (G_GAMMA1, "double", "adaptation rate of the RBF weights W1 (eq. 43)"),
+    "gamma2": (G_GAMMA2, "double", "adaptation rate of the RBF weights W2 (eq. 43)"),
+    "gamma_c": (G_GAMMA_C, "double", "adaptation rate of the RBF centres (eq. 43)"),
+    "gamma_b": (G_GAMMA_B, "double", "adaptation rate of the RBF widths (eq. 43)"),
+    "k_lat": (G_K_LAT, "double", "cross-track gain k [1/m] of the corrected heading reference"),
+    "steer_max": (G_STEER_MAX, "double", "largest heading correction [rad] of the corrected law"),
+    "w_max": (G_W_MAX, "double", "projection bound on each RBF weight vector's norm [m/s^2]"),
+    "c_max": (G_C_MAX, "double", "projection bound on each RBF centre coordinate"),
+    "b_min": (G_B_MIN, "double", "lower projection bound on the RBF widths"),
+    "b_max": (G_B_MAX, "double", "upper projection bound on the RBF widths"),
+    "st_k1_pos": (G_ST_K1_POS, "double", "super-twisting k1 of the position surface S2"),
+    "st_k2_pos": (G_ST_K2_POS, "double", "super-twisting k2 of the position surface S2"),
+    "st_k1_head": (G_ST_K1_HEAD, "double", "super-twisting k1 of the heading error z2"),
+    "st_k2_head": (G_ST_K2_HEAD, "double", "super-twisting k2 of the heading error z2"),
+    "boundary": (G_BOUNDARY, "double", "width of the saturation boundary layer sat(S2/boundary)"),
+    "inputs": (G_INPUTS, "int32_t", "RBF inputs: INPUTS_PAPER or INPUTS_HEADING_VELOCITY"),
+    "n_neurons": (G_N_NEURONS, "int32_t", "hidden neurons M of the RBF network (0: no network)"),
+    "n_inputs": (G_N_INPUTS, "int32_t", "RBF inputs D (6 paper, 4 heading_velocity)"),
+    "den_floor": (G_DEN_FLOOR, "double", "floor of the position-loop denominator (a fraction)"),
+    "v_scale": (G_V_SCALE, "double", "scale of v in the heading_velocity inputs [m/s]"),
+    "w_scale": (G_W_SCALE, "double", "scale of omega in the heading_velocity inputs [rad/s]"),
+    "tlim": (G_TLIM, "double", "known per-wheel actuator limit [N m] (inf: none)"),
+}
+
+_COMMON = {"k_lat": "k_lat_per_m", "steer_max": "steer_max_rad", "den_floor": "den_floor", "tlim": "torque_limit_nm"}
+_SMC = {"a1": "a1", "a2": "a2", "c1": "c1", "c2": "c2", "k2": "k2", "eta2": "eta2", "lam1": "lam1",
+        "beta1": "beta1", "boundary": "boundary_layer"}
+_RBF = {"gamma1": "gamma1", "gamma2": "gamma2", "gamma_c": "gamma_c", "gamma_b": "gamma_b", "w_max": "w_max",
+        "c_max": "c_max", "b_min": "b_min", "b_max": "b_max", "n_neurons": "n_neurons",
+        "inputs": "rbf_inputs (resolved by the variant)", "n_inputs": "6 if inputs is INPUTS_PAPER else 4",
+        "v_scale": "v_scale_m_s", "w_scale": "omega_scale_rad_s"}
+_SOSMC = {"a1": "a1", "c1": "c1", "c2": "c2", "lam1": "lam1", "beta1": "beta1", "a2": "=1", "k2": "=0",
+          "eta2": "=0", "boundary": "=1", "st_k1_pos": "levant(lipschitz_pos)[0]",
+          "st_k2_pos": "levant(lipschitz_pos)[1]", "st_k1_head": "levant(lipschitz_head)[0]",
+          "st_k2_head": "levant(lipschitz_head)[1]"}
+#: the slots each law fills and where each value comes from (slots not listed are zero)
+_SOURCES: dict[int, dict[str, str]] = {
+    KIND_BHSMC: {**_SMC, **_COMMON, "n_neurons": "=0"},
+    KIND_ABHSMC: {**_SMC, **_COMMON, **_RBF},
+    KIND_SOSMC: {**_SOSMC, **_COMMON, **_RBF},
+}
+
+
+def kind_of(controller_id: str) -> int:
+    """The kernel law ``KIND_*`` of a built-in controller id; ``KeyError`` naming the ids for another."""
+    try:
+        return KIND_OF[controller_id]
+    except (KeyError, TypeError):
+        raise KeyError(f"{controller_id!r} has no compiled law; the compiled laws are those of "
+                       f"{', '.join(KIND_OF)}") from None
+
+
+def gain_vector_layout(controller_id: str) -> tuple[GainSlot, ...]:
+    """The slots of the gain vector the law of ``controller_id`` reads, in index order.
+
+    Parameters
+    ----------
+    controller_id : str
+        ``"bhsmc"``, ``"abhsmc"`` or ``"rbfn_sosmc"`` (the controllers with a compiled law).
+
+    Returns
+    -------
+    tuple of GainSlot
+        ``(name, index, ctype, description, source)`` of every slot :func:`gain_vector` writes for this
+        controller; the other slots of the vector (length :data:`NG`) are zero.
+    """
+    sources = _SOURCES[kind_of(controller_id)]
+    slots = [GainSlot(name, *GAIN_SLOTS[name], source=src) for name, src in sources.items()]
+    return tuple(sorted(slots, key=lambda s: s.index))
+
+
+def levant(lipschitz: float) -> tuple[float, float]:
+    """Super-twisting gains ``(k1, k2) = (1.5 sqrt(C), 1.1 C)`` of a Lipschitz bound C (Levant 2003)."""
+    return 1.5 * math.sqrt(lipschitz), 1.1 * lipschitz
+
+
+def resolved_inputs(rbf_inputs: str, variant: str) -> str:
+    """The RBF inputs ``"paper"`` or ``"heading_velocity"`` that the setting ``rbf_inputs`` means for
+    ``variant``: ``"auto"`` is the paper's for the literal law, heading_velocity for the corrected one."""
+    if rbf_inputs != "auto":
+        return rbf_inputs
+    return "paper" if variant == "literal" else "heading_velocity"
+
+
+def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
+                torque_limit_nm: float | None = None) -> np.ndarray:
+    """The float64 gain vector (length :data:`NG`) the compiled law reads, filled from a gains model.
+
+    Parameters
+    ----------
+    controller_id : str
+        The controller whose law reads the vector (:func:`gain_vector_layout`).
+    gains : gains model
+        Its validated gains (:func:`controller.gains.gains_type`); read by attribute, one per slot source.
+    variant : {"corrected", "literal"}
+        Decides the RBF inputs when ``gains.rbf_inputs`` is ``"auto"``.
+    torque_limit_nm : float, optional
+        Known per-wheel actuator limit [N m] (slot ``G_TLIM``); None: inf (the paper's unlimited law).
+
+    Returns
+    -------
+    ndarray (NG,)
+    """
+    G = np.zeros(NG)
+    for slot in gain_vector_layout(controller_id):
+        src = slot.source
+        if slot.name == "tlim":
+            value = np.inf if torque_limit_nm is None else float(torque_limit_nm)
+        elif src.startswith("="):
+            value = float(src[1:])
+        elif src.startswith("levant("):
+            gain, part = src[len("levant("):].split(")")
+            value = levant(getattr(gains, gain))[int(part.strip("[]"))]
+        elif slot.name == "inputs":
+            value = INPUTS_PAPER if resolved_inputs(gains.rbf_inputs, variant) == "paper" else INPUTS_HEADING_VELOCITY
+        elif slot.name == "n_inputs":
+            value = 6 if resolved_inputs(gains.rbf_inputs, variant) == "paper" else 4
+        else:
+            value = getattr(gains, src)
+        G[slot.index] = value
+    return G
+
+
+def compiled_law():
+    """The module of the compiled law (its ``control_step``, ``rbf_hidden_padded``, ...).
+
+    A compiled caller that inlines the law declares the module's file and this one for numba's cache
+    (``stamp_covers(__file__, compiled_law().__file__, kernel_abi.__file__)``), so an edit of either
+    recompiles it.
+    """
+    from controller import _kernels
+
+    return _kernels
+
+
+def c_defines() -> list[tuple[str, int, str]]:
+    """Every integer constant of the layout as ``(C macro name, value, comment)``, in a stable order:
+    ``G_*`` slots and ``NG``, ``OUT_*`` and ``N_OUT``, ``KIND_*``, ``VARIANT_*``, ``INPUTS_*``,
+    ``M_MAX``, ``D_MAX``."""
+    out = [(f"G_{name.upper()}", index, desc) for name, (index, _, desc) in
+           sorted(GAIN_SLOTS.items(), key=lambda kv: kv[1][0])]
+    out.append(("NG", NG, "length of the gain vector"))
+    out += [(f"OUT_{name.upper()}", index, desc) for name, (index, desc) in OUT_SLOTS.items()]
+    out.append(("N_OUT", N_OUT, "length of the output vector"))
+    out += [("KIND_BHSMC", KIND_BHSMC, "law: BHSMC"), ("KIND_ABHSMC", KIND_ABHSMC, "law: ABHSMC"),
+            ("KIND_SOSMC", KIND_SOSMC, "law: RBFN-SOSMC"),
+            ("VARIANT_LITERAL", VARIANT_LITERAL, "the paper's law as written"),
+            ("VARIANT_CORRECTED", VARIANT_CORRECTED, "the corrected law"),
+            ("INPUTS_PAPER", INPUTS_PAPER, "RBF inputs [x, y, theta, x', y', theta'] (eq. 31)"),
+            ("INPUTS_HEADING_VELOCITY", INPUTS_HEADING_VELOCITY, "RBF inputs [cos, sin theta, v, omega] scaled"),
+            ("M_MAX", M_MAX, "most RBF neurons"), ("D_MAX", D_MAX, "most RBF inputs")]
+    return out
+
+
+__all__ = [
+    "D_MAX", "FASTMATH", "GAIN_SLOTS", "INPUTS_HEADING_VELOCITY", "INPUTS_PAPER", "KIND_ABHSMC", "KIND_BHSMC",
+    "KIND_OF", "KIND_SOSMC", "M_MAX", "NG", "N_OUT", "OUT_SLOTS", "VARIANT_CORRECTED", "VARIANT_LITERAL",
+    "VARIANT_OF", "GainSlot", "c_defines", "compiled_law", "gain_vector", "gain_vector_layout", "kind_of",
+    "levant", "resolved_inputs",
+    "G_A1", "G_A2", "G_C1", "G_C2", "G_K2", "G_ETA2", "G_LAM1", "G_BETA1", "G_GAMMA1", "G_GAMMA2", "G_GAMMA_C",
+    "G_GAMMA_B", "G_K_LAT", "G_STEER_MAX", "G_W_MAX", "G_C_MAX", "G_B_MIN", "G_B_MAX", "G_ST_K1_POS",
+    "G_ST_K2_POS", "G_ST_K1_HEAD", "G_ST_K2_HEAD", "G_BOUNDARY", "G_INPUTS", "G_N_NEURONS", "G_N_INPUTS",
+    "G_DEN_FLOOR", "G_V_SCALE", "G_W_SCALE", "G_TLIM",
+    "OUT_T1", "OUT_T2", "OUT_F1", "OUT_F2", "OUT_WNORM", "OUT_S2", "OUT_Z1", "OUT_DEN",
+]
