@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import AliasChoices, Field, StringConstraints, ValidationInfo, field_validator, model_validator
@@ -46,11 +46,12 @@ from common.config import (
     strict_dataclass,
 )
 from common.hints import unknown
+from controller.registry import PAPER_CONTROLLER_IDS
 from sim.dynamics import RobotParams
 
-ControllerId = Literal["abhsmc", "bhsmc", "rbfn_sosmc"]
-#: the tracking controllers a world or scenario may name
-CONTROLLER_IDS: tuple[str, ...] = get_args(ControllerId)
+#: the tracking controllers a world or scenario may name: the paper's, from the registry
+CONTROLLER_IDS: tuple[str, ...] = PAPER_CONTROLLER_IDS
+ControllerId = Literal[CONTROLLER_IDS]
 
 
 #: plant modes, as in the study (:data:`sim.engine.MODES`): ideal plant, or torque limit + friction + noise

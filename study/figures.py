@@ -19,13 +19,13 @@ from pathlib import Path
 import numpy as np
 
 from common.angles import wrap_angle
+from controller import registry
+from controller.registry import PAPER_CONTROLLER_IDS
 
-CONTROLLER_COLORS = {"abhsmc": "#d62728", "bhsmc": "#1f77b4", "rbfn_sosmc": "#2ca02c"}
-CONTROLLER_LABELS = {
-    "abhsmc": "ABHSMC",
-    "bhsmc": "BHSMC",
-    "rbfn_sosmc": "RBFN-SOSMC (reconstruction)",
-}
+#: line colours of the paper's controllers, in the order of :data:`controller.registry.PAPER_CONTROLLER_IDS`
+CONTROLLER_COLORS = dict(zip(PAPER_CONTROLLER_IDS, ("#d62728", "#1f77b4", "#2ca02c"), strict=True))
+#: display names, from the registry
+CONTROLLER_LABELS = {cid: registry.label(cid) for cid in PAPER_CONTROLLER_IDS}
 MAX_POINTS = 1000
 
 

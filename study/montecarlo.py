@@ -36,6 +36,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from common.config import ConfigError, Count, NonNegativeNumber, Number, PositiveNumber, StrictModel, parse
+from controller.registry import PAPER_CONTROLLER_IDS
 from sim.world import ControllerId
 from study import runspec
 from study.metrics import percentiles, run_metrics
@@ -47,7 +48,7 @@ OFFSET_XY_M = 0.3
 OFFSET_THETA_RAD = math.pi / 6
 SUCCESS_TOL_M = 0.01
 SUCCESS_WINDOW_S = 10.0
-CONTROLLERS = ("abhsmc", "bhsmc", "rbfn_sosmc")
+CONTROLLERS = PAPER_CONTROLLER_IDS
 #: samples per engine call (x controllers x references): bounds the memory of the recorded signals
 BATCH_SAMPLES = 200
 #: edges [kg] of the mass bins of the success breakdown

@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from controller.gains import gains_type
+from controller.registry import PAPER_CONTROLLER_IDS
 from study import runspec
 from study.metrics import run_metrics
 
@@ -38,7 +40,7 @@ CASES = ("nominal", "disturbance", "mass15", "mass25", "mass15_disturbance", "ma
 PATH_START_CASE = "nominal_path_start"
 PATH_START_BEHIND_M = 0.2
 ALL_CASES = CASES + (PATH_START_CASE,)
-CONTROLLERS = ("abhsmc", "bhsmc", "rbfn_sosmc")
+CONTROLLERS = PAPER_CONTROLLER_IDS
 MODES = ("paper", "realistic")
 VARIANTS = ("literal", "corrected")
 
@@ -240,11 +242,12 @@ def write_figures(fig_dir: Path, grid: list[StudyRun], results: list) -> list[st
 
     by_key: dict[tuple[str, str], list] = {}
     for run, res in zip(grid, results, strict=True):
+        estimates = "n_neurons" in gains_type(run.controller).model_fields  # a law with an RBF estimator
         view = figures.RunView(run.controller, run.mode, run.variant, np.asarray(res.t_s), np.asarray(res.state),
                                np.asarray(res.reference),
                                None if res.f_true is None else np.asarray(res.f_true),
-                               None if res.f_hat is None or run.controller == "bhsmc" else np.asarray(res.f_hat),
-                               None if run.controller == "bhsmc" else np.asarray(res.rbf_param_norm))
+                               None if res.f_hat is None or not estimates else np.asarray(res.f_hat),
+                               None if not estimates else np.asarray(res.rbf_param_norm))
         by_key.setdefault((run.trajectory, run.case), []).append(view)
     written = []
     for (traj, case), views in by_key.items():
