@@ -3,16 +3,17 @@
 numba stamps a cached function (``@njit(cache=True)``) with the content hash of the ONE file that
 defines it and reuses the cached machine code while that hash is unchanged.  But a compiled function
 carries the compiled code of every compiled function it calls: the batch loop of the simulator, for
-example, inlines :func:`controller._kernels.control_step`.  Editing the law (say ``sat``) changes
-``controller/_kernels.py`` only, so the batch loop's cache entry still looks fresh and the old law
-keeps running.
+example, inlines the control law's ``control_step`` (``controller/_kernels.py``).  Editing the law
+(say ``sat``) changes ``controller/_kernels.py`` only, so the batch loop's cache entry still looks
+fresh and the old law keeps running.
 
 The rule: a module whose compiled functions call compiled functions of other files declares those
 files with :func:`stamp_covers` *before* its first ``@njit(cache=True)``::
 
-    from controller import _kernels as law
     from common.jitcache import stamp_covers
+    from controller import kernel_abi
 
+    law = kernel_abi.compiled_law()
     stamp_covers(__file__, law.__file__)
 
 Every cached function of that module is then stamped with the hashes of its own file and of every

@@ -73,15 +73,18 @@ def test_editing_an_inlined_function_of_the_law_recompiles_the_batch_loop(tmp_pa
     assert abs(edited["torque"][0][0] - again["torque"][0][0]) > 1e-2
 
 
-def test_the_stamp_of_the_batch_loop_covers_the_law_and_the_plant_constants():
+def test_the_stamp_of_the_batch_loop_covers_the_law_its_layout_and_the_plant_constants():
     from common.jitcache import covered_files
-    from controller import _kernels as law
+    from controller import kernel_abi
     from sim import _kernels as SK
     from sim import dynamics
 
+    law = kernel_abi.compiled_law()
     files = [Path(f) for f in covered_files(SK.__file__)]
-    assert files == [Path(p).resolve() for p in (SK.__file__, law.__file__, dynamics.__file__)]
-    assert [Path(f) for f in covered_files(law.__file__)] == [Path(law.__file__).resolve()]
+    assert files == [Path(p).resolve() for p in (SK.__file__, law.__file__, dynamics.__file__, kernel_abi.__file__)]
+    # the law reads the layout's constants (G_*, OUT_*, KIND_*), frozen in when it is compiled
+    assert [Path(f) for f in covered_files(law.__file__)] == [Path(p).resolve() for p in (law.__file__,
+                                                                                         kernel_abi.__file__)]
 
 
 CACHED_KERNEL_PACKAGES = ("controller", "planner", "sim", "common")
