@@ -76,7 +76,6 @@ DEFAULT_LIPSCHITZ_HEAD = disturbance_lipschitz(input_gain=0.19 / (0.07 * 3.818))
 
 #: the values of ``rbf_inputs``
 RBF_INPUTS = ("auto", "paper", "heading_velocity")
-_RBF_INPUTS = RBF_INPUTS
 #: the largest heading correction [rad]: with Table 2's lambda1, beta1 the position-loop denominator
 #: vanishes at atan(lambda1/beta1) = 84.8 deg
 STEER_MAX_LIMIT_RAD = math.radians(84.0)

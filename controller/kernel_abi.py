@@ -115,7 +115,8 @@ class GainSlot:
         What the slot holds, with its unit.
     source : str
         Where its value comes from in :func:`gain_vector`: the name of a gain of the controller's gains
-        model, ``"=<number>"`` for a fixed value, or a formula over the gains (``"levant(lipschitz_pos)[0]"``).
+        model, ``"=<number>"`` for a fixed value, or a formula over the gains (``"levant(lipschitz_pos)[0]"``,
+        ``"6 if inputs is INPUTS_PAPER else 4"``, the ``torque_limit_nm`` argument).
     """
 
     name: str
@@ -123,6 +124,12 @@ class GainSlot:
     ctype: str
     description: str
     source: str = ""
+
+    @property
+    def gain(self) -> str | None:
+        """The gain the slot copies unchanged (its source is a gain's name), or None for a fixed or derived
+        value: what a C generator maps a gain struct's field to."""
+        return self.source if self.source.isidentifier() else None
 
 
 #: every slot of the gain vector: name -> (index, C type, description)
@@ -159,7 +166,7 @@ GAIN_SLOTS: dict[str, tuple[int, str, str]] = {
     "tlim": (G_TLIM, "double", "known per-wheel actuator limit [N m] (inf: none)"),
 }
 
-_COMMON = {"k_lat": "k_lat_per_m", "steer_max": "steer_max_rad", "den_floor": "den_floor", "tlim": "torque_limit_nm"}
+_COMMON = {"k_lat": "k_lat_per_m", "steer_max": "steer_max_rad", "den_floor": "den_floor", "tlim": "argument torque_limit_nm (inf if None)"}
 _SMC = {"a1": "a1", "a2": "a2", "c1": "c1", "c2": "c2", "k2": "k2", "eta2": "eta2", "lam1": "lam1",
         "beta1": "beta1", "boundary": "boundary_layer"}
 _RBF = {"gamma1": "gamma1", "gamma2": "gamma2", "gamma_c": "gamma_c", "gamma_b": "gamma_b", "w_max": "w_max",

@@ -254,8 +254,9 @@ def test_gain_vector_layout_lists_what_gain_vector_writes():
         assert all(v[i] == 0 for i in range(abi.NG) if i not in written)
         for slot in layout:
             assert slot.ctype in ("double", "int32_t")
-            if slot.source in G.gains_type(cid).model_fields:
-                assert v[slot.index] == getattr(g, slot.source), slot
+            if slot.gain is not None:
+                assert slot.gain in G.gains_type(cid).model_fields
+                assert v[slot.index] == getattr(g, slot.gain), slot
     with pytest.raises(KeyError, match="no compiled law"):
         abi.gain_vector_layout("p_only")
 
