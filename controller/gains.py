@@ -15,13 +15,14 @@ Construction raises :class:`GainError` naming the gain, the broken condition and
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field, ValidationError, model_validator
+from pydantic import AllowInfNan, Field, Strict, TypeAdapter, ValidationError, model_validator
 
 from common.config import StrictModel
 from common.hints import did_you_mean
@@ -481,12 +482,35 @@ def sampled_conditions(gains, control_period_s: float, b1: float | None = None, 
     return out
 
 
-def _feasible(gains, name: str, value: float, kwargs: dict) -> bool:
+@functools.cache
+def _field_adapter(model: type, name: str) -> TypeAdapter:
+    """A validator of field ``name`` of ``model`` alone (its type, finiteness and bounds)."""
+    field = model.model_fields[name]
+    return TypeAdapter(Annotated[field.annotation, Strict(), AllowInfNan(False), *field.metadata])
+
+
+def _with_gain(gains, name: str, value: float):
+    """``gains`` with one number gain changed, validated as the model would (the field's own bounds, then
+    the model's cross-gain validators), or None where the model refuses it. The bisection of
+    :func:`sampled_range` makes thousands of these; this is the model's check without rebuilding every field."""
+    model = type(gains)
     try:
-        trial = gains.replace(**{name: value})
-    except GainError:
-        return False
-    return all(c.holds for c in sampled_conditions(trial, **kwargs))
+        _field_adapter(model, name).validate_python(value)
+    except ValidationError:
+        return None
+    trial = gains.model_copy(update={name: value})
+    try:
+        for dec in model.__pydantic_decorators__.model_validators.values():
+            if dec.info.mode == "after":
+                dec.func(trial)
+    except ValueError:
+        return None
+    return trial
+
+
+def _feasible(gains, name: str, value: float, kwargs: dict) -> bool:
+    trial = _with_gain(gains, name, value)
+    return trial is not None and all(c.holds for c in sampled_conditions(trial, **kwargs))
 
 
 def _round_inside(x: float, up: bool) -> float:
