@@ -350,7 +350,10 @@ def gains_from_dict(controller_id: str, values: dict[str, Any] | None = None):
         if key not in names:
             raise GainError(f"unknown gain {key!r} for controller {controller_id!r}{did_you_mean(key, names)}; "
                             f"known gains: {', '.join(names)}", str(key))
-    return cls(**values)
+    try:
+        return cls(**values)
+    except ValidationError as exc:  # a registered model that is not one of ours: the same message
+        raise _gain_error(cls, exc) from None
 
 
 # -- sampled-data conditions: what the gains must meet at a control period -----------------------------

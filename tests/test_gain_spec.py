@@ -15,6 +15,7 @@ import pytest
 from pydantic import Field
 
 import controller as ctl
+from common.config import StrictModel
 from controller import gains as G
 from controller import kernel_abi as abi
 from controller import registry
@@ -125,7 +126,7 @@ def test_the_gain_table_has_one_row_per_gain_with_its_range():
 
 # -- the registry ---------------------------------------------------------------------------------------
 
-class _PGains(G._GainsModel):
+class _PGains(StrictModel):  # a researcher's model: a plain strict model, not one of ours
     kp: float = Field(2.0, gt=0, description="proportional gain", json_schema_extra={"unit": "1/s", "paper": None,
                                                                                         "symbol": "k_p"})
 
@@ -159,6 +160,9 @@ def test_a_registered_controller_is_made_by_id_with_its_gains_and_spec():
             "paper": None, "symbol": "k_p"}
         with pytest.raises(GainError, match="did you mean 'kp'"):
             ctl.make_controller("p_only", {"kpp": 1.0})
+        with pytest.raises(GainError, match=r"gain kp = -1\.0 violates the stability condition kp > 0") as err:
+            ctl.make_controller("p_only", {"kp": -1.0})
+        assert err.value.gain == "kp"
         with pytest.raises(GainError, match="already registered"):
             registry.register("p_only", _PGains, _PController)
         assert registry.controller_ids()[:3] == registry.PAPER_CONTROLLER_IDS
