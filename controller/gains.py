@@ -301,11 +301,6 @@ class RBFNSOSMCGains(_RBF, _Common):
         """The compiled law's gain vector (:func:`controller.kernel_abi.gain_vector`, no torque limit)."""
         return K.gain_vector("rbfn_sosmc", self, variant)
 
-#: the gain models of the built-in controllers, by id (the registry, :mod:`controller.registry`, holds
-#: these and any registered later)
-BUILTIN_GAINS: Mapping[str, type] = {"abhsmc": ABHSMCGains, "bhsmc": BHSMCGains, "rbfn_sosmc": RBFNSOSMCGains}
-
-
 class _GainsTypes(Mapping):
     """Read-only view ``controller id -> gains model`` of the registry (registered ids included)."""
 

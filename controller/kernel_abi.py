@@ -30,7 +30,9 @@ The constants are plain Python integers; :func:`c_defines` returns every one of 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -51,9 +53,9 @@ INPUTS_PAPER = 0
 INPUTS_HEADING_VELOCITY = 1
 
 #: kernel law (``KIND_*``) of each built-in controller id
-KIND_OF: dict[str, int] = {"abhsmc": KIND_ABHSMC, "bhsmc": KIND_BHSMC, "rbfn_sosmc": KIND_SOSMC}
+KIND_OF: Mapping[str, int] = MappingProxyType({"abhsmc": KIND_ABHSMC, "bhsmc": KIND_BHSMC, "rbfn_sosmc": KIND_SOSMC})
 #: ``VARIANT_*`` of each variant name
-VARIANT_OF: dict[str, int] = {"corrected": VARIANT_CORRECTED, "literal": VARIANT_LITERAL}
+VARIANT_OF: Mapping[str, int] = MappingProxyType({"corrected": VARIANT_CORRECTED, "literal": VARIANT_LITERAL})
 
 # -- gain vector ------------------------------------------------------------------------------------
 
@@ -75,7 +77,7 @@ N_OUT = 8
 OUT_T1, OUT_T2, OUT_F1, OUT_F2, OUT_WNORM, OUT_S2, OUT_Z1, OUT_DEN = 0, 1, 2, 3, 4, 5, 6, 7
 
 #: what each output slot holds (name -> (index, meaning with unit))
-OUT_SLOTS: dict[str, tuple[int, str]] = {
+OUT_SLOTS: Mapping[str, tuple[int, str]] = MappingProxyType({
     "t1": (OUT_T1, "right-wheel torque T1 [N m]"),
     "t2": (OUT_T2, "left-wheel torque T2 [N m]"),
     "f1": (OUT_F1, "estimate of f1 [m/s^2] (NaN for BHSMC, which uses the model)"),
@@ -84,7 +86,7 @@ OUT_SLOTS: dict[str, tuple[int, str]] = {
     "s2": (OUT_S2, "position sliding surface S2 = lambda1 S1 + beta1 s2 [m/s] (eq. 20)"),
     "z1": (OUT_Z1, "heading-loop error z1 = theta - theta_c [rad] (eq. 11)"),
     "den": (OUT_DEN, "position-loop denominator b2 (lambda1 cos e + beta1 sin e)"),
-}
+})
 
 # -- sizes and compile flags ------------------------------------------------------------------------
 
@@ -133,7 +135,7 @@ class GainSlot:
 
 
 #: every slot of the gain vector: name -> (index, C type, description)
-GAIN_SLOTS: dict[str, tuple[int, str, str]] = {
+GAIN_SLOTS: Mapping[str, tuple[int, str, str]] = MappingProxyType({
     "a1": (G_A1, "double", "heading-loop gain a1 [1/s] (eq. 11)"),
     "a2": (G_A2, "double", "heading-loop gain a2 [1/s] (eq. 11)"),
     "c1": (G_C1, "double", "slope c1 [1/s] of S1 = c1 e1 + e2 (eq. 18)"),
@@ -164,7 +166,7 @@ GAIN_SLOTS: dict[str, tuple[int, str, str]] = {
     "v_scale": (G_V_SCALE, "double", "scale of v in the heading_velocity inputs [m/s]"),
     "w_scale": (G_W_SCALE, "double", "scale of omega in the heading_velocity inputs [rad/s]"),
     "tlim": (G_TLIM, "double", "known per-wheel actuator limit [N m] (inf: none)"),
-}
+})
 
 _COMMON = {"k_lat": "k_lat_per_m", "steer_max": "steer_max_rad", "den_floor": "den_floor", "tlim": "argument torque_limit_nm (inf if None)"}
 _SMC = {"a1": "a1", "a2": "a2", "c1": "c1", "c2": "c2", "k2": "k2", "eta2": "eta2", "lam1": "lam1",
@@ -178,11 +180,11 @@ _SOSMC = {"a1": "a1", "c1": "c1", "c2": "c2", "lam1": "lam1", "beta1": "beta1", 
           "st_k2_pos": "levant(lipschitz_pos)[1]", "st_k1_head": "levant(lipschitz_head)[0]",
           "st_k2_head": "levant(lipschitz_head)[1]"}
 #: the slots each law fills and where each value comes from (slots not listed are zero)
-_SOURCES: dict[int, dict[str, str]] = {
-    KIND_BHSMC: {**_SMC, **_COMMON, "n_neurons": "=0"},
-    KIND_ABHSMC: {**_SMC, **_COMMON, **_RBF},
-    KIND_SOSMC: {**_SOSMC, **_COMMON, **_RBF},
-}
+_SOURCES: Mapping[int, Mapping[str, str]] = MappingProxyType({
+    KIND_BHSMC: MappingProxyType({**_SMC, **_COMMON, "n_neurons": "=0"}),
+    KIND_ABHSMC: MappingProxyType({**_SMC, **_COMMON, **_RBF}),
+    KIND_SOSMC: MappingProxyType({**_SOSMC, **_COMMON, **_RBF}),
+})
 
 
 def kind_of(controller_id: str) -> int:
