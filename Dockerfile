@@ -16,6 +16,7 @@ RUN pip install --no-cache-dir -c constraints.txt . && pip uninstall -y abhsmc
 
 COPY abhsmc abhsmc
 COPY protocol protocol
+COPY zenohsec zenohsec
 COPY interop interop
 COPY common common
 COPY sim sim

@@ -103,7 +103,7 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from backend.hosts import DEFAULT_ALLOWED_HOSTS, normalise_host_entry
 from protocol.keys import validate_robot_id
-from protocol.zenoh_config import DEFAULT_ENDPOINT, parse_endpoints
+from zenohsec.config import DEFAULT_ENDPOINT, parse_endpoints
 
 DB_FILENAME = "abhsmc.sqlite3"
 
@@ -297,7 +297,7 @@ class Settings(BaseSettings):
     @model_validator(mode="after")
     def _zenoh_consistent(self) -> Settings:
         if self.zenoh_enabled:
-            from protocol.zenoh_config import make_config_dict
+            from zenohsec.config import make_config_dict
 
             make_config_dict(self.zenoh_mode, self.zenoh_listen if self.zenoh_mode == "peer" else [],
                              self.zenoh_connect, security=self.zenoh_security())  # ValueError with the reason
@@ -313,10 +313,10 @@ class Settings(BaseSettings):
         return self
 
     def zenoh_security(self):
-        """The service's :class:`~protocol.zenoh_config.ZenohSecurity`; None when nothing is set.
+        """The service's :class:`~zenohsec.config.ZenohSecurity`; None when nothing is set.
 
         With a users file (peer mode) the session also gets
-        :func:`~protocol.zenoh_config.service_access_control` for the robots it lists (every user but the
+        :func:`~zenohsec.config.service_access_control` for the robots it lists (every user but the
         service's own). In client mode the router enforces the access control (docs/zenoh.md).
 
         Raises
@@ -324,7 +324,7 @@ class Settings(BaseSettings):
         ValueError
             A missing or malformed file, a password without user, a user that is not a robot id.
         """
-        from protocol import zenoh_config as zc
+        from zenohsec import config as zc
 
         password = self.zenoh_password.get_secret_value() if self.zenoh_password is not None else None
         user = self.zenoh_user
@@ -359,8 +359,8 @@ class Settings(BaseSettings):
         return self.data_dir.expanduser().resolve() / DB_FILENAME
 
     def zenoh_config(self):
-        """The :class:`zenoh.Config` for the bridge (:func:`protocol.zenoh_config.make_config`)."""
-        from protocol.zenoh_config import make_config
+        """The :class:`zenoh.Config` for the bridge (:func:`zenohsec.config.make_config`)."""
+        from zenohsec.config import make_config
 
         listen = self.zenoh_listen if self.zenoh_mode == "peer" else []
         return make_config(self.zenoh_mode, listen=listen, connect=self.zenoh_connect, security=self.zenoh_security())

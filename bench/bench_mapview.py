@@ -47,8 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     from backend.maps import REFRESH_S
     from nav.navsim import NavSimulation
     from protocol.messages import OccupancyGrid
-    from protocol.zenoh_config import make_config
     from robot.node import RobotNode
+    from zenohsec.config import make_config
 
     sim = NavSimulation.from_file(args.world, record=False)
     if not sim.mapping:

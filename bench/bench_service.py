@@ -48,7 +48,7 @@ def run_publisher(endpoint: str, n_robots: int, rate_hz: float, seconds: float, 
     import zenoh
 
     from protocol import keys
-    from protocol.zenoh_config import make_config
+    from zenohsec.config import make_config
 
     session = zenoh.open(make_config("peer", connect=[endpoint]))
     pubs = [session.declare_publisher(keys.telemetry(f"bench{i}"), congestion_control=zenoh.CongestionControl.BLOCK, express=EXPRESS)
@@ -161,7 +161,7 @@ def naive_run(rate: float, seconds: float) -> dict:
     from backend.storage import SqliteStorage
     from protocol import keys
     from protocol.messages import Telemetry
-    from protocol.zenoh_config import make_config
+    from zenohsec.config import make_config
 
     with tempfile.TemporaryDirectory() as tmp:
         storage = SqliteStorage(Path(tmp) / "naive.sqlite3")
@@ -257,7 +257,7 @@ def bare_zenoh_latency(seconds: float):
     import zenoh
 
     from protocol import keys
-    from protocol.zenoh_config import make_config
+    from zenohsec.config import make_config
 
     endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
     session = zenoh.open(make_config("peer", listen=[endpoint]))

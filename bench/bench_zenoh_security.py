@@ -10,8 +10,8 @@ Two sessions in this process, a "service" that listens and a "robot" that connec
 * **open**: ``tcp/127.0.0.1`` without credentials (the zero-config default);
 * **tls**: ``tls/127.0.0.1`` with user/password against a users file, no access control;
 * **secured**: ``tls/127.0.0.1`` with user/password against a users file, the service's access control
-  (:func:`protocol.zenoh_config.service_access_control`) and the robot's own
-  (:func:`protocol.zenoh_config.robot_access_control`) — what ``abhsmc serve`` / ``abhsmc robot`` use with
+  (:func:`zenohsec.config.service_access_control`) and the robot's own
+  (:func:`zenohsec.config.robot_access_control`) — what ``abhsmc serve`` / ``abhsmc robot`` use with
   credentials; certificates from ``examples/zenoh/make_credentials.py`` in a temporary directory.
 
 Measured per setting (best of ``--repeat``): the robot puts ``--samples`` telemetry-sized payloads (a real
@@ -41,7 +41,7 @@ SETTINGS = {"open": "open (tcp, no auth)", "tls": "tls + usrpwd, no ACL", "secur
 def _sessions(setting: str, creds: Path):
     import zenoh
 
-    from protocol import zenoh_config as zc
+    from zenohsec import config as zc
 
     if setting == "open":
         endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"

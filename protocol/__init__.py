@@ -9,11 +9,10 @@
   ``GainsCommand``, ``ControllerCommand``, ``CancelCommand``, ``ObstacleCommand`` and the
   ``CommandReply`` answering each. ``msg.to_bytes()`` / ``Model.from_bytes(payload)``;
   ``messages.decode(topic, payload)``; ``messages.TOPIC_MODELS``.
-* :mod:`protocol.zenoh_config` — ``make_config(mode="peer"|"client", listen=[...], connect=[...],
-  multicast_scouting=False) -> zenoh.Config``.
 * :mod:`protocol.examples` — one valid example of each message (docs/protocol.md shows them).
 
-See docs/protocol.md for the full contract.
+See docs/protocol.md for the full contract. The zenoh session's configuration and security (users, TLS,
+access control) are not part of the contract: they live in :mod:`zenohsec`.
 """
 
 from protocol import keys

@@ -18,7 +18,8 @@ import pytest
 
 from tests.conftest import REPO_ROOT
 
-PACKAGES = ("abhsmc", "common", "controller", "planner", "sim", "nav", "study", "robot", "protocol", "interop", "backend")
+PACKAGES = ("abhsmc", "common", "controller", "planner", "sim", "nav", "study", "robot", "protocol", "interop", "backend",
+            "zenohsec")
 LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
 
 
@@ -50,6 +51,8 @@ VIOLATIONS = [
     ("planner/__init__.py", "import fastapi", "algorithm code imports no I/O package"),
     ("controller/gains.py", "import sqlite3", "algorithm code imports no I/O package"),
     ("protocol/__init__.py", "import planner", "protocol imports no project package"),
+    ("protocol/keys.py", "import zenohsec.config", "protocol imports no project package"),
+    ("zenohsec/__init__.py", "import backend", "zenoh security imports only the wire contract"),
     ("sim/__init__.py", "import nav", "sim imports neither nav nor robot"),
     ("backend/__init__.py", "import controller", "the service never loads the simulator or the control law"),
     ("study/__init__.py", "import abhsmc.errors", "only the CLI imports the CLI"),

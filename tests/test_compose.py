@@ -200,7 +200,7 @@ def test_every_mounted_file_is_in_the_repository_or_made_by_the_credentials_scri
 
 
 def test_router_reads_the_secrets_mounted_into_it_and_its_acl_knows_the_robot():
-    from protocol import zenoh_config as zc
+    from zenohsec import config as zc
 
     script = _credentials_script()
     config = _router_config()
@@ -222,7 +222,7 @@ def test_backend_and_robot_zenoh_settings_pass_the_codes_own_checks(tmp_path):
     options are accepted by the same checks that refuse a non-loopback endpoint without credentials or TLS."""
     from abhsmc.commands.robot import robot_security
     from backend.settings import Settings
-    from protocol import zenoh_config as zc
+    from zenohsec import config as zc
 
     script = _credentials_script()
     robot_id = _option(SERVICES["robot"]["command"], "--id")

@@ -64,7 +64,7 @@ class Robot:
     def __init__(self, endpoint: str, robot_id: str = ROBOT):
         import zenoh
 
-        from protocol.zenoh_config import make_config
+        from zenohsec.config import make_config
 
         self.robot_id = robot_id
         self.session = zenoh.open(make_config("peer", connect=[endpoint]))

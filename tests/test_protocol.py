@@ -31,7 +31,7 @@ from protocol.messages import (
     decode,
     expand_telemetry_aliases,
 )
-from protocol.zenoh_config import make_config, make_config_dict, parse_endpoints
+from zenohsec.config import make_config, make_config_dict, parse_endpoints
 
 CONTRACT_FIELDS = (
     "schema_version robot_id seq t_robot_s t_wall_s x_m y_m theta_rad v_mps omega_radps "
@@ -309,8 +309,8 @@ def test_the_contract_imports_neither_side(repo_root):
     import subprocess
     import sys
 
-    code = ("import sys, protocol, protocol.keys, protocol.messages, protocol.zenoh_config, protocol.examples; "
-            "protocol.zenoh_config.make_config('peer'); "
+    code = ("import sys, protocol, protocol.keys, protocol.messages, protocol.examples, zenohsec.config; "
+            "zenohsec.config.make_config('peer'); "
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
             "('backend', 'sim', 'controller', 'planner', 'abhsmc')); "
             "assert not bad, bad")

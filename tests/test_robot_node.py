@@ -36,7 +36,7 @@ from protocol.messages import (  # noqa: E402
     Status,
     Telemetry,
 )
-from protocol.zenoh_config import make_config  # noqa: E402
+from zenohsec.config import make_config  # noqa: E402
 
 WORLD = "examples/worlds/paper_experiment.yaml"
 SPEED = 4.0
@@ -460,7 +460,7 @@ def test_speed_must_be_positive(capsys):
 )
 def test_robot_dials_the_service_default_endpoint_unless_told_otherwise(argv, connect, repo_root, monkeypatch):
     """`abhsmc serve` and `abhsmc robot --world W --id ID`, both with defaults, find each other."""
-    import protocol.zenoh_config as zc
+    import zenohsec.config as zc
     from abhsmc import cli
     from backend.settings import Settings
 

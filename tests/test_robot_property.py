@@ -29,7 +29,7 @@ from support import free_port, wait_for  # noqa: E402
 from controller.specs import gain_specs  # noqa: E402
 from protocol import keys  # noqa: E402
 from protocol.messages import CommandReply, Gains, Status  # noqa: E402
-from protocol.zenoh_config import make_config  # noqa: E402
+from zenohsec.config import make_config  # noqa: E402
 
 RID = "proptest"
 SPEED = 5.0

@@ -48,7 +48,7 @@ class FakeRmwNode:
         import zenoh
         import zenoh.ext as zext
 
-        from protocol.zenoh_config import make_config
+        from zenohsec.config import make_config
 
         self.ns = namespace
         conf = make_config("peer", connect=[endpoint])
@@ -351,7 +351,7 @@ def test_a_map_published_before_the_service_started_arrives(tmp_path):
     import zenoh.ext as zext
     from support import free_port
 
-    from protocol.zenoh_config import make_config
+    from zenohsec.config import make_config
 
     ep = f"tcp/127.0.0.1:{free_port()}"
     conf = make_config("peer", listen=[ep])

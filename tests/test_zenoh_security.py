@@ -31,8 +31,8 @@ zenoh = pytest.importorskip("zenoh")
 from support import free_port, wait_for  # noqa: E402
 
 from protocol import keys  # noqa: E402
-from protocol import zenoh_config as zc  # noqa: E402
 from protocol.messages import CommandReply, ControllerCommand, Status, Telemetry  # noqa: E402
+from zenohsec import config as zc  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 WORLD = "examples/worlds/paper_experiment.yaml"
@@ -81,7 +81,7 @@ def _fake_reply(query) -> None:
 
 
 def test_credentials_script_writes_private_files_that_verify(creds):
-    from protocol.zenoh_config import DEFAULT_SERVICE_USER
+    from zenohsec.config import DEFAULT_SERVICE_USER
 
     names = sorted(p.name for p in creds.iterdir())
     sys.path.insert(0, str(REPO / "examples/zenoh"))

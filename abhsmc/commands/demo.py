@@ -148,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     robot_eps = [f"tcp/127.0.0.1:{p}" for p in zports[1:]]
     ros2_eps = []
     if args.ros2_router:
-        from protocol.zenoh_config import validate_endpoint
+        from zenohsec.config import validate_endpoint
 
         try:
             ros2_eps = [validate_endpoint(args.ros2_router.strip())]

@@ -62,7 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def robot_security(args: argparse.Namespace, environ=None):
-    """The robot's :class:`~protocol.zenoh_config.ZenohSecurity` from its options and the environment.
+    """The robot's :class:`~zenohsec.config.ZenohSecurity` from its options and the environment.
 
     Options win over ``ABHSMC_ZENOH_*`` variables. The user defaults to the robot id once a password is
     set, and must equal it: the access control of the service and of the router give user ``R`` the keys
@@ -75,7 +75,7 @@ def robot_security(args: argparse.Namespace, environ=None):
     """
     import os
 
-    from protocol import zenoh_config as zc
+    from zenohsec import config as zc
 
     env = os.environ if environ is None else environ
 
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
 
     from abhsmc.errors import UserError
     from protocol import keys
-    from protocol.zenoh_config import DEFAULT_ENDPOINT, describe, make_config, make_config_dict
+    from zenohsec.config import DEFAULT_ENDPOINT, describe, make_config, make_config_dict
 
     try:
         keys.validate_robot_id(args.robot_id)

@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"abhsmc serve: answers to Host {app.state.host_policy.describe()} (ABHSMC_ALLOWED_HOSTS)",
           file=sys.stderr)
     if settings.zenoh_enabled:
-        from protocol.zenoh_config import describe, make_config_dict
+        from zenohsec.config import describe, make_config_dict
 
         where = settings.zenoh_listen if settings.zenoh_mode == "peer" else settings.zenoh_connect
         zenoh_settings = make_config_dict(settings.zenoh_mode, settings.zenoh_listen if settings.zenoh_mode == "peer"

@@ -111,7 +111,7 @@ def create(out: Path, robot_ids: Sequence[str], *, service_user: str, hosts: Seq
            force: bool = False) -> list[Path]:
     """Write every file of :func:`output_files` into ``out``; returns their paths."""
     from protocol.keys import validate_robot_id
-    from protocol.zenoh_config import validate_user
+    from zenohsec.config import validate_user
 
     robot_ids = [validate_robot_id(r) for r in robot_ids]
     validate_user(service_user)
@@ -152,14 +152,14 @@ def create(out: Path, robot_ids: Sequence[str], *, service_user: str, hosts: Seq
 
 def router_config_text(robot_ids: Sequence[str], service_user: str) -> str:
     """The router's configuration file for docker-compose.yml (paths of :data:`ROUTER_SECRET_PATHS`)."""
-    from protocol.zenoh_config import router_config
+    from zenohsec.config import router_config
 
     config = router_config(robot_ids, service_user=service_user, **ROUTER_SECRET_PATHS)
     return ROUTER_CONFIG_HEADER + json.dumps(config, indent=2) + "\n"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from protocol.zenoh_config import DEFAULT_SERVICE_USER
+    from zenohsec.config import DEFAULT_SERVICE_USER
 
     parser = argparse.ArgumentParser(prog="make_credentials.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=None,

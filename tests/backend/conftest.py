@@ -134,7 +134,7 @@ class FakeRobot:
     def __init__(self, endpoint: str, robot_id: str = "r1", grid: OccupancyGrid | None = None):
         import zenoh
 
-        from protocol.zenoh_config import make_config
+        from zenohsec.config import make_config
 
         self.robot_id = robot_id
         self.session = zenoh.open(make_config("peer", connect=[endpoint]))

@@ -430,7 +430,7 @@ def test_secure_defaults(monkeypatch):
     assert s.cors_origins == [] and s.max_body_bytes == 1024 * 1024 and s.ws_telemetry_hz == 30.0
     assert s.ingest_rate_hz > 0 and s.retention_days > 0
     assert (s.zenoh_mode, s.zenoh_listen, s.zenoh_connect) == ("peer", ["tcp/127.0.0.1:7447"], [])
-    from protocol.zenoh_config import make_config_dict
+    from zenohsec.config import make_config_dict
 
     assert make_config_dict(s.zenoh_mode, s.zenoh_listen, s.zenoh_connect)["scouting/multicast/enabled"] is False
 

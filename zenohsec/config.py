@@ -18,7 +18,7 @@ peer mode), :func:`robot_access_control` (every robot) and :func:`router_access_
 
 Example
 -------
->>> from protocol.zenoh_config import make_config
+>>> from zenohsec.config import make_config
 >>> cfg = make_config("peer", listen=["tcp/127.0.0.1:7447"])          # the service
 >>> cfg = make_config("peer", connect=["tcp/127.0.0.1:7447"])         # a robot
 """
