@@ -2,7 +2,7 @@
 
 The library raises its own typed errors (an invalid input file is a :class:`common.config.ConfigError`:
 ``WorldConfigError``, ``ScenarioError``, ``MapFormatError``, ...; a database that cannot be used is a
-:class:`backend.storage.StorageUnusable`); :func:`user_error` turns those into a :class:`UserError`, which
+:class:`backend.core.storage.StorageUnusable`); :func:`user_error` turns those into a :class:`UserError`, which
 the CLI prints on one line and exits with.
 
 Exit status of every command: 0 done, 1 failed, 2 bad option, input file or setting,
@@ -39,7 +39,7 @@ def user_error(exc: BaseException) -> UserError | None:
     if isinstance(exc, ConfigError):
         return UserError(str(exc), exit_code=2)
     if type(exc).__name__ == "StorageUnusable":  # the backend is imported only by the commands that use it
-        from backend.storage import StorageUnusable
+        from backend.core.storage import StorageUnusable
 
         if isinstance(exc, StorageUnusable):
             return UserError(str(exc), exit_code=EXIT_DATA_STORE)

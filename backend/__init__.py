@@ -1,20 +1,18 @@
 """The telemetry service (FastAPI + zenoh bridge + SQLite). See docs/service.md for the HTTP/websocket API.
 
-Layout (after FastAPI's full-stack template)
---------------------------------------------
-* ``backend.settings.Settings`` — every setting, environment prefix ``ABHSMC_``; ``settings.db_path``.
-* ``backend.app.create_app(settings=None, storage=None) -> FastAPI`` — the app. Its lifespan starts the
-  parts (:mod:`backend.components`) and makes the Firebase service.
-* Parts, one job each, on ``app.state`` and as ``Annotated`` dependencies in :mod:`backend.deps`:
-  ``hub`` (:mod:`backend.hub`, live fan-out), ``registry`` (:mod:`backend.registry`, robots),
-  ``events`` (:mod:`backend.events`), ``gateway`` (:mod:`backend.gateway`, the zenoh link: commands and
-  map queries through :mod:`backend.bridge`), ``maps`` (:mod:`backend.maps`), ``ingest``
-  (:mod:`backend.ingest`, everything robots send), ``latest`` (:mod:`backend.latest`, newest state),
-  ``writer`` (:mod:`backend.writer`, the one writer thread).
-* ``backend.storage``: ``Storage`` (protocol; plain data out), ``SqliteStorage(path)`` (WAL), ``WriteBatch``.
-* ``backend.auth``: ``IngestAuth``, ``ControlAuth``, ``ViewerAuth`` (``def route(..., _: ControlAuth)``).
-* Routers (:mod:`backend.routers`): ``robots`` (read), ``commands``, ``ingest``, ``ws``; the
-  Firebase-compatible API in :mod:`backend.firebase` (included last: its ``/{path}.json`` catch-all).
-* Errors (``backend.errors``): ``NotFound`` 404, ``RobotRefused`` 409, ``RateLimited`` 429,
-  ``RobotBadReply`` 502, ``ZenohUnavailable`` 503, ``RobotTimeout`` 504 — raise them from routes.
+Layout: a core and adapters
+---------------------------
+* :mod:`backend.core` — settings, auth, storage, ingest, hub, registry, the zenoh gateway, the routers
+  (``robots``, ``commands``, ``ingest``, ``ws``, ``export``), and :class:`backend.core.adapter.Adapter`, the
+  one interface an adapter joins the service through. The core imports no adapter.
+* :mod:`backend.adapters` — ``firebase`` (the Firebase-compatible REST API), ``ros2`` (ROS 2 robots over
+  rmw_zenoh), ``foxglove`` (the Foxglove WebSocket server); each registers its routes and its start-up and
+  shutdown work through ``Adapter``; none imports another.
+* :mod:`backend.app` — ``create_app(settings=None, storage=None, adapters=None) -> FastAPI``: the core with
+  :func:`backend.adapters.default_adapters` (or the adapters given).
+* :mod:`backend.http11` — the HTTP/1.1 server the CLI runs the app under.
+
+Parts, one job each, are on ``app.state`` and are ``Annotated`` dependencies in :mod:`backend.core.deps`.
+Errors (:mod:`backend.core.errors`): ``NotFound`` 404, ``RobotRefused`` 409, ``RateLimited`` 429,
+``RobotBadReply`` 502, ``ZenohUnavailable`` 503, ``RobotTimeout`` 504 — raise them from routes.
 """

@@ -18,7 +18,7 @@ Reported, per revision and summed:
   time of one control step of the same drive (``sim.step``: plant, navigator, TEB, scan matching). The
   ratio says how many control steps one map reply costs; it is paid once per revision, i.e. at most once
   per ``mapping.costmap_period_s`` of robot time (50 control steps at the default 1 s and 50 Hz);
-* revisions per robot second, beside the service's fetch limit (``backend.maps.REFRESH_S``: at most one
+* revisions per robot second, beside the service's fetch limit (``backend.core.maps.REFRESH_S``: at most one
   fetch a second of wall time per robot, whatever the robot's speed).
 """
 
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import zenoh
 
-    from backend.maps import REFRESH_S
+    from backend.core.maps import REFRESH_S
     from nav.navsim import NavSimulation
     from protocol.messages import OccupancyGrid
     from robot.node import RobotNode

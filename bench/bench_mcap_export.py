@@ -3,7 +3,7 @@
 Each case runs in its own process (its peak resident memory, ``ru_maxrss``, is the figure) on a SQLite
 file holding ``N`` samples of one robot:
 
-* ``stream``: what the route and ``abhsmc export`` do: :func:`backend.recording.stored_recording` pages
+* ``stream``: what the route and ``abhsmc export`` do: :func:`backend.core.recording.stored_recording` pages
   through the storage, :func:`interop.mcap_export.iter_recording` yields the file a chunk at a time (the
   bytes are counted and dropped, as a socket would take them);
 * ``peer``: the same file built the obvious way: every row read with ``Storage.telemetry`` into a list
@@ -37,8 +37,8 @@ def _sample(i: int) -> dict:
 
 
 def child(mode: str, db: str) -> None:
-    from backend.recording import stored_recording
-    from backend.storage import TELEMETRY_COLUMNS, SqliteStorage
+    from backend.core.recording import stored_recording
+    from backend.core.storage import TELEMETRY_COLUMNS, SqliteStorage
     from interop.mcap_export import iter_recording, write_recording
 
     st = SqliteStorage(db)
@@ -69,7 +69,7 @@ def main() -> None:
     if args.child:
         child(*args.child)
         return
-    from backend.storage import SqliteStorage
+    from backend.core.storage import SqliteStorage
 
     results: dict[tuple[str, int], dict] = {}
     with tempfile.TemporaryDirectory() as tmp:

@@ -125,7 +125,7 @@ class Service:
         import uvicorn
 
         from backend.app import create_app
-        from backend.settings import Settings
+        from backend.core.settings import Settings
 
         self.endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
         self.port = free_ports(1)[0]
@@ -158,7 +158,7 @@ def naive_run(rate: float, seconds: float) -> dict:
     """The peer: a zenoh callback that validates each sample and INSERTs + COMMITs it on its own."""
     import zenoh
 
-    from backend.storage import SqliteStorage
+    from backend.core.storage import SqliteStorage
     from protocol import keys
     from protocol.messages import Telemetry
     from zenohsec.config import make_config

@@ -100,7 +100,7 @@ def test_backend_command_port_and_healthcheck_agree_with_the_app(tmp_path):
     assert url and int(url.group(1)) == port
 
     from backend.app import create_app
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     env = {k.lower().removeprefix("abhsmc_"): _substitute(str(v)) for k, v in backend["environment"].items()}
     settings = Settings(**env, data_dir=tmp_path, zenoh_enabled=False)
@@ -221,7 +221,7 @@ def test_backend_and_robot_zenoh_settings_pass_the_codes_own_checks(tmp_path):
     """With the secrets the script makes standing in for /run/secrets/, the service's settings and the robot's
     options are accepted by the same checks that refuse a non-loopback endpoint without credentials or TLS."""
     from abhsmc.commands.robot import robot_security
-    from backend.settings import Settings
+    from backend.core.settings import Settings
     from zenohsec import config as zc
 
     script = _credentials_script()

@@ -21,7 +21,7 @@ import httpx
 import pytest
 from support import AppServer, free_port, wait_for
 
-from backend.foxglove import ROBOT_CHANNELS, TF_TOPIC, robot_topic
+from backend.adapters.foxglove.live import ROBOT_CHANNELS, TF_TOPIC, robot_topic
 from protocol import keys
 from protocol.messages import Event, LaserScan, OccupancyGrid, Pose2D, Status, Telemetry
 from protocol.messages import Path as PathMsg
@@ -37,7 +37,7 @@ class Service:
 
     def __init__(self, tmp: Path, **overrides):
         from backend.app import create_app
-        from backend.settings import Settings
+        from backend.core.settings import Settings
 
         self.zenoh_endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.foxglove_port = free_port()
@@ -348,7 +348,7 @@ def test_viewer_token_keeps_it_off_unless_allowed(tmp_path):
 def test_non_loopback_host_needs_the_explicit_setting():
     from pydantic import ValidationError
 
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     with pytest.raises(ValidationError, match="ABHSMC_FOXGLOVE_ALLOW_UNAUTHENTICATED"):
         Settings(foxglove_host="0.0.0.0")
@@ -358,8 +358,8 @@ def test_non_loopback_host_needs_the_explicit_setting():
 
 
 def test_a_failing_listener_never_reaches_the_producer():
-    from backend.hub import Hub
-    from backend.settings import Settings
+    from backend.core.hub import Hub
+    from backend.core.settings import Settings
 
     class Broken:
         def on_telemetry(self, items):
@@ -403,9 +403,9 @@ def test_a_failing_listener_never_reaches_the_producer():
 def test_a_stalled_worker_costs_bounded_memory_and_counts_what_it_drops():
     """With no worker draining (the server not started), the listener holds at most MAX_PENDING_SAMPLES
     samples and counts the rest as dropped, instead of queueing without end."""
-    from backend.foxglove import MAX_PENDING_SAMPLES, FoxgloveLive
-    from backend.hub import Hub
-    from backend.settings import Settings
+    from backend.adapters.foxglove.live import MAX_PENDING_SAMPLES, FoxgloveLive
+    from backend.core.hub import Hub
+    from backend.core.settings import Settings
 
     class Listened:  # a channel a client subscribed to
         def has_sinks(self) -> bool:
@@ -444,7 +444,7 @@ def test_samples_no_client_listens_to_stay_on_the_ingest_thread(service):
 def test_a_stored_robot_has_its_channels_and_stored_map_at_start(tmp_path):
     """A robot only in the database (the service restarted): its channels exist from the start and a
     subscriber gets its stored map and plan, read back from the database."""
-    from backend.storage import SqliteStorage, WriteBatch
+    from backend.core.storage import SqliteStorage, WriteBatch
 
     st = SqliteStorage(tmp_path / "abhsmc.sqlite3")
     b = WriteBatch()

@@ -252,7 +252,7 @@ def test_writer_yields_the_file_in_pieces_while_it_writes():
 class Service:
     def __init__(self, tmp: Path):
         from backend.app import create_app
-        from backend.settings import Settings
+        from backend.core.settings import Settings
 
         self.app = create_app(Settings(data_dir=tmp, ingest_token=INGEST, control_token="control-mcap",
                                        viewer_token=VIEWER, zenoh_enabled=False, retention_days=0,
@@ -272,7 +272,7 @@ N_A, N_B = 2500, 1500
 @pytest.fixture(scope="module")
 def stored(tmp_path_factory):
     """A service holding two runs of robot r1 (ingested over HTTP), its events, map and plan."""
-    from backend.storage import WriteBatch
+    from backend.core.storage import WriteBatch
 
     s = Service(tmp_path_factory.mktemp("mcap"))
     samples = [sample(i, RUN_A) for i in range(N_A)] + [sample(i, RUN_B) for i in range(N_A, N_A + N_B)]
@@ -363,7 +363,7 @@ def test_route_refusals_say_why(stored):
 
 @pytest.fixture(scope="module")
 def data_dir(tmp_path_factory):
-    from backend.storage import SqliteStorage
+    from backend.core.storage import SqliteStorage
 
     d = tmp_path_factory.mktemp("cli")
     st = SqliteStorage(d / "abhsmc.sqlite3")

@@ -19,9 +19,9 @@ PACKAGES = ["abhsmc", "backend", "common", "controller", "interop", "nav", "plan
 
 
 @pytest.mark.parametrize(("module", "name", "good"), [
-    ("backend.firebase.tree", "_ARRAY_INDEX_RE", "12"),
-    ("backend.firebase.tree", "_INT_KEY_RE", "-3"),
-    ("backend.hosts", "_NAME_RE", "robot.local"),
+    ("backend.adapters.firebase.tree", "_ARRAY_INDEX_RE", "12"),
+    ("backend.adapters.firebase.tree", "_INT_KEY_RE", "-3"),
+    ("backend.core.hosts", "_NAME_RE", "robot.local"),
     ("zenohsec.config", "_ENDPOINT_RE", "tcp/127.0.0.1:7447"),
     ("zenohsec.config", "_USER_RE", "robot1"),
     ("interop.rmw_zenoh", "_ROS_TYPE_RE", "nav_msgs/msg/Odometry"),

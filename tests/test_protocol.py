@@ -412,7 +412,7 @@ def test_map_revision_round_trips_in_the_grid_and_the_status():
 
 
 def test_a_robot_id_ending_in_a_newline_is_refused_by_the_service_too():
-    from backend.samples import SampleValidationError, validate_robot_id
+    from backend.core.samples import SampleValidationError, validate_robot_id
 
     validate_robot_id("robot1")
     with pytest.raises(SampleValidationError, match="must match"):

@@ -462,7 +462,7 @@ def test_robot_dials_the_service_default_endpoint_unless_told_otherwise(argv, co
     """`abhsmc serve` and `abhsmc robot --world W --id ID`, both with defaults, find each other."""
     import zenohsec.config as zc
     from abhsmc import cli
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     seen = {}
 

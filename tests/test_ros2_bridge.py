@@ -331,7 +331,7 @@ def test_live_clients_get_ros2_telemetry(served):
 def test_namespace_mapping_setting():
     from pydantic import ValidationError
 
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     s = Settings(ros2_namespaces="/tb3_0=tb3_0, /=ros_robot", zenoh_enabled=True)
     assert s.ros2_namespaces == {"/tb3_0": "tb3_0", "/": "ros_robot"}
@@ -415,7 +415,7 @@ def _goal(gid, stamp_s, status):
     ([_goal(A, 1.0, 1), _goal(C, 2.0, 2)], "following", C),
 ])
 def test_nav_state_of_nav2_goal_states(goals, state, decider):
-    from backend.ros2 import nav_state_of
+    from backend.adapters.ros2.decode import nav_state_of
 
     got, g = nav_state_of(goals)
     assert got == state and (None if g is None else g.goal_id) == decider
@@ -543,7 +543,7 @@ def test_the_service_is_listed_as_a_subscriber_of_the_robots_topics(served):
     server, node = served
     wait_for(lambda: (_drive(node, 1) or True) and server.http.get("/api/robots/tb3_0").status_code == 200,
              20, "the ROS 2 robot to appear")
-    from backend.ros2 import TOPICS
+    from backend.adapters.ros2.decode import TOPICS
 
     def subs():
         replies = node.session.liveliness().get(rz.liveliness_selector(DOMAIN), timeout=5)

@@ -292,8 +292,8 @@ def test_router_config_enforces_the_acl_in_client_mode(creds, tmp_path):
     import argparse
 
     from abhsmc.commands.robot import robot_security
-    from backend.bridge import ZenohBridge
-    from backend.settings import Settings
+    from backend.core.bridge import ZenohBridge
+    from backend.core.settings import Settings
 
     endpoint = f"tls/127.0.0.1:{free_port()}"
     router = zenoh.open(_router_file_config(creds, endpoint))
@@ -340,7 +340,7 @@ def test_router_config_enforces_the_acl_in_client_mode(creds, tmp_path):
         reply = bridge.command("robot1", keys.CMD_CONTROLLER, ControllerCommand(controller_id="bhsmc"), 2.0)
         assert reply.accepted and reply.detail == {"controller_id": "bhsmc"}
         assert len(commands) == 1, "only the service's command reached robot1"
-        from backend.errors import RobotTimeout
+        from backend.core.errors import RobotTimeout
 
         with pytest.raises(RobotTimeout):
             bridge.command("robot3", keys.CMD_CONTROLLER, ControllerCommand(controller_id="bhsmc"), 1.0)
@@ -507,8 +507,8 @@ def test_mutual_tls_listener_refuses_a_robot_without_a_client_certificate(creds)
 def test_service_with_a_wrong_password_keeps_serving_http_and_says_why_zenoh_is_down(creds, tmp_path):
     import asyncio
 
-    from backend.gateway import CommandGateway
-    from backend.settings import Settings
+    from backend.core.gateway import CommandGateway
+    from backend.core.settings import Settings
 
     endpoint = f"tls/127.0.0.1:{free_port()}"
     router = zenoh.open(_router_file_config(creds, endpoint))

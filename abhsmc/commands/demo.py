@@ -100,10 +100,10 @@ def _wait_http(url: str, launcher, service, timeout_s: float) -> None:
 
 def _check_data_store(data_dir) -> None:
     """Open and close the service's database once, so an unusable one is one line and exit status 3
-    before any process starts (:class:`backend.storage.StorageUnusable`)."""
+    before any process starts (:class:`backend.core.storage.StorageUnusable`)."""
     from abhsmc.errors import EXIT_DATA_STORE, UserError
-    from backend.settings import DB_FILENAME
-    from backend.storage import SqliteStorage, StorageUnusable
+    from backend.core.settings import DB_FILENAME
+    from backend.core.storage import SqliteStorage, StorageUnusable
 
     try:
         SqliteStorage(data_dir / DB_FILENAME).close()

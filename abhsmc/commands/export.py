@@ -2,7 +2,7 @@
 robot's stored streams as one MCAP recording (profile ``ros2``; ``ros2 bag play`` and Foxglove open it).
 
 The file holds what ``GET /api/robots/{id}/export.mcap`` serves (topics in :mod:`interop.mcap_export`,
-what the storage keeps in :mod:`backend.recording`). It is written to ``FILE.mcap.part`` and renamed
+what the storage keeps in :mod:`backend.core.recording`). It is written to ``FILE.mcap.part`` and renamed
 when complete, so an interrupted export never leaves a truncated recording under the asked name.
 
 This module also turns a simulated run into the same recording (:func:`write_nav_mcap` for ``abhsmc nav
@@ -52,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from abhsmc.commands._output import ensure_output_file
-    from backend.settings import DB_FILENAME
+    from backend.core.settings import DB_FILENAME
     from protocol.keys import ROBOT_ID_PATTERN
 
     if not re.match(ROBOT_ID_PATTERN, args.robot):
@@ -69,8 +69,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--out {args.out}: give a file name ending in .mcap (what ros2 bag and Foxglove expect)")
     ensure_output_file(args.out)
 
-    from backend.recording import NothingToRecord, stored_recording
-    from backend.storage import SqliteStorage
+    from backend.core.recording import NothingToRecord, stored_recording
+    from backend.core.storage import SqliteStorage
     from interop.mcap_export import RecordingStats, iter_recording
 
     storage = SqliteStorage(db)

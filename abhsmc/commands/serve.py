@@ -18,18 +18,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="data directory (default ./abhsmc-data in the current working directory, env ABHSMC_DATA_DIR)",
     )
     parser.add_argument("--config", default=None,
-                        help="YAML file of settings (names as in backend/settings.py, e.g. zenoh_mode: client)")
+                        help="YAML file of settings (names as in backend/core/settings.py, e.g. zenoh_mode: client)")
     parser.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
 
 
 def config_file_model():
-    """The service config file: every :class:`backend.settings.Settings` field, each optional; unknown keys
+    """The service config file: every :class:`backend.core.settings.Settings` field, each optional; unknown keys
     are errors (:class:`common.config.StrictModel`). The values themselves are validated by ``Settings``."""
     from typing import Any
 
     from pydantic import create_model
 
-    from backend.settings import Settings
+    from backend.core.settings import Settings
     from common.config import StrictModel
 
     return create_model("ServiceConfigFile", __base__=StrictModel,
@@ -68,7 +68,7 @@ def build_settings(args: argparse.Namespace):
     from pydantic import ValidationError
 
     from abhsmc.errors import UserError
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     file_values = load_config_file(args.config) if args.config else {}
     # the environment wins over the file: drop file values the environment sets

@@ -27,7 +27,7 @@ class LiveServer(AppServer):
 
     def __init__(self, tmp: Path, **overrides):
         from backend.app import create_app
-        from backend.settings import Settings
+        from backend.core.settings import Settings
 
         self.zenoh_endpoint = f"tcp/127.0.0.1:{free_port()}"
         values = dict(data_dir=tmp, ingest_token=INGEST, control_token=CONTROL,
@@ -41,7 +41,7 @@ class LiveServer(AppServer):
 
     @property
     def parts(self):
-        """The app's :class:`backend.components.Components`."""
+        """The app's :class:`backend.core.components.Components`."""
         return self.app.state.components
 
     def control(self) -> dict[str, str]:

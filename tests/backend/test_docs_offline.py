@@ -8,8 +8,9 @@ from pathlib import Path
 
 from fastapi.testclient import TestClient
 
-from backend.app import create_app, docs_static_dir
-from backend.settings import Settings
+from backend.app import create_app
+from backend.core.factory import docs_static_dir
+from backend.core.settings import Settings
 
 
 def _asset_urls(html: str) -> list[str]:

@@ -1,5 +1,5 @@
 """Property tests of the Firebase REST API on the real server: no 5xx for any input, and what a GET
-returns after a successful write is what the pure engine (backend.firebase.tree) predicts."""
+returns after a successful write is what the pure engine (backend.adapters.firebase.tree) predicts."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_firebase_rest import TOKEN, make_app
 
-from backend.firebase import tree as T
+from backend.adapters.firebase import tree as T
 
 keys = st.text(alphabet=st.characters(codec="utf-8", exclude_categories=("Cs",)), min_size=0, max_size=6)
 safe_keys = st.text(alphabet="abcxyz019_-", min_size=1, max_size=4)

@@ -112,7 +112,7 @@ def test_a_watcher_that_never_reads_does_not_block_writers(server, client):
 
 
 def test_a_failing_watcher_is_dropped_and_the_write_is_answered(server, client):
-    from backend.firebase.service import Listener
+    from backend.adapters.firebase.service import Listener
 
     class Broken(Listener):
         def offer(self, payload: bytes) -> None:

@@ -14,7 +14,7 @@ import pytest
 from conftest import AppServer as LiveServer
 from conftest import EspClient
 
-from backend.firebase.pushid import PUSH_CHARS, decode_timestamp
+from backend.adapters.firebase.pushid import PUSH_CHARS, decode_timestamp
 
 TOKEN = "fb-test-token"
 
@@ -22,7 +22,7 @@ TOKEN = "fb-test-token"
 def make_app(data_dir, keepalive_s=30.0, **overrides):
     """The real service app (zenoh off) on a data directory; the Firebase keep-alive shortened for tests."""
     from backend.app import create_app
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     settings = Settings(data_dir=data_dir, zenoh_enabled=False, ingest_token=TOKEN, control_token="control",
                         retention_days=0, firebase_keepalive_s=keepalive_s, **overrides)
@@ -31,7 +31,7 @@ def make_app(data_dir, keepalive_s=30.0, **overrides):
 
 def stored_samples(db_path):
     """(robot_id, sample) of the telemetry rows the Firebase path stored, oldest first."""
-    from backend.storage import TELEMETRY_COLUMNS
+    from backend.core.storage import TELEMETRY_COLUMNS
 
     conn = sqlite3.connect(db_path)
     try:

@@ -7,10 +7,10 @@ import sqlite3
 
 import pytest
 
-from backend.firebase import store as S
-from backend.firebase.service import CommitFailed, FirebaseService
-from backend.firebase.wiring import StorageCommitBackend
-from backend.storage import SqliteStorage
+from backend.adapters.firebase import store as S
+from backend.adapters.firebase.service import CommitFailed, FirebaseService
+from backend.adapters.firebase.wiring import StorageCommitBackend
+from backend.core.storage import SqliteStorage
 
 
 class FlakyBackend(StorageCommitBackend):

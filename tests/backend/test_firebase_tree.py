@@ -6,8 +6,8 @@ import random
 
 import pytest
 
-from backend.firebase import tree as T
-from backend.firebase.pushid import PUSH_CHARS, PushIdGenerator, decode_timestamp, encode_timestamp
+from backend.adapters.firebase import tree as T
+from backend.adapters.firebase.pushid import PUSH_CHARS, PushIdGenerator, decode_timestamp, encode_timestamp
 
 NOW_MS = 1_700_000_000_123
 

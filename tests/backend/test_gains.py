@@ -135,7 +135,7 @@ def test_a_gains_request_loads_no_law_in_the_service(tmp_path):
 import json, sys, tempfile
 from fastapi.testclient import TestClient
 from backend.app import create_app
-from backend.settings import Settings
+from backend.core.settings import Settings
 
 app = create_app(Settings(data_dir=tempfile.mkdtemp(), zenoh_enabled=False, retention_days=0))
 with TestClient(app, base_url="http://localhost") as c:

@@ -1,4 +1,4 @@
-"""The service's names and page origins (backend/hosts.py): a request under a foreign ``Host`` (DNS
+"""The service's names and page origins (backend/core/hosts.py): a request under a foreign ``Host`` (DNS
 rebinding) gets 400 naming the setting, on every route and the websocket, and stores nothing; a web page
 of another site cannot open ``/ws`` (close 4403) or a Firebase event stream (403); programs without an
 ``Origin`` (firmware, curl) and the service's own pages can. Against a real uvicorn server."""
@@ -15,7 +15,7 @@ from pydantic import ValidationError
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import connect
 
-from backend.hosts import CLOSE_FORBIDDEN_ORIGIN, SETTING, HostPolicy, host_of, normalise_host_entry
+from backend.core.hosts import CLOSE_FORBIDDEN_ORIGIN, SETTING, HostPolicy, host_of, normalise_host_entry
 
 # ----------------------------------------------------------------------------- parsing and rules
 
@@ -91,7 +91,7 @@ def test_policy_rules():
 
 
 def test_setting_from_the_environment(monkeypatch, tmp_path):
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     monkeypatch.setenv("ABHSMC_ALLOWED_HOSTS", "robots.lab, 192.168.1.10,[fe80::2]")
     s = Settings(data_dir=tmp_path)
@@ -111,7 +111,7 @@ def test_setting_from_the_environment(monkeypatch, tmp_path):
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
     from backend.app import create_app
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     settings = Settings(data_dir=tmp_path_factory.mktemp("hosts"), zenoh_enabled=False, ingest_token=INGEST,
                         control_token="ctl", retention_days=0, allowed_hosts="localhost,127.0.0.1,::1,robots.lab")
@@ -229,7 +229,7 @@ def test_event_stream_origin(server):
 def test_bound_to_every_interface_any_address_is_served(tmp_path):
     """With ABHSMC_HOST=0.0.0.0 (the container) robots on the LAN reach the service by address."""
     from backend.app import create_app
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     app = create_app(Settings(data_dir=tmp_path, zenoh_enabled=False, host="0.0.0.0", retention_days=0))
     with AppServer(app) as srv:

@@ -11,14 +11,14 @@ import pytest
 from conftest import AppServer as LiveServer
 from conftest import EspClient
 
-from backend.samples import SampleValidationError, parse_samples
+from backend.core.samples import SampleValidationError, parse_samples
 
 TOKEN = "ingest-test-token"
 
 
 def make_app(data_dir, **overrides):
     from backend.app import create_app
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     kw = {"data_dir": data_dir, "zenoh_enabled": False, "ingest_token": TOKEN, "control_token": "control",
           "retention_days": 0, **overrides}
@@ -26,7 +26,7 @@ def make_app(data_dir, **overrides):
 
 
 def rows(db, robot_id):
-    from backend.storage import TELEMETRY_COLUMNS
+    from backend.core.storage import TELEMETRY_COLUMNS
 
     conn = sqlite3.connect(db)
     try:

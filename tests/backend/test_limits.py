@@ -110,7 +110,7 @@ def test_never_reading_websocket_queue_stays_under_its_byte_bound(tmp_path):
 
 def test_second_subscribe_replaces_the_pending_snapshot():
     """The outbox alone: a snapshot not sent yet is replaced by the next subscribe's, not added to."""
-    from backend.hub import Client
+    from backend.core.hub import Client
 
     settings = SimpleNamespace(ws_queue=16, ws_queue_bytes=10_000, ws_telemetry_hz=0.0, ws_overflow_s=1.0)
     c = Client(SimpleNamespace(settings=settings, loop=None), send_text=None, client_id=1)
@@ -208,7 +208,7 @@ def test_event_stream_over_the_cap_gets_503_with_retry_after(tmp_path):
 def test_event_stream_queue_is_bounded_in_bytes_then_cancelled():
     """The listener alone: events beyond stream_queue_bytes cancel the stream with the reason; the
     first snapshot is never counted against the bound."""
-    from backend.firebase.service import Listener, sse_event
+    from backend.adapters.firebase.service import Listener, sse_event
 
     lst = Listener(("x",), max_bytes=64 * 1024)
     lst.first = sse_event("put", {"path": "/", "data": "s" * 100_000})
@@ -408,8 +408,8 @@ def test_a_sample_in_the_catch_up_and_in_a_queued_fan_out_is_sent_once():
     fan-out queued on the loop, delivered after the release: each must reach the client once."""
     import asyncio
 
-    from backend.hub import Client, Hub
-    from backend.settings import Settings
+    from backend.core.hub import Client, Hub
+    from backend.core.settings import Settings
 
     loop = asyncio.new_event_loop()
     try:

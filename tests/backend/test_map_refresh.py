@@ -16,7 +16,7 @@ from support import wait_for
 from test_service_ws import _recv_until
 from websockets.sync.client import connect
 
-from backend.maps import REFRESH_CPU_FACTOR, REFRESH_S
+from backend.core.maps import REFRESH_CPU_FACTOR, REFRESH_S
 from protocol.messages import OccupancyGrid, Pose2D, Status
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-import backend.ratelimit as R
+import backend.core.ratelimit as R
 
 
 class Clock:

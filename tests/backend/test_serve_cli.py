@@ -119,6 +119,6 @@ def test_serve_user_errors(tmp_path, repo_root):
 
 
 def test_backend_does_not_import_the_simulator(repo_root):
-    code = ("import sys, backend.app, backend.bridge, backend.routers.commands; "
+    code = ("import sys, backend.app, backend.core.bridge, backend.core.routers.commands; "
             "assert not any(m == 'sim' or m.startswith('sim.') for m in sys.modules), 'sim imported'")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=repo_root, timeout=60)

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from backend.components import Components
-from backend.ingest import single_flat_object as _single_flat_object
-from backend.settings import Settings
-from backend.storage import SqliteStorage
+from backend.core.components import Components
+from backend.core.ingest import single_flat_object as _single_flat_object
+from backend.core.settings import Settings
+from backend.core.storage import SqliteStorage
 
 
 @pytest.fixture

@@ -11,18 +11,18 @@ from types import SimpleNamespace
 from fastapi.params import Depends
 from fastapi.testclient import TestClient
 
-import backend.deps as deps
+import backend.core.deps as deps
 from backend.app import create_app
-from backend.bridge import ZenohBridge
-from backend.gateway import CommandGateway
-from backend.hub import Hub
-from backend.ingest import Ingest
-from backend.latest import LatestState
-from backend.maps import MapCache
-from backend.registry import RobotRegistry
-from backend.settings import Settings
+from backend.core.bridge import ZenohBridge
+from backend.core.gateway import CommandGateway
+from backend.core.hub import Hub
+from backend.core.ingest import Ingest
+from backend.core.latest import LatestState
+from backend.core.maps import MapCache
+from backend.core.registry import RobotRegistry
+from backend.core.settings import Settings
 
-BACKEND = Path(deps.__file__).resolve().parent
+BACKEND = Path(deps.__file__).resolve().parents[1]
 
 # the parts with one job each: (dependency, the part's class, where the app keeps it)
 PARTS = [
@@ -69,7 +69,7 @@ def _backend_imports(path: Path) -> set[str]:
 
 
 def test_the_bridge_gets_a_callback_and_imports_no_part_of_the_service():
-    assert _backend_imports(BACKEND / "bridge.py") == {"backend.errors", "backend.settings"}
+    assert _backend_imports(BACKEND / "core" / "bridge.py") == {"backend.core.errors", "backend.core.settings"}
     import inspect
 
     assert list(inspect.signature(ZenohBridge).parameters) == ["settings", "on_batch"]
@@ -88,7 +88,7 @@ def test_the_firebase_service_is_made_in_the_lifespan_from_settings(tmp_path):
         fb = app.state.firebase
         assert (fb.keepalive_s, fb.max_pushes, fb.stream_queue_bytes, fb.max_streams) == (7.5, 123, 65_536, 9)
     # and no module of the Firebase package keeps a lock or settings of its own at module level
-    for path in sorted((BACKEND / "firebase").glob("*.py")):
+    for path in sorted((BACKEND / "adapters" / "firebase").glob("*.py")):
         for node in ast.parse(path.read_text(encoding="utf-8")).body:
             if isinstance(node, ast.Assign | ast.AnnAssign) and isinstance(node.value, ast.Call):
                 called = ast.unparse(node.value.func)

@@ -370,7 +370,7 @@ def test_token_in_url_refused_on_every_route(live):
 
 
 def test_ingest_rate_limit(tmp_path):
-    from backend.errors import RateLimited
+    from backend.core.errors import RateLimited
 
     srv = LiveServer(tmp_path, zenoh_enabled=False, ingest_rate_hz=10, ingest_burst=5)
     try:
@@ -394,7 +394,7 @@ def test_cors_off_by_default_and_on_for_listed_origins(tmp_path):
     from fastapi.testclient import TestClient
 
     from backend.app import create_app
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     def preflight(client, origin):
         return client.options("/api/robots/r1/goal", headers={
@@ -420,7 +420,7 @@ def test_secure_defaults(monkeypatch):
     import os
     from pathlib import Path
 
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     for k in list(os.environ):
         if k.startswith("ABHSMC_"):

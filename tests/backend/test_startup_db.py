@@ -17,8 +17,8 @@ import pytest
 from support import free_port
 
 from abhsmc.errors import EXIT_DATA_STORE
-from backend.settings import DB_FILENAME
-from backend.storage import SqliteStorage, StorageUnusable
+from backend.core.settings import DB_FILENAME
+from backend.core.storage import SqliteStorage, StorageUnusable
 
 ROOT = os.geteuid() == 0
 #: run as root without the permission-bypassing capabilities
@@ -143,7 +143,7 @@ def test_a_database_in_use_is_told_apart_from_a_corrupt_one(tmp_path):
     """The classification of SQLite's "locked" error (another service on the same data directory)."""
     import sqlite3
 
-    from backend.storage import unusable_reason
+    from backend.core.storage import unusable_reason
 
     err = unusable_reason(tmp_path / DB_FILENAME, sqlite3.OperationalError("database is locked"))
     assert err.problem == "locked" and "another process" in str(err) and "not a usable" not in str(err)

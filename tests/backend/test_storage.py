@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from backend.downsample import minmax_downsample
-from backend.storage import TELEMETRY_COLUMNS, SqliteStorage, Storage, WriteBatch
-from backend.writer import BatchWriter
+from backend.core.downsample import minmax_downsample
+from backend.core.storage import TELEMETRY_COLUMNS, SqliteStorage, Storage, WriteBatch
+from backend.core.writer import BatchWriter
 from protocol.messages import TELEMETRY_FIELDS
 
 

@@ -1,0 +1,96 @@
+"""Glue between the Firebase service and the application (storage, ingest, settings, tokens).
+
+:func:`make_firebase_service` builds the app's :class:`~backend.adapters.firebase.service.FirebaseService`
+from :class:`~backend.core.settings.Settings`, over the application's storage
+(:class:`StorageCommitBackend`); the app's lifespan calls it and keeps the result on
+``app.state.firebase``.
+"""
+
+from __future__ import annotations
+
+import hmac
+import time
+from typing import Any
+
+from fastapi import HTTPException, Request
+
+from backend.adapters.firebase import store as S
+from backend.adapters.firebase import tree as T
+from backend.adapters.firebase.service import FirebaseService
+from backend.core.auth import check_token
+from backend.core.ingest import Ingest
+from backend.core.settings import Settings
+from backend.core.storage import Storage, WriteBatch
+
+
+class StorageCommitBackend:
+    """Adapter over the service's :class:`backend.core.storage.SqliteStorage` (same database file).
+
+    The tree rows, the telemetry rows and the ``robots`` upsert of one write go into one
+    ``storage.transaction()`` — committed together or not at all.
+    """
+
+    def __init__(self, storage: Any) -> None:
+        self.storage = storage
+        storage.register_schema(S.SCHEMA_SQL + ";")
+
+    def load_tree(self) -> T.Node | None:
+        return S.tree_from_rows(self.storage.query(S.LOAD_SQL))
+
+    def commit(self, updates: list[T.Update], samples: list[tuple[str, Any]]) -> None:
+        now = time.time()
+        with self.storage.transaction() as tx:
+            S.write_updates(tx, updates)
+            if samples:
+                batch = WriteBatch()
+                for rid, sample in samples:
+                    batch.telemetry.append(("firebase", now, {**sample.model_dump(exclude_none=True), "robot_id": rid}))
+                    batch.touch(rid, "real", "firebase", now)
+                tx.write_batch(batch)
+
+
+def make_firebase_service(settings: Settings, storage: Storage, ingest: Ingest) -> FirebaseService:
+    """The app's Firebase service: tree and telemetry in ``storage``, telemetry published through ``ingest``
+    (robot registry and live clients) and rate limited by the robot's ingest limit."""
+
+    def publish(samples: list[tuple[str, Any]]) -> None:
+        ingest.committed_elsewhere(samples, "firebase", "real")
+
+    def admit(samples: list[tuple[str, Any]]) -> None:
+        counts: dict[str, int] = {}
+        for rid, _ in samples:
+            counts[rid] = counts.get(rid, 0) + 1
+        for rid, n in counts.items():
+            ingest.admit(rid, n)
+
+    return FirebaseService(StorageCommitBackend(storage), publish=publish, admit=admit,
+                           keepalive_s=settings.firebase_keepalive_s, max_pushes=settings.firebase_max_pushes,
+                           stream_queue_bytes=settings.stream_queue_bytes, max_streams=settings.max_streams)
+
+
+def _matches(token: str | None, secret: Any) -> bool:
+    if secret is None:
+        return True
+    expected = secret.get_secret_value() if hasattr(secret, "get_secret_value") else str(secret)
+    return token is not None and hmac.compare_digest(token.encode("utf-8", "surrogatepass"), expected.encode())
+
+
+def authorized(request: Request, write: bool) -> bool:
+    """Writes need the ingest token (``?auth=`` or Bearer, :func:`backend.core.auth.check_token`); reads are
+    open unless a viewer token is set, then the viewer, control or ingest token is accepted."""
+    settings = request.app.state.settings
+    roles = ("ingest",) if write else ("viewer",)
+    if not write:
+        if getattr(settings, "viewer_token", None) is None:
+            return True
+        if getattr(settings, "ingest_token", None) is not None:
+            roles = ("viewer", "ingest")
+        if _matches(request.query_params.get("auth"), settings.viewer_token):
+            return True
+    for role in roles:
+        try:
+            check_token(role, settings, request.headers, request.query_params)
+            return True
+        except HTTPException:
+            continue
+    return False

@@ -1,0 +1,505 @@
+"""The ROS 2 bridge: robots running ROS 2 with rmw_zenoh appear on the dashboard, with no code on them.
+
+It joins the ROS 2 graph on the service's own zenoh session (:class:`backend.core.bridge.ZenohBridge`) the
+way an rmw_zenoh node does (:mod:`interop.rmw_zenoh`), decodes the standard messages in CDR
+(:mod:`interop.ros2msg`) and turns them into ours with the pure functions of
+:mod:`backend.adapters.ros2.decode`; goals and cancels go out through :mod:`backend.adapters.ros2.nav2`:
+
+==============  ============================  ================================================
+topic           type                          becomes
+==============  ============================  ================================================
+``odom``        ``nav_msgs/msg/Odometry``     telemetry: x, y, theta (map frame when ``tf``
+                                              gives map -> odom), v, omega; stored at
+                                              ``ABHSMC_ROS2_TELEMETRY_HZ``
+``cmd_vel``     ``geometry_msgs/msg/Twist``   the reference v_r, omega_r of the next telemetry
+                                              sample, with e_v = v - v_r, e_omega = omega - omega_r
+``scan``        ``sensor_msgs/msg/LaserScan`` the robot's scan (``ABHSMC_ROS2_SCAN_HZ``)
+``map``         ``nav_msgs/msg/OccupancyGrid`` the robot's map (stored when it changes)
+``plan``        ``nav_msgs/msg/Path``         the global plan (Nav2's planner server)
+``local_plan``  ``nav_msgs/msg/Path``         the local plan (Nav2's controller server)
+``tf``          ``tf2_msgs/msg/TFMessage``    map -> odom, to put odometry and local plans in
+                                              the map frame; base -> laser, to draw scans from
+                                              the laser's pose
+``tf_static``   ``tf2_msgs/msg/TFMessage``    the fixed frames (base_link -> laser)
+==============  ============================  ================================================
+
+and of Nav2's ``navigate_to_pose`` action:
+
+``navigate_to_pose/_action/status`` (``action_msgs/msg/GoalStatusArray``)
+    the robot's ``nav_state`` (:func:`~backend.adapters.ros2.decode.nav_state_of`): a status message on each change, with a
+    ``nav_state`` event on each transition; also in the telemetry's ``nav_state``
+``navigate_to_pose/_action/feedback`` (``nav2_msgs/action/NavigateToPose_FeedbackMessage``)
+    ``distance_remaining`` of the running goal, as the telemetry's ``distance_to_goal_m``
+
+The service appears in the ROS graph as node ``abhsmc_service``: a subscription token (``MS``) per topic
+above and watched namespace, declared as rmw_zenoh declares its subscriptions, so ``ros2 topic info``
+lists it.
+
+A robot is a ROS namespace (``/tb3_0``; the root namespace ``/`` is one robot), mapped to a robot id
+by ``ABHSMC_ROS2_NAMESPACES`` or, when that is empty, automatically (``/tb3_0`` -> ``tb3_0``, ``/``
+-> ``ABHSMC_ROS2_ROOT_ROBOT_ID``) for every namespace that publishes odometry. Such a robot is ``kind: real``, ``source: ros2`` and is stored and
+streamed like any other (:class:`backend.core.ingest.Ingest`).
+
+Goals go back as Nav2 expects them: a ``geometry_msgs/msg/PoseStamped`` (frame ``map``, stamp now)
+on the namespace's ``goal_pose``, from a publisher whose liveliness token ROS tools see. Cancel calls
+the ``cancel_goal`` service of Nav2's ``navigate_to_pose`` action (every goal of it). Gains, controller
+switching and obstacles are refused with the reason.
+
+Every sample that cannot be used — a key that is not rmw_zenoh's, a namespace without a robot id,
+the wrong message type on a topic, a missing or garbage attachment, CDR that does not decode, values
+our shapes refuse — is counted by reason (:meth:`Ros2Bridge.stats`, in ``GET /api/stats``) and logged
+once per topic; the bridge carries on.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from backend.adapters.ros2 import decode as D
+from backend.adapters.ros2.decode import NAV_STATUS, SOURCE, TOPICS, RobotState
+from backend.adapters.ros2.nav2 import Nav2Client
+from backend.core.events import EventLog
+from backend.core.ingest import Ingest
+from backend.core.registry import RobotRegistry
+from backend.core.settings import Settings
+from backend.core.storage import WriteBatch
+from interop import rmw_zenoh as rz
+from interop import ros2msg as rm
+from protocol import keys
+from protocol.messages import CommandReply, GoalCommand, Message
+
+log = logging.getLogger("abhsmc.ros2")
+
+#: topics whose publishers are transient local (Nav2's map_server publishes the map once, a static
+#: transform publisher its transforms once, an action server its newest status): their subscriber asks
+#: the publishers' caches for the newest sample, as rmw_zenoh's transient-local subscriptions do with
+#: zenoh's advanced publisher/subscriber
+TRANSIENT_LOCAL = ("map", "tf_static", NAV_STATUS)
+#: the QoS each subscription announces in its liveliness token (what the usual ROS subscriber of the
+#: topic asks for); the default profile for the others
+SUBSCRIPTION_QOS: dict[str, rz.Qos] = {
+    "scan": rz.QOS_SENSOR_DATA,
+    "map": rz.QOS_LATCHED,
+    "tf": rz.QOS_TF,
+    "tf_static": rz.QOS_TF_STATIC,
+    NAV_STATUS: rz.QOS_LATCHED,
+}
+#: samples waiting for the bridge's thread; more are dropped and counted (bounded memory)
+QUEUE_CAPACITY = 4_096
+#: bytes of payload waiting for the bridge's thread at most [bytes]
+QUEUE_MAX_BYTES = 64 * 1024 * 1024
+#: robots the automatic mode creates at most (each namespace with odometry is one)
+MAX_AUTO_ROBOTS = 256
+#: data keys whose parse (topic, namespace, type) is remembered; past that, keys are parsed every time
+MAX_ROUTES = 10_000
+#: liveliness entities remembered for diagnostics
+MAX_ENTITIES = 4_096
+#: the node name the service appears under in the ROS graph
+NODE_NAME = "abhsmc_service"
+
+
+@dataclass
+class _Robot(RobotState):
+    """A robot's decoding state and the zenoh entities declared for it."""
+
+    goal_pub: Any = None
+    goal_token: Any = None
+    goal_seq: int = 0
+    goal_gid: bytes = b""
+    cancel_token: Any = None
+    cancel_seq: int = 0
+    cancel_gid: bytes = b""
+    sub_tokens: list = field(default_factory=list)
+
+
+class Ros2Bridge:
+    """Subscribes to the ROS 2 topics of every watched namespace and publishes goals.
+
+    Parameters
+    ----------
+    settings : Settings
+        ``ros2_*`` settings (domain, namespaces, rates).
+    ingest : Ingest
+        Where decoded messages go (storage, live clients).
+    registry : RobotRegistry
+        Robots known to the service.
+    events : EventLog
+        A newly seen ROS 2 robot is noted as an event.
+    """
+
+    def __init__(self, settings: Settings, ingest: Ingest, registry: RobotRegistry, events: EventLog):
+        self.settings = settings
+        self.ingest = ingest
+        self.registry = registry
+        self.events = events
+        self.domain_id = settings.ros2_domain_id
+        self.session = None
+        self._nav2: Nav2Client | None = None
+        self._subs: list = []
+        self._tokens: list = []
+        self._q: queue.Queue = queue.Queue(QUEUE_CAPACITY)
+        self._q_bytes = 0
+        self._q_lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._robots: dict[str, _Robot] = {}  # by namespace
+        self._by_id: dict[str, _Robot] = {}
+        for ns, rid in settings.ros2_namespaces.items():
+            self._add_robot(ns, rid)
+        self._entity_ids = itertools.count(1)
+        self._token_q: queue.SimpleQueue[_Robot] = queue.SimpleQueue()  # robots whose tokens are to declare
+        self._routes: dict[str, tuple[rz.TopicKey, str, str] | None] = {}  # key -> (parsed, topic name, namespace)
+        self._zid = ""
+        self.counts: dict[str, int] = {k: 0 for k in (
+            "received", "accepted", "rate_skipped", "unchanged", "queue_full", "too_large", "bad_key", "unmapped",
+            "wrong_type", "bad_attachment", "bad_cdr", "invalid", "bad_token")}
+        self.last_errors: dict[str, str] = {}
+        self._diag_lock = threading.Lock()  # last_errors, _logged and entities change on two threads
+        self._logged: set[tuple[str, str]] = set()
+        self.entities: dict[str, rz.Entity] = {}
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self, session) -> None:
+        """Subscribe on ``session`` (the service's zenoh session) and announce the service's node."""
+        self.session = session
+        self._zid = str(session.info.zid())
+        self._nav2 = Nav2Client(session, self.domain_id, self._zid, NODE_NAME, self._entity_ids, self._lock)
+        import zenoh.ext
+
+        for name in TOPICS:
+            sel = rz.topic_selector(self.domain_id, name)
+            if name in TRANSIENT_LOCAL:
+                # late joining: the newest sample cached by a transient-local publisher (map_server's map)
+                self._subs.append(zenoh.ext.declare_advanced_subscriber(
+                    session, sel, self._on_sample,
+                    history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1)))
+            else:
+                self._subs.append(session.declare_subscriber(sel, self._on_sample))
+        self._subs.append(session.liveliness().declare_subscriber(
+            rz.liveliness_selector(self.domain_id), self._on_token, history=True))
+        self._tokens.append(session.liveliness().declare_token(
+            rz.node_token(self.domain_id, self._zid, 0, "/", NODE_NAME)))
+        with self._lock:
+            robots = list(self._robots.values())
+        for r in robots:
+            self._token_q.put(r)
+        self._declare_pending_tokens()
+        self._thread = threading.Thread(target=self._run, name="abhsmc-ros2", daemon=True)
+        self._thread.start()
+        log.info("ROS 2 bridge up (domain %d, namespaces %s)", self.domain_id,
+                 self.settings.ros2_namespaces or "automatic")
+
+    def close(self) -> None:
+        self._stop.set()
+        with self._lock:
+            robots = list(self._robots.values())
+        for obj in [*self._subs, *self._tokens, *[r.goal_pub for r in robots], *[r.goal_token for r in robots],
+                    *[r.cancel_token for r in robots], *[t for r in robots for t in r.sub_tokens]]:
+            if obj is None:
+                continue
+            try:
+                obj.undeclare()
+            except Exception:  # the session is closing already
+                pass
+        self._subs, self._tokens = [], []
+        if self._thread is not None:
+            self._thread.join(2.0)
+            self._thread = None
+
+    # ------------------------------------------------------------------ robots
+    def _add_robot(self, namespace: str, robot_id: str) -> _Robot:
+        r = _Robot(robot_id, namespace)
+        self._robots[namespace] = r
+        self._by_id[robot_id] = r
+        if self.session is not None:
+            self._token_q.put(r)  # declared on the bridge's thread, not in a zenoh callback
+        return r
+
+    def _declare_pending_tokens(self) -> None:
+        """Declare the subscription tokens (``MS``) of robots added since the last call, one per topic."""
+        while True:
+            try:
+                r = self._token_q.get_nowait()
+            except queue.Empty:
+                return
+            if r.sub_tokens or self.session is None:
+                continue
+            for name, typ in TOPICS.items():
+                thash = rm.type_hash(typ) if typ in rm.TYPES else rz.NO_TYPE_HASH
+                tok = rz.endpoint_token(self.domain_id, self._zid, 0, next(self._entity_ids), "MS", "/", NODE_NAME,
+                                        rz.join_name(r.namespace, name), typ, thash,
+                                        SUBSCRIPTION_QOS.get(name, rz.Qos()))
+                try:
+                    r.sub_tokens.append(self.session.liveliness().declare_token(tok))
+                except Exception as exc:  # the session is closing
+                    log.warning("subscription token %s not declared: %s", tok, exc)
+                    return
+
+    def _robot_for(self, namespace: str, create: bool = False) -> _Robot | None:
+        """The robot of a namespace; in automatic mode a new namespace becomes a robot if ``create``
+        (its odometry was seen: a shared ``/tf`` or ``/map`` alone makes no robot)."""
+        with self._lock:
+            r = self._robots.get(namespace)
+            if r is not None or self.settings.ros2_namespaces or not create:
+                return r
+            rid = (self.settings.ros2_root_robot_id if namespace == "/"
+                   else namespace.strip("/").replace("/", "_"))
+            try:
+                keys.validate_robot_id(rid)
+            except ValueError:
+                return None
+            if rid in self._by_id or len(self._by_id) >= MAX_AUTO_ROBOTS:
+                return None  # e.g. /a/b and /a_b: the first keeps the id
+            return self._add_robot(namespace, rid)
+
+    def owns(self, robot_id: str) -> bool:
+        """True if ``robot_id`` is a ROS 2 robot of this bridge (configured or seen)."""
+        with self._lock:
+            return robot_id in self._by_id
+
+    def namespace_of(self, robot_id: str) -> str | None:
+        with self._lock:
+            r = self._by_id.get(robot_id)
+        return None if r is None else r.namespace
+
+    def _seen(self, r: _Robot, now: float) -> None:
+        if not self.registry.known(r.robot_id):
+            # the robot's row is written as a real robot before anything else of it
+            batch = WriteBatch()
+            batch.touch(r.robot_id, "real", SOURCE, now)
+            self.ingest.writer.submit(batch)
+            self.registry.seen(r.robot_id, SOURCE, "real", now)
+            self.events.add(r.robot_id, "ros2_robot", {"namespace": r.namespace, "domain_id": self.domain_id},
+                            None, "service")
+        else:
+            self.registry.seen(r.robot_id, SOURCE, "real", now)
+
+    # ------------------------------------------------------------------ receiving
+    def _on_sample(self, sample) -> None:
+        """zenoh callback: queue the raw sample (decoding happens on the bridge's thread)."""
+        self.counts["received"] += 1
+        key = str(sample.key_expr)
+        if len(sample.payload) > rm.MAX_PAYLOAD_BYTES:
+            self._bad("too_large", key, f"payload of {len(sample.payload)} bytes exceeds {rm.MAX_PAYLOAD_BYTES}")
+            return
+        payload = sample.payload.to_bytes()
+        att = sample.attachment
+        with self._q_lock:
+            if self._q_bytes + len(payload) > QUEUE_MAX_BYTES:
+                self.counts["queue_full"] += 1
+                return
+            try:
+                self._q.put_nowait((key, payload, None if att is None else att.to_bytes()))
+            except queue.Full:
+                self.counts["queue_full"] += 1
+                return
+            self._q_bytes += len(payload)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._declare_pending_tokens()
+            try:
+                item = self._q.get(timeout=0.25)
+            except queue.Empty:
+                continue
+            batch = [item]
+            while len(batch) < 500:
+                try:
+                    batch.append(self._q.get_nowait())
+                except queue.Empty:
+                    break
+            with self._q_lock:
+                self._q_bytes -= sum(len(p) for _, p, _ in batch)
+            tel: list[tuple[str, dict[str, Any]]] = []
+            for key, payload, att in batch:
+                try:
+                    self._handle(key, payload, att, tel)
+                except Exception as exc:  # never let one sample stop the bridge
+                    self._bad("invalid", key, f"{type(exc).__name__}: {exc}")
+            if tel:
+                now = time.time()
+                self.ingest.writer.put_telemetry_many(tel, SOURCE, now, kind="real")
+                self.ingest.hub.publish_telemetry_many(tel, SOURCE)
+
+    def _bad(self, reason: str, topic: str, detail: str) -> None:
+        with self._diag_lock:
+            self._note_bad(reason, topic, detail)
+
+    def _note_bad(self, reason: str, topic: str, detail: str) -> None:
+        self.counts[reason] += 1
+        msg = detail[:500]
+        self.last_errors.pop(f"{reason} {topic[:200]}", None)  # re-insert: the newest come last
+        self.last_errors[f"{reason} {topic[:200]}"] = msg
+        if len(self.last_errors) > 256:
+            self.last_errors.pop(next(iter(self.last_errors)))
+        if (reason, topic) not in self._logged and len(self._logged) < 10_000:
+            self._logged.add((reason, topic))
+            log.warning("ROS 2 sample on %s dropped (%s: %s); later ones like it are only counted", topic, reason, msg)
+
+    def _handle(self, key: str, payload: bytes, att: bytes | None, tel: list) -> None:
+        if key in self._routes:
+            route = self._routes[key]
+        else:
+            try:
+                tk = rz.parse_topic_key(key)
+            except rz.RmwZenohError as exc:
+                self._bad("bad_key", key, str(exc))
+                return
+            found = next(((b, ns) for b in TOPICS if (ns := rz.namespace_of(tk.topic, b)) is not None), None)
+            route = None if found is None or tk.domain_id != self.domain_id else (tk, *found)
+            if len(self._routes) < MAX_ROUTES:
+                self._routes[key] = route
+        if route is None:
+            return
+        tk, base, ns = route
+        expected = TOPICS[base]
+        r = self._robot_for(ns, create=base == "odom" and tk.ros_type == expected)
+        if r is None:
+            self._bad("unmapped", tk.topic, f"namespace {ns!r} has no robot id (ABHSMC_ROS2_NAMESPACES)")
+            return
+        if tk.ros_type != expected:
+            self._bad("wrong_type", tk.topic, f"{tk.topic} carries {tk.ros_type}, expected {expected}")
+            return
+        try:
+            rz.decode_attachment(att)
+        except rz.RmwZenohError as exc:
+            self._bad("bad_attachment", tk.topic, str(exc))
+            return
+        mono = time.monotonic()
+        st = self.settings
+        rate_hz = {"scan": st.ros2_scan_hz, "plan": st.ros2_plan_hz, "local_plan": st.ros2_plan_hz,
+                   "map": st.ros2_map_hz}.get(base)
+        if rate_hz is not None and not D.keep(r, base, rate_hz, mono):
+            self.counts["rate_skipped"] += 1
+            return
+        try:
+            msg = rm.decode(payload, expected)
+        except rm.CdrError as exc:
+            self._bad("bad_cdr", tk.topic, str(exc))
+            return
+        try:
+            kept = self._apply(r, base, msg, mono, tel)
+        except ValueError as exc:  # includes pydantic's ValidationError: values our shapes refuse
+            self._bad("invalid", tk.topic, str(exc).replace("\n", " "))
+            return
+        if kept:
+            self.counts["accepted"] += 1
+
+    def _apply(self, r: _Robot, base: str, msg, mono: float, tel: list) -> bool:
+        """Apply one decoded message (:func:`backend.adapters.ros2.decode.apply`), then store and stream
+        what it gave; True if it was kept."""
+        now = time.time()
+        if base == NAV_STATUS:
+            with self._lock:  # send_goal sets sent_goal on a request's thread
+                sent = r.sent_goal
+            got = D.status_of(r, rm.goal_states_from_msg(msg), now, sent)
+            if got is not None:
+                st, took = got
+                if took:
+                    with self._lock:
+                        if r.sent_goal is sent:
+                            r.sent_goal = None
+                self._latest(r, "status", st, now)
+            return True
+        out = D.apply(r, base, msg, mono, now, self.settings.ros2_telemetry_hz)
+        if out.skipped is not None:
+            self.counts[out.skipped] += 1
+        if out.missing_laser_tf is not None:
+            with self._diag_lock:
+                if (r.robot_id, out.missing_laser_tf) not in self._logged and len(self._logged) < 10_000:
+                    self._logged.add((r.robot_id, out.missing_laser_tf))
+                    log.warning("robot %s: no transform from %s to the laser frame %s on tf/tf_static; its scans "
+                                "are drawn from the base", r.robot_id, r.base_frame, out.missing_laser_tf)
+        if out.telemetry is not None:
+            self._seen(r, now)
+            tel.append((r.robot_id, out.telemetry))
+        for topic, m in out.latest:
+            self._latest(r, topic, m, now)
+        return out.kept
+
+    def _latest(self, r: _Robot, topic: str, m: Message, now: float) -> None:
+        self._seen(r, now)
+        self.ingest.record_latest(r.robot_id, topic, m, SOURCE, now)
+
+    # ------------------------------------------------------------------ discovery
+    def _on_token(self, sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            ent = rz.parse_token(key)
+        except rz.RmwZenohError as exc:
+            self._bad("bad_token", "@ros2_lv", str(exc))
+            return
+        import zenoh
+
+        with self._diag_lock:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self.entities.pop(key, None)
+                return
+            if len(self.entities) < MAX_ENTITIES:
+                self.entities[key] = ent
+        if ent.kind == "MP" and ent.topic is not None:
+            ns, base = rz.split_name(ent.topic)
+            if base == "odom" and ent.ros_type == rm.ODOMETRY and ent.zid != self._zid:
+                r = self._robot_for(ns, create=True)
+                if r is not None:
+                    self._seen(r, time.time())
+
+    # ------------------------------------------------------------------ commands
+    def command(self, robot_id: str, topic: str, cmd: Message) -> CommandReply:
+        """Carry out a command for a ROS 2 robot: a goal is published, a cancel sent to Nav2, the rest refused.
+
+        Raises
+        ------
+        RobotTimeout
+            No ``navigate_to_pose`` action server answered the cancel in time.
+        """
+        if topic == keys.CMD_CANCEL:
+            return self.cancel(robot_id)
+        if topic != keys.CMD_GOAL or not isinstance(cmd, GoalCommand):
+            return CommandReply(accepted=False, reason=f"robot {robot_id} is a ROS 2 robot: "
+                                + D.REFUSED.get(topic, f"{topic} is not supported for ROS 2 robots"))
+        return self.send_goal(robot_id, cmd)
+
+    def _commandable(self, robot_id: str) -> _Robot | None:
+        with self._lock:
+            r = self._by_id.get(robot_id)
+        return None if r is None or self._nav2 is None else r
+
+    def send_goal(self, robot_id: str, goal: GoalCommand) -> CommandReply:
+        """Publish ``goal`` to Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.send_goal`)."""
+        r = self._commandable(robot_id)
+        if r is None:
+            return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
+        return self._nav2.send_goal(r, goal)
+
+    def cancel(self, robot_id: str) -> CommandReply:
+        """Cancel every goal of the robot's Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.cancel`).
+
+        Raises
+        ------
+        RobotTimeout
+            No action server answered within ``ABHSMC_COMMAND_TIMEOUT_S``.
+        """
+        r = self._commandable(robot_id)
+        if r is None:
+            return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
+        return self._nav2.cancel(r, self.settings.command_timeout_s)
+
+    # ------------------------------------------------------------------ diagnostics
+    def stats(self) -> dict[str, Any]:
+        with self._lock:
+            robots = {r.robot_id: r.namespace for r in self._robots.values()}
+        with self._diag_lock:
+            ents = list(self.entities.values())
+            errors = dict(list(self.last_errors.items())[-20:])
+        nodes = sorted({f"{e.namespace.rstrip('/')}/{e.node_name}" for e in ents if e.kind == "NN" and e.zid != self._zid})
+        return {"domain_id": self.domain_id, "robots": robots, "counts": dict(self.counts),
+                "errors": errors, "nodes": nodes[:200],
+                "queued": self._q.qsize()}

@@ -1,0 +1,102 @@
+"""The service's parts, each with one job, built from :class:`~backend.core.settings.Settings` and a storage.
+
+==================  ==========================================================================
+part                job
+==================  ==========================================================================
+``writer``          :class:`~backend.core.writer.BatchWriter`: the one writer thread (group commit)
+``hub``             :class:`~backend.core.hub.Hub`: live fan-out to websocket clients, newest messages
+``registry``        :class:`~backend.core.registry.RobotRegistry`: robots heard from, online or not
+``events``          :class:`~backend.core.events.EventLog`: store + stream events
+``gateway``         :class:`~backend.core.gateway.CommandGateway`: the zenoh link (commands, map queries)
+``maps``            :class:`~backend.core.maps.MapCache`: maps in both encodings, fetched when missing
+``ingest``          :class:`~backend.core.ingest.Ingest`: validate, store and fan out robot messages
+``latest``          :class:`~backend.core.latest.LatestState`: newest state for REST and snapshots
+==================  ==========================================================================
+
+The app keeps each part on ``app.state`` under that name; routes get them through the ``Annotated``
+dependencies of :mod:`backend.core.deps`. Adapters (:mod:`backend.core.adapter`) get all of them at
+start-up and add their counters to :meth:`Components.stats` through :attr:`Components.adapter_stats`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from backend.core.events import EventLog
+from backend.core.gateway import CommandGateway
+from backend.core.hub import Hub
+from backend.core.ingest import Ingest
+from backend.core.latest import LatestState
+from backend.core.maps import MapCache
+from backend.core.ratelimit import TokenBucket
+from backend.core.registry import RobotRegistry
+from backend.core.retention import retention_loop
+from backend.core.settings import Settings
+from backend.core.storage import Storage
+from backend.core.writer import BatchWriter
+
+log = logging.getLogger("abhsmc.components")
+
+
+@dataclass
+class Components:
+    settings: Settings
+    storage: Storage
+    writer: BatchWriter
+    hub: Hub
+    registry: RobotRegistry
+    events: EventLog
+    gateway: CommandGateway
+    maps: MapCache
+    ingest: Ingest
+    latest: LatestState
+    #: adapter name -> its counters for :meth:`stats` (None: nothing to report)
+    adapter_stats: dict[str, Callable[[], dict[str, Any] | None]] = field(default_factory=dict)
+    _retention: asyncio.Task | None = None
+
+    @classmethod
+    def build(cls, settings: Settings, storage: Storage) -> Components:
+        writer = BatchWriter(storage, settings.writer_max_batch)
+        hub = Hub(settings)
+        registry = RobotRegistry(hub, settings.online_timeout_s)
+        events = EventLog(writer, hub)
+        gateway = CommandGateway(settings, events)
+        maps = MapCache(storage, writer, hub, registry, gateway)
+        registry.on_new.append(maps.request)
+        ingest = Ingest(settings, writer, hub, registry, maps, events,
+                        TokenBucket(settings.ingest_rate_hz, settings.ingest_burst))
+        latest = LatestState(storage, hub, registry, maps)
+        return cls(settings, storage, writer, hub, registry, events, gateway, maps, ingest, latest)
+
+    async def start(self) -> None:
+        """Writer thread, zenoh bridge (its batches go to :meth:`Ingest.handle_batch`), retention."""
+        self.hub.loop = asyncio.get_running_loop()
+        self.registry.load(await asyncio.to_thread(self.storage.list_robots))
+        self.writer.start()
+        await self.gateway.start(self.ingest.handle_batch)
+        if self.settings.retention_days > 0:
+            self._retention = asyncio.create_task(retention_loop(self.storage, self.settings.retention_days))
+
+    async def stop(self) -> None:
+        if self._retention is not None:
+            self._retention.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._retention
+        for c in list(self.hub.clients):
+            c.disconnect(1001, "server shutting down")
+        await self.gateway.stop()
+        await asyncio.to_thread(self.writer.stop)
+
+    def stats(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"writer": self.writer.stats(), "hub": self.hub.stats(), "zenoh": self.gateway.stats(),
+                               "invalid_messages": self.ingest.invalid_messages}
+        for name, stats in self.adapter_stats.items():
+            got = stats()
+            if got is not None:
+                out[name] = got
+        return out

@@ -1,0 +1,646 @@
+"""Websocket hub: fan-out of live messages to browser clients, with per-client flow control.
+
+Design: one slow browser never delays the others or the ingest
+---------------------------------------------------------------
+* Producers (the zenoh bridge thread, the HTTP/Firebase ingest) call :meth:`Hub.publish_telemetry`
+  or :meth:`Hub.publish` from any thread with a message model of :mod:`protocol.live`. The message is
+  serialised to JSON text **once** (one pydantic-core call) and handed to the event loop; fan-out only
+  appends that same string to each subscribed client's outbox.
+* Each client has its own outbox and sender task:
+
+  - ``control`` FIFO for ``status``, ``event``, ``snapshot``, ``robot`` and ``error`` messages: never
+    dropped (a client whose control backlog exceeds :data:`MAX_CONTROL_BACKLOG` is disconnected);
+  - ``latest`` slots for ``plan``, ``scan``, ``gains`` and ``map``: a newer message of the same robot
+    and kind replaces an unsent older one (coalescing: only the newest state matters);
+  - a bounded ``telemetry`` deque (``ws_queue``): when full, the oldest sample is dropped and counted;
+    a client that keeps overflowing for ``ws_overflow_s`` is disconnected (close code 1013).
+  - all three together are bounded in bytes (``ws_queue_bytes``): a message that does not fit first
+    drops the oldest queued telemetry samples (counted, and announced to the client by a ``dropped``
+    message before the next sample); a control or coalesced message that still does not fit
+    disconnects the client (1013, the reason names the limit). A snapshot is queued as one control
+    message; a new subscribe's snapshot of the same robot *replaces* one not sent yet (so repeated
+    subscribes cannot pile up snapshots), and a snapshot larger than the whole budget is refused with
+    an ``error`` message asking for a shorter ``snapshot_s``.
+* Telemetry per client and robot is rate limited by a token bucket (``ws_telemetry_hz``, burst 1): a
+  sample arriving without a token is held as the robot's *pending* sample and replaced by newer ones;
+  it is sent if no newer sample arrives within one period (so the last sample of a burst is never lost).
+  Samples that are sent are sent immediately, so the limit adds no latency to them.
+* Other live sinks (the Foxglove server, :mod:`backend.adapters.foxglove.live`) subscribe with :meth:`Hub.add_listener`:
+  a :class:`LiveListener` is called on the producer's thread with every telemetry batch, every newest
+  message of a robot (map, plans, scan, status, gains) and every published message, whether or not a
+  browser is connected. A listener must return quickly (hand work to its own thread); its exceptions
+  are logged and never reach the producer.
+* The hub keeps the last ``ws_ring_s`` seconds of telemetry and the newest map/plans/status/gains/scan
+  of each robot in memory, so a new subscriber's snapshot includes samples not yet committed to disk;
+  live messages already contained in a snapshot are not sent again (per-robot sequence numbers).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from protocol.live import Dropped, LiveMessage, dumps, telemetry_text
+
+log = logging.getLogger("abhsmc.hub")
+
+#: a client whose never-droppable backlog exceeds this is disconnected
+MAX_CONTROL_BACKLOG = 2000
+#: live kinds that coalesce (newest replaces unsent older ones of the same robot and key)
+COALESCED_TYPES = ("plan", "scan", "gains", "map")
+#: a websocket snapshot is shared by the subscribes of the same robot, length and map encoding that come
+#: within this long of its building [s] (while the robot's status, gains, global plan and map are
+#: unchanged); the telemetry that arrived since is sent after it as live messages
+SNAPSHOT_SHARE_S = 1.0
+#: most shared snapshots kept (one per robot, ``snapshot_s`` and map encoding)
+SNAPSHOT_CACHE_MAX = 256
+#: latest-state topics replaced continuously; they do not invalidate a shared snapshot
+STREAMED_TOPICS = ("scan", "plan/local")
+
+
+def compact_sample(sample: dict[str, Any]) -> dict[str, Any]:
+    """A telemetry sample as sent live: ``None`` fields and ``schema_version`` left out."""
+    return {k: v for k, v in sample.items() if v is not None and k != "schema_version"}
+
+
+class LiveListener(Protocol):
+    """A live sink besides the websocket clients (see :meth:`Hub.add_listener`)."""
+
+    def on_telemetry(self, items: list[tuple[str, dict[str, Any]]]) -> None:
+        """Accepted telemetry samples ``(robot_id, sample)`` (contract field names); do not mutate them."""
+
+    def on_latest(self, robot_id: str, topic: str, message: Any) -> None:
+        """The newest ``topic`` message of a robot (``map``, ``plan/global``, ``plan/local``, ``scan``,
+        ``status``, ``gains``), also when it was read back from the database."""
+
+    def on_publish(self, message: LiveMessage) -> None:
+        """A message published to the robot's subscribers (events, plans, status, ...)."""
+
+
+@dataclass
+class _Ring:
+    """Recent telemetry of one robot: ``(t_wall_s, n, sample_dict, source)``; ``n`` increases by one per
+    sample."""
+
+    items: deque
+    n: int = 0
+
+
+def text_bytes(text: str) -> int:
+    """Size of ``text`` on the wire [bytes] (UTF-8)."""
+    return len(text) if text.isascii() else len(text.encode())
+
+
+class Client:
+    """One websocket connection's outbox and flow-control state (used on the event loop only).
+
+    Every queued message counts its UTF-8 size in :attr:`queued_bytes`, which never exceeds
+    ``settings.ws_queue_bytes`` (the message being sent is no longer counted: it is in the
+    websocket's write buffer, at most one message plus the transport's high-water mark).
+    """
+
+    def __init__(self, hub: Hub, send_text: Callable, client_id: int):
+        s = hub.settings
+        self.hub = hub
+        self.id = client_id
+        self._send_text = send_text
+        self.robots: set[str] = set()
+        self.all_robots = False
+        self.map_encoding = "list"
+        #: ``[text, bytes, robot_id or None]``; the robot id marks a snapshot (replaceable while unsent)
+        self.control: deque[list] = deque()
+        self.latest: dict[tuple[str, str], tuple[str, int]] = {}
+        self.telemetry: deque[str] = deque()
+        self._telemetry_nb: deque[int] = deque()  # the size of each queued telemetry text [bytes]
+        self.queue_len = int(s.ws_queue)
+        self.max_bytes = int(getattr(s, "ws_queue_bytes", 4 * 1024 * 1024))
+        self.queued_bytes = 0
+        self.rate_hz = float(s.ws_telemetry_hz)
+        self.overflow_s = float(s.ws_overflow_s)
+        self.tokens: dict[str, float] = {}
+        self.token_t: dict[str, float] = {}
+        self.pending: dict[str, tuple[int, str, int]] = {}
+        self.snapshot_n: dict[str, int] = {}
+        self.pending_snapshots: dict[str, list] = {}
+        self.wake = asyncio.Event()
+        self.closed = False
+        self.close_code = 1000
+        self.close_reason: str | None = None
+        self.done = asyncio.Event()
+        self.holding: dict[str, list[tuple]] = {}
+        self.dropped = 0
+        self.coalesced = 0
+        self.replaced_snapshots = 0
+        self.sent_snapshots = 0
+        self.sent = 0
+        self.overflow_since: float | None = None
+        self._notice_dropped = 0
+
+    # ---------------------------------------------------------------- subscription
+    def wants(self, robot_id: str) -> bool:
+        return self.all_robots or robot_id in self.robots
+
+    # ---------------------------------------------------------------- byte budget
+    def _make_room(self, nbytes: int) -> bool:
+        """Drop the oldest queued telemetry until ``nbytes`` more fit the byte budget; False if they cannot."""
+        while self.queued_bytes + nbytes > self.max_bytes and self.telemetry:
+            self.telemetry.popleft()
+            self.queued_bytes -= self._telemetry_nb.popleft()
+            self.dropped += 1
+        return self.queued_bytes + nbytes <= self.max_bytes
+
+    def _too_slow(self, nbytes: int) -> None:
+        self.disconnect(1013, f"client too slow: {self.queued_bytes + nbytes} bytes pending, over the limit "
+                              f"of {self.max_bytes} bytes (ABHSMC_WS_QUEUE_BYTES); read faster or reconnect")
+
+    # ---------------------------------------------------------------- enqueue (loop thread)
+    def hold(self, robot_id: str) -> None:
+        """Hold live messages of ``robot_id`` until :meth:`release` (while its snapshot is built)."""
+        self.holding.setdefault(robot_id, [])
+
+    def release(self, robot_id: str, snapshot_text: str, snapshot_n: int,
+                catch_up: list[tuple[int, str]] = ()) -> None:
+        """Queue the snapshot (replacing an unsent older one of the same robot), then ``catch_up`` (the
+        ``(n, text)`` samples newer than a shared snapshot), then the held live messages newer than both.
+
+        A snapshot larger than the whole byte budget is not queued: the client gets an ``error``
+        message saying so, and the live messages of the robot flow on.
+        """
+        held = self.holding.pop(robot_id, [])
+        nb = text_bytes(snapshot_text)
+        old = self.pending_snapshots.pop(robot_id, None)
+        if old is not None:  # a new subscribe's snapshot replaces the one not sent yet
+            with contextlib.suppress(ValueError):
+                self.control.remove(old)
+                self.queued_bytes -= old[1]
+            self.replaced_snapshots += 1
+        if nb > self.max_bytes:
+            from protocol.live import Error
+
+            self.offer_control(dumps(Error(message=(
+                f"subscribe: the snapshot of robot {robot_id!r} is {nb} bytes, more than this connection's "
+                f"queue limit of {self.max_bytes} bytes (ABHSMC_WS_QUEUE_BYTES); subscribe with a shorter "
+                "snapshot_s"))))
+        else:
+            self.snapshot_n[robot_id] = snapshot_n
+            item = [snapshot_text, nb, robot_id]
+            if self._offer_control_item(item):
+                self.pending_snapshots[robot_id] = item
+        now = time.monotonic()
+        last = snapshot_n
+        for n, text in catch_up:
+            if n > last:
+                self.offer_telemetry(robot_id, n, text, now)
+                last = n
+        # the catch-up was read from the ring, whose newest samples may still have their fan-out queued on
+        # this loop: those arrive after this release and must not be offered a second time
+        if last > self.snapshot_n.get(robot_id, -1):
+            self.snapshot_n[robot_id] = last
+        for kind, a, b in held:
+            if kind == "t":
+                if a > last:
+                    self.offer_telemetry(robot_id, a, b, now)
+            elif kind == "l":
+                self.offer_latest(a, b)
+            else:
+                self.offer_control(b, robot_id)
+
+    def offer_control(self, text: str, robot_id: str | None = None) -> None:
+        if self.closed:
+            return
+        if robot_id is not None and robot_id in self.holding:
+            self._hold(robot_id, ("c", None, text))
+            return
+        self._offer_control_item([text, text_bytes(text), None])
+
+    def _offer_control_item(self, item: list) -> bool:
+        if self.closed:
+            return False
+        if not self._make_room(item[1]):
+            self._too_slow(item[1])
+            return False
+        self.control.append(item)
+        self.queued_bytes += item[1]
+        if len(self.control) > MAX_CONTROL_BACKLOG:
+            self.disconnect(1013, "client too slow: status/event backlog exceeded")
+            return False
+        self.wake.set()
+        return True
+
+    def offer_latest(self, key: tuple[str, str], text: str) -> None:
+        if self.closed:
+            return
+        if key[0] in self.holding:
+            self._hold(key[0], ("l", key, text))
+            return
+        nb = text_bytes(text)
+        old = self.latest.pop(key, None)
+        if old is not None:
+            self.coalesced += 1
+            self.queued_bytes -= old[1]
+        if not self._make_room(nb):
+            self._too_slow(nb)
+            return
+        self.latest[key] = (text, nb)
+        self.queued_bytes += nb
+        self.wake.set()
+
+    def _hold(self, robot_id: str, item: tuple) -> None:
+        lst = self.holding[robot_id]
+        lst.append(item)
+        if len(lst) > MAX_CONTROL_BACKLOG:
+            self.disconnect(1013, "client too slow: messages held during the snapshot exceeded the backlog")
+
+    def offer_telemetry(self, robot_id: str, n: int, text: str, now: float, nbytes: int | None = None) -> None:
+        if self.closed:
+            return
+        if robot_id in self.holding:
+            self._hold(robot_id, ("t", n, text))
+            return
+        if n <= self.snapshot_n.get(robot_id, -1):
+            return
+        nb = text_bytes(text) if nbytes is None else nbytes
+        if self.rate_hz > 0:
+            tok = min(1.0, self.tokens.get(robot_id, 1.0) + (now - self.token_t.get(robot_id, now)) * self.rate_hz)
+            self.token_t[robot_id] = now
+            if tok < 1.0:
+                self.tokens[robot_id] = tok
+                if robot_id in self.pending:
+                    self.coalesced += 1
+                self.pending[robot_id] = (n, text, nb)
+                self.hub.loop.call_later(1.0 / self.rate_hz, self._flush_pending, robot_id, n)
+                return
+            self.tokens[robot_id] = tok - 1.0
+        self.pending.pop(robot_id, None)
+        self._push_telemetry(text, now, nb)
+
+    def _flush_pending(self, robot_id: str, n: int) -> None:
+        p = self.pending.get(robot_id)
+        if p is None or p[0] != n or self.closed:
+            return  # superseded by a newer sample, or already sent
+        del self.pending[robot_id]
+        now = time.monotonic()
+        tok = min(1.0, self.tokens.get(robot_id, 0.0) + (now - self.token_t.get(robot_id, now)) * self.rate_hz)
+        self.tokens[robot_id] = max(0.0, tok - 1.0)
+        self.token_t[robot_id] = now
+        self._push_telemetry(p[1], now, p[2])
+
+    def _push_telemetry(self, text: str, now: float, nbytes: int | None = None) -> None:
+        nb = text_bytes(text) if nbytes is None else nbytes
+        full = len(self.telemetry) >= self.queue_len or self.queued_bytes + nb > self.max_bytes
+        if full:
+            if len(self.telemetry) >= self.queue_len:
+                self.telemetry.popleft()
+                self.queued_bytes -= self._telemetry_nb.popleft()
+                self.dropped += 1
+            if not self._make_room(nb):  # the budget is held by snapshots/status: this sample is dropped
+                self.dropped += 1
+                nb = -1
+            if self.overflow_since is None:
+                self.overflow_since = now
+            elif now - self.overflow_since > self.overflow_s:
+                self.disconnect(1013, f"client too slow: telemetry queue overflowed for more than {self.overflow_s:g} s")
+                return
+            if nb < 0:
+                self.wake.set()
+                return
+        elif self.overflow_since is not None and len(self.telemetry) < self.queue_len // 2:
+            self.overflow_since = None
+        self.telemetry.append(text)
+        self._telemetry_nb.append(nb)
+        self.queued_bytes += nb
+        self.wake.set()
+
+    def disconnect(self, code: int, reason: str) -> None:
+        """Stop sending and ask the connection handler to close with ``code`` (1013 = try again later)."""
+        if self.closed:
+            return
+        self.closed = True
+        self.close_code = code
+        self.close_reason = reason
+        log.warning("disconnecting websocket client %d: %s", self.id, reason)
+        self.control.clear()
+        self.latest.clear()
+        self.telemetry.clear()
+        self._telemetry_nb.clear()
+        self.pending_snapshots.clear()
+        self.queued_bytes = 0
+        self.wake.set()
+        self.done.set()
+
+    # ---------------------------------------------------------------- sender task
+    def _next(self) -> str | None:
+        if self.control:
+            text, nb, robot_id = self.control.popleft()
+            self.queued_bytes -= nb
+            if robot_id is not None:
+                self.pending_snapshots.pop(robot_id, None)
+                self.sent_snapshots += 1
+            return text
+        if self.latest:
+            key = next(iter(self.latest))
+            text, nb = self.latest.pop(key)
+            self.queued_bytes -= nb
+            return text
+        if self.dropped != self._notice_dropped:
+            self._notice_dropped = self.dropped
+            return dumps(Dropped(telemetry_dropped=self.dropped))
+        if self.telemetry:
+            self.queued_bytes -= self._telemetry_nb.popleft()
+            return self.telemetry.popleft()
+        return None
+
+    async def run_sender(self) -> None:
+        try:
+            while not self.closed:
+                await self.wake.wait()
+                self.wake.clear()
+                while not self.closed:
+                    text = self._next()
+                    if text is None:
+                        break
+                    await self._send_text(text)
+                    self.sent += 1
+                if self.overflow_since is not None and len(self.telemetry) < self.queue_len // 2:
+                    self.overflow_since = None
+        except Exception as exc:  # the connection went away
+            log.debug("sender of websocket client %d stopped: %s", self.id, exc)
+            self.closed = True
+            self.done.set()
+
+
+class Hub:
+    """Live fan-out to websocket clients plus the in-memory "latest state" of every robot.
+
+    Thread-safe entry points: :meth:`publish_telemetry`, :meth:`publish`, :meth:`set_latest`.
+    """
+
+    def __init__(self, settings, loop: asyncio.AbstractEventLoop | None = None):
+        self.settings = settings
+        self.loop = loop
+        self._lock = threading.Lock()
+        self._rings: dict[str, _Ring] = {}
+        self._latest: dict[tuple[str, str], Any] = {}
+        self._versions: dict[str, int] = {}
+        self._snapshots: dict[tuple, tuple[int, float, str, int]] = {}
+        self._snapshot_lock = threading.Lock()
+        self.snapshots_built = 0
+        self.snapshots_shared = 0
+        self.clients: set[Client] = set()
+        self._n_clients = 0  # read without the loop, to skip dispatch when nobody listens
+        self._next_id = 0
+        self.published = 0
+        self._listeners: tuple[LiveListener, ...] = ()
+        #: websocket connections open (authenticating ones included), against ``settings.max_websockets``
+        self.sockets = 0
+
+    # ---------------------------------------------------------------- other live sinks
+    def add_listener(self, listener: LiveListener) -> None:
+        """Call ``listener`` with every live message from now on (thread-safe)."""
+        with self._lock:
+            self._listeners = (*self._listeners, listener)
+
+    def remove_listener(self, listener: LiveListener) -> None:
+        with self._lock:
+            self._listeners = tuple(x for x in self._listeners if x is not listener)
+
+    def _notify(self, method: str, *args) -> None:
+        for listener in self._listeners:
+            try:
+                getattr(listener, method)(*args)
+            except Exception:  # a sink's failure never reaches the producer
+                log.exception("live listener %r failed in %s", listener, method)
+
+    # ---------------------------------------------------------------- producer side (any thread)
+    def publish_telemetry(self, robot_id: str, sample: dict[str, Any], source: str = "zenoh") -> None:
+        """Hand one telemetry sample (contract field names) to live clients and the recent-ring.
+
+        Call after the sample is accepted (HTTP: after commit). ``source`` is ``zenoh``, ``http`` or
+        ``firebase``. Never blocks on clients.
+        """
+        now = time.time()
+        t = sample.get("t_wall_s") or now
+        ring_s = self.settings.ws_ring_s
+        with self._lock:
+            ring = self._rings.get(robot_id)
+            if ring is None:
+                ring = self._rings[robot_id] = _Ring(deque(maxlen=20_000))
+            ring.n += 1
+            n = ring.n
+            d = sample if sample.get("robot_id") == robot_id else {**sample, "robot_id": robot_id}
+            ring.items.append((t, n, d, source))
+            while ring.items and ring.items[0][0] < now - ring_s:
+                ring.items.popleft()
+        self.published += 1
+        if self._listeners:
+            self._notify("on_telemetry", [(robot_id, d)])
+        if self._n_clients and self.loop is not None:
+            text = telemetry_text(robot_id, source, compact_sample(d))
+            self._call(self._fan_telemetry, robot_id, n, text)
+
+    def publish_telemetry_many(self, items: list[tuple[str, dict[str, Any]]], source: str = "zenoh") -> None:
+        """:meth:`publish_telemetry` for many ``(robot_id, sample)`` pairs (one lock, one loop wake-up)."""
+        now = time.time()
+        cutoff = now - self.settings.ws_ring_s
+        numbered = []
+        with self._lock:
+            for robot_id, d in items:
+                ring = self._rings.get(robot_id)
+                if ring is None:
+                    ring = self._rings[robot_id] = _Ring(deque(maxlen=20_000))
+                ring.n += 1
+                if d.get("robot_id") != robot_id:
+                    d = {**d, "robot_id": robot_id}
+                ring.items.append((d.get("t_wall_s") or now, ring.n, d, source))
+                numbered.append((robot_id, ring.n, d))
+            for robot_id in {r for r, _ in items}:
+                ring = self._rings[robot_id]
+                while ring.items and ring.items[0][0] < cutoff:
+                    ring.items.popleft()
+        self.published += len(items)
+        if self._listeners:
+            self._notify("on_telemetry", [(rid, d) for rid, _n, d in numbered])
+        if self._n_clients and self.loop is not None:
+            msgs = [(rid, n, telemetry_text(rid, source, compact_sample(d))) for rid, n, d in numbered]
+            self._call(self._fan_telemetry_many, msgs)
+
+    def _fan_telemetry_many(self, msgs: list[tuple[str, int, str]]) -> None:
+        now = time.monotonic()
+        clients = list(self.clients)
+        for robot_id, n, text in msgs:
+            nb = text_bytes(text)
+            for c in clients:
+                if c.wants(robot_id):
+                    c.offer_telemetry(robot_id, n, text, now, nb)
+
+    def publish(self, message: LiveMessage, key: str | None = None, map_encoding: str | None = None) -> None:
+        """Send a robot's non-telemetry message (a :mod:`protocol.live` model with ``robot_id``) to its
+        subscribers.
+
+        Types in :data:`COALESCED_TYPES` coalesce per ``(robot_id, key or type)``; ``map_encoding`` sends
+        only to clients that asked for that map encoding.
+        """
+        if self._listeners:
+            self._notify("on_publish", message)
+        if not (self._n_clients and self.loop is not None):
+            return
+        type_ = message.type
+        text = dumps(message)
+        self._call(self._fan, type_, message.robot_id, key or type_, text, map_encoding)
+
+    def wanted(self, robot_id: str, map_encoding: str | None = None) -> bool:
+        """Whether any client is subscribed to ``robot_id`` (with that map encoding, if given)."""
+        if not self._n_clients:
+            return False
+        return any(c.wants(robot_id) and (map_encoding is None or c.map_encoding == map_encoding)
+                   for c in list(self.clients))
+
+    def set_latest(self, robot_id: str, topic: str, value: Any) -> None:
+        """Remember the newest ``topic`` message of a robot (``map``, ``plan/global``, ...) for snapshots."""
+        with self._lock:
+            self._latest[(robot_id, topic)] = value
+            if topic not in STREAMED_TOPICS:
+                self._versions[robot_id] = self._versions.get(robot_id, 0) + 1
+        if self._listeners:
+            self._notify("on_latest", robot_id, topic, value)
+
+    def latest_version(self, robot_id: str) -> int:
+        """Bumped whenever a robot's status, gains, global plan or map changes (not its scans or local
+        plans, which are replaced within a period anyway): a shared snapshot is valid while it holds."""
+        with self._lock:
+            return self._versions.get(robot_id, 0)
+
+    def shared_snapshot(self, robot_id: str, key: tuple, build: Callable[[], tuple[str, int]]) -> tuple[str, int]:
+        """The snapshot ``(text, ring sequence)`` of ``robot_id`` for ``key`` (its length and map
+        encoding): ``build()``'s result, shared by every call with the same key within
+        :data:`SNAPSHOT_SHARE_S` while :meth:`latest_version` is unchanged (blocking; call it from a
+        worker thread).
+
+        A burst of subscribes costs one build, and their clients hold one copy of the text. The
+        caller sends the samples newer than the returned sequence number (:meth:`telemetry_after`)
+        after it, so snapshot + live is still every sample once.
+        """
+        full_key = (robot_id, *key)
+        with self._snapshot_lock:  # one build at a time; the others wait and share it
+            version = self.latest_version(robot_id)
+            hit = self._snapshots.get(full_key)
+            if hit is not None and hit[0] == version and time.monotonic() - hit[1] <= SNAPSHOT_SHARE_S:
+                self.snapshots_shared += 1
+                return hit[2], hit[3]
+            built_at = time.monotonic()
+            text, n = build()
+            if len(self._snapshots) >= SNAPSHOT_CACHE_MAX:
+                self._snapshots.clear()
+            self._snapshots[full_key] = (version, built_at, text, n)
+            self.snapshots_built += 1
+            return text, n
+
+    def telemetry_after(self, robot_id: str, n: int) -> list[tuple[int, str]]:
+        """``(n, live message text)`` of the ring's samples newer than sequence number ``n``, oldest first
+        (what a shared, slightly older snapshot lacks)."""
+        with self._lock:
+            ring = self._rings.get(robot_id)
+            if ring is None or ring.n <= n:
+                return []
+            newer = []
+            for item in reversed(ring.items):
+                if item[1] <= n:
+                    break
+                newer.append(item)
+        return [(k, telemetry_text(robot_id, src, compact_sample(d))) for _t, k, d, src in reversed(newer)]
+
+    def get_latest(self, robot_id: str, topic: str) -> Any:
+        with self._lock:
+            return self._latest.get((robot_id, topic))
+
+    def recent_telemetry(self, robot_id: str, since_s: float) -> tuple[list[dict], int]:
+        """Samples of the ring with ``t_wall_s >= since_s`` and the ring's current sequence number."""
+        with self._lock:
+            ring = self._rings.get(robot_id)
+            if ring is None:
+                return [], 0
+            return [it[2] for it in ring.items if it[0] >= since_s], ring.n
+
+    def _call(self, fn, *args) -> None:
+        loop = self.loop
+        try:
+            if _running_loop() is loop:
+                fn(*args)
+            else:
+                loop.call_soon_threadsafe(fn, *args)
+        except RuntimeError:  # loop closed during shutdown
+            pass
+
+    # ---------------------------------------------------------------- fan-out (loop thread)
+    def _fan_telemetry(self, robot_id: str, n: int, text: str) -> None:
+        now = time.monotonic()
+        nb = text_bytes(text)
+        for c in list(self.clients):
+            if c.wants(robot_id):
+                c.offer_telemetry(robot_id, n, text, now, nb)
+
+    def _fan(self, type_: str, robot_id: str, key: str, text: str, map_encoding: str | None = None) -> None:
+        for c in list(self.clients):
+            if c.wants(robot_id) and (map_encoding is None or c.map_encoding == map_encoding):
+                if type_ in COALESCED_TYPES:
+                    c.offer_latest((robot_id, key), text)
+                else:
+                    c.offer_control(text, robot_id)
+
+    def broadcast(self, message: LiveMessage) -> None:
+        """A control message to every client (e.g. a new robot appeared); thread-safe."""
+        if not (self._n_clients and self.loop is not None):
+            return
+        text = dumps(message)
+
+        def fan() -> None:
+            for c in list(self.clients):
+                c.offer_control(text)
+
+        self._call(fan)
+
+    # ---------------------------------------------------------------- clients (loop thread)
+    def add_client(self, send_text: Callable) -> Client:
+        if self.loop is None:
+            self.loop = asyncio.get_running_loop()
+        self._next_id += 1
+        c = Client(self, send_text, self._next_id)
+        self.clients.add(c)
+        self._n_clients = len(self.clients)
+        return c
+
+    def remove_client(self, c: Client) -> None:
+        c.closed = True
+        c.wake.set()
+        self.clients.discard(c)
+        self._n_clients = len(self.clients)
+
+    def stats(self) -> dict[str, Any]:
+        return {
+            "clients": len(self.clients),
+            "sockets": self.sockets,
+            "snapshots_built": self.snapshots_built,
+            "snapshots_shared": self.snapshots_shared,
+            "published_telemetry": self.published,
+            "per_client": [
+                {"id": c.id, "sent": c.sent, "dropped": c.dropped, "coalesced": c.coalesced,
+                 "snapshots": {"sent": c.sent_snapshots, "replaced": c.replaced_snapshots,
+                               "pending": len(c.pending_snapshots)},
+                 "queued": len(c.telemetry) + len(c.control) + len(c.latest), "queued_bytes": c.queued_bytes}
+                for c in self.clients
+            ],
+        }
+
+
+def _running_loop():
+    try:
+        return asyncio.get_running_loop()
+    except RuntimeError:
+        return None

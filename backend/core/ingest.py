@@ -1,0 +1,291 @@
+"""Ingest: every message from a robot (zenoh batches, HTTP and Firebase telemetry) validated, stored,
+and handed to live clients.
+
+* :meth:`Ingest.handle_batch` — zenoh samples ``(key, payload)`` from the bridge's receive thread.
+* :meth:`Ingest.ingest_telemetry` (``async``) — HTTP ingest: rate limit, commit, then publish to live
+  clients; returns only after the rows are committed.
+* :meth:`Ingest.committed_elsewhere` — telemetry another part committed in its own transaction (the
+  Firebase tree): note the robot and publish.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from typing import Any
+
+from pydantic import TypeAdapter, ValidationError
+
+from backend.core.errors import BatchTooLarge, NotFound, RateLimited, SourceConflict
+from backend.core.events import EventLog
+from backend.core.hub import Hub
+from backend.core.maps import MapCache
+from backend.core.ratelimit import TokenBucket
+from backend.core.registry import RobotRegistry
+from backend.core.settings import Settings
+from backend.core.storage import WriteBatch
+from backend.core.writer import BatchWriter
+from protocol import keys
+from protocol.live import GainsUpdate, PlanUpdate, ScanUpdate, StatusUpdate
+from protocol.messages import TOPIC_MODELS, Gains, LaserScan, Message, OccupancyGrid, Path, Status, Telemetry
+
+log = logging.getLogger("abhsmc.ingest")
+
+#: topics whose newest message is kept (memory and, except ``scan``, the database) -> model
+LATEST_MODELS: dict[str, type[Message]] = {
+    t: TOPIC_MODELS[t] for t in ("plan/global", "plan/local", "scan", "status", "gains", "map")
+}
+
+_TELEMETRY_LIST = TypeAdapter(list[Telemetry])
+#: an invalid message of a robot and topic is logged and noted as an event at most this often [s]
+INVALID_NOTE_S = 10.0
+
+
+def single_flat_object(payload: bytes) -> bool:
+    """True if ``payload`` is one flat JSON object boundary-wise (exactly one '{' and one '}', at the ends).
+
+    A valid Telemetry sample always is (no nested objects; its strings cannot contain braces), so such
+    payloads can be joined into one JSON array and validated in one call without one payload ever
+    spilling into its neighbour.
+    """
+    p = payload.strip()
+    return p[:1] == b"{" and p[-1:] == b"}" and p.count(b"{") == 1 and p.count(b"}") == 1
+
+
+class Ingest:
+    """Validate, store and fan out what robots send."""
+
+    def __init__(self, settings: Settings, writer: BatchWriter, hub: Hub, registry: RobotRegistry,
+                 maps: MapCache, events: EventLog, limiter: TokenBucket):
+        self.settings = settings
+        self.writer = writer
+        self.hub = hub
+        self.registry = registry
+        self.maps = maps
+        self.events = events
+        self.limiter = limiter
+        #: all robots sending with one ingest token share this limit (one token cannot flood the writer
+        #: by spreading samples over many robot ids)
+        self.token_limiter = TokenBucket(settings.ingest_token_rate_hz, settings.ingest_token_burst)
+        self.invalid_messages = 0
+        self._invalid_noted: dict[tuple[str, str], float] = {}
+        self._key_cache: dict[str, tuple[str, str]] = {}
+
+    # ------------------------------------------------------------------ zenoh messages
+    def _parse_key(self, key_expr: str) -> tuple[str, str] | None:
+        hit = self._key_cache.get(key_expr)
+        if hit is None:
+            try:
+                hit = keys.parse(key_expr)
+            except ValueError:
+                return None  # not ours (or a malformed robot id): ignore
+            if len(self._key_cache) < 100_000:
+                self._key_cache[key_expr] = hit
+        return hit
+
+    def handle_batch(self, items: list[tuple[str, bytes]], source: str = "zenoh") -> None:
+        """Validate and route published messages ``(key_expr, payload)`` (called on the bridge thread).
+
+        Telemetry payloads of a batch are validated in one pydantic call (about 3x less CPU than one call
+        per sample); everything else one by one. Invalid messages are counted, logged (rate-limited) and
+        noted as ``invalid_message`` events; nothing of them is stored.
+        """
+        now = time.time()
+        tel_rids: list[str] = []
+        tel_payloads: list[bytes] = []
+        for key_expr, payload in items:
+            parsed = self._parse_key(key_expr)
+            if parsed is None:
+                continue
+            robot_id, topic = parsed
+            if topic == keys.TELEMETRY:
+                tel_rids.append(robot_id)
+                tel_payloads.append(payload)
+                continue
+            model = LATEST_MODELS.get(topic)
+            if model is None:
+                continue  # command keys carry queries, never puts
+            try:
+                m = model.model_validate_json(payload)
+            except ValidationError as exc:
+                self._invalid(robot_id, topic, exc, now)
+                continue
+            self.record_latest(robot_id, topic, m, source, now)
+        if tel_payloads:
+            self._handle_telemetry(tel_rids, tel_payloads, source, now)
+
+    def _handle_telemetry(self, rids: list[str], payloads: list[bytes], source: str, now: float) -> None:
+        models: list[Telemetry | None] | None = None
+        if len(payloads) > 1 and all(single_flat_object(p) for p in payloads):
+            try:
+                models = _TELEMETRY_LIST.validate_json(b"[" + b",".join(payloads) + b"]")
+            except ValidationError:
+                models = None  # at least one is invalid: validate one by one to name it
+            if models is not None and len(models) != len(payloads):
+                models = None
+        if models is None:
+            models = []
+            for rid, p in zip(rids, payloads, strict=True):
+                try:
+                    models.append(Telemetry.model_validate_json(p))
+                except ValidationError as exc:
+                    self._invalid(rid, keys.TELEMETRY, exc, now)
+                    models.append(None)
+        out: list[tuple[str, dict[str, Any]]] = []
+        for rid, m in zip(rids, models, strict=True):
+            if m is None:
+                continue
+            d = m.__dict__  # the model object is discarded: reuse its field dict
+            d["robot_id"] = rid
+            if d["t_wall_s"] is None:
+                d["t_wall_s"] = now
+            out.append((rid, d))
+        if not out:
+            return
+        for rid in set(rids):
+            self.registry.seen(rid, source, None, now)
+        self.writer.put_telemetry_many(out, source, now)
+        self.hub.publish_telemetry_many(out, source)
+
+    def record_latest(self, robot_id: str, topic: str, m: Message, source: str, now: float) -> None:
+        """Store and publish a plan/scan/status/gains/map message of a robot."""
+        if isinstance(m, OccupancyGrid):
+            self.maps.offer(robot_id, m, source, now)
+            return
+        if getattr(m, "robot_id", None) != robot_id:
+            m = m.model_copy(update={"robot_id": robot_id})
+        kind = m.kind if isinstance(m, Status) else None
+        self.registry.seen(robot_id, source, kind, now)
+        prev = self.hub.get_latest(robot_id, topic)
+        self.hub.set_latest(robot_id, topic, m)
+        if topic != "scan":  # scans are kept in memory only (they are replaced 10 times a second)
+            self.writer.put_latest(robot_id, topic, now, m.to_json(), source, kind)
+        if isinstance(m, Path):
+            self.hub.publish(PlanUpdate(robot_id=robot_id, kind=topic.split("/")[1], path=m), key=topic)
+        elif isinstance(m, LaserScan):
+            self.hub.publish(ScanUpdate(robot_id=robot_id, scan=m))
+        elif isinstance(m, Gains):
+            self.hub.publish(GainsUpdate(robot_id=robot_id, gains=m))
+            if prev is None or prev.values != m.values or prev.controller_id != m.controller_id:
+                self.events.add(robot_id, "gains", {"controller_id": m.controller_id, "values": m.values},
+                                m.t_robot_s, "robot")
+        elif isinstance(m, Status):
+            self.hub.publish(StatusUpdate(robot_id=robot_id, status=m))
+            for ev in m.events:
+                self.events.add(robot_id, ev.kind, ev.detail, ev.t_s, "robot", t_wall_s=m.t_wall_s or now)
+            if prev is not None and prev.nav_state != m.nav_state and not any(
+                ev.kind == "nav_state" for ev in m.events
+            ):
+                self.events.add(robot_id, "nav_state", {"from": prev.nav_state, "to": m.nav_state},
+                                m.t_robot_s, "service")
+            self.maps.notice(robot_id, m.map_revision, source)
+
+    def _invalid(self, robot_id: str, topic: str, exc: ValidationError, now: float) -> None:
+        self.invalid_messages += 1
+        key = (robot_id, topic)
+        if now - self._invalid_noted.get(key, 0.0) < INVALID_NOTE_S:
+            return
+        self._invalid_noted[key] = now
+        errs = [{"loc": list(e["loc"]), "msg": e["msg"]} for e in exc.errors(include_url=False)[:5]]
+        log.warning("invalid %s message from robot %s: %s", topic, robot_id, errs)
+        if self.registry.known(robot_id):
+            self.events.add(robot_id, "invalid_message", {"topic": topic, "errors": errs}, None, "service")
+
+    # ------------------------------------------------------------------ HTTP / Firebase ingest
+    def admit(self, robot_id: str, n: int, token_key: str = "ingest") -> None:
+        """Take ``n`` samples of the robot's ingest rate limit and of the ingest token's.
+
+        ``token_key`` names the token the samples came with (there is one ingest token: HTTP and Firebase
+        ingest share its limit).
+
+        Raises
+        ------
+        BatchTooLarge
+            ``n`` is above a burst: no wait would ever admit it (take nothing, store nothing).
+        RateLimited
+            The robot exceeded ``ingest_rate_hz`` or the token ``ingest_token_rate_hz`` (take nothing,
+            store nothing); ``limit`` says which.
+        """
+        st = self.settings
+        for limit, rate, burst, env in (("robot", st.ingest_rate_hz, st.ingest_burst, "ABHSMC_INGEST_BURST"),
+                                        ("token", st.ingest_token_rate_hz, st.ingest_token_burst,
+                                         "ABHSMC_INGEST_TOKEN_BURST")):
+            if rate > 0 and n > burst:
+                what = "ingest burst" if limit == "robot" else "per-token ingest burst"
+                raise BatchTooLarge(
+                    f"a batch of {n} samples exceeds the {what} of {burst} samples ({env}), so it can never "
+                    f"be admitted; split it into batches of at most {burst} samples "
+                    f"(at most {rate:g} samples/s {'per robot' if limit == 'robot' else 'per ingest token'})",
+                    burst=burst, limit=limit,
+                )
+        wait = self.limiter.take(robot_id, n)
+        if wait > 0:
+            raise RateLimited(
+                f"per-robot limit: robot {robot_id} is sending faster than {st.ingest_rate_hz:g} samples/s "
+                f"(burst {st.ingest_burst}); retry after {wait:.2f} s",
+                retry_after_s=wait, limit="robot",
+            )
+        wait = self.token_limiter.take(token_key, n)
+        if wait > 0:
+            self.limiter.refund(robot_id, n)
+            raise RateLimited(
+                f"per-token limit: the robots sending with this ingest token together exceed "
+                f"{st.ingest_token_rate_hz:g} samples/s (burst {st.ingest_token_burst}); retry after {wait:.2f} s",
+                retry_after_s=wait, limit="token",
+            )
+
+    #: transports whose robots own their stream while online: no other client may write into it
+    LIVE_SOURCES = ("zenoh", "ros2")
+
+    def check_source(self, robot_id: str, source: str) -> None:
+        """Refuse samples for ``robot_id`` from ``source`` while the robot is online over zenoh or ROS 2
+        (:class:`SourceConflict`): its stream comes from there, and a second writer would mix into it
+        (the page would take the foreign samples for a restart of the robot)."""
+        try:
+            info = self.registry.info(robot_id)
+        except NotFound:
+            return
+        if info["online"] and info["source"] in self.LIVE_SOURCES and source != info["source"]:
+            raise SourceConflict(f"robot {robot_id!r} is online over {info['source']} and its telemetry comes from "
+                                 f"there; nothing of this request was stored; send this device's samples under "
+                                 f"another robot id")
+
+    async def ingest_telemetry(self, robot_id: str, samples: list[Telemetry | dict[str, Any]],
+                               source: str = "http", kind: str = "real") -> int:
+        """Store validated samples of one robot, wait for the commit, then publish them live.
+
+        Raises
+        ------
+        BatchTooLarge
+            More samples than the burst (nothing stored).
+        RateLimited
+            The robot exceeded ``ingest_rate_hz`` or the token ``ingest_token_rate_hz`` (nothing stored).
+        """
+        keys.validate_robot_id(robot_id)
+        self.check_source(robot_id, source)
+        self.admit(robot_id, len(samples))
+        now = time.time()
+        batch = WriteBatch()
+        dicts = []
+        for s in samples:
+            d = s.__dict__.copy() if isinstance(s, Telemetry) else dict(s)
+            d["robot_id"] = robot_id
+            if d.get("t_wall_s") is None:
+                d["t_wall_s"] = now
+            dicts.append(d)
+            batch.telemetry.append((source, now, d))
+        batch.touch(robot_id, kind, source, now)
+        await asyncio.wrap_future(self.writer.submit(batch))
+        self.registry.seen(robot_id, source, kind, now)
+        for d in dicts:
+            self.hub.publish_telemetry(robot_id, d, source)
+        return len(dicts)
+
+    def committed_elsewhere(self, samples: list[tuple[str, Telemetry]], source: str, kind: str = "real") -> None:
+        """Telemetry committed by another part (the Firebase tree): note the robots, publish the samples."""
+        now = time.time()
+        for rid in {rid for rid, _ in samples}:
+            self.registry.seen(rid, source, kind, now)
+        for rid, sample in samples:
+            self.hub.publish_telemetry(rid, sample.model_dump(exclude_none=True), source)

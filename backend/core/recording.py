@@ -1,0 +1,133 @@
+"""A robot's stored streams read for a recording (:func:`stored_recording`), page by page.
+
+What the storage keeps (:mod:`backend.core.storage`) and what a recording gets of it:
+
+* telemetry: every sample in the range (or of the run), read in pages of :data:`PAGE_ROWS` rows ordered
+  by ``(t_wall_s, rowid)`` with a keyset condition, so a long range is never held in memory and no row
+  is read twice or skipped when several samples share a time;
+* events: every event in the time span of those samples, paged the same way;
+* map, plans (global, local), status, gains: the storage keeps only the newest message of each, so a
+  recording carries that one message if it was received before the end of the span, logged at its
+  receive time or at the start of the span, whichever is later;
+* scans are kept in memory only (never stored), so a stored recording has none.
+
+The paging SQL uses SQLite's ``rowid`` as the tie-breaker; everything else goes through
+:meth:`Storage.query` and :meth:`Storage.get_latest`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from backend.core.ingest import LATEST_MODELS
+from backend.core.storage import TELEMETRY_COLUMNS, Storage, robot_time_range
+from protocol.messages import Message
+
+#: rows read per query
+PAGE_ROWS = 2000
+#: newest messages a recording carries, in this order when they share a time
+LATEST_IN_RECORDING = ("map", "plan/global", "plan/local", "status", "gains")
+_EVENT_COLUMNS = ("id", "t_wall_s", "t_robot_s", "kind", "detail", "source")
+
+
+class NothingToRecord(LookupError):
+    """The robot has no telemetry in the range (or run) asked for."""
+
+
+@dataclass(frozen=True)
+class StoredRecording:
+    """One robot's streams in a range: :attr:`samples` telemetry rows from :attr:`first_s` to
+    :attr:`last_s` (``t_wall_s``, unix s); iterate with :meth:`telemetry`, :meth:`events`,
+    :meth:`messages`."""
+
+    storage: Storage
+    robot_id: str
+    first_s: float
+    last_s: float
+    samples: int
+    run_id: str | None = None
+
+    def _where(self) -> tuple[str, list[Any]]:
+        where = "robot_id = ? AND t_wall_s >= ? AND t_wall_s <= ?"
+        params: list[Any] = [self.robot_id, self.first_s, self.last_s]
+        if self.run_id is not None:
+            where += " AND run_id = ?"
+            params.append(self.run_id)
+        return where, params
+
+    def telemetry(self) -> Iterator[dict[str, Any]]:
+        """Every sample, oldest first, as a dict of contract field names (``None`` for missing ones)."""
+        where, params = self._where()
+        sql = (f"SELECT rowid, {', '.join(TELEMETRY_COLUMNS)} FROM telemetry WHERE {where} "
+               "AND (t_wall_s > ? OR (t_wall_s = ? AND rowid > ?)) ORDER BY t_wall_s, rowid LIMIT ?")
+        last_t, last_id = float("-inf"), -1
+        t_index = 1 + TELEMETRY_COLUMNS.index("t_wall_s")
+        while True:
+            rows = self.storage.query(sql, (*params, last_t, last_t, last_id, PAGE_ROWS))
+            for r in rows:
+                yield dict(zip(TELEMETRY_COLUMNS, r[1:], strict=True))
+            if len(rows) < PAGE_ROWS:
+                return
+            last_t, last_id = rows[-1][t_index], rows[-1][0]
+
+    def events(self) -> Iterator[dict[str, Any]]:
+        """Every event in ``[first_s, last_s]``, oldest first (``detail`` parsed)."""
+        sql = (f"SELECT {', '.join(_EVENT_COLUMNS)} FROM events WHERE robot_id = ? AND t_wall_s >= ? "
+               "AND t_wall_s <= ? AND (t_wall_s > ? OR (t_wall_s = ? AND id > ?)) ORDER BY t_wall_s, id LIMIT ?")
+        last_t, last_id = float("-inf"), -1
+        while True:
+            rows = self.storage.query(sql, (self.robot_id, self.first_s, self.last_s, last_t, last_t, last_id,
+                                            PAGE_ROWS))
+            for r in rows:
+                d = dict(zip(_EVENT_COLUMNS, r, strict=True))
+                try:
+                    d["detail"] = json.loads(d["detail"])
+                except (TypeError, ValueError):
+                    d["detail"] = {"unreadable": str(d["detail"])[:200]}
+                yield d
+            if len(rows) < PAGE_ROWS:
+                return
+            last_t, last_id = rows[-1][1], rows[-1][0]
+
+    def messages(self) -> list[tuple[float, str, Message]]:
+        """The newest map, plans, status and gains received before :attr:`last_s`, each at
+        ``max(receive time, first_s)``, in time order."""
+        out = []
+        for i, topic in enumerate(LATEST_IN_RECORDING):
+            row = self.storage.get_latest(self.robot_id, topic)
+            if row is None or row[0] > self.last_s:
+                continue
+            try:
+                m = LATEST_MODELS[topic].model_validate_json(row[1])
+            except ValueError:  # a row edited by hand: leave it out rather than fail the export
+                continue
+            out.append((max(float(row[0]), self.first_s), i, topic, m))
+        out.sort(key=lambda x: (x[0], x[1]))
+        return [(t, topic, m) for t, _i, topic, m in out]
+
+
+def stored_recording(storage: Storage, robot_id: str, start_s: float | None = None, end_s: float | None = None,
+                     run_id: str | None = None) -> StoredRecording:
+    """The robot's stored streams in ``[start_s, end_s]`` (``t_wall_s``, unix s; either bound optional),
+    only the samples of ``run_id`` when it is given.
+
+    Raises
+    ------
+    NothingToRecord
+        No sample of the robot in that range or run.
+    """
+    where, params = robot_time_range(robot_id, start_s, end_s)
+    if run_id is not None:
+        where += " AND run_id = ?"
+        params.append(run_id)
+    first, last, n = storage.query(f"SELECT MIN(t_wall_s), MAX(t_wall_s), COUNT(*) FROM telemetry{where}",
+                                   params)[0]
+    if not n:
+        what = f"run {run_id!r}" if run_id is not None else "that time range"
+        rng = "" if start_s is None and end_s is None else f" (start_s={start_s}, end_s={end_s})"
+        raise NothingToRecord(f"robot {robot_id!r} has no telemetry in {what}{rng}; see GET "
+                              f"/api/robots/{robot_id}/runs for the runs and their times")
+    return StoredRecording(storage, robot_id, float(first), float(last), int(n), run_id)

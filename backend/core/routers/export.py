@@ -1,0 +1,55 @@
+"""Recordings for the ROS 2 / Foxglove world: the MCAP export (docs/ecosystem.md)."""
+
+from __future__ import annotations
+
+import re
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, HTTPException, Query
+from fastapi.responses import StreamingResponse
+
+from backend.core.auth import ViewerAuth
+from backend.core.deps import RegistryDep, RobotId, StorageDep
+from backend.core.recording import NothingToRecord, stored_recording
+from backend.core.routers.robots import RunIdQuery, Seconds, _time_range
+
+router = APIRouter(prefix="/api", tags=["interop"])
+
+MCAP_MEDIA_TYPE = "application/x-mcap"
+
+
+@router.get("/robots/{robot_id}/export.mcap",
+            responses={404: {"description": "unknown robot, or no telemetry in the range"},
+                       200: {"content": {MCAP_MEDIA_TYPE: {}}}})
+def export_mcap(
+    robot_id: RobotId,
+    registry: RegistryDep,
+    storage: StorageDep,
+    _: ViewerAuth,
+    start_s: Seconds = None,
+    end_s: Seconds = None,
+    run_id: RunIdQuery = None,
+    records: Annotated[Literal["cdr", "json"], Query(
+        description="telemetry, events, status and gains as CDR (plays with ros2 bag) or as JSON")] = "cdr",
+) -> StreamingResponse:
+    """Every stored stream of the robot in a range (``t_wall_s``, unix s; both bounds optional) or of one
+    run, as one MCAP file (profile ``ros2``): ``/odom``, ``/tf``, ``/cmd_vel``, ``/reference``, ``/map``,
+    ``/plan``, ``/local_plan`` as ROS 2 messages in CDR; ``/telemetry``, ``/events``, ``/status``,
+    ``/gains`` in CDR too (``records=cdr``, the default: ``abhsmc_msgs/msg/Telemetry``,
+    ``rcl_interfaces/msg/Log``, ``std_msgs/msg/String``), so that ``ros2 bag play`` opens the file, or as
+    JSON with their JSON Schema (``records=json``; Foxglove only). Streamed while it is written (bounded
+    memory for any range); see docs/ecosystem.md."""
+    from interop.mcap_export import iter_recording
+
+    registry.require(robot_id)
+    start, end = _time_range(start_s, end_s, None)
+    try:
+        rec = stored_recording(storage, robot_id, start, end, run_id)
+    except NothingToRecord as exc:
+        raise HTTPException(404, str(exc)) from None
+    meta = {"first_s": repr(rec.first_s), "last_s": repr(rec.last_s), "samples": str(rec.samples),
+            **({"run_id": run_id} if run_id else {})}
+    body = iter_recording(robot_id, rec.telemetry(), rec.events(), rec.messages(), metadata=meta, records=records)
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", f"{robot_id}-{run_id}" if run_id else robot_id)
+    headers = {"Content-Disposition": f'attachment; filename="{name}.mcap"', "X-Rows": str(rec.samples)}
+    return StreamingResponse(body, media_type=MCAP_MEDIA_TYPE, headers=headers)

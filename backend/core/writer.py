@@ -1,0 +1,222 @@
+"""Batched storage writer: one thread, one transaction per batch.
+
+Zenoh samples are enqueued without waiting (:meth:`BatchWriter.put_telemetry` etc.) and committed by
+the writer thread as soon as it is free, in batches of whatever accumulated (at most ``max_batch``
+rows). Under load batches grow, so throughput rises without delaying commits; the time from enqueue to
+commit is measured (``stats()["max_commit_delay_s"]``) and stays well under the 100 ms bound unless the
+disk cannot keep up.
+
+The HTTP path uses :meth:`BatchWriter.submit` which returns a :class:`concurrent.futures.Future` that
+resolves only after the rows are committed (answer 2xx only then); concurrent HTTP requests share
+commits (group commit).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import logging
+import queue
+import threading
+import time
+from collections import deque
+from typing import Any
+
+from backend.core.storage import Storage, WriteBatch
+
+log = logging.getLogger("abhsmc.writer")
+
+_STOP = object()
+
+
+class BatchWriter:
+    """Single writer thread in front of a :class:`~backend.core.storage.Storage`."""
+
+    def __init__(self, storage: Storage, max_batch: int = 5000):
+        self.storage = storage
+        self.max_batch = int(max_batch)
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name="abhsmc-writer", daemon=True)
+        self._started = False
+        self._lock = threading.Lock()
+        self.enqueued = 0
+        self.committed_telemetry = 0
+        self.failed_telemetry = 0
+        self.batches = 0
+        self.max_commit_delay_s = 0.0
+        self.max_batch_seen = 0
+        self.write_s = 0.0
+        self._delays: deque[tuple[float, int]] = deque(maxlen=100_000)
+        self.write_cpu_s = 0.0
+        self.last_error: str | None = None
+
+    def start(self) -> None:
+        if not self._started:
+            self._started = True
+            self._thread.start()
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """Commit everything queued, then stop the thread."""
+        if self._started and self._thread.is_alive():
+            self._q.put((_STOP, None, time.monotonic()))
+            self._thread.join(timeout_s)
+
+    # ---------------------------------------------------------------- producers (any thread)
+    def put_telemetry(self, robot_id: str, sample: dict[str, Any], source: str, kind: str | None = None,
+                      t_recv_s: float | None = None) -> None:
+        self.enqueued += 1
+        self._q.put(("t", (robot_id, sample, source, kind, t_recv_s or time.time()), time.monotonic()))
+
+    def put_telemetry_many(self, items: list[tuple[str, dict[str, Any]]], source: str, t_recv_s: float,
+                           kind: str | None = None) -> None:
+        """Enqueue ``(robot_id, sample)`` pairs as one queue item."""
+        self.enqueued += len(items)
+        self._q.put(("m", (items, source, kind, t_recv_s), time.monotonic()))
+
+    def put_latest(self, robot_id: str, topic: str, t_s: float, text: str, source: str = "zenoh",
+                   kind: str | None = None) -> None:
+        self._q.put(("l", (robot_id, topic, t_s, text, source, kind), time.monotonic()))
+
+    def put_event(self, robot_id: str, t_wall_s: float, t_robot_s: float | None, kind: str,
+                  detail: dict[str, Any], source: str = "robot") -> None:
+        self._q.put(("e", (robot_id, t_wall_s, t_robot_s, kind, detail, source), time.monotonic()))
+
+    def submit(self, batch: WriteBatch) -> concurrent.futures.Future:
+        """Commit ``batch`` (with whatever else is queued); the future resolves after the commit."""
+        fut: concurrent.futures.Future = concurrent.futures.Future()
+        if not self._started or not self._thread.is_alive():
+            fut.set_exception(RuntimeError("the storage writer is not running"))
+            return fut
+        self.enqueued += len(batch.telemetry)
+        self._q.put(("b", (batch, fut), time.monotonic()))
+        return fut
+
+    def flush(self, timeout_s: float = 10.0) -> bool:
+        """Wait until everything enqueued before this call is committed."""
+        fut = self.submit(WriteBatch())
+        try:
+            fut.result(timeout_s)
+            return True
+        except Exception:
+            return False
+
+    # ---------------------------------------------------------------- writer thread
+    def _run(self) -> None:
+        stop = False
+        while not stop:
+            try:
+                item = self._q.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            batch = WriteBatch()
+            futures: list[concurrent.futures.Future] = []
+            first_t = item[2]
+            n = 0
+            while True:
+                tag, payload, _t = item
+                if tag is _STOP:
+                    stop = True
+                elif tag == "t":
+                    robot_id, sample, source, kind, t_recv = payload
+                    batch.telemetry.append((source, t_recv, sample))
+                    batch.touch(robot_id, kind, source, t_recv)
+                    n += 1
+                elif tag == "m":
+                    items, source, kind, t_recv = payload
+                    tel = batch.telemetry
+                    last_rid = None
+                    for robot_id, sample in items:
+                        tel.append((source, t_recv, sample))
+                        if robot_id != last_rid:
+                            batch.touch(robot_id, kind, source, t_recv)
+                            last_rid = robot_id
+                    n += len(items)
+                elif tag == "l":
+                    robot_id, topic, t_s, text, source, kind = payload
+                    batch.latest.append((robot_id, topic, t_s, text))
+                    batch.touch(robot_id, kind, source, time.time())
+                elif tag == "e":
+                    batch.events.append(payload)
+                elif tag == "b":
+                    b, fut = payload
+                    batch.telemetry.extend(b.telemetry)
+                    batch.latest.extend(b.latest)
+                    batch.events.extend(b.events)
+                    for r in b.robots.values():
+                        batch.touch(r.robot_id, r.kind, r.source, r.t_s)
+                    n += len(b.telemetry)
+                    futures.append(fut)
+                if n >= self.max_batch:
+                    break
+                try:
+                    item = self._q.get_nowait()
+                except queue.Empty:
+                    break
+            self._commit(batch, futures, first_t)
+
+    def _commit(self, batch: WriteBatch, futures: list, first_t: float) -> None:
+        err: Exception | None = None
+        t_write = time.perf_counter()
+        c_write = time.thread_time()
+        for attempt in range(3):
+            try:
+                self.storage.write_batch(batch)
+                err = None
+                break
+            except Exception as exc:  # disk full, locked for too long...: retry, then report
+                err = exc
+                log.error("storage write failed (attempt %d): %s", attempt + 1, exc)
+                time.sleep(0.2 * (attempt + 1))
+        delay = time.monotonic() - first_t
+        with self._lock:
+            self.write_s += time.perf_counter() - t_write
+            self.write_cpu_s += time.thread_time() - c_write
+            self.batches += 1
+            self.max_batch_seen = max(self.max_batch_seen, len(batch.telemetry))
+            if err is None:
+                self.committed_telemetry += len(batch.telemetry)
+                self.max_commit_delay_s = max(self.max_commit_delay_s, delay)
+                if batch.telemetry:
+                    self._delays.append((delay, len(batch.telemetry)))
+            else:
+                self.failed_telemetry += len(batch.telemetry)
+                self.last_error = str(err)
+        for f in futures:
+            if err is None:
+                f.set_result(None)
+            else:
+                f.set_exception(err)
+
+    def commit_delay_percentiles(self, qs=(50, 99, 100)) -> dict[int, float]:
+        """Enqueue-to-commit delay [s] of telemetry batches, percentiles weighted by samples."""
+        with self._lock:
+            d = sorted(self._delays)
+        total = sum(n for _, n in d)
+        out: dict[int, float] = {}
+        for q in qs:
+            if not d:
+                out[q] = float("nan")
+                continue
+            target, acc = q / 100.0 * total, 0
+            for delay, n in d:
+                acc += n
+                if acc >= target:
+                    out[q] = delay
+                    break
+            else:
+                out[q] = d[-1][0]
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        with self._lock:
+            return {
+                "enqueued_telemetry": self.enqueued,
+                "committed_telemetry": self.committed_telemetry,
+                "failed_telemetry": self.failed_telemetry,
+                "batches": self.batches,
+                "max_batch": self.max_batch_seen,
+                "write_s": round(self.write_s, 3),
+                "write_cpu_s": round(self.write_cpu_s, 3),
+                "max_commit_delay_s": round(self.max_commit_delay_s, 6),
+                "queued_items": self._q.qsize(),
+                "last_error": self.last_error,
+            }

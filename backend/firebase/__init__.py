@@ -1,1 +1,0 @@
-"""Firebase Realtime Database compatible REST API (tree engine, push ids, store, router)."""
