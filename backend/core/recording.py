@@ -11,8 +11,8 @@ What the storage keeps (:mod:`backend.core.storage`) and what a recording gets o
   receive time or at the start of the span, whichever is later;
 * scans are kept in memory only (never stored), so a stored recording has none.
 
-The paging SQL uses SQLite's ``rowid`` as the tie-breaker; everything else goes through
-:meth:`Storage.query` and :meth:`Storage.get_latest`.
+The pages come from the storage's repository methods (:meth:`Storage.telemetry_span`,
+:meth:`Storage.telemetry_rows_after`, :meth:`Storage.events_after`, :meth:`Storage.get_latest`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from backend.core.ingest import LATEST_MODELS
-from backend.core.storage import TELEMETRY_COLUMNS, Storage, robot_time_range
+from backend.core.storage import TELEMETRY_COLUMNS, Storage
 from protocol.messages import Message
 
 #: rows read per query
@@ -50,23 +50,13 @@ class StoredRecording:
     samples: int
     run_id: str | None = None
 
-    def _where(self) -> tuple[str, list[Any]]:
-        where = "robot_id = ? AND t_wall_s >= ? AND t_wall_s <= ?"
-        params: list[Any] = [self.robot_id, self.first_s, self.last_s]
-        if self.run_id is not None:
-            where += " AND run_id = ?"
-            params.append(self.run_id)
-        return where, params
-
     def telemetry(self) -> Iterator[dict[str, Any]]:
         """Every sample, oldest first, as a dict of contract field names (``None`` for missing ones)."""
-        where, params = self._where()
-        sql = (f"SELECT rowid, {', '.join(TELEMETRY_COLUMNS)} FROM telemetry WHERE {where} "
-               "AND (t_wall_s > ? OR (t_wall_s = ? AND rowid > ?)) ORDER BY t_wall_s, rowid LIMIT ?")
         last_t, last_id = float("-inf"), -1
         t_index = 1 + TELEMETRY_COLUMNS.index("t_wall_s")
         while True:
-            rows = self.storage.query(sql, (*params, last_t, last_t, last_id, PAGE_ROWS))
+            rows = self.storage.telemetry_rows_after(self.robot_id, self.first_s, self.last_s, self.run_id,
+                                                     (last_t, last_id), PAGE_ROWS)
             for r in rows:
                 yield dict(zip(TELEMETRY_COLUMNS, r[1:], strict=True))
             if len(rows) < PAGE_ROWS:
@@ -75,12 +65,9 @@ class StoredRecording:
 
     def events(self) -> Iterator[dict[str, Any]]:
         """Every event in ``[first_s, last_s]``, oldest first (``detail`` parsed)."""
-        sql = (f"SELECT {', '.join(_EVENT_COLUMNS)} FROM events WHERE robot_id = ? AND t_wall_s >= ? "
-               "AND t_wall_s <= ? AND (t_wall_s > ? OR (t_wall_s = ? AND id > ?)) ORDER BY t_wall_s, id LIMIT ?")
         last_t, last_id = float("-inf"), -1
         while True:
-            rows = self.storage.query(sql, (self.robot_id, self.first_s, self.last_s, last_t, last_t, last_id,
-                                            PAGE_ROWS))
+            rows = self.storage.events_after(self.robot_id, self.first_s, self.last_s, (last_t, last_id), PAGE_ROWS)
             for r in rows:
                 d = dict(zip(_EVENT_COLUMNS, r, strict=True))
                 try:
@@ -119,12 +106,7 @@ def stored_recording(storage: Storage, robot_id: str, start_s: float | None = No
     NothingToRecord
         No sample of the robot in that range or run.
     """
-    where, params = robot_time_range(robot_id, start_s, end_s)
-    if run_id is not None:
-        where += " AND run_id = ?"
-        params.append(run_id)
-    first, last, n = storage.query(f"SELECT MIN(t_wall_s), MAX(t_wall_s), COUNT(*) FROM telemetry{where}",
-                                   params)[0]
+    first, last, n = storage.telemetry_span(robot_id, start_s, end_s, run_id)
     if not n:
         what = f"run {run_id!r}" if run_id is not None else "that time range"
         rng = "" if start_s is None and end_s is None else f" (start_s={start_s}, end_s={end_s})"

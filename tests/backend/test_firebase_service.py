@@ -39,7 +39,7 @@ def flaky(tmp_path):
 
 def stored_tree(conn):
     """The tree as committed to the database file."""
-    return S.tree_from_rows(conn.execute(S.LOAD_SQL).fetchall())
+    return S.tree_from_rows(conn.execute("SELECT path, value FROM firebase_nodes").fetchall())
 
 
 def test_commit_failure_refuses_the_write_and_those_planned_on_it(flaky):

@@ -79,16 +79,23 @@ def test_events_latest_and_prune(storage):
     assert storage.count_telemetry("r1") == 1
 
 
-def test_transaction_rolls_back_and_schema_hook(storage):
-    storage.register_schema("CREATE TABLE IF NOT EXISTS fb_tree (path TEXT PRIMARY KEY, value TEXT)")
-    with storage.transaction() as c:
-        c.execute("INSERT INTO fb_tree VALUES ('a', '1')")
-    with pytest.raises(RuntimeError), storage.transaction() as c:
-        c.execute("INSERT INTO fb_tree VALUES ('b', '2')")
+def test_transaction_rolls_back_and_replaces_json_subtrees(storage):
+    with storage.transaction() as tx:
+        tx.replace_subtree("/a", [("/a/x", "1"), ("/a/y", "2")])
+        tx.replace_subtree("/ab", [("/ab", "3")])
+    with pytest.raises(RuntimeError), storage.transaction() as tx:
+        tx.replace_subtree("/b", [("/b", "4")])
         raise RuntimeError("boom")
-    assert [tuple(r) for r in storage.query("SELECT * FROM fb_tree")] == [("a", "1")]
+    assert sorted(storage.tree_leaves()) == [("/a/x", "1"), ("/a/y", "2"), ("/ab", "3")]
+    # a primitive on the way down becomes an object; the sibling /ab (same first letter) stays
+    with storage.transaction() as tx:
+        tx.replace_subtree("/a/x/z", [("/a/x/z", "5")], ancestors=["", "/a", "/a/x"])
+    assert sorted(storage.tree_leaves()) == [("/a/x/z", "5"), ("/a/y", "2"), ("/ab", "3")]
+    with storage.transaction() as tx:  # the whole subtree at /a, nothing else
+        tx.replace_subtree("/a", [])
+    assert storage.tree_leaves() == [("/ab", "3")]
     with pytest.raises(sqlite3.OperationalError):  # readers are read-only
-        storage.query("INSERT INTO fb_tree VALUES ('c', '3')")
+        storage.query("INSERT INTO firebase_nodes VALUES ('c', '3')")
 
 
 def test_committed_rows_visible_to_a_new_connection(storage):

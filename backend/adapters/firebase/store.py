@@ -31,14 +31,8 @@ from backend.adapters.firebase import tree as T
 
 log = logging.getLogger("abhsmc.firebase")
 
-SCHEMA_SQL = "CREATE TABLE IF NOT EXISTS firebase_nodes (path TEXT PRIMARY KEY, value TEXT NOT NULL)"
-
-
 def _p(path: T.Path) -> str:
     return "".join("/" + k for k in path)
-
-
-LOAD_SQL = "SELECT path, value FROM firebase_nodes"
 
 
 def _leaves_of_rows(rows: Iterable[tuple[str, str]]) -> Iterable[tuple[T.Path, T.Node]]:
@@ -67,22 +61,15 @@ def tree_from_rows(rows: Iterable[tuple[str, str]]) -> T.Node | None:
     return T.from_leaves(_leaves_of_rows(rows))
 
 
-def write_updates(conn: Any, updates: Iterable[T.Update]) -> None:
-    """Execute the SQL for ``updates`` in the caller's open transaction (no commit here)."""
+def write_updates(tx: Any, updates: Iterable[T.Update]) -> None:
+    """Write ``updates`` in the caller's open transaction (no commit here), through
+    :meth:`backend.core.storage.Transaction.replace_subtree`."""
     for path, value in updates:
-        ps = _p(path)
         # ancestors that were primitives are replaced by the objects on the way down
         ancestors = [_p(path[:i]) for i in range(len(path))]
-        if ancestors:
-            conn.executemany("DELETE FROM firebase_nodes WHERE path = ?", [(a,) for a in ancestors])
-        conn.execute(
-            "DELETE FROM firebase_nodes WHERE path = ? OR (path >= ? AND path < ?)", (ps, ps + "/", ps + "0")
-        )
-        if value is not None:
-            conn.executemany(
-                "INSERT INTO firebase_nodes (path, value) VALUES (?, ?)",
-                [(_p(lp), json.dumps(lv, separators=(",", ":"))) for lp, lv in T.leaves(value, path)],
-            )
+        leaves = [] if value is None else [(_p(lp), json.dumps(lv, separators=(",", ":")))
+                                           for lp, lv in T.leaves(value, path)]
+        tx.replace_subtree(_p(path), leaves, ancestors)
 
 
 class FirebaseTree:

@@ -30,12 +30,11 @@ class StorageCommitBackend:
     ``storage.transaction()`` — committed together or not at all.
     """
 
-    def __init__(self, storage: Any) -> None:
+    def __init__(self, storage: Storage) -> None:
         self.storage = storage
-        storage.register_schema(S.SCHEMA_SQL + ";")
 
     def load_tree(self) -> T.Node | None:
-        return S.tree_from_rows(self.storage.query(S.LOAD_SQL))
+        return S.tree_from_rows(self.storage.tree_leaves())
 
     def commit(self, updates: list[T.Update], samples: list[tuple[str, Any]]) -> None:
         now = time.time()
