@@ -9,9 +9,9 @@ from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import StreamingResponse
 
 from backend.core.auth import ViewerAuth
-from backend.core.deps import RegistryDep, RobotId, StorageDep
+from backend.core.deps import RegistryDep, RobotId, StorageDep, TimeSpanDep
 from backend.core.recording import NothingToRecord, stored_recording
-from backend.core.routers.robots import RunIdQuery, Seconds, _time_range
+from backend.core.routers.robots import RunIdQuery
 
 router = APIRouter(prefix="/api", tags=["interop"])
 
@@ -26,8 +26,7 @@ def export_mcap(
     registry: RegistryDep,
     storage: StorageDep,
     _: ViewerAuth,
-    start_s: Seconds = None,
-    end_s: Seconds = None,
+    span: TimeSpanDep,
     run_id: RunIdQuery = None,
     records: Annotated[Literal["cdr", "json"], Query(
         description="telemetry, events, status and gains as CDR (plays with ros2 bag) or as JSON")] = "cdr",
@@ -42,7 +41,7 @@ def export_mcap(
     from interop.mcap_export import iter_recording
 
     registry.require(robot_id)
-    start, end = _time_range(start_s, end_s, None)
+    start, end = span.bounds()
     try:
         rec = stored_recording(storage, robot_id, start, end, run_id)
     except NothingToRecord as exc:

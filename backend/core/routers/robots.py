@@ -12,7 +12,17 @@ from fastapi import APIRouter, HTTPException, Query, Response
 from fastapi.responses import StreamingResponse
 
 from backend.core.auth import ViewerAuth
-from backend.core.deps import ComponentsDep, GatewayDep, LatestDep, MapsDep, RegistryDep, RobotId, StorageDep
+from backend.core.deps import (
+    ComponentsDep,
+    GatewayDep,
+    LatestDep,
+    MapsDep,
+    RegistryDep,
+    RobotId,
+    StorageDep,
+    TimeRangeDep,
+    TimeSpanDep,
+)
 from backend.core.downsample import minmax_downsample
 from backend.core.storage import NUMERIC_COLUMNS, TELEMETRY_COLUMNS, TelemetryCursor
 from common.angles import wrap_angle
@@ -82,19 +92,6 @@ def _parse_fields(fields: str | None, allowed: tuple[str, ...], default: tuple[s
     return out
 
 
-def _time_range(start_s: float | None, end_s: float | None, last_s: float | None) -> tuple[float | None, float | None]:
-    if last_s is not None:
-        if start_s is not None:
-            raise HTTPException(422, [{"loc": ["query", "last_s"], "type": "value_error",
-                                       "msg": "give either start_s or last_s, not both"}])
-        end = end_s if end_s is not None else time.time()
-        return end - last_s, end
-    if start_s is not None and end_s is not None and end_s < start_s:
-        raise HTTPException(422, [{"loc": ["query", "end_s"], "type": "value_error",
-                                   "msg": f"end_s ({end_s}) is before start_s ({start_s})"}])
-    return start_s, end_s
-
-
 def _read_columns(storage, robot_id: str, start: float | None, end: float | None, qcols: list[str],
                   run_id: str | None) -> tuple[np.ndarray, bool]:
     """``(t_wall_s, *qcols)`` of at most :data:`MAX_ROWS` rows as one float array (None -> NaN) and
@@ -125,7 +122,6 @@ def _cursor(after: str | None) -> TelemetryCursor | None:
         raise HTTPException(422, [{"loc": ["query", "after"], "type": "value_error", "msg": str(exc)}]) from None
 
 
-Seconds = Annotated[float | None, Query(ge=0.0, le=1e11, allow_inf_nan=False)]
 RunIdQuery = Annotated[str | None, Query(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$",
                                          description="only the samples of this run (see /runs)")]
 
@@ -192,10 +188,7 @@ def telemetry(
     registry: RegistryDep,
     storage: StorageDep,
     _: ViewerAuth,
-    start_s: Seconds = None,
-    end_s: Seconds = None,
-    last_s: Annotated[float | None, Query(gt=0.0, le=1e9, allow_inf_nan=False,
-                                          description="the last N seconds (instead of start_s)")] = None,
+    span: TimeRangeDep,
     fields: Annotated[str | None, Query(max_length=2000, description="comma-separated field names")] = None,
     max_points: Annotated[int, Query(ge=2, le=100_000, description="at most this many points per series")] = 2000,
     time_axis: Annotated[Literal["wall", "robot"], Query(alias="time")] = "wall",
@@ -210,9 +203,7 @@ def telemetry(
     heading as the robot integrated it.
     """
     registry.require(robot_id)
-    if start_s is None and end_s is None and last_s is None and run_id is None:
-        last_s = 60.0
-    start, end = _time_range(start_s, end_s, last_s)
+    start, end = span.bounds(default_last_s=60.0 if run_id is None else None)
     cols = _parse_fields(fields, HISTORY_FIELDS, tuple(c for c in NUMERIC_COLUMNS if c != "t_wall_s"))
     qcols = ["t_robot_s"]
     for c in cols:
@@ -247,9 +238,7 @@ def telemetry_csv(
     registry: RegistryDep,
     storage: StorageDep,
     _: ViewerAuth,
-    start_s: Seconds = None,
-    end_s: Seconds = None,
-    last_s: Annotated[float | None, Query(gt=0.0, le=1e9, allow_inf_nan=False)] = None,
+    span: TimeRangeDep,
     fields: Annotated[str | None, Query(max_length=2000, description="comma-separated; default all")] = None,
     run_id: RunIdQuery = None,
     limit: Annotated[int, Query(ge=1, le=MAX_ROWS, description=f"rows in this page (at most {MAX_ROWS})")] = MAX_ROWS,
@@ -265,7 +254,7 @@ def telemetry_csv(
     The rows are streamed from the database cursor in chunks, so the memory a download takes does not
     grow with its size."""
     registry.require(robot_id)
-    start, end = _time_range(start_s, end_s, last_s)
+    start, end = span.bounds()
     cols = _parse_fields(fields, CSV_FIELDS, CSV_FIELDS)
     cursor = _cursor(after)
     qcols: list[str] = []
@@ -334,15 +323,14 @@ def events(
     registry: RegistryDep,
     storage: StorageDep,
     _: ViewerAuth,
-    start_s: Seconds = None,
-    end_s: Seconds = None,
+    span: TimeSpanDep,
     kind: Annotated[str | None, Query(max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")] = None,
     limit: Annotated[int, Query(ge=1, le=10_000)] = 500,
 ) -> dict[str, Any]:
     """Events (goals, gain changes, controller switches, navigator transitions, refusals), oldest first;
     the newest ``limit`` of the range."""
     registry.require(robot_id)
-    start, end = _time_range(start_s, end_s, None)
+    start, end = span.bounds()
     return {"robot_id": robot_id, "events": storage.events(robot_id, start, end, limit, kind)}
 
 
