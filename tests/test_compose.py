@@ -100,7 +100,7 @@ def test_backend_command_port_and_healthcheck_agree_with_the_app(tmp_path):
     assert url and int(url.group(1)) == port
 
     from backend.app import create_app
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     env = {k.lower().removeprefix("abhsmc_"): _substitute(str(v)) for k, v in backend["environment"].items()}
     settings = Settings(**env, data_dir=tmp_path, zenoh_enabled=False)
@@ -200,7 +200,7 @@ def test_every_mounted_file_is_in_the_repository_or_made_by_the_credentials_scri
 
 
 def test_router_reads_the_secrets_mounted_into_it_and_its_acl_knows_the_robot():
-    from protocol import zenoh_config as zc
+    from zenohsec import config as zc
 
     script = _credentials_script()
     config = _router_config()
@@ -221,8 +221,8 @@ def test_backend_and_robot_zenoh_settings_pass_the_codes_own_checks(tmp_path):
     """With the secrets the script makes standing in for /run/secrets/, the service's settings and the robot's
     options are accepted by the same checks that refuse a non-loopback endpoint without credentials or TLS."""
     from abhsmc.commands.robot import robot_security
-    from backend.settings import Settings
-    from protocol import zenoh_config as zc
+    from backend.core.settings import Settings
+    from zenohsec import config as zc
 
     script = _credentials_script()
     robot_id = _option(SERVICES["robot"]["command"], "--id")

@@ -31,8 +31,8 @@ zenoh = pytest.importorskip("zenoh")
 from support import free_port, wait_for  # noqa: E402
 
 from protocol import keys  # noqa: E402
-from protocol import zenoh_config as zc  # noqa: E402
 from protocol.messages import CommandReply, ControllerCommand, Status, Telemetry  # noqa: E402
+from zenohsec import config as zc  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 WORLD = "examples/worlds/paper_experiment.yaml"
@@ -81,7 +81,7 @@ def _fake_reply(query) -> None:
 
 
 def test_credentials_script_writes_private_files_that_verify(creds):
-    from protocol.zenoh_config import DEFAULT_SERVICE_USER
+    from zenohsec.config import DEFAULT_SERVICE_USER
 
     names = sorted(p.name for p in creds.iterdir())
     sys.path.insert(0, str(REPO / "examples/zenoh"))
@@ -292,8 +292,8 @@ def test_router_config_enforces_the_acl_in_client_mode(creds, tmp_path):
     import argparse
 
     from abhsmc.commands.robot import robot_security
-    from backend.bridge import ZenohBridge
-    from backend.settings import Settings
+    from backend.core.bridge import ZenohBridge
+    from backend.core.settings import Settings
 
     endpoint = f"tls/127.0.0.1:{free_port()}"
     router = zenoh.open(_router_file_config(creds, endpoint))
@@ -340,7 +340,7 @@ def test_router_config_enforces_the_acl_in_client_mode(creds, tmp_path):
         reply = bridge.command("robot1", keys.CMD_CONTROLLER, ControllerCommand(controller_id="bhsmc"), 2.0)
         assert reply.accepted and reply.detail == {"controller_id": "bhsmc"}
         assert len(commands) == 1, "only the service's command reached robot1"
-        from backend.errors import RobotTimeout
+        from backend.core.errors import RobotTimeout
 
         with pytest.raises(RobotTimeout):
             bridge.command("robot3", keys.CMD_CONTROLLER, ControllerCommand(controller_id="bhsmc"), 1.0)
@@ -507,8 +507,8 @@ def test_mutual_tls_listener_refuses_a_robot_without_a_client_certificate(creds)
 def test_service_with_a_wrong_password_keeps_serving_http_and_says_why_zenoh_is_down(creds, tmp_path):
     import asyncio
 
-    from backend.gateway import CommandGateway
-    from backend.settings import Settings
+    from backend.core.gateway import CommandGateway
+    from backend.core.settings import Settings
 
     endpoint = f"tls/127.0.0.1:{free_port()}"
     router = zenoh.open(_router_file_config(creds, endpoint))

@@ -7,10 +7,10 @@ import sqlite3
 
 import pytest
 
-from backend.firebase import store as S
-from backend.firebase.service import CommitFailed, FirebaseService
-from backend.firebase.wiring import StorageCommitBackend
-from backend.storage import SqliteStorage
+from backend.adapters.firebase import store as S
+from backend.adapters.firebase.service import CommitFailed, FirebaseService
+from backend.adapters.firebase.wiring import StorageCommitBackend
+from backend.core.storage import SqliteStorage
 
 
 class FlakyBackend(StorageCommitBackend):
@@ -39,7 +39,7 @@ def flaky(tmp_path):
 
 def stored_tree(conn):
     """The tree as committed to the database file."""
-    return S.tree_from_rows(conn.execute(S.LOAD_SQL).fetchall())
+    return S.tree_from_rows(conn.execute("SELECT path, value FROM firebase_nodes").fetchall())
 
 
 def test_commit_failure_refuses_the_write_and_those_planned_on_it(flaky):

@@ -370,7 +370,7 @@ def test_token_in_url_refused_on_every_route(live):
 
 
 def test_ingest_rate_limit(tmp_path):
-    from backend.errors import RateLimited
+    from backend.core.errors import RateLimited
 
     srv = LiveServer(tmp_path, zenoh_enabled=False, ingest_rate_hz=10, ingest_burst=5)
     try:
@@ -394,7 +394,7 @@ def test_cors_off_by_default_and_on_for_listed_origins(tmp_path):
     from fastapi.testclient import TestClient
 
     from backend.app import create_app
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     def preflight(client, origin):
         return client.options("/api/robots/r1/goal", headers={
@@ -420,7 +420,7 @@ def test_secure_defaults(monkeypatch):
     import os
     from pathlib import Path
 
-    from backend.settings import Settings
+    from backend.core.settings import Settings
 
     for k in list(os.environ):
         if k.startswith("ABHSMC_"):
@@ -430,7 +430,7 @@ def test_secure_defaults(monkeypatch):
     assert s.cors_origins == [] and s.max_body_bytes == 1024 * 1024 and s.ws_telemetry_hz == 30.0
     assert s.ingest_rate_hz > 0 and s.retention_days > 0
     assert (s.zenoh_mode, s.zenoh_listen, s.zenoh_connect) == ("peer", ["tcp/127.0.0.1:7447"], [])
-    from protocol.zenoh_config import make_config_dict
+    from zenohsec.config import make_config_dict
 
     assert make_config_dict(s.zenoh_mode, s.zenoh_listen, s.zenoh_connect)["scouting/multicast/enabled"] is False
 
