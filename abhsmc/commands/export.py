@@ -120,23 +120,6 @@ def _summary(path: Path, stats) -> None:
 # --------------------------------------------------------------------------- simulated runs
 
 
-def _plain(value: Any) -> Any:
-    """A JSON-safe copy of an event detail (numpy scalars and arrays become numbers and lists)."""
-    import numpy as np
-
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def _samples(t_s, state, ref_pose, ref_vel, torque, nav_state=None, controller_id=None):
     """Telemetry dicts of a simulated run (contract names): state ``[x, y, theta, v, omega]``, reference
     pose ``[x_r, y_r, theta_r]`` and velocity ``[dx_r, dy_r, dtheta_r]`` (world frame), torques
@@ -208,9 +191,11 @@ def write_nav_mcap(result, path: Path, time_origin_s: float, robot_id: str = "si
     global and local plan, every event; times are ``time_origin_s`` + simulated time [s]. The simulated
     lidar keeps hit points, not ranges, so the recording has no ``/scan``.
     """
+    from common.jsonsafe import json_safe
+
     r = result.record
     events = sorted(({"t_robot_s": max(0.0, float(e["t_s"])), "kind": str(e["kind"]),
-                      "detail": _plain(e.get("detail") or {}), "source": "robot"} for e in r.events),
+                      "detail": json_safe(e.get("detail") or {}), "source": "robot"} for e in r.events),
                     key=lambda e: e["t_robot_s"])
     tel = _samples(r.t_s, r.state, r.ref, r.ref_vel, r.torque, r.nav_state, result.sim.controller_id)
     meta = {"world": result.world.name, "controller_id": result.sim.controller_id, "simulated": "true"}
