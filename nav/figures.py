@@ -167,7 +167,7 @@ def write_navigation_html(result, path: Path) -> Path:
 
 
 def mapping_figure(result):
-    """The figure of a :class:`nav.navsim.MappingResult`: the built map over the true one, and the true,
+    """The figure of a :class:`nav.mapping.MappingResult`: the built map over the true one, and the true,
     estimated and dead-reckoned paths (returns a ``plotly.graph_objects.Figure``)."""
     import plotly.graph_objects as go
 

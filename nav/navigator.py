@@ -15,8 +15,8 @@ State machine (:class:`NavState`; its values are the wire's ``nav_state``)::
 In ``fault`` the tracking controller is set aside: the navigator brakes with :class:`Brake` (torques
 within the robot's limit), holds the pose where the fault happened as its reference, resets the
 controller's adaptive state and lets its owner roll the gains back (:attr:`Navigator.on_fault`); it
-publishes one ``fault`` event with the reason and the offending values (non-finite ones as the strings
-``"nan"``, ``"inf"``, ``"-inf"``: :func:`json_number`). The envelope is a set of
+publishes one ``fault`` event with the reason and the offending values (non-finite ones as ``None``,
+JSON ``null``). The envelope and the brake law are :mod:`nav.faults`; its limits are
 :class:`nav.config.NavigatorConfig` fields (``fault_*``).
 
 Rates: the navigator is called once per control period (100 Hz) by the simulation (or the robot
@@ -45,6 +45,7 @@ import numpy as np
 
 from common.angles import wrap_angle
 from nav.config import NavigatorConfig
+from nav.faults import Brake, Fault, check_reference, check_state, check_torque
 from nav.follower import project_on_polyline, prune_to_nearest
 from nav.profiles import (
     HoldReference,
@@ -61,7 +62,7 @@ from planner.costmap import INSCRIBED_INFLATED_OBSTACLE
 from planner.errors import NoPathFound, NoValidControl, PlannerError, StartOccupied
 from planner.teb import TebTrajectory, TrajectorySampler
 from planner.types import Path, Pose2D
-from sim.dynamics import RobotParams, wheel_torques
+from sim.dynamics import RobotParams
 
 
 class NavState(enum.StrEnum):
@@ -82,175 +83,9 @@ class NavState(enum.StrEnum):
 NAV_STATES: tuple[str, ...] = tuple(s.value for s in NavState)
 
 
-#: names of the state components ``[x_m, y_m, theta_rad, v_mps, omega_radps]`` in fault events
 #: largest |goal heading| [rad] accepted (wrapped into [-pi, pi)); far beyond it a float angle modulo
 #: 2 pi has no precision left (1e30 rad is not a heading)
 MAX_GOAL_HEADING_RAD = 1000.0
-
-STATE_NAMES = ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps")
-#: names of the reference components ``q_r, dq_r, ddq_r`` in fault events
-REFERENCE_NAMES = ("x_r_m", "y_r_m", "theta_r_rad", "dx_r_mps", "dy_r_mps", "omega_r_radps",
-                   "ddx_r_mps2", "ddy_r_mps2", "domega_r_radps2")
-#: names of the torque components in fault events
-TORQUE_NAMES = ("torque_right_nm", "torque_left_nm")
-
-
-def json_number(value) -> float | str:
-    """A float for JSON: the number itself if finite, else ``"nan"``, ``"inf"`` or ``"-inf"``
-    (JSON has no NaN; a fault event must still say which value was bad)."""
-    f = float(value)
-    if math.isfinite(f):
-        return f
-    return "nan" if math.isnan(f) else ("inf" if f > 0 else "-inf")
-
-
-def json_numbers(values) -> list[float | str]:
-    """:func:`json_number` of every element of a flat array."""
-    return [json_number(v) for v in np.asarray(values, dtype=float).ravel()]
-
-
-def _named(names, values) -> dict[str, float | str]:
-    return dict(zip(names, json_numbers(values), strict=True))
-
-
-class Fault(Exception):
-    """A numeric failure the navigator cannot steer through: ``reason`` (a short identifier such as
-    ``torque_non_finite``) and ``detail`` (JSON-safe: offending values, the limit they broke)."""
-
-    def __init__(self, reason: str, message: str, **detail):
-        super().__init__(message)
-        self.reason = reason
-        self.detail = {"message": message, **detail}
-
-
-def _all_finite(values: list[float]) -> bool:
-    return all(math.isfinite(v) for v in values)
-
-
-def check_state(cfg: NavigatorConfig, x, bounds=None, what: str = "state", speeds: bool = True) -> Fault | None:
-    """The fault of a state ``[x_m, y_m, theta_rad, v_mps, omega_radps]``, or None if it is inside the
-    envelope: every component finite, ``|v| <= fault_max_speed_mps``, ``|ω| <= fault_max_yaw_rate_radps``
-    (unless ``speeds`` is False) and the position within ``fault_map_margin_m`` of ``bounds``
-    ``(x_min, y_min, x_max, y_max)`` [m]; ``what`` prefixes the reason (``<what>_non_finite``,
-    ``<what>_out_of_envelope``). The offending values are built only for a fault (this runs every
-    control period)."""
-    xs = np.asarray(x, dtype=float).reshape(-1).tolist()
-    if len(xs) != 5:
-        return Fault(f"{what}_non_finite", f"{what} must have the 5 components {', '.join(STATE_NAMES)}, got "
-                     f"{len(xs)}", quantity=what, values={what: json_numbers(xs)})
-    if not _all_finite(xs):
-        values = _named(STATE_NAMES, xs)
-        bad = [n for n, v in values.items() if isinstance(v, str)]
-        return Fault(f"{what}_non_finite", f"{what} has non-finite components {', '.join(bad)}",
-                     quantity=what, values=values)
-    px, py, _, v, w = xs
-    if speeds and abs(v) > cfg.fault_max_speed_mps:
-        return Fault(f"{what}_out_of_envelope", f"{what} speed |v| = {abs(v):.3g} m/s exceeds "
-                     f"fault_max_speed_mps = {cfg.fault_max_speed_mps:g}", quantity=what,
-                     values=_named(STATE_NAMES, xs), limit={"fault_max_speed_mps": cfg.fault_max_speed_mps})
-    if speeds and abs(w) > cfg.fault_max_yaw_rate_radps:
-        return Fault(f"{what}_out_of_envelope", f"{what} yaw rate |ω| = {abs(w):.3g} rad/s exceeds "
-                     f"fault_max_yaw_rate_radps = {cfg.fault_max_yaw_rate_radps:g}", quantity=what,
-                     values=_named(STATE_NAMES, xs),
-                     limit={"fault_max_yaw_rate_radps": cfg.fault_max_yaw_rate_radps})
-    if bounds is not None:
-        m = cfg.fault_map_margin_m
-        x0, y0, x1, y1 = bounds
-        if not (x0 - m <= px <= x1 + m and y0 - m <= py <= y1 + m):
-            return Fault(f"{what}_out_of_envelope", f"{what} position ({px:.3g}, {py:.3g}) m is more than "
-                         f"fault_map_margin_m = {m:g} outside the map [{x0:g}, {x1:g}] x [{y0:g}, {y1:g}] m",
-                         quantity=what, values=_named(STATE_NAMES, xs), limit={"fault_map_margin_m": m})
-    return None
-
-
-def check_reference(cfg: NavigatorConfig, ref, bounds=None) -> Fault | None:
-    """The fault of a reference ``(q_r, dq_r, ddq_r)``, or None: every component finite, the reference
-    speed ``|(dx_r, dy_r)|`` and yaw rate within the envelope, the position within
-    ``fault_map_margin_m`` of the map ``bounds``."""
-    flat = [v for r in ref for v in np.asarray(r, dtype=float).reshape(-1).tolist()]
-    if len(flat) != 9 or not _all_finite(flat):
-        values = _named(REFERENCE_NAMES, flat) if len(flat) == 9 else {"reference": json_numbers(flat)}
-        bad = [n for n, v in values.items() if isinstance(v, str | list)]
-        return Fault("reference_non_finite", f"reference has non-finite components {', '.join(bad)}",
-                     quantity="reference", values=values)
-    qx, qy, _, dx, dy, dth = flat[:6]
-    speed = math.hypot(dx, dy)
-    if speed > cfg.fault_max_speed_mps or abs(dth) > cfg.fault_max_yaw_rate_radps:
-        return Fault("reference_out_of_envelope", f"reference speed {speed:.3g} m/s / yaw rate {abs(dth):.3g} "
-                     f"rad/s exceeds fault_max_speed_mps = {cfg.fault_max_speed_mps:g} / fault_max_yaw_rate_radps "
-                     f"= {cfg.fault_max_yaw_rate_radps:g}", quantity="reference",
-                     values=_named(REFERENCE_NAMES, flat),
-                     limit={"fault_max_speed_mps": cfg.fault_max_speed_mps,
-                            "fault_max_yaw_rate_radps": cfg.fault_max_yaw_rate_radps})
-    if bounds is not None:
-        m = cfg.fault_map_margin_m
-        x0, y0, x1, y1 = bounds
-        if not (x0 - m <= qx <= x1 + m and y0 - m <= qy <= y1 + m):
-            return Fault("reference_out_of_envelope", f"reference position ({qx:.3g}, {qy:.3g}) m is more "
-                         f"than fault_map_margin_m = {m:g} outside the map", quantity="reference",
-                         values=_named(REFERENCE_NAMES, flat), limit={"fault_map_margin_m": m})
-    return None
-
-
-def check_torque(cfg: NavigatorConfig, torque) -> Fault | None:
-    """The fault of commanded wheel torques ``[T1, T2]`` [N m], or None: both finite and within
-    ``fault_max_torque_nm``."""
-    ts = np.asarray(torque, dtype=float).reshape(-1).tolist()
-    if len(ts) != 2 or not _all_finite(ts):
-        values = _named(TORQUE_NAMES, ts) if len(ts) == 2 else {"torque": json_numbers(ts)}
-        return Fault("torque_non_finite", f"controller returned non-finite torques {ts}", quantity="torque",
-                     values=values)
-    peak = max(abs(ts[0]), abs(ts[1]))
-    if peak > cfg.fault_max_torque_nm:
-        return Fault("torque_out_of_envelope", f"controller asked for {peak:.3g} N m, beyond "
-                     f"fault_max_torque_nm = {cfg.fault_max_torque_nm:g}", quantity="torque",
-                     values=_named(TORQUE_NAMES, ts), limit={"fault_max_torque_nm": cfg.fault_max_torque_nm})
-    return None
-
-
-class Brake:
-    """The brake law of the ``fault`` state: wheel torques that drive the speeds to rest,
-    ``v' = -rate v`` and ``ω' = -rate ω``, inverted through the plant's input gains (paper eq. 2:
-    ``v' = b2 (T1 + T2)``, ``ω' = b1 (T1 - T2)``) and scaled down together so that neither wheel exceeds
-    ``torque_limit_nm`` (the direction of the braking is kept).
-
-    Parameters
-    ----------
-    b1_radps2_per_nm, b2_mps2_per_nm : float
-        Input gains of the nominal model [rad/(s² N m)], [m/(s² N m)].
-    torque_limit_nm : float
-        Per-wheel actuator limit [N m].
-    rate_per_s : float
-        Decay rate of v and ω [1/s].
-    """
-
-    def __init__(self, b1_radps2_per_nm: float, b2_mps2_per_nm: float, torque_limit_nm: float, rate_per_s: float):
-        for name, v in (("b1_radps2_per_nm", b1_radps2_per_nm), ("b2_mps2_per_nm", b2_mps2_per_nm),
-                        ("torque_limit_nm", torque_limit_nm), ("rate_per_s", rate_per_s)):
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"Brake {name} must be a finite number > 0, got {v!r}")
-        self.b1 = float(b1_radps2_per_nm)
-        self.b2 = float(b2_mps2_per_nm)
-        self.torque_limit_nm = float(torque_limit_nm)
-        self.rate_per_s = float(rate_per_s)
-
-    @classmethod
-    def for_robot(cls, params: RobotParams, rate_per_s: float) -> Brake:
-        """The brake of robot ``params`` (its nominal input gains and its ``torque_limit_nm``)."""
-        return cls(params.b1, params.b2, params.torque_limit_nm, rate_per_s)
-
-    def __call__(self, x) -> np.ndarray:
-        """Torques ``[T1 right, T2 left]`` [N m] for the state ``x`` (zero if its speeds are not finite)."""
-        v, w = float(x[3]), float(x[4])
-        if not (math.isfinite(v) and math.isfinite(w)):
-            return np.zeros(2)
-        u2 = -self.rate_per_s * v / self.b2   # T1 + T2
-        u1 = -self.rate_per_s * w / self.b1   # T1 - T2
-        t = wheel_torques(u1, u2)
-        peak = float(np.max(np.abs(t)))
-        if peak > self.torque_limit_nm:
-            t *= self.torque_limit_nm / peak
-        return t
 
 
 def as_reference(plan, x: np.ndarray) -> Reference:
@@ -863,5 +698,4 @@ class Navigator:
 
 
 
-__all__ = ["NAV_STATES", "REFERENCE_NAMES", "STATE_NAMES", "TORQUE_NAMES", "Brake", "Fault", "NavState", "Navigator",
-           "as_reference", "check_reference", "check_state", "check_torque", "json_number", "json_numbers"]
+__all__ = ["MAX_GOAL_HEADING_RAD", "NAV_STATES", "NavState", "Navigator", "as_reference"]

@@ -31,8 +31,7 @@ reset to the last good pose at rest, and the ``fault`` event says so (``plant_re
 from __future__ import annotations
 
 import math
-import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -40,17 +39,18 @@ import numpy as np
 
 from common.angles import wrap_angle
 from common.hints import unknown
+from common.jsonsafe import finite_or_none, json_safe_floats
 from nav.config import NavigatorConfig
+from nav.faults import Brake, Fault, check_state
 from nav.follower import PathFollowerPlanner
-from nav.navigator import NAV_STATES, Brake, Fault, Navigator, NavState, check_state, json_numbers
+from nav.localization import PoseEstimator
+from nav.metrics import compute_metrics
+from nav.navigator import Navigator, NavState
 from nav.profiles import HoldReference
 from nav.world import WorldConfig, check_controller_id, check_localization_map, load_world, load_world_map
 from planner.registry import make_global_planner, make_local_planner
 from planner.teb import TebConfig
 from sim.world import DynamicObstacles
-
-#: position error of the estimate [m] below which the localisation counts as settled (``settle_time_s``)
-SETTLED_POSITION_ERROR_M = 0.02
 
 #: local planner ids of the navigation simulation: TEB (:mod:`planner.teb`) or the path follower
 LOCAL_PLANNER_IDS = ("teb", "path")
@@ -91,13 +91,13 @@ def _make_controller(controller_id: str, params, control_dt_s: float, gains: dic
 
 
 def _json_gains(gains: dict) -> dict:
-    """Gains as JSON-safe scalars (floats through :func:`nav.navigator.json_numbers`)."""
+    """The scalar gains as JSON-safe values (non-finite floats as None: :mod:`common.jsonsafe`)."""
     out = {}
     for k, v in gains.items():
         if isinstance(v, bool | int | str):
             out[str(k)] = v
         elif isinstance(v, float | np.floating):
-            out[str(k)] = json_numbers([v])[0]
+            out[str(k)] = finite_or_none(v)
     return out
 
 
@@ -106,108 +106,6 @@ def _make_lidar(occ_map, lidar_cfg):
 
     return Lidar(occ_map, lidar_cfg)
 
-
-class PoseEstimator:
-    """The pose the navigator receives in the ``odometry`` and ``scan_matching`` localisation modes.
-
-    Wheel odometry (:class:`sim.odometry.WheelOdometry`, fed the true wheel motion) moves the estimate
-    between scans: ``xi = xi_scan * (odom_scan^{-1} * odom_now)``. In ``scan_matching`` mode every scan is
-    matched, from that prediction, to the world's map (:class:`planner.slam.mapper.MapLocalizer`) or, in
-    a mapping world, to the map built so far (:class:`planner.slam.mapper.HectorSlam`); the matched pose
-    becomes the new anchor. In ``odometry`` mode the estimate is dead reckoning alone.
-
-    Parameters
-    ----------
-    world : WorldConfig
-    occ_map : OccupancyMap
-        The world's map (the known map, or the extent of the map to build).
-    true_start : (x_m, y_m, theta_rad)
-        The true start pose; the robot believes ``true_start + localization.initial_pose_error``.
-    params : sim.dynamics.RobotParams
-        Nominal wheel radius and half track of dead reckoning.
-    seed : int
-        Seed of the odometry's random slip.
-
-    Attributes
-    ----------
-    pose : ndarray, shape (3,)
-        Current estimate ``[x_m, y_m, theta_rad]`` in the map frame.
-    odometry : WheelOdometry
-        Dead reckoning in the map frame (it starts at the believed start pose).
-    slam : HectorSlam or MapLocalizer or None
-        The scan matcher (None in ``odometry`` mode).
-    """
-
-    def __init__(self, world: WorldConfig, occ_map, true_start, params, seed: int = 0) -> None:
-        from planner.slam.mapper import HectorSlam, LocalizerConfig, MapLocalizer, MapperConfig
-        from planner.slam.matcher import MatcherConfig
-        from sim.odometry import OdometryConfig, WheelOdometry
-
-        loc = world.localization
-        self.mode = loc.mode
-        believed = np.asarray(true_start, dtype=float) + np.asarray(loc.initial_pose_error, dtype=float)
-        believed[2] = float(wrap_angle(believed[2]))
-        o = loc.odometry
-        cfg = OdometryConfig.from_robot(params, scale_error_right=o.scale_error_right,
-                                        scale_error_left=o.scale_error_left,
-                                        slip_noise_m_per_sqrt_m=o.slip_noise_m_per_sqrt_m, ticks_per_rev=o.ticks_per_rev)
-        self.odometry = WheelOdometry(cfg, believed, rng=np.random.default_rng([seed, 2]))
-        lid = world.lidar
-        mount = (lid.mount_x_m, lid.mount_y_m, lid.mount_yaw_rad)
-        self.slam = None
-        self.mapping = world.mapping is not None
-        matcher = MatcherConfig() if loc.max_mean_residual is None else \
-            replace(MatcherConfig(), max_mean_residual=loc.max_mean_residual)
-        if loc.mode == "scan_matching":
-            if self.mapping:
-                mc = world.mapping
-                self.slam = HectorSlam(MapperConfig(size_m=occ_map.size_m, origin_xy_m=tuple(occ_map.origin[:2]),
-                                                    resolution_m=mc.resolution_m, n_levels=mc.n_levels,
-                                                    max_range_m=math.inf if mc.max_range_m is None else mc.max_range_m,
-                                                    mount_pose=mount, matcher=matcher),
-                                       initial_pose=believed, initial_odom_pose=believed)
-            else:
-                self.slam = MapLocalizer(occ_map, LocalizerConfig(n_levels=loc.n_levels,
-                                                                  occupied_threshold=lid.occupied_threshold,
-                                                                  mount_pose=mount, matcher=matcher),
-                                         initial_pose=believed, initial_odom_pose=believed)
-        self._anchor = believed.copy()
-        self._odom_anchor = believed.copy()
-        self.pose = believed.copy()
-        self.scans = 0
-        self.lost_scans = 0
-        self.match_cpu_s = 0.0
-
-    def advance(self, v_m_s: float, omega_rad_s: float, dt_s: float) -> np.ndarray:
-        """Let the wheels roll with the true body speeds over ``dt_s``; returns the new estimate."""
-        from planner.slam.mapper import compose, relative
-
-        odom = self.odometry.step(v_m_s, omega_rad_s, dt_s).as_array()
-        self.pose = compose(self._anchor, relative(self._odom_anchor, odom))
-        return self.pose
-
-    def on_scan(self, scan):
-        """Match a :class:`sim.lidar.LaserScan` (``scan_matching`` mode); returns the
-        :class:`~planner.slam.mapper.SlamStep`, or None without a matcher."""
-        if self.slam is None:
-            return None
-        odom = self.odometry.pose_array
-        t0 = time.thread_time()
-        step = self.slam.process_scan(scan, odom)
-        if self.scans:  # the first call may also compile the matcher's kernels: not counted in the rate
-            self.match_cpu_s += time.thread_time() - t0
-        self.scans += 1
-        self.lost_scans += int(step.lost)
-        self._anchor = np.asarray(step.pose, dtype=float).copy()
-        self._odom_anchor = odom
-        self.pose = self._anchor.copy()
-        return step
-
-    @property
-    def scan_match_hz(self) -> float | None:
-        """Scans matched per second of thread CPU time, the first scan (kernel compilation) left out
-        (None before the second scan)."""
-        return (self.scans - 1) / self.match_cpu_s if self.scans > 1 and self.match_cpu_s > 0 else None
 
 
 @dataclass
@@ -675,7 +573,7 @@ class NavSimulation:
             # a non-finite plant state (or one off the map) cannot be braked: back to the last good pose, at rest
             x_new = self._last_good_x.copy()
             x_new[3:] = 0.0
-            bad.detail.update(plant_reset=True, reset_to=json_numbers(x_new))
+            bad.detail.update(plant_reset=True, reset_to=json_safe_floats(x_new))
             self._x = x_new
             x_prev = x_new
             nav.fault(self.t_s, x_new, bad)  # holds the pose it was put back to
@@ -752,129 +650,6 @@ class NavResult:
                 "clearance_m": np.asarray(r.clearance_m)}
 
 
-def compute_metrics(sim: NavSimulation, timed_out: bool) -> dict[str, Any]:
-    """The ``abhsmc nav`` metrics from a simulation's record (see the module docstring of nav)."""
-    r = sim.rec
-    nav = sim.navigator
-    t = np.asarray(r.t_s)
-    xs = np.asarray(r.state).reshape(-1, 5)
-    refs = np.asarray(r.ref).reshape(-1, 3)
-    states = np.asarray(r.nav_state)
-    clear = np.asarray(r.clearance_m)
-    reached = nav.state is NavState.GOAL_REACHED
-    goal = nav.goal
-    m: dict[str, Any] = {"world": sim.world.name, "controller_id": sim.controller_id,
-                         "local_planner": sim.local_planner_kind, "plant_mode": sim.world.plant.mode,
-                         "reached_goal": bool(reached)}
-    first_reached = np.flatnonzero(states == "goal_reached")
-    m["time_to_goal_s"] = float(t[first_reached[0]]) if len(first_reached) else None
-    if goal is not None and len(xs):
-        m["final_goal_distance_m"] = float(math.hypot(xs[-1, 0] - goal[0], xs[-1, 1] - goal[1]))
-        m["final_heading_error_rad"] = float(wrap_angle(xs[-1, 2] - goal[2])) if goal[2] is not None else None
-        # overshoot: how far the robot ever went past the goal along the final approach direction
-        d_goal = np.hypot(xs[:, 0] - goal[0], xs[:, 1] - goal[1])
-        m["min_goal_distance_m"] = float(d_goal.min())
-        # overshoot: how far the robot went past the goal along its final approach direction (the
-        # direction from where it first came within 0.5 m of the goal to the goal)
-        near = np.flatnonzero(d_goal <= 0.5)
-        if len(near):
-            p0 = xs[near[0], :2]
-            u = np.array([goal[0], goal[1]]) - p0
-            u = u / max(float(np.hypot(*u)), 1e-9)
-            along = (xs[near[0]:, :2] - np.array([goal[0], goal[1]])) @ u
-            m["overshoot_m"] = float(max(0.0, along.max()))
-        else:
-            m["overshoot_m"] = None
-    else:
-        m["final_goal_distance_m"] = None
-        m["final_heading_error_rad"] = None
-    m["goal"] = None if goal is None else list(goal)
-    # null when nothing was ever within reach (an obstacle-free map: the distance field is inf, not JSON)
-    m["min_clearance_m"] = float(clear.min()) if len(clear) and np.isfinite(clear.min()) else None
-    contact = clear < 0.0
-    m["collisions"] = int(np.sum(contact[1:] & ~contact[:-1]) + (1 if len(contact) and contact[0] else 0))
-    m["path_length_m"] = float(np.sum(np.hypot(*np.diff(xs[:, :2], axis=0).T))) if len(xs) > 1 else 0.0
-    moving = np.isin(states, ("following", "blocked", "replanning", "recovery", "planning"))
-    if moving.any():
-        e = xs[moving, :3] - refs[moving]
-        e[:, 2] = wrap_angle(e[:, 2])
-        m["max_tracking_error_x_m"] = float(np.max(np.abs(e[:, 0])))
-        m["max_tracking_error_y_m"] = float(np.max(np.abs(e[:, 1])))
-        m["max_tracking_error_theta_rad"] = float(np.max(np.abs(e[:, 2])))
-        m["rms_tracking_error_position_m"] = float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
-        p95 = np.percentile(np.abs(e), 95, axis=0)
-        m["p95_tracking_error_x_m"] = float(p95[0])
-        m["p95_tracking_error_y_m"] = float(p95[1])
-        m["p95_tracking_error_theta_rad"] = float(p95[2])
-        m["time_of_max_tracking_error_theta_s"] = float(t[moving][int(np.argmax(np.abs(e[:, 2])))])
-    else:
-        m["max_tracking_error_x_m"] = m["max_tracking_error_y_m"] = m["max_tracking_error_theta_rad"] = None
-    m["replans"] = int(nav.replans)
-    m["recoveries"] = int(nav.recoveries)
-    m["path_blocked_events"] = [e["kind"] for e in r.events].count("path_blocked")
-    m["local_plan_fallbacks"] = int(nav.fallbacks)
-    m["failure_reason"] = nav.failure_reason if not reached else None
-    if not reached and m["failure_reason"] is None:
-        m["failure_reason"] = "timeout" if timed_out else nav.state.value
-    m["final_speed_mps"] = float(xs[-1, 3]) if len(xs) else None
-    m["sim_time_s"] = float(sim.t_s)
-    m["max_speed_mps"] = float(np.max(np.abs(xs[:, 3]))) if len(xs) else None
-    kinds = [e["kind"] for e in r.events]
-    m["obstacles_appeared"] = kinds.count("obstacle_appeared")
-    if sim.estimator is not None:
-        m.update(localization_metrics(sim))
-    return m
-
-
-def localization_metrics(sim: NavSimulation) -> dict[str, Any]:
-    """Figures of the estimated pose against the true one (localisation modes): ``ate_rms_m``,
-    ``ate_max_m``, ``odometry_ate_rms_m`` (dead reckoning over the same drive), ``final_pose_error_m``,
-    ``final_heading_error_estimate_rad``, ``settle_time_s`` (from when the position error stays within
-    :data:`SETTLED_POSITION_ERROR_M`; None if it never does), ``first_within_2cm_s``,
-    ``max_error_after_3s_m``, ``rms_error_after_3s_m``, ``start_pose_error_m``, ``start_heading_error_rad``
-    (the error the robot started with, from ``localization.initial_pose_error``), ``scans``,
-    ``lost_scans``, ``scan_match_hz`` (None without matching)."""
-    from planner.slam.metrics import trajectory_errors
-
-    r = sim.rec
-    est = sim.estimator
-    xs = np.asarray(r.state).reshape(-1, 5)
-    xm = np.asarray(r.measured).reshape(-1, 5)
-    od = np.asarray(r.odometry).reshape(-1, 3)
-    m: dict[str, Any] = {"localization_mode": est.mode}
-    if len(xs):
-        te = trajectory_errors(xs[:, :2], xm[:, :2])
-        m["ate_rms_m"], m["ate_max_m"] = te["ate_rms_m"], te["ate_max_m"]
-        m["odometry_ate_rms_m"] = trajectory_errors(xs[:, :2], od[:, :2])["ate_rms_m"]
-        m["final_pose_error_m"] = float(math.hypot(*(xm[-1, :2] - xs[-1, :2])))
-        m["final_heading_error_estimate_rad"] = float(abs(wrap_angle(xm[-1, 2] - xs[-1, 2])))
-        # settling: the first instant from which the position error stays within 2 cm
-        err = np.hypot(*(xm[:, :2] - xs[:, :2]).T)
-        above = np.flatnonzero(err > SETTLED_POSITION_ERROR_M)
-        t = np.asarray(r.t_s)
-        if not len(above):
-            m["settle_time_s"] = 0.0
-        elif above[-1] + 1 < len(err):
-            m["settle_time_s"] = float(t[above[-1] + 1])
-        else:
-            m["settle_time_s"] = None
-        within = np.flatnonzero(err <= SETTLED_POSITION_ERROR_M)
-        m["first_within_2cm_s"] = float(t[within[0]]) if len(within) else None
-        late = t >= t[0] + 3.0
-        m["max_error_after_3s_m"] = float(err[late].max()) if late.any() else None
-        m["rms_error_after_3s_m"] = float(np.sqrt(np.mean(err[late] ** 2))) if late.any() else None
-    else:
-        m["ate_rms_m"] = m["ate_max_m"] = m["odometry_ate_rms_m"] = None
-        m["final_pose_error_m"] = m["final_heading_error_estimate_rad"] = None
-        m["settle_time_s"] = m["first_within_2cm_s"] = None
-        m["max_error_after_3s_m"] = m["rms_error_after_3s_m"] = None
-    m["start_pose_error_m"] = float(math.hypot(*sim.world.localization.initial_pose_error[:2]))
-    m["start_heading_error_rad"] = float(abs(sim.world.localization.initial_pose_error[2]))
-    m["scans"] = int(est.scans)
-    m["lost_scans"] = int(est.lost_scans)
-    hz = est.scan_match_hz
-    m["scan_match_hz"] = None if hz is None else float(hz)
-    return m
 
 
 def run_navigation(world: WorldConfig | str | Path, goal=None, max_time_s: float | None = None,
@@ -921,152 +696,4 @@ def run_navigation(world: WorldConfig | str | Path, goal=None, max_time_s: float
     return NavResult(world=world, metrics=compute_metrics(sim, timed_out), record=sim.rec, sim=sim)
 
 
-@dataclass
-class MappingResult:
-    """A finished mapping drive: the built map, the metrics of ``abhsmc map`` and the simulation."""
-
-    world: WorldConfig
-    route: tuple[tuple[float, float], ...]
-    built_map: Any
-    metrics: dict[str, Any]
-    record: NavRecord
-    sim: NavSimulation
-
-
-def parse_route(text: str) -> tuple[tuple[float, float], ...]:
-    """``"x,y;x,y;..."`` -> ``((x_m, y_m), ...)``; ``ValueError`` naming the bad waypoint."""
-    route = []
-    for i, part in enumerate(p for p in text.split(";") if p.strip()):
-        try:
-            xy = tuple(float(v) for v in part.split(","))
-        except ValueError:
-            xy = ()
-        if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
-            raise ValueError(f"route waypoint {i + 1} '{part.strip()}': expected 'x_m,y_m' (two finite numbers)")
-        route.append(xy)
-    if not route:
-        raise ValueError("the route is empty: give waypoints as 'x,y;x,y;...'")
-    return tuple(route)
-
-
-def check_route(sim: NavSimulation, route) -> None:
-    """Refuse a route the robot cannot drive in the true world: a waypoint off the map, in or too close to
-    a wall, or not reachable from the previous one (the route crosses a wall).
-
-    The check plans with A* on the world's true map (unknown cells as walls), which the simulator knows
-    and the robot does not.
-    """
-    from planner.costmap import Costmap2D
-    from planner.errors import GoalOccupied, PlannerError
-    from planner.types import Pose2D
-
-    cfg = sim.cfg
-    truth = sim.occupancy_map
-    cm = Costmap2D(truth, robot_radius_m=cfg.robot_radius_m,
-                   inflation_radius_m=max(cfg.inflation_radius_m, cfg.robot_radius_m),
-                   cost_scaling_factor=cfg.cost_scaling_factor, unknown_as="lethal")
-    astar = make_global_planner("astar", cm, alpha=cfg.astar_alpha)
-    prev = (float(sim.state_vector[0]), float(sim.state_vector[1]))
-    for i, (x, y) in enumerate(route):
-        name = f"route waypoint {i + 1} ({x:g}, {y:g})"
-        if not bool(truth.contains(x, y)):
-            raise ValueError(f"{name} lies outside the world's map")
-        c = sim.clearance_m(x, y)
-        if c < 0.0:
-            raise ValueError(f"{name} is in or next to a wall: the {cfg.robot_radius_m:g} m footprint overlaps it "
-                             f"by {-c:.3f} m; move the waypoint into free space")
-        try:
-            astar.create_plan(Pose2D(prev[0], prev[1], 0.0), Pose2D(x, y, 0.0))
-        except GoalOccupied as exc:
-            raise ValueError(f"{name} is too close to a wall or to unexplorable (unknown) space of the true map "
-                             f"for the {cfg.robot_radius_m:g} m footprint; move the waypoint into open space "
-                             f"({exc})") from None
-        except PlannerError as exc:
-            where = "the start" if i == 0 else f"waypoint {i}"
-            raise ValueError(f"{name}: no way from {where} ({prev[0]:g}, {prev[1]:g}) in the true map, the route "
-                             f"crosses a wall ({exc})") from None
-        prev = (x, y)
-
-
-def run_mapping(world: WorldConfig | str | Path, route=None, seed: int = 0, max_time_s: float | None = None,
-                progress=None) -> MappingResult:
-    """Drive a mapping world's route with the navigation stack on the map built so far (Hector SLAM).
-
-    Parameters
-    ----------
-    world : WorldConfig or path of a world YAML
-        Needs ``mapping:`` (and with it ``localization: {mode: scan_matching}``).
-    route : sequence of (x_m, y_m), optional
-        Overrides ``mapping.route``.
-    max_time_s : float, optional
-        Simulated-time limit of the whole drive [s] (default: the world's ``max_time_s``).
-    progress : callable(i_waypoint, n_waypoints, sim), optional
-        Called after each waypoint.
-
-    Returns
-    -------
-    MappingResult
-        ``metrics``: ``reached`` (every waypoint reached), ``waypoints_reached``, ``ate_rms_m``, ``ate_max_m``,
-        ``odometry_ate_rms_m``, ``map_agreement``, ``map_agreement_1cell``, ``map_occupied_iou``,
-        ``map_occupied_iou_1cell``, ``scans``, ``lost_scans``, ``scan_match_hz``, ``collisions``,
-        ``min_clearance_m``, ``path_length_m``, ``sim_time_s``, ``failure_reason``.
-    """
-    from planner.slam.metrics import map_agreement, occupied_iou
-
-    if not isinstance(world, WorldConfig):
-        world = load_world(world)
-    if world.mapping is None:
-        raise ValueError(f"world '{world.name}' has no 'mapping:' section (route, resolution_m); the map command "
-                         "needs one, with localization: {mode: scan_matching}")
-    route = tuple(tuple(float(v) for v in p) for p in (route if route is not None else world.mapping.route))
-    if not route:
-        raise ValueError(f"world '{world.name}' has no mapping.route; give one in the file or with --route")
-    world = replace(world, goal=None)
-    sim = NavSimulation(world, controller_id=world.controller, seed=seed)
-    c0 = sim.clearance_m()
-    if c0 < 0.0:
-        raise ValueError(f"robot.start overlaps an obstacle by {-c0:.3f} m; start the robot in free space")
-    check_route(sim, route)
-    limit = float(max_time_s if max_time_s is not None else world.max_time_s)
-    done = 0
-    failure = None
-    for i, (x, y) in enumerate(route):
-        sim.refresh_costmap()
-        try:
-            sim.set_goal(x, y)
-        except Exception as exc:  # planner errors on the map built so far: the drive ends there
-            failure = f"waypoint {i + 1}: {type(exc).__name__}: {exc}"
-            break
-        sim.run_until_done(max(limit - sim.t_s, 0.0))
-        if sim.navigator.state is not NavState.GOAL_REACHED:
-            failure = f"waypoint {i + 1}: {sim.navigator.failure_reason or 'timeout'}"
-            break
-        done += 1
-        if progress is not None:
-            progress(i + 1, len(route), sim)
-    sim.rec.events.extend(sim.drain_events())
-    built = sim.estimator.slam.occupancy_map()
-    truth = sim.occupancy_map
-    m: dict[str, Any] = {"world": world.name, "reached": done == len(route), "waypoints": len(route),
-                         "waypoints_reached": done, "failure_reason": failure}
-    m.update(localization_metrics(sim))
-    for tol, suffix in ((0, ""), (1, "_1cell")):
-        m["map_agreement" + suffix] = float(map_agreement(built, truth, tolerance_cells=tol)[0])
-        m["map_occupied_iou" + suffix] = float(occupied_iou(built, truth, tolerance_cells=tol))
-    m["map_resolution_m"] = float(built.resolution_m)
-    m["map_cells_known"] = int((built.grid >= 0).sum())
-    m["map_cells_occupied"] = int(built.occupied_mask.sum())
-    clear = np.asarray(sim.rec.clearance_m)
-    m["min_clearance_m"] = float(clear.min()) if len(clear) and np.isfinite(clear.min()) else None
-    contact = clear < 0.0
-    m["collisions"] = int(np.sum(contact[1:] & ~contact[:-1]) + (1 if len(contact) and contact[0] else 0))
-    xs = np.asarray(sim.rec.state).reshape(-1, 5)
-    m["path_length_m"] = float(np.sum(np.hypot(*np.diff(xs[:, :2], axis=0).T))) if len(xs) > 1 else 0.0
-    m["sim_time_s"] = float(sim.t_s)
-    m["replans"] = int(sim.navigator.replans)
-    return MappingResult(world=world, route=route, built_map=built, metrics=m, record=sim.rec, sim=sim)
-
-
-__all__ = ["LOCAL_PLANNER_IDS", "NAV_STATES", "MappingResult", "NavResult", "NavSimulation", "PoseEstimator",
-           "check_route", "compute_metrics", "localization_metrics", "parse_route", "run_mapping", "run_navigation",
-           "teb_config"]
+__all__ = ["LOCAL_PLANNER_IDS", "NavRecord", "NavResult", "NavSimulation", "run_navigation", "teb_config"]

@@ -16,7 +16,8 @@ import pytest
 
 from controller.errors import GainError
 from nav.config import NavigatorConfig
-from nav.navigator import Brake, NavState, check_reference, check_state, check_torque, json_number
+from nav.faults import Brake, check_reference, check_state, check_torque
+from nav.navigator import NavState
 from nav.navsim import NavSimulation
 from planner.errors import GoalOutsideMap
 from protocol.messages import Event, Status
@@ -56,22 +57,19 @@ def _drive(sim, n):
 
 # ------------------------------------------------------------------ envelope checks and brake law
 
-def test_json_number_spells_out_non_finite_values():
-    assert [json_number(v) for v in (1.5, math.nan, math.inf, -math.inf)] == [1.5, "nan", "inf", "-inf"]
-
-
 def test_torque_state_and_reference_checks_name_the_offending_values():
     assert check_torque(CFG, [1.0, -4.9]) is None
     f = check_torque(CFG, [math.nan, 2.0])
     assert f.reason == "torque_non_finite"
-    assert f.detail["values"] == {"torque_right_nm": "nan", "torque_left_nm": 2.0}
+    assert f.detail["values"] == {"torque_right_nm": None, "torque_left_nm": 2.0}
     f = check_torque(CFG, [60.0, 0.0])
     assert f.reason == "torque_out_of_envelope" and f.detail["limit"] == {"fault_max_torque_nm": 50.0}
 
     bounds = (-6.0, 0.0, 4.0, 10.0)
     assert check_state(CFG, [0.0, 5.0, 0.0, 0.4, 0.5], bounds) is None
     f = check_state(CFG, [0.0, 5.0, math.inf, 0.4, 0.5], bounds)
-    assert f.reason == "state_non_finite" and f.detail["values"]["theta_rad"] == "inf"
+    assert f.reason == "state_non_finite" and f.detail["values"]["theta_rad"] is None
+    assert f.detail["message"] == "state has non-finite components theta_rad"
     assert check_state(CFG, [0.0, 5.0, 0.0, -2.5, 0.0], bounds).detail["limit"] == {"fault_max_speed_mps": 2.0}
     assert check_state(CFG, [0.0, 5.0, 0.0, 0.0, 7.0], bounds).reason == "state_out_of_envelope"
     # 1 m outside the map is tolerated, 1.5 m is not
@@ -84,7 +82,8 @@ def test_torque_state_and_reference_checks_name_the_offending_values():
     z = np.zeros(3)
     assert check_reference(CFG, (np.array([0.0, 5.0, 0.0]), z, z), bounds) is None
     f = check_reference(CFG, (np.array([0.0, 5.0, 0.0]), np.array([0.0, math.nan, 0.0]), z), bounds)
-    assert f.reason == "reference_non_finite" and f.detail["values"]["dy_r_mps"] == "nan"
+    assert f.reason == "reference_non_finite" and f.detail["values"]["dy_r_mps"] is None
+    assert f.detail["message"] == "reference has non-finite components dy_r_mps"
     f = check_reference(CFG, (np.array([0.0, 5.0, 0.0]), np.array([3.0, 0.0, 0.0]), z), bounds)
     assert f.reason == "reference_out_of_envelope"
     for fault in (f, check_torque(CFG, [math.nan, math.inf])):
@@ -189,7 +188,7 @@ def test_rollback_goes_to_the_last_set_that_drove_without_fault(sim):
     sim._controller.step = orig
     (fault,) = _faults(events)
     assert fault["detail"]["reason"] == "torque_non_finite"
-    assert fault["detail"]["values"] == {"torque_right_nm": "nan", "torque_left_nm": 1.0}
+    assert fault["detail"]["values"] == {"torque_right_nm": None, "torque_left_nm": 1.0}
     assert fault["detail"]["faulty_gains"] == {"k2": 31.0} and sim.current_gains()["k2"] == 30.0
     # the brake torques went to the plant, not the NaN
     assert np.all(np.isfinite(sim.state_vector)) and abs(sim.telemetry()["torque_right_nm"]) <= 5.0
@@ -215,7 +214,7 @@ def test_non_finite_reference_faults_and_the_telemetry_stays_finite(sim):
     sim.navigator._next_local_t = math.inf  # no re-plan replaces it before the control step
     (fault,) = _faults(_drive(sim, 1))
     assert fault["detail"]["reason"] == "reference_non_finite"
-    assert fault["detail"]["values"]["x_r_m"] == "nan"
+    assert fault["detail"]["values"]["x_r_m"] is None
     tel = sim.telemetry()
     assert all(math.isfinite(v) for v in tel.values() if isinstance(v, float))
     # the reference now holds the pose where the fault happened
@@ -232,7 +231,7 @@ def test_non_finite_plant_state_is_reset_to_the_last_good_pose_at_rest(sim):
     (fault,) = _faults(events)
     d = fault["detail"]
     assert d["reason"] == "plant_state_non_finite" and d["plant_reset"] is True
-    assert d["values"] == dict.fromkeys(("x_m", "y_m", "theta_rad", "v_mps", "omega_radps"), "nan")
+    assert d["values"] == dict.fromkeys(("x_m", "y_m", "theta_rad", "v_mps", "omega_radps"), None)
     assert d["reset_to"] == pytest.approx([*good[:3], 0.0, 0.0])
     assert np.array_equal(sim.state_vector, np.array([*good[:3], 0.0, 0.0]))
     _strict_json(fault)

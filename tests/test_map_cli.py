@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from abhsmc.cli import main
-from nav.navsim import parse_route
+from nav.mapping import parse_route
 from planner.maps import load_map
 
 WORLDS = Path(__file__).resolve().parents[1] / "examples" / "worlds"

@@ -2,7 +2,7 @@
 
 The robot drives the route (the world's ``mapping.route`` by default) with the navigation stack planning on
 the map built so far (unknown cells passable, the lidar obstacle layer for safety); its pose comes from the
-wheel odometry and the scan matcher (:class:`nav.navsim.PoseEstimator`). Writes ``DIR/map.yaml`` +
+wheel odometry and the scan matcher (:class:`nav.localization.PoseEstimator`). Writes ``DIR/map.yaml`` +
 ``DIR/map.pgm`` (ROS map_server format, loadable by ``abhsmc plan`` and ``abhsmc nav``), ``DIR/metrics.json``
 (``ate_rms_m``, ``ate_max_m``, ``odometry_ate_rms_m``, ``map_agreement``, ``map_occupied_iou``, ``scans``,
 ``scan_match_hz``, ``reached``, ...) and ``DIR/mapping.html`` (plotly, offline). Exit code 0 when every
@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from nav.navsim import parse_route
+    from nav.mapping import parse_route
     from nav.world import load_world
     from sim.world import WorldConfigError
 
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
                         "localization: {mode: scan_matching}")
 
     from abhsmc.commands._output import ensure_output_dir
-    from nav.navsim import run_mapping
+    from nav.mapping import run_mapping
     from planner.maps import save_map
 
     ensure_output_dir(args.out)
