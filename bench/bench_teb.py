@@ -9,7 +9,7 @@ local goal ~4 m ahead (bands of ~40 poses at dt_ref 0.3 s), 30 point obstacles â
 cluster of 15 points across the path 2 m ahead plus 15 scattered points beside the corridor
 â€” so both homotopy classes (left and right of the cluster) are optimised every cycle. The
 robot follows the selected plan at 10 Hz (it advances to the reference at t = 0.1 s), so
-every cycle after the first of an episode is warm-started. Timed: ``compute_plan`` (local
+every cycle after the first of an episode is warm-started. Timed: ``compute_trajectory`` (local
 goal, warm start, exploration, both optimisations, selection, trajectory) per cycle, wall
 clock (median, p95) and thread CPU time (median; insensitive to other processes on a shared
 machine), first (cold) cycles of an episode reported apart.
@@ -89,7 +89,7 @@ def run(label: str, inner_solver, episodes: int, cycles: int, cfg: TebConfig):
         for k in range(cycles):
             c0 = time.thread_time()
             t0 = time.perf_counter()
-            plan = teb.compute_plan(pose, vel, path, pts)
+            plan = teb.compute_trajectory(pose, vel, path, pts)
             dt_ms = (time.perf_counter() - t0) * 1e3
             (cold if k == 0 else warm).append(dt_ms)
             if k:

@@ -1,7 +1,8 @@
 """The path follower: a local planner that time-parameterises the global path ahead (no optimisation).
 
-It implements :class:`planner.interfaces.LocalPlanner` and returns a :class:`nav.profiles.Reference`
-for the tracking controller. The navigator uses it as the local planner (``local_planner: path``) or,
+It implements :class:`planner.interfaces.LocalPlanner` (registered as ``"path"`` in
+:data:`planner.registry.LOCAL_PLANNERS`, built with ``make_local_planner("path", cfg=...)``) and returns
+a :class:`planner.types.LocalPlan` whose reference is one of :mod:`nav.profiles`. The navigator uses it as the local planner (``local_planner: path``) or,
 beside TEB, as the fallback that follows the collision-free global path when TEB finds no feasible
 plan or makes no progress.
 """
@@ -24,7 +25,8 @@ from nav.profiles import (
     curvature_limited_speeds,
     stop_reference,
 )
-from planner.types import Path, Pose2D
+from planner.registry import LOCAL_PLANNERS
+from planner.types import LocalPlan, Path, Pose2D
 
 
 def project_on_polyline(xy: np.ndarray, p) -> tuple[float, np.ndarray]:
@@ -65,7 +67,12 @@ class PathFollowerPlanner:
     def reset(self) -> None:
         """Stateless: nothing to forget."""
 
-    def compute_plan(self, pose, velocity, global_path: Path, obstacles=None) -> Reference:
+    def compute_plan(self, pose, velocity, global_path: Path, obstacles=None) -> LocalPlan:
+        """The local plan along the global path ahead of ``pose`` (:meth:`compute_reference` as a
+        :class:`planner.types.LocalPlan`)."""
+        return LocalPlan(reference=self.compute_reference(pose, velocity, global_path, obstacles))
+
+    def compute_reference(self, pose, velocity, global_path: Path, obstacles=None) -> Reference:
         """The reference along the global path ahead of ``pose``.
 
         Parameters
@@ -139,6 +146,9 @@ class PathFollowerPlanner:
         ref.profile = Profile1D.from_speed_nodes(s, v)
         ref.duration_s = ref.profile.duration_s
         return ref
+
+
+LOCAL_PLANNERS.register("path", PathFollowerPlanner)
 
 
 __all__ = ["PathFollowerPlanner", "project_on_polyline", "prune_to_nearest"]

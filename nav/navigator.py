@@ -44,6 +44,7 @@ from dataclasses import replace
 import numpy as np
 
 from common.angles import wrap_angle
+from controller.interface import TrackingController
 from nav.config import NavigatorConfig
 from nav.faults import Brake, Fault, check_reference, check_state, check_torque
 from nav.follower import project_on_polyline, prune_to_nearest
@@ -54,13 +55,12 @@ from nav.profiles import (
     Reference,
     RotateReference,
     SequenceReference,
-    TrajectoryReference,
     curvature_limited_speeds,
     stop_reference,
 )
-from planner.costmap import INSCRIBED_INFLATED_OBSTACLE
+from planner.costmap import INSCRIBED_INFLATED_OBSTACLE, Costmap2D
 from planner.errors import NoPathFound, NoValidControl, PlannerError, StartOccupied
-from planner.teb import TebTrajectory, TrajectorySampler
+from planner.interfaces import GlobalPlanner, LocalPlanner, TimedReference
 from planner.types import Path, Pose2D
 from sim.dynamics import RobotParams
 
@@ -88,27 +88,6 @@ NAV_STATES: tuple[str, ...] = tuple(s.value for s in NavState)
 MAX_GOAL_HEADING_RAD = 1000.0
 
 
-def as_reference(plan, x: np.ndarray) -> Reference:
-    """The tracking reference of a local plan.
-
-    Parameters
-    ----------
-    plan : Reference or planner.teb.TebTrajectory
-        A reference is used as it is; a TEB trajectory is sampled by :class:`planner.teb.TrajectorySampler`
-        (a trajectory of fewer than two poses holds the robot's pose).
-    x : (5,) array
-        Robot state ``[x_m, y_m, theta_rad, v_mps, omega_radps]``.
-    """
-    if isinstance(plan, Reference):
-        return plan
-    if isinstance(plan, TebTrajectory):
-        if len(plan.times_s) < 2:
-            return HoldReference(x[:3])
-        return TrajectoryReference(TrajectorySampler(plan), plan.poses, plan.times_s)
-    raise TypeError(f"a local plan must be a nav.profiles.Reference or a planner.teb.TebTrajectory, "
-                    f"got {type(plan).__name__}")
-
-
 class Navigator:
     """Robot-side state machine: call :meth:`on_scan` with each lidar scan and :meth:`control` every
     control period; it returns the wheel torques [T1 right, T2 left] and the reference it tracked.
@@ -122,9 +101,9 @@ class Navigator:
         ``create_plan(start: Pose2D, goal: Pose2D) -> Path``, raising ``planner.errors`` failures
         (e.g. :class:`planner.astar.AStarPlanner`).
     local_planner : planner.interfaces.LocalPlanner
-        ``compute_plan(pose, velocity, global_path, obstacles)``, raising ``NoValidControl``; its plan is a
-        :class:`nav.profiles.Reference` or a :class:`planner.teb.TebTrajectory` (see :func:`as_reference`).
-    controller : object
+        ``compute_plan(pose, velocity, global_path, obstacles) -> LocalPlan``, raising ``NoValidControl``;
+        the controller follows the plan's ``reference`` (a :class:`planner.interfaces.TimedReference`).
+    controller : controller.interface.TrackingController
         ``step(state(5,), (q, dq, ddq)) -> torques(2,)`` and ``reset()``.
     fallback_planner : planner.interfaces.LocalPlanner or None
         Follows the global path when the local planner has no feasible plan or makes no progress (the
@@ -147,8 +126,9 @@ class Navigator:
         How many faults happened.
     """
 
-    def __init__(self, cfg: NavigatorConfig, costmap, global_planner, local_planner, controller,
-                 fallback_planner=None, brake: Brake | None = None):
+    def __init__(self, cfg: NavigatorConfig, costmap: Costmap2D, global_planner: GlobalPlanner,
+                 local_planner: LocalPlanner, controller: TrackingController,
+                 fallback_planner: LocalPlanner | None = None, brake: Brake | None = None):
         self.cfg = cfg
         self.brake = brake or Brake.for_robot(RobotParams(), cfg.fault_brake_rate_per_s)
         self.on_fault = None
@@ -168,7 +148,7 @@ class Navigator:
         self.goal: tuple[float, float, float | None] | None = None
         self.failure_reason: str | None = None
         self.global_path: Path | None = None
-        self.reference: Reference | None = None
+        self.reference: TimedReference | None = None
         self.ref_t0 = 0.0
         self.replans = 0
         self.recoveries = 0
@@ -201,7 +181,7 @@ class Navigator:
         ev, self._events = self._events, []
         return ev
 
-    def _set_reference(self, t_s: float, ref: Reference) -> None:
+    def _set_reference(self, t_s: float, ref: TimedReference) -> None:
         self.reference = ref
         self.ref_t0 = t_s
 
@@ -596,7 +576,7 @@ class Navigator:
             obstacles = self.nearby_obstacles(x)
             plan = self.local_planner.compute_plan(x[:3], (float(x[3]), float(x[4])), self.global_path,
                                                    obstacles if len(obstacles) else None)
-            ref = as_reference(plan, x)
+            ref = plan.reference
         except NoValidControl as exc:
             ref = self._fallback_plan(t_s, x, exc)
             if ref is None:
@@ -614,7 +594,7 @@ class Navigator:
         if the time-parameterised path ahead is free in the costmap."""
         if self.fallback_planner is None:
             return None
-        ref = as_reference(self.fallback_planner.compute_plan(x[:3], (float(x[3]), float(x[4])), self.global_path), x)
+        ref = self.fallback_planner.compute_plan(x[:3], (float(x[3]), float(x[4])), self.global_path).reference
         if isinstance(ref, PathReference):
             if self._segment_blocked(np.column_stack([ref.xy, np.zeros(len(ref.xy))]), skip_xy=x[:2]):
                 return None
@@ -698,4 +678,4 @@ class Navigator:
 
 
 
-__all__ = ["MAX_GOAL_HEADING_RAD", "NAV_STATES", "NavState", "Navigator", "as_reference"]
+__all__ = ["MAX_GOAL_HEADING_RAD", "NAV_STATES", "NavState", "Navigator"]

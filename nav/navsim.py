@@ -37,23 +37,20 @@ from typing import Any
 
 import numpy as np
 
+import nav.follower  # noqa: F401  (registers the path follower as the local planner "path")
 from common.angles import wrap_angle
-from common.hints import unknown
 from common.jsonsafe import finite_or_none, json_safe_floats
 from nav.config import NavigatorConfig
 from nav.faults import Brake, Fault, check_state
-from nav.follower import PathFollowerPlanner
 from nav.localization import PoseEstimator
 from nav.metrics import compute_metrics
 from nav.navigator import Navigator, NavState
 from nav.profiles import HoldReference
 from nav.world import WorldConfig, check_controller_id, check_localization_map, load_world, load_world_map
+from planner.interfaces import LocalPlanner
 from planner.registry import make_global_planner, make_local_planner
 from planner.teb import TebConfig
 from sim.world import DynamicObstacles
-
-#: local planner ids of the navigation simulation: TEB (:mod:`planner.teb`) or the path follower
-LOCAL_PLANNER_IDS = ("teb", "path")
 
 #: navigator states in which the controller drives toward a goal (time in them makes gains trusted)
 _DRIVING = frozenset({NavState.PLANNING, NavState.FOLLOWING, NavState.BLOCKED, NavState.REPLANNING,
@@ -138,8 +135,10 @@ class NavSimulation:
         ``"abhsmc"`` (default), ``"bhsmc"`` or ``"rbfn_sosmc"``.
     seed : int
         Seed of the lidar range noise and (realistic plant) of the measurement noise (separate streams).
-    local_planner : {"teb", "path"} or None
-        Local planner id (:data:`LOCAL_PLANNER_IDS`); ``None`` takes TEB.
+    local_planner : str or None
+        Local planner id in :data:`planner.registry.LOCAL_PLANNERS` (``"teb"``, ``"path"``: the path
+        follower, which :mod:`nav.follower` registers); ``None`` takes TEB. Beside any local planner but
+        the path follower, the path follower is the fallback.
     """
 
     def __init__(self, world: WorldConfig, controller_id: str = "abhsmc", seed: int = 0,
@@ -210,7 +209,8 @@ class NavSimulation:
         brake = Brake(self.params.b1, self.params.b2, self.true_params.torque_limit_nm, cfg.fault_brake_rate_per_s)
         self.navigator = Navigator(cfg, self.costmap, make_global_planner("astar", self.costmap, alpha=cfg.astar_alpha),
                                    local, self._controller,
-                                   fallback_planner=PathFollowerPlanner(cfg) if self._local_kind == "teb" else None,
+                                   fallback_planner=None if self._local_kind == "path" else
+                                   self._make_local_planner("path"),
                                    brake=brake)
         self.navigator.on_fault = self._on_fault
         # the gain set a fault rolls back to, and how long the current set has driven without a fault
@@ -239,14 +239,19 @@ class NavSimulation:
             self.set_goal(*world.goal)
 
     # ------------------------------------------------------------------ construction helpers
-    def _make_local_planner(self, kind: str):
-        """The local planner ``kind`` (one of :data:`LOCAL_PLANNER_IDS`) on this world's costmap."""
-        if kind == "teb":
-            return make_local_planner("teb", config=teb_config(self.cfg, dict(self.world.teb)),
-                                      cost_at=_cost_lookup(self.costmap))
-        if kind == "path":
-            return PathFollowerPlanner(self.cfg)
-        raise ValueError(unknown("local planner", kind, LOCAL_PLANNER_IDS))
+    def _local_planner_params(self, planner_id: str) -> dict:
+        """The construction parameters of the local planner ``planner_id`` in this world (TEB: the
+        navigator's limits with the world's ``teb:`` overrides and the costmap lookup; the path
+        follower: the navigator's settings; a planner registered elsewhere: none)."""
+        params = {"teb": lambda: {"config": teb_config(self.cfg, dict(self.world.teb)),
+                                  "cost_at": _cost_lookup(self.costmap)},
+                  "path": lambda: {"cfg": self.cfg}}
+        return params.get(planner_id, dict)()
+
+    def _make_local_planner(self, planner_id: str) -> LocalPlanner:
+        """The local planner registered as ``planner_id`` (:data:`planner.registry.LOCAL_PLANNERS`) on this
+        world's costmap; ValueError with a "did you mean" hint for an unknown id."""
+        return make_local_planner(planner_id, **self._local_planner_params(planner_id))
 
     @classmethod
     def from_file(cls, path, **kwargs) -> NavSimulation:
@@ -696,4 +701,4 @@ def run_navigation(world: WorldConfig | str | Path, goal=None, max_time_s: float
     return NavResult(world=world, metrics=compute_metrics(sim, timed_out), record=sim.rec, sim=sim)
 
 
-__all__ = ["LOCAL_PLANNER_IDS", "NavRecord", "NavResult", "NavSimulation", "run_navigation", "teb_config"]
+__all__ = ["NavRecord", "NavResult", "NavSimulation", "run_navigation", "teb_config"]

@@ -3,8 +3,9 @@
 A reference is what the tracking controller follows between two planning cycles: a pose held still
 (:class:`HoldReference`), a planar path moved along by a one-dimensional speed profile
 (:class:`PathReference` with :class:`Profile1D`), an in-place turn (:class:`RotateReference`), several
-played one after the other (:class:`SequenceReference`), or a local planner's timed trajectory
-(:class:`TrajectoryReference`). All quantities are SI and REP-103 (x forward, y left, theta
+played one after the other (:class:`SequenceReference`). Each is a
+:class:`planner.interfaces.TimedReference`, as TEB's trajectory is (:class:`planner.teb.TebReference`),
+so the navigator follows either the same way. All quantities are SI and REP-103 (x forward, y left, theta
 counter-clockwise). Pure numpy, no I/O.
 """
 
@@ -256,28 +257,6 @@ class SequenceReference(Reference):
         return self.parts[i].sample(t_s - self.starts[i])
 
 
-class TrajectoryReference(Reference):
-    """Wrap a local planner's trajectory sampler (object with ``sample(t) -> (q, dq, ddq)``)."""
-
-    kind = "teb"
-
-    def __init__(self, sampler, poses: np.ndarray, times_s: np.ndarray):
-        self.sampler = sampler
-        self.poses = np.asarray(poses, dtype=float)
-        self.times_s = np.asarray(times_s, dtype=float)
-        self.duration_s = float(self.times_s[-1]) if len(self.times_s) else 0.0
-
-    def sample(self, t_s):
-        q, dq, ddq = self.sampler.sample(min(max(t_s, 0.0), self.duration_s))
-        q = np.asarray(q, dtype=float)
-        if t_s >= self.duration_s:
-            return q, np.zeros(3), np.zeros(3)
-        return q, np.asarray(dq, dtype=float), np.asarray(ddq, dtype=float)
-
-    def poses_times(self, n: int = 30):
-        return self.poses, self.times_s
-
-
 def stop_reference(x: np.ndarray, a_dec: float) -> Reference:
     """Brake along the current heading from the current speed to rest at ``a_dec`` [m/s²]."""
     v = float(x[3])
@@ -293,4 +272,4 @@ def stop_reference(x: np.ndarray, a_dec: float) -> Reference:
 
 
 __all__ = ["HoldReference", "PathReference", "Profile1D", "Reference", "RotateReference", "SequenceReference",
-           "TrajectoryReference", "curvature_limited_speeds", "stop_reference"]
+           "curvature_limited_speeds", "stop_reference"]

@@ -12,7 +12,25 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from planner.types import Path, Pose2D
+from planner.types import LocalPlan, Path, Pose2D
+
+
+@runtime_checkable
+class TimedReference(Protocol):
+    """A timed reference ``q_r(t) = [x_r, y_r, theta_r]`` for the tracking controller, ``t`` [s] since
+    the planning instant; after ``duration_s`` it holds its end at rest."""
+
+    kind: str
+    duration_s: float
+
+    def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q_r, dq_r, ddq_r)`` at ``t_s``, each of shape (3,): pose [m, m, rad] and its first and
+        second time derivatives."""
+        ...
+
+    def poses_times(self, n: int = 30) -> tuple[np.ndarray, np.ndarray]:
+        """Poses (N, 3) along the reference and their times [s], for display and the wire."""
+        ...
 
 
 @runtime_checkable
@@ -33,9 +51,10 @@ class GlobalPlanner(Protocol):
 class LocalPlanner(Protocol):
     """A local planner (``nav2_core::Controller``): one call per planning cycle.
 
-    Where Nav2's controller returns a velocity command, a local planner here returns its local plan, a
-    timed trajectory the tracking controller follows until the next cycle (:class:`planner.teb.TebTrajectory`
-    for TEB; :class:`nav.profiles.Reference` for the navigator's path follower).
+    Where Nav2's controller returns a velocity command, a local planner here returns its local plan, one
+    :class:`planner.types.LocalPlan` whatever the planner: a timed reference the tracking controller
+    follows until the next cycle (TEB: its trajectory's splines; the navigator's path follower: a
+    time-parameterised path), with the planner's own result beside it.
     """
 
     def reset(self) -> None:
@@ -43,7 +62,7 @@ class LocalPlanner(Protocol):
         ...
 
     def compute_plan(self, pose: Pose2D | np.ndarray, velocity: tuple[float, float], global_path: Path,
-                     obstacles: Any = None) -> Any:
+                     obstacles: Any = None) -> LocalPlan:
         """The local plan from ``pose`` moving at ``velocity`` along ``global_path``.
 
         Parameters
@@ -57,6 +76,10 @@ class LocalPlanner(Protocol):
         obstacles : (M, 2) points [m], or None
             Obstacles near the robot (lidar hits), for planners that use them.
 
+        Returns
+        -------
+        LocalPlan
+
         Raises
         ------
         NoValidControl
@@ -65,4 +88,4 @@ class LocalPlanner(Protocol):
         ...
 
 
-__all__ = ["GlobalPlanner", "LocalPlanner"]
+__all__ = ["GlobalPlanner", "LocalPlanner", "TimedReference"]

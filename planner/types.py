@@ -7,8 +7,12 @@ theta counter-clockwise [rad], in the map frame.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from planner.interfaces import TimedReference
 
 
 @dataclass(frozen=True)
@@ -74,3 +78,31 @@ class Path:
 
     def __len__(self) -> int:
         return len(self.poses)
+
+
+@dataclass(frozen=True)
+class LocalPlan:
+    """What every local planner returns for one cycle: the reference the tracking controller follows.
+
+    Attributes
+    ----------
+    reference : TimedReference
+        ``sample(t_s) -> (q_r, dq_r, ddq_r)`` since the planning instant, with ``duration_s``, ``kind``
+        and ``poses_times()`` (:class:`planner.interfaces.TimedReference`).
+    trajectory : object or None
+        The planner's own result behind the reference, for inspection (TEB: its
+        :class:`planner.teb.TebTrajectory`; None for planners that have nothing more to say).
+    """
+
+    reference: TimedReference
+    trajectory: Any = None
+
+    @property
+    def kind(self) -> str:
+        """What the reference does (``"teb"``, ``"path"``, ``"rotate"``, ``"hold"``, ...)."""
+        return self.reference.kind
+
+    @property
+    def duration_s(self) -> float:
+        """How long the reference runs [s] (it holds its end afterwards)."""
+        return self.reference.duration_s

@@ -10,13 +10,12 @@ import pytest
 
 from nav.config import NavigatorConfig
 from nav.follower import PathFollowerPlanner, project_on_polyline, prune_to_nearest
-from nav.navigator import NAV_STATES, Navigator, NavState, as_reference
+from nav.navigator import NAV_STATES, Navigator, NavState
 from nav.profiles import (
     HoldReference,
     PathReference,
     Profile1D,
     RotateReference,
-    TrajectoryReference,
     stop_reference,
 )
 from planner.types import Path
@@ -115,39 +114,35 @@ def test_follower_satisfies_the_local_planner_protocol_and_stops_at_the_path_end
     follower = PathFollowerPlanner(cfg)
     assert isinstance(follower, LocalPlanner)
     path = Path(poses=np.column_stack([np.linspace(0.0, 2.0, 41), np.zeros(41), np.zeros(41)]))
-    ref = follower.compute_plan(np.zeros(3), (0.0, 0.0), path)
+    ref = follower.compute_plan(np.zeros(3), (0.0, 0.0), path).reference
     assert isinstance(ref, PathReference)
     q_end, dq_end, _ = ref.sample(ref.duration_s + 1.0)
     assert np.allclose(q_end[:2], [2.0, 0.0], atol=1e-9) and np.allclose(dq_end, 0.0)  # at rest on the end
     # robot behind the path, facing away from it and at rest: turns in place towards it first
-    ref = follower.compute_plan(np.array([0.0, 0.0, math.pi]), (0.0, 0.0), path)
+    ref = follower.compute_plan(np.array([0.0, 0.0, math.pi]), (0.0, 0.0), path).reference
     assert isinstance(ref, RotateReference)
     # at the end already: holds
-    assert isinstance(follower.compute_plan(np.array([2.0, 0.0, 0.0]), (0.0, 0.0), path), HoldReference)
+    assert isinstance(follower.compute_plan(np.array([2.0, 0.0, 0.0]), (0.0, 0.0), path).reference, HoldReference)
 
 
-def test_as_reference_wraps_a_teb_trajectory_and_passes_references_through():
-    from planner.teb import TebTrajectory
+def test_the_path_follower_is_registered_and_returns_a_local_plan():
+    from planner.interfaces import TimedReference
+    from planner.registry import LOCAL_PLANNERS, make_local_planner
+    from planner.types import LocalPlan
 
-    x = np.array([1.0, 2.0, 0.5, 0.0, 0.0])
-    hold = HoldReference(x[:3])
-    assert as_reference(hold, x) is hold
-    one = TebTrajectory(poses=x[None, :3], times_s=np.zeros(1), v=np.zeros(1), omega=np.zeros(1),
-                        segment_v=np.zeros(0), segment_omega=np.zeros(0))
-    held = as_reference(one, x)  # a single pose: hold the robot's pose
-    assert isinstance(held, HoldReference) and np.allclose(held.sample(3.0)[0], x[:3])
-    stationary = as_reference(TebTrajectory.stationary(x[:3]), x)
-    q, dq, _ = stationary.sample(0.1)
-    assert np.allclose(q, x[:3]) and np.allclose(dq, 0.0)
-    poses = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]])
-    traj = TebTrajectory(poses=poses, times_s=np.array([0.0, 0.5, 1.0]), v=np.array([0.2, 0.2, 0.0]),
-                         omega=np.zeros(3), segment_v=np.array([0.2, 0.2]), segment_omega=np.zeros(2))
-    ref = as_reference(traj, x)
-    assert isinstance(ref, TrajectoryReference) and ref.duration_s == 1.0
-    q, dq, _ = ref.sample(5.0)  # past its end: holds the last pose at rest
-    assert np.allclose(q[:2], [0.2, 0.0]) and np.allclose(dq, 0.0)
-    with pytest.raises(TypeError, match="local plan"):
-        as_reference(np.zeros((3, 3)), x)
+    assert LOCAL_PLANNERS["path"] is PathFollowerPlanner
+    cfg = NavigatorConfig()
+    follower = make_local_planner("path", cfg=cfg)
+    assert isinstance(follower, PathFollowerPlanner) and follower.cfg is cfg
+    path = Path(poses=np.column_stack([np.linspace(0.0, 2.0, 41), np.zeros(41), np.zeros(41)]))
+    x = np.array([0.0, 0.1, 0.0])
+    plan = follower.compute_plan(x, (0.1, 0.0), path)
+    ref = follower.compute_reference(x, (0.1, 0.0), path)
+    assert isinstance(plan, LocalPlan) and plan.trajectory is None and isinstance(plan.reference, TimedReference)
+    assert plan.kind == "path" == ref.kind and plan.duration_s == ref.duration_s
+    for t in (0.0, 0.5, plan.duration_s + 1.0):
+        for got, want in zip(plan.reference.sample(t), ref.sample(t), strict=True):
+            np.testing.assert_array_equal(got, want)
 
 
 # ------------------------------------------------------------------------------------- closed loop

@@ -114,7 +114,7 @@ def test_auto_resize_preserves_total_time_and_end_poses() -> None:
 def _run(planner, pose, v, path, obs, cycles, step=True):
     plans = []
     for _ in range(cycles):
-        plan = planner.compute_plan(pose, v, path, obs)
+        plan = planner.compute_trajectory(pose, v, path, obs)
         plans.append(plan)
         if step:
             pose = plan.poses[1].copy()
@@ -126,7 +126,7 @@ def test_left_and_right_homotopies_found_and_choice_is_stable() -> None:
     path = _straight_path()
     obs = make_obstacles(circles=np.array([[1.5, 0.05, 0.15]]))  # slightly left of the path: right is cheaper
     teb = TebLocalPlanner(TebConfig())
-    plan = teb.compute_plan(np.zeros(3), (0.0, 0.0), path, obs)
+    plan = teb.compute_trajectory(np.zeros(3), (0.0, 0.0), path, obs)
     labels = sorted(c.meta["label"] for c in teb.candidates)
     assert labels == ["left", "right"]
     left = next(c for c in teb.candidates if c.meta["label"] == "left")
@@ -138,7 +138,7 @@ def test_left_and_right_homotopies_found_and_choice_is_stable() -> None:
     rng = np.random.default_rng(3)
     for _ in range(4):
         c = np.array([[1.5 + rng.normal(0, 0.02), 0.05 + rng.normal(0, 0.02), 0.15]])
-        plan = teb.compute_plan(np.zeros(3), (0.0, 0.0), path, make_obstacles(circles=c))
+        plan = teb.compute_trajectory(np.zeros(3), (0.0, 0.0), path, make_obstacles(circles=c))
         assert plan.homotopy_id == chosen
 
 
@@ -150,7 +150,7 @@ def test_hysteresis_keeps_current_class_when_costs_are_close() -> None:
     rng = np.random.default_rng(0)
     for _ in range(5):
         c = np.array([[1.5, rng.normal(0, 0.01), 0.15]])
-        ids.append(teb.compute_plan(np.zeros(3), (0.0, 0.0), path, make_obstacles(circles=c)).homotopy_id)
+        ids.append(teb.compute_trajectory(np.zeros(3), (0.0, 0.0), path, make_obstacles(circles=c)).homotopy_id)
     assert len(set(ids)) == 1
 
 
@@ -169,7 +169,7 @@ def test_warm_start_reduces_iterations() -> None:
 def test_sampler_derivatives_match_finite_differences() -> None:
     teb = TebLocalPlanner(TebConfig())
     obs = make_obstacles(circles=np.array([[1.5, 0.05, 0.15]]))
-    plan = teb.compute_plan(np.zeros(3), (0.2, 0.0), _straight_path(), obs)
+    plan = teb.compute_trajectory(np.zeros(3), (0.2, 0.0), _straight_path(), obs)
     s = TrajectorySampler(plan)
     h = 1e-5
     for t in np.linspace(0.05, plan.duration_s - 0.05, 13):
@@ -207,7 +207,7 @@ def test_sampler_derivatives_match_finite_differences() -> None:
 def test_compute_command_is_first_segment_and_within_limits() -> None:
     cfg = TebConfig()
     teb = TebLocalPlanner(cfg)
-    plan = teb.compute_plan(np.zeros(3), (0.3, 0.0), _straight_path(), None)
+    plan = teb.compute_trajectory(np.zeros(3), (0.3, 0.0), _straight_path(), None)
     v, w = teb.compute_command(np.zeros(3), (0.3, 0.0), plan)
     assert v == pytest.approx(min(plan.segment_v[0], cfg.max_vel_x_mps))
     assert abs(v - 0.3) < 0.2  # the start-acceleration term keeps the command near odometry
@@ -216,13 +216,13 @@ def test_compute_command_is_first_segment_and_within_limits() -> None:
 
 def test_goal_reached_returns_stationary_plan() -> None:
     teb = TebLocalPlanner()
-    plan = teb.compute_plan(np.array([5.98, 0.0, 0.0]), (0.0, 0.0), _straight_path(), None,
+    plan = teb.compute_trajectory(np.array([5.98, 0.0, 0.0]), (0.0, 0.0), _straight_path(), None,
                             goal_reached_tolerance_m=0.05)
     assert teb.compute_command(None, None, plan) == (0.0, 0.0)
     q, dq, _ = TrajectorySampler(plan).sample(0.1)
     np.testing.assert_allclose(q, [5.98, 0.0, 0.0])
     # still moving at 0.2 m/s within the tolerance: no abrupt stop, a band to rest on the goal
-    plan = teb.compute_plan(np.array([5.98, 0.0, 0.0]), (0.2, 0.0), _straight_path(), None,
+    plan = teb.compute_trajectory(np.array([5.98, 0.0, 0.0]), (0.2, 0.0), _straight_path(), None,
                             goal_reached_tolerance_m=0.05)
     assert not plan.meta.get("stationary")
     np.testing.assert_allclose(plan.poses[-1], [6.0, 0.0, 0.0])
@@ -230,7 +230,7 @@ def test_goal_reached_returns_stationary_plan() -> None:
 
 def test_final_goal_band_stops_at_goal() -> None:
     teb = TebLocalPlanner()
-    plan = teb.compute_plan(np.array([4.5, 0.0, 0.0]), (0.3, 0.0), _straight_path(), None)
+    plan = teb.compute_trajectory(np.array([4.5, 0.0, 0.0]), (0.3, 0.0), _straight_path(), None)
     assert plan.meta["local_goal_is_final"]
     np.testing.assert_allclose(plan.poses[-1], [6.0, 0.0, 0.0])
     assert plan.v[-1] == 0.0 and abs(plan.segment_v[-1]) < 0.2
@@ -243,10 +243,10 @@ def test_feasibility_check_raises_no_valid_control() -> None:
     cost_at = costmap_lookup(cost, res, [0.0, -2.5])
     teb = TebLocalPlanner()
     with pytest.raises(NoValidControl, match="infeasible"):
-        teb.compute_plan(np.array([0.1, 0.0, 0.0]), (0.0, 0.0), _straight_path(), None, cost_at=cost_at)
+        teb.compute_trajectory(np.array([0.1, 0.0, 0.0]), (0.0, 0.0), _straight_path(), None, cost_at=cost_at)
     # free costmap: no error
     free = costmap_lookup(np.zeros((100, 200), np.uint8), res, [0.0, -2.5])
-    teb.compute_plan(np.array([0.1, 0.0, 0.0]), (0.0, 0.0), _straight_path(), None, cost_at=free)
+    teb.compute_trajectory(np.array([0.1, 0.0, 0.0]), (0.0, 0.0), _straight_path(), None, cost_at=free)
 
 
 def test_costmap_lookup_given_at_construction_is_the_default() -> None:
@@ -255,10 +255,10 @@ def test_costmap_lookup_given_at_construction_is_the_default() -> None:
     wall[:, 6:9] = 254
     teb = TebLocalPlanner(cost_at=costmap_lookup(wall, res, [0.0, -2.5]))
     with pytest.raises(NoValidControl, match="infeasible"):
-        teb.compute_plan(np.array([0.1, 0.0, 0.0]), (0.0, 0.0), _straight_path(), None)
+        teb.compute_trajectory(np.array([0.1, 0.0, 0.0]), (0.0, 0.0), _straight_path(), None)
     # a lookup given to the call wins over the planner's own
     free = costmap_lookup(np.zeros((100, 200), np.uint8), res, [0.0, -2.5])
-    plan = teb.compute_plan(np.array([0.1, 0.0, 0.0]), (0.0, 0.0), _straight_path(), None, cost_at=free)
+    plan = teb.compute_trajectory(np.array([0.1, 0.0, 0.0]), (0.0, 0.0), _straight_path(), None, cost_at=free)
     assert len(plan.poses) >= 2
 
 
@@ -268,11 +268,66 @@ def test_local_planner_registry_and_protocol() -> None:
 
     teb = make_local_planner("teb", config=TebConfig(max_vel_x_mps=0.3))
     assert isinstance(teb, TebLocalPlanner) and teb.config.max_vel_x_mps == 0.3
-    assert isinstance(teb, LocalPlanner) and set(LOCAL_PLANNERS) == {"teb"}
+    assert isinstance(teb, LocalPlanner) and LOCAL_PLANNERS["teb"] is TebLocalPlanner
     with pytest.raises(ValueError, match="did you mean 'teb'"):
         make_local_planner("tebb")
     with pytest.raises(ValueError, match="bad parameter"):
         make_local_planner("teb", weight=1.0)
+
+
+def test_compute_plan_is_the_trajectory_as_a_local_plan() -> None:
+    from planner.interfaces import TimedReference
+    from planner.teb import TebReference
+    from planner.types import LocalPlan
+
+    pose, vel = np.array([0.1, 0.0, 0.0]), (0.2, 0.0)
+    plan = TebLocalPlanner(TebConfig()).compute_plan(pose, vel, _straight_path(), None)
+    traj = TebLocalPlanner(TebConfig()).compute_trajectory(pose, vel, _straight_path(), None)
+    assert isinstance(plan, LocalPlan) and isinstance(plan.reference, TebReference)
+    assert isinstance(plan.reference, TimedReference) and plan.kind == "teb"
+    np.testing.assert_array_equal(plan.trajectory.poses, traj.poses)
+    assert plan.duration_s == traj.duration_s
+    sampler = TrajectorySampler(traj)
+    for t in np.linspace(0.0, traj.duration_s, 9)[:-1]:
+        for got, want in zip(plan.reference.sample(t), sampler.sample(t), strict=True):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    # from its end on the reference holds the last pose at rest
+    q, dq, ddq = plan.reference.sample(traj.duration_s + 2.0)
+    np.testing.assert_allclose(q[:2], traj.poses[-1, :2], atol=1e-12)
+    assert not dq.any() and not ddq.any()
+    poses, times = plan.reference.poses_times()
+    assert poses is plan.reference.poses and np.array_equal(times, traj.times_s)
+    # a single pose holds it
+    one = TebTrajectory(poses=pose[None, :], times_s=np.zeros(1), v=np.zeros(1), omega=np.zeros(1),
+                        segment_v=np.zeros(0), segment_omega=np.zeros(0))
+    held = TebReference(one)
+    assert held.duration_s == 0.0 and np.array_equal(held.sample(3.0)[0], pose) and not held.sample(0.0)[1].any()
+    # the velocity command reads the same from the plan and from its trajectory
+    teb = TebLocalPlanner(TebConfig())
+    assert teb.compute_command(pose, vel, plan) == teb.compute_command(pose, vel, traj)
+
+
+def test_planner_registry_register_refuses_a_taken_id_and_bad_entries() -> None:
+    from planner.registry import PlannerRegistry
+
+    reg = PlannerRegistry("local planner")
+    assert reg.register("teb", TebLocalPlanner) is TebLocalPlanner
+    reg.register("teb", TebLocalPlanner)  # the same class again: a module imported twice
+    assert dict(reg) == {"teb": TebLocalPlanner} and len(reg) == 1
+
+    class Other:
+        pass
+
+    with pytest.raises(ValueError, match="'teb' is taken by planner.teb.planner.TebLocalPlanner"):
+        reg.register("teb", Other)
+    with pytest.raises(ValueError, match="non-empty string"):
+        reg.register("", Other)
+    with pytest.raises(ValueError, match="class or callable"):
+        reg.register("x", 3)
+    with pytest.raises(ValueError, match="unknown local planner id 'tb' — did you mean 'teb'"):
+        reg.lookup("tb")
+    with pytest.raises(TypeError):
+        reg["y"] = Other  # read-only: only register() adds
 
 
 def test_obstacle_points_from_costmap_world_coordinates() -> None:
@@ -313,7 +368,7 @@ def test_config_rejects_unknown_keys_with_hint() -> None:
 def test_bad_inputs_are_reported() -> None:
     teb = TebLocalPlanner()
     with pytest.raises(ValueError, match="pose"):
-        teb.compute_plan([0.0, 0.0], (0.0, 0.0), _straight_path(), None)
+        teb.compute_trajectory([0.0, 0.0], (0.0, 0.0), _straight_path(), None)
     with pytest.raises(ValueError, match="shape"):
         make_obstacles(points=np.zeros((3, 4)))
     with pytest.raises(ValueError, match="pose 1 is"):
@@ -329,13 +384,13 @@ def test_obstacle_appearing_on_the_band_is_avoided() -> None:
     teb = TebLocalPlanner(TebConfig())
     pose, v = np.zeros(3), (0.25, 0.0)
     for _ in range(3):  # free space: cruise along the path
-        plan = teb.compute_plan(pose, v, path, None)
+        plan = teb.compute_trajectory(pose, v, path, None)
         pose, v = plan.poses[1].copy(), (plan.segment_v[0], plan.segment_omega[0])
     assert plan.meta["label"] == "path"
     obs = make_obstacles(circles=np.array([[pose[0] + 1.3, 0.0, 0.2]]))
     min_clear = np.inf
     for _ in range(25):
-        plan = teb.compute_plan(pose, v, path, obs)
+        plan = teb.compute_trajectory(pose, v, path, obs)
         d = np.hypot(plan.poses[:, 0] - obs.centres[0, 0], plan.poses[:, 1]) - 0.2
         min_clear = min(min_clear, d.min())
         pose, v = plan.poses[1].copy(), (plan.segment_v[0], plan.segment_omega[0])
@@ -348,7 +403,7 @@ def test_local_goal_inside_obstacle_slides_along_the_path() -> None:
     path = _straight_path()
     obs = make_obstacles(circles=np.array([[3.0, 0.0, 0.2]]))  # sits on the 3 m look-ahead point
     teb = TebLocalPlanner(TebConfig())
-    plan = teb.compute_plan(np.zeros(3), (0.0, 0.0), path, obs)
+    plan = teb.compute_trajectory(np.zeros(3), (0.0, 0.0), path, obs)
     g = plan.meta["local_goal"]
     assert np.hypot(g[0] - 3.0, g[1]) - 0.2 >= TebConfig().min_obstacle_dist_m
     assert g[0] > 3.0 and g[0] <= 3.0 + 2.0 + 1e-9
@@ -359,9 +414,9 @@ def test_pruned_path_copies_do_not_skip_ahead() -> None:
     """Callers may pass the remaining (pruned) path each cycle: the local goal stays 3 m ahead."""
     full = _straight_path(10.0)
     teb = TebLocalPlanner(TebConfig())
-    teb.compute_plan(np.array([4.0, 0.0, 0.0]), (0.3, 0.0), full, None)
+    teb.compute_trajectory(np.array([4.0, 0.0, 0.0]), (0.3, 0.0), full, None)
     pruned = Path(full.poses[full.poses[:, 0] >= 4.0 - 1e-9])
-    plan = teb.compute_plan(np.array([4.05, 0.0, 0.0]), (0.3, 0.0), pruned, None)
+    plan = teb.compute_trajectory(np.array([4.05, 0.0, 0.0]), (0.3, 0.0), pruned, None)
     np.testing.assert_allclose(plan.meta["local_goal"][:2], [7.05, 0.0], atol=0.051)
 
 
@@ -382,7 +437,7 @@ def test_output_trajectory_respects_velocity_limits_exactly() -> None:
     pose, v = np.zeros(3), (0.3, 0.0)
     stretched = 0.0
     for _ in range(6):
-        plan = teb.compute_plan(pose, v, path, make_obstacles(circles=np.array([[2.5, 0.2, 0.15]])))
+        plan = teb.compute_trajectory(pose, v, path, make_obstacles(circles=np.array([[2.5, 0.2, 0.15]])))
         assert np.all(plan.segment_v <= cfg.max_vel_x_mps + 1e-9)
         assert np.all(plan.segment_v >= -cfg.max_vel_x_backwards_mps - 1e-9)
         assert np.all(np.abs(plan.segment_omega) <= cfg.max_vel_theta_radps + 1e-9)

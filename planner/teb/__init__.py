@@ -4,9 +4,11 @@ Public API::
 
     from planner.teb import TebConfig, TebLocalPlanner, TrajectorySampler
     teb = TebLocalPlanner(TebConfig())
-    plan = teb.compute_plan(pose, (v, w), global_path, obstacles, cost_at=cost_at)
-    v_cmd, w_cmd = teb.compute_command(pose, (v, w), plan)
-    q, dq, ddq = TrajectorySampler(plan).sample(t_since_plan_s)
+    traj = teb.compute_trajectory(pose, (v, w), global_path, obstacles, cost_at=cost_at)
+    v_cmd, w_cmd = teb.compute_command(pose, (v, w), traj)
+    q, dq, ddq = TrajectorySampler(traj).sample(t_since_plan_s)
+    plan = teb.compute_plan(pose, (v, w), global_path, obstacles)   # the LocalPlanner protocol: a LocalPlan
+    q, dq, ddq = plan.reference.sample(t_since_plan_s)
 """
 
 from planner.teb.band import TimedElasticBand, init_band
@@ -17,13 +19,14 @@ from planner.teb.obstacles import costmap_lookup, make_obstacles, obstacle_point
 from planner.teb.optimal_planner import optimize_band
 from planner.teb.planner import TebLocalPlanner
 from planner.teb.problem import ObstacleSet
-from planner.teb.trajectory import TebTrajectory, TrajectorySampler
+from planner.teb.trajectory import TebReference, TebTrajectory, TrajectorySampler
 
 __all__ = [
     "LocalGoal",
     "ObstacleSet",
     "TebConfig",
     "TebLocalPlanner",
+    "TebReference",
     "TebTrajectory",
     "TimedElasticBand",
     "TrajectorySampler",

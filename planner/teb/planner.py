@@ -18,8 +18,8 @@ from planner.teb.local_goal import LocalGoal, select_local_goal
 from planner.teb.obstacles import make_obstacles
 from planner.teb.optimal_planner import OptimizeResult, optimize_band
 from planner.teb.problem import ObstacleSet
-from planner.teb.trajectory import TebTrajectory
-from planner.types import Path, Pose2D
+from planner.teb.trajectory import TebReference, TebTrajectory
+from planner.types import LocalPlan, Path, Pose2D
 
 
 @dataclass
@@ -55,9 +55,11 @@ class TebLocalPlanner:
     """Timed-Elastic-Band local planner (Rösmann et al.; teb_local_planner's design).
 
     It implements :class:`planner.interfaces.LocalPlanner` (registered as ``"teb"`` in
-    :mod:`planner.registry`); its local plan is a :class:`~planner.teb.trajectory.TebTrajectory`.
+    :mod:`planner.registry`): :meth:`compute_plan` returns a :class:`planner.types.LocalPlan` whose
+    reference is the trajectory's :class:`~planner.teb.trajectory.TebReference` and whose ``trajectory``
+    is the :class:`~planner.teb.trajectory.TebTrajectory` that :meth:`compute_trajectory` returns alone.
 
-    Per cycle (:meth:`compute_plan`): pick the local goal on the global path, warm-start the
+    Per cycle (:meth:`compute_trajectory`): pick the local goal on the global path, warm-start the
     bands of the previous cycle (prune passed poses, pin start and goal), add initial bands
     for homotopy classes not yet covered (left/right of the blocking obstacle cluster),
     optimise every band (:func:`~planner.teb.optimal_planner.optimize_band`), drop duplicates
@@ -67,7 +69,7 @@ class TebLocalPlanner:
 
     def __init__(self, config: TebConfig | None = None, *, cost_at: Callable[[float, float], int] | None = None,
                  inner_solver: Callable | None = None) -> None:
-        """``cost_at`` is the default costmap lookup of :meth:`compute_plan`; ``inner_solver`` (benchmarks
+        """``cost_at`` is the default costmap lookup of :meth:`compute_trajectory`; ``inner_solver`` (benchmarks
         only) replaces the inner Levenberg–Marquardt solve."""
         self.config = config or TebConfig()
         self.cost_at = cost_at
@@ -94,11 +96,17 @@ class TebLocalPlanner:
         """The optimised alternatives of the last cycle (one per homotopy class)."""
         return [self._to_traj(c, self._last_v0) for c in self._cands if c.result is not None]
 
-    def compute_plan(self, pose, velocity, global_path: Path, obstacles=None, *,
-                     cost_at: Callable[[float, float], int] | None = None,
-                     goal_reached_tolerance_m: float | None = None,
-                     stopped_speed_tolerance_mps: float = 0.05) -> TebTrajectory:
-        """Optimise the local plan for one control cycle.
+    def compute_plan(self, pose, velocity, global_path: Path, obstacles=None, **options) -> LocalPlan:
+        """The local plan of one control cycle (:class:`planner.interfaces.LocalPlanner`): the trajectory of
+        :meth:`compute_trajectory` (same arguments and failures) and its reference for the controller."""
+        traj = self.compute_trajectory(pose, velocity, global_path, obstacles, **options)
+        return LocalPlan(reference=TebReference(traj), trajectory=traj)
+
+    def compute_trajectory(self, pose, velocity, global_path: Path, obstacles=None, *,
+                           cost_at: Callable[[float, float], int] | None = None,
+                           goal_reached_tolerance_m: float | None = None,
+                           stopped_speed_tolerance_mps: float = 0.05) -> TebTrajectory:
+        """Optimise the local trajectory for one control cycle.
 
         Parameters
         ----------
@@ -172,7 +180,7 @@ class TebLocalPlanner:
         self._last_goal = goal.copy()
         return self._to_traj(best, v0, goal_vel, lg)
 
-    def compute_command(self, pose, velocity, plan: TebTrajectory) -> tuple[float, float]:
+    def compute_command(self, pose, velocity, plan: TebTrajectory | LocalPlan) -> tuple[float, float]:
         """First-segment velocities of ``plan`` (TEB ``getVelocityCommand``), clipped to the limits.
 
         The plan's timing is already saturated (:meth:`TebTrajectory.saturated_timing`), so the
@@ -182,6 +190,8 @@ class TebLocalPlanner:
         """
         del pose, velocity
         cfg = self.config
+        if isinstance(plan, LocalPlan):
+            plan = plan.trajectory
         if plan.meta.get("stationary"):
             return 0.0, 0.0
         v = float(np.clip(plan.segment_v[0], -cfg.max_vel_x_backwards_mps, cfg.max_vel_x_mps))

@@ -148,3 +148,39 @@ class TrajectorySampler:
         dq = np.where(after[..., None], 0.0, dq)
         ddq = np.where(after[..., None], 0.0, ddq)
         return q, dq, ddq
+
+
+class TebReference:
+    """A TEB trajectory as the tracking controller's reference (a :class:`planner.interfaces.TimedReference`).
+
+    ``sample(t)`` is the :class:`TrajectorySampler` of the trajectory within ``[0, duration_s]``; from
+    ``duration_s`` on it holds the last pose at rest (zero derivatives). A trajectory of fewer than two
+    poses holds its first pose.
+
+    Parameters
+    ----------
+    traj : TebTrajectory
+    """
+
+    kind = "teb"
+
+    def __init__(self, traj: TebTrajectory) -> None:
+        self.poses = np.asarray(traj.poses, dtype=float)
+        self.times_s = np.asarray(traj.times_s, dtype=float)
+        self.sampler = TrajectorySampler(traj) if len(self.times_s) >= 2 else None
+        self.duration_s = float(self.times_s[-1]) if self.sampler is not None else 0.0
+
+    def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q_r, dq_r, ddq_r)`` at ``t_s`` [s] since planning (arrays of shape (3,))."""
+        if self.sampler is None:
+            return self.poses[0].copy(), np.zeros(3), np.zeros(3)
+        q, dq, ddq = self.sampler.sample(min(max(t_s, 0.0), self.duration_s))
+        q = np.asarray(q, dtype=float)
+        if t_s >= self.duration_s:
+            return q, np.zeros(3), np.zeros(3)
+        return q, np.asarray(dq, dtype=float), np.asarray(ddq, dtype=float)
+
+    def poses_times(self, n: int = 30) -> tuple[np.ndarray, np.ndarray]:
+        """The band's own poses (N, 3) and time stamps [s] (``n`` is not used: the band is the display)."""
+        del n
+        return self.poses, self.times_s
