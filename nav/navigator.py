@@ -39,29 +39,26 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import replace
 
 import numpy as np
 
-from common.angles import wrap_angle
 from controller.interface import TrackingController
 from nav.config import NavigatorConfig
+from nav.fallback import Fallback
 from nav.faults import Brake, Fault, check_reference, check_state, check_torque
 from nav.follower import project_on_polyline, prune_to_nearest
+from nav.goals import at_goal, checked_goal, goal_pose, plan_path
+from nav.maneuvers import approach_reference, backup_reference
 from nav.profiles import (
     HoldReference,
-    PathReference,
-    Profile1D,
     Reference,
-    RotateReference,
-    SequenceReference,
-    curvature_limited_speeds,
     stop_reference,
 )
-from planner.costmap import INSCRIBED_INFLATED_OBSTACLE, Costmap2D
+from nav.surroundings import Surroundings
+from planner.costmap import Costmap2D
 from planner.errors import NoPathFound, NoValidControl, PlannerError, StartOccupied
 from planner.interfaces import GlobalPlanner, LocalPlanner, TimedReference
-from planner.types import Path, Pose2D
+from planner.types import Path
 from sim.dynamics import RobotParams
 
 
@@ -81,11 +78,6 @@ class NavState(enum.StrEnum):
 
 #: the wire's ``nav_state`` values, in the order of :class:`NavState`
 NAV_STATES: tuple[str, ...] = tuple(s.value for s in NavState)
-
-
-#: largest |goal heading| [rad] accepted (wrapped into [-pi, pi)); far beyond it a float angle modulo
-#: 2 pi has no precision left (1e30 rad is not a heading)
-MAX_GOAL_HEADING_RAD = 1000.0
 
 
 class Navigator:
@@ -134,13 +126,10 @@ class Navigator:
         self.on_fault = None
         self.faults = 0
         self._last_pose: np.ndarray | None = None
-        self._bounds = None
-        self.fallback_planner = fallback_planner
-        self._fallbacks = 0
-        self._fallback_until = -math.inf
-        self._progress_ref: tuple[float, float] | None = None
         self._blocked_xy = (math.nan, math.nan)
         self.costmap = costmap
+        self.surroundings = Surroundings(cfg, costmap)
+        self.fallback = Fallback(cfg, fallback_planner, self.surroundings, self._event)
         self.global_planner = global_planner
         self.local_planner = local_planner
         self.controller = controller
@@ -152,7 +141,6 @@ class Navigator:
         self.ref_t0 = 0.0
         self.replans = 0
         self.recoveries = 0
-        self.obstacle_points = np.zeros((0, 2))
         self._events: list[dict] = []
         self._next_local_t = 0.0
         self._next_global_t = math.inf
@@ -165,7 +153,12 @@ class Navigator:
     @property
     def fallbacks(self) -> int:
         """How often the fallback planner took over (local plan infeasible or no progress)."""
-        return self._fallbacks
+        return self.fallback.count
+
+    @property
+    def fallback_planner(self) -> LocalPlanner | None:
+        """The fallback planner beside the local planner (None: none)."""
+        return self.fallback.planner
 
     # ------------------------------------------------------------------ events and state
     def _event(self, t_s: float, kind: str, **detail) -> None:
@@ -194,21 +187,13 @@ class Navigator:
     # ------------------------------------------------------------------ commands
     def set_goal(self, t_s: float, x: np.ndarray, x_m: float, y_m: float, theta_rad: float | None = None) -> None:
         """Plan to a new goal at once; raises ``planner.errors.*`` (state unchanged) if that fails."""
-        for name, v in (("x_m", x_m), ("y_m", y_m)) + ((("theta_rad", theta_rad),) if theta_rad is not None else ()):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"goal {name} must be a finite number, got {v!r}")
-        if theta_rad is not None and abs(theta_rad) > MAX_GOAL_HEADING_RAD:
-            raise ValueError(f"goal theta_rad = {theta_rad:.6g} rad is not a usable heading: give it in [-pi, pi] "
-                             f"(any |theta_rad| <= {MAX_GOAL_HEADING_RAD:g} rad is wrapped into it; beyond that "
-                             "the angle has lost its precision), or omit it for any final heading")
-        goal = (float(x_m), float(y_m), None if theta_rad is None else float(wrap_angle(float(theta_rad))))
+        goal = checked_goal(x_m, y_m, theta_rad)
         path = self._plan(x[:3], goal)
         self.goal = goal
         self.global_path = path
         self.failure_reason = None
         self.local_planner.reset()
-        self._progress_ref = None
-        self._fallback_until = -math.inf
+        self.fallback.reset()
         self.recoveries = 0
         self._approach = False
         self._approach_tries = 0
@@ -231,18 +216,7 @@ class Navigator:
     # ------------------------------------------------------------------ fault
     def map_bounds(self) -> tuple[float, float, float, float]:
         """``(x_min, y_min, x_max, y_max)`` [m] of the planning map's extent in the world frame."""
-        m = self.costmap.map
-        if self._bounds is not None and self._bounds[0] is m:
-            return self._bounds[1]
-        w, h = m.size_m
-        ox, oy, yaw = (float(v) for v in m.origin)
-        c, s = math.cos(yaw), math.sin(yaw)
-        u = np.array([0.0, w, 0.0, w])
-        v = np.array([0.0, 0.0, h, h])
-        xs, ys = ox + c * u - s * v, oy + s * u + c * v
-        bounds = (float(xs.min()), float(ys.min()), float(xs.max()), float(ys.max()))
-        self._bounds = (m, bounds)  # the map object is replaced, not changed, when it changes
-        return bounds
+        return self.surroundings.map_bounds()
 
     def _hold_pose(self, x) -> np.ndarray:
         """Where to hold in ``fault``: the pose of ``x`` if finite, else the last finite pose seen."""
@@ -278,115 +252,29 @@ class Navigator:
         return True
 
     def _goal_pose(self) -> np.ndarray:
-        """The goal as ``[x_m, y_m, theta_rad]``; without a goal heading, the global path's last heading."""
-        gx, gy, gth = self.goal
-        if gth is None:
-            p = self.global_path
-            gth = float(p.poses[-1, 2]) if p is not None and len(p) else 0.0
-        return np.array([gx, gy, gth])
-
-    def _free_start_near(self, start):
-        """The centre of the nearest non-inscribed costmap cell within ``free_start_search_radius_m`` of
-        ``start`` (or None)."""
-        radius_m = self.cfg.free_start_search_radius_m
-        cm = self.costmap
-        m = cm.map
-        ix, iy = (int(v) for v in m.world_to_cell(start[0], start[1]))
-        r = int(math.ceil(radius_m / m.resolution_m))
-        xs = np.arange(max(ix - r, 0), min(ix + r + 1, m.width))
-        ys = np.arange(max(iy - r, 0), min(iy + r + 1, m.height))
-        if len(xs) == 0 or len(ys) == 0:
-            return None
-        IX, IY = np.meshgrid(xs, ys)
-        ok = cm.costs[IY, IX] < INSCRIBED_INFLATED_OBSTACLE
-        if not ok.any():
-            return None
-        cx, cy = m.cell_to_world(IX[ok], IY[ok])
-        d = np.hypot(cx - start[0], cy - start[1])
-        k = int(np.argmin(d))
-        return None if d[k] > radius_m else (float(cx[k]), float(cy[k]))
+        return goal_pose(self.goal, self.global_path)
 
     def _plan(self, start, goal) -> Path:
-        gth = goal[2] if goal[2] is not None else 0.0
-        g = Pose2D(float(goal[0]), float(goal[1]), float(gth))
-        start = np.asarray(start, float)
-        try:
-            path = self.global_planner.create_plan(Pose2D(*map(float, start)), g)
-        except StartOccupied:
-            # the robot stands in the inscribed zone (an obstacle came close): plan from the nearest free cell
-            # within free_start_search_radius_m and join it from the robot position, instead of refusing to move
-            free = self._free_start_near(start)
-            if free is None:
-                raise
-            path = self.global_planner.create_plan(Pose2D(free[0], free[1], float(start[2])), g)
-            path = replace(path, poses=np.vstack([start[None, :], path.poses]))
-        if goal[2] is None and len(path) >= 2:
-            # no goal heading: the path ends along its last segment
-            poses = path.poses.copy()
-            d = poses[-1, :2] - poses[-2, :2]
-            poses[-1, 2] = math.atan2(d[1], d[0])
-            path = replace(path, poses=poses)
-        return path
+        return plan_path(self.global_planner, self.surroundings.free_start_near, start, goal)
 
     # ------------------------------------------------------------------ sensing
     def on_scan(self, scan: dict) -> None:
         """Update the costmap's obstacle layer from a LaserScan-shaped dict (with ``pose`` of the sensor)."""
-        ranges = np.asarray(scan["ranges"], dtype=float)
-        angles = scan["angle_min"] + scan["angle_increment"] * np.arange(len(ranges))
-        self.costmap.update_scan(scan["pose"], angles, ranges, scan["range_max"], scan["range_min"])
-        ok = np.isfinite(ranges) & (ranges < scan["range_max"]) & (ranges >= scan["range_min"])
-        sx, sy, sth = scan["pose"]
-        pts = np.column_stack([sx + ranges[ok] * np.cos(sth + angles[ok]), sy + ranges[ok] * np.sin(sth + angles[ok])])
-        self.obstacle_points = pts
+        self.surroundings.on_scan(scan)
 
-    def nearby_obstacles(self, x: np.ndarray) -> np.ndarray:
-        """Lidar hit points within ``obstacle_range_m`` of the robot, thinned to one per square cell of
-        ``obstacle_thinning_cell_m``."""
-        pts = self.obstacle_points
-        if len(pts) == 0:
-            return pts
-        d = np.hypot(pts[:, 0] - x[0], pts[:, 1] - x[1])
-        pts = pts[d < self.cfg.obstacle_range_m]
-        if len(pts) == 0:
-            return pts
-        _, idx = np.unique(np.floor(pts / self.cfg.obstacle_thinning_cell_m).astype(np.int64), axis=0, return_index=True)
-        return pts[np.sort(idx)]
+    @property
+    def obstacle_points(self) -> np.ndarray:
+        """The hit points (M, 2) [m] of the last scan."""
+        return self.surroundings.obstacle_points
 
     # ------------------------------------------------------------------ checks
     def remaining_path(self, x) -> np.ndarray:
         """The global path's poses (M, 3) from the vertex nearest to the robot on."""
         return prune_to_nearest(self.global_path.poses, x[:2])
 
-    def _segment_blocked(self, pts: np.ndarray, skip_xy=None) -> bool:
-        if len(pts) < 2:
-            return False
-        seg = np.hypot(*np.diff(pts[:, :2], axis=0).T)
-        s = np.concatenate([[0.0], np.cumsum(seg)])
-        ss = np.arange(0.0, s[-1] + 1e-9, self.costmap.resolution_m * 0.5)
-        px = np.interp(ss, s, pts[:, 0])
-        py = np.interp(ss, s, pts[:, 1])
-        if skip_xy is not None:
-            far = np.hypot(px - skip_xy[0], py - skip_xy[1]) > self.cfg.robot_radius_m
-            px, py = px[far], py[far]
-        if len(px) == 0:
-            return False
-        return bool(np.any(np.asarray(self.costmap.cost_at(px, py)) >= INSCRIBED_INFLATED_OBSTACLE))
-
     def path_blocked(self, x) -> bool:
         """Whether the global path within ``path_check_distance_m`` ahead crosses a lethal/inscribed cell."""
-        rem = self.remaining_path(x)
-        seg = np.hypot(*np.diff(rem[:, :2], axis=0).T) if len(rem) > 1 else np.zeros(0)
-        cum = np.concatenate([[0.0], np.cumsum(seg)])
-        ahead = rem[: int(np.searchsorted(cum, self.cfg.path_check_distance_m)) + 1]
-        return self._segment_blocked(ahead, skip_xy=x[:2])
-
-    def _at_goal(self, x) -> tuple[bool, float, float]:
-        g = self._goal_pose()
-        dist = float(math.hypot(x[0] - g[0], x[1] - g[1]))
-        yaw_err = float(wrap_angle(x[2] - g[2])) if self.goal[2] is not None else 0.0
-        stopped = abs(x[3]) < self.cfg.stopped_speed_mps and abs(x[4]) < self.cfg.stopped_yaw_rate_radps
-        ok = dist <= self.cfg.xy_goal_tolerance_m and abs(yaw_err) <= self.cfg.yaw_goal_tolerance_rad and stopped
-        return ok, dist, yaw_err
+        return self.surroundings.path_ahead_blocked(self.remaining_path(x), x)
 
     # ------------------------------------------------------------------ planning cycles
     def _replan(self, t_s: float, x, reason: str) -> bool:
@@ -410,63 +298,13 @@ class Navigator:
                 return False
         self.global_path = path
         self.replans += 1
-        if self._progress_ref is not None:
-            s_proj, cum = project_on_polyline(path.poses[:, :2], x[:2])
-            self._progress_ref = (self._progress_ref[0], float(cum[-1] - s_proj))
+        self.fallback.path_replaced(path, x)
         self._event(t_s, "global_plan", reason=reason, length_m=path.length_m)
         return True
 
-    def _make_approach(self, t_s: float, x) -> Reference | None:
-        g = self._goal_pose()
-        d = float(math.hypot(g[0] - x[0], g[1] - x[1]))
-        line = np.array([[x[0], x[1], 0.0], [g[0], g[1], 0.0]])
-        if self._segment_blocked(line, skip_xy=x[:2]):
-            return None
-        cfg = self.cfg
-        parts: list[Reference] = []
-        if d > cfg.approach_min_distance_m:
-            psi = math.atan2(g[1] - x[1], g[0] - x[0])
-            heading_err = float(wrap_angle(x[2] - psi))
-            ref = None
-            if (abs(heading_err) < cfg.approach_bezier_max_heading_err_rad
-                    and x[3] > cfg.approach_bezier_min_speed_mps):
-                # cubic Bezier from the robot pose (its heading: no step in θ_r) to the goal, arriving
-                # along the chord; keeps the reference continuous where the straight line would not be
-                h = np.array([math.cos(x[2]), math.sin(x[2])])
-                u = np.array([math.cos(psi), math.sin(psi)])
-                p0, p3 = x[:2], g[:2]
-                p1, p2 = p0 + d / 3 * h, p3 - d / 3 * u
-                w = np.linspace(0.0, 1.0, max(int(d / cfg.approach_bezier_spacing_m),
-                                              cfg.approach_bezier_min_samples))[:, None]
-                bez = ((1 - w) ** 3) * p0 + 3 * ((1 - w) ** 2) * w * p1 + 3 * (1 - w) * w * w * p2 + (w ** 3) * p3
-                if not self._segment_blocked(np.column_stack([bez, np.zeros(len(bez))]), skip_xy=x[:2]):
-                    # to rest at the goal within max_yaw_rate_radps along the curve (v <= w_max/|kappa|),
-                    # braking from the robot's speed at acc_lim_x_mps2 into a curve entered too fast: a
-                    # trapezoid along a tight curve asked for 3x the yaw rate, saturated the torques in the
-                    # heading loop, and the position loop then caught up the lag at 0.76 m/s
-                    ref = PathReference(bez, Profile1D([], 0.0))
-                    v = curvature_limited_speeds(ref.s, ref.curvature, float(x[3]), cfg.max_speed_mps,
-                                                 cfg.max_yaw_rate_radps, cfg.acc_lim_x_mps2,
-                                                 cfg.approach_decel_mps2, a_brake_mps2=cfg.acc_lim_x_mps2)
-                    ref.profile = Profile1D.from_speed_nodes(ref.s, v)
-                    ref.duration_s = ref.profile.duration_s
-                    theta_end = float(ref.tangent[-1])
-            if ref is None:
-                v_along = float(x[3]) * math.cos(heading_err)
-                prof = Profile1D.stop_at(d, max(v_along, 0.0), cfg.max_speed_mps, cfg.acc_lim_x_mps2,
-                                         cfg.approach_decel_mps2)
-                ref = PathReference(np.array([x[:2], g[:2]]), prof, heading=np.array([psi, psi]))
-                theta_end = psi
-            parts.append(ref)
-        else:
-            theta_end = float(x[2])
-        if self.goal[2] is not None:
-            delta = float(wrap_angle(g[2] - theta_end))
-            if abs(delta) > cfg.approach_min_turn_rad:
-                parts.append(RotateReference(g[:2], theta_end, delta, 0.0, cfg.max_yaw_rate_radps, cfg.max_yaw_accel_radps2))
-        if not parts:
-            return HoldReference(np.array([g[0], g[1], theta_end]))
-        return SequenceReference(parts) if len(parts) > 1 else parts[0]
+    def _make_approach(self, x) -> Reference | None:
+        return approach_reference(self.cfg, x, self._goal_pose(), self.goal[2] is not None,
+                                  self.surroundings.segment_blocked)
 
     def _enter_blocked(self, t_s, x, why: str) -> None:
         if self._blocked_since is None:
@@ -527,7 +365,7 @@ class Navigator:
             self._set_state(t_s, NavState.FOLLOWING)
 
         # --- following
-        ok, dist, yaw_err = self._at_goal(x)
+        ok, dist, yaw_err = at_goal(self.cfg, x, self._goal_pose(), self.goal[2] is not None)
         if ok and self._approach and t_s - self.ref_t0 < self.reference.duration_s:
             ok = False  # within tolerance but the stopping profile is still running: let it finish
         if ok:
@@ -535,7 +373,7 @@ class Navigator:
             self._set_reference(t_s, HoldReference(x[:3]))
             return
         if self._approach:
-            line_clear = not self._segment_blocked(np.array([[x[0], x[1], 0], [*self._goal_pose()[:2], 0]]), x[:2])
+            line_clear = not self.surroundings.segment_blocked(np.array([[x[0], x[1], 0], [*self._goal_pose()[:2], 0]]), x[:2])
             if not line_clear:
                 self._approach = False
             elif t_s - self.ref_t0 > self.reference.duration_s + cfg.approach_grace_s:
@@ -544,7 +382,7 @@ class Navigator:
                 if self._approach_tries > cfg.max_approach_tries:
                     self._fail(t_s, x, "goal_tolerance_not_met")
                     return
-                ref = self._make_approach(t_s, x)
+                ref = self._make_approach(x)
                 if ref is not None:
                     self._set_reference(t_s, ref)
                 return
@@ -563,22 +401,22 @@ class Navigator:
                 return
             self._set_state(t_s, NavState.FOLLOWING)
         if dist <= cfg.approach_distance_m:
-            ref = self._make_approach(t_s, x)
+            ref = self._make_approach(x)
             if ref is not None:
                 self._approach = True
                 self._set_reference(t_s, ref)
                 self._event(t_s, "approach", distance_m=dist)
                 return
-        self._watch_progress(t_s, x)
+        self.fallback.watch_progress(t_s, x, self.global_path)
         try:
-            if t_s < self._fallback_until:
+            if self.fallback.holding(t_s):
                 raise NoValidControl("local planner made no progress or was infeasible here: following the global path")
-            obstacles = self.nearby_obstacles(x)
+            obstacles = self.surroundings.nearby_obstacles(x)
             plan = self.local_planner.compute_plan(x[:3], (float(x[3]), float(x[4])), self.global_path,
                                                    obstacles if len(obstacles) else None)
             ref = plan.reference
         except NoValidControl as exc:
-            ref = self._fallback_plan(t_s, x, exc)
+            ref = self.fallback.plan(t_s, x, self.global_path, exc)
             if ref is None:
                 self._event(t_s, "local_plan_failed", message=str(exc))
                 self._enter_blocked(t_s, x, "no_valid_control")
@@ -589,44 +427,6 @@ class Navigator:
             self._blocked_since = None  # progress made since the robot got stuck
         self._set_reference(t_s, ref)
 
-    def _fallback_plan(self, t_s: float, x, exc) -> Reference | None:
-        """When the local planner finds no feasible plan, follow the (collision-free) global path itself
-        if the time-parameterised path ahead is free in the costmap."""
-        if self.fallback_planner is None:
-            return None
-        ref = self.fallback_planner.compute_plan(x[:3], (float(x[3]), float(x[4])), self.global_path).reference
-        if isinstance(ref, PathReference):
-            if self._segment_blocked(np.column_stack([ref.xy, np.zeros(len(ref.xy))]), skip_xy=x[:2]):
-                return None
-            # and no fresh lidar hit within the footprint (+ fallback_clearance_margin_m) of its first
-            # fallback_check_distance_m: a moving obstacle the costmap has not caught up with
-            near = ref.xy[ref.s <= self.cfg.fallback_check_distance_m]
-            pts = self.nearby_obstacles(x)
-            if len(pts) and len(near):
-                d = np.hypot(near[:, None, 0] - pts[None, :, 0], near[:, None, 1] - pts[None, :, 1])
-                if float(d.min()) < self.cfg.robot_radius_m + self.cfg.fallback_clearance_margin_m:
-                    return None
-        if t_s >= self._fallback_until:
-            self._fallbacks += 1
-            self._event(t_s, "local_plan_fallback", reason=str(exc)[:200])
-            self._fallback_until = t_s + self.cfg.fallback_hold_s
-        return ref
-
-    def _watch_progress(self, t_s: float, x) -> None:
-        """No-progress watchdog: if the remaining path length has not shrunk by ``progress_min_gain_m`` within
-        ``progress_timeout_s`` while following, hand the next ``fallback_hold_s`` to the fallback planner."""
-        if self.fallback_planner is None or self.global_path is None:
-            return
-        s_proj, cum = project_on_polyline(self.global_path.poses[:, :2], x[:2])
-        remaining = float(cum[-1] - s_proj)
-        if self._progress_ref is None or remaining < self._progress_ref[1] - self.cfg.progress_min_gain_m:
-            self._progress_ref = (t_s, remaining)
-        elif t_s - self._progress_ref[0] > self.cfg.progress_timeout_s and t_s >= self._fallback_until:
-            self._event(t_s, "no_progress", remaining_m=remaining)
-            self._fallbacks += 1
-            self._fallback_until = t_s + self.cfg.fallback_hold_s
-            self._progress_ref = (t_s, remaining)
-
     def _start_recovery(self, t_s: float, x) -> None:
         cfg = self.cfg
         if self.recoveries >= cfg.max_recoveries:
@@ -635,13 +435,7 @@ class Navigator:
             return
         self.recoveries += 1
         self._blocked_since = None
-        h = float(x[2])
-        back = x[:2] - cfg.recovery_backup_distance_m * np.array([math.cos(h), math.sin(h)])
-        psi = h + math.pi
-        prof = Profile1D.stop_at(cfg.recovery_backup_distance_m, 0.0, cfg.recovery_backup_speed_mps,
-                                 cfg.acc_lim_x_mps2, cfg.acc_lim_x_mps2)
-        ref = PathReference(np.array([x[:2], back]), prof, reverse=True, heading=np.array([psi, psi]))
-        ref.kind = "backup"
+        ref = backup_reference(cfg, x)
         self._set_state(t_s, NavState.RECOVERY, attempt=self.recoveries)
         self._set_reference(t_s, ref)
 
@@ -678,4 +472,4 @@ class Navigator:
 
 
 
-__all__ = ["MAX_GOAL_HEADING_RAD", "NAV_STATES", "NavState", "Navigator"]
+__all__ = ["NAV_STATES", "NavState", "Navigator"]
