@@ -87,6 +87,10 @@ class PoseEstimator:
         self.pose = believed.copy()
         self.scans = 0
         self.lost_scans = 0
+        self._lost_scans_to_stop = loc.lost_scans_to_stop
+        #: lost matches in a row, and whether the track counts as lost (that many in a row, not yet recovered)
+        self.lost_streak = 0
+        self.lost = False
         self.match_cpu_s = 0.0
 
     def advance(self, v_m_s: float, omega_rad_s: float, dt_s: float) -> np.ndarray:
@@ -113,6 +117,19 @@ class PoseEstimator:
         self._odom_anchor = odom
         self.pose = self._anchor.copy()
         return step
+
+    def track(self, step) -> str | None:
+        """Follow the track through one match ``step``: ``"lost"`` when it is the
+        ``localization.lost_scans_to_stop``-th lost match in a row, ``"recovered"`` at the first good
+        match after that, else None."""
+        self.lost_streak = self.lost_streak + 1 if step.lost else 0
+        if self.lost_streak == self._lost_scans_to_stop:
+            self.lost = True
+            return "lost"
+        if not step.lost and self.lost:
+            self.lost = False
+            return "recovered"
+        return None
 
     @property
     def scan_match_hz(self) -> float | None:

@@ -46,11 +46,11 @@ from nav.localization import PoseEstimator
 from nav.metrics import compute_metrics
 from nav.navigator import Navigator, NavState
 from nav.profiles import HoldReference
+from nav.simworld import SimulatedWorld
 from nav.world import WorldConfig, check_controller_id, check_localization_map, load_world, load_world_map
 from planner.interfaces import LocalPlanner
 from planner.registry import make_global_planner, make_local_planner
 from planner.teb import TebConfig
-from sim.world import DynamicObstacles
 
 #: navigator states in which the controller drives toward a goal (time in them makes gains trusted)
 _DRIVING = frozenset({NavState.PLANNING, NavState.FOLLOWING, NavState.BLOCKED, NavState.REPLANNING,
@@ -74,6 +74,16 @@ def _cost_lookup(costmap):
         return int(costmap.cost_at(x_m, y_m))
 
     return cost_at
+
+
+def world_local_planner(world: WorldConfig, costmap, planner_id: str) -> LocalPlanner:
+    """The local planner registered as ``planner_id`` (:data:`planner.registry.LOCAL_PLANNERS`) for
+    ``world`` on ``costmap``: TEB with the navigator's limits, the world's ``teb:`` overrides and the
+    costmap lookup; the path follower with the navigator's settings; a planner registered elsewhere with
+    no parameters. ValueError with a "did you mean" hint for an unknown id."""
+    params = {"teb": lambda: {"config": teb_config(world.navigator, dict(world.teb)), "cost_at": _cost_lookup(costmap)},
+              "path": lambda: {"cfg": world.navigator}}
+    return make_local_planner(planner_id, **params.get(planner_id, dict)())
 
 
 def _make_controller(controller_id: str, params, control_dt_s: float, gains: dict | None = None,
@@ -123,6 +133,61 @@ class NavRecord:
     obstacles: list = field(default_factory=list)         # (t_s, list of dicts)
     events: list = field(default_factory=list)
     odometry: list = field(default_factory=list)          # dead-reckoned pose (localisation modes only)
+    _last_gp_id: int | None = field(default=None, repr=False)
+    _last_lp_id: int | None = field(default=None, repr=False)
+
+    def add(self, sim: NavSimulation, ref, torque) -> None:
+        """Record the step ``sim`` just made: its state after the step, the reference ``ref``
+        ``(q, dq, ddq)`` sampled at the same instant, the applied ``torque``; a global or local plan
+        when it changed, the obstacles every 50 steps."""
+        self.t_s.append(sim.t_s)  # state after the step, reference sampled at the same instant
+        self.state.append(sim.state_vector)
+        self.measured.append(sim.measured_state)
+        if sim.estimator is not None:
+            self.odometry.append(sim.estimator.odometry.pose_array)
+        self.ref.append(np.asarray(ref[0], dtype=float).copy())
+        self.ref_vel.append(np.asarray(ref[1], dtype=float).copy())
+        self.torque.append(np.asarray(torque, dtype=float).copy())
+        self.nav_state.append(sim.navigator.state.value)
+        self.clearance_m.append(sim.clearance_m())
+        gp = sim.navigator.global_path
+        if gp is not None and id(gp) != self._last_gp_id:
+            self._last_gp_id = id(gp)
+            self.global_paths.append((sim.t_s, gp.poses.copy()))
+        ref_obj = sim.navigator.reference
+        if ref_obj is not None and id(ref_obj) != self._last_lp_id and not isinstance(ref_obj, HoldReference):
+            self._last_lp_id = id(ref_obj)
+            poses, _ = ref_obj.poses_times()
+            self.local_plans.append((sim.t_s, np.asarray(poses)))
+        if int(round(sim.t_s / sim.control_dt_s)) % 50 == 0:
+            self.obstacles.append((sim.t_s, sim.truth.dynamic.as_dicts()))
+
+
+def telemetry_sample(t_s: float, x, ref, torque, goal, start_xy, controller_id: str, nav_state: str) -> dict:
+    """The telemetry sample (contract names) of the state ``x`` [x_m, y_m, theta_rad, v_mps, omega_radps]
+    tracking ``ref`` ``(q, dq, ddq)`` with the commanded ``torque`` [N m] at robot time ``t_s`` [s]; the
+    reference heading wrapped, its speed along it, the tracking errors, the distance to ``goal`` and from
+    ``start_xy`` (where the goal was set) [m]."""
+    q, dq, _ = ref
+    th_r = float(wrap_angle(q[2]))  # TEB's sampler gives a continuous (unwrapped) heading
+    v_r = float(dq[0] * math.cos(th_r) + dq[1] * math.sin(th_r))
+    goal_d = None
+    if goal is not None:
+        goal_d = float(math.hypot(x[0] - goal[0], x[1] - goal[1]))
+    return {
+        "schema_version": 1, "t_robot_s": float(t_s),
+        "x_m": float(x[0]), "y_m": float(x[1]), "theta_rad": float(x[2]), "v_mps": float(x[3]),
+        "omega_radps": float(x[4]),
+        "x_r_m": float(q[0]), "y_r_m": float(q[1]), "theta_r_rad": th_r, "v_r_mps": v_r,
+        "omega_r_radps": float(dq[2]),
+        "e_x_m": float(x[0] - q[0]), "e_y_m": float(x[1] - q[1]),
+        "e_theta_rad": float(wrap_angle(x[2] - th_r)), "e_v_mps": float(x[3] - v_r),
+        "e_omega_radps": float(x[4] - dq[2]),
+        "torque_right_nm": float(torque[0]), "torque_left_nm": float(torque[1]),
+        "distance_to_goal_m": goal_d,
+        "distance_from_start_m": float(math.hypot(x[0] - start_xy[0], x[1] - start_xy[1])),
+        "controller_id": controller_id, "nav_state": nav_state,
+    }
 
 
 class NavSimulation:
@@ -143,8 +208,6 @@ class NavSimulation:
 
     def __init__(self, world: WorldConfig, controller_id: str = "abhsmc", seed: int = 0,
                  local_planner: str | None = None, record: bool = True):
-        from scipy import ndimage
-
         from planner.costmap import Costmap2D
         from sim.dynamics import RobotParams
 
@@ -190,33 +253,27 @@ class NavSimulation:
                                  cost_scaling_factor=cfg.cost_scaling_factor, unknown_as=unknown_as)
         self._costmap_refreshed_t_s = 0.0
         self._map_dirty = False
-        self._lost = False
-        self._lost_streak = 0
         self._map_revision = 0
         self._static_costs = self.costmap.costs.copy()
-        # exact clearance to the static map: distance from each cell centre to the nearest occupied cell
-        occ = self.occupancy_map.occupied_mask
-        if world.lidar.unknown_is_obstacle:  # the world says its unknown cells are solid: they count for contact too
-            occ = occ | self.occupancy_map.unknown_mask
-        self._static_dist_m = ndimage.distance_transform_edt(~occ, sampling=self.occupancy_map.resolution_m) \
-            if occ.any() else np.full(occ.shape, np.inf)
+        self.truth = SimulatedWorld(self.occupancy_map, world.obstacles, cfg.robot_radius_m,
+                                    world.lidar.unknown_is_obstacle)
+        self._dynamic = self.truth.dynamic
         self.controller_id = check_controller_id(controller_id)
         self._controller = _make_controller(self.controller_id, self.params, self.control_dt_s,
                                             torque_limit_nm=self.controller_torque_limit_nm)
         self._local_kind = local_planner or "teb"
-        local = self._make_local_planner(self._local_kind)
+        local = world_local_planner(world, self.costmap, self._local_kind)
         # the fault brake: the nominal input gains, within the robot's actuator limit in every mode
         brake = Brake(self.params.b1, self.params.b2, self.true_params.torque_limit_nm, cfg.fault_brake_rate_per_s)
         self.navigator = Navigator(cfg, self.costmap, make_global_planner("astar", self.costmap, alpha=cfg.astar_alpha),
                                    local, self._controller,
                                    fallback_planner=None if self._local_kind == "path" else
-                                   self._make_local_planner("path"),
+                                   world_local_planner(world, self.costmap, "path"),
                                    brake=brake)
         self.navigator.on_fault = self._on_fault
         # the gain set a fault rolls back to, and how long the current set has driven without a fault
         self._good_gains = self.current_gains()
         self._gains_driven_s = 0.0
-        self._dynamic = DynamicObstacles(world.obstacles)
         self.lidar = _make_lidar(self.occupancy_map, world.lidar)
         v0, w0 = world.robot.initial_velocity
         self._x = np.array([sx, sy, sth, v0, w0], dtype=float)
@@ -232,27 +289,11 @@ class NavSimulation:
         self._goal_start_xy = self._x[:2].copy()
         self._record_on = record
         self.rec = NavRecord()
-        self._last_gp_id = None
-        self._last_lp_id = None
         self.navigator.reference = None
         if world.goal is not None:
             self.set_goal(*world.goal)
 
     # ------------------------------------------------------------------ construction helpers
-    def _local_planner_params(self, planner_id: str) -> dict:
-        """The construction parameters of the local planner ``planner_id`` in this world (TEB: the
-        navigator's limits with the world's ``teb:`` overrides and the costmap lookup; the path
-        follower: the navigator's settings; a planner registered elsewhere: none)."""
-        params = {"teb": lambda: {"config": teb_config(self.cfg, dict(self.world.teb)),
-                                  "cost_at": _cost_lookup(self.costmap)},
-                  "path": lambda: {"cfg": self.cfg}}
-        return params.get(planner_id, dict)()
-
-    def _make_local_planner(self, planner_id: str) -> LocalPlanner:
-        """The local planner registered as ``planner_id`` (:data:`planner.registry.LOCAL_PLANNERS`) on this
-        world's costmap; ValueError with a "did you mean" hint for an unknown id."""
-        return make_local_planner(planner_id, **self._local_planner_params(planner_id))
-
     @classmethod
     def from_file(cls, path, **kwargs) -> NavSimulation:
         world = load_world(path)
@@ -280,7 +321,7 @@ class NavSimulation:
     @property
     def localization_lost(self) -> bool:
         """The track is lost (``lost_scans_to_stop`` lost matches in a row, not yet recovered)."""
-        return self._lost
+        return self.estimator is not None and self.estimator.lost
 
     @property
     def built_map(self):
@@ -377,50 +418,17 @@ class NavSimulation:
                 "gains": _json_gains(self.current_gains()),
                 "faulty_gains": {k: v for k, v in _json_gains(current).items() if good.get(k) != current[k]}}
 
-    def _refuse_on_robot(self, obstacle_id: str, verb: str, at: tuple[float, float] | None = None) -> None:
-        """Raise ValueError if the obstacle (at ``at`` if given) would overlap the robot's footprint: a
-        simulated obstacle dropped onto the robot is a collision nobody could avoid, not a test of the stack."""
-        x, y = float(self._x[0]), float(self._x[1])
-        gap = self._dynamic.distance_of(obstacle_id, x, y, at=at) - self.cfg.robot_radius_m
-        if gap < 0:
-            raise ValueError(f"cannot {verb} obstacle '{obstacle_id}' there: it would overlap the robot at "
-                             f"({x:.2f}, {y:.2f}) m by {-gap:.2f} m (footprint radius {self.cfg.robot_radius_m:.2f} m); "
-                             f"place it clear of the robot")
-
-    def _refuse_off_map(self, obstacle_id: str, verb: str, x_m, y_m) -> None:
-        """Raise ValueError if the point ``(x_m, y_m)`` [m] lies outside the world's map: an obstacle no
-        lidar beam can reach tests nothing, and its far-off geometry only overflows the ray casting."""
-        m = self.occupancy_map
-        u, v = m.world_to_map_continuous(float(x_m), float(y_m))  # no integer cast: 1e300 stays a float
-        if not (0.0 <= float(u) < m.width and 0.0 <= float(v) < m.height):
-            xs, ys = m.cell_to_world(np.array([0, m.width - 1, 0, m.width - 1]),
-                                     np.array([0, 0, m.height - 1, m.height - 1]))
-            h = 0.5 * m.resolution_m
-            raise ValueError(f"cannot {verb} obstacle '{obstacle_id}' at ({float(x_m):.6g}, {float(y_m):.6g}) m: it is "
-                             f"outside the map (x {xs.min() - h:.3f}..{xs.max() + h:.3f} m, "
-                             f"y {ys.min() - h:.3f}..{ys.max() + h:.3f} m); place it on the map")
-
     def add_obstacle(self, spec: dict) -> str:
         """Add a run-time obstacle (refused, and nothing added, if it would overlap the robot or lies
         outside the map)."""
-        oid = self._dynamic.add(spec, t_s=self.t_s)
-        try:
-            o = next(o for o in self._dynamic.as_dicts(include_inactive=True) if o["id"] == oid)
-            self._refuse_off_map(oid, "drop", o["x_m"], o["y_m"])
-            self._refuse_on_robot(oid, "drop")
-        except ValueError:
-            self._dynamic.remove(oid)
-            raise
+        oid = self.truth.add_obstacle(spec, self.t_s, self._x[:2])
         self._event("obstacle_added", id=oid, spec=dict(spec))
         return oid
 
     def move_obstacle(self, obstacle_id, x_m, y_m) -> None:
         """Move an obstacle (refused, and left where it was, if it would overlap the robot there or the
         point is outside the map)."""
-        if obstacle_id in self._dynamic:  # an unknown id is refused by the move itself, with its hint
-            self._refuse_off_map(obstacle_id, "move", x_m, y_m)
-        self._refuse_on_robot(obstacle_id, "move", at=(x_m, y_m))
-        self._dynamic.move(obstacle_id, x_m, y_m)
+        self.truth.move_obstacle(obstacle_id, x_m, y_m, self._x[:2])
         self._event("obstacle_moved", id=obstacle_id, x_m=float(x_m), y_m=float(y_m))
 
     def remove_obstacle(self, obstacle_id) -> None:
@@ -443,50 +451,22 @@ class NavSimulation:
                 "failure_reason": nav.failure_reason, "controller_id": self.controller_id}
 
     def telemetry(self) -> dict:
-        x = self._x
-        q, dq, _ = self._ref
-        th_r = float(wrap_angle(q[2]))  # TEB's sampler gives a continuous (unwrapped) heading
-        v_r = float(dq[0] * math.cos(th_r) + dq[1] * math.sin(th_r))
+        """One telemetry sample of now (:func:`telemetry_sample`)."""
         nav = self.navigator
-        goal_d = None
-        if nav.goal is not None:
-            goal_d = float(math.hypot(x[0] - nav.goal[0], x[1] - nav.goal[1]))
-        return {
-            "schema_version": 1, "t_robot_s": float(self.t_s),
-            "x_m": float(x[0]), "y_m": float(x[1]), "theta_rad": float(x[2]), "v_mps": float(x[3]),
-            "omega_radps": float(x[4]),
-            "x_r_m": float(q[0]), "y_r_m": float(q[1]), "theta_r_rad": th_r, "v_r_mps": v_r,
-            "omega_r_radps": float(dq[2]),
-            "e_x_m": float(x[0] - q[0]), "e_y_m": float(x[1] - q[1]),
-            "e_theta_rad": float(wrap_angle(x[2] - th_r)), "e_v_mps": float(x[3] - v_r),
-            "e_omega_radps": float(x[4] - dq[2]),
-            "torque_right_nm": float(self._torque[0]), "torque_left_nm": float(self._torque[1]),
-            "distance_to_goal_m": goal_d,
-            "distance_from_start_m": float(math.hypot(x[0] - self._goal_start_xy[0], x[1] - self._goal_start_xy[1])),
-            "controller_id": self.controller_id, "nav_state": nav.state.value,
-        }
+        return telemetry_sample(self.t_s, self._x, self._ref, self._torque, nav.goal, self._goal_start_xy,
+                                self.controller_id, nav.state.value)
 
     # ------------------------------------------------------------------ clearance
     def clearance_m(self, x_m: float | None = None, y_m: float | None = None) -> float:
-        """Closest approach [m] of the footprint circle to the static map's occupied cells (cell squares)
-        and to the active dynamic obstacles; negative = overlap (a collision)."""
+        """Closest approach [m] of the footprint circle (at the robot, or at ``(x_m, y_m)``) to the static
+        map's occupied cells and the active dynamic obstacles; negative = overlap (a collision)."""
         if x_m is None:
             x_m, y_m = float(self._x[0]), float(self._x[1])
-        m = self.occupancy_map
-        ix, iy = m.world_to_cell(x_m, y_m)
-        if m.in_bounds(ix, iy):
-            # distance between cell centres, minus half a cell for the occupied square's extent
-            d_static = float(self._static_dist_m[int(iy), int(ix)]) - 0.5 * m.resolution_m
-        else:
-            d_static = 0.0
-        d_dyn = float(self._dynamic.signed_distance(np.array([x_m]), np.array([y_m]))[0])
-        return min(d_static, d_dyn) - self.cfg.robot_radius_m
+        return self.truth.clearance_m(x_m, y_m)
 
     def _plant_advance(self, x: np.ndarray, torque: np.ndarray) -> np.ndarray:
-        """The state one control period after ``x`` under the applied ``torque`` (clipped by the core's
-        :meth:`sim.engine.ClosedLoop.saturate` in :meth:`step` unless the actuator is ideal): the closed-loop core's hold, saturate,
-        integrate (:meth:`sim.engine.ClosedLoop.advance`, held over ``substeps`` RK4 steps of the plant,
-        paper eqs. 1-2)."""
+        """The state one control period after ``x`` under the applied ``torque``: the closed-loop core's hold
+        and integration (:meth:`sim.engine.ClosedLoop.advance`, ``substeps`` RK4 steps of paper eqs. 1-2)."""
         return self._loop.advance(np.array(x, dtype=float), torque, self.t_s)
 
     def _measure(self, x: np.ndarray) -> np.ndarray:
@@ -508,17 +488,14 @@ class NavSimulation:
         """React to one match: a lost track stops the robot; a grown map refreshes the planning costmap."""
         if step is None:
             return
-        loc = self.world.localization
-        self._lost_streak = self._lost_streak + 1 if step.lost else 0
-        if self._lost_streak == loc.lost_scans_to_stop:
-            self._lost = True
-            self._event("localization_lost", reason=step.reason, scans=self._lost_streak,
+        change = self.estimator.track(step)
+        if change == "lost":
+            self._event("localization_lost", reason=step.reason, scans=self.estimator.lost_streak,
                         pose=[float(v) for v in step.pose])
-            if loc.stop_when_lost:
+            if self.world.localization.stop_when_lost:
                 self.navigator.stop(self.t_s, self._xm, f"localization lost: {step.reason} "
-                                                        f"({self._lost_streak} scans in a row)")
-        elif not step.lost and self._lost:
-            self._lost = False
+                                                        f"({self.estimator.lost_streak} scans in a row)")
+        elif change == "recovered":
             self._event("localization_recovered", pose=[float(v) for v in step.pose])
         if self.mapping and step.map_updated:
             self._map_dirty = True
@@ -534,15 +511,6 @@ class NavSimulation:
         self._map_dirty = False
         self._map_revision += 1
 
-    def _obstacle_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        circles, boxes = [], []
-        for o in self._dynamic.as_dicts():
-            if o["shape"] == "circle":
-                circles.append((o["x_m"], o["y_m"], o["radius_m"]))
-            else:
-                boxes.append((o["x_m"], o["y_m"], o["width_m"], o["height_m"], o["yaw_rad"]))
-        return np.array(circles, dtype=float).reshape(-1, 3), np.array(boxes, dtype=float).reshape(-1, 5)
-
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
         """Advance one control period (plant at 1 kHz inside)."""
@@ -552,7 +520,7 @@ class NavSimulation:
         for oid in appeared:
             self._event("obstacle_appeared", id=oid)
         if self._k % self._scan_every == 0:
-            circles, boxes = self._obstacle_arrays()
+            circles, boxes = self.truth.obstacle_arrays()
             scan_obj = self.lidar.scan(self._x[:3], circles, boxes, rng=self.rng, stamp_s=self.t_s)
             scan = scan_obj.to_dict()
             if self.estimator is not None:
@@ -599,31 +567,7 @@ class NavSimulation:
         ref_obj = nav.reference
         self._ref = ref_obj.sample(self.t_s - nav.ref_t0) if ref_obj is not None else ref
         if self._record_on:
-            self._record(self._ref, torque)
-
-    def _record(self, ref, torque) -> None:
-        r = self.rec
-        r.t_s.append(self.t_s)  # state after the step, reference sampled at the same instant
-        r.state.append(self._x.copy())
-        r.measured.append(self._xm.copy())
-        if self.estimator is not None:
-            r.odometry.append(self.estimator.odometry.pose_array)
-        r.ref.append(np.asarray(ref[0], dtype=float).copy())
-        r.ref_vel.append(np.asarray(ref[1], dtype=float).copy())
-        r.torque.append(np.asarray(torque, dtype=float).copy())
-        r.nav_state.append(self.navigator.state.value)
-        r.clearance_m.append(self.clearance_m())
-        gp = self.navigator.global_path
-        if gp is not None and id(gp) != self._last_gp_id:
-            self._last_gp_id = id(gp)
-            r.global_paths.append((self.t_s, gp.poses.copy()))
-        ref_obj = self.navigator.reference
-        if ref_obj is not None and id(ref_obj) != self._last_lp_id and not isinstance(ref_obj, HoldReference):
-            self._last_lp_id = id(ref_obj)
-            poses, _ = ref_obj.poses_times()
-            r.local_plans.append((self.t_s, np.asarray(poses)))
-        if self._k % 50 == 0:
-            r.obstacles.append((self.t_s, self._dynamic.as_dicts()))
+            self.rec.add(self, self._ref, torque)
 
     def run_until_done(self, max_time_s: float, progress=None) -> None:
         """Step until the goal is reached, navigation failed, or ``max_time_s`` of simulated time."""
@@ -701,4 +645,5 @@ def run_navigation(world: WorldConfig | str | Path, goal=None, max_time_s: float
     return NavResult(world=world, metrics=compute_metrics(sim, timed_out), record=sim.rec, sim=sim)
 
 
-__all__ = ["NavRecord", "NavResult", "NavSimulation", "run_navigation", "teb_config"]
+__all__ = ["NavRecord", "NavResult", "NavSimulation", "run_navigation", "teb_config", "telemetry_sample",
+           "world_local_planner"]
