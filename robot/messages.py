@@ -74,7 +74,7 @@ def estimate_and_truth(sim: RobotSimulation, d: dict[str, Any]) -> None:
     The errors ``e_x_m, e_y_m, e_theta_rad`` and ``distance_to_goal_m`` are recomputed from the
     estimate, so they stay the errors of the pose the sample carries (what the controller tracks).
     """
-    if getattr(sim, "estimator", None) is None:
+    if sim.estimator is None:
         return
     x, y, th = (float(v) for v in np.asarray(sim.estimated_pose, dtype=float)[:3])
     tx, ty, tth = (float(v) for v in np.asarray(sim.state_vector, dtype=float)[:3])
@@ -274,7 +274,7 @@ def status_message(sim: RobotSimulation, robot_id: str, seq: int, t_wall_s: floa
 
 def map_revision(sim: RobotSimulation) -> int | None:
     """The revision of the map built so far (a mapping world), None for a static map."""
-    if not getattr(sim, "mapping", False):
+    if not sim.mapping:
         return None
     return int(sim.map_revision)
 
@@ -286,7 +286,7 @@ def map_message(sim: RobotSimulation, robot_id: str) -> OccupancyGrid:
     revision = map_revision(sim)
     occ = sim.occupancy_map if revision is None else sim.built_map
     extra: dict[str, Any] = {} if revision is None else {"revision": revision, "stamp_s": float(sim.t_s)}
-    costmap = getattr(sim, "costmap", None)
+    costmap = sim.costmap
     if costmap is not None:
         extra.update(robot_radius_m=float(costmap.robot_radius_m), inflation_radius_m=float(costmap.inflation_radius_m))
     return OccupancyGrid.from_cells(

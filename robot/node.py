@@ -447,7 +447,7 @@ class RobotNode:
                 self._auto_index += 1
                 self._auto_next_t = None
                 try:
-                    if getattr(self.sim, "mapping", False):
+                    if self.sim.mapping:
                         self.sim.refresh_costmap()  # plan the next leg on everything mapped so far
                     self.sim.set_goal(*goal)
                 except Exception as exc:  # noqa: BLE001
