@@ -23,8 +23,6 @@ EXCEPTIONS: dict[str, str] = {
     "protocol/messages.py": "the wire contract's models, one after the other (table-like); the zenoh "
                             "security configuration is leaving protocol/, which brings it under the limit",
     "interop/ros2msg.py": "one encoder/decoder pair per ROS 2 message type the product speaks (table-like)",
-    "backend/ros2.py": "the ROS 2 bridge: its pure decoding is not yet apart from its transport",
-    "backend/ros2.py::Ros2Bridge": "the ROS 2 bridge: its pure decoding is not yet apart from its transport",
 }
 
 
