@@ -1,0 +1,75 @@
+/* The three tracking laws (BHSMC, ABHSMC, RBFN-SOSMC), both variants, in C99: one control period.
+ *
+ * A port of controller/_kernels.py control_step (docs/controllers.md gives the equations, with the
+ * paper's equation numbers). No allocation, no libc beyond math.h. The float type is chosen at build
+ * time: -DLAW_FLOAT32 gives float (the chip: avr-gcc's double is float anyway), otherwise double.
+ *
+ * Build options (each measured in docs/firmware.md):
+ *   -DLAW_M_CAP=n       neurons the state struct has room for (default LAW_M_MAX = 64; the Mega uses 30)
+ *   -DLAW_STRAIGHT      the straightforward port (libm exp, one division per neuron, a normalisation
+ *                       pass, float compares): the peer the benchmark measures the fast path against
+ *   -DLAW_EXACT_EXP     the fast path with libm exp instead of law_exp_nonpos
+ *
+ * The gain vector (LAW_NG values, indices LAW_G_*) and the output vector (LAW_N_OUT, LAW_OUT_*) have the
+ * layout of the Python kernel; law_layout.h and law_gains.h are generated from the Python specification
+ * (scripts/gen_firmware_headers.py).
+ */
+#ifndef LAW_H
+#define LAW_H
+
+#include "law_layout.h"
+
+#ifdef LAW_FLOAT32
+typedef float law_real;
+#else
+typedef double law_real;
+#endif
+
+#ifndef LAW_M_CAP
+#define LAW_M_CAP LAW_M_MAX
+#endif
+
+/* return codes of law_step / law_init */
+#define LAW_OK 0
+#define LAW_E_KIND (-1)     /* kind not one of LAW_KIND_* */
+#define LAW_E_VARIANT (-2)  /* variant not one of LAW_VARIANT_* */
+#define LAW_E_NEURONS (-3)  /* G[LAW_G_N_NEURONS] not in [1, LAW_M_CAP] for an RBF law */
+#define LAW_E_INPUTS (-4)   /* G[LAW_G_INPUTS] not one of LAW_INPUTS_* */
+
+/* The controller's state, owned by the caller (static or on its stack). C[i][j] = input i of the centre
+ * of neuron j (input-major, as the Python kernel). After writing B directly, call law_sync. */
+typedef struct law_state {
+    law_real W[2][LAW_M_CAP];         /* RBF output weights (eq. 32), adapted (eq. 43) */
+    law_real C[LAW_D_MAX][LAW_M_CAP]; /* RBF centres, adapted (eq. 43) */
+    law_real B[LAW_M_CAP];            /* RBF widths, adapted (eq. 43) */
+    law_real st[2];                   /* super-twisting integrators [v_pos, v_head] (RBFN-SOSMC) */
+    law_real q[LAW_M_CAP];            /* derived: -1 / (2 B_j^2), kept in step with B */
+    law_real h[LAW_M_CAP];            /* scratch: the hidden layer's (unnormalised) outputs */
+} law_state;
+
+/* One control period of BHSMC / ABHSMC / RBFN-SOSMC; updates the state in place.
+ *   kind     LAW_KIND_BHSMC, LAW_KIND_ABHSMC or LAW_KIND_SOSMC
+ *   variant  LAW_VARIANT_LITERAL (the paper as written) or LAW_VARIANT_CORRECTED
+ *   G        gain vector [LAW_NG]
+ *   b1n, b2n nominal input gains b1 = L/(r J) [1/(kg m^2)], b2 = 1/(r m) [1/(kg m)]
+ *   xm       measured state [x_m, y_m, theta_rad, v_m_s, omega_rad_s]
+ *   ref      [x_r, y_r, theta_r, x_r', y_r', theta_r', x_r'', y_r'', theta_r'']
+ *   dt       control period [s]
+ *   out      written [LAW_N_OUT]: T1, T2 [N m], f1_hat, f2_hat (NaN for BHSMC), |W|_F, S2, z1, denominator
+ * Returns LAW_OK, or a LAW_E_* code (then nothing is written). */
+int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_real b2n,
+             const law_real xm[5], const law_real ref[9], law_real dt, law_state *s, law_real out[LAW_N_OUT]);
+
+/* The initial state of the law (controller.gains initial_network): weights 0, integrators 0, centres
+ * linspace(-1.5, 1.5, M) in every input (paper inputs) or the first M Halton points (bases 2, 3, 5, 7)
+ * in [-1, 1]^4 (heading_velocity inputs), widths width0 [-]. Returns LAW_OK or a LAW_E_* code. */
+int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0);
+
+/* Recompute the derived part of the state (q) from B, for the first m neurons. */
+void law_sync(law_state *s, int m);
+
+/* exp(x) for x <= 0 (x below -87 gives 0 .. 1e-38): 2^n p(r), |r| <= 1/2, p of degree LAW_EXP_DEGREE;
+ * relative error bound in docs/firmware.md (tested). */
+law_real law_exp_nonpos(law_real x);
+
+#endif /* LAW_H */
