@@ -45,6 +45,7 @@ typedef struct law_state {
     law_real st[2];                   /* super-twisting integrators [v_pos, v_head] (RBFN-SOSMC) */
     law_real q[LAW_M_CAP];            /* derived: -1 / (2 B_j^2), kept in step with B */
     law_real h[LAW_M_CAP];            /* scratch: the hidden layer's (unnormalised) outputs */
+    int q_next;                       /* derived: the neuron whose q is recomputed exactly next */
 } law_state;
 
 /* One control period of BHSMC / ABHSMC / RBFN-SOSMC; updates the state in place.
