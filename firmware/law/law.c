@@ -48,8 +48,9 @@ static law_real wrap_angle(law_real a) { return a - L_2PI * L_FLOOR((a + L_PI) /
 #ifdef LAW_FLOAT32
 /* exp(x) = 2^n 2^f, n = round(x log2 e), |f| <= 1/2, 2^f by a polynomial of degree 5 with p(0) = 1, fitted
  * for least maximum relative error on [-1/2, 1/2] (Lawson-weighted least squares on Chebyshev nodes): with
- * its float32 coefficients it is within 1.1e-7 of 2^f; the whole function, in float32 arithmetic, within
- * the bound stated and tested in docs/firmware.md */
+ * its float32 coefficients it is within 1.1e-7 of 2^f; the whole function, in float32 arithmetic, is within
+ * 1.5e-7 (1 + |x|) relative of exp(x) (tested; the |x| part is the rounding of x log2 e, the order of exp's
+ * own condition |x| eps for a float32 argument). ~10 float operations instead of libm's expf. */
 #define LAW_EXP_DEGREE 5
 law_real law_exp_nonpos(law_real x)
 {

@@ -69,8 +69,8 @@ int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0);
 /* Recompute the derived part of the state (q) from B, for the first m neurons. */
 void law_sync(law_state *s, int m);
 
-/* exp(x) for x <= 0 (x below -87 gives 0 .. 1e-38): 2^n p(r), |r| <= 1/2, p of degree LAW_EXP_DEGREE;
- * relative error bound in docs/firmware.md (tested). */
+/* exp(x) for x <= 0 (clamped at -87 in float32, -700 in float64): 2^n p(f), |f| <= 1/2. Relative error:
+ * float32 <= 1.5e-7 (1 + |x|), float64 < 3e-14 (the Python kernel's exp_nonpos1); both tested. */
 law_real law_exp_nonpos(law_real x);
 
 #endif /* LAW_H */

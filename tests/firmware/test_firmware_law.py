@@ -1,0 +1,224 @@
+"""The firmware's C law against the Python kernel (``controller._kernels.control_step``).
+
+The C law is built with gcc into a temporary directory (float64 and float32, fast path and the
+straightforward port) and driven through ctypes with the same inputs and state as the Python kernel:
+1,000 random states per law and variant, covering both RBF input modes, 1..64 neurons, the heading-first
+gate, the actuator allocation and the projection bounds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import claw
+import gen_firmware_headers
+import numpy as np
+import pytest
+
+from controller import _kernels as K
+from controller.gains import gains_from_dict
+from controller.model import NominalModel
+
+LAWS = {"bhsmc": K.KIND_BHSMC, "abhsmc": K.KIND_ABHSMC, "rbfn_sosmc": K.KIND_SOSMC}
+VARIANTS = {"literal": K.VARIANT_LITERAL, "corrected": K.VARIANT_CORRECTED}
+N_STATES = 1000
+
+
+@pytest.fixture(scope="module")
+def libs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("law")
+    return {
+        "f64": claw.CLaw(claw.build(d)),
+        "f64_straight": claw.CLaw(claw.build(d, defines=("LAW_STRAIGHT",))),
+        "f32": claw.CLaw(claw.build(d, float32=True), float32=True),
+        "f32_straight": claw.CLaw(claw.build(d, float32=True, defines=("LAW_STRAIGHT",)), float32=True),
+        "f32_exact_exp": claw.CLaw(claw.build(d, float32=True, defines=("LAW_EXACT_EXP",)), float32=True),
+    }
+
+
+def random_case(rng: np.random.Generator, cid: str, variant: str, operating: bool = False) -> dict:
+    """One random input: gains, measured state, reference, period and controller state.
+
+    ``operating``: a state of normal operation (positions within a few metres, heading errors below
+    90 deg, moderate weights); otherwise wide ranges reaching every branch (gate, floors, clips)."""
+    values = {}
+    if cid != "bhsmc":
+        values["n_neurons"] = int(rng.integers(1, 65))
+        values["rbf_inputs"] = str(rng.choice(["paper", "heading_velocity"]))
+    G = gains_from_dict(cid, values).to_array(variant)
+    if rng.random() < 0.5:
+        G[K.G_TLIM] = rng.uniform(0.5, 10.0)
+    m = max(int(G[K.G_N_NEURONS]), 1)
+    span = 3.0 if operating else 20.0
+    x, y = rng.uniform(-span, span, 2)
+    th = rng.uniform(-math.pi, math.pi)
+    xm = np.array([x, y, th, rng.uniform(-1, 1), rng.uniform(-2, 2)])
+    perr = 0.05 if operating else 0.5
+    herr = 0.5 if operating else math.pi
+    ref = np.array([x + rng.normal(0, perr), y + rng.normal(0, perr), th + rng.uniform(-herr, herr),
+                    *rng.uniform(-0.5, 0.5, 2), rng.normal(0, 1), *rng.normal(0, 1, 3)])
+    W = rng.normal(0, 0.5 if operating else 4.0, (2, m))
+    C = np.zeros((K.D_MAX, m))
+    C[:, :] = rng.uniform(-1.5, 1.5, (K.D_MAX, m))
+    B = rng.uniform(0.3, 3.0, m)
+    if not operating:
+        hot = rng.random(m) < 0.3
+        C[:, hot] = rng.choice([-1, 1], (K.D_MAX, int(hot.sum()))) * rng.uniform(9.9, 10.0, (K.D_MAX, int(hot.sum())))
+        B[rng.random(m) < 0.2] = rng.choice([0.1, 10.0, 0.1001, 9.999])
+    st = rng.normal(0, 5.0, 2)
+    dt = float(rng.choice([0.001, 0.01, 0.02]))
+    return {"G": G, "xm": xm, "ref": ref, "dt": dt, "W": W, "C": C, "B": B, "st": st, "m": m}
+
+
+def python_step(kind, variant, case, b1n, b2n):
+    W, C, B, st = case["W"].copy(), case["C"].copy(), case["B"].copy(), case["st"].copy()
+    out = np.zeros(K.N_OUT)
+    K.control_step(kind, variant, case["G"], b1n, b2n, case["xm"].copy(), case["ref"].copy(), case["dt"],
+                   W, C, B, st, np.zeros(2 * K.M_MAX), np.zeros(K.D_MAX), out)
+    return out, {"W": W, "C": C, "B": B, "st": st}
+
+
+def c_step(lib: claw.CLaw, kind, variant, case, b1n, b2n):
+    s = lib.new_state(case["W"], case["C"], case["B"], case["st"])
+    rc, out = lib.step(kind, variant, case["G"], b1n, b2n, case["xm"], case["ref"], case["dt"], s)
+    assert rc == 0
+    return out, lib.read_state(s, case["m"])
+
+
+def as_float32(case: dict) -> dict:
+    """The case with every number rounded to float32 (what the chip's build is given)."""
+    return {k: (v.astype(np.float32).astype(float) if isinstance(v, np.ndarray) else
+                (float(np.float32(v)) if isinstance(v, float) else v)) for k, v in case.items()}
+
+
+def rel_err(c: np.ndarray, p: np.ndarray) -> float:
+    """max |c - p| / max(1, |p|) over finite entries; NaN where exactly one side is NaN counts as inf."""
+    c, p = np.asarray(c, float), np.asarray(p, float)
+    if np.any(np.isnan(c) != np.isnan(p)):
+        return math.inf
+    ok = ~np.isnan(p)
+    return float(np.max(np.abs(c[ok] - p[ok]) / np.maximum(1.0, np.abs(p[ok])), initial=0.0))
+
+
+NOMINAL = NominalModel.of(None)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("cid", LAWS)
+@pytest.mark.parametrize("build", ["f64", "f64_straight"])
+def test_float64_build_equals_python_kernel(libs, cid, variant, build):
+    rng = np.random.default_rng([7, list(LAWS).index(cid), list(VARIANTS).index(variant)])
+    kind, var = LAWS[cid], VARIANTS[variant]
+    worst = {"out": 0.0, "W": 0.0, "C": 0.0, "B": 0.0, "st": 0.0}
+    gated = clipped = projected = 0
+    for _ in range(N_STATES):
+        case = random_case(rng, cid, variant)
+        po, ps = python_step(kind, var, case, NOMINAL.b1, NOMINAL.b2)
+        co, cs = c_step(libs[build], kind, var, case, NOMINAL.b1, NOMINAL.b2)
+        worst["out"] = max(worst["out"], rel_err(co, po))
+        for k in ("W", "C", "B", "st"):
+            worst[k] = max(worst[k], rel_err(cs[k], ps[k]))
+        gated += variant == "corrected" and abs(po[K.OUT_Z1]) > math.radians(30)
+        clipped += abs(max(abs(po[0]), abs(po[1])) - case["G"][K.G_TLIM]) <= 1e-9 * case["G"][K.G_TLIM]
+        projected += cid != "bhsmc" and abs(np.abs(ps["C"]).max() - 10.0) < 1e-12
+    assert max(worst.values()) <= 1e-9, worst
+    # the random states reach the branches the comparison is meant to cover
+    if variant == "corrected":
+        assert gated > 50
+    if cid != "bhsmc":
+        assert projected > 50
+    assert clipped > 50
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("cid", LAWS)
+@pytest.mark.parametrize("build", ["f32", "f32_straight", "f32_exact_exp"])
+def test_float32_build_within_2e4_of_float64(libs, cid, variant, build):
+    rng = np.random.default_rng([11, list(LAWS).index(cid), list(VARIANTS).index(variant)])
+    kind, var = LAWS[cid], VARIANTS[variant]
+    worst = 0.0
+    for _ in range(N_STATES):
+        while True:
+            case = as_float32(random_case(rng, cid, variant, operating=True))
+            po, _ = python_step(kind, var, case, NOMINAL.b1, NOMINAL.b2)
+            # the literal law divides by b2 (lam1 cos th + beta1 sin th), zero at two headings (flaw 1);
+            # within 10 % of its largest value the law's own condition number exceeds 10, and float32
+            # rounding of the denominator alone moves the torque by more than 2e-4 (measured 3.3e-4 at
+            # den = -1.9e-4 for 3.4e5 N m): such states are no operating point
+            if abs(po[K.OUT_DEN]) >= 0.1 * NOMINAL.b2 * math.hypot(case["G"][K.G_LAM1], case["G"][K.G_BETA1]):
+                break
+        co, _ = c_step(libs[build], kind, var, case, float(np.float32(NOMINAL.b1)), float(np.float32(NOMINAL.b2)))
+        worst = max(worst, rel_err(co[:2], po[:2]))
+    assert worst <= 2e-4, worst
+
+
+def test_fast_exp_error_bound(libs):
+    """law_exp_nonpos on [-87, 0]: float32 within 1.5e-7 (1 + |x|) relative of exp (the |x| part is the
+    rounding of x log2(e), the same order as exp's own condition |x| eps for a float32 argument); float64
+    (the Python kernel's exp_nonpos1) within 3e-14."""
+    xs = np.concatenate([-np.geomspace(1e-8, 87.0, 20000), np.linspace(-87.0, 0.0, 20001)])
+    xs = xs.astype(np.float32).astype(float)
+    e32 = max(abs(libs["f32"].exp_nonpos(x) / math.exp(x) - 1.0) / (1.0 + abs(x)) for x in xs)
+    e64 = max(abs(libs["f64"].exp_nonpos(float(x)) / math.exp(float(x)) - 1.0) for x in xs[::7])
+    assert e32 <= 1.5e-7, e32
+    assert e64 <= 3e-14, e64
+    assert libs["f32"].exp_nonpos(0.0) == 1.0
+    assert libs["f32"].exp_nonpos(-1000.0) < 1e-37
+
+
+@pytest.mark.parametrize("inputs", ["paper", "heading_velocity"])
+@pytest.mark.parametrize("m", [1, 2, 7, 30, 64])
+def test_init_equals_python_initial_network(libs, inputs, m):
+    g = gains_from_dict("abhsmc", {"n_neurons": m, "rbf_inputs": inputs, "width0": 0.7})
+    Cp, Bp = g.initial_network("corrected")
+    for build in ("f64", "f32"):
+        lib = libs[build]
+        rc, s = lib.init(K.KIND_ABHSMC, g.to_array("corrected"), 0.7)
+        assert rc == 0
+        st = lib.read_state(s, m)
+        tol = 1e-15 if build == "f64" else 1e-7
+        np.testing.assert_allclose(st["C"][: Cp.shape[1]].T, Cp, rtol=0, atol=tol * 2)
+        np.testing.assert_allclose(st["B"], Bp, rtol=tol)
+        assert not st["W"].any() and not st["st"].any()
+
+
+def test_bad_arguments_are_refused_and_write_nothing(libs):
+    lib = libs["f64"]
+    G = gains_from_dict("abhsmc").to_array("corrected")
+    s = lib.new_state(np.zeros((2, 30)), np.zeros((K.D_MAX, 30)), np.ones(30), np.zeros(2))
+    xm, ref = np.zeros(5), np.zeros(9)
+    for kind, variant, change, code in [(7, 1, {}, -1), (1, 5, {}, -2), (1, 1, {K.G_N_NEURONS: 0}, -3),
+                                        (1, 1, {K.G_N_NEURONS: 65}, -3), (2, 1, {K.G_INPUTS: 3}, -4)]:
+        Gx = G.copy()
+        for i, v in change.items():
+            Gx[i] = v
+        Gc = np.ascontiguousarray(Gx)
+        out = np.full(8, 123.0)
+        rc = lib.lib.law_step(kind, variant, lib._ptr(Gc), 1.0, 1.0, lib._ptr(xm), lib._ptr(ref), 0.01,
+                              claw.ctypes.byref(s), lib._ptr(out))
+        assert rc == code
+        assert (out == 123.0).all()
+    # BHSMC needs no network: any neuron count is accepted
+    Gb = gains_from_dict("bhsmc").to_array("corrected")
+    assert lib.step(K.KIND_BHSMC, 1, Gb, 1.0, 1.0, xm, ref, 0.01, s)[0] == 0
+
+
+def test_committed_headers_are_what_the_generator_writes():
+    stale = [p.name for p, text in gen_firmware_headers.generate().items()
+             if not p.exists() or p.read_text() != text]
+    assert not stale, f"{stale} differ from the generator's output: run scripts/gen_firmware_headers.py"
+
+
+def test_generated_layout_matches_the_kernel():
+    text = (claw.LAW_DIR / "law_layout.h").read_text()
+    for name in ("G_TLIM", "G_N_NEURONS", "OUT_DEN", "NG", "M_MAX", "KIND_SOSMC", "INPUTS_HEADING_VELOCITY"):
+        assert f"#define LAW_{name} {getattr(K, name)}" in text
+
+
+def test_generated_defaults_are_the_gain_vectors():
+    text = (claw.LAW_DIR / "law_gains.h").read_text()
+    block = text.split("LAW_DEFAULT_ABHSMC_CORRECTED[LAW_NG] LAW_ROM = {")[1].split("};")[0]
+    vals = [v.strip().rstrip(",") for v in block.strip().splitlines()]
+    want = gains_from_dict("abhsmc").to_array("corrected")
+    got = [math.inf if v == "LAW_INF" else float(v) for v in vals]
+    assert got == list(want)
