@@ -9,6 +9,7 @@ files are not what this command writes)::
 * ``law_layout.h``: the public kernel layout (``KIND_*``, ``VARIANT_*``, ``INPUTS_*``, the gain-vector
   indices ``G_*`` and its length ``NG``, the output indices ``OUT_*``, ``M_MAX``, ``D_MAX``) and the law's
   fixed constants (heading-first gate, brake rate), prefixed ``LAW_``;
+* ``law_exp2.h``: the table ``2^(i/256) 2^23`` (i = 0..256, rounded) of the float32 exponential;
 * ``law_gains.h``: per controller, the default gain vector of each variant and the gain ranges (one row per
   gain: its gain-vector index, minimum, maximum and which bounds are exclusive), the same ranges the
   service and the robot check.
@@ -157,10 +158,21 @@ def gains_header(lay: dict) -> str:
     return "\n".join(lines)
 
 
+def exp2_header() -> str:
+    """The float32 exponential's table: ``round(2^(i/256) 2^23)``, i = 0..256 (2^23 .. 2^24)."""
+    vals = [round(2.0 ** (i / 256.0) * 2.0**23) for i in range(257)]
+    rows = [", ".join(f"{v}UL" for v in vals[k:k + 6]) for k in range(0, 257, 6)]
+    return "\n".join([_HEAD, "#ifndef LAW_EXP2_H", "#define LAW_EXP2_H", "",
+                      "/* 2^(i/256) 2^23, i = 0..256: the mantissa of 2^f at f = i/256 (float32 exponential) */",
+                      "#define LAW_EXP2_TABLE { \\", *[f"    {r}, \\" for r in rows], "}", "",
+                      "#endif /* LAW_EXP2_H */", ""])
+
+
 def generate() -> dict[Path, str]:
     """The headers this command writes: path -> text."""
     lay = python_layout()
-    return {OUT_DIR / "law_layout.h": layout_header(lay), OUT_DIR / "law_gains.h": gains_header(lay)}
+    return {OUT_DIR / "law_layout.h": layout_header(lay), OUT_DIR / "law_gains.h": gains_header(lay),
+            OUT_DIR / "law_exp2.h": exp2_header()}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,10 +5,13 @@
  * floating-point unit (docs/firmware.md, "The control law in C"):
  *   - the hidden layer uses q_j = -1/(2 b_j^2) kept with the widths (no division per neuron);
  *   - the normalisation 1/sum is folded into f1, f2 and the weight update (no pass over the neurons);
- *   - exp is law_exp_nonpos (Cody-Waite reduction to |r| <= 1/2, a polynomial, 2^n in the exponent bits);
+ *   - exp: float32 builds keep the exponents in base 2 (q carries log2 e 2^24) and exponentiate in integer
+ *     arithmetic (exp2_fixed: a 257-entry table and linear interpolation); float64 builds use the Python
+ *     kernel's exp_nonpos1;
  *   - the projection clips compare float bit patterns as integers (float32 builds).
  */
 #include "law.h"
+#include "law_exp2.h"
 
 #include <math.h>
 
@@ -46,31 +49,42 @@ static law_real wrap_angle(law_real a) { return a - L_2PI * L_FLOOR((a + L_PI) /
 
 /* ---- exp for x <= 0 --------------------------------------------------------------------------- */
 #ifdef LAW_FLOAT32
-/* exp(x) = 2^n 2^f, n = round(x log2 e), |f| <= 1/2, 2^f by a polynomial of degree 5 with p(0) = 1, fitted
- * for least maximum relative error on [-1/2, 1/2] (Lawson-weighted least squares on Chebyshev nodes): with
- * its float32 coefficients it is within 1.1e-7 of 2^f; the whole function, in float32 arithmetic, is within
- * 1.5e-7 (1 + |x|) relative of exp(x) (tested; the |x| part is the rounding of x log2 e, the order of exp's
- * own condition |x| eps for a float32 argument). ~10 float operations instead of libm's expf. */
-#define LAW_EXP_DEGREE 5
-law_real law_exp_nonpos(law_real x)
+typedef union { float f; unsigned long u; long i; } fbits;
+#ifdef __AVR__
+#include <avr/pgmspace.h> /* the table stays in flash */
+#define TAB_ATTR PROGMEM
+#define TAB_READ(i) pgm_read_dword(&exp2_tab[i])
+#else
+#define TAB_ATTR
+#define TAB_READ(i) exp2_tab[i]
+#endif
+static const unsigned long exp2_tab[257] TAB_ATTR = LAW_EXP2_TABLE;
+
+/* 2^(t 2^-24) for t <= 0 (t: a base-2 exponent in units of 2^-24), in integer arithmetic: n = floor, the
+ * fraction's top 8 bits index the table of 2^(i/256), its next 16 bits interpolate linearly (relative
+ * error of the chord <= (ln 2 / 256)^2 / 8 = 9.2e-7), and n becomes the exponent field. t below -126 2^24
+ * gives 0 (exp of less than -87.3 is below float32's normal range). */
+static float exp2_fixed(float t)
 {
-    union { float f; long i; } u;
-    float t, nf, f, p;
-    if (x < -87.0f) x = -87.0f;
-    t = x * 1.44269504088896341f;
-    u.f = t + 12582912.0f; /* 1.5 * 2^23: round(t) in the low mantissa bits */
-    nf = u.f - 12582912.0f;
-    f = t - nf;
-    p = 1.326472731e-03f;
-    p = p * f + 9.671512991e-03f;
-    p = p * f + 5.550733581e-02f;
-    p = p * f + 2.402224243e-01f;
-    p = p * f + 6.931470037e-01f;
-    p = p * f + 1.0f;
-    u.f = p;
-    u.i += (long)nf << 23;
+    fbits u;
+    long k;
+    unsigned long f, a, b;
+    unsigned char i;
+    u.f = t;
+    if ((u.u & 0x7fffffffUL) > 0x4efc0000UL) return 0.0f; /* |t| > 126 2^24 */
+    k = (long)t;                                        /* t <= 0: truncation is within 2^-24 */
+    f = (unsigned long)k & 0xffffffUL;                  /* fraction of floor: k = 2^24 n + f */
+    i = (unsigned char)(f >> 16);
+    a = TAB_READ(i);
+    b = TAB_READ(i + 1);
+    a += ((b - a) * (f & 0xffffUL)) >> 16;
+    u.u = ((unsigned long)((k >> 24) + 127) << 23) | (a & 0x7fffffUL);
     return u.f;
 }
+#define Q_SCALE 24204406.0f /* log2(e) 2^24: the fast path keeps q and the exponents in units of exp2_fixed */
+
+/* exp(x), x <= 0: exp2_fixed(x log2(e) 2^24); relative error <= 1e-6 (1 + |x|) (tested) */
+law_real law_exp_nonpos(law_real x) { return exp2_fixed(x * Q_SCALE); }
 #else
 #define LAW_EXP_DEGREE 13
 /* the Python kernel's exp_nonpos1: degree-13 Taylor polynomial on |r| <= ln2/2 */
@@ -90,14 +104,18 @@ law_real law_exp_nonpos(law_real x)
 
 #if defined(LAW_STRAIGHT) || defined(LAW_EXACT_EXP)
 #define EXPN(x) L_EXP(x)
+#define QS R(1.0)
+#elif defined(LAW_FLOAT32)
+#define EXPN(t) exp2_fixed(t) /* q, and so the exponents, carry the factor Q_SCALE */
+#define QS Q_SCALE
 #else
 #define EXPN(x) law_exp_nonpos(x)
+#define QS R(1.0)
 #endif
 
 /* ---- clips of the projection ------------------------------------------------------------------ */
 #if defined(LAW_FLOAT32) && !defined(LAW_STRAIGHT)
 /* clip(x, -c, c) for c > 0: |x| > c compared on the bit patterns (IEEE 754 order of magnitudes) */
-typedef union { float f; unsigned long u; long i; } fbits;
 static float clip_sym(float x, float c)
 {
     fbits a, b;
@@ -106,20 +124,37 @@ static float clip_sym(float x, float c)
     if ((a.u & 0x7fffffffUL) > b.u) return (a.u & 0x80000000UL) ? -c : c;
     return x;
 }
-/* clip(x, lo, hi) for 0 < lo <= hi: a negative x has a negative signed pattern */
-static float clip_pos(float x, float lo, float hi)
+#else
+static inline law_real clip_sym(law_real x, law_real c) { return clip(x, -c, c); }
+#endif
+
+/* Order keys: compare magnitudes (key_abs) and positive values (key_pos) with integer compares in float32
+ * builds (the IEEE 754 bit patterns of non-negative floats are ordered like their values). */
+#if defined(LAW_FLOAT32) && !defined(LAW_STRAIGHT)
+typedef long law_key;
+static law_key key_abs(float x)
 {
-    fbits a, l, h;
-    a.f = x;
-    l.f = lo;
-    h.f = hi;
-    if (a.i < l.i) return lo;
-    if (a.i > h.i) return hi;
-    return x;
+    fbits u;
+    u.f = x;
+    return (long)(u.u & 0x7fffffffUL);
+}
+static law_key key_pos(float x)
+{
+    fbits u;
+    u.f = x;
+    return u.i; /* negative for x < 0, so below the key of any positive bound */
+}
+static float key_val(law_key k)
+{
+    fbits u;
+    u.i = k;
+    return u.f;
 }
 #else
-static law_real clip_sym(law_real x, law_real c) { return clip(x, -c, c); }
-static inline law_real clip_pos(law_real x, law_real lo, law_real hi) { return clip(x, lo, hi); }
+typedef law_real law_key;
+static inline law_key key_abs(law_real x) { return L_FABS(x); }
+static inline law_key key_pos(law_real x) { return x; }
+static inline law_real key_val(law_key k) { return k; }
 #endif
 
 /* ---- the RBF network ---------------------------------------------------------------------------- */
@@ -142,15 +177,22 @@ static int rbf_inputs(int kind_in, const law_real xm[5], const law_real *G, law_
     return 4;
 }
 
+#ifdef LAW_STRAIGHT
 void law_sync(law_state *s, int m)
 {
     int j;
     for (j = 0; j < m && j < LAW_M_CAP; ++j) s->q[j] = R(-0.5) / (s->B[j] * s->B[j]);
+    s->sc = s->sb = R(1.0);
 }
 
-/* Hidden layer (eq. 31, log-sum-exp) and the estimates f = W h (eq. 32). Leaves in s->h the values the
- * adaptation multiplies by (normalised in the straightforward port, unnormalised in the fast path) and
- * returns the factor that normalises them (1 in the straightforward port). */
+void law_flush(law_state *s, int m, int nd)
+{
+    (void)nd;
+    law_sync(s, m);
+}
+
+/* Hidden layer (eq. 31, log-sum-exp) and the estimates f = W h (eq. 32), as the Python kernel writes them:
+ * h normalised in s->h; returns 1 (the factor the adaptation multiplies h by). */
 static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int m, law_real *f1, law_real *f2)
 {
     law_real *h = s->h;
@@ -162,22 +204,17 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
             law_real dz = z[i] - s->C[i][j];
             d2 += dz * dz;
         }
-#ifdef LAW_STRAIGHT
         h[j] = -d2 / (R(2.0) * s->B[j] * s->B[j]);
-#else
-        h[j] = d2 * s->q[j];
-#endif
     }
     mx = h[0];
     for (j = 1; j < m; ++j)
         if (h[j] > mx) mx = h[j];
     for (j = 0; j < m; ++j) {
-        law_real e = EXPN(h[j] - mx);
+        law_real e = L_EXP(h[j] - mx);
         h[j] = e;
         tot += e;
     }
     inv = R(1.0) / tot;
-#ifdef LAW_STRAIGHT
     for (j = 0; j < m; ++j) h[j] *= inv;
     for (j = 0; j < m; ++j) {
         a1 += s->W[0][j] * h[j];
@@ -186,15 +223,6 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
     *f1 = a1;
     *f2 = a2;
     return R(1.0);
-#else
-    for (j = 0; j < m; ++j) {
-        a1 += s->W[0][j] * h[j];
-        a2 += s->W[1][j] * h[j];
-    }
-    *f1 = a1 * inv;
-    *f2 = a2 * inv;
-    return inv;
-#endif
 }
 
 /* Adaptation (eq. 43) with projection onto |W_i| <= w_max, |c| <= c_max, b in [b_min, b_max]; returns |W|_F. */
@@ -213,45 +241,202 @@ static law_real rbf_adapt(law_state *s, const law_real *G, int nd, int m, law_re
     n0 = L_SQRT(n0);
     n1 = L_SQRT(n1);
     if (n0 > wmax) {
-#ifdef LAW_STRAIGHT
         for (j = 0; j < m; ++j) s->W[0][j] *= wmax / n0;
-#else
-        law_real k = wmax / n0;
-        for (j = 0; j < m; ++j) s->W[0][j] *= k;
-#endif
         n0 = wmax;
     }
     if (n1 > wmax) {
-#ifdef LAW_STRAIGHT
         for (j = 0; j < m; ++j) s->W[1][j] *= wmax / n1;
-#else
-        law_real k = wmax / n1;
-        for (j = 0; j < m; ++j) s->W[1][j] *= k;
-#endif
         n1 = wmax;
     }
     for (i = 0; i < nd; ++i)
-        for (j = 0; j < m; ++j) s->C[i][j] = clip_sym(s->C[i][j] * gc, cmax);
-#ifdef LAW_STRAIGHT
+        for (j = 0; j < m; ++j) s->C[i][j] = clip(s->C[i][j] * gc, -cmax, cmax);
     for (j = 0; j < m; ++j) s->B[j] = clip(s->B[j] * gb, bmin, bmax);
-#else
-    {
-        /* q = -1/(2 b^2) follows b: scaled by 1/gb^2 where b is scaled by gb, exact at a bound */
-        law_real igb2 = R(1.0) / (gb * gb), qmin = R(-0.5) / (bmin * bmin), qmax = R(-0.5) / (bmax * bmax);
-        for (j = 0; j < m; ++j) {
-            law_real b = s->B[j] * gb;
-            law_real bc = clip_pos(b, bmin, bmax);
-            s->B[j] = bc;
-            s->q[j] = bc == b ? s->q[j] * igb2 : (bc == bmin ? qmin : qmax);
-        }
-        /* and one neuron per step is recomputed exactly, so rounding cannot accumulate beyond m steps */
-        j = s->q_next < m ? s->q_next : 0;
-        s->q[j] = R(-0.5) / (s->B[j] * s->B[j]);
-        s->q_next = j + 1;
-    }
-#endif
     return L_SQRT(n0 * n0 + n1 * n1);
 }
+
+#else /* the fast path */
+
+/* The fast path keeps the centres as sc C and the widths as sb B: eq. 43 scales every centre by the same
+ * gc and every width by the same gb, so one multiplication per step replaces one per coordinate. The
+ * stored values are rewritten (materialised, with the clips of the projection) only on the step where
+ * the scaled values would leave their bounds; cabs, bmin_s, bmax_s (the extremes of the stored values)
+ * tell when. The hidden layer needs no scaled copy: |z - sc c|^2 / (sb b)^2 = (sc / sb)^2 |z / sc - c|^2 / b^2. */
+static void network_bounds(law_state *s, int m)
+{
+    int i, j;
+    law_real ca = R(0.0), lo = s->B[0], hi = s->B[0];
+    for (i = 0; i < LAW_D_MAX; ++i)
+        for (j = 0; j < m; ++j) ca = lmax(ca, L_FABS(s->C[i][j]));
+    for (j = 1; j < m; ++j) {
+        lo = lmin(lo, s->B[j]);
+        hi = lmax(hi, s->B[j]);
+    }
+    s->cabs = ca;
+    s->bmin_s = lo;
+    s->bmax_s = hi;
+}
+
+void law_sync(law_state *s, int m)
+{
+    int j;
+    if (m > LAW_M_CAP) m = LAW_M_CAP;
+    for (j = 0; j < m; ++j) s->q[j] = R(-0.5) * QS / (s->B[j] * s->B[j]);
+    s->sc = s->sb = R(1.0);
+    s->q_next = 0;
+    if (m > 0) network_bounds(s, m);
+}
+
+void law_flush(law_state *s, int m, int nd)
+{
+    int i, j;
+    if (m > LAW_M_CAP) m = LAW_M_CAP;
+    if (s->sc != R(1.0))
+        for (i = 0; i < nd; ++i)
+            for (j = 0; j < m; ++j) s->C[i][j] *= s->sc;
+    if (s->sb != R(1.0))
+        for (j = 0; j < m; ++j) s->B[j] *= s->sb;
+    law_sync(s, m);
+}
+
+/* Hidden layer (eq. 31, log-sum-exp) and f = W h (eq. 32); leaves the unnormalised exponentials in s->h and
+ * returns the factor 1/sum that normalises them (folded into f here and into the weight update). */
+static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int m, law_real *f1, law_real *f2)
+{
+    law_real *h = s->h;
+    law_real zs[LAW_D_MAX];
+    law_real mx, kk, tot = R(0.0), inv, a1 = R(0.0), a2 = R(0.0);
+    int i, j;
+    if (s->sc != R(1.0)) {
+        law_real isc = R(1.0) / s->sc;
+        for (i = 0; i < nd; ++i) zs[i] = z[i] * isc;
+    } else {
+        for (i = 0; i < nd; ++i) zs[i] = z[i];
+    }
+    kk = s->sc / s->sb;
+    kk *= kk;
+    for (j = 0; j < m; ++j) {
+        law_real dz = zs[0] - s->C[0][j];
+        law_real d2 = dz * dz;
+        for (i = 1; i < nd; ++i) {
+            dz = zs[i] - s->C[i][j];
+            d2 += dz * dz;
+        }
+        h[j] = d2 * s->q[j];
+    }
+    {
+        /* the largest exponent (all are <= 0): the one of least magnitude */
+        law_key km = key_abs(h[0]), k;
+        mx = h[0];
+        for (j = 1; j < m; ++j) {
+            k = key_abs(h[j]);
+            if (k < km) {
+                km = k;
+                mx = h[j];
+            }
+        }
+    }
+    if (kk == R(1.0)) {
+        for (j = 0; j < m; ++j) {
+            law_real e = EXPN(h[j] - mx);
+            h[j] = e;
+            tot += e;
+            a1 += s->W[0][j] * e;
+            a2 += s->W[1][j] * e;
+        }
+    } else {
+        for (j = 0; j < m; ++j) {
+            law_real e = EXPN(kk * (h[j] - mx));
+            h[j] = e;
+            tot += e;
+            a1 += s->W[0][j] * e;
+            a2 += s->W[1][j] * e;
+        }
+    }
+    inv = R(1.0) / tot;
+    *f1 = a1 * inv;
+    *f2 = a2 * inv;
+    return inv;
+}
+
+/* Adaptation (eq. 43) with projection onto |W_i| <= w_max, |c| <= c_max, b in [b_min, b_max]; returns |W|_F. */
+static law_real rbf_adapt(law_state *s, const law_real *G, int nd, int m, law_real w1, law_real w2,
+                          law_real gc, law_real gb)
+{
+    law_real n0 = R(0.0), n1 = R(0.0), wmax = G[LAW_G_W_MAX];
+    law_real cmax = G[LAW_G_C_MAX], bmin = G[LAW_G_B_MIN], bmax = G[LAW_G_B_MAX];
+    law_real sc = s->sc * gc, sb = s->sb * gb;
+    int i, j;
+    for (j = 0; j < m; ++j) {
+        law_real a = s->W[0][j] + w1 * s->h[j];
+        law_real b = s->W[1][j] + w2 * s->h[j];
+        s->W[0][j] = a;
+        s->W[1][j] = b;
+        n0 += a * a;
+        n1 += b * b;
+    }
+    n0 = L_SQRT(n0);
+    n1 = L_SQRT(n1);
+    if (n0 > wmax) {
+        law_real k = wmax / n0;
+        for (j = 0; j < m; ++j) s->W[0][j] *= k;
+        n0 = wmax;
+    }
+    if (n1 > wmax) {
+        law_real k = wmax / n1;
+        for (j = 0; j < m; ++j) s->W[1][j] *= k;
+        n1 = wmax;
+    }
+    /* centres: materialise when a scaled coordinate would pass c_max (or the scale is no longer a safe
+     * divisor: gc <= 0, or below 2^-20) */
+    if (!(sc > R(9.5367431640625e-07) || sc < R(-9.5367431640625e-07)) || L_FABS(sc) * s->cabs > cmax) {
+        law_key ca = key_abs(R(0.0)), k;
+        for (i = 0; i < nd; ++i)
+            for (j = 0; j < m; ++j) {
+                law_real c = clip_sym(s->C[i][j] * sc, cmax);
+                s->C[i][j] = c;
+                k = key_abs(c);
+                if (k > ca) ca = k;
+            }
+        s->cabs = key_val(ca);
+        sc = R(1.0);
+    }
+    s->sc = sc;
+    /* widths: materialise when a scaled width would leave [b_min, b_max] */
+    if (!(sb > R(0.0)) || sb * s->bmax_s > bmax || sb * s->bmin_s < bmin) {
+        /* q = -1/(2 b^2) follows b: scaled by 1/sb^2 where b is scaled by sb, exact at a bound */
+        law_real isb2 = R(1.0) / (sb * sb), qmin = R(-0.5) * QS / (bmin * bmin);
+        law_real qmax = R(-0.5) * QS / (bmax * bmax);
+        law_key kmin = key_pos(bmin), kmax = key_pos(bmax), lo = kmax, hi = kmin, k;
+        for (j = 0; j < m; ++j) {
+            law_real b = s->B[j] * sb;
+            k = key_pos(b);
+            if (k < kmin) {
+                s->B[j] = bmin;
+                s->q[j] = qmin;
+                k = kmin;
+            } else if (k > kmax) {
+                s->B[j] = bmax;
+                s->q[j] = qmax;
+                k = kmax;
+            } else {
+                s->B[j] = b;
+                s->q[j] *= isb2;
+            }
+            if (k < lo) lo = k;
+            if (k > hi) hi = k;
+        }
+        /* and one neuron per materialisation is recomputed exactly: rounding cannot accumulate beyond m */
+        j = s->q_next < m ? s->q_next : 0;
+        s->q[j] = R(-0.5) * QS / (s->B[j] * s->B[j]);
+        s->q_next = j + 1;
+        s->bmin_s = key_val(lo);
+        s->bmax_s = key_val(hi);
+        sb = R(1.0);
+    }
+    s->sb = sb;
+    return L_SQRT(n0 * n0 + n1 * n1);
+}
+#endif
 
 int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0)
 {

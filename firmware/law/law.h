@@ -37,7 +37,8 @@ typedef double law_real;
 #define LAW_E_INPUTS (-4)   /* G[LAW_G_INPUTS] not one of LAW_INPUTS_* */
 
 /* The controller's state, owned by the caller (static or on its stack). C[i][j] = input i of the centre
- * of neuron j (input-major, as the Python kernel). After writing B directly, call law_sync. */
+ * of neuron j (input-major, as the Python kernel). The fast path holds the centres and widths as sc C and
+ * sb B: call law_flush before reading C or B, and law_sync after writing W, C, B or st directly. */
 typedef struct law_state {
     law_real W[2][LAW_M_CAP];         /* RBF output weights (eq. 32), adapted (eq. 43) */
     law_real C[LAW_D_MAX][LAW_M_CAP]; /* RBF centres, adapted (eq. 43) */
@@ -45,6 +46,8 @@ typedef struct law_state {
     law_real st[2];                   /* super-twisting integrators [v_pos, v_head] (RBFN-SOSMC) */
     law_real q[LAW_M_CAP];            /* derived: -1 / (2 B_j^2), kept in step with B */
     law_real h[LAW_M_CAP];            /* scratch: the hidden layer's (unnormalised) outputs */
+    law_real sc, sb;                  /* fast path: the centres are sc C, the widths sb B (1 after law_sync) */
+    law_real cabs, bmin_s, bmax_s;    /* derived: max |C|, min B, max B of the stored values */
     int q_next;                       /* derived: the neuron whose q is recomputed exactly next */
 } law_state;
 
@@ -66,8 +69,12 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
  * in [-1, 1]^4 (heading_velocity inputs), widths width0 [-]. Returns LAW_OK or a LAW_E_* code. */
 int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0);
 
-/* Recompute the derived part of the state (q) from B, for the first m neurons. */
+/* Recompute the derived part of the state from C and B (first m neurons); sets sc = sb = 1. */
 void law_sync(law_state *s, int m);
+
+/* Multiply the scales sc, sb into C (inputs < nd) and B, so that C and B are the network's centres and
+ * widths, then law_sync. The law itself never needs it. */
+void law_flush(law_state *s, int m, int nd);
 
 /* exp(x) for x <= 0 (clamped at -87 in float32, -700 in float64): 2^n p(f), |f| <= 1/2. Relative error:
  * float32 <= 1.5e-7 (1 + |x|), float64 < 3e-14 (the Python kernel's exp_nonpos1); both tested. */

@@ -45,7 +45,8 @@ class CLaw:
 
         class State(ctypes.Structure):
             _fields_ = [("W", real * M_CAP * 2), ("C", real * M_CAP * D_MAX), ("B", real * M_CAP),
-                        ("st", real * 2), ("q", real * M_CAP), ("h", real * M_CAP), ("q_next", ctypes.c_int)]
+                        ("st", real * 2), ("q", real * M_CAP), ("h", real * M_CAP), ("sc", real), ("sb", real),
+                        ("cabs", real), ("bmin_s", real), ("bmax_s", real), ("q_next", ctypes.c_int)]
 
         self.State = State
         self.lib = ctypes.CDLL(str(path))
@@ -56,6 +57,7 @@ class CLaw:
         self.lib.law_init.argtypes = [ctypes.POINTER(State), ctypes.c_int, p, real]
         self.lib.law_init.restype = ctypes.c_int
         self.lib.law_sync.argtypes = [ctypes.POINTER(State), ctypes.c_int]
+        self.lib.law_flush.argtypes = [ctypes.POINTER(State), ctypes.c_int, ctypes.c_int]
         self.lib.law_exp_nonpos.argtypes = [real]
         self.lib.law_exp_nonpos.restype = real
         self._real = real
@@ -80,7 +82,9 @@ class CLaw:
             self._arr(s.st)[:] = st
         return s
 
-    def read_state(self, s, m: int) -> dict[str, np.ndarray]:
+    def read_state(self, s, m: int, nd: int = D_MAX) -> dict[str, np.ndarray]:
+        """W, C, B, st of the first m neurons (the scales of the fast path multiplied in, inputs < nd)."""
+        self.lib.law_flush(ctypes.byref(s), m, nd)
         return {"W": self._arr(s.W)[:, :m].astype(float), "C": self._arr(s.C)[:, :m].astype(float),
                 "B": self._arr(s.B)[:m].astype(float), "st": self._arr(s.st).astype(float)}
 

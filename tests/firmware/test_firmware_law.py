@@ -82,7 +82,7 @@ def c_step(lib: claw.CLaw, kind, variant, case, b1n, b2n):
     s = lib.new_state(case["W"], case["C"], case["B"], case["st"])
     rc, out = lib.step(kind, variant, case["G"], b1n, b2n, case["xm"], case["ref"], case["dt"], s)
     assert rc == 0
-    return out, lib.read_state(s, case["m"])
+    return out, lib.read_state(s, case["m"], int(case["G"][K.G_N_INPUTS]))
 
 
 def as_float32(case: dict) -> dict:
@@ -153,14 +153,14 @@ def test_float32_build_within_2e4_of_float64(libs, cid, variant, build):
 
 
 def test_fast_exp_error_bound(libs):
-    """law_exp_nonpos on [-87, 0]: float32 within 1.5e-7 (1 + |x|) relative of exp (the |x| part is the
+    """law_exp_nonpos on [-87, 0]: float32 within 1e-6 (1 + |x|) relative of exp (the |x| part is the
     rounding of x log2(e), the same order as exp's own condition |x| eps for a float32 argument); float64
     (the Python kernel's exp_nonpos1) within 3e-14."""
     xs = np.concatenate([-np.geomspace(1e-8, 87.0, 20000), np.linspace(-87.0, 0.0, 20001)])
     xs = xs.astype(np.float32).astype(float)
     e32 = max(abs(libs["f32"].exp_nonpos(x) / math.exp(x) - 1.0) / (1.0 + abs(x)) for x in xs)
     e64 = max(abs(libs["f64"].exp_nonpos(float(x)) / math.exp(float(x)) - 1.0) for x in xs[::7])
-    assert e32 <= 1.5e-7, e32
+    assert e32 <= 1e-6, e32
     assert e64 <= 3e-14, e64
     assert libs["f32"].exp_nonpos(0.0) == 1.0
     assert libs["f32"].exp_nonpos(-1000.0) < 1e-37
