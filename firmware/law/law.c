@@ -144,17 +144,10 @@ static law_key key_pos(float x)
     u.f = x;
     return u.i; /* negative for x < 0, so below the key of any positive bound */
 }
-static float key_val(law_key k)
-{
-    fbits u;
-    u.i = k;
-    return u.f;
-}
 #else
 typedef law_real law_key;
 static inline law_key key_abs(law_real x) { return L_FABS(x); }
 static inline law_key key_pos(law_real x) { return x; }
-static inline law_real key_val(law_key k) { return k; }
 #endif
 
 /* ---- the RBF network ---------------------------------------------------------------------------- */
@@ -386,52 +379,74 @@ static law_real rbf_adapt(law_state *s, const law_real *G, int nd, int m, law_re
         for (j = 0; j < m; ++j) s->W[1][j] *= k;
         n1 = wmax;
     }
-    /* centres: materialise when a scaled coordinate would pass c_max (or the scale is no longer a safe
-     * divisor: gc <= 0, or below 2^-20) */
-    if (!(sc > R(9.5367431640625e-07) || sc < R(-9.5367431640625e-07)) || L_FABS(sc) * s->cabs > cmax) {
-        law_key ca = key_abs(R(0.0)), k;
+    /* centres: a stored coordinate whose scaled value would pass c_max is set to +-c_max / |sc| (the
+     * clip of eq. 43's projection), found by comparing magnitudes with lim = c_max / |sc|; only the
+     * coordinates beyond it are written. A scale that is no longer a safe divisor (gc <= 0 makes it 0 or
+     * flips its sign; outside [2^-20, 2^20]) is multiplied into the stored values first. */
+    if (!(L_FABS(sc) > R(9.5367431640625e-07) && L_FABS(sc) < R(1048576.0))) {
+        law_real c_abs = R(0.0);
         for (i = 0; i < nd; ++i)
             for (j = 0; j < m; ++j) {
                 law_real c = clip_sym(s->C[i][j] * sc, cmax);
                 s->C[i][j] = c;
-                k = key_abs(c);
-                if (k > ca) ca = k;
+                c_abs = lmax(c_abs, L_FABS(c));
             }
-        s->cabs = key_val(ca);
+        s->cabs = c_abs;
         sc = R(1.0);
+    } else if (L_FABS(sc) * s->cabs > cmax) {
+        law_real lim = cmax / L_FABS(sc);
+        law_key kl = key_abs(lim);
+        for (i = 0; i < nd; ++i)
+            for (j = 0; j < m; ++j)
+                if (key_abs(s->C[i][j]) > kl) s->C[i][j] = s->C[i][j] > R(0.0) ? lim : -lim;
+        s->cabs = lim;
     }
     s->sc = sc;
-    /* widths: materialise when a scaled width would leave [b_min, b_max] */
-    if (!(sb > R(0.0)) || sb * s->bmax_s > bmax || sb * s->bmin_s < bmin) {
-        /* q = -1/(2 b^2) follows b: scaled by 1/sb^2 where b is scaled by sb, exact at a bound */
+    /* widths likewise: stored widths beyond [b_min, b_max] / sb are set to the bound / sb, and their q to
+     * the bound's q sb^2 (q belongs to the stored width); a scale outside [2^-20, 2^20] (or <= 0: every
+     * width at b_min) is multiplied in first, with q scaled alike and one q recomputed exactly */
+    if (!(sb > R(9.5367431640625e-07) && sb < R(1048576.0))) {
         law_real isb2 = R(1.0) / (sb * sb), qmin = R(-0.5) * QS / (bmin * bmin);
         law_real qmax = R(-0.5) * QS / (bmax * bmax);
-        law_key kmin = key_pos(bmin), kmax = key_pos(bmax), lo = kmax, hi = kmin, k;
+        law_real lo = bmax, hi = bmin;
         for (j = 0; j < m; ++j) {
             law_real b = s->B[j] * sb;
-            k = key_pos(b);
-            if (k < kmin) {
+            if (!(b >= bmin)) {
                 s->B[j] = bmin;
                 s->q[j] = qmin;
-                k = kmin;
-            } else if (k > kmax) {
+            } else if (b > bmax) {
                 s->B[j] = bmax;
                 s->q[j] = qmax;
-                k = kmax;
             } else {
                 s->B[j] = b;
                 s->q[j] *= isb2;
             }
-            if (k < lo) lo = k;
-            if (k > hi) hi = k;
+            lo = lmin(lo, s->B[j]);
+            hi = lmax(hi, s->B[j]);
         }
-        /* and one neuron per materialisation is recomputed exactly: rounding cannot accumulate beyond m */
         j = s->q_next < m ? s->q_next : 0;
         s->q[j] = R(-0.5) * QS / (s->B[j] * s->B[j]);
         s->q_next = j + 1;
-        s->bmin_s = key_val(lo);
-        s->bmax_s = key_val(hi);
+        s->bmin_s = lo;
+        s->bmax_s = hi;
         sb = R(1.0);
+    } else if (sb * s->bmax_s > bmax || sb * s->bmin_s < bmin) {
+        law_real isb = R(1.0) / sb, sb2 = sb * sb;
+        law_real blo = bmin * isb, bhi = bmax * isb;
+        law_real qlo = R(-0.5) * QS / (bmin * bmin) * sb2, qhi = R(-0.5) * QS / (bmax * bmax) * sb2;
+        law_key klo = key_pos(blo), khi = key_pos(bhi), k;
+        for (j = 0; j < m; ++j) {
+            k = key_pos(s->B[j]);
+            if (k < klo) {
+                s->B[j] = blo;
+                s->q[j] = qlo;
+            } else if (k > khi) {
+                s->B[j] = bhi;
+                s->q[j] = qhi;
+            }
+        }
+        s->bmin_s = lmax(s->bmin_s, blo);
+        s->bmax_s = lmin(s->bmax_s, bhi);
     }
     s->sb = sb;
     return L_SQRT(n0 * n0 + n1 * n1);

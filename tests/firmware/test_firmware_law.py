@@ -222,3 +222,41 @@ def test_generated_defaults_are_the_gain_vectors():
     want = gains_from_dict("abhsmc").to_array("corrected")
     got = [math.inf if v == "LAW_INF" else float(v) for v in vals]
     assert got == list(want)
+
+
+@pytest.mark.parametrize("inputs", ["paper", "heading_velocity"])
+@pytest.mark.parametrize("cid", ["abhsmc", "rbfn_sosmc"])
+def test_float64_build_follows_python_over_many_steps(libs, cid, inputs):
+    """400 consecutive steps with fast centre/width adaptation (gamma_c = gamma_b = 40), so the scales of
+    the fast path grow and shrink over many steps, the clips at c_max, b_min, b_max act on scaled values,
+    and the scales are multiplied back in when they leave [2^-20, 2^20]: the torques and the final network
+    still equal the Python kernel's."""
+    rng = np.random.default_rng(3)
+    g = gains_from_dict(cid, {"n_neurons": 12, "rbf_inputs": inputs, "gamma_c": 40.0, "gamma_b": 40.0,
+                              "c_max": 2.0, "b_min": 0.5, "b_max": 2.0})
+    G = g.to_array("corrected")
+    C0, B0 = g.initial_network("corrected")
+    C = np.zeros((K.D_MAX, 12))
+    C[: C0.shape[1]] = C0.T
+    W, B, st = np.zeros((2, 12)), B0.copy(), np.zeros(2)
+    lib = libs["f64"]
+    s = lib.new_state(W, C, B, st)
+    kind = LAWS[cid]
+    worst, scaled = 0.0, 0
+    for k in range(400):
+        t = 0.02 * k
+        xm = np.array([0.3 * math.sin(t), 0.2 * math.cos(0.7 * t), 0.5 * math.sin(0.3 * t), 0.4 * math.sin(t), 0.3])
+        ref = np.array([0.25 * t, 0.1, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0]) + rng.normal(0, 0.05, 9)
+        out = np.zeros(K.N_OUT)
+        K.control_step(kind, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02, W, C, B, st,
+                       np.zeros(2 * K.M_MAX), np.zeros(K.D_MAX), out)
+        rc, co = lib.step(kind, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02, s)
+        assert rc == 0
+        worst = max(worst, rel_err(co, out))
+        scaled += s.sc != 1.0 or s.sb != 1.0
+    nd = int(G[K.G_N_INPUTS])
+    got = lib.read_state(s, 12, nd)
+    assert worst <= 1e-9, worst
+    assert max(rel_err(got["W"], W), rel_err(got["C"], C), rel_err(got["B"], B)) <= 1e-9
+    assert scaled > 100  # the scales were in use
+    assert np.isclose(np.abs(C[:nd]).max(), 2.0) and (np.isclose(B, 0.5) | np.isclose(B, 2.0)).any()
