@@ -98,6 +98,12 @@ def make_cases(cid: str, variant: str, m: int, n: int, seed: int, wide_fraction:
             hot = rng.random(mm) < 0.3
             C[:, hot] = np.sign(C[:, hot]) * 9.99
             B[rng.random(mm) < 0.2] = 9.99
+        if k == 0:
+            # 1.5 m behind the reference on its heading: S2 ~ -400, so 1 + gamma_c S2 dt <= 0 at 50 Hz and
+            # eq. 43 flips or zeroes every centre (the fast path's longest branch: its scales multiplied in)
+            ref[2] = th
+            ref[0], ref[1] = x + 1.5 * math.cos(th), y + 1.5 * math.sin(th)
+            ref[3], ref[4], ref[5] = 0.25 * math.cos(th), 0.25 * math.sin(th), 0.0
         cases.append(Case(xm, ref, W, C, B, rng.normal(0, 2.0, 2)))
     return cases
 

@@ -384,14 +384,19 @@ static law_real rbf_adapt(law_state *s, const law_real *G, int nd, int m, law_re
      * coordinates beyond it are written. A scale that is no longer a safe divisor (gc <= 0 makes it 0 or
      * flips its sign; outside [2^-20, 2^20]) is multiplied into the stored values first. */
     if (!(L_FABS(sc) > R(9.5367431640625e-07) && L_FABS(sc) < R(1048576.0))) {
+        law_key ka = key_abs(R(0.0)), k;
         law_real c_abs = R(0.0);
         for (i = 0; i < nd; ++i)
             for (j = 0; j < m; ++j) {
                 law_real c = clip_sym(s->C[i][j] * sc, cmax);
                 s->C[i][j] = c;
-                c_abs = lmax(c_abs, L_FABS(c));
+                k = key_abs(c);
+                if (k > ka) {
+                    ka = k;
+                    c_abs = c;
+                }
             }
-        s->cabs = c_abs;
+        s->cabs = L_FABS(c_abs);
         sc = R(1.0);
     } else if (L_FABS(sc) * s->cabs > cmax) {
         law_real lim = cmax / L_FABS(sc);
