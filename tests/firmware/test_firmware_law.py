@@ -260,3 +260,30 @@ def test_float64_build_follows_python_over_many_steps(libs, cid, inputs):
     assert max(rel_err(got["W"], W), rel_err(got["C"], C), rel_err(got["B"], B)) <= 1e-9
     assert scaled > 100  # the scales were in use
     assert np.isclose(np.abs(C[:nd]).max(), 2.0) and (np.isclose(B, 0.5) | np.isclose(B, 2.0)).any()
+
+
+def test_generated_ranges_name_the_right_gain_vector_entries():
+    """Each range row of law_gains.h sits at the vector index the gain class writes the gain to, with the
+    bounds of controller.specs (checked on known gains of each controller)."""
+    from controller.specs import gain_specs
+
+    text = (claw.LAW_DIR / "law_gains.h").read_text()
+    want = {"abhsmc": {"a1": K.G_A1, "k2": K.G_K2, "n_neurons": K.G_N_NEURONS, "steer_max_rad": K.G_STEER_MAX,
+                       "w_max": K.G_W_MAX, "gamma_b": K.G_GAMMA_B},
+            "bhsmc": {"eta2": K.G_ETA2, "den_floor": K.G_DEN_FLOOR, "boundary_layer": K.G_BOUNDARY},
+            "rbfn_sosmc": {"lam1": K.G_LAM1, "omega_scale_rad_s": K.G_W_SCALE}}
+    for cid, gains in want.items():
+        block = text.split(f"LAW_RANGES_{cid.upper()}[LAW_N_RANGES_{cid.upper()}] LAW_ROM = {{")[1].split("};")[0]
+        rows = {ln.split("/* ")[1].split(" */")[0]: ln.strip().split("}")[0].lstrip("{").split(", ")
+                for ln in block.strip().splitlines()}
+        specs = gain_specs(cid)
+        for name, index in gains.items():
+            idx, flags, lo, hi = rows[name]
+            assert int(idx) == index
+            assert float(lo.rstrip("f")) == pytest.approx(specs[name]["minimum"], rel=1e-7)
+            if specs[name]["maximum"] is None:
+                assert int(flags) & 4
+            else:
+                assert float(hi.rstrip("f")) == pytest.approx(specs[name]["maximum"], rel=1e-7)
+    # gains the vector holds only through a derived value (the Lipschitz bounds -> Levant gains) are not rows
+    assert "lipschitz_pos" not in text
