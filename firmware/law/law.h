@@ -2,7 +2,7 @@
  *
  * A port of controller/_kernels.py control_step (docs/controllers.md gives the equations, with the
  * paper's equation numbers). No allocation, no libc beyond math.h. The float type is chosen at build
- * time: -DLAW_FLOAT32 gives float (the chip: avr-gcc's double is float anyway), otherwise double.
+ * time: -DLAW_FLOAT32 gives float (implied where double has 32 bits, as with avr-gcc), otherwise double.
  *
  * Build options (each measured in docs/firmware.md):
  *   -DLAW_M_CAP=n       neurons the state struct has room for (default LAW_M_MAX = 64; the Mega uses 30)
@@ -18,6 +18,11 @@
 #define LAW_H
 
 #include "law_layout.h"
+
+/* a compiler whose double has 32 bits (avr-gcc) builds the float32 law */
+#if !defined(LAW_FLOAT32) && defined(__SIZEOF_DOUBLE__) && __SIZEOF_DOUBLE__ == 4
+#define LAW_FLOAT32
+#endif
 
 #ifdef LAW_FLOAT32
 typedef float law_real;
@@ -76,8 +81,9 @@ void law_sync(law_state *s, int m);
  * widths, then law_sync. The law itself never needs it. */
 void law_flush(law_state *s, int m, int nd);
 
-/* exp(x) for x <= 0 (clamped at -87 in float32, -700 in float64): 2^n p(f), |f| <= 1/2. Relative error:
- * float32 <= 1.5e-7 (1 + |x|), float64 < 3e-14 (the Python kernel's exp_nonpos1); both tested. */
+/* exp(x) for x <= 0. float32: 2^(x log2 e) in integer arithmetic (a 257-entry table of 2^(i/256) and
+ * linear interpolation; 0 below -87.3), relative error <= 1e-6 (1 + |x|); float64: the Python kernel's
+ * exp_nonpos1 (degree-13 polynomial, clamped at -700), < 3e-14. Both tested. */
 law_real law_exp_nonpos(law_real x);
 
 #endif /* LAW_H */
