@@ -287,3 +287,54 @@ def test_generated_ranges_name_the_right_gain_vector_entries():
                 assert float(hi.rstrip("f")) == pytest.approx(specs[name]["maximum"], rel=1e-7)
     # gains the vector holds only through a derived value (the Lipschitz bounds -> Levant gains) are not rows
     assert "lipschitz_pos" not in text
+
+
+def _closed_loop(step, traj, x0, duration_s=20.0, dt=0.02, plant_dt=0.001):
+    """RK4 plant (docs/controllers.md eqs. 1-2, the nominal robot) closed by ``step(xm, ref) -> (T1, T2)``
+    at period ``dt`` with zero-order hold; returns the final position error [m]."""
+    b1, b2 = NOMINAL.b1, NOMINAL.b2
+
+    def f(x, u1, u2):
+        return np.array([x[3] * math.cos(x[2]), x[3] * math.sin(x[2]), x[4], b2 * u2, b1 * u1])
+
+    x = np.array(x0, dtype=float)
+    n = round(duration_s / dt)
+    ts = np.arange(n + 1) * dt
+    q, dq, ddq = traj.sample(ts)
+    for k in range(n):
+        T1, T2 = step(x.copy(), np.concatenate([q[k], dq[k], ddq[k]]))
+        u1, u2 = T1 - T2, T1 + T2
+        for _ in range(round(dt / plant_dt)):
+            k1 = f(x, u1, u2)
+            k2 = f(x + 0.5 * plant_dt * k1, u1, u2)
+            k3 = f(x + 0.5 * plant_dt * k2, u1, u2)
+            k4 = f(x + plant_dt * k3, u1, u2)
+            x = x + plant_dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return float(np.hypot(x[0] - q[n][0], x[1] - q[n][1]))
+
+
+@pytest.mark.parametrize("traj_name", ["line", "sine"])
+def test_float32_fast_law_in_closed_loop_ends_within_1mm_of_python(libs, traj_name):
+    """ABHSMC (corrected, 30 neurons) at 50 Hz on the paper's line and sine from a 5 cm offset: the float32
+    fast path, stepped for 20 s in closed loop, ends within 1 mm of the Python law's final position error."""
+    from controller.controllers import make_controller
+    from sim.trajectories import LineTrajectory, SineTrajectory
+
+    traj = LineTrajectory() if traj_name == "line" else SineTrajectory()
+    q0, _, _ = traj.sample(np.array([0.0]))
+    x0 = [q0[0, 0], q0[0, 1] + 0.05, q0[0, 2], 0.0, 0.0]
+    py = make_controller("abhsmc", control_dt_s=0.02, robot_params=NOMINAL)
+    e_py = _closed_loop(lambda xm, ref: py.step(xm, ref), traj, x0)
+    lib = libs["f32"]
+    G = py._G
+    rc, s = lib.init(K.KIND_ABHSMC, G, 1.0)
+    assert rc == 0
+
+    def c_step(xm, ref):
+        code, out = lib.step(K.KIND_ABHSMC, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02, s)
+        assert code == 0
+        return out[0], out[1]
+
+    e_c = _closed_loop(c_step, traj, x0)
+    assert e_py < 0.05  # the law tracks
+    assert abs(e_c - e_py) <= 1e-3, (e_c, e_py)
