@@ -212,8 +212,10 @@ def _footprint(out_dir: Path, defines: list[str]) -> tuple[int, int]:
 def measure(out_dir: Path, cid: str, variant: str, G: np.ndarray, b1: float, b2: float, dt: float,
             cases: list[Case], defines: tuple[str, ...] = (), runner: Path | None = None) -> Measured:
     """Build the harness with ``defines`` (e.g. ``LAW_STRAIGHT``) and run ``cases`` on the simulated chip."""
+    from controller import _kernels as K
+
     out_dir.mkdir(parents=True, exist_ok=True)
-    m = int(G[24]) if cid != "bhsmc" else 1
+    m = int(G[K.G_N_NEURONS]) if cid != "bhsmc" else 1
     m_cap = max(m, 1)
     defs = [f"-D{d}" for d in defines] + [f"-DLAW_M_CAP={m_cap}"]
     (out_dir / "cases.h").write_text(cases_header(KINDS[cid], VARIANTS[variant], G, b1, b2, dt, cases, m_cap))
