@@ -77,14 +77,11 @@ from controller.kernel_abi import (
 # before the first @njit(cache=True): the law reads the layout's constants, frozen in at compile time
 stamp_covers(__file__, kernel_abi.__file__)
 
-#: heading-first gate of the corrected position loop on the heading-loop error z1: full sliding law
-#: for |z1| <= 30 deg, pure speed brake for |z1| >= 60 deg (see control_step)
-_GATE_COS_ON = math.cos(math.radians(30.0))
-_GATE_COS_OFF = math.cos(math.radians(60.0))
-_GATE_Z_ON = math.radians(30.0)
-#: rate of the gate's speed brake v' = -BRAKE_RATE_PER_S v [1/s] (same for all three laws; the SOSMC has
-#: no k2; 25 /s = Table 2's reaching rate k2): time constant 40 ms, 10 m/s^2 at 0.4 m/s
-BRAKE_RATE_PER_S = 25.0
+# the law's fixed constants (heading-first gate, speed brake) live with the public layout
+_GATE_COS_ON = kernel_abi.GATE_COS_ON
+_GATE_COS_OFF = kernel_abi.GATE_COS_OFF
+_GATE_Z_ON = kernel_abi.GATE_Z_ON
+BRAKE_RATE_PER_S = kernel_abi.BRAKE_RATE_PER_S
 
 
 @njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)

@@ -88,6 +88,18 @@ OUT_SLOTS: Mapping[str, tuple[int, str]] = MappingProxyType({
     "den": (OUT_DEN, "position-loop denominator b2 (lambda1 cos e + beta1 sin e)"),
 })
 
+# -- fixed constants of the law ---------------------------------------------------------------------
+
+#: heading-first gate of the corrected position loop on the heading-loop error z1: full sliding law
+#: for |z1| <= 30 deg (cos z1 >= GATE_COS_ON), pure speed brake for |z1| >= 60 deg (cos z1 <= GATE_COS_OFF);
+#: the gate is evaluated only when |z1| > GATE_Z_ON [rad]
+GATE_COS_ON = math.cos(math.radians(30.0))
+GATE_COS_OFF = math.cos(math.radians(60.0))
+GATE_Z_ON = math.radians(30.0)
+#: rate of the gate's speed brake v' = -BRAKE_RATE_PER_S v [1/s] (same for all three laws; the SOSMC has
+#: no k2; 25 /s = Table 2's reaching rate k2): time constant 40 ms, 10 m/s^2 at 0.4 m/s
+BRAKE_RATE_PER_S = 25.0
+
 # -- sizes and compile flags ------------------------------------------------------------------------
 
 #: most RBF neurons the compiled law supports (rows of the weight / centre / width arrays)

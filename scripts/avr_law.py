@@ -212,7 +212,7 @@ def _footprint(out_dir: Path, defines: list[str]) -> tuple[int, int]:
 def measure(out_dir: Path, cid: str, variant: str, G: np.ndarray, b1: float, b2: float, dt: float,
             cases: list[Case], defines: tuple[str, ...] = (), runner: Path | None = None) -> Measured:
     """Build the harness with ``defines`` (e.g. ``LAW_STRAIGHT``) and run ``cases`` on the simulated chip."""
-    from controller import _kernels as K
+    from controller import kernel_abi as K
 
     out_dir.mkdir(parents=True, exist_ok=True)
     m = int(G[K.G_N_NEURONS]) if cid != "bhsmc" else 1
@@ -249,13 +249,13 @@ def measure(out_dir: Path, cid: str, variant: str, G: np.ndarray, b1: float, b2:
 def reference_outputs(cid: str, variant: str, G: np.ndarray, b1: float, b2: float, dt: float,
                       cases: list[Case]) -> np.ndarray:
     """The Python kernel's outputs on the float32-rounded cases (what the chip was given), in float64."""
-    from controller import _kernels as K
+    from controller import kernel_abi as K
 
     r = lambda a: np.asarray(a, dtype=np.float32).astype(float)  # noqa: E731
     outs = []
     for c in cases:
         out = np.zeros(K.N_OUT)
-        K.control_step(KINDS[cid], VARIANTS[variant], r(G), _f32(b1), _f32(b2), r(c.xm), r(c.ref), _f32(dt),
+        K.compiled_law().control_step(KINDS[cid], VARIANTS[variant], r(G), _f32(b1), _f32(b2), r(c.xm), r(c.ref), _f32(dt),
                        r(c.W), r(c.C), r(c.B), r(c.st), np.zeros(2 * K.M_MAX), np.zeros(K.D_MAX), out)
         outs.append(out)
     return np.array(outs)

@@ -27,7 +27,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 OUT_DIR = REPO / "firmware" / "law"
-CONTROLLER_IDS = ("bhsmc", "abhsmc", "rbfn_sosmc")
+CONTROLLER_IDS = ("bhsmc", "abhsmc", "rbfn_sosmc")  # the controllers with a compiled law, in header order
 VARIANTS = ("literal", "corrected")
 
 
@@ -37,25 +37,30 @@ def python_layout() -> dict:
     Returns
     -------
     dict
-        ``consts`` (name -> int/float, kernel layout and law constants), ``specs`` (controller id ->
-        gain spec dict of :func:`controller.specs.gain_specs`), ``vector`` (controller id, variant, gains
-        dict -> gain vector as a list of float).
+        ``consts`` (name -> int/float: the public kernel layout of :mod:`controller.kernel_abi` and the
+        law's fixed constants), ``specs`` (controller id -> gain spec dict of
+        :func:`controller.specs.gain_specs`), ``slots`` (controller id -> gain name -> gain-vector index,
+        for the gains the vector stores as themselves), ``vector`` (controller id, variant, gains dict ->
+        gain vector as a list of float).
     """
-    from controller import _kernels as K
+    from controller import kernel_abi as abi
     from controller.gains import gains_from_dict
     from controller.specs import gain_specs
 
-    names = [n for n in dir(K) if n.isupper() and not n.startswith("_")]
-    consts = {n: getattr(K, n) for n in names if isinstance(getattr(K, n), int | float)
-              and not isinstance(getattr(K, n), bool)}
-    consts["GATE_COS_ON"] = K._GATE_COS_ON
-    consts["GATE_COS_OFF"] = K._GATE_COS_OFF
-    consts["GATE_Z_ON"] = K._GATE_Z_ON
+    if set(CONTROLLER_IDS) != set(abi.KIND_OF):
+        raise SystemExit(f"the compiled laws are {sorted(abi.KIND_OF)}, the headers list {sorted(CONTROLLER_IDS)}: "
+                         "update CONTROLLER_IDS in this command")
+    consts: dict[str, int | float] = {name: value for name, value, _ in abi.c_defines()}
+    consts.update(GATE_COS_ON=abi.GATE_COS_ON, GATE_COS_OFF=abi.GATE_COS_OFF, GATE_Z_ON=abi.GATE_Z_ON,
+                  BRAKE_RATE_PER_S=abi.BRAKE_RATE_PER_S)
 
     def vector(cid: str, variant: str, values: dict | None = None) -> list[float]:
-        return [float(x) for x in gains_from_dict(cid, values).to_array(variant)]
+        return [float(x) for x in abi.gain_vector(cid, gains_from_dict(cid, values), variant)]
 
-    return {"consts": consts, "specs": {c: gain_specs(c) for c in CONTROLLER_IDS}, "vector": vector}
+    slots = {cid: {s.gain: s.index for s in abi.gain_vector_layout(cid) if s.gain is not None}
+             for cid in CONTROLLER_IDS}
+    return {"consts": consts, "specs": {c: gain_specs(c) for c in CONTROLLER_IDS}, "slots": slots,
+            "vector": vector}
 
 
 def _c_float(x: float) -> str:
@@ -95,24 +100,12 @@ def layout_header(lay: dict) -> str:
     return "\n".join(lines)
 
 
-def _index_of(lay: dict, cid: str, variant: str, name: str, spec: dict) -> int:
-    """Gain-vector index a gain is stored at (found by changing the gain alone), or -1 if it is not
-    stored as itself (a string choice, a gain the vector holds only through a derived value)."""
+def _index_of(lay: dict, cid: str, name: str, spec: dict) -> int:
+    """Gain-vector index a gain is stored at, or -1 if the vector holds it only through a derived value
+    or not at all (a string choice)."""
     if spec["type"] == "string":
         return -1
-    base = lay["vector"](cid, variant)
-    d = spec["default"]
-    probe = d + 1 if spec["type"] == "integer" else d * 0.875
-    if spec.get("maximum") is not None and probe > spec["maximum"]:
-        probe = d - 1
-    try:
-        other = lay["vector"](cid, variant, {name: probe})
-    except ValueError:
-        return -1
-    changed = [i for i, (a, b) in enumerate(zip(base, other, strict=True)) if a != b]
-    if len(changed) == 1 and other[changed[0]] == probe:
-        return changed[0]
-    return -1
+    return lay["slots"][cid].get(name, -1)
 
 
 def gains_header(lay: dict) -> str:
@@ -141,7 +134,7 @@ def gains_header(lay: dict) -> str:
             lines += ["};", ""]
         rows, names = [], []
         for name, spec in specs.items():
-            idx = _index_of(lay, cid, "corrected", name, spec)
+            idx = _index_of(lay, cid, name, spec)
             if idx < 0:
                 continue
             flags = ((1 if spec["exclusive_minimum"] else 0) | (2 if spec["exclusive_maximum"] else 0)

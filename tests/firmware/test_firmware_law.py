@@ -15,7 +15,7 @@ import gen_firmware_headers
 import numpy as np
 import pytest
 
-from controller import _kernels as K
+from controller import kernel_abi as K
 from controller.gains import gains_from_dict
 from controller.model import NominalModel
 
@@ -73,7 +73,7 @@ def random_case(rng: np.random.Generator, cid: str, variant: str, operating: boo
 def python_step(kind, variant, case, b1n, b2n):
     W, C, B, st = case["W"].copy(), case["C"].copy(), case["B"].copy(), case["st"].copy()
     out = np.zeros(K.N_OUT)
-    K.control_step(kind, variant, case["G"], b1n, b2n, case["xm"].copy(), case["ref"].copy(), case["dt"],
+    K.compiled_law().control_step(kind, variant, case["G"], b1n, b2n, case["xm"].copy(), case["ref"].copy(), case["dt"],
                    W, C, B, st, np.zeros(2 * K.M_MAX), np.zeros(K.D_MAX), out)
     return out, {"W": W, "C": C, "B": B, "st": st}
 
@@ -248,7 +248,7 @@ def test_float64_build_follows_python_over_many_steps(libs, cid, inputs):
         xm = np.array([0.3 * math.sin(t), 0.2 * math.cos(0.7 * t), 0.5 * math.sin(0.3 * t), 0.4 * math.sin(t), 0.3])
         ref = np.array([0.25 * t, 0.1, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0]) + rng.normal(0, 0.05, 9)
         out = np.zeros(K.N_OUT)
-        K.control_step(kind, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02, W, C, B, st,
+        K.compiled_law().control_step(kind, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02, W, C, B, st,
                        np.zeros(2 * K.M_MAX), np.zeros(K.D_MAX), out)
         rc, co = lib.step(kind, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02, s)
         assert rc == 0
