@@ -65,7 +65,7 @@ def test_known_figures_of_the_abhsmc_spec():
     assert (s["den_floor"]["maximum"], s["den_floor"]["exclusive_maximum"]) == (0.5, True)
     assert s["n_neurons"]["type"] == "integer" and s["n_neurons"]["minimum"] == 1.0
     assert s["rbf_inputs"]["type"] == "string" and "paper" in s["rbf_inputs"]["choices"]
-    assert "Sliding-surface slopes" in s["c1"]["description"]
+    assert s["c1"]["description"] == "slope of the sliding surface S₁ = c₁e₁ + e₂ (eq. 18)"
 
 
 def test_gain_spec_problem_messages():
