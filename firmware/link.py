@@ -281,7 +281,14 @@ def parse(pkt: bytes):
         raise LinkError(E_LENGTH, f"type 0x{t:02x} has a {fmt.size}-byte payload, got {len(pkt) - 5}")
     v = fmt.unpack_from(pkt, 3)
     msg = MESSAGES[t].from_values(v)
-    reals = {T_CONFIG: [*v[7:11], v[13], v[14], *v[15:]], T_GAIN: [v[1]], T_STATE: v[1:]}.get(t, [])
+    if t == T_CONFIG:
+        reals = [*v[7:11], v[13], v[14], *v[15:]]
+    elif t == T_GAIN:
+        reals = [v[1]]
+    elif t == T_STATE:
+        reals = list(v[1:])
+    else:
+        reals = []
     tlim_at = 6 + G_TLIM  # among the CONFIG reals: 4 constants, 2 lengths, then the gains
     for i, x in enumerate(reals):
         if not math.isfinite(x) and not (t == T_CONFIG and i == tlim_at and x == math.inf):

@@ -1,0 +1,551 @@
+/* ABHSMC firmware for the Arduino Mega 2560 R3 (ATmega2560, 16 MHz).
+ *
+ * Timer 1 sets the control period.  Each period: read the wheel encoders (interrupt counters), take the
+ * newest valid STATE frame from the navigation computer, run the tracking law (firmware/law), write
+ * PWM and direction to the two H-bridges, answer an OUTPUT frame (torques, status, counters), and every
+ * telemetry_every periods write the telemetry frames to the ESP32 over I2C.  No valid STATE frame
+ * within timeout_periods: brake and report it.  A bad frame of any kind is counted and dropped; it
+ * never changes the torques.  Pins and wiring: docs/firmware.md.
+ *
+ *   UART0 (USB, D0/D1) 1 Mbaud 8N1: the serial link (link.h)
+ *   D6  OC4A  right PWM    D22 PA0 right IN1   D23 PA1 right IN2      (20 kHz fast PWM)
+ *   D7  OC4B  left PWM     D24 PA2 left IN3    D25 PA3 left IN4
+ *   D2  INT4  right encoder A   D3  INT5 right encoder B             (x4 quadrature)
+ *   D19 INT2  left encoder A    D18 INT3 left encoder B
+ *   D20/D21   I2C SDA/SCL to the ESP32 (address ABHSMC_I2C_ADDRESS), 400 kHz
+ *   D13 PB7   high while a control step runs (the on-board LED; a scope or the simulator times it)
+ */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/pgmspace.h>
+#include <avr/sleep.h>
+#include <avr/wdt.h>
+#include <math.h>
+#include <string.h>
+#include <util/atomic.h>
+
+#include "../common/abhsmc_i2c_frame.h"
+#include "../law/law.h"
+#include "link.h"
+
+#ifndef F_CPU
+#define F_CPU 16000000UL
+#endif
+#ifndef LINK_BAUD
+#define LINK_BAUD 1000000UL
+#endif
+#define TIMER1_PRESCALE 8u
+#define PWM_TOP 799u /* 16 MHz / (1 + 799) = 20 kHz */
+#define I2C_HZ 400000UL
+
+/* ---- memory: the stack is painted at reset, its low-water mark read on a QUERY ------------------ */
+#define PAINT 0xC5u
+extern uint8_t _end;
+extern uint8_t __stack;
+void paint_stack(void) __attribute__((naked, used, section(".init1")));
+void paint_stack(void)
+{
+    __asm volatile("    ldi r30, lo8(_end)\n"
+                   "    ldi r31, hi8(_end)\n"
+                   "    ldi r24, lo8(0xC5)\n"
+                   "    ldi r25, hi8(__stack)\n"
+                   "1:  st Z+, r24\n"
+                   "    cpi r30, lo8(__stack)\n"
+                   "    cpc r31, r25\n"
+                   "    brlo 1b\n"
+                   "    breq 1b\n" ::);
+}
+
+static uint16_t stack_peak_bytes(void)
+{
+    const uint8_t *p = &_end;
+    while (p <= &__stack && *p == PAINT)
+        p++;
+    return (uint16_t)(&__stack - p + 1);
+}
+
+/* ---- serial: bytes into a ring in the interrupt, frames cut and checked in the main loop ---------- */
+#define RX_SIZE 512u
+static uint8_t rx_ring[RX_SIZE];
+static volatile uint16_t rx_head, rx_tail;
+static volatile uint8_t rx_lost; /* a byte was lost (ring full, framing error, overrun): spoils its block */
+static link_rx_t rx;
+
+ISR(USART0_RX_vect)
+{
+    uint8_t status = UCSR0A;
+    uint8_t byte = UDR0;
+    uint16_t nx = (uint16_t)((rx_head + 1u) & (RX_SIZE - 1u));
+    if (status & ((1 << FE0) | (1 << DOR0)))
+        rx_lost = 1;
+    if (nx == rx_tail) {
+        rx_lost = 1;
+        return;
+    }
+    rx_ring[rx_head] = byte;
+    rx_head = nx;
+}
+
+#define TX_SIZE 256u
+static uint8_t tx_ring[TX_SIZE];
+static volatile uint8_t tx_head, tx_tail; /* TX_SIZE = 256: the indices wrap by themselves */
+static uint16_t tx_dropped;
+
+ISR(USART0_UDRE_vect)
+{
+    if (tx_head == tx_tail) {
+        UCSR0B &= (uint8_t)~(1 << UDRIE0);
+        return;
+    }
+    UDR0 = tx_ring[tx_tail++];
+}
+
+static void send_frame(uint8_t type, uint8_t seq, const link_body_t *body)
+{
+    uint8_t wire[LINK_MAX_WIRE];
+    size_t n = link_encode(type, seq, body, wire);
+    uint8_t used = (uint8_t)(tx_head - tx_tail);
+    if ((size_t)(TX_SIZE - 1u - used) < n) {
+        tx_dropped++; /* the host does not read fast enough: drop the whole frame, never a part */
+        return;
+    }
+    for (size_t i = 0; i < n; i++)
+        tx_ring[(uint8_t)(tx_head + i)] = wire[i];
+    tx_head = (uint8_t)(tx_head + n);
+    UCSR0B |= (1 << UDRIE0);
+}
+
+/* ---- encoders: x4 quadrature on INT2..INT5 --------------------------------------------------------- */
+static volatile int32_t enc[2]; /* [right, left] */
+static uint8_t enc_prev[2];
+/* index (prev AB << 2 | new AB) -> step: +1, -1, 0 (no move, or an impossible double step) */
+static const int8_t QDEC[16] = {0, 1, -1, 0, -1, 0, 0, 1, 1, 0, 0, -1, 0, -1, 1, 0};
+
+static inline uint8_t right_ab(void) { return (uint8_t)((PINE >> 4) & 3u); }                     /* PE4 A, PE5 B */
+static inline uint8_t left_ab(void) { return (uint8_t)(((PIND >> 2) & 1u) | (((PIND >> 3) & 1u) << 1)); } /* PD2, PD3 */
+
+static inline void enc_update(uint8_t w, uint8_t ab)
+{
+    enc[w] += QDEC[(enc_prev[w] << 2) | ab];
+    enc_prev[w] = ab;
+}
+ISR(INT4_vect) { enc_update(0, right_ab()); }
+ISR(INT5_vect, ISR_ALIASOF(INT4_vect));
+ISR(INT2_vect) { enc_update(1, left_ab()); }
+ISR(INT3_vect, ISR_ALIASOF(INT2_vect));
+
+/* ---- H-bridges --------------------------------------------------------------------------------------- */
+static void bridges_write(float t_right, float t_left, float full_scale, uint8_t brake)
+{
+    if (brake) {
+        /* both inputs high with the enable on: the bridge shorts the motor (fast stop) */
+        PORTA |= 0x0Fu;
+        OCR4A = PWM_TOP + 1u;
+        OCR4B = PWM_TOP + 1u;
+        return;
+    }
+    float t[2] = {t_right, t_left};
+    uint16_t duty[2];
+    uint8_t dir = 0;
+    for (uint8_t i = 0; i < 2; i++) {
+        float d = fabsf(t[i]) / full_scale;
+        if (d > 1.0f)
+            d = 1.0f;
+        duty[i] = (uint16_t)(d * (float)(PWM_TOP + 1u) + 0.5f);
+        dir |= (uint8_t)((t[i] >= 0.0f ? 1u : 2u) << (2u * i)); /* IN1 forward, IN2 reverse */
+    }
+    PORTA = (uint8_t)((PORTA & 0xF0u) | dir);
+    OCR4A = duty[0];
+    OCR4B = duty[1];
+}
+
+/* ---- I2C master: the telemetry frames to the ESP32, interrupt-driven --------------------------------- */
+#define TW_START 0x08
+#define TW_REP_START 0x10
+#define TW_MT_SLA_ACK 0x18
+#define TW_MT_DATA_ACK 0x28
+static uint8_t i2c_buf[3][ABHSMC_FRAME_BYTES];
+static volatile uint8_t i2c_frames_left, i2c_frame, i2c_pos;
+static volatile uint8_t i2c_busy;
+static volatile uint32_t i2c_sent;
+static volatile uint16_t i2c_failed;
+
+static void i2c_start(void) { TWCR = (1 << TWINT) | (1 << TWSTA) | (1 << TWEN) | (1 << TWIE); }
+
+ISR(TWI_vect)
+{
+    uint8_t st = TWSR & 0xF8u;
+    if (st == TW_START || st == TW_REP_START) {
+        TWDR = (uint8_t)(ABHSMC_I2C_ADDRESS << 1); /* SLA+W */
+        i2c_pos = 0;
+        TWCR = (1 << TWINT) | (1 << TWEN) | (1 << TWIE);
+        return;
+    }
+    if ((st == TW_MT_SLA_ACK || st == TW_MT_DATA_ACK) && i2c_pos < ABHSMC_FRAME_BYTES) {
+        TWDR = i2c_buf[i2c_frame][i2c_pos++];
+        TWCR = (1 << TWINT) | (1 << TWEN) | (1 << TWIE);
+        return;
+    }
+    if (st == TW_MT_DATA_ACK)
+        i2c_sent++;
+    else
+        i2c_failed++; /* NACK or a bus error: this frame is lost, the next ones still go */
+    if (--i2c_frames_left) {
+        i2c_frame++;
+        TWCR = (1 << TWINT) | (1 << TWSTA) | (1 << TWSTO) | (1 << TWEN) | (1 << TWIE); /* stop, start */
+    } else {
+        TWCR = (1 << TWINT) | (1 << TWSTO) | (1 << TWEN);
+        i2c_busy = 0;
+    }
+}
+
+/* ---- the control period ------------------------------------------------------------------------------- */
+static volatile uint32_t ticks;
+static volatile uint8_t in_step;
+static volatile uint16_t overruns;
+
+ISR(TIMER1_COMPA_vect)
+{
+    ticks++;
+    if (in_step)
+        overruns++;
+}
+
+static link_config_t cfg;
+static uint8_t configured;
+static law_state law;
+static float gains[LINK_NG];
+static link_state_t last_state;
+static uint8_t last_seq, have_state;
+static uint32_t state_tick; /* the period (ticks count) in which the newest valid STATE came */
+static uint32_t loop_tick;  /* the period the main loop is in (a tick during a decode still counts as before) */
+static uint32_t frames_ok;
+static uint16_t bad[LINK_N_ERRORS];
+static uint16_t timeouts, gains_applied;
+static uint8_t timed_out, reset_flags;
+static uint32_t steps, step_cycles_max, t_ms, t_frac_us;
+static uint32_t load_cycles_max_interval;
+static int32_t enc_last[2];
+static uint16_t telemetry_count, telemetry_seq;
+
+static void set_period(uint32_t period_us)
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        OCR1A = (uint16_t)(period_us * (F_CPU / 1000000UL) / TIMER1_PRESCALE - 1u);
+        TCNT1 = 0;
+        TIFR1 = (1 << OCF1A);
+    }
+}
+
+static void count_bad(enum link_error e)
+{
+    if (bad[e] != 0xFFFFu)
+        bad[e]++;
+}
+
+static uint32_t frames_bad_total(void)
+{
+    uint32_t s = 0;
+    for (uint8_t i = 1; i < LINK_N_ERRORS; i++)
+        s += bad[i];
+    return s;
+}
+
+static void send_status(uint8_t seq)
+{
+    link_body_t b;
+    memset(&b, 0, sizeof(b));
+    link_status_t *s = &b.status;
+    s->frames_ok = frames_ok;
+    memcpy(s->bad, bad, sizeof(bad));
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { s->overruns = overruns; s->i2c_frames = i2c_sent; s->i2c_errors = i2c_failed; }
+    s->timeouts = timeouts;
+    s->stack_peak_bytes = stack_peak_bytes();
+    s->static_ram_bytes = (uint16_t)((uint16_t)&_end - RAMSTART);
+    s->reset_flags = reset_flags;
+    s->configured = configured;
+    s->gains_applied = gains_applied;
+    s->steps = steps;
+    s->step_cycles_max = step_cycles_max;
+    s->f_cpu_hz = F_CPU;
+    s->period_us = cfg.period_us;
+    send_frame(LINK_T_STATUS, seq, &b);
+}
+
+static void handle_block(const uint8_t *block, uint16_t n)
+{
+    static link_body_t body; /* static: kept off the stack */
+    uint8_t type, seq;
+    enum link_error e = link_decode(block, n, &type, &seq, &body);
+    if (e == LINK_OK) {
+        switch (type) {
+        case LINK_T_CONFIG:
+            e = link_check_config(&body.config, LAW_M_CAP);
+            if (e == LINK_OK) {
+                float g[LINK_NG];
+                memcpy(g, body.config.gains, sizeof(g));
+                if (law_init(&law, body.config.kind, g, body.config.width0) != LAW_OK) {
+                    e = LINK_E_RANGE;
+                    break;
+                }
+                cfg = body.config;
+                memcpy(gains, g, sizeof(gains));
+                configured = 1;
+                have_state = 0;
+                timed_out = 0;
+                set_period(cfg.period_us);
+            }
+            break;
+        case LINK_T_GAIN:
+            e = configured ? link_check_gain(cfg.kind, gains, &body.gain) : LINK_E_RANGE;
+            if (e == LINK_OK) {
+                gains[body.gain.index] = body.gain.value;
+                gains_applied++;
+            }
+            break;
+        case LINK_T_STATE:
+            last_state = body.state;
+            last_seq = seq;
+            have_state = 1;
+            state_tick = loop_tick;
+            break;
+        case LINK_T_QUERY:
+            send_status(seq);
+            break;
+        default:
+            e = LINK_E_TYPE; /* a board-to-host type sent to the board */
+        }
+    }
+    if (e == LINK_OK)
+        frames_ok++;
+    else
+        count_bad(e);
+}
+
+static void telemetry(const float xm[5], const link_state_t *st, uint8_t flags, uint32_t period_cycles)
+{
+    if (i2c_busy) {
+        i2c_failed++; /* the previous sample is still on the bus: skip this one */
+        return;
+    }
+    abhsmc_frame_t fr;
+    memset(&fr, 0, sizeof(fr));
+    fr.flags = flags;
+    fr.seq = telemetry_seq++;
+    fr.t_ms = t_ms;
+    fr.kind = ABHSMC_KIND_MOTION;
+    fr.f[0] = xm[3]; fr.f[1] = st->v_r; fr.f[2] = xm[4]; fr.f[3] = st->w_r;
+    abhsmc_frame_encode(&fr, i2c_buf[0]);
+    fr.kind = ABHSMC_KIND_ERRORS;
+    float eth = xm[2] - st->ref[2];
+    eth -= 6.2831853f * floorf((eth + 3.14159265f) / 6.2831853f);
+    fr.f[0] = xm[0] - st->ref[0]; fr.f[1] = xm[1] - st->ref[1]; fr.f[2] = eth;
+    fr.f[3] = hypotf(st->goal[0] - xm[0], st->goal[1] - xm[1]);
+    abhsmc_frame_encode(&fr, i2c_buf[1]);
+    fr.kind = ABHSMC_KIND_STATUS;
+    fr.controller = configured ? (uint8_t)(cfg.kind + 1u) : ABHSMC_CTRL_NONE;
+    fr.neurons = configured ? cfg.n_neurons : 0;
+    uint32_t permille = load_cycles_max_interval * 1000UL / period_cycles;
+    fr.load_permille = permille > 0xFFFFu ? 0xFFFFu : (uint16_t)permille;
+    uint32_t us = load_cycles_max_interval / (F_CPU / 1000000UL);
+    fr.step_us_max = us > 0xFFFFu ? 0xFFFFu : (uint16_t)us;
+    fr.serial_ok = (uint16_t)frames_ok;
+    fr.serial_bad = (uint16_t)frames_bad_total();
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { fr.overruns = overruns; fr.i2c_failed = i2c_failed; }
+    fr.link_losses = timeouts;
+    abhsmc_frame_encode(&fr, i2c_buf[2]);
+    load_cycles_max_interval = 0;
+    i2c_frame = 0;
+    i2c_frames_left = 3;
+    i2c_busy = 1;
+    i2c_start();
+}
+
+static void control_step(void)
+{
+    PORTB |= (1 << PB7);
+    in_step = 1;
+    uint32_t now;
+    int32_t e[2];
+    uint16_t overruns_now;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        now = ticks;
+        e[0] = enc[0];
+        e[1] = enc[1];
+        overruns_now = overruns;
+    }
+    static uint16_t overruns_seen;
+    const float dt = (float)cfg.period_us * 1e-6f;
+    float w[2];
+    for (uint8_t i = 0; i < 2; i++) {
+        w[i] = (float)(e[i] - enc_last[i]) * (6.2831853f / (float)cfg.counts_per_rev) / dt;
+        enc_last[i] = e[i];
+    }
+    /* periods since the frame came: 0 = it came in the period that ends at this tick */
+    uint32_t age = have_state ? now - 1u - state_tick : 0xFFFFu;
+    uint8_t status = 0;
+    float T[2] = {0.0f, 0.0f};
+    float xm[5] = {0, 0, 0, 0, 0};
+    if (configured)
+        status |= LINK_ST_CONFIGURED;
+    if (overruns_now != overruns_seen) {
+        status |= LINK_ST_OVERRUN;
+        overruns_seen = overruns_now;
+    }
+    if (configured && have_state && age < cfg.timeout_periods) {
+        timed_out = 0;
+        memcpy(xm, last_state.xm, sizeof(xm));
+        if (cfg.flags & LINK_CFG_ENCODER_VELOCITY) {
+            xm[3] = cfg.wheel_radius_m * 0.5f * (w[0] + w[1]);
+            xm[4] = cfg.wheel_radius_m * (w[0] - w[1]) / (2.0f * cfg.half_track_m);
+        }
+        law_real out[LAW_N_OUT];
+        int rc = law_step(cfg.kind, cfg.variant, gains, cfg.b1, cfg.b2, xm, last_state.ref, dt, &law, out);
+        if (rc == LAW_OK && isfinite(out[LAW_OUT_T1]) && isfinite(out[LAW_OUT_T2])) {
+            T[0] = out[LAW_OUT_T1];
+            T[1] = out[LAW_OUT_T2];
+        } else {
+            status |= LINK_ST_NONFINITE | LINK_ST_BRAKE;
+            law_init(&law, cfg.kind, gains, cfg.width0);
+        }
+    } else {
+        status |= LINK_ST_BRAKE;
+        if (configured && have_state && !timed_out) {
+            timed_out = 1;
+            timeouts++;
+        }
+        if (timed_out)
+            status |= LINK_ST_TIMEOUT;
+    }
+    bridges_write(T[0], T[1], configured ? cfg.torque_full_scale_nm : 1.0f, status & LINK_ST_BRAKE);
+
+    steps++;
+    t_frac_us += cfg.period_us;
+    t_ms += t_frac_us / 1000u;
+    t_frac_us %= 1000u;
+    const uint32_t period_cycles = cfg.period_us * (F_CPU / 1000000UL);
+    if (configured && cfg.telemetry_every && ++telemetry_count >= cfg.telemetry_every) {
+        telemetry_count = 0;
+        uint8_t fl = 0;
+        if (status & LINK_ST_BRAKE) fl |= ABHSMC_FLAG_BRAKING;
+        if (status & LINK_ST_TIMEOUT) fl |= ABHSMC_FLAG_LINK_LOST;
+        if (status & LINK_ST_OVERRUN) fl |= ABHSMC_FLAG_OVERRUN;
+        telemetry(xm, &last_state, fl, period_cycles);
+    }
+
+    link_body_t b;
+    link_output_t *o = &b.output;
+    o->step = steps;
+    o->state_seq = last_seq;
+    o->status = status;
+    o->age_periods = age > 0xFFFFu ? 0xFFFFu : (uint16_t)age;
+    o->torque_nm[0] = T[0];
+    o->torque_nm[1] = T[1];
+    o->enc_counts[0] = e[0];
+    o->enc_counts[1] = e[1];
+    o->wheel_rad_s[0] = w[0];
+    o->wheel_rad_s[1] = w[1];
+    o->frames_ok = frames_ok;
+    o->frames_bad = frames_bad_total();
+    /* cycles since the tick: timer ticks x prescaler (a tick that came during the step: a whole period more) */
+    uint16_t tc;
+    uint8_t late;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { tc = TCNT1; late = (uint8_t)(ticks - now); }
+    o->step_cycles = (uint32_t)tc * TIMER1_PRESCALE + (uint32_t)late * period_cycles;
+    if (o->step_cycles > step_cycles_max)
+        step_cycles_max = o->step_cycles;
+    if (o->step_cycles > load_cycles_max_interval)
+        load_cycles_max_interval = o->step_cycles;
+    send_frame(LINK_T_OUTPUT, last_seq, &b);
+    in_step = 0;
+    PORTB &= (uint8_t)~(1 << PB7);
+}
+
+int main(void)
+{
+    reset_flags = MCUSR;
+    MCUSR = 0;
+    wdt_disable();
+
+    /* outputs: bridges braked until the first valid CONFIG and STATE */
+    DDRA |= 0x0Fu;
+    DDRB |= (1 << PB7);
+    DDRH |= (1 << PH3) | (1 << PH4);
+    TCCR4A = (1 << COM4A1) | (1 << COM4B1) | (1 << WGM41);
+    TCCR4B = (1 << WGM43) | (1 << WGM42) | (1 << CS40);
+    ICR4 = PWM_TOP;
+    bridges_write(0, 0, 1.0f, 1);
+
+    /* encoders: inputs with pull-ups, any edge on INT2..INT5 */
+    DDRE &= (uint8_t)~((1 << PE4) | (1 << PE5));
+    PORTE |= (1 << PE4) | (1 << PE5);
+    DDRD &= (uint8_t)~((1 << PD2) | (1 << PD3));
+    PORTD |= (1 << PD2) | (1 << PD3);
+    enc_prev[0] = right_ab();
+    enc_prev[1] = left_ab();
+    EICRA = (1 << ISC20) | (1 << ISC30);
+    EICRB = (1 << ISC40) | (1 << ISC50);
+    EIMSK = (1 << INT2) | (1 << INT3) | (1 << INT4) | (1 << INT5);
+
+    /* serial link: U2X, 1 Mbaud = 16 MHz / (8 (UBRR + 1)) exactly */
+    UCSR0A = (1 << U2X0);
+    UBRR0 = (uint16_t)(F_CPU / (8UL * LINK_BAUD) - 1UL);
+    UCSR0C = (1 << UCSZ01) | (1 << UCSZ00);
+    UCSR0B = (1 << RXEN0) | (1 << TXEN0) | (1 << RXCIE0);
+
+    /* I2C: 400 kHz, prescaler 1 */
+    TWSR = 0;
+    TWBR = (uint8_t)((F_CPU / I2C_HZ - 16UL) / 2UL);
+    TWCR = (1 << TWEN);
+
+    /* control timer: CTC on OCR1A, prescaler 8; 20 ms until a CONFIG says otherwise */
+    cfg.period_us = 20000u;
+    cfg.counts_per_rev = 2400u;
+    cfg.timeout_periods = 5u;
+    TCCR1A = 0;
+    TCCR1B = (1 << WGM12) | (1 << CS11);
+    set_period(cfg.period_us);
+    TIMSK1 = (1 << OCIE1A);
+
+    wdt_enable(WDTO_250MS);
+    set_sleep_mode(SLEEP_MODE_IDLE);
+    sei();
+    uint32_t done = 0;
+    for (;;) {
+        wdt_reset();
+        /* cut the received bytes into blocks; stop at a tick so the step keeps its time */
+        while (rx_tail != rx_head && ticks == done) {
+            uint8_t byte = rx_ring[rx_tail];
+            rx_tail = (uint16_t)((rx_tail + 1u) & (RX_SIZE - 1u));
+            if (rx_lost) {
+                rx_lost = 0;
+                rx.overflow = 1;
+            }
+            uint16_t n;
+            int r = link_rx_byte(&rx, byte, &n);
+            if (r == 1)
+                handle_block(rx.buf, n);
+            else if (r < 0)
+                count_bad(LINK_E_OVERFLOW);
+        }
+        uint32_t now;
+        ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { now = ticks; }
+        if (now != done) {
+            done = now;
+            loop_tick = now;
+            control_step();
+            continue;
+        }
+        /* nothing to do: sleep until the next interrupt (the UART keeps sending while idle) */
+        cli();
+        if (rx_tail == rx_head && ticks == done) {
+            sleep_enable();
+            sei();
+            sleep_cpu();
+            sleep_disable();
+        }
+        sei();
+    }
+}
