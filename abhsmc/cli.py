@@ -34,6 +34,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("robot", "abhsmc.commands.robot", "run a simulated robot process publishing over zenoh"),
     ("demo", "abhsmc.commands.demo", "start the service and simulated robot(s); prints the dashboard URL"),
     ("export", "abhsmc.commands.export", "write a robot's stored streams as an MCAP recording (ROS 2, Foxglove)"),
+    ("firmware", "abhsmc.commands.firmware", "build the Arduino Mega 2560 firmware; run a scenario with the law on the simulated chip"),
 ]
 
 

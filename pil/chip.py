@@ -78,6 +78,8 @@ class SimulatedMega:
         for what, p in (("firmware", elf), ("simavr runner", runner)):
             if not Path(p).is_file():
                 raise ChipError(f"the {what} {p} does not exist; build it with `abhsmc firmware build`")
+        #: every control step seen on the step pin since the start: (rise, fall) cycles
+        self.pulses: list[tuple[int, int]] = []
         self._p = subprocess.Popen([str(runner), str(elf), str(self.f_cpu_hz)], stdin=subprocess.PIPE,
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1)
 
@@ -120,6 +122,10 @@ class SimulatedMega:
         """Wheel speeds [rad/s] the encoder inputs follow (x4 quadrature, ``counts_per_rev`` per turn)."""
         self._send(f"E {float(right_rad_s)!r} {float(left_rad_s)!r} {int(counts_per_rev)}")
 
+    def encoders_to(self, cycle: int, right_counts: float, left_counts: float) -> None:
+        """Move the encoder inputs at a steady rate so they read these counts at chip cycle ``cycle``."""
+        self._send(f"A {int(cycle)} {float(right_counts)!r} {float(left_counts)!r}")
+
     def _events(self) -> Events:
         ev = Events()
         while True:
@@ -137,6 +143,7 @@ class SimulatedMega:
             elif tag == "D":
                 cyc, res, nin, nq = rest.split()
                 ev.cycle, ev.result, ev.bytes_in, ev.queued = int(cyc), res, int(nin), int(nq)
+                self.pulses.extend(ev.pulses)
                 if res in ("crashed", "done"):
                     raise ChipError(f"the simulated chip {'crashed' if res == 'crashed' else 'stopped'} at "
                                     f"cycle {cyc}")

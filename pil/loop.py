@@ -113,7 +113,6 @@ def query_status(chip: SimulatedMega, seq: int) -> L.Status:
 
 def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
     """Run ``spec`` (:class:`sim.engine.RunSpec`) with the law on ``chip``; the records of every period."""
-    from sim import _kernels as SK
     from sim.engine import ClosedLoop, _plant_row
     from sim.trajectories import reference_array
 
@@ -121,10 +120,15 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
     configure(chip, cfg)
     # in step with the chip's timer: the frame of period 0 goes right after a step's answer
     for _ in range(3):
-        if any(isinstance(m, L.Output) for _, m in chip.run_frames(1, max_cycles=chip.f_cpu_hz).messages()):
+        ev = chip.run_frames(1, max_cycles=chip.f_cpu_hz)
+        if any(isinstance(m, L.Output) for _, m in ev.messages()):
             break
     else:
         raise PilError("the configured chip sent no control step within 3 s")
+    start_cycle = ev.cycle
+    angle = np.zeros(2)  # wheel angles [rad] since the start
+    wheel_prev = np.zeros(2)
+    tick0 = None  # cycle of the first step's tick (its rise on the step pin)
     P = spec.control_dt_s
     P_cyc = int(round(P * chip.f_cpu_hz))
     n_ctrl = spec.n_ctrl
@@ -146,7 +150,6 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
     i2c: list = []
     state_bytes = len(L.encode(L.State(0, (0.0,) * 5, (0.0,) * 9)))
     tx_cyc = state_bytes * 10 * chip.f_cpu_hz // LINK_BAUD
-    last_tick = None
     for k in range(n_ctrl + 1):
         xm = loop.measure(x, noise[k] if noise is not None else None)
         rk = ref[k]
@@ -154,21 +157,22 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
         msg = L.State(t_ms=int(round(k * P * 1e3)) & 0xFFFFFFFF, xm=_f32(xm), ref=_f32(rk), v_r=v_r, w_r=float(rk[5]),
                       goal=_f32(rk[:2]))
         chip.send(msg, k & 0xFF)
-        chip.set_wheels((x[3] + L_half * x[4]) / r, (x[3] - L_half * x[4]) / r, COUNTS_PER_REV)
+        # the encoders: from here they move so that they read the plant's wheel angles at the tick
+        wheel_k = np.array([(x[3] + L_half * x[4]) / r, (x[3] - L_half * x[4]) / r])
+        if k > 0:
+            angle += 0.5 * P * (wheel_prev + wheel_k)  # trapezoid over the period [rad]
+        wheel_prev = wheel_k
+        if tick0 is not None:
+            chip.encoders_to(tick0 + k * P_cyc, *(angle * COUNTS_PER_REV / (2 * math.pi)))
         ev = chip.run_frames(1, max_cycles=3 * P_cyc)
         outs = [m for _, m in ev.messages() if isinstance(m, L.Output)]
         i2c.extend(ev.i2c)
-        if not outs or not ev.pulses:
+        if not outs:
             raise PilError(f"period {k}: the chip sent no torques within {3 * P:g} s ({ev.result})")
         o = outs[-1]
-
-        rise, fall = ev.pulses[-1]
-        tick = rise if last_tick is None else last_tick + P_cyc
-        if last_tick is not None and ev.cycle - ev.pulses[-1][1] > P_cyc:
-            raise PilError(f"period {k}: the answer came {ev.cycle - fall} cycles after the step")
-        last_tick = tick
+        if tick0 is None:
+            tick0 = chip.pulses[-1][0] if chip.pulses else ev.cycle
         if o.state_seq != (k & 0xFF) or o.age_periods != 0:
-
             raise PilError(f"period {k}: the step ran with the STATE frame of an earlier period (the frame, "
                            f"{state_bytes} bytes = {tx_cyc} cycles at {LINK_BAUD} baud, came after the tick): the "
                            f"previous step and the two frames do not fit in the period of {P * 1e3:g} ms")
@@ -182,7 +186,6 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
         u = np.array(o.torque_nm, dtype=float)
         u_py = shadow.step(np.array(_f32(xm)), np.array(_f32(rk)))
         states[k], torques[k], torques_py[k] = x, u, u_py
-        step_cyc[k] = fall - rise
         delay_cyc[k] = o.step_cycles
         wheels[k] = o.wheel_rad_s
         if not np.all(np.isfinite(x)) or math.hypot(x[0] - rk[0], x[1] - rk[1]) > spec.divergence_error_m:
@@ -202,8 +205,11 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
         u_prev = u
         if progress is not None:
             progress(1, n_ctrl)
-    del SK
-    status = query_status(chip, 2)
+    status = query_status(chip, 2)  # (runs the chip on: the last step's pulse ends)
+    pulses = [p for p in chip.pulses if p[0] > start_cycle]
+    if len(pulses) < n_ctrl + 1:
+        raise PilError(f"the step pin showed {len(pulses)} control steps for {n_ctrl + 1} answers")
+    step_cyc[:] = [b - a for a, b in pulses[:n_ctrl + 1]]
     return PilRun(t_s=spec.control_times_s(), state=states, reference=ref, torque=torques, torque_python=torques_py,
                   step_cycles=step_cyc, delay_cycles=delay_cyc, enc_wheel_rad_s=wheels, i2c_frames=i2c, status=status)
 

@@ -18,7 +18,8 @@ import pytest
 
 from tests.conftest import REPO_ROOT
 
-PACKAGES = ("abhsmc", "common", "controller", "planner", "sim", "nav", "study", "robot", "protocol", "interop", "backend")
+PACKAGES = ("abhsmc", "common", "controller", "planner", "sim", "nav", "study", "robot", "protocol", "interop", "backend",
+            "pil")
 LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
 
 
@@ -57,6 +58,7 @@ VIOLATIONS = [
     ("sim/dynamics.py", "import plotly", "algorithm code imports no I/O package"),
     ("interop/__init__.py", "import sim", "interop imports only the wire contract"),
     ("nav/__init__.py", "import zenoh", "only the robot process talks zenoh on the robot side"),
+    ("pil/__init__.py", "import robot", "the loop with the simulated chip is neither robot nor service"),
 ]
 
 

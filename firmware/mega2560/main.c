@@ -425,16 +425,6 @@ static void control_step(void)
     t_frac_us += cfg.period_us;
     t_ms += t_frac_us / 1000u;
     t_frac_us %= 1000u;
-    const uint32_t period_cycles = cfg.period_us * (F_CPU / 1000000UL);
-    if (configured && cfg.telemetry_every && ++telemetry_count >= cfg.telemetry_every) {
-        telemetry_count = 0;
-        uint8_t fl = 0;
-        if (status & LINK_ST_BRAKE) fl |= ABHSMC_FLAG_BRAKING;
-        if (status & LINK_ST_TIMEOUT) fl |= ABHSMC_FLAG_LINK_LOST;
-        if (status & LINK_ST_OVERRUN) fl |= ABHSMC_FLAG_OVERRUN;
-        telemetry(xm, &last_state, fl, period_cycles);
-    }
-
     link_body_t b;
     link_output_t *o = &b.output;
     o->step = steps;
@@ -453,12 +443,23 @@ static void control_step(void)
     uint16_t tc;
     uint8_t late;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { tc = TCNT1; late = (uint8_t)(ticks - now); }
+    const uint32_t period_cycles = cfg.period_us * (F_CPU / 1000000UL);
     o->step_cycles = (uint32_t)tc * TIMER1_PRESCALE + (uint32_t)late * period_cycles;
     if (o->step_cycles > step_cycles_max)
         step_cycles_max = o->step_cycles;
     if (o->step_cycles > load_cycles_max_interval)
         load_cycles_max_interval = o->step_cycles;
     send_frame(LINK_T_OUTPUT, last_seq, &b);
+    /* the telemetry after the answer: the navigation computer gets the torques first */
+    if (configured && cfg.telemetry_every && ++telemetry_count >= cfg.telemetry_every) {
+        telemetry_count = 0;
+        uint8_t fl = 0;
+        if (status & LINK_ST_BRAKE) fl |= ABHSMC_FLAG_BRAKING;
+        if (status & LINK_ST_TIMEOUT) fl |= ABHSMC_FLAG_LINK_LOST;
+        if (status & LINK_ST_OVERRUN) fl |= ABHSMC_FLAG_OVERRUN;
+        telemetry(xm, &last_state, fl, period_cycles);
+    }
+
     in_step = 0;
     PORTB &= (uint8_t)~(1 << PB7);
 }

@@ -8,6 +8,7 @@
  *
  *   W <hex>                       bytes for the chip's UART0 receiver (sent as simavr's XON allows)
  *   E <right rad/s> <left rad/s> <counts/rev>   wheel speeds seen by the encoders
+ *   A <cycle> <right counts> <left counts>      encoder positions to reach at that cycle (then hold the rate)
  *   F <frames> <max cycles>       run until that many UART blocks came out (or the cycles ran out)
  *   C <cycles>                    run for that many cycles
  *   R <frames> <bytes/s> <seed> <max cycles>   as F, while feeding random bytes at that rate (a flood)
@@ -206,6 +207,9 @@ static const char *run_until(unsigned frames, uint64_t max_cycles)
     return frames ? "timeout" : "ok";
 }
 
+/* libsimavr's default sleep waits in real time for the cycles the chip sleeps: run as fast as we can */
+static void no_wait(avr_t *a, avr_cycle_count_t how_long) { (void)a; (void)how_long; }
+
 static int unhex(int c) { return c <= '9' ? c - '0' : (c | 0x20) - 'a' + 10; }
 
 int main(int argc, char **argv)
@@ -231,6 +235,7 @@ int main(int argc, char **argv)
     }
     avr_init(avr);
     avr->log = LOG_ERROR;
+    avr->sleep = no_wait;
     avr_load_firmware(avr, &fw);
     fflush(stdout);
     dup2(out_fd, 1);
@@ -281,6 +286,16 @@ int main(int argc, char **argv)
             if (sscanf(line + 1, "%lf %lf %lf", &wr, &wl, &cpr) == 3) {
                 enc_rate[0] = wr * cpr / (2.0 * M_PI) / avr->frequency;
                 enc_rate[1] = wl * cpr / (2.0 * M_PI) / avr->frequency;
+            }
+            continue;
+        }
+        case 'A': {
+            unsigned long long at;
+            double pr, pl;
+            if (sscanf(line + 1, "%llu %lf %lf", &at, &pr, &pl) == 3 && at > avr->cycle) {
+                double span = (double)(at - avr->cycle);
+                enc_rate[0] = (pr - enc_pos[0]) / span;
+                enc_rate[1] = (pl - enc_pos[1]) / span;
             }
             continue;
         }
