@@ -43,7 +43,7 @@
 #define LINK_LEN_STATE 76
 #define LINK_LEN_QUERY 0
 #define LINK_LEN_OUTPUT 48
-#define LINK_LEN_STATUS 60
+#define LINK_LEN_STATUS 58
 
 /* CONFIG flags */
 #define LINK_CFG_ENCODER_VELOCITY 0x01u /* the law uses v, omega from the wheel encoders, not the frame's */
