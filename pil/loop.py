@@ -193,15 +193,7 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
         if k == n_ctrl:
             break
         # the old torques until the chip's new ones are out (rounded up to whole plant steps), then the new
-        n1 = min(spec.n_sub, int(math.ceil(o.step_cycles / chip.f_cpu_hz / spec.plant_dt_s - 1e-9)))
-        t0 = k * P
-        if n1 > 0:
-            loop.n_sub = n1
-            loop.advance(x, u_prev, t0)
-        if spec.n_sub - n1 > 0:
-            loop.n_sub = spec.n_sub - n1
-            loop.advance(x, u, t0 + n1 * spec.plant_dt_s)
-        loop.n_sub = spec.n_sub
+        advance_delayed(loop, spec, x, u_prev, u, k, o.step_cycles / chip.f_cpu_hz)
         u_prev = u
         if progress is not None:
             progress(1, n_ctrl)
@@ -212,6 +204,48 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
     step_cyc[:] = [b - a for a, b in pulses[:n_ctrl + 1]]
     return PilRun(t_s=spec.control_times_s(), state=states, reference=ref, torque=torques, torque_python=torques_py,
                   step_cycles=step_cyc, delay_cycles=delay_cyc, enc_wheel_rad_s=wheels, i2c_frames=i2c, status=status)
+
+
+def advance_delayed(loop, spec, x: np.ndarray, u_prev: np.ndarray, u: np.ndarray, k: int, delay_s: float) -> None:
+    """Advance the plant ``x`` over period ``k``: ``u_prev`` for ``delay_s`` (rounded up to whole plant
+    steps), then ``u`` for the rest of the period."""
+    n1 = min(spec.n_sub, int(math.ceil(delay_s / spec.plant_dt_s - 1e-9)))
+    t0 = k * spec.control_dt_s
+    if n1 > 0:
+        loop.n_sub = n1
+        loop.advance(x, u_prev, t0)
+    if spec.n_sub - n1 > 0:
+        loop.n_sub = spec.n_sub - n1
+        loop.advance(x, u, t0 + n1 * spec.plant_dt_s)
+    loop.n_sub = spec.n_sub
+
+
+def run_python_delayed(spec, delays_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The same loop with the Python law: its torques act after ``delays_s[k]`` in period ``k`` (the chip's).
+
+    Returns the states, references and torques of every period.
+    """
+    from sim.engine import ClosedLoop, _plant_row
+    from sim.trajectories import reference_array
+
+    ctrl = make_controller(spec.controller_id, spec.gains, spec.variant, spec.nominal_params, spec.control_dt_s,
+                           spec.controller_torque_limit_nm)
+    ref = reference_array(spec.trajectory, spec.control_times_s())
+    noise = spec.measurement_noise()
+    loop = ClosedLoop(_plant_row(spec.true_params, spec.mode == "realistic"), spec.plant_dt_s, spec.n_sub,
+                      spec.disturbance)
+    x = np.array(spec.x0, dtype=float)
+    u_prev = np.zeros(2)
+    n = spec.n_ctrl
+    states, torques = np.full((n + 1, 5), np.nan), np.full((n + 1, 2), np.nan)
+    for k in range(n + 1):
+        u = ctrl.step(loop.measure(x, noise[k] if noise is not None else None), ref[k])
+        states[k], torques[k] = x, u
+        if k == n or not np.all(np.isfinite(x)):
+            break
+        advance_delayed(loop, spec, x, u_prev, u, k, float(delays_s[k]))
+        u_prev = u
+    return states, ref, torques
 
 
 def elf_memory(elf: Path) -> dict:

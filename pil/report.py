@@ -11,7 +11,7 @@ import numpy as np
 from firmware import link as L
 from pil.build import ensure_built
 from pil.chip import SimulatedMega
-from pil.loop import PilError, elf_memory, run_in_loop
+from pil.loop import PilError, elf_memory, run_in_loop, run_python_delayed
 
 MCU = "atmega2560"
 F_CPU_HZ = 16_000_000
@@ -33,8 +33,10 @@ def pil_record(cfg, spec, build_dir: Path, progress=None, say=None) -> tuple[dic
     prod = ensure_built(build_dir, max(n, 1) if n else 30, progress=say)
     with SimulatedMega(prod.elf, prod.runner, F_CPU_HZ) as chip:
         run = run_in_loop(spec, chip, progress=progress)
-    (py,) = simulate([spec])
-    if py.diverged:
+    (ideal,) = simulate([spec])  # the Python law at the same period, no computing time (abhsmc run)
+    delays = run.delay_cycles / F_CPU_HZ
+    py_state, py_ref, _ = run_python_delayed(spec, delays)  # the Python law, the chip's computing times
+    if not np.all(np.isfinite(py_state)):
         raise PilError("the Python run of this scenario diverged; nothing to compare the chip with")
     P_cyc = spec.control_dt_s * F_CPU_HZ
     st: L.Status = run.status
@@ -64,16 +66,20 @@ def pil_record(cfg, spec, build_dir: Path, progress=None, say=None) -> tuple[dic
         "i2c_transactions": len(run.i2c_frames), "i2c_errors": int(st.i2c_errors),
         "encoder_speed_error_max_rad_s": enc_err,
         "final_position_error_m": _final_error(run.state, run.reference),
-        "python_final_position_error_m": _final_error(py.state, py.reference),
-        "final_position_difference_m": float(math.hypot(*(run.state[-1, :2] - py.state[-1, :2]))),
-        "max_position_difference_m": float(np.max(np.hypot(*(run.state[:, :2] - py.state[:, :2]).T))),
+        "python_final_position_error_m": _final_error(py_state, py_ref),
+        "final_position_difference_m": float(math.hypot(*(run.state[-1, :2] - py_state[-1, :2]))),
+        "max_position_difference_m": float(np.max(np.hypot(*(run.state[:, :2] - py_state[:, :2]).T))),
+        "python_no_delay_final_position_error_m": (None if ideal.diverged else _final_error(ideal.state,
+                                                                                          ideal.reference)),
+        "no_delay_final_position_difference_m": (None if ideal.diverged else float(
+            math.hypot(*(run.state[-1, :2] - ideal.state[-1, :2])))),
         "max_torque_diff_nm": float(np.max(dT)),
         "max_torque_diff_rel": float(np.max(dT / scale)),
     }
-    return rec, pil_figure(run, py, rec)
+    return rec, pil_figure(run, py_state, py_ref, ideal, rec)
 
 
-def pil_figure(run, py, rec: dict) -> dict:
+def pil_figure(run, py_state, py_ref, ideal, rec: dict) -> dict:
     """Path, position error, torques (chip and Python) and the step time of every period."""
     from plotly.subplots import make_subplots
 
@@ -83,8 +89,9 @@ def pil_figure(run, py, rec: dict) -> dict:
         "control step on the chip [ms]"))
     fig.add_scatter(x=run.reference[:, 0], y=run.reference[:, 1], name="reference", line={"dash": "dash"}, row=1, col=1)
     fig.add_scatter(x=run.state[:, 0], y=run.state[:, 1], name="law on the chip", row=1, col=1)
-    fig.add_scatter(x=py.state[:, 0], y=py.state[:, 1], name="Python law", line={"dash": "dot"}, row=1, col=1)
-    for name, s, ref, dash in (("chip", run.state, run.reference, None), ("Python", py.state, py.reference, "dot")):
+    fig.add_scatter(x=py_state[:, 0], y=py_state[:, 1], name="Python law", line={"dash": "dot"}, row=1, col=1)
+    for name, s, ref, dash in (("chip", run.state, run.reference, None), ("Python", py_state, py_ref, "dot"),
+                               ("Python, no computing time", ideal.state, ideal.reference, "dashdot")):
         fig.add_scatter(x=t, y=np.hypot(s[:, 0] - ref[:, 0], s[:, 1] - ref[:, 1]), name=f"error, {name}",
                         line={"dash": dash}, row=1, col=2)
     for i, wheel in enumerate(("T1 right", "T2 left")):
