@@ -296,10 +296,17 @@ def parse(pkt: bytes):
     return pkt[2], msg
 
 
+#: COBS block lengths of the frame types: every packet is shorter than 254 bytes, so its block is one
+#: byte longer; a block of another length is refused before decoding
+BLOCK_LENGTHS = frozenset(5 + f.size + 1 for f in _FORMATS.values())
+
+
 def decode(block: bytes):
     """``(seq, message)`` of one COBS block (no delimiters)."""
     if len(block) > MAX_BLOCK:
         raise LinkError(E_OVERFLOW, f"a {len(block)}-byte block is longer than the board's {MAX_BLOCK}")
+    if len(block) not in BLOCK_LENGTHS:
+        raise LinkError(E_LENGTH, f"a {len(block)}-byte block is no frame's length ({sorted(BLOCK_LENGTHS)})")
     return parse(cobs_decode(block))
 
 

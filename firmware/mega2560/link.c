@@ -214,6 +214,15 @@ static enum link_error unpack(uint8_t type, const uint8_t *p, link_body_t *b)
     return bad ? LINK_E_NONFINITE : LINK_OK;
 }
 
+int link_block_length_ok(size_t n)
+{
+    static const uint8_t types[] = {LINK_T_CONFIG, LINK_T_GAIN, LINK_T_STATE, LINK_T_QUERY, LINK_T_OUTPUT, LINK_T_STATUS};
+    for (uint8_t i = 0; i < sizeof(types); i++)
+        if (n == (size_t)(link_payload_length(types[i]) + LINK_HEADER + LINK_CRC + 1))
+            return 1;
+    return 0;
+}
+
 size_t link_encode(uint8_t type, uint8_t seq, const link_body_t *body, uint8_t *out)
 {
     uint8_t pkt[LINK_MAX_PACKET];
@@ -254,6 +263,10 @@ enum link_error link_decode(const uint8_t *block, size_t n, uint8_t *type, uint8
     uint8_t pkt[LINK_MAX_WIRE];
     if (n > LINK_MAX_WIRE)
         return LINK_E_OVERFLOW;
+    /* every packet is shorter than 254 bytes, so its COBS block is exactly one byte longer: a block of
+     * any other length is refused before decoding (noise costs the board almost nothing) */
+    if (!link_block_length_ok(n))
+        return LINK_E_LENGTH;
     size_t m = link_cobs_decode(block, n, pkt);
     if (m == 0)
         return LINK_E_COBS;

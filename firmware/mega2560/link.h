@@ -148,6 +148,8 @@ size_t link_cobs_encode(const uint8_t *in, size_t n, uint8_t *out);
 size_t link_cobs_decode(const uint8_t *in, size_t n, uint8_t *out);
 /* payload length of a type, -1 if unknown */
 int link_payload_length(uint8_t type);
+/* 1 if n is the COBS block length of some frame type (packet length + 1) */
+int link_block_length_ok(size_t n);
 
 /* Build the wire bytes of one frame (leading 0x00, COBS block, trailing 0x00) into out
  * (LINK_MAX_WIRE bytes); return their number. */

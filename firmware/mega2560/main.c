@@ -64,26 +64,53 @@ static uint16_t stack_peak_bytes(void)
     return (uint16_t)(&__stack - p + 1);
 }
 
-/* ---- serial: bytes into a ring in the interrupt, frames cut and checked in the main loop ---------- */
-#define RX_SIZE 512u
-static uint8_t rx_ring[RX_SIZE];
-static volatile uint16_t rx_head, rx_tail;
-static volatile uint8_t rx_lost; /* a byte was lost (ring full, framing error, overrun): spoils its block */
-static link_rx_t rx;
+/* ---- serial: the receive interrupt cuts COBS blocks; the main loop checks them ---------------------- */
+/* The interrupt writes each block straight into one of two slots and hands over those of a frame's
+ * length; noise (blocks of no frame's length, too long, or with no free slot) is counted right there.
+ * No call, so the common path (a byte inside a block) costs some 30 cycles: a flood at full baud
+ * leaves the control step most of the chip. */
+#define RX_SLOTS 2u
+#define BLOCK(len) ((len) + LINK_HEADER + LINK_CRC + 1)
+static uint8_t slot_buf[RX_SLOTS][LINK_MAX_WIRE];
+static uint8_t rx_scratch[LINK_MAX_WIRE]; /* where a block goes while both slots wait */
+static volatile uint8_t slot_len[RX_SLOTS]; /* 0: free */
+static volatile uint8_t slot_seq[RX_SLOTS]; /* order of arrival */
+static uint8_t rx_cur, rx_n, rx_over, rx_seq;
+static uint8_t *rx_dst = slot_buf[0];
+static volatile uint16_t rx_bad_length, rx_overflow;
 
 ISR(USART0_RX_vect)
 {
-    uint8_t status = UCSR0A;
-    uint8_t byte = UDR0;
-    uint16_t nx = (uint16_t)((rx_head + 1u) & (RX_SIZE - 1u));
-    if (status & ((1 << FE0) | (1 << DOR0)))
-        rx_lost = 1;
-    if (nx == rx_tail) {
-        rx_lost = 1;
+    uint8_t b = UDR0;
+    uint8_t n = rx_n;
+    if (b) {
+        if (n < LINK_MAX_WIRE) {
+            rx_dst[n] = b;
+            rx_n = (uint8_t)(n + 1u);
+        } else {
+            rx_over = 1;
+        }
         return;
     }
-    rx_ring[rx_head] = byte;
-    rx_head = nx;
+    rx_n = 0;
+    if (n == 0) {
+        rx_dst = slot_len[rx_cur] ? rx_scratch : slot_buf[rx_cur]; /* a slot may have come free */
+        return;
+    }
+    if (rx_over) {
+        rx_over = 0;
+        rx_overflow++;
+    } else if (n != BLOCK(LINK_LEN_STATE) && n != BLOCK(LINK_LEN_QUERY) && n != BLOCK(LINK_LEN_GAIN)
+               && n != BLOCK(LINK_LEN_CONFIG) && n != BLOCK(LINK_LEN_OUTPUT) && n != BLOCK(LINK_LEN_STATUS)) {
+        rx_bad_length++;
+    } else if (rx_dst == rx_scratch) {
+        rx_overflow++; /* both slots were taken when this block came: dropped and counted */
+    } else {
+        slot_len[rx_cur] = n;
+        slot_seq[rx_cur] = rx_seq++;
+        rx_cur = (uint8_t)(rx_cur ^ 1u);
+    }
+    rx_dst = slot_len[rx_cur] ? rx_scratch : slot_buf[rx_cur];
 }
 
 #define TX_SIZE 256u
@@ -201,12 +228,14 @@ ISR(TWI_vect)
 
 /* ---- the control period ------------------------------------------------------------------------------- */
 static volatile uint32_t ticks;
+static volatile uint8_t tick_pending; /* a tick came that no step has served yet */
 static volatile uint8_t in_step;
 static volatile uint16_t overruns;
 
 ISR(TIMER1_COMPA_vect)
 {
     ticks++;
+    tick_pending = 1;
     if (in_step)
         overruns++;
 }
@@ -513,35 +542,34 @@ int main(void)
     wdt_enable(WDTO_250MS);
     set_sleep_mode(SLEEP_MODE_IDLE);
     sei();
-    uint32_t done = 0;
     for (;;) {
         wdt_reset();
-        /* cut the received bytes into blocks; stop at a tick so the step keeps its time */
-        while (rx_tail != rx_head && ticks == done) {
-            uint8_t byte = rx_ring[rx_tail];
-            rx_tail = (uint16_t)((rx_tail + 1u) & (RX_SIZE - 1u));
-            if (rx_lost) {
-                rx_lost = 0;
-                rx.overflow = 1;
-            }
-            uint16_t n;
-            int r = link_rx_byte(&rx, byte, &n);
-            if (r == 1)
-                handle_block(rx.buf, n);
-            else if (r < 0)
-                count_bad(LINK_E_OVERFLOW);
+        uint16_t nlen, nover;
+        ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+        {
+            nlen = rx_bad_length;
+            nover = rx_overflow;
+            rx_bad_length = 0;
+            rx_overflow = 0;
         }
-        uint32_t now;
-        ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { now = ticks; }
-        if (now != done) {
-            done = now;
-            loop_tick = now;
+        while (nlen--)
+            count_bad(LINK_E_LENGTH);
+        while (nover--)
+            count_bad(LINK_E_OVERFLOW);
+        /* the waiting blocks, oldest first; stop at a tick so the step keeps its time */
+        while (!tick_pending && (slot_len[0] || slot_len[1])) {
+            uint8_t i = !slot_len[0] ? 1u : !slot_len[1] ? 0u : (uint8_t)((uint8_t)(slot_seq[1] - slot_seq[0]) > 127u);
+            handle_block(slot_buf[i], slot_len[i]);
+            slot_len[i] = 0;
+        }
+        if (tick_pending) {
+            ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { tick_pending = 0; loop_tick = ticks; }
             control_step();
             continue;
         }
         /* nothing to do: sleep until the next interrupt (the UART keeps sending while idle) */
         cli();
-        if (rx_tail == rx_head && ticks == done) {
+        if (!slot_len[0] && !slot_len[1] && !tick_pending) {
             sleep_enable();
             sei();
             sleep_cpu();

@@ -11,7 +11,8 @@
  *   A <cycle> <right counts> <left counts>      encoder positions to reach at that cycle (then hold the rate)
  *   F <frames> <max cycles>       run until that many UART blocks came out (or the cycles ran out)
  *   C <cycles>                    run for that many cycles
- *   R <frames> <bytes/s> <seed> <max cycles>   as F, while feeding random bytes at that rate (a flood)
+ *   R <frames> <bytes/s> <seed> <max cycles>   as F, while feeding random bytes at that rate, as fast
+ *                                 as the chip's receiver takes them at most (a flood at full baud)
  *   Q                             quit
  *
  * After F, C and R the runner writes the events of the run, one per line, then a last line:
@@ -179,13 +180,16 @@ static avr_cycle_count_t flood_tick(struct avr_t *a, avr_cycle_count_t when, voi
     (void)a; (void)param;
     if (flood_rate > 0) {
         flood_acc += flood_rate * 100.0;
-        while (flood_acc >= 1.0) {
+        /* at most a few bytes wait: the receiver is kept busy, never buried (simavr paces its UART) */
+        while (flood_acc >= 1.0 && (inq_head + QMAX - inq_tail) % QMAX < 8) {
             flood_rng ^= flood_rng << 13;
             flood_rng ^= flood_rng >> 7;
             flood_rng ^= flood_rng << 17;
             push_byte((uint8_t)(flood_rng >> 24));
             flood_acc -= 1.0;
         }
+        if (flood_acc > 8.0)
+            flood_acc = 8.0;
     }
     return when + 100;
 }

@@ -132,7 +132,8 @@ def _corrupted(rng: random.Random) -> list[tuple[int, bytes]]:
         (L.E_TYPE, L.cobs_encode(repack(pkt[:1] + bytes([0x7F]) + pkt[2:]))),
         (L.E_NONFINITE, L.cobs_encode(nan)),
         (L.E_NONFINITE, L.cobs_encode(inf)),
-        (L.E_COBS, bytes([5, 1, 2])),  # the run goes past the end
+        (L.E_COBS, bytes([20]) + bytes(range(1, 14))),  # a frame's length, but the run goes past the end
+        (L.E_LENGTH, bytes([5, 1, 2])),  # no frame's length
         (L.E_OVERFLOW, bytes([1]) * (L.MAX_BLOCK + 1)),
     ]
     for _ in range(200):  # random blocks: whatever they are, both sides agree and none is taken as valid

@@ -1,0 +1,175 @@
+"""Bad frames on the simulated ATmega2560: random bytes, truncated frames, bad CRC, wrong version,
+NaN and infinite payloads, gains out of range and a flood at full baud never reset or stall the
+firmware; each is counted by kind, and none changes the torques."""
+
+from __future__ import annotations
+
+import math
+import random
+import struct
+
+import pytest
+
+from firmware import link as L
+from pil.chip import SimulatedMega
+from pil.loop import query_status
+
+F_CPU = 16_000_000
+PERIOD_US = 10_000
+P_CYC = PERIOD_US * F_CPU // 1_000_000
+
+
+def bhsmc_config() -> L.Config:
+    from controller.gains import gains_from_dict
+
+    G = gains_from_dict("bhsmc", None).to_array("corrected")
+    return L.Config(kind=0, variant=1, n_neurons=0, period_us=PERIOD_US, gains=tuple(float(g) for g in G),
+                    b1=0.19 / (0.07 * 3.818), b2=1 / (0.07 * 10), timeout_periods=5, telemetry_every=10)
+
+
+def states(n: int) -> list[L.State]:
+    """A robot off the paper's line, a different pose each period."""
+    out = []
+    for k in range(n):
+        t = 0.01 * k
+        out.append(L.State(t_ms=10 * k, xm=(-0.2 + 0.1 * t, 0.2, 0.05 * k % 1.0, 0.1, -0.02 * k % 0.3),
+                           ref=(0.25 * t, 0.25 * t, math.pi / 4, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0), v_r=0.35))
+    return out
+
+
+def start(chip: SimulatedMega, cfg: L.Config) -> None:
+    chip.send(cfg, 0)
+    s = query_status(chip, 1)
+    assert s.configured and s.frames_bad == 0
+    for _ in range(3):  # in step with the timer: each STATE goes right after a step's answer
+        if any(isinstance(m, L.Output) for _, m in chip.run_frames(1, F_CPU).messages()):
+            return
+    raise AssertionError("no control step")
+
+
+def drive(chip, sts, before=lambda k: b"", cfg=None):
+    """Send each period's STATE (after the bytes ``before(k)``); the OUTPUT of every period."""
+    start(chip, cfg or bhsmc_config())
+    outs = []
+    for k, st in enumerate(sts):
+        chip.write(before(k))
+        chip.send(st, k & 0xFF)
+        ev = chip.run_frames(1, 3 * P_CYC)
+        o = [m for _, m in ev.messages() if isinstance(m, L.Output)]
+        assert ev.result == "ok" and len(o) == 1, (k, ev.result)
+        outs.append(o[0])
+    return outs
+
+
+def on_time(pulses: list[tuple[int, int]]) -> None:
+    """Every step starts on its tick: within 1 ms (a frame being checked when the tick comes) of
+    ``first + n P``, none missing (the period is the timer's, whatever comes in)."""
+    r0 = pulses[0][0]
+    for n, (rise, _fall) in enumerate(pulses):
+        assert abs(rise - (r0 + n * P_CYC)) < P_CYC // 10, (n, rise - (r0 + n * P_CYC))
+
+
+def recrc(pkt: bytes) -> bytes:
+    return pkt[:-2] + struct.pack("<H", L.crc16(pkt[:-2]))
+
+
+def bad_inputs(rng: random.Random) -> list[tuple[int, bytes]]:
+    """(error kind the board must count, the bytes on the wire) of every bad-frame kind."""
+    st = L.State(0, (0.1,) * 5, (0.2,) * 9)
+    pkt = L.packet(st, 9)
+    wrap = lambda p: b"\x00" + L.cobs_encode(p) + b"\x00"  # noqa: E731
+    big = L.Config(**{**bhsmc_config().__dict__, "gains": (1.0,) * 13 + (2.0,) + (1.0,) * 15 + (math.inf, 0.0, 0.0)})
+    out = [
+        (L.E_CRC, wrap(pkt[:-1] + bytes([pkt[-1] ^ 0xFF]))),
+        (L.E_VERSION, wrap(recrc(bytes([7]) + pkt[1:]))),
+        (L.E_NONFINITE, wrap(recrc(pkt[:3] + struct.pack("<I", 0) + struct.pack("<f", math.nan) + pkt[11:]))),
+        (L.E_NONFINITE, wrap(recrc(pkt[:43] + struct.pack("<f", math.inf) + pkt[47:]))),
+        (L.E_LENGTH, wrap(recrc(pkt[:30] + pkt[-2:]))),
+        (L.E_TYPE, wrap(recrc(pkt[:1] + b"\x55" + pkt[2:]))),
+        (L.E_TYPE, L.encode(L.Output(0, 0, 0, 0, 0, (9.0, 9.0), (0, 0), (0.0, 0.0), 0, 0))),  # board -> host type
+        (L.E_RANGE, L.encode(L.Gain(13, 2.0))),  # steer_max beyond 84 deg
+        (L.E_RANGE, L.encode(L.Gain(0, -1.0))),  # a1 <= 0
+        (L.E_RANGE, L.encode(L.Gain(24, 5.0))),  # the neuron count needs a new CONFIG
+        (L.E_RANGE, L.encode(big)),  # a CONFIG with steer_max out of range: the old one stays
+        (L.E_OVERFLOW, b"\x00" + bytes([0x42]) * 400 + b"\x00"),
+    ]
+    truncated = L.encode(st, 3)[:-12]  # cut: the next frame's leading 0x00 ends it
+    out.append((_py_error(truncated[1:]), truncated))
+    for _ in range(6):  # random bytes without a delimiter: one block, classified as the codec does
+        blk = bytes(rng.randrange(1, 256) for _ in range(rng.randrange(1, 150)))
+        out.append((_py_error(blk), blk))
+    return out
+
+
+def _py_error(block: bytes) -> int:
+    try:
+        L.decode(block)
+    except L.LinkError as exc:
+        return exc.code
+    raise AssertionError("a valid block among the bad ones")
+
+
+@pytest.fixture
+def chip(mega_build):
+    with SimulatedMega(mega_build.elf, mega_build.runner, F_CPU) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def clean_torques(mega_build):
+    with SimulatedMega(mega_build.elf, mega_build.runner, F_CPU) as c:
+        return [o.torque_nm for o in drive(c, states(40))]
+
+
+def test_bad_frames_are_counted_and_change_no_torque(chip, clean_torques):
+    bads = bad_inputs(random.Random(11))
+    sent: list[int] = []
+
+    def before(k: int) -> bytes:
+        if k % 2:  # every other period, the next bad input, then the period's valid STATE
+            kind, data = bads[(k // 2) % len(bads)]
+            sent.append(kind)
+            return data
+        return b""
+
+    outs = drive(chip, states(40), before)
+    assert [o.torque_nm for o in outs] == clean_torques  # bit for bit
+    assert all(o.status == L.ST_CONFIGURED and o.age_periods == 0 for o in outs)
+    assert [o.step for o in outs] == list(range(outs[0].step, outs[0].step + 40))  # no step lost, no reset
+    on_time(chip.pulses[-40:])
+    st = query_status(chip, 2)
+    assert st.reset_flags == 1  # power-on only: the watchdog never fired
+    assert st.overruns == 0 and st.timeouts == 0
+    for kind in range(1, len(L.ERRORS)):
+        assert st.bad[kind] == sent.count(kind), L.ERRORS[kind]
+    assert st.frames_bad == len(sent) >= 19
+
+
+def test_a_valid_gain_does_change_the_torques(chip, clean_torques):
+    # the control of the test above: the comparison sees a gain that is taken
+    outs = drive(chip, states(40), lambda k: L.encode(L.Gain(1, 14.0)) if k == 10 else b"")
+    got = [o.torque_nm for o in outs]
+    assert got[:10] == clean_torques[:10]
+    assert all(a != b for a, b in zip(got[10:], clean_torques[10:], strict=True))  # from the step it came before
+    assert query_status(chip, 2).gains_applied == 1
+
+
+def test_a_flood_at_full_baud_brakes_on_time_out_and_the_link_recovers(chip, clean_torques):
+    sts = states(40)
+    drive(chip, sts[:10])
+    outs = []
+    for _ in range(30):  # 100,000 random bytes/s: every byte time of 1 Mbaud 8N1 is taken
+        ev = chip.run_flood(1, 100_000.0, seed=5, max_cycles=3 * P_CYC)
+        outs += [m for _, m in ev.messages() if isinstance(m, L.Output)]
+    assert len(outs) >= 28  # one answer per period (an answer may be lost in the flood: both ways)
+    on_time(chip.pulses[-30:])
+    late = [o for o in outs if o.age_periods >= 5]
+    assert late and all(o.status & L.ST_BRAKE and o.status & L.ST_TIMEOUT and o.torque_nm == (0.0, 0.0) for o in late)
+    st = query_status(chip, 3)
+    assert st.reset_flags == 1 and st.timeouts == 1 and st.frames_bad > 100
+    again = []
+    for k, s in enumerate(sts[10:]):  # the link is back: the same torques as without the flood
+        chip.send(s, k)
+        ev = chip.run_frames(1, 3 * P_CYC)
+        again += [m for _, m in ev.messages() if isinstance(m, L.Output)]
+    assert [o.torque_nm for o in again[1:]] == clean_torques[11:]
