@@ -172,15 +172,19 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
         o = outs[-1]
         if tick0 is None:
             tick0 = chip.pulses[-1][0] if chip.pulses else ev.cycle
-        if o.state_seq != (k & 0xFF) or o.age_periods != 0:
-            raise PilError(f"period {k}: the step ran with the STATE frame of an earlier period (the frame, "
-                           f"{state_bytes} bytes = {tx_cyc} cycles at {LINK_BAUD} baud, came after the tick): the "
-                           f"previous step and the two frames do not fit in the period of {P * 1e3:g} ms")
         if o.status & (L.ST_OVERRUN | L.ST_BRAKE | L.ST_TIMEOUT) or o.step_cycles >= P_cyc:
             raise PilError(f"period {k}: the control step took {o.step_cycles} cycles "
                            f"({o.step_cycles / chip.f_cpu_hz * 1e3:.3f} ms), over the period of {P * 1e3:g} ms "
                            f"(status 0x{o.status:02x}); the law is too slow for this control_dt_s on a "
                            f"{chip.f_cpu_hz / 1e6:g} MHz chip")
+        if o.state_seq != (k & 0xFF) or o.age_periods != 0:
+            prev = (f"the previous step put its torques out {delay_cyc[k - 1] / chip.f_cpu_hz * 1e3:.2f} ms after "
+                    f"its tick, then its answer" if k else "the answer of the step before")
+            raise PilError(f"period {k}: the frame of this period came after the tick, so the step ran with an old "
+                           f"one: {prev} and this frame ({state_bytes} bytes, "
+                           f"{tx_cyc / chip.f_cpu_hz * 1e3:.2f} ms at {LINK_BAUD} baud) go over the line, which "
+                           f"does not fit in the period of {P * 1e3:g} ms; use a longer control_dt_s (at most "
+                           f"the law's stability bound) or a faster law (fewer neurons)")
         if o.frames_bad:
             raise PilError(f"period {k}: the chip refused {o.frames_bad} frame(s)")
         u = np.array(o.torque_nm, dtype=float)

@@ -1,0 +1,20 @@
+# The paper's straight line q_r1 = [0.25 t, 0.25 t, pi/4] with ABHSMC (Table 2, the paper's 30 neurons) at the
+# Arduino Mega 2560's control period of 20 ms (50 Hz): the run of `abhsmc firmware pil`, whose law runs on
+# the simulated ATmega2560 (docs/firmware.md); `abhsmc run` gives the same scenario with the Python law.
+name: line_firmware_abhsmc
+trajectory:
+  kind: line
+initial_state:
+  x_m: -0.2
+  y_m: 0.2
+  theta_rad: 0.0
+controller:
+  id: abhsmc
+  variant: corrected
+plant:
+  mode: paper
+simulation:
+  duration_s: 20.0
+  plant_dt_s: 0.001
+  control_dt_s: 0.02
+  record_every: 1

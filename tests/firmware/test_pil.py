@@ -1,0 +1,111 @@
+"""The law on the simulated ATmega2560 in the loop with the plant (``abhsmc firmware pil``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pil.loop import PilError
+from pil.report import pil_record
+from study.runspec import scenario_spec
+from study.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[2]
+SCENARIOS = REPO / "examples" / "scenarios"
+REQUIRED = ("mcu", "f_cpu_hz", "control_dt_s", "controller", "neurons", "step_cycles_max", "step_us_max", "load_max",
+            "flash_bytes", "sram_bytes", "frames_bad", "final_position_error_m", "python_final_position_error_m",
+            "max_torque_diff_nm")
+
+
+def short(name: str, duration_s: float, **sim):
+    cfg = load_scenario(SCENARIOS / f"{name}.yaml")
+    cfg = cfg.model_copy(update={"simulation": cfg.simulation.model_copy(update={"duration_s": duration_s, **sim})})
+    return cfg, scenario_spec(cfg)
+
+
+def test_the_line_on_the_chip_ends_within_1_mm_of_the_python_law(mega_build):
+    cfg, spec = short("line_firmware_bhsmc", 4.0)
+    rec, fig = pil_record(cfg, spec, mega_build.elf.parent.parent)
+    assert set(REQUIRED) <= set(rec)
+    assert rec["mcu"] == "atmega2560" and rec["f_cpu_hz"] == 16_000_000 and rec["control_dt_s"] == 0.01
+    assert rec["steps"] == 401 and rec["frames_bad"] == 0 and rec["overruns"] == 0 and rec["resets"] == 0
+    # the run: the law in float32 on the chip against the float64 kernel in the same loop
+    assert rec["final_position_difference_m"] < 1e-3
+    assert abs(rec["final_position_error_m"] - rec["python_final_position_error_m"]) < 1e-3
+    assert rec["max_torque_diff_rel"] < 2e-4
+    # the chip's own figures hang together
+    assert 0 < rec["load_max"] < 1 and rec["step_us_max"] == pytest.approx(rec["step_cycles_max"] / 16, rel=1e-12)
+    assert rec["torque_delay_us_max"] < rec["step_us_max"]
+    assert 8192 > rec["sram_bytes"] == rec["sram_static_bytes"] + rec["stack_peak_bytes"] > rec["stack_peak_bytes"] > 0
+    assert 0 < rec["flash_bytes"] < 256 * 1024
+    # encoders: one count per period at most (2 pi / 2400 / 10 ms = 0.26 rad/s), plus the trapezoid's error
+    assert rec["encoder_speed_error_max_rad_s"] < 0.4
+    # telemetry to the ESP32: 10 Hz, three frames per sample
+    assert rec["i2c_transactions"] == 3 * (401 // 10) and rec["i2c_errors"] == 0
+    assert len(fig["data"]) >= 8
+
+
+def test_a_step_that_overruns_the_period_fails_the_run(mega_build):
+    cfg, spec = short("line_firmware_bhsmc", 0.2, control_dt_s=0.002, plant_dt_s=0.001)
+    with pytest.raises(PilError, match="period 0: the control step took .* over the period of 2 ms"):
+        pil_record(cfg, spec, mega_build.elf.parent.parent)
+
+
+def test_the_i2c_telemetry_decodes_with_the_esp32_codec(mega_build):
+    from firmware.common import i2c_frame as F
+    from pil.chip import SimulatedMega
+    from pil.loop import run_in_loop
+
+    _cfg, spec = short("sine_firmware_bhsmc", 1.0)
+    spec = dataclasses.replace(spec, record_every=1)
+    with SimulatedMega(mega_build.elf, mega_build.runner) as chip:
+        run = run_in_loop(spec, chip)
+    frames = [F.decode(b) for b in run.i2c_frames]
+    motion = [f for f in frames if f.kind == F.KIND_MOTION]
+    errors = [f for f in frames if f.kind == F.KIND_ERRORS]
+    assert len(motion) == len(errors) == 10
+    steps = []
+    for m, e in zip(motion, errors, strict=True):
+        assert m.seq == e.seq and m.t_ms == e.t_ms
+        # the step the sample was taken at: its v, omega and position errors, to float32
+        got = np.array([m.values[0], m.values[2], e.values[0], e.values[1]])
+        want = np.column_stack([run.state[:, 3], run.state[:, 4], run.state[:, 0] - run.reference[:, 0],
+                                run.state[:, 1] - run.reference[:, 1]])
+        k = int(np.argmin(np.max(np.abs(want - got), axis=1)))
+        assert np.max(np.abs(want[k] - got)) < 1e-5
+        assert m.values[1] == pytest.approx(math.hypot(run.reference[k, 3], run.reference[k, 4]), abs=1e-5)
+        steps.append(k)
+    assert np.all(np.diff(steps) == 10)  # 10 Hz at 100 Hz control
+    assert np.all(np.diff([m.t_ms for m in motion]) == 100)
+
+
+def test_cli_writes_pil_json_and_figure(tmp_path, mega_build):
+    src = (SCENARIOS / "line_firmware_bhsmc.yaml").read_text().replace("duration_s: 20.0", "duration_s: 1.0")
+    scen = tmp_path / "line.yaml"
+    scen.write_text(src)
+    out = tmp_path / "out"
+    res = subprocess.run([sys.executable, "-m", "abhsmc", "firmware", "pil", str(scen), "--out", str(out), "--quiet",
+                          "--build-dir", str(mega_build.elf.parent.parent)], capture_output=True, text=True,
+                         timeout=600, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert res.returncode == 0, res.stderr
+    rec = json.loads((out / "pil.json").read_text())
+    assert set(REQUIRED) <= set(rec) and rec["controller"] == "bhsmc" and math.isfinite(rec["load_max"])
+    assert (out / "pil.html").stat().st_size > 1000
+    assert "wrote" in res.stdout
+
+
+def test_cli_names_a_missing_toolchain_with_its_install_line(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "abhsmc", "firmware", "build", "--build-dir", str(tmp_path)],
+                         capture_output=True, text=True, timeout=120, cwd=REPO,
+                         env={"PYTHONPATH": str(REPO), "PATH": str(tmp_path), "HOME": str(tmp_path)})
+    assert res.returncode == 1
+    assert "the AVR C compiler avr-gcc is missing: sudo apt-get install gcc-avr avr-libc binutils-avr" in res.stderr
+    assert "Traceback" not in res.stderr
