@@ -80,6 +80,8 @@ class SimulatedMega:
                 raise ChipError(f"the {what} {p} does not exist; build it with `abhsmc firmware build`")
         #: every control step seen on the step pin since the start: (rise, fall) cycles
         self.pulses: list[tuple[int, int]] = []
+        #: the cycles at which the step pin rose (a step started), since the start
+        self.rises: list[int] = []
         self._p = subprocess.Popen([str(runner), str(elf), str(self.f_cpu_hz)], stdin=subprocess.PIPE,
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1)
 
@@ -137,6 +139,8 @@ class SimulatedMega:
                 ev.blocks.append(bytes.fromhex(rest))
             elif tag == "I":
                 ev.i2c.append(bytes.fromhex(rest))
+            elif tag == "R":
+                self.rises.append(int(rest))
             elif tag == "P":
                 a, b = rest.split()
                 ev.pulses.append((int(a), int(b)))

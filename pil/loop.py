@@ -128,7 +128,6 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
     start_cycle = ev.cycle
     angle = np.zeros(2)  # wheel angles [rad] since the start
     wheel_prev = np.zeros(2)
-    tick0 = None  # cycle of the first step's tick (its rise on the step pin)
     P = spec.control_dt_s
     P_cyc = int(round(P * chip.f_cpu_hz))
     n_ctrl = spec.n_ctrl
@@ -162,16 +161,19 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
         if k > 0:
             angle += 0.5 * P * (wheel_prev + wheel_k)  # trapezoid over the period [rad]
         wheel_prev = wheel_k
-        if tick0 is not None:
-            chip.encoders_to(tick0 + k * P_cyc, *(angle * COUNTS_PER_REV / (2 * math.pi)))
+        # the tick that serves this frame: one period after the last step started (the one just answered)
+        chip.encoders_to(chip.rises[-1] + P_cyc, *(angle * COUNTS_PER_REV / (2 * math.pi)))
         ev = chip.run_frames(1, max_cycles=3 * P_cyc)
         outs = [m for _, m in ev.messages() if isinstance(m, L.Output)]
         i2c.extend(ev.i2c)
         if not outs:
-            raise PilError(f"period {k}: the chip sent no torques within {3 * P:g} s ({ev.result})")
+            last = (f"; the step before took {delay_cyc[k - 1] / chip.f_cpu_hz * 1e3:.2f} ms to its torques" if k else "")
+            raise PilError(f"period {k}: the chip sent no torques within {3 * P:g} s{last}; the wheels turn at "
+                           f"{np.max(np.abs(wheel_k)):.3g} rad/s ({np.sum(np.abs(wheel_k)) * COUNTS_PER_REV / (2 * math.pi):.4g} "
+                           "encoder interrupts per second), the position error is "
+                           f"{math.hypot(x[0] - rk[0], x[1] - rk[1]):.3g} m: a loop that diverges with the computing "
+                           "delay loads the chip with encoder interrupts until its steps miss their period")
         o = outs[-1]
-        if tick0 is None:
-            tick0 = chip.pulses[-1][0] if chip.pulses else ev.cycle
         if o.status & (L.ST_OVERRUN | L.ST_BRAKE | L.ST_TIMEOUT) or o.step_cycles >= P_cyc:
             raise PilError(f"period {k}: the control step took {o.step_cycles} cycles "
                            f"({o.step_cycles / chip.f_cpu_hz * 1e3:.3f} ms), over the period of {P * 1e3:g} ms "

@@ -8,17 +8,20 @@
  *
  *   W <hex>                       bytes for the chip's UART0 receiver (sent as simavr's XON allows)
  *   E <right rad/s> <left rad/s> <counts/rev>   wheel speeds seen by the encoders
- *   A <cycle> <right counts> <left counts>      encoder positions to reach at that cycle (then hold the rate)
+ *   A <cycle> <right counts> <left counts>      encoder positions to reach at that cycle, at a steady
+ *                                 rate (then they stay there until the next command)
  *   F <frames> <max cycles>       run until that many UART blocks came out (or the cycles ran out)
  *   C <cycles>                    run for that many cycles
  *   R <frames> <bytes/s> <seed> <max cycles>   as F, while feeding random bytes at that rate, as fast
  *                                 as the chip's receiver takes them at most (a flood at full baud)
+ *   S                             print "S <pc> <sp> <state>" (where the chip is; for debugging)
  *   Q                             quit
  *
  * After F, C and R the runner writes the events of the run, one per line, then a last line:
  *
  *   U <hex>                       a block the chip sent on UART0 (between 0x00 delimiters)
  *   I <hex>                       an I2C write transaction to the slave address
+ *   R <cycle>                     a control step starts (the step pin rises)
  *   P <rise cycle> <fall cycle>   a control step (the step pin's pulse)
  *   D <cycle> <ok|timeout|crashed|done> <uart bytes in> <queue>   end of the command
  */
@@ -61,6 +64,9 @@ static avr_cycle_count_t pin_rise;
 /* encoders */
 static double enc_pos[2];   /* counts (fractional) [right, left] */
 static double enc_rate[2];  /* counts per cycle */
+static double enc_target[2]; /* counts to stop at (an A command), reached at enc_until */
+static avr_cycle_count_t enc_until;
+static int enc_has_target;
 static long enc_shown[2];
 static avr_irq_t *enc_pins[2][2];
 
@@ -118,8 +124,10 @@ static void push_byte(uint8_t b)
 static void step_pin_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq; (void)param;
-    if (value)
+    if (value) {
         pin_rise = avr->cycle;
+        printf("R %" PRIu64 "\n", (uint64_t)pin_rise);
+    }
     else if (pin_rise)
         printf("P %" PRIu64 " %" PRIu64 "\n", (uint64_t)pin_rise, (uint64_t)avr->cycle);
 }
@@ -160,9 +168,14 @@ static const uint8_t GRAY[4] = {0, 1, 3, 2}; /* AB (A = bit 0) of count mod 4: t
 
 static avr_cycle_count_t enc_tick(struct avr_t *a, avr_cycle_count_t when, void *param)
 {
-    (void)a; (void)param;
+    (void)param;
+    int stop = enc_has_target && a->cycle >= enc_until;
     for (int w = 0; w < 2; w++) {
         enc_pos[w] += enc_rate[w] * ENC_TICK_CYCLES;
+        if (stop) {
+            enc_pos[w] = enc_target[w]; /* there: wait for the next command */
+            enc_rate[w] = 0.0;
+        }
         long c = (long)floor(enc_pos[w]);
         if (c != enc_shown[w]) {
             /* one quadrature step per tick at most (12.5 us; 40,000 counts/s) */
@@ -288,6 +301,7 @@ int main(int argc, char **argv)
         case 'E': {
             double wr, wl, cpr;
             if (sscanf(line + 1, "%lf %lf %lf", &wr, &wl, &cpr) == 3) {
+                enc_has_target = 0;
                 enc_rate[0] = wr * cpr / (2.0 * M_PI) / avr->frequency;
                 enc_rate[1] = wl * cpr / (2.0 * M_PI) / avr->frequency;
             }
@@ -296,10 +310,18 @@ int main(int argc, char **argv)
         case 'A': {
             unsigned long long at;
             double pr, pl;
-            if (sscanf(line + 1, "%llu %lf %lf", &at, &pr, &pl) == 3 && at > avr->cycle) {
+            if (sscanf(line + 1, "%llu %lf %lf", &at, &pr, &pl) == 3 && at > avr->cycle + ENC_TICK_CYCLES) {
                 double span = (double)(at - avr->cycle);
-                enc_rate[0] = (pr - enc_pos[0]) / span;
-                enc_rate[1] = (pl - enc_pos[1]) / span;
+                enc_target[0] = pr;
+                enc_target[1] = pl;
+                enc_until = at;
+                enc_has_target = 1;
+                for (int w = 0; w < 2; w++) {
+                    double rate = ((w ? pl : pr) - enc_pos[w]) / span;
+                    /* the emitter moves one count per tick at most: a faster rate would only run away */
+                    double top = 1.0 / ENC_TICK_CYCLES;
+                    enc_rate[w] = rate > top ? top : (rate < -top ? -top : rate);
+                }
             }
             continue;
         }
@@ -325,6 +347,10 @@ int main(int argc, char **argv)
         case 'Q':
             fflush(stdout);
             return 0;
+        case 'S': /* where the chip is: program counter (byte address), stack pointer, state */
+            printf("S %x %x %d %g %g %g %g %ld %ld\n", (unsigned)avr->pc, (unsigned)(avr->data[0x5d] | (avr->data[0x5e] << 8)), avr->state, enc_rate[0] * avr->frequency, enc_rate[1] * avr->frequency, enc_pos[0], enc_pos[1], enc_shown[0], enc_shown[1]);
+            fflush(stdout);
+            continue;
         default:
             break;
         }
