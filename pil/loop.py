@@ -156,13 +156,15 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
         msg = L.State(t_ms=int(round(k * P * 1e3)) & 0xFFFFFFFF, xm=_f32(xm), ref=_f32(rk), v_r=v_r, w_r=float(rk[5]),
                       goal=_f32(rk[:2]))
         chip.send(msg, k & 0xFF)
-        # the encoders: from here they move so that they read the plant's wheel angles at the tick
+        # the encoders follow the plant's wheels at its rates: from here they aim at the wheel angle one
+        # period after the coming tick (the angle at the tick plus a period at today's speed), so they
+        # pass the tick close to the plant's angle with edges at the wheels' own rate (no bursts)
         wheel_k = np.array([(x[3] + L_half * x[4]) / r, (x[3] - L_half * x[4]) / r])
         if k > 0:
             angle += 0.5 * P * (wheel_prev + wheel_k)  # trapezoid over the period [rad]
         wheel_prev = wheel_k
-        # the tick that serves this frame: one period after the last step started (the one just answered)
-        chip.encoders_to(chip.rises[-1] + P_cyc, *(angle * COUNTS_PER_REV / (2 * math.pi)))
+        tick_k = chip.rises[-1] + P_cyc  # the tick that serves this frame: a period after the last step began
+        chip.encoders_to(tick_k + P_cyc, *((angle + P * wheel_k) * COUNTS_PER_REV / (2 * math.pi)))
         ev = chip.run_frames(1, max_cycles=3 * P_cyc)
         outs = [m for _, m in ev.messages() if isinstance(m, L.Output)]
         i2c.extend(ev.i2c)

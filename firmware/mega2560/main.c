@@ -83,7 +83,6 @@ ISR(USART0_RX_vect)
 {
     uint8_t st = UCSR0A; /* framing error or data overrun: the flags belong to the byte in UDR0 */
     uint8_t b = UDR0;
-    (void)UCSR0A;        /* (read again: simavr signals XON to its sender on a read with its FIFO empty) */
     uint8_t n = rx_n;
     if (st & ((1 << FE0) | (1 << DOR0)))
         rx_over = 1; /* a byte is lost or broken: the block is counted and dropped at its delimiter */

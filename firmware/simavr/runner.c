@@ -6,10 +6,11 @@
  * four encoder inputs from wheel speeds the host gives, and times each control step on the step pin
  * (PB7, high while a step runs).  Commands, one per line on stdin:
  *
- *   W <hex>                       bytes for the chip's UART0 receiver (sent as simavr's XON allows)
+ *   W <hex>                       bytes for the chip's UART0 receiver (after simavr's first XON, one per
+ *                                 byte time of the line)
  *   E <right rad/s> <left rad/s> <counts/rev>   wheel speeds seen by the encoders
  *   A <cycle> <right counts> <left counts>      encoder positions to reach at that cycle, at a steady
- *                                 rate (then they stay there until the next command)
+ *                                 rate (kept after it, as a wheel turns on, until the next command)
  *   F <frames> <max cycles>       run until that many UART blocks came out (or the cycles ran out)
  *   C <cycles>                    run for that many cycles
  *   R <frames> <bytes/s> <seed> <max cycles>   as F, while feeding random bytes at that rate, as fast
@@ -48,6 +49,11 @@ static avr_t *avr;
 static uint8_t inq[QMAX];
 static size_t inq_head, inq_tail;
 static int xon; /* the chip raises XON once its receiver is on: bytes sent before are lost */
+static int xon_seen;
+/* after the first XON, bytes go in one per byte time of the line: a sender that fills libsimavr 1.6's
+ * 64-byte FIFO and waits for XON again was measured waiting 100,000 cycles (a control period) for it */
+#define BYTE_US 11.0 /* libsimavr's byte time at 1 Mbaud (it counts 11 bits) */
+static avr_cycle_count_t byte_cycles;
 static avr_irq_t *uart_in;
 static uint64_t uart_bytes_in;
 
@@ -64,9 +70,6 @@ static avr_cycle_count_t pin_rise;
 /* encoders */
 static double enc_pos[2];   /* counts (fractional) [right, left] */
 static double enc_rate[2];  /* counts per cycle */
-static double enc_target[2]; /* counts to stop at (an A command), reached at enc_until */
-static avr_cycle_count_t enc_until;
-static int enc_has_target;
 static long enc_shown[2];
 static avr_irq_t *enc_pins[2][2];
 
@@ -99,17 +102,19 @@ static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param)
     }
 }
 
-static void xon_hook(struct avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; xon = 1; }
+static void xon_hook(struct avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; xon = 1; xon_seen = 1; }
 static void xoff_hook(struct avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; xon = 0; }
 
-static void feed_uart(void)
+static avr_cycle_count_t feed_tick(struct avr_t *a, avr_cycle_count_t when, void *param)
 {
-    while (xon && inq_head != inq_tail) {
+    (void)a; (void)param;
+    if (xon_seen && inq_head != inq_tail) {
         uint8_t b = inq[inq_tail];
         inq_tail = (inq_tail + 1) % QMAX;
         uart_bytes_in++;
         avr_raise_irq(uart_in, b);
     }
+    return when + byte_cycles;
 }
 
 static void push_byte(uint8_t b)
@@ -169,13 +174,9 @@ static const uint8_t GRAY[4] = {0, 1, 3, 2}; /* AB (A = bit 0) of count mod 4: t
 static avr_cycle_count_t enc_tick(struct avr_t *a, avr_cycle_count_t when, void *param)
 {
     (void)param;
-    int stop = enc_has_target && a->cycle >= enc_until;
+    (void)a;
     for (int w = 0; w < 2; w++) {
         enc_pos[w] += enc_rate[w] * ENC_TICK_CYCLES;
-        if (stop) {
-            enc_pos[w] = enc_target[w]; /* there: wait for the next command */
-            enc_rate[w] = 0.0;
-        }
         long c = (long)floor(enc_pos[w]);
         if (c != enc_shown[w]) {
             /* one quadrature step per tick at most (12.5 us; 40,000 counts/s) */
@@ -214,7 +215,6 @@ static const char *run_until(unsigned frames, uint64_t max_cycles)
     while (avr->cycle < end) {
         if (frames && blocks_out - start >= frames)
             return "ok";
-        feed_uart();
         int st = avr_run(avr);
         if (st == cpu_Crashed)
             return "crashed";
@@ -285,6 +285,8 @@ int main(int argc, char **argv)
             avr_raise_irq(enc_pins[w][k], 0);
     avr_cycle_timer_register(avr, ENC_TICK_CYCLES, enc_tick, NULL);
     avr_cycle_timer_register(avr, 100, flood_tick, NULL);
+    byte_cycles = (avr_cycle_count_t)(BYTE_US * 1e-6 * avr->frequency + 0.5);
+    avr_cycle_timer_register(avr, byte_cycles, feed_tick, NULL);
 
     static char line[1 << 16];
     setvbuf(stdout, NULL, _IOFBF, 1 << 16);
@@ -301,7 +303,6 @@ int main(int argc, char **argv)
         case 'E': {
             double wr, wl, cpr;
             if (sscanf(line + 1, "%lf %lf %lf", &wr, &wl, &cpr) == 3) {
-                enc_has_target = 0;
                 enc_rate[0] = wr * cpr / (2.0 * M_PI) / avr->frequency;
                 enc_rate[1] = wl * cpr / (2.0 * M_PI) / avr->frequency;
             }
@@ -312,10 +313,6 @@ int main(int argc, char **argv)
             double pr, pl;
             if (sscanf(line + 1, "%llu %lf %lf", &at, &pr, &pl) == 3 && at > avr->cycle + ENC_TICK_CYCLES) {
                 double span = (double)(at - avr->cycle);
-                enc_target[0] = pr;
-                enc_target[1] = pl;
-                enc_until = at;
-                enc_has_target = 1;
                 for (int w = 0; w < 2; w++) {
                     double rate = ((w ? pl : pr) - enc_pos[w]) / span;
                     /* the emitter moves one count per tick at most: a faster rate would only run away */

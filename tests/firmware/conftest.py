@@ -1,4 +1,4 @@
-"""The firmware and the simavr runner, built once per test session (the Debian packages of
+"""The firmware and the simavr runner, built once per test run (the Debian packages of
 ``pil.build.APT_PACKAGES`` must be installed; the README's test command installs them)."""
 
 from __future__ import annotations
