@@ -29,9 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pil.build import DEFAULT_BUILD_DIR, DEFAULT_NEURONS, BuildError
 
-    build_dir = args.build_dir or DEFAULT_BUILD_DIR
-    if args.firmware_command is None:
+    if getattr(args, "firmware_command", None) is None:
         raise UserError("say what to do: abhsmc firmware build, or abhsmc firmware pil SCENARIO.yaml --out DIR")
+    build_dir = args.build_dir or DEFAULT_BUILD_DIR
     if args.firmware_command == "build":
         from pil.build import build
 

@@ -109,3 +109,10 @@ def test_cli_names_a_missing_toolchain_with_its_install_line(tmp_path):
     assert res.returncode == 1
     assert "the AVR C compiler avr-gcc is missing: sudo apt-get install gcc-avr avr-libc binutils-avr" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_cli_without_an_action_says_what_to_do():
+    res = subprocess.run([sys.executable, "-m", "abhsmc", "firmware"], capture_output=True, text=True, timeout=120,
+                         cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert res.returncode == 2 and "abhsmc firmware build, or abhsmc firmware pil SCENARIO.yaml --out DIR" in res.stderr
+    assert "Traceback" not in res.stderr
