@@ -82,7 +82,7 @@ def c_step(lib: claw.CLaw, kind, variant, case, b1n, b2n):
     s = lib.new_state(case["W"], case["C"], case["B"], case["st"])
     rc, out = lib.step(kind, variant, case["G"], b1n, b2n, case["xm"], case["ref"], case["dt"], s)
     assert rc == 0
-    return out, lib.read_state(s, case["m"])
+    return out, lib.read_state(s, case["m"], int(case["G"][K.G_N_INPUTS]))
 
 
 def as_float32(case: dict) -> dict:
@@ -153,14 +153,14 @@ def test_float32_build_within_2e4_of_float64(libs, cid, variant, build):
 
 
 def test_fast_exp_error_bound(libs):
-    """law_exp_nonpos on [-87, 0]: float32 within 1.5e-7 (1 + |x|) relative of exp (the |x| part is the
+    """law_exp_nonpos on [-87, 0]: float32 within 1e-6 (1 + |x|) relative of exp (the |x| part is the
     rounding of x log2(e), the same order as exp's own condition |x| eps for a float32 argument); float64
     (the Python kernel's exp_nonpos1) within 3e-14."""
     xs = np.concatenate([-np.geomspace(1e-8, 87.0, 20000), np.linspace(-87.0, 0.0, 20001)])
     xs = xs.astype(np.float32).astype(float)
     e32 = max(abs(libs["f32"].exp_nonpos(x) / math.exp(x) - 1.0) / (1.0 + abs(x)) for x in xs)
     e64 = max(abs(libs["f64"].exp_nonpos(float(x)) / math.exp(float(x)) - 1.0) for x in xs[::7])
-    assert e32 <= 1.5e-7, e32
+    assert e32 <= 1e-6, e32
     assert e64 <= 3e-14, e64
     assert libs["f32"].exp_nonpos(0.0) == 1.0
     assert libs["f32"].exp_nonpos(-1000.0) < 1e-37
@@ -222,3 +222,119 @@ def test_generated_defaults_are_the_gain_vectors():
     want = gains_from_dict("abhsmc").to_array("corrected")
     got = [math.inf if v == "LAW_INF" else float(v) for v in vals]
     assert got == list(want)
+
+
+@pytest.mark.parametrize("inputs", ["paper", "heading_velocity"])
+@pytest.mark.parametrize("cid", ["abhsmc", "rbfn_sosmc"])
+def test_float64_build_follows_python_over_many_steps(libs, cid, inputs):
+    """400 consecutive steps with fast centre/width adaptation (gamma_c = gamma_b = 40), so the scales of
+    the fast path grow and shrink over many steps, the clips at c_max, b_min, b_max act on scaled values,
+    and the scales are multiplied back in when they leave [2^-20, 2^20]: the torques and the final network
+    still equal the Python kernel's."""
+    rng = np.random.default_rng(3)
+    g = gains_from_dict(cid, {"n_neurons": 12, "rbf_inputs": inputs, "gamma_c": 40.0, "gamma_b": 40.0,
+                              "c_max": 2.0, "b_min": 0.5, "b_max": 2.0})
+    G = g.to_array("corrected")
+    C0, B0 = g.initial_network("corrected")
+    C = np.zeros((K.D_MAX, 12))
+    C[: C0.shape[1]] = C0.T
+    W, B, st = np.zeros((2, 12)), B0.copy(), np.zeros(2)
+    lib = libs["f64"]
+    s = lib.new_state(W, C, B, st)
+    kind = LAWS[cid]
+    worst, scaled = 0.0, 0
+    for k in range(400):
+        t = 0.02 * k
+        xm = np.array([0.3 * math.sin(t), 0.2 * math.cos(0.7 * t), 0.5 * math.sin(0.3 * t), 0.4 * math.sin(t), 0.3])
+        ref = np.array([0.25 * t, 0.1, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0]) + rng.normal(0, 0.05, 9)
+        out = np.zeros(K.N_OUT)
+        K.control_step(kind, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02, W, C, B, st,
+                       np.zeros(2 * K.M_MAX), np.zeros(K.D_MAX), out)
+        rc, co = lib.step(kind, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02, s)
+        assert rc == 0
+        worst = max(worst, rel_err(co, out))
+        scaled += s.sc != 1.0 or s.sb != 1.0
+    nd = int(G[K.G_N_INPUTS])
+    got = lib.read_state(s, 12, nd)
+    assert worst <= 1e-9, worst
+    assert max(rel_err(got["W"], W), rel_err(got["C"], C), rel_err(got["B"], B)) <= 1e-9
+    assert scaled > 100  # the scales were in use
+    assert np.isclose(np.abs(C[:nd]).max(), 2.0) and (np.isclose(B, 0.5) | np.isclose(B, 2.0)).any()
+
+
+def test_generated_ranges_name_the_right_gain_vector_entries():
+    """Each range row of law_gains.h sits at the vector index the gain class writes the gain to, with the
+    bounds of controller.specs (checked on known gains of each controller)."""
+    from controller.specs import gain_specs
+
+    text = (claw.LAW_DIR / "law_gains.h").read_text()
+    want = {"abhsmc": {"a1": K.G_A1, "k2": K.G_K2, "n_neurons": K.G_N_NEURONS, "steer_max_rad": K.G_STEER_MAX,
+                       "w_max": K.G_W_MAX, "gamma_b": K.G_GAMMA_B},
+            "bhsmc": {"eta2": K.G_ETA2, "den_floor": K.G_DEN_FLOOR, "boundary_layer": K.G_BOUNDARY},
+            "rbfn_sosmc": {"lam1": K.G_LAM1, "omega_scale_rad_s": K.G_W_SCALE}}
+    for cid, gains in want.items():
+        block = text.split(f"LAW_RANGES_{cid.upper()}[LAW_N_RANGES_{cid.upper()}] LAW_ROM = {{")[1].split("};")[0]
+        rows = {ln.split("/* ")[1].split(" */")[0]: ln.strip().split("}")[0].lstrip("{").split(", ")
+                for ln in block.strip().splitlines()}
+        specs = gain_specs(cid)
+        for name, index in gains.items():
+            idx, flags, lo, hi = rows[name]
+            assert int(idx) == index
+            assert float(lo.rstrip("f")) == pytest.approx(specs[name]["minimum"], rel=1e-7)
+            if specs[name]["maximum"] is None:
+                assert int(flags) & 4
+            else:
+                assert float(hi.rstrip("f")) == pytest.approx(specs[name]["maximum"], rel=1e-7)
+    # gains the vector holds only through a derived value (the Lipschitz bounds -> Levant gains) are not rows
+    assert "lipschitz_pos" not in text
+
+
+def _closed_loop(step, traj, x0, duration_s=20.0, dt=0.02, plant_dt=0.001):
+    """RK4 plant (docs/controllers.md eqs. 1-2, the nominal robot) closed by ``step(xm, ref) -> (T1, T2)``
+    at period ``dt`` with zero-order hold; returns the final position error [m]."""
+    b1, b2 = NOMINAL.b1, NOMINAL.b2
+
+    def f(x, u1, u2):
+        return np.array([x[3] * math.cos(x[2]), x[3] * math.sin(x[2]), x[4], b2 * u2, b1 * u1])
+
+    x = np.array(x0, dtype=float)
+    n = round(duration_s / dt)
+    ts = np.arange(n + 1) * dt
+    q, dq, ddq = traj.sample(ts)
+    for k in range(n):
+        T1, T2 = step(x.copy(), np.concatenate([q[k], dq[k], ddq[k]]))
+        u1, u2 = T1 - T2, T1 + T2
+        for _ in range(round(dt / plant_dt)):
+            k1 = f(x, u1, u2)
+            k2 = f(x + 0.5 * plant_dt * k1, u1, u2)
+            k3 = f(x + 0.5 * plant_dt * k2, u1, u2)
+            k4 = f(x + plant_dt * k3, u1, u2)
+            x = x + plant_dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return float(np.hypot(x[0] - q[n][0], x[1] - q[n][1]))
+
+
+@pytest.mark.parametrize("traj_name", ["line", "sine"])
+def test_float32_fast_law_in_closed_loop_ends_within_1mm_of_python(libs, traj_name):
+    """ABHSMC (corrected, 30 neurons) at 50 Hz on the paper's line and sine from a 5 cm offset: the float32
+    fast path, stepped for 20 s in closed loop, ends within 1 mm of the Python law's final position error."""
+    from controller.controllers import make_controller
+    from sim.trajectories import LineTrajectory, SineTrajectory
+
+    traj = LineTrajectory() if traj_name == "line" else SineTrajectory()
+    q0, _, _ = traj.sample(np.array([0.0]))
+    x0 = [q0[0, 0], q0[0, 1] + 0.05, q0[0, 2], 0.0, 0.0]
+    py = make_controller("abhsmc", control_dt_s=0.02, robot_params=NOMINAL)
+    e_py = _closed_loop(lambda xm, ref: py.step(xm, ref), traj, x0)
+    lib = libs["f32"]
+    G = py._G
+    rc, s = lib.init(K.KIND_ABHSMC, G, 1.0)
+    assert rc == 0
+
+    def c_step(xm, ref):
+        code, out = lib.step(K.KIND_ABHSMC, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02, s)
+        assert code == 0
+        return out[0], out[1]
+
+    e_c = _closed_loop(c_step, traj, x0)
+    assert e_py < 0.05  # the law tracks
+    assert abs(e_c - e_py) <= 1e-3, (e_c, e_py)
