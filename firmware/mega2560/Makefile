@@ -7,7 +7,7 @@ NEURONS ?= 30
 BUILD ?= build
 CC = avr-gcc
 OBJCOPY = avr-objcopy
-CFLAGS = -std=gnu99 -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -Wall -Wextra \
+CFLAGS = -std=gnu99 -mmcu=$(MCU) -DF_CPU=$(F_CPU) -O2 -Wall -Wextra \
          -ffunction-sections -fdata-sections -DLAW_FLOAT32 -DLAW_M_CAP=$(NEURONS) -I../law -I../common
 LDFLAGS = -mmcu=$(MCU) -Wl,--gc-sections -lm
 SRC = main.c link.c ../law/law.c
