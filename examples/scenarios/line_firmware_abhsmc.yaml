@@ -1,6 +1,8 @@
-# The paper's straight line q_r1 = [0.25 t, 0.25 t, pi/4] with ABHSMC (Table 2, the paper's 30 neurons) at the
+# The paper's straight line q_r1 = [0.25 t, 0.25 t, pi/4] with ABHSMC (Table 2, 10 RBF neurons) at the
 # Arduino Mega 2560's control period of 20 ms (50 Hz): the run of `abhsmc firmware pil`, whose law runs on
 # the simulated ATmega2560 (docs/firmware.md); `abhsmc run` gives the same scenario with the Python law.
+# The paper's 30 neurons put the torques 11-13 ms after each tick, a delay the 50 Hz loop does not keep
+# (docs/firmware.md, "In the loop"); 10 neurons take 6-7 ms.
 name: line_firmware_abhsmc
 trajectory:
   kind: line
@@ -11,6 +13,8 @@ initial_state:
 controller:
   id: abhsmc
   variant: corrected
+  gains:
+    n_neurons: 10
 plant:
   mode: paper
 simulation:
