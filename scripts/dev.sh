@@ -75,6 +75,11 @@ case "$cmd" in
   test)
     setup_venv dev
     setup_browser
+    if [ ! -x tools/typecheck/node_modules/.bin/tsc ]; then
+      echo "== installing the pinned typescript for the page's type check (tools/typecheck)"
+      command -v npm >/dev/null || DEBIAN_FRONTEND=noninteractive need_sudo apt-get install -y -qq npm >/dev/null
+      npm ci --prefix tools/typecheck --no-audit --no-fund >/dev/null
+    fi
     echo "== ruff"
     "$VENV/bin/ruff" check .
     echo "== pytest"
