@@ -1,3 +1,4 @@
+// @ts-check
 // REST calls to the service. Every route the page uses is listed here, in one place.
 
 const TOKEN_KEY = "abhsmc.controlToken";
@@ -82,7 +83,16 @@ function errorText(status, body) {
   return `HTTP ${status}`;
 }
 
+/**
+ * One call to the service; the parsed JSON reply, or an ApiError.
+ * @param {"GET" | "POST"} method
+ * @param {string} url
+ * @param {any} [body] sent as JSON
+ * @param {{auth?: boolean}} [opts] `auth`: a control call (the token goes with it)
+ * @returns {Promise<any>}
+ */
 async function request(method, url, body, { auth = false } = {}) {
+  /** @type {Record<string, string>} */
   const headers = {};
   if (body !== undefined) headers["Content-Type"] = "application/json";
   const token = getToken();
@@ -106,7 +116,13 @@ export function authMessage() {
 }
 
 /** Download a CSV export with the token in the Authorization header, saved from a Blob. */
+/**
+ * @param {string} url
+ * @param {string} filename
+ * @returns {Promise<{rows: number, bytes: number}>}
+ */
 async function downloadCsv(url, filename) {
+  /** @type {Record<string, string>} */
   const headers = {};
   const token = getToken();
   if (token) headers.Authorization = `Bearer ${token}`;

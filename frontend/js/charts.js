@@ -1,3 +1,4 @@
+// @ts-check
 // Live time-series panels drawn on <canvas>, straight from the rolling ring buffer.
 //
 // Why not Plotly for the live view: on the shared 2-core machine a single Plotly.react /
@@ -297,9 +298,10 @@ class Chart {
 export class LiveCharts {
   /**
    * @param {HTMLElement} container
-   * @param {object} stats shared stats (latency and draw time are recorded there)
+   * @param {{recordDraw: (ms: number) => void, recordLatency: (ms: number, n: number) => void} | null} [stats]
+   *   where the page's measurements go (latency and draw time), when they are asked for
    */
-  constructor(container, stats) {
+  constructor(container, stats = null) {
     this.container = container;
     this.stats = stats;
     this.charts = PANELS.map((p) => new Chart(container, p));
@@ -384,14 +386,14 @@ export class LiveCharts {
     }
     this.frames += 1;
     this.forced = false;
-    this.stats.recordDraw(performance.now() - t0);
+    if (this.stats) this.stats.recordDraw(performance.now() - t0);
     if (this.pendingSince !== null) {
       const since = this.pendingSince;
       const count = this.pendingCount;
       this.pendingSince = null;
       this.pendingCount = 0;
       // the next frame starts after the browser painted this one: count the latency up to there
-      requestAnimationFrame(() => this.stats.recordLatency(performance.now() - since, count));
+      if (this.stats) requestAnimationFrame(() => this.stats.recordLatency(performance.now() - since, count));
     }
   }
 }

@@ -1,3 +1,4 @@
+// @ts-check
 // Number formatting shared by the plots, the gains editor and the event list: values at a few
 // significant digits, no "-0.000", absurd magnitudes in exponent form.
 

@@ -1,6 +1,7 @@
+// @ts-check
 // Gains editor: the selected robot's current gains, the paper's Table 2 gains first and the rest
 // folded under "advanced"; each field says what the gain is, its unit, its safe range and the paper's
-// value. Values are shown rounded (the full value is in the field's tooltip and is what stays on the
+// value, all as the robot announces them with its gains (its GainSpec per gain). Values are shown rounded (the full value is in the field's tooltip and is what stays on the
 // robot unless the field is edited). A field that differs from the robot's value is marked; Apply
 // sends only those. Errors from the service (422 names the field, 409 carries the robot's reason)
 // are shown next to the field they concern.
@@ -21,98 +22,60 @@ const GROUPS = [
   { id: "st", title: "Super-twisting laws (RBFN-SOSMC reconstruction)", names: ["lipschitz_pos", "lipschitz_head"] },
 ];
 
-const POS = { min: 0, min_inclusive: false };
+/**
+ * A gain as the editor shows and checks it, read from the spec the robot announces.
+ * @typedef {{symbol?: string, unit?: string, description?: string, default?: any, paper?: any,
+ *   min?: number, max?: number, min_inclusive?: boolean, max_inclusive?: boolean, integer?: boolean,
+ *   options?: string[], fromRobot: boolean}} GainInfo
+ */
 
 /**
- * Built-in description of each gain (used where the robot's gains message carries no `spec`):
- * symbol, unit, what it does, the paper's value (`paper`) or our default (`default`), the range
- * the law's conditions allow.
+ * escape a string for a regular expression
+ * @param {string} s
  */
-export const GAIN_INFO = {
-  c1: { symbol: "c₁", unit: "1/s", paper: 50, ...POS, description: "slope of the sliding surface S₁ = c₁e₁ + e₂ (eq. 18)" },
-  c2: { symbol: "c₂", unit: "1/s", paper: 25, ...POS, description: "slope of the sliding surface s₂ = c₂e₃ + e₄ (eq. 19)" },
-  k2: { symbol: "k₂", unit: "1/s", paper: 25, ...POS, description: "proportional reaching gain of S₂ (eq. 25)" },
-  eta2: { symbol: "η₂", unit: "S₂/s", paper: 3.15, ...POS, description: "switching gain of the reaching law of S₂ (eq. 25)" },
-  lam1: { symbol: "λ₁", unit: "–", paper: 5.5, ...POS, description: "weight of S₁ in S₂ = λ₁S₁ + β₁s₂ (eq. 20)" },
-  beta1: { symbol: "β₁", unit: "–", paper: 0.5, ...POS, description: "weight of s₂ in S₂ = λ₁S₁ + β₁s₂ (eq. 20)" },
-  gamma1: { symbol: "γ₁", unit: "–", paper: 1.5, ...POS, description: "adaptation rate of the RBF output weights W₁ (eq. 43)" },
-  gamma2: { symbol: "γ₂", unit: "–", paper: 0.25, ...POS, description: "adaptation rate of the RBF output weights W₂ (eq. 43)" },
-  a1: { symbol: "a₁", unit: "1/s", paper: 1, ...POS, description: "backstepping heading-loop gain (eq. 11)" },
-  a2: { symbol: "a₂", unit: "1/s", paper: 10, ...POS, description: "backstepping heading-loop gain (eq. 11)" },
-  boundary_layer: { unit: "S₂", paper: 1, ...POS, description: "width φ of the saturation boundary layer sat(S₂/φ)" },
-  k_lat_per_m: { unit: "1/m", default: 6, ...POS,
-    description: "cross-track gain k of the heading reference θ_cmd = θ_r − sgn(v_r)(2 steer_max/π) atan(k e_lat)" },
-  steer_max_rad: { unit: "rad", default: Math.PI / 3, ...POS, max: 1.466, max_inclusive: false,
-    description: "largest heading correction; below 84° (1.466 rad), where the position-loop denominator vanishes" },
-  den_floor: { unit: "–", default: 0.1, ...POS, max: 0.5, max_inclusive: false,
-    description: "floor of the position-loop denominator, as a fraction of b₂√(λ₁² + β₁²)" },
-  gamma_c: { symbol: "γ_c", unit: "–", default: 0.25, ...POS, description: "adaptation rate of the RBF centres (eq. 43)" },
-  gamma_b: { symbol: "γ_b", unit: "–", default: 0.25, ...POS, description: "adaptation rate of the RBF widths (eq. 43)" },
-  n_neurons: { unit: "neurons", paper: 30, min: 1, min_inclusive: true, max: 64, max_inclusive: true, integer: true,
-    description: "hidden neurons of the RBF network" },
-  rbf_inputs: { unit: "", default: "auto", options: ["auto", "paper", "heading_velocity"],
-    description: "network inputs: paper = [x, y, θ, ẋ, ẏ, θ̇] (eq. 31); heading_velocity = [cos θ, sin θ, v, ω] scaled; auto = paper for the literal law, heading_velocity for the corrected one" },
-  width0: { unit: "–", default: 1, ...POS, description: "initial width b of every neuron (within [b_min, b_max])" },
-  w_max: { unit: "m/s²", default: 20, ...POS, description: "projection bound on the norm of each weight vector" },
-  c_max: { unit: "–", default: 10, ...POS, description: "projection bound on each centre coordinate" },
-  b_min: { unit: "–", default: 0.1, ...POS, description: "lower projection bound on the widths" },
-  b_max: { unit: "–", default: 10, ...POS, description: "upper projection bound on the widths" },
-  v_scale_m_s: { unit: "m/s", default: 1, ...POS, description: "scale of v in the heading_velocity inputs" },
-  omega_scale_rad_s: { unit: "rad/s", default: 1, ...POS, description: "scale of ω in the heading_velocity inputs" },
-  lipschitz_pos: { unit: "", ...POS,
-    description: "bound C on the derivative of the perturbation of S₂; super-twisting gains k₁ = 1.5√C, k₂ = 1.1C" },
-  lipschitz_head: { unit: "", ...POS,
-    description: "bound C on the derivative of the perturbation of the heading error z₂; gains as for S₂" },
-};
-
 function escapeRe(s) {
   return s.replace(/[.*+?^${}()|[\]\\]/g, "\\$&");
 }
 
 /**
- * One gain's specification in the page's own names. The service serves the robot's `GainSpec`
- * (`GET /api/robots/{id}/gains`, `specs`) in JSON-schema style: `minimum`/`maximum`, boolean
- * `exclusive_minimum`/`exclusive_maximum` (a number there is the bound itself, exclusive), `type`.
+ * One gain's spec in the editor's terms. The robot's `GainSpec` (served by `GET /api/robots/{id}/gains`
+ * as `specs`, or carried by a gains message) uses JSON Schema's names: `minimum` / `maximum`, inclusive
+ * unless the boolean `exclusive_minimum` / `exclusive_maximum` says otherwise (a number there is the bound
+ * itself, exclusive); `type`; `choices` for a string gain. Nothing is known of a gain without a spec.
+ * @param {import("./state.js").GainSpec | null | undefined} spec
+ * @returns {GainInfo}
  */
-export function specFields(given) {
-  const own = { ...given };
-  for (const [side, long] of [["min", "minimum"], ["max", "maximum"]]) {
-    const ex = given[`exclusive_${long}`];
+export function specInfo(spec) {
+  if (!spec || typeof spec !== "object") return { fromRobot: false };
+  /** @type {GainInfo} */
+  const info = { fromRobot: true };
+  if (typeof spec.symbol === "string" && spec.symbol) info.symbol = spec.symbol;
+  if (typeof spec.unit === "string" && spec.unit) info.unit = spec.unit;
+  if (typeof spec.description === "string" && spec.description) info.description = spec.description;
+  if (spec.default !== undefined && spec.default !== null) info.default = spec.default;
+  if (spec.paper !== undefined && spec.paper !== null) info.paper = spec.paper;
+  if (spec.type === "integer") info.integer = true;
+  if (Array.isArray(spec.choices)) info.options = spec.choices.map(String);
+  for (const [side, long] of /** @type {const} */ ([["min", "minimum"], ["max", "maximum"]])) {
+    const ex = spec[`exclusive_${long}`];
+    const bound = spec[long];
     if (typeof ex === "number") {
-      own[side] = ex;
-      own[`${side}_inclusive`] = false;
-    } else {
-      if (own[side] === undefined && typeof given[long] === "number") own[side] = given[long];
-      if (typeof ex === "boolean" && own[`${side}_inclusive`] === undefined) own[`${side}_inclusive`] = !ex;
+      info[side] = ex;
+      info[`${side}_inclusive`] = false;
+    } else if (typeof bound === "number") {
+      info[side] = bound;
+      info[`${side}_inclusive`] = ex !== true;
     }
   }
-  if (given.type === "integer" && own.integer === undefined) own.integer = true;
-  return own;
+  return info;
 }
 
-/** The robot's specification of a gain merged over the built-in one (the robot's wins). */
-function infoOf(name, spec) {
-  const given = spec && typeof spec === "object" && spec[name] && typeof spec[name] === "object" ? spec[name] : null;
-  const own = given ? specFields(given) : null;
-  const base = GAIN_INFO[name] || {};
-  if (!own) return { ...base, fromRobot: false };
-  const out = { ...base, fromRobot: true };
-  // the service's GainSpec (JSON-schema names) carries the controller's docstring as its description:
-  // where the page has its own line for the gain (symbols, equation numbers) that line is kept
-  const served = ["minimum", "maximum", "exclusive_minimum", "exclusive_maximum"].some((k) => k in given);
-  for (const k of ["unit", "description", "default", "min", "max", "paper", "options", "integer", "symbol"]) {
-    if (k === "description" && served && base.description) continue;
-    if (own[k] !== undefined && own[k] !== null) out[k] = own[k];
-  }
-  if (own.choices && !own.options) out.options = own.choices;
-  // inclusive flags: min_inclusive / max_inclusive, or JSON-schema style exclusive_min / exclusive_max
-  for (const side of ["min", "max"]) {
-    if (typeof own[`${side}_inclusive`] === "boolean") out[`${side}_inclusive`] = own[`${side}_inclusive`];
-    else if (typeof own[`${side}_exclusive`] === "boolean") out[`${side}_inclusive`] = !own[`${side}_exclusive`];
-    else if (typeof own[`exclusive_${side}`] === "boolean") out[`${side}_inclusive`] = !own[`exclusive_${side}`];
-    else if (own[side] !== undefined) out[`${side}_inclusive`] = true;
-  }
-  return out;
+/**
+ * @param {string} name
+ * @param {Record<string, import("./state.js").GainSpec> | null | undefined} specs the announced spec per gain
+ */
+function infoOf(name, specs) {
+  return specInfo(specs && typeof specs === "object" ? specs[name] : null);
 }
 
 /** "(0, 300]", "> 0", "1 … 64" */
@@ -177,10 +140,10 @@ export class GainsEditor {
     if (robotId !== null) this.robotId = robotId;
     this.titleEl.textContent = g.controller_id ? `(${g.controller_id})` : "";
     if (!sameSet) {
-      this._build(names, g.spec);
+      this._build(names, g.specs);
       force = true;
-    } else if (g.spec) {
-      for (const [name, f] of this.inputs) f.info = infoOf(name, g.spec);
+    } else if (g.specs) {
+      for (const name of names) this._refit(name, infoOf(name, g.specs));
     }
     for (const [name, f] of this.inputs) {
       const v = values[name];
@@ -243,6 +206,31 @@ export class GainsEditor {
     this.container.replaceChildren(frag);
   }
 
+  /**
+   * A field with the spec the robot now announces (it may arrive after the values): a choice becomes a
+   * list, the rest keeps its element and the text typed in it.
+   * @param {string} name
+   * @param {GainInfo} info
+   */
+  _refit(name, info) {
+    const f = this.inputs.get(name);
+    const wantSelect = Array.isArray(info.options);
+    if (wantSelect === (f.input.tagName === "SELECT")) {
+      f.info = info;
+      return;
+    }
+    const typed = this.isDirty(name) ? f.input.value : null;
+    const shown = f.shown;
+    const wrap = this._field(name, info);
+    f.wrap.replaceWith(wrap);
+    const g = this.inputs.get(name);
+    g.shown = shown;
+    if (typed !== null) {
+      if (wantSelect && ![...g.input.options].some((o) => o.value === typed)) g.input.append(new Option(typed, typed));
+      g.input.value = typed;
+    }
+  }
+
   _field(name, info) {
     const id = `gain-${name}`;
     const wrap = document.createElement("div");
@@ -250,10 +238,11 @@ export class GainsEditor {
     wrap.dataset.gain = name;
     const label = document.createElement("label");
     label.htmlFor = id;
-    label.textContent = info.symbol ? `${info.symbol} (${name}) ` : `${name} `;
+    const labelText = document.createElement("span");
+    labelText.className = "name";
     const unit = document.createElement("span");
     unit.className = "unit";
-    label.append(unit);
+    label.append(labelText, unit);
     let input;
     if (Array.isArray(info.options)) {
       input = document.createElement("select");
@@ -283,7 +272,7 @@ export class GainsEditor {
     input.addEventListener("input", onEdit);
     input.addEventListener("change", onEdit);
     wrap.append(label, input, help, err);
-    this.inputs.set(name, { input, err, wrap, help, unit, info, shown: "" });
+    this.inputs.set(name, { input, err, wrap, help, unit, labelText, info, shown: "" });
     return wrap;
   }
 
@@ -291,7 +280,9 @@ export class GainsEditor {
   _help(name) {
     const f = this.inputs.get(name);
     const info = f.info;
-    f.unit.textContent = info.unit && info.unit !== "–" ? `[${info.unit}]` : "";
+    const labelText = info.symbol ? `${info.symbol} (${name}) ` : `${name} `;
+    if (f.labelText.textContent !== labelText) f.labelText.textContent = labelText;
+    f.unit.textContent = info.unit ? `[${info.unit}]` : "";
     const parts = [];
     if (info.description) parts.push(info.description);
     const range = rangeText(info);

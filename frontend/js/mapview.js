@@ -1,3 +1,4 @@
+// @ts-check
 // Map panel: the occupancy grid (with inflation shading) is rendered ONCE into an offscreen
 // canvas; each animation frame only the overlays (paths, trajectories, scan, robot, goal,
 // obstacles) are redrawn on a second canvas stacked above it.

@@ -1,3 +1,4 @@
+// @ts-check
 // Okabe-Ito colour-blind-safe palette. The paper's semantics are kept (actual = red,
 // desired/reference = green, global path = blue) with CB-safe shades, and every pair that
 // must be told apart also differs in line style or marker.

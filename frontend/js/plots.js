@@ -1,3 +1,4 @@
+// @ts-check
 // The history view: the paper's monitor panels as ONE Plotly figure with five subplots (one Plotly
 // call draws them all), filled from the REST history. The live view is charts.js.
 import { fmtNum } from "./format.js";
@@ -6,6 +7,13 @@ import { alignZeros, robustRange } from "./scale.js";
 
 const T = "t_robot_s";
 
+/**
+ * One line of a panel: the telemetry field, its legend name and unit, its style; `y2` puts it on the
+ * panel's right-hand axis.
+ * @typedef {{field: string, name: string, unit: string, color: string, dash: string, width: number,
+ *   y2?: boolean}} Trace
+ */
+/** The panels, top to bottom. @type {{id: string, title: string, y: string, y2?: string, traces: Trace[]}[]} */
 export const PANELS = [
   {
     id: "v",
@@ -238,7 +246,7 @@ export class TimePlots {
 
   async _draw() {
     this.layout.datarevision += 1;
-    await window.Plotly.react(this.el, this.data, this.layout, CONFIG);
+    await Plotly.react(this.el, this.data, this.layout, CONFIG);
   }
 
   /**

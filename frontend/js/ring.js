@@ -1,3 +1,4 @@
+// @ts-check
 // Columnar ring buffer for telemetry: one Float64Array per field, fixed capacity,
 // so memory stays bounded however long the page runs.
 

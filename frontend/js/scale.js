@@ -1,3 +1,4 @@
+// @ts-check
 // Axis scales shared by the live panels (charts.js) and the history (plots.js): nice ticks, a y range
 // that one absurd value cannot flatten, and two axes whose zeros line up.
 

@@ -1,3 +1,4 @@
+// @ts-check
 // WebSocket connection to the service with automatic reconnect (exponential backoff + jitter).
 
 export class Connection {
