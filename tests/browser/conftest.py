@@ -25,6 +25,8 @@ ARTIFACTS = Path(__file__).resolve().parents[1] / "_artifacts"
 SPEED = 2.0
 #: websocket telemetry rate per robot for the page: the paper monitor's 50 Hz
 WS_HZ = 50
+#: the query that makes the page load its measurements and ``window.__abhsmc`` (frontend/js/hooks.js)
+HOOKS = "?hooks"
 
 
 def pytest_collection_modifyitems(items):
@@ -167,7 +169,7 @@ def dashboard(demo, browser):
     page = context.new_page()
     watch = PageWatch(page)
     t0 = time.monotonic()
-    page.goto(f"{demo.url}#token={demo.control_token}")
+    page.goto(f"{demo.url}{HOOKS}#token={demo.control_token}")
     page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
     page.load_s = time.monotonic() - t0
     yield page, watch

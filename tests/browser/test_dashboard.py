@@ -16,7 +16,7 @@ import time
 import pytest
 from support import wait_for
 
-from .conftest import ARTIFACTS, WS_HZ
+from .conftest import ARTIFACTS, HOOKS, WS_HZ
 
 ROBOT = "robot1"
 #: when the page's latency measurement started (set by the first test)
@@ -242,7 +242,7 @@ def test_valid_gain_change_is_reported_back_by_the_robot(dashboard):
     wait_until(page, lambda: "accepted" in page.inner_text("#gains-feedback"), 15, "Apply accepted")
     page.remove_listener("request", on_request)
     # only the field the user changed, for this robot and the controller shown
-    assert bodies == [{"url": f"{page.url.split('#')[0]}api/robots/{ROBOT}/gains",
+    assert bodies == [{"url": f"{page.url.split('#')[0].split('?')[0]}api/robots/{ROBOT}/gains",
                        "body": {"values": {"k2": new}, "controller_id": robot_state(page)["gains"]["controller_id"]}}]
     wait_until(page, lambda: robot_state(page)["gains"]["values"]["k2"] == new, 15,
                "the robot's gains message with the new k2")
@@ -637,7 +637,7 @@ def open_page(demo, browser, width: int, height: int, token: str | None = None, 
     context = browser.new_context(viewport={"width": width, "height": height}, has_touch=mobile, is_mobile=mobile)
     context.route(re.compile(r"^(?!https?://(127\.0\.0\.1|localhost)[:/]).*"), lambda route: route.abort())
     page = context.new_page()
-    page.goto(demo.url + (f"#token={token}" if token else ""))
+    page.goto(demo.url + HOOKS + (f"#token={token}" if token else ""))
     page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
     wait_until(page, lambda: js(page, "() => window.__abhsmc.app.robots.has('robot1')"), 30, "robot1")
     if select:
@@ -806,8 +806,17 @@ def test_gains_editor_follows_robot_and_controller_switches(dashboard):
     # (the range is the one the robot announces for its current gains: bounded above by the sampled law)
     help_c1 = wait_until(page, lambda: re.search(r"safe \(0, [0-9.]+\]", page.inner_text("#gain-c1-help")) and
                          page.inner_text("#gain-c1-help"), 10, "c1's announced range")
-    assert "S₁" in help_c1 and "paper 50" in help_c1, help_c1
-    assert "[1/s]" in page.inner_text('label[for="gain-c1"]')
+    # every word of it is the robot's: the description, unit, symbol and paper value it announces for c1
+    spec = js(page, "async () => (await (await fetch('/api/robots/robot1/gains')).json()).specs.c1")
+    assert spec["description"] and " ".join(help_c1.split()).startswith(" ".join(spec["description"].split())), \
+        (help_c1, spec)
+    if spec.get("paper") is not None:
+        assert "paper 50" in help_c1, help_c1
+    else:
+        assert "default 50" in help_c1, help_c1
+    label_c1 = page.inner_text('label[for="gain-c1"]')
+    assert f"[{spec['unit']}]" in label_c1 and "[1/s]" in label_c1, label_c1
+    assert label_c1.startswith(f"{spec['symbol']} (c1)" if spec.get("symbol") else "c1"), label_c1
     order = js(page, "() => [...document.querySelectorAll('.gains-group[data-group=\"paper\"] input')].map(i => i.name)")
     assert order == ["c1", "c2", "k2", "eta2", "lam1", "beta1", "gamma1", "gamma2"], order
     assert not page.is_visible("#gain-k_lat_per_m"), "the corrected law's gains are under 'advanced'"
@@ -828,24 +837,32 @@ def test_gains_editor_follows_robot_and_controller_switches(dashboard):
 
 
 def test_gain_spec_from_the_robot_is_shown_and_enforced(dashboard):
-    """A gains message that carries a spec per gain: its unit, description and range replace the
-    built-in ones; a value outside an exclusive bound is refused next to the field before sending."""
+    """A gains message that carries a GainSpec per gain: the field shows its symbol, unit, description,
+    paper value and range, a choice is a list; a value outside an exclusive bound is refused next to the
+    field before sending."""
     page, _ = dashboard
     js(page, """() => window.__abhsmc.receive({type: "gains", robot_id: "specbot", gains: {
         robot_id: "specbot", controller_id: "bhsmc",
-        values: {c1: 50.0, k2: 25.000000000000004, eta2: 3.15},
-        spec: {k2: {unit: "1/s", description: "reaching gain (from the robot)", default: 25, min: 0, max: 300,
-                    min_inclusive: false, max_inclusive: true},
-               eta2: {unit: "m/s", description: "switching gain", min: 0, max: 10, exclusive_min: true,
-                      exclusive_max: true}}}})""")
+        values: {c1: 50.0, k2: 25.000000000000004, eta2: 3.15, mode: "b"},
+        specs: {k2: {name: "k2", type: "number", unit: "1/s", description: "reaching gain (from the robot)",
+                     default: 25, minimum: 0, maximum: 300, exclusive_minimum: true, exclusive_maximum: false,
+                     paper: 25, symbol: "k₂"},
+                eta2: {name: "eta2", type: "number", unit: "m/s", description: "switching gain", default: 3,
+                       minimum: 0, maximum: 10, exclusive_minimum: true, exclusive_maximum: true},
+                mode: {name: "mode", type: "string", description: "a choice", default: "a",
+                       choices: ["a", "b", "c"]}}}})""")
     select_robot(page, "specbot")
     open_gains(page)
     wait_until(page, lambda: page.query_selector("#gain-k2") is not None, 5, "specbot's gains")
     assert page.input_value("#gain-k2") == "25", "shown rounded"
     assert "25.000000000000004" in page.get_attribute("#gain-k2", "title"), "full value kept"
     help_k2 = page.inner_text("#gain-k2-help")
-    assert "reaching gain (from the robot)" in help_k2 and "safe (0, 300]" in help_k2, help_k2
-    assert "safe (0, 10)" in page.inner_text("#gain-eta2-help")
+    assert help_k2 == "reaching gain (from the robot) · safe (0, 300] · paper 25", help_k2
+    assert page.inner_text('label[for="gain-k2"]').split() == ["k₂", "(k2)", "[1/s]"]
+    assert page.inner_text("#gain-eta2-help") == "switching gain · safe (0, 10) · default 3"
+    assert page.inner_text("#gain-c1-help") == "", "no spec announced for c1: nothing is made up"
+    options = js(page, "() => [...document.querySelectorAll('#gain-mode option')].map(o => o.value)")
+    assert options == ["a", "b", "c"] and page.input_value("#gain-mode") == "b", options
     page.fill("#gain-eta2", "10")
     page.click("#gains-form button[type=submit]")
     err = wait_until(page, lambda: page.inner_text("#gain-eta2-err"), 5, "the range error")
@@ -984,7 +1001,7 @@ def test_stored_events_of_two_runs_are_all_listed(demo, browser):
         status=200, content_type="application/json", body=json.dumps({"robot_id": ROBOT, "events": stored})))
     page = context.new_page()
     try:
-        page.goto(demo.url)
+        page.goto(demo.url + HOOKS)
         page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
         wait_until(page, lambda: js(page, "() => window.__abhsmc.app.selected") == ROBOT, 15, "robot1 shown")
 
