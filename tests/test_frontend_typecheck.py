@@ -1,8 +1,10 @@
 """Every module of the page (frontend/js) is type-checked: ``tsc --noEmit --checkJs`` over the JSDoc
-types, with the pinned typescript of tools/typecheck (``bash scripts/dev.sh test`` installs it)."""
+types (no implicit any), with the pinned typescript of tools/typecheck (``bash scripts/dev.sh test``
+installs it)."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 from pathlib import Path
@@ -10,6 +12,14 @@ from pathlib import Path
 import pytest
 
 NODE = shutil.which("node")
+
+
+def test_the_check_covers_the_page_and_wants_types(repo_root: Path):
+    """Every parameter typed (no implicit any), over every module of frontend/js."""
+    config = json.loads((repo_root / "tools" / "typecheck" / "tsconfig.json").read_text())
+    options = config["compilerOptions"]
+    assert options["checkJs"] and options["noEmit"] and options["noImplicitAny"], options
+    assert "../../frontend/js/**/*.js" in config["include"], config["include"]
 
 
 def test_every_page_module_asks_for_the_check(repo_root: Path):

@@ -11,6 +11,7 @@ export function getToken() {
   }
 }
 
+/** @param {string} token "" forgets it */
 export function setToken(token) {
   try {
     if (token) localStorage.setItem(TOKEN_KEY, token);
@@ -27,22 +28,29 @@ const enc = encodeURIComponent;
 // refuses that, so tokens stay out of logs and history): as a Bearer header on fetches (the CSV export
 // too, saved from a Blob) and as the first websocket message {"type": "auth", "token"}.
 
+/** A query string's parameters. @typedef {Record<string, string>} Query */
+
 export const routes = {
   robots: () => "/api/robots",
-  goal: (id) => `/api/robots/${enc(id)}/goal`,
-  gains: (id) => `/api/robots/${enc(id)}/gains`,
-  controller: (id) => `/api/robots/${enc(id)}/controller`,
-  cancel: (id) => `/api/robots/${enc(id)}/cancel`,
-  obstacle: (id) => `/api/robots/${enc(id)}/obstacles`,
-  telemetry: (id, q) => `/api/robots/${enc(id)}/telemetry?${new URLSearchParams(q)}`,
-  events: (id, q) => `/api/robots/${enc(id)}/events?${new URLSearchParams(q)}`,
-  runs: (id) => `/api/robots/${enc(id)}/runs`,
-  csv: (id, q) => `/api/robots/${enc(id)}/telemetry.csv?${new URLSearchParams(q)}`,
+  goal: (/** @type {string} */ id) => `/api/robots/${enc(id)}/goal`,
+  gains: (/** @type {string} */ id) => `/api/robots/${enc(id)}/gains`,
+  controller: (/** @type {string} */ id) => `/api/robots/${enc(id)}/controller`,
+  cancel: (/** @type {string} */ id) => `/api/robots/${enc(id)}/cancel`,
+  obstacle: (/** @type {string} */ id) => `/api/robots/${enc(id)}/obstacles`,
+  telemetry: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/telemetry?${new URLSearchParams(q)}`,
+  events: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/events?${new URLSearchParams(q)}`,
+  runs: (/** @type {string} */ id) => `/api/robots/${enc(id)}/runs`,
+  csv: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/telemetry.csv?${new URLSearchParams(q)}`,
   ws: () => `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`,
 };
 
 /** Error carrying the HTTP status and the parsed body, so the page can point at the faulty field. */
 export class ApiError extends Error {
+  /**
+   * @param {number} status
+   * @param {any} body the reply, parsed if it was JSON
+   * @param {string} message
+   */
   constructor(status, body, message) {
     super(message);
     this.status = status;
@@ -50,15 +58,22 @@ export class ApiError extends Error {
   }
 }
 
-/** Turn a FastAPI/pydantic error body into [{field, message}] (field may be null). */
+/** One error of a refused call: the field (a gain's name) it concerns, or null. @typedef {{field: string | null, message: string}} FieldError */
+
+/**
+ * Turn a FastAPI/pydantic error body into [{field, message}] (field may be null).
+ * @param {any} body
+ * @returns {FieldError[]}
+ */
 export function fieldErrors(body) {
+  /** @type {FieldError[]} */
   const out = [];
   if (!body) return out;
   if (typeof body.reason === "string" && body.reason) return [{ field: null, message: body.reason }];
   const detail = body.detail !== undefined ? body.detail : body;
   if (Array.isArray(detail)) {
     for (const d of detail) {
-      const loc = Array.isArray(d.loc) ? d.loc.filter((p) => p !== "body") : [];
+      const loc = Array.isArray(d.loc) ? d.loc.filter((/** @type {unknown} */ p) => p !== "body") : [];
       out.push({ field: loc.length ? String(loc[loc.length - 1]) : null, message: d.msg || JSON.stringify(d) });
     }
   } else if (detail && typeof detail === "object") {
@@ -77,6 +92,7 @@ export function fieldErrors(body) {
   return out;
 }
 
+/** @param {number} status @param {any} body */
 function errorText(status, body) {
   const errs = fieldErrors(body);
   if (errs.length) return errs.map((e) => (e.field ? `${e.field}: ${e.message}` : e.message)).join("; ");
@@ -151,17 +167,26 @@ async function downloadCsv(url, filename) {
 
 export const api = {
   robots: () => request("GET", routes.robots()),
+  /** @param {string} id @param {number} x_m @param {number} y_m @param {number | null} theta_rad (null: any heading) */
   setGoal: (id, x_m, y_m, theta_rad) => request("POST", routes.goal(id), { x_m, y_m, theta_rad }, { auth: true }),
-  /** the robot's gains with the specification it announced (`specs`: ranges, units; null if none) */
+  /** the robot's gains with the specification it announced (`specs`: ranges, units; null if none) @param {string} id */
   gains: (id) => request("GET", routes.gains(id)),
+  /** @param {string} id @param {{values: Record<string, any>, controller_id?: string}} gains */
   setGains: (id, gains) => request("POST", routes.gains(id), gains, { auth: true }),
+  /** @param {string} id @param {string} controller_id */
   setController: (id, controller_id) => request("POST", routes.controller(id), { controller_id }, { auth: true }),
+  /** @param {string} id */
   cancel: (id) => request("POST", routes.cancel(id), {}, { auth: true }),
+  /** @param {string} id @param {Record<string, any>} body an obstacle command (action add | move | remove) */
   obstacle: (id, body) => request("POST", routes.obstacle(id), body, { auth: true }),
+  /** @param {string} id @param {Query} q */
   history: (id, q) => request("GET", routes.telemetry(id, q)),
+  /** @param {string} id @param {Query} q */
   events: (id, q) => request("GET", routes.events(id, q)),
+  /** @param {string} id */
   runs: (id) => request("GET", routes.runs(id)),
+  /** @param {string} id @param {Query} q @param {string} filename */
   csv: (id, q, filename) => downloadCsv(routes.csv(id, q), filename),
-  /** a control call that can change nothing (no coordinates): 401 = token refused, 422 = token good */
+  /** a control call that can change nothing (no coordinates): 401 = token refused, 422 = token good @param {string} id */
   probeControl: (id) => request("POST", routes.goal(id), {}, { auth: true }),
 };

@@ -10,11 +10,19 @@ import { PANELS } from "./plots.js";
 import { fmtTick, fmtWithUnit } from "./format.js";
 import { alignZeros, niceTicks, robustRange } from "./scale.js";
 
+/** @typedef {import("./ring.js").RingBuffer} RingBuffer */
+/** @typedef {(typeof PANELS)[number]} Panel */
+
 const T = "t_robot_s";
+/** @type {Record<string, number[]>} */
 const DASH = { solid: [], dash: [8, 5], dot: [2, 4], dashdot: [9, 4, 2, 4] };
 const M = { t: 8, b: 34 }; // left/right margins follow the width of the tick labels
 
-/** Index of the first sample with t >= t0 in a time-ordered ring (binary search). */
+/**
+ * Index of the first sample with t >= t0 in a time-ordered ring (binary search).
+ * @param {RingBuffer} ring
+ * @param {number} t0 robot time [s]
+ */
 function firstAtOrAfter(ring, t0) {
   let lo = 0;
   let hi = ring.length;
@@ -26,7 +34,12 @@ function firstAtOrAfter(ring, t0) {
   return lo;
 }
 
+/** One panel: a canvas with its title, legend and read-outs. */
 class Chart {
+  /**
+   * @param {HTMLElement} parent
+   * @param {Panel} panel
+   */
   constructor(parent, panel) {
     this.panel = panel;
     const fig = document.createElement("figure");
@@ -66,7 +79,15 @@ class Chart {
     this.cssW = 0;
     this.cssH = 0;
     this.points = 0;
+    /** @type {{count: number, extreme?: number | null, yr?: number[][], nonFinite?: number}} what the last draw clipped */
     this.clip = { count: 0 };
+    /** @type {{t0: number, t1: number, pw: number, ml: number, mr: number, labelW: number[], W: number} | null} */
+    this.geom = null;
+    /** @type {Float64Array[] | null} */
+    this.scratch = null;
+    this.sizeDirty = true;
+    this.readoutOwed = false;
+    this.readoutAt = 0;
   }
 
   /** Re-measure the box (only after a ResizeObserver notice: measuring forces a layout). */
@@ -86,7 +107,12 @@ class Chart {
     this.cssH = h;
   }
 
-  /** y range of each axis over the samples i0..n-1, guarded against absurd values. */
+  /**
+   * y range of each axis over the samples i0..n-1, guarded against absurd values.
+   * @param {RingBuffer} ring
+   * @param {number} i0
+   * @param {number} n
+   */
   _ranges(ring, i0, n) {
     // one scratch buffer per axis, reused frame after frame (no garbage at 20 redraws a second)
     const need = (n - i0) * this.panel.traces.length;
@@ -103,6 +129,13 @@ class Chart {
     return [0, 1].map((k) => robustRange(this.scratch[k].subarray(0, fill[k])));
   }
 
+  /**
+   * Draw the window [t0, t1] of robot time [s]; the read-outs at `hoverT` (else the newest sample).
+   * @param {RingBuffer | null} ring
+   * @param {number} t0
+   * @param {number} t1
+   * @param {number | null} hoverT
+   */
   draw(ring, t0, t1, hoverT) {
     this.resize();
     const ctx = this.canvas.getContext("2d");
@@ -141,14 +174,14 @@ class Chart {
     // margins from the widest tick label, so labels never run into the axis title
     ctx.font = "11px system-ui, sans-serif";
     const labels = axes.map((a, k) => a.ticks.filter((v) => v >= yr[k][0] - 1e-12 && v <= yr[k][1] + 1e-12)
-      .map((v) => [v, fmtTick(v, a.step)]));
-    const widest = (k) => labels[k].reduce((m, [, t]) => Math.max(m, ctx.measureText(t).width), 0);
+      .map((v) => /** @type {[number, string]} */ ([v, fmtTick(v, a.step)])));
+    const widest = (/** @type {number} */ k) => labels[k].reduce((m, [, t]) => Math.max(m, ctx.measureText(t).width), 0);
     const ml = Math.ceil(widest(0)) + 26;
     const mr = hasY2 ? Math.ceil(widest(1)) + 26 : 14;
     const pw = W - ml - mr;
     const ph = H - M.t - M.b;
-    const X = (t) => ml + ((t - t0) / (t1 - t0)) * pw;
-    const Y = (v, k) => M.t + (1 - (v - yr[k][0]) / (yr[k][1] - yr[k][0])) * ph;
+    const X = (/** @type {number} */ t) => ml + ((t - t0) / (t1 - t0)) * pw;
+    const Y = (/** @type {number} */ v, /** @type {number} */ k) => M.t + (1 - (v - yr[k][0]) / (yr[k][1] - yr[k][0])) * ph;
     // grid + axes
     ctx.lineWidth = 1;
     ctx.fillStyle = "#222";
@@ -336,7 +369,7 @@ export class LiveCharts {
     }).observe(container);
   }
 
-  /** Show this ring buffer (a robot's telemetry); redraws at once. */
+  /** Show this ring buffer (a robot's telemetry); redraws at once. @param {RingBuffer | null} ring */
   setRing(ring) {
     this.ring = ring;
     // the read-outs show this ring's values at the next frame, even if the previous ring's were
@@ -346,7 +379,7 @@ export class LiveCharts {
     this.request(true);
   }
 
-  /** A new sample was appended to the ring (receivedAt = performance.now() at websocket receipt). */
+  /** A new sample was appended to the ring. @param {number} receivedAt performance.now() at websocket receipt [ms] */
   notify(receivedAt) {
     if (this.paused) return;
     if (this.pendingSince === null) this.pendingSince = receivedAt;

@@ -24,7 +24,7 @@ export function feedback(el, text, kind = "info", ms = null) {
   if (!node) return;
   clearTimeout(feedbackTimers.get(node));
   node.textContent = text;
-  node.className = `${node.className.split(" ").filter((c) => !["ok", "error", "info"].includes(c)).join(" ")} ${kind}`;
+  node.className = `${node.className.split(" ").filter((/** @type {string} */ c) => !["ok", "error", "info"].includes(c)).join(" ")} ${kind}`;
   node.dataset.kind = kind;
   const life = ms ?? (kind === "error" ? 12000 : 6000);
   if (text && life > 0) {

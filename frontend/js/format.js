@@ -5,6 +5,10 @@
 /**
  * `v` at `sig` significant digits; |v| below `floor` (e.g. the resolution of a panel) prints as 0.
  * Non-finite or non-number values print as "–".
+ * @param {unknown} v
+ * @param {number} [sig]
+ * @param {number} [floor]
+ * @returns {string}
  */
 export function fmtNum(v, sig = 3, floor = 0) {
   if (typeof v !== "number" || !Number.isFinite(v)) return "–";
@@ -16,13 +20,25 @@ export function fmtNum(v, sig = 3, floor = 0) {
   return /^-0(\.0*)?$/.test(s) ? s.slice(1) : s;
 }
 
-/** A value with its unit ("0.123 m/s"); units of "" or "–" are left out. */
+/**
+ * A value with its unit ("0.123 m/s"); units of "" or "–" are left out.
+ * @param {unknown} v
+ * @param {string | null | undefined} unit
+ * @param {number} [sig]
+ * @param {number} [floor]
+ * @returns {string}
+ */
 export function fmtWithUnit(v, unit, sig = 3, floor = 0) {
   const s = fmtNum(v, sig, floor);
   return unit && unit !== "–" && s !== "–" ? `${s} ${unit}` : s;
 }
 
-/** A tick label for a tick step `step` (decimals from the step; exponent form for huge/tiny ticks). */
+/**
+ * A tick label for a tick step `step` (decimals from the step; exponent form for huge/tiny ticks).
+ * @param {number} v
+ * @param {number} step
+ * @returns {string}
+ */
 export function fmtTick(v, step) {
   if (Math.abs(v) < step * 1e-6) return "0";
   const a = Math.max(Math.abs(v), step);
@@ -34,7 +50,11 @@ export function fmtTick(v, step) {
   return v.toFixed(Math.min(6, d));
 }
 
-/** A gain value as shown in the editor: at most 6 significant digits (the full value is kept apart). */
+/**
+ * A gain value as shown in the editor: at most 6 significant digits (the full value is kept apart).
+ * @param {unknown} v
+ * @returns {string}
+ */
 export function fmtGain(v) {
   if (typeof v === "number") {
     if (!Number.isFinite(v)) return String(v);
@@ -46,7 +66,12 @@ export function fmtGain(v) {
   return String(v);
 }
 
-/** Compact, rounded text of an event detail value (numbers at 3 significant digits). */
+/**
+ * Compact, rounded text of an event detail value (numbers at 3 significant digits).
+ * @param {unknown} v
+ * @param {number} [depth] nesting level (inner lists and objects are summarised)
+ * @returns {string}
+ */
 export function fmtDetail(v, depth = 0) {
   if (v === null || v === undefined) return "–";
   if (typeof v === "number") return Number.isInteger(v) && Math.abs(v) < 1e15 ? String(v) : fmtNum(v, 3);
@@ -54,13 +79,14 @@ export function fmtDetail(v, depth = 0) {
   if (typeof v === "boolean") return v ? "yes" : "no";
   if (Array.isArray(v)) {
     if (depth > 0) return `[${v.length} items]`;
-    const items = v.slice(0, 4).map((x) => fmtDetail(x, depth + 1));
+    const items = v.slice(0, 4).map((/** @type {unknown} */ x) => fmtDetail(x, depth + 1));
     return `[${items.join(", ")}${v.length > 4 ? `, … ${v.length - 4} more` : ""}]`;
   }
   if (typeof v === "object") {
     if (depth > 0) return "{…}";
-    const keys = Object.keys(v);
-    const parts = keys.slice(0, 6).map((k) => `${k} ${fmtDetail(v[k], depth + 1)}`);
+    const obj = /** @type {Record<string, unknown>} */ (v);
+    const keys = Object.keys(obj);
+    const parts = keys.slice(0, 6).map((k) => `${k} ${fmtDetail(obj[k], depth + 1)}`);
     return parts.join(", ") + (keys.length > 6 ? `, … ${keys.length - 6} more` : "");
   }
   return String(v);

@@ -78,7 +78,7 @@ function infoOf(name, specs) {
   return specInfo(specs && typeof specs === "object" ? specs[name] : null);
 }
 
-/** "(0, 300]", "> 0", "1 … 64" */
+/** "(0, 300]", "> 0", "1 … 64" @param {GainInfo} info */
 export function rangeText(info) {
   const hasMin = typeof info.min === "number";
   const hasMax = typeof info.max === "number";
@@ -90,11 +90,19 @@ export function rangeText(info) {
   return `${info.min_inclusive ? "[" : "("}${lo}, ${hi}${info.max_inclusive ? "]" : ")"}`;
 }
 
+/** @param {number} v @param {GainInfo} info */
 function outOfRange(v, info) {
   if (typeof info.min === "number" && (info.min_inclusive ? v < info.min : v <= info.min)) return true;
   if (typeof info.max === "number" && (info.max_inclusive ? v > info.max : v >= info.max)) return true;
   return false;
 }
+
+/**
+ * One gain's field: its input (a list for a choice), the line under it and its error, the spec it
+ * follows and the text shown for the robot's value.
+ * @typedef {{input: any, err: HTMLElement, wrap: HTMLElement, help: HTMLElement, unit: HTMLElement,
+ *   labelText: HTMLElement, info: GainInfo, shown: string}} Field
+ */
 
 export class GainsEditor {
   /**
@@ -108,9 +116,12 @@ export class GainsEditor {
     this.errorEl = errorEl;
     this.titleEl = titleEl;
     this.dirtyEl = dirtyEl;
-    this.gains = null; // last Gains message of the robot shown
+    /** @type {import("./state.js").Gains | null} last Gains message of the robot shown */
+    this.gains = null;
+    /** @type {string | null} */
     this.robotId = null;
-    this.inputs = new Map(); // name -> {input, err, wrap, info, shown}
+    /** @type {Map<string, Field>} one per gain shown */
+    this.inputs = new Map();
   }
 
   clear() {
@@ -129,6 +140,10 @@ export class GainsEditor {
    * Show a robot's gains. Fields the user has not changed follow the robot; a changed field keeps
    * its text until the robot's value equals it. `force` (an accepted Apply, a robot switch, Reset)
    * makes every field show the robot's value again; another robot or another controller always does.
+   */
+  /**
+   * @param {import("./state.js").Gains} g
+   * @param {{force?: boolean, robotId?: string | null}} [opts]
    */
   setGains(g, { force = false, robotId = null } = {}) {
     const values = (g && g.values) || {};
@@ -164,6 +179,10 @@ export class GainsEditor {
     this._updateDirty();
   }
 
+  /**
+   * @param {string[]} names
+   * @param {Record<string, import("./state.js").GainSpec> | null | undefined} spec
+   */
   _build(names, spec) {
     this.inputs.clear();
     const frag = document.createDocumentFragment();
@@ -231,6 +250,10 @@ export class GainsEditor {
     }
   }
 
+  /**
+   * @param {string} name
+   * @param {GainInfo} info
+   */
   _field(name, info) {
     const id = `gain-${name}`;
     const wrap = document.createElement("div");
@@ -276,7 +299,7 @@ export class GainsEditor {
     return wrap;
   }
 
-  /** The line under a field: description, unit, safe range, the paper's value. */
+  /** The line under a field: description, unit, safe range, the paper's value. @param {string} name */
   _help(name) {
     const f = this.inputs.get(name);
     const info = f.info;
@@ -294,6 +317,12 @@ export class GainsEditor {
     f.wrap.title = text;
   }
 
+  /**
+   * The value a field's text stands for (of the robot's value's type), or undefined.
+   * @param {string} name
+   * @param {string} text
+   * @returns {number | string | boolean | undefined}
+   */
   _parse(name, text) {
     const current = this.gains && this.gains.values ? this.gains.values[name] : undefined;
     const t = String(text).trim();
@@ -304,12 +333,13 @@ export class GainsEditor {
     return Number.isFinite(v) ? v : undefined;
   }
 
-  /** A field differs from the robot's value when its text is not what was shown for that value. */
+  /** A field differs from the robot's value when its text is not what was shown for that value. @param {string} name */
   isDirty(name) {
     const f = this.inputs.get(name);
     return !!f && f.input.value.trim() !== f.shown;
   }
 
+  /** @param {string} name */
   _markDirty(name) {
     const f = this.inputs.get(name);
     const d = this.isDirty(name);
@@ -340,6 +370,7 @@ export class GainsEditor {
   /** Parsed values of the changed fields ({} if none), or null after marking the fields that are wrong. */
   read() {
     this.clearErrors();
+    /** @type {Record<string, any>} */
     const out = {};
     let ok = true;
     const current = (this.gains && this.gains.values) || {};
@@ -363,14 +394,21 @@ export class GainsEditor {
     return ok ? out : null;
   }
 
-  /** The request body: only the changed gains, for the controller shown. */
+  /**
+   * The request body: only the changed gains, for the controller shown.
+   * @param {Record<string, any>} values
+   */
   payload(values) {
+    /** @type {{values: Record<string, any>, controller_id?: string}} */
     const body = { values };
     if (this.gains && this.gains.controller_id) body.controller_id = this.gains.controller_id;
     return body;
   }
 
-  /** errs: [{field, message}] — field may be null, then the message is searched for a gain name. */
+  /**
+   * errs: [{field, message}] — field may be null, then the message is searched for a gain name.
+   * @param {import("./api.js").FieldError[]} errs
+   */
   showErrors(errs) {
     const general = [];
     const names = [...this.inputs.keys()].sort((a, b) => b.length - a.length);

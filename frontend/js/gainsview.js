@@ -134,6 +134,7 @@ export class GainsView {
         this.tokens.refused("gains", "gains-feedback");
         return;
       }
+      /** @type {import("./api.js").FieldError[]} */
       const errs = err instanceof ApiError ? fieldErrors(err.body) : [{ field: null, message: err.message }];
       editor.showErrors(errs.length ? errs : [{ field: null, message: err.message }]);
       feedback("gains-feedback", "gains refused: see the marked field", "error");

@@ -10,7 +10,8 @@ import { MapView } from "./mapview.js";
 const derived = new WeakMap();
 
 /**
- * @template T, R
+ * @template {object} T
+ * @template R
  * @param {T | null} obj
  * @param {(obj: T) => R} fn
  * @returns {R | null}

@@ -5,11 +5,47 @@
 import { STYLE } from "./palette.js";
 
 const MARGIN = { l: 48, r: 10, t: 10, b: 34 };
+
+/** @typedef {import("./ring.js").RingBuffer} RingBuffer */
+/** A pose in the map frame [m, m, rad]. @typedef {{x: number, y: number, theta: number}} Pose */
+/** Coordinates of a line's vertices [m]. @typedef {{x: number[], y: number[]}} XY */
+/** A line's style (palette.js). @typedef {{color: string, width?: number, dash?: string}} LineStyle */
+/** An obstacle of the world (docs/dashboard.md). @typedef {{id: string, shape?: string, x_m: number, y_m: number,
+ *   radius_m?: number, width_m?: number, height_m?: number, yaw_rad?: number}} Obstacle */
+/** Another robot on the same map. @typedef {{id: string, colour: string, ring: RingBuffer, trailFrom: number,
+ *   pose: Pose}} OtherRobot */
+/**
+ * What the overlay draws (each part replaced by `update`).
+ * @typedef {{globalPath?: XY | null, localPlan?: XY | null, scan?: XY | null, robot?: Pose | null,
+ *   truePose?: Pose | null, goal?: {x: number, y: number, theta?: number | null} | null,
+ *   obstacles?: Obstacle[], ring?: RingBuffer, trailFrom?: number, others?: OtherRobot[]}} Layers
+ */
+/**
+ * What a click or drag on the map does, and what the panel around the map hears of it.
+ * @typedef {{getMode: () => string, onGoal: (x: number, y: number, theta: number | null) => any,
+ *   onAddObstacle: (x: number, y: number) => any, onMoveObstacle: (id: string, x: number, y: number) => any,
+ *   onRemoveObstacle: (id: string) => any, onInfo: (text: string) => void, onFollowOff?: () => void}} Handlers
+ */
+/**
+ * An occupancy grid, normalised: cells row 0 = lowest y; values -1 unknown, 0..100 occupancy.
+ * @typedef {{resolution: number, width: number, height: number, x0: number, y0: number,
+ *   data: ArrayLike<number>, inflationRadius: number, robotRadius: number}} Grid
+ */
+/** World bounds [m]. @typedef {{x0: number, y0: number, x1: number, y1: number}} Bounds */
+/** The view: scale [px/m], world corner shown top-left, canvas offsets and sizes.
+ * @typedef {{s: number, x0: number, y1: number, ox: number, oy: number, wM: number, hM: number, cssW: number,
+ *   cssH: number, bw: number, bh: number}} View */
+/** @type {Record<string, number[]>} */
+const DASHES = { solid: [], dash: [8, 5], dot: [2, 4], dashdot: [9, 4, 2, 4] };
 /** colours of the robots that are not selected (the selected one keeps the paper's red/green) */
 export const ROBOT_COLOURS = ["#0072B2", "#CC79A7", "#009E73", "#E69F00", "#56B4E9", "#000000"];
 const PHONE = typeof window !== "undefined" && window.matchMedia ? window.matchMedia("(max-width: 700px)") : null;
 
-/** Index of the first sample with t >= t0 in a time-ordered ring (binary search). */
+/**
+ * Index of the first sample with t >= t0 in a time-ordered ring (binary search).
+ * @param {RingBuffer} ring
+ * @param {number} t0 robot time [s]
+ */
 function firstAtOrAfter(ring, t0) {
   let lo = 0;
   let hi = ring.length;
@@ -21,7 +57,11 @@ function firstAtOrAfter(ring, t0) {
   return lo;
 }
 
-/** Accept a ROS-like OccupancyGrid ({info:{resolution,width,height,origin}, data}) or a flat variant. */
+/**
+ * Accept a ROS-like OccupancyGrid ({info:{resolution,width,height,origin}, data}) or a flat variant.
+ * @param {Record<string, any> | null} m
+ * @returns {Grid | null}
+ */
 export function normaliseGrid(m) {
   if (!m) return null;
   const info = m.info || m;
@@ -43,13 +83,19 @@ export function normaliseGrid(m) {
 }
 
 /** A key naming a map's frame (size in cells, resolution, origin): two maps with the same key place a
- * coordinate at the same cell. null for no map or one that does not normalise. */
+ * coordinate at the same cell. null for no map or one that does not normalise.
+ * @param {Record<string, any> | null} m
+ * @returns {string | null} */
 export function mapFrame(m) {
   const g = normaliseGrid(m);
   return g ? `${g.width}x${g.height}@${g.resolution}:${g.x0},${g.y0}` : null;
 }
 
-/** Chamfer (3-4) distance transform from occupied cells, in metres; capped at capM. */
+/**
+ * Chamfer (3-4) distance transform from occupied cells, in metres; capped at capM.
+ * @param {Grid} grid
+ * @param {number} capM [m]
+ */
 function distanceToObstacles(grid, capM) {
   const { width: w, height: h, data, resolution: r } = grid;
   const INF = 1e9;
@@ -89,6 +135,11 @@ function distanceToObstacles(grid, capM) {
   return d;
 }
 
+/**
+ * A round step (1, 2, 5 times a power of ten) giving about `target` steps over `span`.
+ * @param {number} span
+ * @param {number} target
+ */
 function niceStep(span, target) {
   const raw = span / target;
   const p = 10 ** Math.floor(Math.log10(raw));
@@ -100,17 +151,27 @@ export class MapView {
   /**
    * @param {HTMLCanvasElement} base grid + axes layer
    * @param {HTMLCanvasElement} overlay dynamic layer, receives the pointer events
-   * @param {object} handlers {onGoal(x,y,theta|null), onAddObstacle(x,y), onMoveObstacle(id,x,y),
-   *                           onRemoveObstacle(id), getMode() -> "goal"|"add"|"remove"}
+   * @param {Handlers} handlers what a click or drag does (getMode: "goal" | "add" | "remove" | "pan")
    */
   constructor(base, overlay, handlers) {
     this.base = base;
     this.overlay = overlay;
     this.h = handlers;
+    /** @type {Grid | null} */
     this.grid = null;
-    this.gridImage = null; // offscreen canvas, one pixel per cell
+    /** @type {HTMLCanvasElement | null} offscreen canvas, one pixel per cell */
+    this.gridImage = null;
+    /** @type {View | null} */
     this.view = null;
+    /** @type {Layers} */
     this.layers = {};
+    /** @type {Bounds | null} the known part of the map (not unknown cells) */
+    this.known = null;
+    /** @type {Bounds | null} what zoom and pan ask to show (null: the known part) */
+    this.zoomBounds = null;
+    /** @type {number | undefined} performance.now() of the last overlay draw [ms] */
+    this.lastDrawAt = undefined;
+    /** @type {any} the drag under way (goal, obstacle or pan), or null */
     this.drag = null;
     this.dirty = true;
     this.frameRequested = false;
@@ -121,13 +182,18 @@ export class MapView {
     this.robotRadius = 0.2;
     this.follow = false; // keep the selected robot in the middle of the view
     this.occupiedCells = 0; // occupied cells (>= 65) of the map shown
-    this.revision = null; // its revision (a map built while driving), null for a static map
+    /** @type {number | null} its revision (a map built while driving), null for a static map */
+    this.revision = null;
     this.drawnPoses = { estimate: false, truth: false }; // the pose markers of the last overlay frame
     this.pans = 0;
     this._bindPointer();
     new ResizeObserver(() => this._resize()).observe(overlay.parentElement);
   }
 
+  /**
+   * Show a map (its grid is rendered once, here); false if it is not one.
+   * @param {Record<string, any> | null} msg
+   */
   setMap(msg) {
     const grid = normaliseGrid(msg);
     if (!grid) return false;
@@ -149,6 +215,7 @@ export class MapView {
   }
 
   /** World bounds of the cells that are not unknown, padded by 0.5 m and kept inside the map. */
+  /** @param {Grid} g @returns {Bounds} */
   _knownBounds(g) {
     let c0 = g.width;
     let c1 = -1;
@@ -187,7 +254,7 @@ export class MapView {
     this._resize();
   }
 
-  /** Replace overlay data: {globalPath, localPlan, actual, desired, scan, robot, truePose, goal, obstacles}. */
+  /** Replace overlay data (the parts given). @param {Layers} partial */
   update(partial) {
     Object.assign(this.layers, partial);
     this.requestDraw();
@@ -209,11 +276,13 @@ export class MapView {
     else go();
   }
 
+  /** @param {number} x @param {number} y [m] @returns {[number, number]} canvas [px] */
   worldToCanvas(x, y) {
     const v = this.view;
     return [v.ox + (x - v.x0) * v.s, v.oy + (v.y1 - y) * v.s];
   }
 
+  /** @param {number} px @param {number} py [px] @returns {[number, number]} world [m] */
   canvasToWorld(px, py) {
     const v = this.view;
     return [v.x0 + (px - v.ox) / v.s, v.y1 - (py - v.oy) / v.s];
@@ -297,15 +366,15 @@ export class MapView {
     this._drawOverlay();
   }
 
-  /** Move the view by (dx, dy) metres (a pan; the zoom stays). */
+  /** Move the view by (dx, dy) metres (a pan; the zoom stays). @param {number} dx @param {number} dy */
   pan(dx, dy) {
-    const b = this.zoomBounds || this.known;
+    const b = /** @type {Bounds | null} */ (this.zoomBounds || this.known);
     if (!b) return;
     this.zoomBounds = { x0: b.x0 + dx, x1: b.x1 + dx, y0: b.y0 + dy, y1: b.y1 + dy };
     this._layout();
   }
 
-  /** Centre the view on (x, y), keeping the zoom. */
+  /** Centre the view on (x, y), keeping the zoom. @param {number} x @param {number} y [m] */
   centreOn(x, y) {
     const b = this.zoomBounds || this.known;
     if (!b) return;
@@ -374,11 +443,17 @@ export class MapView {
     ctx.restore();
   }
 
+  /**
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {ArrayLike<number> | null | undefined} xs
+   * @param {ArrayLike<number> | null | undefined} ys
+   * @param {LineStyle} style
+   */
   _polyline(ctx, xs, ys, style) {
     if (!xs || xs.length < 2) return;
     ctx.strokeStyle = style.color;
     ctx.lineWidth = style.width || 2;
-    ctx.setLineDash({ solid: [], dash: [8, 5], dot: [2, 4], dashdot: [9, 4, 2, 4] }[style.dash || "solid"]);
+    ctx.setLineDash(DASHES[style.dash || "solid"]);
     ctx.beginPath();
     let pen = false;
     for (let i = 0; i < xs.length; i++) {
@@ -397,7 +472,15 @@ export class MapView {
     ctx.setLineDash([]);
   }
 
-  /** A trajectory straight from the telemetry ring buffer (no copy), at most ~2000 vertices. */
+  /**
+   * A trajectory straight from the telemetry ring buffer (no copy), at most ~2000 vertices.
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {RingBuffer} ring
+   * @param {string} fx field of x [m]
+   * @param {string} fy field of y [m]
+   * @param {LineStyle} style
+   * @param {number} [tFrom] robot time the line starts at [s]
+   */
   _ringLine(ctx, ring, fx, fy, style, tFrom = -Infinity) {
     const n = ring.length;
     const i0 = Number.isFinite(tFrom) ? firstAtOrAfter(ring, tFrom) : 0;
@@ -405,10 +488,10 @@ export class MapView {
     const step = Math.max(1, Math.ceil((n - i0) / 2000));
     ctx.strokeStyle = style.color;
     ctx.lineWidth = style.width || 2;
-    ctx.setLineDash({ solid: [], dash: [8, 5], dot: [2, 4], dashdot: [9, 4, 2, 4] }[style.dash || "solid"]);
+    ctx.setLineDash(DASHES[style.dash || "solid"]);
     ctx.beginPath();
     let pen = false;
-    const vertex = (i) => {
+    const vertex = (/** @type {number} */ i) => {
       const x = ring.at(fx, i);
       const y = ring.at(fy, i);
       if (Number.isNaN(x) || Number.isNaN(y)) {
@@ -484,6 +567,7 @@ export class MapView {
     this.overlayMs = this.overlayMs ? 0.95 * this.overlayMs + 0.05 * ms : ms; // moving average [ms]
   }
 
+  /** @param {CanvasRenderingContext2D} ctx @param {Obstacle} ob */
   _obstacle(ctx, ob) {
     ctx.fillStyle = STYLE.obstacle.fill;
     ctx.strokeStyle = STYLE.obstacle.color;
@@ -500,8 +584,8 @@ export class MapView {
         [w / 2, h / 2],
         [-w / 2, h / 2],
       ].map(([a, b]) => this.worldToCanvas(ob.x_m + c * a - s * b, ob.y_m + s * a + c * b));
-      ctx.moveTo(...pts[0]);
-      for (const p of pts.slice(1)) ctx.lineTo(...p);
+      ctx.moveTo(pts[0][0], pts[0][1]);
+      for (const p of pts.slice(1)) ctx.lineTo(p[0], p[1]);
       ctx.closePath();
     } else {
       const [px, py] = this.worldToCanvas(ob.x_m, ob.y_m);
@@ -511,6 +595,13 @@ export class MapView {
     ctx.stroke();
   }
 
+  /**
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {number} x
+   * @param {number} y [m]
+   * @param {number | null | undefined} theta [rad]
+   * @param {boolean} [preview]
+   */
   _goal(ctx, x, y, theta, preview = false) {
     const [px, py] = this.worldToCanvas(x, y);
     ctx.strokeStyle = STYLE.goal.color;
@@ -538,6 +629,12 @@ export class MapView {
     }
   }
 
+  /**
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {number} x
+   * @param {number} y [m, canvas px]
+   * @param {number | null | undefined} angleCanvas [rad]
+   */
   _arrowHead(ctx, x, y, angleCanvas) {
     ctx.beginPath();
     ctx.moveTo(x, y);
@@ -547,6 +644,12 @@ export class MapView {
     ctx.fill();
   }
 
+  /**
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {number} x
+   * @param {number} y [m]
+   * @param {number | null | undefined} theta [rad]
+   */
   _robot(ctx, x, y, theta) {
     const [px, py] = this.worldToCanvas(x, y);
     const r = Math.max(5, this.robotRadius * this.view.s);
@@ -568,6 +671,12 @@ export class MapView {
   }
 
   /** A simulated robot's true pose: a hollow dashed circle with a heading tick (the estimate is the filled one). */
+  /**
+   * @param {CanvasRenderingContext2D} ctx
+   * @param {number} x
+   * @param {number} y [m]
+   * @param {number | null | undefined} theta [rad]
+   */
   _truePose(ctx, x, y, theta) {
     const [px, py] = this.worldToCanvas(x, y);
     // a little larger than the estimate's disc, so it shows around it when the two coincide
@@ -585,6 +694,7 @@ export class MapView {
     ctx.stroke();
   }
 
+  /** @param {CanvasRenderingContext2D} ctx @param {OtherRobot} o */
   _otherRobot(ctx, o) {
     const [px, py] = this.worldToCanvas(o.pose.x, o.pose.y);
     const r = Math.max(4, this.robotRadius * this.view.s * 0.9);
@@ -611,17 +721,20 @@ export class MapView {
     ctx.fillText(label, px + r + 3, py - r);
   }
 
+  /** @param {PointerEvent | WheelEvent} ev @returns {[number, number]} world [m] */
   _eventWorld(ev) {
     const rect = this.overlay.getBoundingClientRect();
     return this.canvasToWorld(ev.clientX - rect.left, ev.clientY - rect.top);
   }
 
+  /** @param {number} x @param {number} y [m] */
   _insideMap(x, y) {
     const g = this.grid;
     if (!g) return false;
     return x >= g.x0 && x <= g.x0 + g.width * g.resolution && y >= g.y0 && y <= g.y0 + g.height * g.resolution;
   }
 
+  /** The obstacle under (x, y) [m], if any. @param {number} x @param {number} y */
   _obstacleAt(x, y) {
     let best = null;
     let bestD = Infinity;
@@ -637,6 +750,12 @@ export class MapView {
   }
 
   /** Zoom by `factor` (< 1 = in) around the world point (x, y); null factor = fit the known area. */
+  /**
+   * Zoom by `factor` (the view's new size over its old) about (x, y) [m]; null: fit the known map.
+   * @param {number | null} factor
+   * @param {number} [x]
+   * @param {number} [y]
+   */
   zoom(factor, x, y) {
     if (!this.grid) return;
     if (factor == null) {
@@ -702,7 +821,7 @@ export class MapView {
       if (Math.hypot(ev.clientX - this.drag.px, ev.clientY - this.drag.py) > 8) this.drag.moved = true;
       this.requestDraw();
     });
-    const finish = (ev, cancelled) => {
+    const finish = (/** @type {PointerEvent} */ ev, /** @type {boolean} */ cancelled) => {
       const d = this.drag;
       this.drag = null;
       this.requestDraw();

@@ -69,24 +69,36 @@ export const PLOT_FIELDS = [T, ...new Set(PANELS.flatMap((p) => p.traces.map((t)
 /** flat list of traces in figure order: {panel index, trace spec} */
 export const TRACES = PANELS.flatMap((p, pi) => p.traces.map((tr) => ({ pi, ...tr })));
 
+/** A field's stored samples: times (robot [s] or wall clock) and values (null: not finite).
+ * @typedef {{t: number[], v: (number | null)[]}} Series */
+/** A Plotly layout or trace (a plain object Plotly reads). @typedef {Record<string, any>} PlotlyObject */
+
 const CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["toImage", "sendDataToCloud"] };
 
-/** Axis names of panel i: primary x/y and the secondary y (overlaying) if the panel has one. */
+/** Axis names of panel i: primary x/y and the secondary y (overlaying) if the panel has one. @param {number} i */
 function axesOf(i) {
   const n = i + 1;
   return { x: n === 1 ? "x" : `x${n}`, y: n === 1 ? "y" : `y${n}`, y2: `y${PANELS.length + n}` };
 }
 
-const axisKey = (name) => name.replace(/^x/, "xaxis").replace(/^y/, "yaxis");
+const axisKey = (/** @type {string} */ name) => name.replace(/^x/, "xaxis").replace(/^y/, "yaxis");
 
+/** @type {Record<string, string>} */
 const X_TITLE = { robot: "robot time t [s]", wall: "wall-clock time (local)" };
 
+/**
+ * @param {number[]} range the x range shown
+ * @param {number} cols panels per row
+ * @param {string} [axis] "robot" | "wall"
+ * @returns {PlotlyObject}
+ */
 function layoutFor(range, cols, axis = "robot") {
   const rows = Math.ceil(PANELS.length / cols);
   const gapX = cols > 1 ? 0.11 : 0;
   const gapY = cols > 1 ? 0.1 : 0.06;
   const w = (1 - gapX * (cols - 1)) / cols;
   const h = (1 - gapY * (rows - 1)) / rows;
+  /** @type {PlotlyObject} */
   const layout = {
     margin: { l: 60, r: 60, t: 44, b: 44 },
     paper_bgcolor: "rgba(0,0,0,0)",
@@ -131,6 +143,7 @@ function layoutFor(range, cols, axis = "robot") {
   return layout;
 }
 
+/** @returns {PlotlyObject[]} */
 function traceObjects() {
   return TRACES.map((tr) => {
     const ax = axesOf(tr.pi);
@@ -138,8 +151,8 @@ function traceObjects() {
       type: "scatter",
       mode: "lines",
       name: tr.name,
-      x: [],
-      y: [],
+      x: /** @type {number[]} */ ([]),
+      y: /** @type {(number | null)[]} */ ([]),
       xaxis: ax.x,
       yaxis: tr.y2 ? ax.y2 : ax.y,
       legend: tr.pi === 0 ? "legend" : `legend${tr.pi + 1}`,
@@ -149,7 +162,7 @@ function traceObjects() {
   });
 }
 
-/** y range [lo, hi] padded by 6 % (a flat signal gets ±0.001). */
+/** y range [lo, hi] padded by 6 % (a flat signal gets ±0.001). @param {number} lo @param {number} hi */
 function padded(lo, hi) {
   if (!Number.isFinite(lo)) return [-1, 1];
   if (hi - lo < 0.002) return [(lo + hi) / 2 - 0.001, (lo + hi) / 2 + 0.001];
@@ -161,13 +174,17 @@ function padded(lo, hi) {
  * Scale every panel to the bulk of its data: non-finite values (null in JSON) and outliers far outside
  * the rest are left out of the axis range and drawn as markers on the panel's edge instead (their
  * value in the hover). Two-axis panels share their zero. Returns {ranges, markTraces, counts}.
+ * @param {Record<string, Series>} series
  */
 function guard(series) {
+  /** @type {Record<number, number[][]>} */
   const ranges = {};
+  /** @type {PlotlyObject[]} */
   const markTraces = [];
   const counts = { nonFinite: 0, clipped: 0, panels: new Set() };
   PANELS.forEach((p, pi) => {
     const axes = [0, 1].map((k) => {
+      /** @type {number[]} */
       const vals = [];
       for (const tr of p.traces) {
         if (!!tr.y2 !== (k === 1)) continue;
@@ -186,9 +203,13 @@ function guard(series) {
       const [lo, hi] = lim[k];
       const s = series[tr.field];
       if (!s || !s.v) continue;
+      /** @type {number[]} */
       const mx = [];
+      /** @type {number[]} */
       const my = [];
+      /** @type {string[]} */
       const mt = [];
+      /** @type {string[]} */
       const sym = [];
       s.v.forEach((v, i) => {
         const finite = typeof v === "number" && Number.isFinite(v);
@@ -220,14 +241,16 @@ function guard(series) {
   return { ranges, markTraces, counts };
 }
 
-/** Unix seconds as the milliseconds a Plotly date axis shows as this browser's local time. */
+/** Unix seconds as the milliseconds a Plotly date axis shows as this browser's local time. @param {number} tS */
 function localMs(tS) {
   const ms = tS * 1000;
   return ms - new Date(ms).getTimezoneOffset() * 60_000;
 }
 
-/** The series with their x values (unix s) as local-time milliseconds for a date axis. */
+/** The series with their x values (unix s) as local-time milliseconds for a date axis.
+ * @param {Record<string, Series>} series */
 function wallClockSeries(series) {
+  /** @type {Record<string, Series>} */
   const out = {};
   for (const [k, s] of Object.entries(series)) out[k] = s && s.t ? { ...s, t: s.t.map(localMs) } : s;
   return out;
@@ -238,10 +261,14 @@ export class TimePlots {
   constructor(el) {
     this.el = el;
     this.windowS = 30;
+    /** @type {PlotlyObject[] | null} */
     this.data = null;
+    /** @type {PlotlyObject | null} */
     this.layout = null;
     this.cols = 2;
+    /** @type {{text: string, nonFinite?: number, clipped?: number, panels?: string[]}} what the panels leave out */
     this.marks = { text: "" };
+    this.axis = "robot";
   }
 
   async _draw() {
@@ -254,6 +281,9 @@ export class TimePlots {
    * `axis` "robot": t is robot time [s] (one run); "wall": t is wall-clock time [unix s], drawn on a date
    * axis in local time, so the runs of a range that spans a restart follow each other instead of
    * being drawn on top of each other (robot time starts again at 0 in each run).
+   * @param {Record<string, Series>} series
+   * @param {string} [axis] "robot" | "wall"
+   * @returns {Promise<number>}
    */
   async showSeries(series, axis = "robot") {
     if (axis === "wall") series = wallClockSeries(series);
@@ -275,8 +305,8 @@ export class TimePlots {
       const sa = series[a];
       const sb = series[b];
       if ((!series[e] || !(series[e].t || []).length) && sa && sb && sa.t && sb.t && sa.t.length === sb.t.length &&
-          sa.t.every((t, i) => t === sb.t[i])) {
-        series[e] = { t: sa.t, v: sa.v.map((v, i) => (typeof v === "number" && typeof sb.v[i] === "number" ? v - sb.v[i] : null)) };
+          sa.t.every((/** @type {number} */ t, /** @type {number} */ i) => t === sb.t[i])) {
+        series[e] = { t: sa.t, v: sa.v.map((/** @type {number | null} */ v, /** @type {number} */ i) => (typeof v === "number" && typeof sb.v[i] === "number" ? v - sb.v[i] : null)) };
       }
     }
     this.data = traceObjects();

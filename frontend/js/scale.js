@@ -14,6 +14,12 @@ const SCALE_FLOOR = 1e-2;
 /** values sampled per axis for the quantiles (a subsample) */
 const QUANTILE_SAMPLES = 800;
 
+/**
+ * About `target` round tick values (1, 2 or 5 times a power of ten apart) covering [lo, hi].
+ * @param {number} lo
+ * @param {number} hi
+ * @param {number} target
+ */
 export function niceTicks(lo, hi, target) {
   if (!(hi > lo)) {
     const c = Number.isFinite(lo) ? lo : 0;
@@ -39,6 +45,8 @@ export function niceTicks(lo, hi, target) {
  * The y range of one axis from the values in view: the full range unless a few values lie far
  * outside the bulk (an absurd 1e80, a blown-up state), then the bulk's range, and how many values
  * were left out. Returns {lo, hi, clipped, clipLo, clipHi, extreme}.
+ * @param {ArrayLike<number>} values
+ * @returns {{lo: number, hi: number, clipped: number, clipLo?: boolean, clipHi?: boolean, extreme?: number}}
  */
 export function robustRange(values) {
   const n = values.length;
@@ -83,11 +91,14 @@ export function robustRange(values) {
 /**
  * Two axes [lo, hi] that both contain 0, widened so that 0 sits at the same height on both (the
  * panel's zero line is then one line for both scales).
+ * @param {number[]} a
+ * @param {number[]} b
+ * @returns {number[][]}
  */
 export function alignZeros(a, b) {
   const r = [a, b].map(([lo, hi]) => [Math.min(lo, 0), Math.max(hi, 0)]);
   const frac = r.map(([lo, hi]) => (hi > lo ? -lo / (hi - lo) : 0.5)); // zero's height from the bottom
-  const fit = (f) => r.map(([lo, hi]) => {
+  const fit = (/** @type {number} */ f) => r.map(([lo, hi]) => {
     if (f <= 0) return [0, hi > 0 ? hi : 1];
     if (f >= 1) return [lo < 0 ? lo : -1, 0];
     const span = Math.max(-lo / f, hi / (1 - f));

@@ -64,7 +64,7 @@ export class RobotState {
     this.localPlan = null;
     /** @type {Record<string, any> | null} */
     this.scan = null;
-    /** @type {Record<string, any>[]} */
+    /** @type {import("./mapview.js").Obstacle[]} the world's obstacles */
     this.obstacles = [];
     this.obstaclesSeen = false; // a live obstacle list arrived (a stored one does not replace it)
     this.obstaclesFromStatus = false;
@@ -243,6 +243,8 @@ export class Store {
    * posting over HTTP) has a frame of its own and is left off every other robot's map.
    */
   otherRobots() {
+    /** @type {{id: string, colour: string, ring: RingBuffer, trailFrom: number,
+     *   pose: {x: number, y: number, theta: number}}[]} */
     const out = [];
     const sel = this.current();
     const frame = sel ? sel.mapFrame : null;
@@ -477,6 +479,7 @@ export class Store {
     // the stored rows are distinct; only those of the newest run can also have arrived live since the
     // page opened (an earlier run repeats the same events at the same robot times)
     let lastRun = 0; // index of the newest run's first stored event
+    /** @type {number | null} */
     let prevT = null;
     stored.forEach((ev, i) => {
       if (startsRun(ev, prevT)) lastRun = i;
@@ -499,7 +502,7 @@ export class Store {
   /**
    * The world's obstacles as a command's reply gives them.
    * @param {string} id
-   * @param {Record<string, any>[]} obstacles
+   * @param {import("./mapview.js").Obstacle[]} obstacles
    */
   applyObstacles(id, obstacles) {
     const r = this.robots.get(id);

@@ -38,6 +38,10 @@ export class Connection {
     if (this.ws) this.ws.close();
   }
 
+  /**
+   * Send one message as JSON; false when the socket is not open (nothing is queued).
+   * @param {object} obj
+   */
   send(obj) {
     if (this.ws && this.ws.readyState === WebSocket.OPEN) {
       this.ws.send(JSON.stringify(obj));
@@ -90,6 +94,7 @@ export class Connection {
     };
   }
 
+  /** @param {string} reason why the socket closed (shown while waiting) */
   _schedule(reason) {
     this.attempt += 1;
     const base = Math.min(this.maxDelayMs, this.minDelayMs * 2 ** (this.attempt - 1));
