@@ -89,6 +89,7 @@ def test_page_loads_offline_without_console_errors(dashboard):
     assert watch.requests, "the page made requests"
     assert watch.foreign_requests() == [], "nothing may be fetched from outside the machine"
     assert any(u.endswith("/static/plotly.min.js") for u in watch.requests)
+    assert any(u.endswith("/js/hooks.js") for u in watch.requests), "asked for (?hooks): the hooks are loaded"
     # the page holds the control token, yet no URL it opened (websocket included) carries it
     assert any(u.startswith("ws://") for u in watch.requests)
     assert [u for u in watch.requests if re.search(r"[?&](access_)?token=", u)] == []
@@ -626,6 +627,26 @@ def test_api_docs_render_with_no_request_leaving_the_machine(demo, browser):
         wait_for(lambda: js(page, "() => document.body.innerText.includes('/api/robots/{robot_id}/telemetry')"),
                  timeout_s=30.0, what="ReDoc listing the telemetry route", interval_s=0.2)
         assert not sent_out, sent_out
+    finally:
+        context.close()
+
+
+def test_the_page_loads_its_hooks_only_when_asked(demo, browser):
+    """Without ``?hooks`` the page neither fetches its measurement module nor exposes ``window.__abhsmc``,
+    and still shows the robots."""
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    context.route(re.compile(r"^(?!https?://(127\.0\.0\.1|localhost)[:/]).*"), lambda route: route.abort())
+    page = context.new_page()
+    requests: list[str] = []
+    page.on("request", lambda r: requests.append(r.url))
+    try:
+        page.goto(demo.url)
+        page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
+        wait_until(page, lambda: page.input_value("#robot-select") == ROBOT, 30, "robot1 shown")
+        wait_until(page, lambda: page.inner_text("#nav-state") not in ("", "–"), 30, "robot1's state")
+        assert js(page, "() => typeof window.__abhsmc") == "undefined"
+        assert any(u.endswith("/js/state.js") for u in requests), requests
+        assert not any(u.endswith("/js/hooks.js") for u in requests), requests
     finally:
         context.close()
 
