@@ -8,6 +8,7 @@
 // history view, where interactive zoom/hover over a fixed range matters more than frame rate.
 import { PANELS } from "./plots.js";
 import { fmtTick, fmtWithUnit } from "./format.js";
+import { firstAtOrAfter } from "./ring.js";
 import { alignZeros, niceTicks, robustRange } from "./scale.js";
 
 /** @typedef {import("./ring.js").RingBuffer} RingBuffer */
@@ -17,22 +18,6 @@ const T = "t_robot_s";
 /** @type {Record<string, number[]>} */
 const DASH = { solid: [], dash: [8, 5], dot: [2, 4], dashdot: [9, 4, 2, 4] };
 const M = { t: 8, b: 34 }; // left/right margins follow the width of the tick labels
-
-/**
- * Index of the first sample with t >= t0 in a time-ordered ring (binary search).
- * @param {RingBuffer} ring
- * @param {number} t0 robot time [s]
- */
-function firstAtOrAfter(ring, t0) {
-  let lo = 0;
-  let hi = ring.length;
-  while (lo < hi) {
-    const mid = (lo + hi) >> 1;
-    if (ring.at(T, mid) < t0) lo = mid + 1;
-    else hi = mid;
-  }
-  return lo;
-}
 
 /** One panel: a canvas with its title, legend and read-outs. */
 class Chart {

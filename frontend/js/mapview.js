@@ -2,7 +2,9 @@
 // Map panel: the occupancy grid (with inflation shading) is rendered ONCE into an offscreen
 // canvas; each animation frame only the overlays (paths, trajectories, scan, robot, goal,
 // obstacles) are redrawn on a second canvas stacked above it.
+import { gridImage, knownBounds, normaliseGrid } from "./mapgrid.js";
 import { STYLE } from "./palette.js";
+import { firstAtOrAfter } from "./ring.js";
 
 const MARGIN = { l: 48, r: 10, t: 10, b: 34 };
 
@@ -26,114 +28,14 @@ const MARGIN = { l: 48, r: 10, t: 10, b: 34 };
  *   onAddObstacle: (x: number, y: number) => any, onMoveObstacle: (id: string, x: number, y: number) => any,
  *   onRemoveObstacle: (id: string) => any, onInfo: (text: string) => void, onFollowOff?: () => void}} Handlers
  */
-/**
- * An occupancy grid, normalised: cells row 0 = lowest y; values -1 unknown, 0..100 occupancy.
- * @typedef {{resolution: number, width: number, height: number, x0: number, y0: number,
- *   data: ArrayLike<number>, inflationRadius: number, robotRadius: number}} Grid
- */
-/** World bounds [m]. @typedef {{x0: number, y0: number, x1: number, y1: number}} Bounds */
+/** @typedef {import("./mapgrid.js").Grid} Grid */
+/** @typedef {import("./mapgrid.js").Bounds} Bounds */
 /** The view: scale [px/m], world corner shown top-left, canvas offsets and sizes.
  * @typedef {{s: number, x0: number, y1: number, ox: number, oy: number, wM: number, hM: number, cssW: number,
  *   cssH: number, bw: number, bh: number}} View */
 /** @type {Record<string, number[]>} */
 const DASHES = { solid: [], dash: [8, 5], dot: [2, 4], dashdot: [9, 4, 2, 4] };
-/** colours of the robots that are not selected (the selected one keeps the paper's red/green) */
-export const ROBOT_COLOURS = ["#0072B2", "#CC79A7", "#009E73", "#E69F00", "#56B4E9", "#000000"];
 const PHONE = typeof window !== "undefined" && window.matchMedia ? window.matchMedia("(max-width: 700px)") : null;
-
-/**
- * Index of the first sample with t >= t0 in a time-ordered ring (binary search).
- * @param {RingBuffer} ring
- * @param {number} t0 robot time [s]
- */
-function firstAtOrAfter(ring, t0) {
-  let lo = 0;
-  let hi = ring.length;
-  while (lo < hi) {
-    const mid = (lo + hi) >> 1;
-    if (ring.at("t_robot_s", mid) < t0) lo = mid + 1;
-    else hi = mid;
-  }
-  return lo;
-}
-
-/**
- * Accept a ROS-like OccupancyGrid ({info:{resolution,width,height,origin}, data}) or a flat variant.
- * @param {Record<string, any> | null} m
- * @returns {Grid | null}
- */
-export function normaliseGrid(m) {
-  if (!m) return null;
-  const info = m.info || m;
-  const origin = info.origin || {};
-  const pos = origin.position || origin;
-  const grid = {
-    resolution: Number(info.resolution ?? info.resolution_m),
-    width: Number(info.width ?? info.width_cells),
-    height: Number(info.height ?? info.height_cells),
-    x0: Number(pos.x ?? pos.x_m ?? info.origin_x_m ?? 0),
-    y0: Number(pos.y ?? pos.y_m ?? info.origin_y_m ?? 0),
-    data: m.data,
-    inflationRadius: Number(m.inflation_radius_m ?? info.inflation_radius_m ?? NaN),
-    robotRadius: Number(m.robot_radius_m ?? info.robot_radius_m ?? NaN),
-  };
-  if (!(grid.resolution > 0 && grid.width > 0 && grid.height > 0) || !grid.data) return null;
-  if (grid.data.length !== grid.width * grid.height) return null;
-  return grid;
-}
-
-/** A key naming a map's frame (size in cells, resolution, origin): two maps with the same key place a
- * coordinate at the same cell. null for no map or one that does not normalise.
- * @param {Record<string, any> | null} m
- * @returns {string | null} */
-export function mapFrame(m) {
-  const g = normaliseGrid(m);
-  return g ? `${g.width}x${g.height}@${g.resolution}:${g.x0},${g.y0}` : null;
-}
-
-/**
- * Chamfer (3-4) distance transform from occupied cells, in metres; capped at capM.
- * @param {Grid} grid
- * @param {number} capM [m]
- */
-function distanceToObstacles(grid, capM) {
-  const { width: w, height: h, data, resolution: r } = grid;
-  const INF = 1e9;
-  const d = new Float32Array(w * h);
-  for (let i = 0; i < w * h; i++) d[i] = data[i] >= 65 ? 0 : INF;
-  const a = 3;
-  const b = 4;
-  for (let y = 0; y < h; y++) {
-    for (let x = 0; x < w; x++) {
-      const i = y * w + x;
-      let v = d[i];
-      if (v === 0) continue;
-      if (x > 0) v = Math.min(v, d[i - 1] + a);
-      if (y > 0) {
-        v = Math.min(v, d[i - w] + a);
-        if (x > 0) v = Math.min(v, d[i - w - 1] + b);
-        if (x < w - 1) v = Math.min(v, d[i - w + 1] + b);
-      }
-      d[i] = v;
-    }
-  }
-  for (let y = h - 1; y >= 0; y--) {
-    for (let x = w - 1; x >= 0; x--) {
-      const i = y * w + x;
-      let v = d[i];
-      if (v === 0) continue;
-      if (x < w - 1) v = Math.min(v, d[i + 1] + a);
-      if (y < h - 1) {
-        v = Math.min(v, d[i + w] + a);
-        if (x < w - 1) v = Math.min(v, d[i + w + 1] + b);
-        if (x > 0) v = Math.min(v, d[i + w - 1] + b);
-      }
-      d[i] = v;
-    }
-  }
-  for (let i = 0; i < w * h; i++) d[i] = Math.min(capM, (d[i] / a) * r);
-  return d;
-}
 
 /**
  * A round step (1, 2, 5 times a power of ten) giving about `target` steps over `span`.
@@ -208,40 +110,11 @@ export class MapView {
     for (let i = 0; i < grid.data.length; i++) if (grid.data[i] >= 65) occupied += 1;
     this.occupiedCells = occupied;
     this.revision = Number.isInteger(msg.revision) ? msg.revision : null;
-    this.known = this._knownBounds(grid);
-    this._renderGridImage();
+    this.known = knownBounds(grid);
+    this.gridImage = gridImage(grid, this.robotRadius, this.inflationRadius);
+    this.gridDraws += 1;
     this._resize();
     return true;
-  }
-
-  /** World bounds of the cells that are not unknown, padded by 0.5 m and kept inside the map. */
-  /** @param {Grid} g @returns {Bounds} */
-  _knownBounds(g) {
-    let c0 = g.width;
-    let c1 = -1;
-    let r0 = g.height;
-    let r1 = -1;
-    for (let r = 0; r < g.height; r++) {
-      const base = r * g.width;
-      for (let c = 0; c < g.width; c++) {
-        if (g.data[base + c] >= 0) {
-          if (c < c0) c0 = c;
-          if (c > c1) c1 = c;
-          if (r < r0) r0 = r;
-          if (r > r1) r1 = r;
-        }
-      }
-    }
-    const res = g.resolution;
-    const full = { x0: g.x0, y0: g.y0, x1: g.x0 + g.width * res, y1: g.y0 + g.height * res };
-    if (c1 < 0) return full;
-    const pad = 0.5;
-    return {
-      x0: Math.max(full.x0, g.x0 + c0 * res - pad),
-      y0: Math.max(full.y0, g.y0 + r0 * res - pad),
-      x1: Math.min(full.x1, g.x0 + (c1 + 1) * res + pad),
-      y1: Math.min(full.y1, g.y0 + (r1 + 1) * res + pad),
-    };
   }
 
   clear() {
@@ -286,42 +159,6 @@ export class MapView {
   canvasToWorld(px, py) {
     const v = this.view;
     return [v.x0 + (px - v.ox) / v.s, v.y1 - (py - v.oy) / v.s];
-  }
-
-  _renderGridImage() {
-    const g = this.grid;
-    const dist = distanceToObstacles(g, this.inflationRadius + 1);
-    const img = new ImageData(g.width, g.height);
-    const px = img.data;
-    for (let row = 0; row < g.height; row++) {
-      for (let col = 0; col < g.width; col++) {
-        const i = row * g.width + col; // row 0 = lowest y (ROS)
-        const o = ((g.height - 1 - row) * g.width + col) * 4; // image row 0 = top
-        const occ = g.data[i];
-        let c;
-        if (occ < 0) c = [205, 205, 215];
-        else if (occ >= 65) c = [20, 20, 20];
-        else {
-          const dm = dist[i];
-          if (dm <= this.robotRadius) c = [120, 120, 120];
-          else if (dm <= this.inflationRadius) {
-            const k = (dm - this.robotRadius) / Math.max(1e-6, this.inflationRadius - this.robotRadius);
-            const gray = Math.round(165 + 80 * k);
-            c = [gray, gray, gray];
-          } else c = [255, 255, 255];
-        }
-        px[o] = c[0];
-        px[o + 1] = c[1];
-        px[o + 2] = c[2];
-        px[o + 3] = 255;
-      }
-    }
-    const off = document.createElement("canvas");
-    off.width = g.width;
-    off.height = g.height;
-    off.getContext("2d").putImageData(img, 0, 0);
-    this.gridImage = off;
-    this.gridDraws += 1;
   }
 
   _resize() {

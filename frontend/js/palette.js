@@ -25,3 +25,6 @@ export const STYLE = {
   truth: { color: OI.blue, dash: "dot", width: 2 },
   obstacle: { color: OI.black, fill: "rgba(204, 121, 167, 0.55)" },
 };
+
+/** colours of the robots that are not selected (the selected one keeps the paper's red/green) */
+export const ROBOT_COLOURS = [OI.blue, OI.purple, OI.green, OI.orange, OI.sky, OI.black];

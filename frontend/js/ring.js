@@ -78,3 +78,20 @@ export class RingBuffer {
     return this.length ? this.at(field, this.length - 1) : NaN;
   }
 }
+
+/**
+ * Index of the first sample with t >= t0 in a time-ordered ring (binary search).
+ * @param {RingBuffer} ring
+ * @param {number} t0 robot time [s]
+ * @param {string} [field] the time field
+ */
+export function firstAtOrAfter(ring, t0, field = "t_robot_s") {
+  let lo = 0;
+  let hi = ring.length;
+  while (lo < hi) {
+    const mid = (lo + hi) >> 1;
+    if (ring.at(field, mid) < t0) lo = mid + 1;
+    else hi = mid;
+  }
+  return lo;
+}

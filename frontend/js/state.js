@@ -2,7 +2,8 @@
 // The page's one store: what the service told the page about each robot. It applies the websocket's
 // messages (docs/service.md) and the replies of REST calls, and notifies the views of what changed;
 // it touches no element of the page.
-import { ROBOT_COLOURS, mapFrame } from "./mapview.js";
+import { mapFrame } from "./mapgrid.js";
+import { ROBOT_COLOURS } from "./palette.js";
 import { PLOT_FIELDS } from "./plots.js";
 import { RingBuffer } from "./ring.js";
 
