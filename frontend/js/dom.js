@@ -1,5 +1,5 @@
 // @ts-check
-// Small helpers every view uses: an element by id, and the result of an action next to its control.
+// What every view uses: an element by id, and the result of an action next to its control.
 
 /**
  * The page's element with this id (the views are written for index.html, where each one exists).

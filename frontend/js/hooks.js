@@ -1,6 +1,6 @@
 // @ts-check
 // The page's measurements and its handle for automated checks, loaded only when the address asks for
-// them (`?hooks`, see main.js): receipt-to-draw latency, draw time, long tasks and memory, shown under
+// them (`?hooks`, see main.js): receipt-to-draw latency, draw time, main-thread stalls and memory, shown under
 // the events, and `window.__abhsmc` (the store, the panels and `receive`, which applies one message as
 // if it came from the websocket).
 import { $ } from "./dom.js";
@@ -15,7 +15,7 @@ export class Stats {
     this.maxLatencyMs = 0;
     /** @type {number[]} synchronous plot-update time per frame [ms], most recent 500 */
     this.draws = [];
-    // main-thread tasks over 50 ms (anything that could delay a frame)
+    // main-thread stretches over 50 ms (anything that could delay a frame), from the longtask timing
     this.longTasks = { count: 0, totalMs: 0, maxMs: 0 };
   }
 

@@ -94,7 +94,7 @@ export class RobotState {
   }
 }
 
-// ------------------------------------------------------------------ pure helpers
+// ------------------------------------------------------------------ pure functions
 /**
  * e_v = v - v_r and e_ω = ω - ω_r by the contract's definition: derived when a robot (an ESP32 posting
  * the short aliases) sends the velocities but not the errors.
