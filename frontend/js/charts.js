@@ -1,3 +1,4 @@
+// @ts-check
 // Live time-series panels drawn on <canvas>, straight from the rolling ring buffer.
 //
 // Why not Plotly for the live view: on the shared 2-core machine a single Plotly.react /
@@ -7,25 +8,23 @@
 // history view, where interactive zoom/hover over a fixed range matters more than frame rate.
 import { PANELS } from "./plots.js";
 import { fmtTick, fmtWithUnit } from "./format.js";
+import { firstAtOrAfter } from "./ring.js";
 import { alignZeros, niceTicks, robustRange } from "./scale.js";
 
+/** @typedef {import("./ring.js").RingBuffer} RingBuffer */
+/** @typedef {(typeof PANELS)[number]} Panel */
+
 const T = "t_robot_s";
+/** @type {Record<string, number[]>} */
 const DASH = { solid: [], dash: [8, 5], dot: [2, 4], dashdot: [9, 4, 2, 4] };
 const M = { t: 8, b: 34 }; // left/right margins follow the width of the tick labels
 
-/** Index of the first sample with t >= t0 in a time-ordered ring (binary search). */
-function firstAtOrAfter(ring, t0) {
-  let lo = 0;
-  let hi = ring.length;
-  while (lo < hi) {
-    const mid = (lo + hi) >> 1;
-    if (ring.at(T, mid) < t0) lo = mid + 1;
-    else hi = mid;
-  }
-  return lo;
-}
-
+/** One panel: a canvas with its title, legend and read-outs. */
 class Chart {
+  /**
+   * @param {HTMLElement} parent
+   * @param {Panel} panel
+   */
   constructor(parent, panel) {
     this.panel = panel;
     const fig = document.createElement("figure");
@@ -65,7 +64,15 @@ class Chart {
     this.cssW = 0;
     this.cssH = 0;
     this.points = 0;
+    /** @type {{count: number, extreme?: number | null, yr?: number[][], nonFinite?: number}} what the last draw clipped */
     this.clip = { count: 0 };
+    /** @type {{t0: number, t1: number, pw: number, ml: number, mr: number, labelW: number[], W: number} | null} */
+    this.geom = null;
+    /** @type {Float64Array[] | null} */
+    this.scratch = null;
+    this.sizeDirty = true;
+    this.readoutOwed = false;
+    this.readoutAt = 0;
   }
 
   /** Re-measure the box (only after a ResizeObserver notice: measuring forces a layout). */
@@ -85,7 +92,12 @@ class Chart {
     this.cssH = h;
   }
 
-  /** y range of each axis over the samples i0..n-1, guarded against absurd values. */
+  /**
+   * y range of each axis over the samples i0..n-1, guarded against absurd values.
+   * @param {RingBuffer} ring
+   * @param {number} i0
+   * @param {number} n
+   */
   _ranges(ring, i0, n) {
     // one scratch buffer per axis, reused frame after frame (no garbage at 20 redraws a second)
     const need = (n - i0) * this.panel.traces.length;
@@ -102,6 +114,13 @@ class Chart {
     return [0, 1].map((k) => robustRange(this.scratch[k].subarray(0, fill[k])));
   }
 
+  /**
+   * Draw the window [t0, t1] of robot time [s]; the read-outs at `hoverT` (else the newest sample).
+   * @param {RingBuffer | null} ring
+   * @param {number} t0
+   * @param {number} t1
+   * @param {number | null} hoverT
+   */
   draw(ring, t0, t1, hoverT) {
     this.resize();
     const ctx = this.canvas.getContext("2d");
@@ -140,14 +159,14 @@ class Chart {
     // margins from the widest tick label, so labels never run into the axis title
     ctx.font = "11px system-ui, sans-serif";
     const labels = axes.map((a, k) => a.ticks.filter((v) => v >= yr[k][0] - 1e-12 && v <= yr[k][1] + 1e-12)
-      .map((v) => [v, fmtTick(v, a.step)]));
-    const widest = (k) => labels[k].reduce((m, [, t]) => Math.max(m, ctx.measureText(t).width), 0);
+      .map((v) => /** @type {[number, string]} */ ([v, fmtTick(v, a.step)])));
+    const widest = (/** @type {number} */ k) => labels[k].reduce((m, [, t]) => Math.max(m, ctx.measureText(t).width), 0);
     const ml = Math.ceil(widest(0)) + 26;
     const mr = hasY2 ? Math.ceil(widest(1)) + 26 : 14;
     const pw = W - ml - mr;
     const ph = H - M.t - M.b;
-    const X = (t) => ml + ((t - t0) / (t1 - t0)) * pw;
-    const Y = (v, k) => M.t + (1 - (v - yr[k][0]) / (yr[k][1] - yr[k][0])) * ph;
+    const X = (/** @type {number} */ t) => ml + ((t - t0) / (t1 - t0)) * pw;
+    const Y = (/** @type {number} */ v, /** @type {number} */ k) => M.t + (1 - (v - yr[k][0]) / (yr[k][1] - yr[k][0])) * ph;
     // grid + axes
     ctx.lineWidth = 1;
     ctx.fillStyle = "#222";
@@ -297,9 +316,10 @@ class Chart {
 export class LiveCharts {
   /**
    * @param {HTMLElement} container
-   * @param {object} stats shared stats (latency and draw time are recorded there)
+   * @param {{recordDraw: (ms: number) => void, recordLatency: (ms: number, n: number) => void} | null} [stats]
+   *   where the page's measurements go (latency and draw time), when they are asked for
    */
-  constructor(container, stats) {
+  constructor(container, stats = null) {
     this.container = container;
     this.stats = stats;
     this.charts = PANELS.map((p) => new Chart(container, p));
@@ -334,7 +354,7 @@ export class LiveCharts {
     }).observe(container);
   }
 
-  /** Show this ring buffer (a robot's telemetry); redraws at once. */
+  /** Show this ring buffer (a robot's telemetry); redraws at once. @param {RingBuffer | null} ring */
   setRing(ring) {
     this.ring = ring;
     // the read-outs show this ring's values at the next frame, even if the previous ring's were
@@ -344,7 +364,7 @@ export class LiveCharts {
     this.request(true);
   }
 
-  /** A new sample was appended to the ring (receivedAt = performance.now() at websocket receipt). */
+  /** A new sample was appended to the ring. @param {number} receivedAt performance.now() at websocket receipt [ms] */
   notify(receivedAt) {
     if (this.paused) return;
     if (this.pendingSince === null) this.pendingSince = receivedAt;
@@ -384,14 +404,14 @@ export class LiveCharts {
     }
     this.frames += 1;
     this.forced = false;
-    this.stats.recordDraw(performance.now() - t0);
+    if (this.stats) this.stats.recordDraw(performance.now() - t0);
     if (this.pendingSince !== null) {
       const since = this.pendingSince;
       const count = this.pendingCount;
       this.pendingSince = null;
       this.pendingCount = 0;
       // the next frame starts after the browser painted this one: count the latency up to there
-      requestAnimationFrame(() => this.stats.recordLatency(performance.now() - since, count));
+      if (this.stats) requestAnimationFrame(() => this.stats.recordLatency(performance.now() - since, count));
     }
   }
 }

@@ -1,3 +1,4 @@
+// @ts-check
 // Okabe-Ito colour-blind-safe palette. The paper's semantics are kept (actual = red,
 // desired/reference = green, global path = blue) with CB-safe shades, and every pair that
 // must be told apart also differs in line style or marker.
@@ -24,3 +25,6 @@ export const STYLE = {
   truth: { color: OI.blue, dash: "dot", width: 2 },
   obstacle: { color: OI.black, fill: "rgba(204, 121, 167, 0.55)" },
 };
+
+/** colours of the robots that are not selected (the selected one keeps the paper's red/green) */
+export const ROBOT_COLOURS = [OI.blue, OI.purple, OI.green, OI.orange, OI.sky, OI.black];
