@@ -1,4 +1,4 @@
-"""Shared test fixtures: repository paths and the public test data in ../shared/data."""
+"""Common test fixtures: repository paths and the public test data in tests/data."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED_DATA = REPO_ROOT.parent / "shared" / "data"
+TEST_DATA = REPO_ROOT / "tests" / "data"
 # the documentation tools (scripts/docgen.py, scripts/snapshots.py) are plain scripts, not a package
 sys.path.insert(0, str(REPO_ROOT / "scripts"))
 
@@ -20,10 +20,8 @@ def repo_root() -> Path:
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
-    """``../shared/data`` (ROS maps, Moving AI benchmark); see its SOURCES.md."""
-    if not SHARED_DATA.is_dir():
-        pytest.fail(f"public test data not found at {SHARED_DATA}: the repository expects shared/ beside it")
-    return SHARED_DATA
+    """``tests/data`` (public ROS maps, the Moving AI benchmark); sources and licences in its SOURCES.md."""
+    return TEST_DATA
 
 
 # --- leaked zenoh callback threads ------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""A* optimality against the Moving AI benchmark (Sturtevant 2012), files in shared_data/movingai.
+"""A* optimality against the Moving AI benchmark (Sturtevant 2012), files in tests/data/movingai.
 
 Optimal lengths assume 8-connected moves (1, sqrt 2) without corner cutting. The
 2011 scenario files (den520d, 16room_000) round lengths to ~6 significant digits.
