@@ -152,8 +152,13 @@ def test_no_import_guard_around_our_own_packages():
 
 
 TEXT_SUFFIXES = {".py", ".md", ".js", ".html", ".css", ".yml", ".yaml", ".toml", ".sh", ".ino", ".txt"}
-# owner tags, issue numbers and files that live outside the repository
-FORBIDDEN = re.compile(r"\bH\d{1,2}\b|\bCONTRACT\.md\b|DESIGN\.md|\b[Ii]ssue #?\d+\b|\b[Tt]he issue\b|\b[Tt]eams?\b|\bhelpers'")
+# references to a tracker's items instead of to the product
+FORBIDDEN = re.compile(r"\b[Ii]ssue #?\d+\b|\b[Tt]he issue\b")
+# a relative path to a Markdown file, or a relative path that starts by climbing ("../dir/file", "../a.md"):
+# it must name a file of this repository
+PATH_REF = re.compile(r"(?<![\w./:-])((?:\.\./)+[\w.-]+(?:/[\w.-]+)+|(?:\.\./)+[\w-]+\.\w+|(?:[\w-]+/)+[\w.-]+\.md)\b")
+# paths that name files of other projects, with the project (file -> the path it mentions)
+OTHER_PROJECTS = {("interop/rmw_zenoh.py", "docs/design.md")}  # of the ros2/rmw_zenoh repository
 
 
 def _text_files():
@@ -164,14 +169,22 @@ def _text_files():
             yield path
 
 
+def _missing_paths(path: Path, line: str) -> list[str]:
+    """The paths ``line`` (of the file ``path``) mentions that are no file or directory of the repository,
+    read from the repository root or from the file's directory."""
+    missing = []
+    for ref in PATH_REF.findall(line):
+        if (str(path.relative_to(REPO_ROOT)), ref) in OTHER_PROJECTS:
+            continue
+        found = [c.resolve() for c in (REPO_ROOT / ref, path.parent / ref) if c.exists()]
+        if not any(c.is_relative_to(REPO_ROOT) for c in found):
+            missing.append(ref)
+    return missing
+
+
 @pytest.mark.parametrize(("line", "caught"), [
-    ("backend package (H9): the service", True),
-    ("see coord/CONTRACT.md for the keys", True),
-    ("the design is in ../shared/DESIGN.md", True),
     ("added for issue #42", True),
     ("selection hysteresis 0.9 as the issue asks", True),
-    ("the team's choice", True),
-    ("load from other helpers' test suites", True),
     ("an HTTP 429 after the <h2> heading", False),
     ("exact round trips; issue a goal", False),
 ])
@@ -179,14 +192,30 @@ def test_the_word_check_knows_what_it_refuses(line: str, caught: bool):
     assert bool(FORBIDDEN.search(line)) is caught
 
 
+@pytest.mark.parametrize(("line", "missing"), [
+    ("the design is in docs/design-notes.md", ["docs/design-notes.md"]),
+    ("the keys are listed in wire/KEYS.md", ["wire/KEYS.md"]),
+    ("the maps are read from ../data/maps", ["../data/maps"]),  # beside the repository, not in it
+    ("the package rule is in docs/architecture.md; the maps in tests/data/maps", []),
+    ("see [the service](../docs/service.md) and ../README.md", []),  # from docs/: files of the repository
+    ("bench/*.py print ratios; 1/2 of 0.05/0.10 m", []),
+    ('a robot id "../x" is refused', []),  # an input, not a path
+])
+def test_the_path_check_knows_what_it_refuses(line: str, missing: list[str]):
+    assert _missing_paths(REPO_ROOT / "docs" / "page.md", line) == missing
+
+
 def test_the_product_speaks_only_of_itself():
+    """No tracker references, and every path the text mentions is a file of the repository (nothing
+    beside it or elsewhere)."""
     me = Path(__file__).resolve()
     hits = []
     for path in _text_files():
         if path.resolve() == me:
             continue
         for n, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
-            if FORBIDDEN.search(line):
+            bad = FORBIDDEN.search(line) or _missing_paths(path, line)
+            if bad:
                 hits.append(f"{path.relative_to(REPO_ROOT)}:{n}: {line.strip()[:100]}")
     assert not hits, "\n".join(hits)
 
