@@ -24,6 +24,24 @@ def shared_data() -> Path:
     return TEST_DATA
 
 
+# --- parallel runs (pytest-xdist, ``-n 2 --dist loadgroup``) -----------------------------------------
+# Each test module runs on one worker, so its module-scoped servers start once and its tests keep their
+# order; the browser package (one demo and one Chromium for all its modules) is one group too. A test
+# may name a group of its own with ``@pytest.mark.xdist_group("name")``; ``@pytest.mark.serial`` puts it
+# in the group "serial", whose tests run one after another on one worker.
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.get_closest_marker("serial") is not None:
+            item.add_marker(pytest.mark.xdist_group("serial"))
+        if item.get_closest_marker("xdist_group") is not None:
+            continue
+        rel = Path(str(item.path)).resolve().relative_to(REPO_ROOT).as_posix()
+        item.add_marker(pytest.mark.xdist_group("tests/browser" if rel.startswith("tests/browser/") else rel))
+
+
 # --- leaked zenoh callback threads ------------------------------------------------------------
 # zenoh-python runs every callback (subscriber, queryable) on a non-daemon thread that lives until
 # the subscriber or its session is closed. A test that forgets to close one makes the interpreter

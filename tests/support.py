@@ -3,6 +3,9 @@ process, and an ASGI app served by uvicorn on a free loopback port."""
 
 from __future__ import annotations
 
+import itertools
+import os
+import random
 import signal
 import socket
 import subprocess
@@ -11,13 +14,57 @@ import time
 from collections.abc import Callable
 from typing import TypeVar
 
-from abhsmc.launcher import free_ports
-
 T = TypeVar("T")
+
+#: the ports tests hand to servers they start: below Linux's ephemeral range (32768-60999), so no outgoing
+#: connection and no ``bind(port 0)`` of any process takes one between the check and the server's bind
+PORT_RANGE = (20000, 32000)
+
+
+def worker_port_range(worker: str | None = None, workers: int | None = None) -> range:
+    """The ports of this test process: ``PORT_RANGE`` cut into one slice per pytest-xdist worker (``gw0``,
+    ``gw1``, ... from ``PYTEST_XDIST_WORKER``) plus one for a run without workers, so two workers of one
+    run never offer the same port."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "") if worker is None else worker
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) if workers is None else workers
+    slot = int(worker[2:]) + 1 if worker.startswith("gw") else 0
+    size = (PORT_RANGE[1] - PORT_RANGE[0]) // (workers + 1)
+    return range(PORT_RANGE[0] + slot * size, PORT_RANGE[0] + (slot + 1) * size)
+
+
+_PORTS = worker_port_range()
+# a random start, so test runs of other checkouts on the same machine rarely walk the same ports in step
+_NEXT = itertools.cycle(range(len(_PORTS)))
+for _ in range(random.randrange(len(_PORTS))):
+    next(_NEXT)
+_LOCK = threading.Lock()
+
+
+def _bindable(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:  # no SO_REUSEADDR: a TIME_WAIT port is skipped
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_ports(n: int) -> list[int]:
+    """``n`` distinct ports of this worker's slice (:func:`worker_port_range`) that are free on 127.0.0.1 now;
+    each port is offered once per cycle through the slice."""
+    out: list[int] = []
+    with _LOCK:
+        for _ in range(len(_PORTS)):
+            port = _PORTS[next(_NEXT)]
+            if port not in out and _bindable(port):
+                out.append(port)
+                if len(out) == n:
+                    return out
+    raise RuntimeError(f"fewer than {n} free ports in {_PORTS}")
 
 
 def free_port() -> int:
-    """One free TCP port on 127.0.0.1 (:func:`abhsmc.launcher.free_ports`, the one implementation)."""
+    """One free TCP port on 127.0.0.1 from this worker's slice (:func:`free_ports`)."""
     return free_ports(1)[0]
 
 
@@ -85,4 +132,4 @@ class AppServer:
         self.stop()
 
 
-__all__ = ["AppServer", "free_port", "free_ports", "wait_for"]
+__all__ = ["AppServer", "free_port", "free_ports", "terminate", "wait_for", "worker_port_range"]

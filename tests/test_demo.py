@@ -13,10 +13,10 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-from support import free_ports, wait_for
+from support import wait_for
 
 from abhsmc import cli
-from abhsmc.launcher import Launcher
+from abhsmc.launcher import Launcher, free_ports
 
 
 def _alive(pid: int) -> bool:
