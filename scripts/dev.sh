@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # One entry point for a fresh machine.
 #   bash scripts/dev.sh demo [abhsmc demo options]   set up .venv, run the demo
-#   bash scripts/dev.sh test [pytest options]         set up .venv (+ Chromium), run lint and all tests
+#   bash scripts/dev.sh test [pytest options]         set up .venv (+ Chromium), run lint and all tests,
+#                                                     on every core (pytest-xdist; -n 0 runs them in one process)
 #   bash scripts/dev.sh setup                         set up .venv only (with the benchmarks' peers)
+# Every command installs the whole product (the extra "all"; `pip install abhsmc` alone is the algorithm core).
 #   bash scripts/dev.sh lock                          re-resolve the newest versions into constraints.txt
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,7 +29,7 @@ setup_venv() {
     case "$1" in
       dev) extras="[dev]" ;;
       all) extras="[dev,bench]" ;;
-      *) extras="" ;;
+      *) extras="[all]" ;;
     esac
     "$VENV/bin/python" -m pip install --disable-pip-version-check -q -c constraints.txt -e ".$extras"
     touch "$stamp"
@@ -78,7 +80,8 @@ case "$cmd" in
     echo "== ruff"
     "$VENV/bin/ruff" check .
     echo "== pytest"
-    exec "$VENV/bin/python" -m pytest "$@"
+    # one worker per core; each test module stays on one worker (tests/conftest.py names the groups)
+    exec "$VENV/bin/python" -m pytest -n "${ABHSMC_TEST_WORKERS:-auto}" --dist loadgroup "$@"
     ;;
   *)
     echo "usage: bash scripts/dev.sh demo|test|setup|lock [options]" >&2
