@@ -91,6 +91,21 @@ def wait_for(predicate: Callable[[], T], timeout_s: float = 10.0, what: str = "c
         time.sleep(interval_s)
 
 
+async def wait_for_async(predicate: Callable[[], T], timeout_s: float = 10.0, what: str = "condition",
+                         interval_s: float = 0.02) -> T:
+    """:func:`wait_for` inside a coroutine: the event loop keeps running between the calls of ``predicate``."""
+    import asyncio
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        await asyncio.sleep(interval_s)
+
+
 class AppServer:
     """Run an ASGI app with :func:`backend.http11.build_config` (Title-Case h11) on a free 127.0.0.1 port
     in a thread; a context manager."""
@@ -132,4 +147,4 @@ class AppServer:
         self.stop()
 
 
-__all__ = ["AppServer", "free_port", "free_ports", "terminate", "wait_for", "worker_port_range"]
+__all__ = ["AppServer", "free_port", "free_ports", "terminate", "wait_for", "wait_for_async", "worker_port_range"]

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from support import AppServer, free_port, wait_for
+from support import AppServer, free_port, wait_for, wait_for_async
 
 from backend.foxglove import ROBOT_CHANNELS, TF_TOPIC, robot_topic
 from protocol import keys
@@ -114,13 +114,14 @@ def robot(service):
     r.close()
 
 
-async def _connect_and_collect(port: int, subprotocol: str, until, send_more, timeout_s: float = 20.0,
+async def _connect_and_collect(svc: Service, subprotocol: str, until, send_more, timeout_s: float = 20.0,
                                robot: str = ROBOT):
-    """Connect, collect advertisements, subscribe to every channel, call ``send_more()`` and collect
-    messageData frames until ``until(messages)``; returns (serverInfo, channels by id, frames)."""
+    """Connect to the Foxglove server of ``svc``, collect advertisements, subscribe to every channel, call
+    ``send_more()`` once the server holds every subscription and collect messageData frames until
+    ``until(messages)``; returns (serverInfo, channels by id, frames)."""
     import websockets
 
-    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[subprotocol],
+    async with websockets.connect(f"ws://127.0.0.1:{svc.foxglove_port}", subprotocols=[subprotocol],
                                   max_size=64 * 1024 * 1024) as ws:
         assert ws.subprotocol == subprotocol
         info = json.loads(await asyncio.wait_for(ws.recv(), 10))
@@ -133,7 +134,13 @@ async def _connect_and_collect(port: int, subprotocol: str, until, send_more, ti
         subs = {100 + i: cid for i, cid in enumerate(sorted(channels))}
         await ws.send(json.dumps({"op": "subscribe",
                                   "subscriptions": [{"id": sid, "channelId": cid} for sid, cid in subs.items()]}))
-        await asyncio.sleep(0.3)
+        topics = [channels[cid]["topic"] for cid in subs.values()]
+
+        def subscribed() -> bool:
+            chs = svc.foxglove._channels
+            return all(chs.get(t) is not None and chs[t].has_sinks() for t in topics)
+
+        await wait_for_async(subscribed, 10, "the Foxglove server to hold every subscription")
         send_more()
         frames: dict[str, list[tuple[int, bytes]]] = {}
         loop = asyncio.get_running_loop()
@@ -181,7 +188,7 @@ def test_every_channel_streams_decodable_messages(service, robot):
                 and has(frames, TF_TOPIC, lambda d: d["translation"]["x"] == last_x)
                 and has(frames, robot_topic(ROBOT, "events"), lambda d: d["message"].startswith("goal")))
 
-    info, channels, frames = asyncio.run(_connect_and_collect(service.foxglove_port, SUBPROTOCOL, until, send_more))
+    info, channels, frames = asyncio.run(_connect_and_collect(service, SUBPROTOCOL, until, send_more))
     assert info["op"] == "serverInfo"
     # nothing a client could send to the robot: no publish, services or parameters
     assert not set(info["capabilities"]) & {"clientPublish", "services", "parameters", "parametersSubscribe"}
@@ -280,7 +287,7 @@ def test_layout_names_only_advertised_topics_and_fields(service, robot):
 
     assert leaves(layout["layout"]) == ids  # every configured panel is placed, and only those
     topics, paths = _layout_references(layout)
-    _, channels, _ = asyncio.run(_connect_and_collect(service.foxglove_port, SUBPROTOCOL, lambda f: True,
+    _, channels, _ = asyncio.run(_connect_and_collect(service, SUBPROTOCOL, lambda f: True,
                                           lambda: None))
     by_topic = {c["topic"]: c for c in channels.values()}
     assert "frame:map" in topics  # the 3D panel follows the map frame, the frame every channel is in
@@ -303,7 +310,7 @@ def test_layout_names_only_advertised_topics_and_fields(service, robot):
 def test_late_client_gets_the_map_and_plans_at_once(service, robot):
     """Nothing new is sent: the map and plans arrive because they are resent on subscription."""
     latched = {robot_topic(ROBOT, t) for t in ("map", "plan/global", "plan/local")}
-    _, _, frames = asyncio.run(_connect_and_collect(service.foxglove_port, SUBPROTOCOL,
+    _, _, frames = asyncio.run(_connect_and_collect(service, SUBPROTOCOL,
                                         lambda f: latched <= set(f), lambda: None, timeout_s=10))
     g = json.loads(frames[robot_topic(ROBOT, "map")][-1][1])
     assert list(struct.unpack("6b", base64.b64decode(g["data"]))) == [0, 0, 100, -1, 0, 100]
@@ -456,7 +463,7 @@ def test_a_stored_robot_has_its_channels_and_stored_map_at_start(tmp_path):
     s = Service(tmp_path, zenoh_enabled=False)
     try:
         want = {robot_topic("stored1", t) for t in ("map", "plan/global")}
-        _, _, frames = asyncio.run(_connect_and_collect(s.foxglove_port, SUBPROTOCOL, lambda f: want <= set(f),
+        _, _, frames = asyncio.run(_connect_and_collect(s, SUBPROTOCOL, lambda f: want <= set(f),
                                                         lambda: None, timeout_s=10, robot="stored1"))
         g = json.loads(frames[robot_topic("stored1", "map")][-1][1])
         assert list(struct.unpack("6b", base64.b64decode(g["data"]))) == [0, 0, 100, -1, 0, 100]

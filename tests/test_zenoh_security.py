@@ -211,9 +211,6 @@ def test_strangers_cannot_command_forge_telemetry_or_answer_commands(deployment)
             sessions[name] = _stranger(d.endpoint, d.creds, user, password)
         robot2 = sessions["robot2's valid credentials"]
         wait_for(lambda: len(robot2.info.peers_zid()) == 1, 10, "robot2 to be connected to the service")
-        time.sleep(0.5)  # as long for the others, who are refused
-        for name in ("no credentials", "robot1 with a wrong password"):
-            assert list(sessions[name].info.peers_zid()) == [], f"{name}: the service let it connect"
 
         fakes = []
         for seq, (name, session) in enumerate(sessions.items()):
@@ -233,6 +230,9 @@ def test_strangers_cannot_command_forge_telemetry_or_answer_commands(deployment)
 
         # the positive control: robot2's own sample, sent after its forged ones, is stored ...
         wait_for(lambda: d.rows("robot_id = 'robot2' AND x_m = ?", OWN_X_M) == 1, 10, "robot2's own sample")
+        # the others, opened before robot2, have tried for longer than robot2 took to connect and be stored
+        for name in ("no credentials", "robot1 with a wrong password"):
+            assert list(sessions[name].info.peers_zid()) == [], f"{name}: the service let it connect"
         # ... while nothing forged is, and the robot nobody configured is unknown
         assert d.rows("x_m = ?", FORGED_X_M) == 0
         assert d.rows("robot_id = 'intruder'") == 0

@@ -10,6 +10,7 @@ import time
 import httpx
 import pytest
 from conftest import AppServer as LiveServer
+from support import wait_for
 from test_firebase_rest import TOKEN, client, make_app, put, server, tree  # noqa: F401 (fixtures)
 
 
@@ -92,13 +93,16 @@ def test_a_non_finite_number_in_memory_is_served_as_null(server, client):
 def test_a_watcher_that_never_reads_does_not_block_writers(server, client):
     """A stream on the root whose client never reads: every PUT below it is still answered, promptly."""
     assert put(client, "/w", {"start": 1}).status_code == 200
+    fb = server.app.state.firebase
+    watching = {lst for lst in fb.listeners if lst.path == ()}
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     sock.connect(("127.0.0.1", server.port))
     try:
         sock.sendall((f"GET /.json?auth={TOKEN} HTTP/1.1\r\nHost: 127.0.0.1\r\n"
                       "Accept: text/event-stream\r\n\r\n").encode())
-        time.sleep(0.2)  # subscribed; from now on the socket is never read
+        # subscribed; from now on the socket is never read
+        wait_for(lambda: {lst for lst in fb.listeners if lst.path == ()} - watching, 10, "the stream on the root")
         blob = "x" * 40_000
         t0 = time.monotonic()
         with httpx.Client(base_url=server.url, params={"auth": TOKEN}, timeout=5) as c:

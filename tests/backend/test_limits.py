@@ -328,7 +328,7 @@ def test_slow_header_connection_is_closed_while_a_normal_request_works(tmp_path)
         ok = socket.create_connection(("127.0.0.1", srv.port))
         socks.append(ok)
         ok.sendall(b"GET /api/health HTTP/1.1\r\n")
-        time.sleep(0.2)
+        time.sleep(0.2)  # the client's pause between the parts (what is tested), not a wait for the server
         ok.sendall(b"Host: localhost\r\nConnection: close\r\n\r\n")
         data, _ = _read_all(ok, 10)
         assert data.startswith(b"HTTP/1.1 200 ")
@@ -341,7 +341,8 @@ def test_slow_header_connection_is_closed_while_a_normal_request_works(tmp_path)
         while not (b"\r\n\r\n" in first and first.endswith(b"}")):  # the whole first response
             first += ka.recv(65536)
         assert first.startswith(b"HTTP/1.1 200 ")
-        time.sleep(0.8)  # longer than the header time-out, shorter than uvicorn's keep-alive of 5 s
+        # the client idles (what is tested): longer than the header time-out, shorter than uvicorn's keep-alive
+        time.sleep(0.8)
         ka.sendall(b"GET /api/health HTTP/1.1\r\nHo")
         data, took = _read_all(ka, 10)
         assert data.startswith(b"HTTP/1.1 408 ") and took < 5
@@ -376,8 +377,10 @@ def test_shared_snapshot_plus_live_is_every_sample_once_for_each_subscriber(tmp_
         started.wait(10)
         with connect(srv.ws_url, open_timeout=5, max_queue=None) as a, \
                 connect(srv.ws_url, open_timeout=5, max_queue=None) as b:
+            built = hub.snapshots_built
             a.send(json.dumps({"type": "subscribe", "robots": ["sh1"], "snapshot_s": 60}))
-            time.sleep(0.1)  # well inside the one-second window
+            # b subscribes once a's snapshot is built: well inside the one-second window
+            wait_for(lambda: hub.snapshots_built > built, 10, "the first subscriber's snapshot")
             b.send(json.dumps({"type": "subscribe", "robots": ["sh1"], "snapshot_s": 60}))
             got = {}
             for name, ws in (("a", a), ("b", b)):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import threading
 import time
 import zlib
@@ -53,8 +54,16 @@ class CountingFetches:
         return self.inner(robot_id)
 
 
-def _announce(robot: FakeRobot, revision: int | None) -> None:
-    robot.put("status", Status(nav_state="following", controller_id="abhsmc", kind="sim", map_revision=revision))
+def _announce(robot: FakeRobot, revision: int | None, seq: int | None = None) -> None:
+    robot.put("status", Status(nav_state="following", controller_id="abhsmc", kind="sim", map_revision=revision,
+                               seq=seq))
+
+
+def _may_fetch(maps, robot_id: str) -> bool:
+    """True once the service would start a fetch of the robot's map now (none in flight, the interval since
+    the last one over)."""
+    with maps._lock:
+        return robot_id not in maps._fetching and time.monotonic() >= maps._not_before.get(robot_id, -math.inf)
 
 
 def test_a_new_revision_is_fetched_cached_anew_and_streamed(live, robot_factory, monkeypatch):
@@ -67,7 +76,7 @@ def test_a_new_revision_is_fetched_cached_anew_and_streamed(live, robot_factory,
         assert snap["map"]["revision"] == 0 and _occupied(snap["map"]) == 2
         before = live.http.get("/api/robots/builder1/map").json()  # the cached list form of revision 0
         assert before["revision"] == 0 and sum(v >= 65 for v in before["data"]) == 2
-        time.sleep(REFRESH_S)
+        wait_for(lambda: _may_fetch(live.parts.maps, "builder1"), 10, "the end of the refresh interval")
         robot.grid = built_grid(1, 5)
         _announce(robot, 1)
         got = _recv_until(ws, lambda m: m["type"] == "map")[-1]
@@ -79,10 +88,15 @@ def test_a_new_revision_is_fetched_cached_anew_and_streamed(live, robot_factory,
         # the same revision announced again fetches nothing
         fetches = CountingFetches(live.parts.maps.gateway)
         monkeypatch.setattr(live.parts.maps.gateway, "get_map", fetches)
-        time.sleep(REFRESH_S)
-        for _ in range(5):
-            _announce(robot, 1)
-        time.sleep(0.5)
+        wait_for(lambda: _may_fetch(live.parts.maps, "builder1"), 10, "the end of the refresh interval")
+        for seq in range(1, 6):
+            _announce(robot, 1, seq)
+
+        def handled() -> bool:  # the service took the fifth status in, and no fetch is in flight
+            status = live.parts.latest.get("builder1", "status")
+            return status is not None and status.seq == 5 and _may_fetch(live.parts.maps, "builder1")
+
+        wait_for(handled, 10, "the five statuses to be handled")
         assert fetches.times == []
         # a restarted robot counts its revisions anew: another revision, so it is fetched
         robot.grid = built_grid(0, 1)
@@ -137,7 +151,7 @@ def test_a_map_that_is_costly_to_handle_is_refreshed_less_often(live, robot_fact
     burn_s = 0.1
     fetches = CountingFetches(live.parts.maps.gateway, burn_cpu_s=burn_s)
     monkeypatch.setattr(live.parts.maps.gateway, "get_map", fetches)
-    time.sleep(REFRESH_S)
+    wait_for(lambda: _may_fetch(live.parts.maps, "builder3"), 10, "the end of the refresh interval")
     t0 = time.monotonic()
     revision = 0
     while time.monotonic() - t0 < 6.0:
