@@ -15,6 +15,16 @@ from __future__ import annotations
 #: exit status for "the data store is unusable": restarting cannot help until the user acts
 EXIT_DATA_STORE = 3
 
+#: modules of the optional parts -> the extras of pyproject.toml that install them (``pip install abhsmc``
+#: alone is the algorithm core)
+EXTRA_OF_MODULE: dict[str, tuple[str, ...]] = {
+    **{m: ("service",) for m in ("fastapi", "fastapi_offline", "starlette", "uvicorn", "h11", "websockets",
+                                 "pydantic_settings")},
+    "zenoh": ("robot", "service"),
+    **{m: ("ros",) for m in ("rosbags", "mcap", "foxglove")},
+    **{m: ("cluster",) for m in ("dask", "distributed", "pandas")},
+}
+
 
 class UserError(Exception):
     """A problem the user can fix (bad file, bad option, occupied goal...).
@@ -38,6 +48,11 @@ def user_error(exc: BaseException) -> UserError | None:
 
     if isinstance(exc, ConfigError):
         return UserError(str(exc), exit_code=2)
+    if isinstance(exc, ModuleNotFoundError) and (exc.name or "").split(".")[0] in EXTRA_OF_MODULE:
+        extras = EXTRA_OF_MODULE[exc.name.split(".")[0]]
+        how = " or ".join(f"pip install 'abhsmc[{e}]'" for e in extras)
+        return UserError(f"the package {exc.name.split('.')[0]!r} is not installed: it comes with "
+                         f"{how} ('abhsmc[all]' installs every part)", exit_code=2)
     if type(exc).__name__ == "StorageUnusable":  # the backend is imported only by the commands that use it
         from backend.storage import StorageUnusable
 
