@@ -27,14 +27,26 @@ file it wraps the locator numba would have chosen (same cache directory, ``NUMBA
 honoured, same file names) and replaces only the source stamp; for every other file it declines, so
 numba proceeds as usual.  (``NUMBA_CACHE_LOCATOR_CLASSES``, if set, replaces numba's list and this
 rule with it.)
+
+Processes that share a cache directory (two robot processes of ``abhsmc demo``, the workers of a parallel
+test run) may compile functions of one file at the same time.  numba writes each file atomically but
+updates a file's index by read, modify, write: two processes saving different signatures at once would
+lose one entry, or point one at the other's machine code.  Importing this module makes that update
+exclusive (:func:`_locked_save`, an ``flock`` on ``<index>.lock`` beside the index).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 
-from numba.core.caching import CacheImpl, _CacheLocator
+from numba.core.caching import CacheImpl, IndexDataCacheFile, _CacheLocator
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: numba's own, unlocked update
+    fcntl = None
 
 #: declared module file -> the files its compiled functions inline (normalised absolute paths)
 _INLINES: dict[str, tuple[str, ...]] = {}
@@ -117,6 +129,28 @@ class CoveringLocator(_CacheLocator):
 
 if CoveringLocator not in CacheImpl._locator_classes:
     CacheImpl._locator_classes.insert(0, CoveringLocator)
+
+
+def _locked_save(save):
+    """numba's ``IndexDataCacheFile.save`` (read the index, add the entry, write index and data) under an
+    exclusive lock of the index, so processes that share the cache directory save one at a time."""
+
+    @functools.wraps(save)
+    def locked(self, key, data):
+        try:
+            fh = open(self._index_path + ".lock", "ab")
+        except OSError:  # a directory we cannot write: numba's own saving reports what it can
+            return save(self, key, data)
+        with fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)  # released when the file is closed
+            return save(self, key, data)
+
+    locked.exclusive = True
+    return locked
+
+
+if fcntl is not None and not getattr(IndexDataCacheFile.save, "exclusive", False):
+    IndexDataCacheFile.save = _locked_save(IndexDataCacheFile.save)
 
 
 __all__ = ["CoveringLocator", "covered_files", "source_stamp", "stamp_covers"]

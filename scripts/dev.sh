@@ -80,8 +80,8 @@ case "$cmd" in
     echo "== ruff"
     "$VENV/bin/ruff" check .
     echo "== pytest"
-    # one worker per core; each test module stays on one worker (tests/conftest.py names the groups)
-    exec "$VENV/bin/python" -m pytest -n "${ABHSMC_TEST_WORKERS:-auto}" --dist loadgroup "$@"
+    # one worker per core; each test module stays on one worker (the browser package too: tests/conftest.py)
+    exec "$VENV/bin/python" -m pytest -n "${ABHSMC_TEST_WORKERS:-auto}" --dist loadfile "$@"
     ;;
   *)
     echo "usage: bash scripts/dev.sh demo|test|setup|lock [options]" >&2

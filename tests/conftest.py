@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+# the services the tests start (in process and as `abhsmc serve`/`demo`) take any free port for their
+# Foxglove server instead of the fixed default 8765, which two workers, or the tests of another checkout
+# on the machine, would compete for
+os.environ.setdefault("ABHSMC_FOXGLOVE_PORT", "0")
+# every compiled function the workers of a parallel run save to the shared numba cache is saved under the
+# cache index's lock (common.jitcache), also those of modules that do not import it themselves
+import common.jitcache  # noqa: E402, F401
+
 TEST_DATA = REPO_ROOT / "tests" / "data"
 # the documentation tools (scripts/docgen.py, scripts/snapshots.py) are plain scripts, not a package
 sys.path.insert(0, str(REPO_ROOT / "scripts"))
@@ -24,22 +33,29 @@ def shared_data() -> Path:
     return TEST_DATA
 
 
-# --- parallel runs (pytest-xdist, ``-n 2 --dist loadgroup``) -----------------------------------------
+# --- parallel runs (pytest-xdist, ``-n auto --dist loadfile``) ------------------------------------------
 # Each test module runs on one worker, so its module-scoped servers start once and its tests keep their
-# order; the browser package (one demo and one Chromium for all its modules) is one group too. A test
-# may name a group of its own with ``@pytest.mark.xdist_group("name")``; ``@pytest.mark.serial`` puts it
-# in the group "serial", whose tests run one after another on one worker.
+# order; the browser package (one demo and one Chromium for all its modules) goes to one worker as a whole.
+# (pytest-xdist 3.8's ``xdist_group`` marks have no effect under pytest 9, which is why the grouping is a
+# scheduler here and not a mark.)
+
+BROWSER_PACKAGE = "tests/browser/"
 
 
-@pytest.hookimpl(tryfirst=True)
-def pytest_collection_modifyitems(config, items):
-    for item in items:
-        if item.get_closest_marker("serial") is not None:
-            item.add_marker(pytest.mark.xdist_group("serial"))
-        if item.get_closest_marker("xdist_group") is not None:
-            continue
-        rel = Path(str(item.path)).resolve().relative_to(REPO_ROOT).as_posix()
-        item.add_marker(pytest.mark.xdist_group("tests/browser" if rel.startswith("tests/browser/") else rel))
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    if config.getvalue("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class ModuleScheduling(LoadScopeScheduling):
+        """``--dist loadfile``, with every module of the browser package in one unit."""
+
+        def _split_scope(self, nodeid: str) -> str:
+            module = nodeid.split("::", 1)[0]
+            return BROWSER_PACKAGE if module.startswith(BROWSER_PACKAGE) else module
+
+    return ModuleScheduling(config, log)
 
 
 # --- leaked zenoh callback threads ------------------------------------------------------------

@@ -162,7 +162,8 @@ OTHER_PROJECTS = {("interop/rmw_zenoh.py", "docs/design.md")}  # of the ros2/rmw
 
 
 def _text_files():
-    skip = {".git", ".venv", "node_modules", "__pycache__"}
+    # not the product's text: tools' directories and what a build writes (pip wheel ., pip install .)
+    skip = {".git", ".venv", "node_modules", "__pycache__", "build", "dist", "abhsmc.egg-info"}
     for path in sorted(REPO_ROOT.rglob("*")):
         if path.is_file() and not (skip & set(path.relative_to(REPO_ROOT).parts)) and (
                 path.suffix in TEXT_SUFFIXES or path.name in ("Dockerfile", "run")):

@@ -118,3 +118,69 @@ def test_every_module_whose_kernels_call_another_files_kernels_declares_it():
                 if src != own and src not in stamp:
                     missing.append(f"{name}.{attr} is compiled in {src.name}, which {name} does not declare")
     assert not missing, "\n".join(missing)
+
+
+# a cached function in a file of its own; the processes below share its cache directory
+KERNEL = """
+import common.jitcache  # the project's numba cache rules
+from numba import njit
+
+
+@njit(cache=True)
+def affine(x):
+    return 2 * x + 1
+"""
+
+CALL = """
+import json, sys
+import numpy as np
+import kernel
+out = [float(kernel.affine(getattr(np, t)(3))) for t in sys.argv[1:]]
+stats = kernel.affine.stats
+print(json.dumps({"out": out, "hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}))
+"""
+
+
+def _blocked_on_flock(pid: int) -> bool:
+    """True if process ``pid`` waits for an flock (a ``->`` line of /proc/locks)."""
+    with open("/proc/locks") as f:
+        return any("->" in line and "FLOCK" in line and line.split()[5] == str(pid) for line in f)
+
+
+def test_processes_sharing_a_cache_save_one_at_a_time(tmp_path):
+    """A process that saves a compiled function waits while another holds the cache index's lock, then
+    saves; both signatures are then loaded from the cache."""
+    import fcntl
+
+    from support import wait_for
+
+    (tmp_path / "kernel.py").write_text(KERNEL)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env.update(PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT)]), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+
+    def call(*types):
+        return subprocess.Popen([sys.executable, "-c", CALL, *types], cwd=tmp_path, env=env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+    first = call("int64")
+    out, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err
+    (index,) = (tmp_path / "cache").rglob("kernel.affine-*.nbi")
+    entries = index.read_bytes()
+    with open(str(index) + ".lock", "ab") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)  # as another process in the middle of its save
+        second = call("float64")
+        try:
+            wait_for(lambda: _blocked_on_flock(second.pid) or second.poll() is not None, 300,
+                     "the second process to wait for the index")
+            assert second.poll() is None, second.communicate()
+            assert index.read_bytes() == entries  # it has not written the index meanwhile
+        finally:
+            fcntl.flock(held, fcntl.LOCK_UN)
+    out, err = second.communicate(timeout=300)
+    assert second.returncode == 0, err
+    assert json.loads(out) == {"out": [7.0], "hits": 0, "misses": 1}
+    third = call("int64", "float64")
+    out, err = third.communicate(timeout=300)
+    assert third.returncode == 0, err
+    assert json.loads(out) == {"out": [7.0, 7.0], "hits": 2, "misses": 0}  # both entries kept

@@ -42,3 +42,20 @@ def test_wait_for_returns_the_value_or_names_what_it_waited_for():
     assert wait_for(lambda: next(calls), 5, "the third call", interval_s=0.001) == "ready"
     with pytest.raises(AssertionError, match=r"timed out after 0.05 s waiting for nothing"):
         wait_for(lambda: False, 0.05, "nothing", interval_s=0.01)
+
+
+def test_the_parallel_schedule_keeps_modules_and_the_browser_package_whole():
+    from types import SimpleNamespace
+
+    from tests.conftest import pytest_xdist_make_scheduler
+
+    class Config(SimpleNamespace):
+        def getvalue(self, name):
+            return getattr(self, name)
+
+    sched = pytest_xdist_make_scheduler(Config(dist="loadfile", tx=["2*popen"], numprocesses=None), log=None)
+    scope = sched._split_scope
+    assert scope("tests/test_maps.py::test_a[x]") == scope("tests/test_maps.py::test_b") == "tests/test_maps.py"
+    assert scope("tests/backend/test_limits.py::test_a") == "tests/backend/test_limits.py"
+    assert scope("tests/browser/test_dashboard.py::test_a") == scope("tests/browser/test_mapping.py::test_b")
+    assert pytest_xdist_make_scheduler(Config(dist="load"), log=None) is None  # other modes: xdist's own
