@@ -9,10 +9,11 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 
 WORKDIR /app
 # Dependencies first, so that code changes do not re-install them; pinned like every install
-# (constraints.txt, refreshed by scripts/dev.sh lock).
+# (constraints.txt, refreshed by scripts/dev.sh lock); the core with the parts the image runs: the service,
+# the robot process and the ROS 2 interop (not the Dask cluster).
 COPY pyproject.toml README.md constraints.txt ./
 COPY abhsmc/__init__.py abhsmc/__init__.py
-RUN pip install --no-cache-dir -c constraints.txt . && pip uninstall -y abhsmc
+RUN pip install --no-cache-dir -c constraints.txt ".[service,robot,ros]" && pip uninstall -y abhsmc
 
 COPY abhsmc abhsmc
 COPY protocol protocol

@@ -86,6 +86,9 @@ def test_the_image_has_every_package_and_installs_through_the_constraints():
     assert "constraints.txt" in copied
     pulls = [line for line in installs if "--no-deps" not in line]
     assert pulls and all("-c constraints.txt" in line for line in pulls), pulls
+    # the image runs `abhsmc serve` and `abhsmc robot`: the core plus their extras (pyproject.toml)
+    extras = {e for line in pulls for m in re.finditer(r'"\.\[([\w,]+)\]"', line) for e in m.group(1).split(",")}
+    assert {"service", "robot"} <= extras, pulls
 
 
 def test_backend_command_port_and_healthcheck_agree_with_the_app(tmp_path):
