@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One entry point for a fresh machine.
 #   bash scripts/dev.sh demo [abhsmc demo options]   set up .venv, run the demo
-#   bash scripts/dev.sh test [pytest options]         set up .venv (+ Chromium), run lint and all tests,
+#   bash scripts/dev.sh test [pytest options]         set up .venv (+ Chromium, the AVR toolchain, simavr), run lint and all tests,
 #                                                     on every core (pytest-xdist; -n 0 runs them in one process)
 #   bash scripts/dev.sh setup                         set up .venv only (with the benchmarks' peers)
 # Every command installs the whole product (the extra "all"; `pip install abhsmc` alone is the algorithm core).
@@ -65,6 +65,16 @@ setup_browser() {
   fi
 }
 
+setup_firmware() {
+  # the firmware tests build the Mega 2560 firmware and run it on the simulated chip
+  if ! command -v avr-gcc >/dev/null || ! command -v simavr >/dev/null || [ ! -f /usr/include/simavr/sim_avr.h ]; then
+    echo "== installing Debian's AVR toolchain and simavr for the firmware tests"
+    need_sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive need_sudo apt-get install -y -qq make gcc g++ gcc-avr avr-libc binutils-avr \
+      simavr libsimavr-dev libsimavrparts1 >/dev/null
+  fi
+}
+
 cmd=${1:-}
 shift || true
 case "$cmd" in
@@ -77,6 +87,7 @@ case "$cmd" in
   test)
     setup_venv dev
     setup_browser
+    setup_firmware
     if [ ! -x tools/typecheck/node_modules/.bin/tsc ]; then
       echo "== installing the pinned typescript for the page's type check (tools/typecheck)"
       command -v npm >/dev/null || DEBIAN_FRONTEND=noninteractive need_sudo apt-get install -y -qq npm >/dev/null
