@@ -96,8 +96,25 @@ case "$cmd" in
     echo "== ruff"
     "$VENV/bin/ruff" check .
     echo "== pytest"
-    # one worker per core; each test module stays on one worker (the browser package too: tests/conftest.py)
-    exec "$VENV/bin/python" -m pytest -n "${ABHSMC_TEST_WORKERS:-auto}" --dist loadfile "$@"
+    # one worker per core; each test module stays on one worker (tests/conftest.py). The real-browser
+    # tests measure the page's latency and frame rate, so a whole-suite run keeps them for afterwards,
+    # with the machine to themselves. pytest's exit 5 ("no test collected" in one of the two parts, e.g.
+    # with a -k that selects none there) is not a failure.
+    for arg in "$@"; do
+      case "$arg" in
+        tests*|*.py|*::*)  # paths named: one run over just those
+          exec "$VENV/bin/python" -m pytest -n "${ABHSMC_TEST_WORKERS:-auto}" --dist loadfile "$@" ;;
+      esac
+    done
+    rc=0
+    "$VENV/bin/python" -m pytest -n "${ABHSMC_TEST_WORKERS:-auto}" --dist loadfile --ignore=tests/browser "$@" || rc=$?
+    [ "$rc" = 5 ] && rc=0
+    echo "== pytest: the real-browser tests"
+    brc=0
+    "$VENV/bin/python" -m pytest tests/browser "$@" || brc=$?
+    [ "$brc" = 5 ] && brc=0
+    if [ "$rc" != 0 ]; then exit "$rc"; fi
+    exit "$brc"
     ;;
   *)
     echo "usage: bash scripts/dev.sh demo|test|setup|lock [options]" >&2
