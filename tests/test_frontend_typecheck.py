@@ -5,6 +5,7 @@ installs it)."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -14,12 +15,17 @@ import pytest
 NODE = shutil.which("node")
 
 
+def _page_glob(tool: Path, repo_root: Path) -> str:
+    """The page's modules as tools/typecheck/tsconfig.json names them: relative to that folder."""
+    return Path(os.path.relpath(repo_root / "frontend" / "js", tool)).as_posix() + "/**/*.js"
+
+
 def test_the_check_covers_the_page_and_wants_types(repo_root: Path):
     """Every parameter typed (no implicit any), over every module of frontend/js."""
     config = json.loads((repo_root / "tools" / "typecheck" / "tsconfig.json").read_text())
     options = config["compilerOptions"]
     assert options["checkJs"] and options["noEmit"] and options["noImplicitAny"], options
-    assert "../../frontend/js/**/*.js" in config["include"], config["include"]
+    assert _page_glob(repo_root / "tools" / "typecheck", repo_root) in config["include"], config["include"]
 
 
 def test_every_page_module_asks_for_the_check(repo_root: Path):
@@ -52,7 +58,7 @@ def test_tsc_would_catch_a_type_error(repo_root: Path, tmp_path: Path):
     shutil.copy(repo_root / "frontend" / "js" / "format.js", tmp_path / "format.js")
     config = tmp_path / "tsconfig.json"
     config.write_text((tool / "tsconfig.json").read_text()
-                      .replace('"../../frontend/js/**/*.js"', f'"{tmp_path.as_posix()}/*.js"')
+                      .replace(f'"{_page_glob(tool, repo_root)}"', f'"{tmp_path.as_posix()}/*.js"')
                       .replace('"globals.d.ts"', f'"{(tool / "globals.d.ts").as_posix()}"'))
     run = subprocess.run([NODE, str(tsc), "--noEmit", "--checkJs", "-p", str(config)],
                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
