@@ -27,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import parallel_chunksize
 
 from common.angles import wrap_angle
 from controller import kernel_abi as CK
@@ -292,7 +293,17 @@ def _run_group(specs: list[RunSpec], progress, done: list[int], total: int) -> l
     kind = np.array([KIND_OF[sp.controller_id] for sp in specs], dtype=np.int64)
     variant = np.array([CK.VARIANT_CORRECTED if sp.variant == "corrected" else CK.VARIANT_LITERAL for sp in specs],
                        dtype=np.int64)
-    G = np.stack([sp.gains.to_array(sp.variant) for sp in specs])
+    # gain vectors and initial networks: once per distinct (gains, variant), not per run (each costs ~0.2 ms
+    # of Python, as much as ~1 s of simulated time at 1 kHz)
+    laws: dict = {}
+    law_idx = np.empty(n, dtype=np.int64)
+    for i, sp in enumerate(specs):
+        law_idx[i] = laws.setdefault((type(sp.gains), tuple(sp.gains.__dict__.items()), sp.variant), len(laws))
+    law_specs = [None] * len(laws)
+    for i, sp in enumerate(specs):
+        law_specs[law_idx[i]] = sp
+    law_G = [sp.gains.to_array(sp.variant) for sp in law_specs]
+    G = np.stack([law_G[j] for j in law_idx])
     for i, sp in enumerate(specs):
         lim = sp.controller_torque_limit_nm
         G[i, CK.G_TLIM] = np.inf if lim is None else lim
@@ -324,9 +335,11 @@ def _run_group(specs: list[RunSpec], progress, done: list[int], total: int) -> l
     mm = max(int(n_neur.max()), 1)
     C0 = np.zeros((n, CK.D_MAX, mm))
     B0 = np.ones((n, mm))
-    for i, sp in enumerate(specs):
+    nets = [sp.gains.initial_network(sp.variant) if int(law_G[j][CK.G_N_NEURONS]) > 0 else None
+            for j, sp in enumerate(law_specs)]
+    for i in range(n):
         if n_neur[i] > 0:
-            C, B = sp.gains.initial_network(sp.variant)
+            C, B = nets[law_idx[i]]
             C0[i, : C.shape[1], : n_neur[i]] = C.T
             B0[i, : n_neur[i]] = B
     n_rec = n_ctrl // rec_every + 1
@@ -341,11 +354,15 @@ def _run_group(specs: list[RunSpec], progress, done: list[int], total: int) -> l
     ctl = np.zeros((n, SK.N_CTL))
     for a in range(0, n, _CHUNK):
         b = min(n, a + _CHUNK)
-        SK.run_batch(kind[a:b], variant[a:b], G[a:b], b1n[a:b], b2n[a:b], P[a:b], traj_idx[a:b], refs, x0[a:b],
-                     noise_idx[a:b], noise, n_dist[a:b], amp[a:b], freq[a:b], phase[a:b], n_neur[a:b], C0[a:b],
-                     B0[a:b], n_sub, s0.plant_dt_s, s0.control_dt_s, n_ctrl, rec_every,
-                     float(s0.divergence_error_m), tlim[a:b], rec_state[a:b], rec_torque[a:b], rec_fhat[a:b],
-                     rec_wnorm[a:b], ctl[a:b], status[a:b])
+        # the runs go to the threads one at a time (chunk size 1), not in one static block per thread: a
+        # run is milliseconds of work, and on a shared machine a static split leaves one thread spinning
+        # idle while the other, preempted, still has its block to finish
+        with parallel_chunksize(1):
+            SK.run_batch(kind[a:b], variant[a:b], G[a:b], b1n[a:b], b2n[a:b], P[a:b], traj_idx[a:b], refs, x0[a:b],
+                         noise_idx[a:b], noise, n_dist[a:b], amp[a:b], freq[a:b], phase[a:b], n_neur[a:b], C0[a:b],
+                         B0[a:b], n_sub, s0.plant_dt_s, s0.control_dt_s, n_ctrl, rec_every,
+                         float(s0.divergence_error_m), tlim[a:b], rec_state[a:b], rec_torque[a:b], rec_fhat[a:b],
+                         rec_wnorm[a:b], ctl[a:b], status[a:b])
         steps = (b - a) * n_ctrl
         done[0] += steps
         _progress_update(progress, steps, total)
