@@ -162,59 +162,110 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
             counters[1] = expanded
             counters[2] = node
             return FOUND
-        x = node % W
-        y = node // W
+        # (an unsigned 32-bit division: node < 2**32 on any grid the arrays fit in, and cheaper than the signed
+        # 64-bit division with floor semantics that node // W compiles to)
+        y = np.uint32(node) // np.uint32(W)
+        x = node - y * W
         gn = g[node]
-        # passability of the 4 orthogonal neighbours (also the corner rule of the diagonals)
-        pe = lut[cls[node + 1]] >= 0.0
-        pw = lut[cls[node - 1]] >= 0.0
-        pn = lut[cls[node + W]] >= 0.0
-        ps = lut[cls[node - W]] >= 0.0
-        for k in range(8):
-            if k == 0:
-                if not pe:
-                    continue
-                nb, nx, ny, step = node + 1, x + 1, y, 1.0
-            elif k == 1:
-                if not pw:
-                    continue
-                nb, nx, ny, step = node - 1, x - 1, y, 1.0
-            elif k == 2:
-                if not pn:
-                    continue
-                nb, nx, ny, step = node + W, x, y + 1, 1.0
-            elif k == 3:
-                if not ps:
-                    continue
-                nb, nx, ny, step = node - W, x, y - 1, 1.0
-            elif k == 4:
-                if not (pe and pn):
-                    continue
-                nb, nx, ny, step = node + W + 1, x + 1, y + 1, SQRT2
-            elif k == 5:
-                if not (pe and ps):
-                    continue
-                nb, nx, ny, step = node - W + 1, x + 1, y - 1, SQRT2
-            elif k == 6:
-                if not (pw and pn):
-                    continue
-                nb, nx, ny, step = node + W - 1, x - 1, y + 1, SQRT2
-            else:
-                if not (pw and ps):
-                    continue
-                nb, nx, ny, step = node - W - 1, x - 1, y - 1, SQRT2
-            if state[nb] == CLOSED:
-                continue
-            m = lut[cls[nb]]
-            if m < 0.0:
-                continue
-            cand = gn + step * m
-            if cand < g[nb]:
-                g[nb] = cand
-                parent[nb] = node
-                f = cand + _octile(nx, ny, gx, gy) if use_heuristic else cand
-                _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
-                n += 1
+        # multipliers and passability of the 4 orthogonal neighbours (also the corner rule of the diagonals)
+        me = lut[cls[node + 1]]
+        mw = lut[cls[node - 1]]
+        mn = lut[cls[node + W]]
+        ms = lut[cls[node - W]]
+        pe = me >= 0.0
+        pw = mw >= 0.0
+        pn = mn >= 0.0
+        ps = ms >= 0.0
+        # the 8 moves written out, in the order E, W, N, S, NE, SE, NW, SW (a loop over k with a branch per
+        # move cost ~13 %); a cardinal move's multiplier is the one just read
+        if pe:
+            nb = node + 1
+            if state[nb] != CLOSED:
+                cand = gn + 1.0 * me
+                if cand < g[nb]:
+                    g[nb] = cand
+                    parent[nb] = node
+                    f = cand + _octile(x + 1, y, gx, gy) if use_heuristic else cand
+                    _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
+                    n += 1
+        if pw:
+            nb = node - 1
+            if state[nb] != CLOSED:
+                cand = gn + 1.0 * mw
+                if cand < g[nb]:
+                    g[nb] = cand
+                    parent[nb] = node
+                    f = cand + _octile(x - 1, y, gx, gy) if use_heuristic else cand
+                    _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
+                    n += 1
+        if pn:
+            nb = node + W
+            if state[nb] != CLOSED:
+                cand = gn + 1.0 * mn
+                if cand < g[nb]:
+                    g[nb] = cand
+                    parent[nb] = node
+                    f = cand + _octile(x, y + 1, gx, gy) if use_heuristic else cand
+                    _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
+                    n += 1
+        if ps:
+            nb = node - W
+            if state[nb] != CLOSED:
+                cand = gn + 1.0 * ms
+                if cand < g[nb]:
+                    g[nb] = cand
+                    parent[nb] = node
+                    f = cand + _octile(x, y - 1, gx, gy) if use_heuristic else cand
+                    _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
+                    n += 1
+        if pe and pn:
+            nb = node + W + 1
+            if state[nb] != CLOSED:
+                m = lut[cls[nb]]
+                if m >= 0.0:
+                    cand = gn + SQRT2 * m
+                    if cand < g[nb]:
+                        g[nb] = cand
+                        parent[nb] = node
+                        f = cand + _octile(x + 1, y + 1, gx, gy) if use_heuristic else cand
+                        _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
+                        n += 1
+        if pe and ps:
+            nb = node - W + 1
+            if state[nb] != CLOSED:
+                m = lut[cls[nb]]
+                if m >= 0.0:
+                    cand = gn + SQRT2 * m
+                    if cand < g[nb]:
+                        g[nb] = cand
+                        parent[nb] = node
+                        f = cand + _octile(x + 1, y - 1, gx, gy) if use_heuristic else cand
+                        _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
+                        n += 1
+        if pw and pn:
+            nb = node + W - 1
+            if state[nb] != CLOSED:
+                m = lut[cls[nb]]
+                if m >= 0.0:
+                    cand = gn + SQRT2 * m
+                    if cand < g[nb]:
+                        g[nb] = cand
+                        parent[nb] = node
+                        f = cand + _octile(x - 1, y + 1, gx, gy) if use_heuristic else cand
+                        _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
+                        n += 1
+        if pw and ps:
+            nb = node - W - 1
+            if state[nb] != CLOSED:
+                m = lut[cls[nb]]
+                if m >= 0.0:
+                    cand = gn + SQRT2 * m
+                    if cand < g[nb]:
+                        g[nb] = cand
+                        parent[nb] = node
+                        f = cand + _octile(x - 1, y - 1, gx, gy) if use_heuristic else cand
+                        _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
+                        n += 1
     counters[0] = 0
     counters[1] = expanded
     return EXHAUSTED
