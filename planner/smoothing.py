@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from planner.costmap import NO_INFORMATION
+
 
 @njit(cache=True)
 def _smooth_kernel(orig, costs, width, height, inv_res, ox, oy, cos_t, sin_t, w_data, w_smooth, max_cost,
@@ -49,26 +51,51 @@ def _smooth_kernel(orig, costs, width, height, inv_res, ox, oy, cos_t, sin_t, w_
     return path
 
 
+@njit(cache=True)
+def _segments_free_kernel(xy, costs, width, height, res, ox, oy, cos_t, sin_t, step, max_cost):
+    """The samples of :func:`segments_collision_free`, computed point by point as its array form would."""
+    n = xy.shape[0]
+    for i in range(n):
+        if i < n - 1:
+            sx = xy[i + 1, 0] - xy[i, 0]
+            sy = xy[i + 1, 1] - xy[i, 1]
+            count = max(np.int64(np.ceil(np.hypot(sx, sy) / step)), 1)
+        else:  # the last point itself
+            sx = sy = 0.0
+            count = 1
+        for k in range(count):
+            t = k / count
+            dx = (xy[i, 0] + sx * t) - ox
+            dy = (xy[i, 1] + sy * t) - oy
+            u = (cos_t * dx + sin_t * dy) / res
+            v = (-sin_t * dx + cos_t * dy) / res
+            ix = np.floor(u)
+            iy = np.floor(v)
+            if not (ix >= 0 and iy >= 0 and ix < width and iy < height):  # (NaN too: outside, as in cost_at)
+                if NO_INFORMATION >= max_cost:
+                    return False
+                continue
+            if costs[np.int64(iy), np.int64(ix)] >= max_cost:
+                return False
+    return True
+
+
 def segments_collision_free(xy: np.ndarray, costmap, max_cost: int = 253, step_fraction: float = 0.25) -> bool:
     """True if every segment of the polyline ``xy`` (N, 2) [m] stays in cells with cost < ``max_cost``.
 
-    Segments are sampled every ``step_fraction`` cells.
+    Segments are sampled every ``step_fraction`` cells (``ceil(length / step)`` evenly spaced samples from
+    each segment's start, and the last point); a point outside the map counts as unknown (255).  Compiled:
+    the same samples as the array form ``xy[i] + (xy[i+1] - xy[i]) k / count``, without its temporaries.
     """
-    xy = np.asarray(xy, dtype=float)
+    xy = np.ascontiguousarray(xy, dtype=float)
     if len(xy) < 2:
         c = np.asarray(costmap.cost_at(xy[:, 0], xy[:, 1]))
         return bool((c < max_cost).all())
-    seg = np.diff(xy, axis=0)
-    lengths = np.hypot(seg[:, 0], seg[:, 1])
-    step = step_fraction * costmap.resolution_m
-    counts = np.maximum(np.ceil(lengths / step).astype(np.int64), 1)
-    idx = np.repeat(np.arange(len(seg)), counts)
-    start = np.cumsum(counts) - counts
-    t = (np.arange(counts.sum()) - np.repeat(start, counts)) / np.repeat(counts, counts)
-    pts = xy[idx] + seg[idx] * t[:, None]
-    pts = np.vstack([pts, xy[-1:]])
-    c = np.asarray(costmap.cost_at(pts[:, 0], pts[:, 1]))
-    return bool((c < max_cost).all())
+    m = costmap.map
+    return bool(_segments_free_kernel(xy, np.ascontiguousarray(costmap.costs), m.width, m.height,
+                                      float(m.resolution_m), float(m.origin[0]), float(m.origin[1]),
+                                      float(m._cos), float(m._sin), float(step_fraction * costmap.resolution_m),
+                                      int(max_cost)))
 
 
 def smooth_path(
