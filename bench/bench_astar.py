@@ -56,15 +56,27 @@ from planner.types import Pose2D  # noqa: E402
 PR_MIRROR = Path("/work/.mirror/AtsushiSakai+PythonRobotics/repo")
 
 
-def make_grid(n: int, seed: int = 42) -> np.ndarray:
-    """Occupancy int8 (n x n): random boxes + walls with staggered gaps; corners kept free."""
+#: share of the cells covered by the random boxes of :func:`make_grid`, at every size (the 1000 x 1000 map of
+#: the former generator, whose box count grew with the area and whose box sides grew with the size too, so
+#: its density grew as the square of the size: 4 % at 250, 17 % at 1000, 48 % at 2000, goal cut off)
+BOX_DENSITY = 0.17
+
+
+def make_grid(n: int, seed: int = 42, density: float = BOX_DENSITY) -> np.ndarray:
+    """Occupancy int8 (n x n): random boxes covering ``density`` of the cells (sides scaled with ``n``) and five
+    walls with staggered gaps; corners kept free.  The same kind of map at every size, so sizes compare."""
     rng = np.random.default_rng(seed)
     g = np.zeros((n, n), dtype=np.int8)
     s = n / 1000.0
-    for _ in range(int(150 * s * s) + 8):
+    boxes = np.zeros((n, n), dtype=bool)
+    target = density * n * n
+    covered = 0
+    while covered < target:
         x, y = rng.integers(0, n, 2)
         w, h = (rng.integers(max(2, int(8 * s)), max(3, int(60 * s)), 2))
-        g[y : y + h, x : x + w] = 100
+        boxes[y : y + h, x : x + w] = True
+        covered = int(boxes.sum()) if covered + w * h >= target else covered + w * h
+    g[boxes] = 100
     for k in range(1, 6):
         c = int(k * n / 6)
         gap = int(0.04 * n) + 3

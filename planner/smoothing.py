@@ -28,24 +28,34 @@ def _smooth_kernel(orig, costs, width, height, inv_res, ox, oy, cos_t, sin_t, w_
     n = path.shape[0]
     for _ in range(max_iterations):
         change = 0.0
+        # the previous point's (new) position and the current point's, in registers: each point's update
+        # waits on its predecessor's, and a round trip through memory would lengthen that chain
+        px = path[0, 0]
+        py = path[0, 1]
+        cx = path[1, 0] if n > 1 else 0.0
+        cy = path[1, 1] if n > 1 else 0.0
         for i in range(1, n - 1):
-            nx = path[i, 0] + w_data * (orig[i, 0] - path[i, 0]) + w_smooth * (
-                path[i - 1, 0] + path[i + 1, 0] - 2.0 * path[i, 0])
-            ny = path[i, 1] + w_data * (orig[i, 1] - path[i, 1]) + w_smooth * (
-                path[i - 1, 1] + path[i + 1, 1] - 2.0 * path[i, 1])
+            qx = path[i + 1, 0]
+            qy = path[i + 1, 1]
+            nx = cx + w_data * (orig[i, 0] - cx) + w_smooth * (px + qx - 2.0 * cx)
+            ny = cy + w_data * (orig[i, 1] - cy) + w_smooth * (py + qy - 2.0 * cy)
             dx = nx - ox
             dy = ny - oy
             u = (cos_t * dx + sin_t * dy) * inv_res
             v = (-sin_t * dx + cos_t * dy) * inv_res
             ix = int(np.floor(u))
             iy = int(np.floor(v))
-            if ix < 0 or iy < 0 or ix >= width or iy >= height:
-                continue
-            if costs[iy, ix] >= max_cost:
-                continue
-            change += abs(nx - path[i, 0]) + abs(ny - path[i, 1])
-            path[i, 0] = nx
-            path[i, 1] = ny
+            if ix < 0 or iy < 0 or ix >= width or iy >= height or costs[iy, ix] >= max_cost:
+                px = cx
+                py = cy
+            else:
+                change += abs(nx - cx) + abs(ny - cy)
+                path[i, 0] = nx
+                path[i, 1] = ny
+                px = nx
+                py = ny
+            cx = qx
+            cy = qy
         if change < tolerance:
             break
     return path
