@@ -121,6 +121,8 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
     expanded = counters[1]
     cap = heap_n.shape[0]
     done = 0
+    Wu = np.uint64(W)
+    ONE = np.uint64(1)  # (uint64 + int64 would give float64)
     while n > 0:
         if done >= budget or n + 8 > cap:
             counters[0] = n
@@ -162,16 +164,19 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
             counters[1] = expanded
             counters[2] = node
             return FOUND
-        # (an unsigned 32-bit division: node < 2**32 on any grid the arrays fit in, and cheaper than the signed
-        # 64-bit division with floor semantics that node // W compiles to)
+        # (an unsigned 32-bit division, cheaper than the signed 64-bit one with floor semantics that node // W
+        # compiles to: node < 2**31, as the int32 parent links already require)
         y = np.uint32(node) // np.uint32(W)
         x = node - y * W
-        gn = g[node]
+        # neighbours indexed with unsigned integers: a signed index costs a check for a negative (wrap-around)
+        # index at every access, and the border already keeps every neighbour inside the grid
+        un = np.uint64(node)
+        gn = g[un]
         # multipliers and passability of the 4 orthogonal neighbours (also the corner rule of the diagonals)
-        me = lut[cls[node + 1]]
-        mw = lut[cls[node - 1]]
-        mn = lut[cls[node + W]]
-        ms = lut[cls[node - W]]
+        me = lut[cls[un + ONE]]
+        mw = lut[cls[un - ONE]]
+        mn = lut[cls[un + Wu]]
+        ms = lut[cls[un - Wu]]
         pe = me >= 0.0
         pw = mw >= 0.0
         pn = mn >= 0.0
@@ -179,7 +184,7 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
         # the 8 moves written out, in the order E, W, N, S, NE, SE, NW, SW (a loop over k with a branch per
         # move cost ~13 %); a cardinal move's multiplier is the one just read
         if pe:
-            nb = node + 1
+            nb = un + ONE
             if state[nb] != CLOSED:
                 cand = gn + 1.0 * me
                 if cand < g[nb]:
@@ -189,7 +194,7 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
                     _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
                     n += 1
         if pw:
-            nb = node - 1
+            nb = un - ONE
             if state[nb] != CLOSED:
                 cand = gn + 1.0 * mw
                 if cand < g[nb]:
@@ -199,7 +204,7 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
                     _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
                     n += 1
         if pn:
-            nb = node + W
+            nb = un + Wu
             if state[nb] != CLOSED:
                 cand = gn + 1.0 * mn
                 if cand < g[nb]:
@@ -209,7 +214,7 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
                     _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
                     n += 1
         if ps:
-            nb = node - W
+            nb = un - Wu
             if state[nb] != CLOSED:
                 cand = gn + 1.0 * ms
                 if cand < g[nb]:
@@ -219,7 +224,7 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
                     _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
                     n += 1
         if pe and pn:
-            nb = node + W + 1
+            nb = un + Wu + ONE
             if state[nb] != CLOSED:
                 m = lut[cls[nb]]
                 if m >= 0.0:
@@ -231,7 +236,7 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
                         _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
                         n += 1
         if pe and ps:
-            nb = node - W + 1
+            nb = un - Wu + ONE
             if state[nb] != CLOSED:
                 m = lut[cls[nb]]
                 if m >= 0.0:
@@ -243,7 +248,7 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
                         _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
                         n += 1
         if pw and pn:
-            nb = node + W - 1
+            nb = un + Wu - ONE
             if state[nb] != CLOSED:
                 m = lut[cls[nb]]
                 if m >= 0.0:
@@ -255,7 +260,7 @@ def astar_run(cls, lut, W, goal, gx, gy, use_heuristic, g, parent, state, heap_k
                         _push(heap_k, heap_n, n, f - TIE_BREAK * cand, nb)
                         n += 1
         if pw and ps:
-            nb = node - W - 1
+            nb = un - Wu - ONE
             if state[nb] != CLOSED:
                 m = lut[cls[nb]]
                 if m >= 0.0:
