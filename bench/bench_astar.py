@@ -25,6 +25,12 @@ AtsushiSakai/PythonRobotics (``$PYTHONROBOTICS`` or /work/.mirror/...; its code 
 part of this repository); its obstacle map is filled directly from our grid (its own
 ``calc_obstacle_map`` is an O(cells x obstacle points) Python loop that is not A*).
 Without the copy a plain heapq A* written here stands in, labelled as such.
+
+Size sweep (target: ``create_plan`` <= 1.0x pyastar2d at every size): the map of scenario 1 at
+250, 500, 1000 and 2000 cells a side (``--sizes``), always 50 m x 50 m (cells of 50 m / n) with the
+same box density (:data:`BOX_DENSITY`), so each size is the same world at another resolution and the
+goal stays reachable.  ``create_plan`` and pyastar2d are timed alternately ``--repeats`` times (CPU
+time; the machine is shared), and the median and spread of the per-pair ratio are printed.
 """
 
 from __future__ import annotations
@@ -185,11 +191,55 @@ def heapq_astar(passable: np.ndarray, start, goal) -> float:
     return math.inf
 
 
+def size_sweep(sizes, repeats: int) -> None:
+    """create_plan vs pyastar2d on the same 50 m world at several grid sizes (see the module docstring)."""
+    try:
+        import pyastar2d
+    except ImportError:
+        print("size sweep: pyastar2d not installed (pip install pyastar2d); skipped")
+        return
+    print(f"size sweep: {BOX_DENSITY:.0%} box density, 50 m x 50 m, corner to corner, alpha 2, CPU time, "
+          f"{repeats} alternating repeats")
+    print(f"  {'cells':>11} {'occupied':>8} {'expanded':>9} {'ours ms':>9} {'pyastar2d ms':>12} "
+          f"{'ours/pyastar2d (spread)':>26}")
+    worst = 0.0
+    for n in sizes:
+        res = 50.0 / n
+        occ = OccupancyMap(make_grid(n), res, (0.0, 0.0, 0.0))
+        cm = Costmap2D.from_map(occ, robot_radius_m=0.22, inflation_radius_m=0.55, cost_scaling_factor=10.0)
+        start, goal = Pose2D(0.5 * res, 0.5 * res), Pose2D((n - 0.5) * res, (n - 0.5) * res)
+        planner = AStarPlanner(cm, alpha=2.0, timeout_s=None)
+        path = planner.create_plan(start, goal)  # numba: load the cached compiled kernels
+        costs = cm.costs
+        weights = np.where(costs < 253, 1.0 + 2.0 * costs.astype(float) / 252.0, np.inf).astype(np.float32)
+        pyastar2d.astar_path(weights, (0, 0), (n - 1, n - 1), allow_diagonal=True)
+        ours, peer = [], []
+        for _ in range(repeats):
+            c0 = time.process_time()
+            planner.create_plan(start, goal)
+            ours.append((time.process_time() - c0) * 1e3)
+            c0 = time.process_time()
+            pyastar2d.astar_path(weights, (0, 0), (n - 1, n - 1), allow_diagonal=True)
+            peer.append((time.process_time() - c0) * 1e3)
+        ratio = [a / b for a, b in zip(ours, peer, strict=True)]
+        med = statistics.median(ratio)
+        worst = max(worst, med)
+        print(f"  {f'{n}x{n}':>11} {float((occ.grid == 100).mean()):>8.1%} {path.expanded_nodes:>9} "
+              f"{statistics.median(ours):>9.2f} {statistics.median(peer):>12.2f} "
+              f"{f'{med:.2f} ({min(ratio):.2f}-{max(ratio):.2f})':>26}"
+              + ("" if path.meta["reached_exact_goal"] else "  (goal not reached)"))
+    print(f"  worst median ratio {worst:.2f} (target <= 1.00): {'meets' if worst <= 1.0 else 'MISSES'}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--no-pythonrobotics", action="store_true")
+    ap.add_argument("--sizes", type=int, nargs="*", default=[250, 500, 1000, 2000],
+                    help="grid sizes (cells a side) of the sweep against pyastar2d; none: no sweep")
     args = ap.parse_args(argv)
+    if args.repeats < 1 or any(n < 50 for n in args.sizes):
+        ap.error("--repeats must be >= 1 and every --sizes value >= 50 cells")
 
     # ---------------------------------------------------------- scenario 1
     n, res = 1000, 0.05
@@ -275,6 +325,8 @@ def main(argv=None) -> int:
         print(f"  plain heapq A* (stand-in, PythonRobotics copy not found): median {pr_ms:9.2f} ms  length {L:.3f}")
         label = "heapq A*"
     print(f"  ratio {label}/ours = {pr_ms / ours2_ms:.0f}x wall, {pr_cpu / ours2_cpu:.0f}x CPU")
+    if args.sizes:
+        size_sweep(args.sizes, args.repeats)
     return 0
 
 
