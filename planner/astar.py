@@ -301,8 +301,8 @@ class AStarPlanner:
             if not math.isfinite(v):
                 raise ValueError(f"{which} pose must be finite, got ({pose.x}, {pose.y}, {pose.theta})")
         m = self.costmap.map
-        ix, iy = m.world_to_cell(pose.x, pose.y)
-        if not m.in_bounds(ix, iy):
+        ix, iy = m.world_to_cell_scalar(pose.x, pose.y)
+        if not (0 <= ix < m.width and 0 <= iy < m.height):
             (x0, y0), (x1, y1) = self._extent()
             exc = StartOutsideMap if which == "start" else GoalOutsideMap
             raise exc(

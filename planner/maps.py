@@ -154,6 +154,17 @@ class OccupancyMap:
         v = np.nan_to_num(np.clip(v, -_FAR_CELLS, _FAR_CELLS), nan=-_FAR_CELLS)
         return np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
 
+    def world_to_cell_scalar(self, x_m: float, y_m: float) -> tuple[int, int]:
+        """:meth:`world_to_cell` of ONE point as two Python ints: the same arithmetic in IEEE doubles, the
+        same clipping (NaN to -2^62), without numpy's per-call overhead (~30 us; a planner asks per query)."""
+        dx = float(x_m) - self.origin[0]
+        dy = float(y_m) - self.origin[1]
+        u = (self._cos * dx + self._sin * dy) / self.resolution_m
+        v = (-self._sin * dx + self._cos * dy) / self.resolution_m
+        u = -_FAR_CELLS if u != u else min(max(u, -_FAR_CELLS), _FAR_CELLS)
+        v = -_FAR_CELLS if v != v else min(max(v, -_FAR_CELLS), _FAR_CELLS)
+        return math.floor(u), math.floor(v)
+
     def cell_to_world(self, ix, iy) -> tuple[np.ndarray, np.ndarray]:
         """Cell indices ``(ix, iy)`` (column, row) -> world coordinates of the cell centre [m]."""
         u = (np.asarray(ix, dtype=float) + 0.5) * self.resolution_m

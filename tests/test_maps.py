@@ -149,6 +149,19 @@ def test_rotated_origin_transform():
     assert (int(jx), int(jy)) == (3, 1)
 
 
+@pytest.mark.parametrize("origin, res", [((0.0, 0.0, 0.0), 0.05), ((0.3, -0.2, 0.4), 0.0173), ((1e3, -1e3, 3.0), 1.0)])
+def test_scalar_world_to_cell_equals_the_array_form(origin, res):
+    # points on and near cell edges (where floor decides), far away, and not finite
+    m = OccupancyMap(np.zeros((7, 9), dtype=np.int8), res, origin)
+    rng = np.random.default_rng(3)
+    pts = np.concatenate([rng.normal(0, 5, (500, 2)), np.round(rng.normal(0, 5, (500, 2)) / res) * res,
+                          rng.choice([1e308, -1e308, 3e18, np.nan, np.inf, -np.inf, 0.0], (100, 2))])
+    for x, y in pts:
+        with np.errstate(all="ignore"):
+            expected = tuple(int(v) for v in m.world_to_cell(x, y))
+        assert m.world_to_cell_scalar(x, y) == expected, (x, y)
+
+
 def _write_yaml(tmp_path, text):
     write_pgm(tmp_path / "m.pgm", np.full((2, 2), 254, dtype=np.uint8))
     p = tmp_path / "m.yaml"
