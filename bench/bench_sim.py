@@ -15,7 +15,8 @@ figure is the median of ``--reps`` repetitions, printed with its spread):
   (eq. 43) and the RK4 plant.  The law alone (``control_step`` in a compiled loop, no plant, no
   engine) is measured beside it and printed as the same ratio: the engine cannot go below it.
 * throughput (runs per second of wall time, two threads) rises or holds with batch size 1, 10, 100,
-  ``--runs``.
+  ``--runs``.  Printed beside it: the cores the process obtained (CPU time / wall time); on a loaded
+  machine that, not the engine, sets the wall rate.
 
 python-control is kept as the external reference: ``control.input_output_response`` on ONE
 ``NonlinearIOSystem`` holding the plant and the controller's adaptive states (the continuous-time form
@@ -208,6 +209,7 @@ def main(argv=None) -> int:
     floor, lawc = [], []
     per_step = {n: [] for n in sizes}
     rate = {n: [] for n in sizes}
+    cores = {n: [] for n in sizes}
     n_steps = int(round(args.duration / dt))
     for _ in range(args.reps):  # interleaved, so a burst of load on the shared machine hits all alike
         f, lw = rbf_floor_and_law()
@@ -217,12 +219,14 @@ def main(argv=None) -> int:
             wall, cpu, _, n_steps = ours(n, dt, args.duration, reps=1)
             per_step[n].append(cpu / (n * n_steps) * 1e9 / f)  # ratio to this repetition's floor
             rate[n].append(n / wall)
+            cores[n].append(cpu / wall)
     print(f"RBF floor (rbf_hidden_padded, 30 neurons): {_med(floor)} ns CPU per call")
     print(f"control law alone (control_step, ABHSMC corrected): {_med(lawc)} ns CPU per call, "
           f"{_med([a / b for a, b in zip(lawc, floor, strict=True)])}x the floor")
-    print(f"{'runs':>6} {'CPU per step / RBF floor':>34} {'runs/s (wall, 2 threads)':>36}")
+    # cores obtained = CPU time / wall time: below 2 the machine's other load, not the engine, sets the wall rate
+    print(f"{'runs':>6} {'CPU per step / RBF floor':>34} {'runs/s (wall, 2 threads)':>36} {'cores obtained':>30}")
     for n in sizes:
-        print(f"{n:>6} {_med(per_step[n]):>34} {_med(rate[n]):>36}")
+        print(f"{n:>6} {_med(per_step[n]):>34} {_med(rate[n]):>36} {_med(cores[n]):>30}")
     big = float(np.median(per_step[sizes[-1]]))
     print(f"batch of {sizes[-1]}: {big:.2f}x the RBF floor per step (goal <= 2x)  {'OK' if big <= 2.0 else 'MISSED'}")
     med_rate = [float(np.median(rate[n])) for n in sizes]
