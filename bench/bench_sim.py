@@ -227,6 +227,21 @@ def main(argv=None) -> int:
     print(f"{'runs':>6} {'CPU per step / RBF floor':>34} {'runs/s (wall, 2 threads)':>36} {'cores obtained':>30}")
     for n in sizes:
         print(f"{n:>6} {_med(per_step[n]):>34} {_med(rate[n]):>36} {_med(cores[n]):>30}")
+    # the parallel loop's own waste, independent of the machine's load: CPU per step on two threads (spinning
+    # and idle waiting included) against one thread, same batch
+    import numba
+
+    threads = numba.get_num_threads()
+    if threads > 1:
+        par = []
+        for _ in range(args.reps):
+            numba.set_num_threads(1)
+            _, c1, _, _ = ours(sizes[-1], dt, args.duration, reps=1)
+            numba.set_num_threads(threads)
+            _, c2, _, _ = ours(sizes[-1], dt, args.duration, reps=1)
+            par.append(c2 / c1)
+        print(f"batch of {sizes[-1]}: CPU per step on {threads} threads / on 1 thread: {_med(par)} "
+              f"(1.0: the threads waste nothing; wall throughput then scales with the cores obtained)")
     big = float(np.median(per_step[sizes[-1]]))
     print(f"batch of {sizes[-1]}: {big:.2f}x the RBF floor per step (goal <= 2x)  {'OK' if big <= 2.0 else 'MISSED'}")
     med_rate = [float(np.median(rate[n])) for n in sizes]
