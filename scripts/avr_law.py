@@ -154,7 +154,8 @@ def cases_header(kind: int, variant: int, G: np.ndarray, b1: float, b2: float, d
 class Measured:
     """What one build measured on the simulated chip."""
 
-    cycles: list[int]  # per case, marker cost removed
+    cycles: list[int]  # per case, the whole step (law_output + law_update), marker cost removed
+    output_cycles: list[int]  # per case, law_output alone: the tick-to-torques part
     outputs: np.ndarray  # (cases, N_OUT) float32 values as float64
     codes: list[int]
     stack_bytes: int
@@ -237,13 +238,15 @@ def measure(out_dir: Path, cid: str, variant: str, G: np.ndarray, b1: float, b2:
             stack = int(ln[1:], 16)
         elif ln.startswith("F "):
             f_cpu = int(ln[2:])
-    if len(cyc) != len(cases) + 1 or len(outs) != len(cases):
+    if len(cyc) != 2 * len(cases) + 1 or len(outs) != len(cases):
         raise RuntimeError(f"the harness reported {len(cyc)} markers and {len(outs)} results for "
                            f"{len(cases)} cases:\n{text[-2000:]}")
     overhead = cyc[0]
     flash, static = _footprint(out_dir, defs)
-    return Measured([c - overhead for c in cyc[1:]], np.array(outs, dtype=float), codes, stack, flash, static,
-                    f_cpu)
+    fwd = [c - overhead for c in cyc[1::2]]
+    upd = [c - overhead for c in cyc[2::2]]
+    return Measured([a + b for a, b in zip(fwd, upd)], fwd, np.array(outs, dtype=float), codes, stack, flash,
+                    static, f_cpu)
 
 
 def reference_outputs(cid: str, variant: str, G: np.ndarray, b1: float, b2: float, dt: float,

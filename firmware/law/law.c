@@ -475,6 +475,7 @@ int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0)
     }
     s->st[0] = s->st[1] = R(0.0);
     s->q_next = 0;
+    s->up_m = s->up_nd = 0;
     for (j = 0; j < m; ++j) {
         if (paper) {
             /* numpy linspace(-1.5, 1.5, m): start + j step, the last point exactly the stop */
@@ -497,8 +498,24 @@ int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0)
     return LAW_OK;
 }
 
+law_real law_update(law_state *s, const law_real G[LAW_NG])
+{
+    int m = s->up_m;
+    if (m < 1 || m > LAW_M_CAP) return R(0.0);
+    s->up_m = 0;
+    return rbf_adapt(s, G, s->up_nd, m, s->up[0], s->up[1], s->up[2], s->up[3]);
+}
+
 int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_real b2n,
              const law_real xm[5], const law_real ref[9], law_real dt, law_state *s, law_real out[LAW_N_OUT])
+{
+    int rc = law_output(kind, variant, G, b1n, b2n, xm, ref, dt, s, out);
+    if (rc == LAW_OK) out[LAW_OUT_WNORM] = law_update(s, G);
+    return rc;
+}
+
+int law_output(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_real b2n,
+               const law_real xm[5], const law_real ref[9], law_real dt, law_state *s, law_real out[LAW_N_OUT])
 {
     law_real x = xm[0], y = xm[1], th = xm[2], v = xm[3], om = xm[4];
     law_real xr = ref[0], yr = ref[1], thr = ref[2], dxr = ref[3], dyr = ref[4], dthr = ref[5];
@@ -520,6 +537,7 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         if (m < 1 || m > LAW_M_CAP) return LAW_E_NEURONS;
         if (in != LAW_INPUTS_PAPER && in != LAW_INPUTS_HEADING_VELOCITY) return LAW_E_INPUTS;
     }
+    if (s->up_m) law_update(s, G); /* an update law_update was not called for */
     cth = L_COS(th);
     sth = L_SIN(th);
     dx = v * cth;
@@ -646,7 +664,12 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         law_real w2 = G[LAW_G_GAMMA2] * (lam1 * sp + beta1 * cp) * S2 * dta;
         law_real gc = R(1.0) + G[LAW_G_GAMMA_C] * S2 * dta;
         law_real gb = R(1.0) + G[LAW_G_GAMMA_B] * S2 * dta;
-        wn = rbf_adapt(s, G, nd, m, w1 * hn, w2 * hn, gc, gb);
+        s->up[0] = w1 * hn;
+        s->up[1] = w2 * hn;
+        s->up[2] = gc;
+        s->up[3] = gb;
+        s->up_nd = nd;
+        s->up_m = m;
         out[LAW_OUT_F1] = f1;
         out[LAW_OUT_F2] = f2;
     } else {

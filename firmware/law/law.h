@@ -54,6 +54,8 @@ typedef struct law_state {
     law_real sc, sb;                  /* fast path: the centres are sc C, the widths sb B (1 after law_sync) */
     law_real cabs, bmin_s, bmax_s;    /* derived: max |C|, min B, max B of the stored values */
     int q_next;                       /* derived: the neuron whose q is recomputed exactly next */
+    law_real up[4];                   /* the update law_output leaves to law_update: w1, w2, gc, gb of eq. 43 */
+    int up_nd, up_m;                  /* its inputs and neurons; up_m = 0: nothing to update */
 } law_state;
 
 /* One control period of BHSMC / ABHSMC / RBFN-SOSMC; updates the state in place.
@@ -68,6 +70,16 @@ typedef struct law_state {
  * Returns LAW_OK, or a LAW_E_* code (then nothing is written). */
 int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_real b2n,
              const law_real xm[5], const law_real ref[9], law_real dt, law_state *s, law_real out[LAW_N_OUT]);
+
+/* The same period in two halves, for a board that writes its torques before it adapts:
+ * law_output computes everything law_step writes except |W|_F (out[LAW_OUT_WNORM] = 0), and updates the
+ * super-twisting integrators; it leaves the network's update (eq. 43 with its projection) in the state;
+ * law_update then applies it and returns |W|_F (0 for BHSMC or when nothing is pending). law_step is
+ * law_output followed by law_update: the values are the same, only the torques come before the update.
+ * The next law_output (or law_step) applies a pending update first, so none is lost. */
+int law_output(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_real b2n,
+               const law_real xm[5], const law_real ref[9], law_real dt, law_state *s, law_real out[LAW_N_OUT]);
+law_real law_update(law_state *s, const law_real G[LAW_NG]);
 
 /* The initial state of the law (controller.gains initial_network): weights 0, integrators 0, centres
  * linspace(-1.5, 1.5, M) in every input (paper inputs) or the first M Halton points (bases 2, 3, 5, 7)

@@ -46,7 +46,8 @@ class CLaw:
         class State(ctypes.Structure):
             _fields_ = [("W", real * M_CAP * 2), ("C", real * M_CAP * D_MAX), ("B", real * M_CAP),
                         ("st", real * 2), ("q", real * M_CAP), ("h", real * M_CAP), ("sc", real), ("sb", real),
-                        ("cabs", real), ("bmin_s", real), ("bmax_s", real), ("q_next", ctypes.c_int)]
+                        ("cabs", real), ("bmin_s", real), ("bmax_s", real), ("q_next", ctypes.c_int),
+                        ("up", real * 4), ("up_nd", ctypes.c_int), ("up_m", ctypes.c_int)]
 
         self.State = State
         self.lib = ctypes.CDLL(str(path))
@@ -54,6 +55,10 @@ class CLaw:
         self.lib.law_step.argtypes = [ctypes.c_int, ctypes.c_int, p, real, real, p, p, real,
                                       ctypes.POINTER(State), p]
         self.lib.law_step.restype = ctypes.c_int
+        self.lib.law_output.argtypes = self.lib.law_step.argtypes
+        self.lib.law_output.restype = ctypes.c_int
+        self.lib.law_update.argtypes = [ctypes.POINTER(State), p]
+        self.lib.law_update.restype = real
         self.lib.law_init.argtypes = [ctypes.POINTER(State), ctypes.c_int, p, real]
         self.lib.law_init.restype = ctypes.c_int
         self.lib.law_sync.argtypes = [ctypes.POINTER(State), ctypes.c_int]
@@ -97,6 +102,20 @@ class CLaw:
         rc = self.lib.law_step(kind, variant, self._ptr(Gc), b1n, b2n, self._ptr(xc), self._ptr(rc_), dt,
                                ctypes.byref(s), self._ptr(out))
         return rc, out.astype(float)
+
+    def step_split(self, kind, variant, G, b1n, b2n, xm, ref, dt, s) -> tuple[int, np.ndarray, np.ndarray]:
+        """``law_output`` then ``law_update``; returns (return code, out of law_output, out with |W|_F of
+        law_update), both as float64."""
+        Gc = np.ascontiguousarray(G, dtype=self.dtype)
+        xc = np.ascontiguousarray(xm, dtype=self.dtype)
+        rc_ = np.ascontiguousarray(ref, dtype=self.dtype)
+        out = np.zeros(8, dtype=self.dtype)
+        rc = self.lib.law_output(kind, variant, self._ptr(Gc), b1n, b2n, self._ptr(xc), self._ptr(rc_), dt,
+                                 ctypes.byref(s), self._ptr(out))
+        first = out.astype(float)
+        if rc == 0:
+            out[4] = self.lib.law_update(ctypes.byref(s), self._ptr(Gc))
+        return rc, first, out.astype(float)
 
     def init(self, kind, G, width0):
         s = self.State()

@@ -132,6 +132,34 @@ def test_float64_build_equals_python_kernel(libs, cid, variant, build):
 
 @pytest.mark.parametrize("variant", VARIANTS)
 @pytest.mark.parametrize("cid", LAWS)
+@pytest.mark.parametrize("build", ["f64", "f32", "f32_straight"])
+def test_output_then_update_is_law_step_bit_for_bit(libs, cid, variant, build):
+    """The board writes its torques after law_output and adapts after: the torques are law_step's, and
+    after law_update every output and the whole state are law_step's to the bit."""
+    lib = libs[build]
+    rng = np.random.default_rng([11, list(LAWS).index(cid), list(VARIANTS).index(variant)])
+    kind, var = LAWS[cid], VARIANTS[variant]
+    for _ in range(200):
+        case = random_case(rng, cid, variant)
+        if lib.float32:
+            case = as_float32(case)
+        a = lib.new_state(case["W"], case["C"], case["B"], case["st"])
+        b = lib.new_state(case["W"], case["C"], case["B"], case["st"])
+        args = (kind, var, case["G"], NOMINAL.b1, NOMINAL.b2, case["xm"], case["ref"], case["dt"])
+        rc_a, out_a = lib.step(*args, a)
+        for _k in range(3):  # and the following steps, each from the state the split left
+            rc_b, first, out_b = lib.step_split(*args, b)
+            assert rc_a == rc_b == 0
+            np.testing.assert_array_equal(first[:4], out_a[:4])
+            np.testing.assert_array_equal(first[5:], out_a[5:])
+            assert first[4] == 0.0
+            np.testing.assert_array_equal(out_b, out_a)
+            assert bytes(a) == bytes(b)
+            rc_a, out_a = lib.step(*args, a)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("cid", LAWS)
 @pytest.mark.parametrize("build", ["f32", "f32_straight", "f32_exact_exp"])
 def test_float32_build_within_2e4_of_float64(libs, cid, variant, build):
     rng = np.random.default_rng([11, list(LAWS).index(cid), list(VARIANTS).index(variant)])
