@@ -151,20 +151,22 @@ static inline law_key key_pos(law_real x) { return x; }
 #endif
 
 /* ---- the RBF network ---------------------------------------------------------------------------- */
-static int rbf_inputs(int kind_in, const law_real xm[5], const law_real *G, law_real z[LAW_D_MAX])
+/* cth, sth: cos and sin of the measured heading xm[2], which law_output has already computed */
+static int rbf_inputs(int kind_in, const law_real xm[5], const law_real *G, law_real cth, law_real sth,
+                      law_real z[LAW_D_MAX])
 {
-    law_real th = xm[2], v = xm[3], om = xm[4];
+    law_real v = xm[3], om = xm[4];
     if (kind_in == LAW_INPUTS_PAPER) {
         z[0] = xm[0];
         z[1] = xm[1];
-        z[2] = th;
-        z[3] = v * L_COS(th);
-        z[4] = v * L_SIN(th);
+        z[2] = xm[2];
+        z[3] = v * cth;
+        z[4] = v * sth;
         z[5] = om;
         return 6;
     }
-    z[0] = L_COS(th);
-    z[1] = L_SIN(th);
+    z[0] = cth;
+    z[1] = sth;
     z[2] = v / G[LAW_G_V_SCALE];
     z[3] = om / G[LAW_G_W_SCALE];
     return 4;
@@ -548,7 +550,7 @@ int law_output(int kind, int variant, const law_real G[LAW_NG], law_real b1n, la
         f1 = -om * v * sth;
         f2 = om * v * cth;
     } else {
-        nd = rbf_inputs((int)G[LAW_G_INPUTS], xm, G, z);
+        nd = rbf_inputs((int)G[LAW_G_INPUTS], xm, G, cth, sth, z);
         hn = rbf_layer(s, z, nd, m, &f1, &f2);
     }
 
@@ -585,9 +587,19 @@ int law_output(int kind, int variant, const law_real G[LAW_NG], law_real b1n, la
     den = lam1 * ga + beta1 * gl;
     /* heading-first gate (corrected variant), docs/controllers.md flaw 1 */
     if (corrected) {
-        law_real dnorm = b2n * L_SQRT(lam1 * lam1 + beta1 * beta1);
-        law_real floor_ = G[LAW_G_DEN_FLOOR] * dnorm;
-        law_real don = lmax(L_COS(G[LAW_G_STEER_MAX]), R(2.0) * G[LAW_G_DEN_FLOOR]) * dnorm;
+        law_real dnorm, floor_, don;
+        /* |(lam1, beta1)| and cos(steer_max) change only with the gains: kept with the gains they came from */
+        if (!s->gate_ok || s->gate_key[0] != lam1 || s->gate_key[1] != beta1 || s->gate_key[2] != G[LAW_G_STEER_MAX]) {
+            s->gate_key[0] = lam1;
+            s->gate_key[1] = beta1;
+            s->gate_key[2] = G[LAW_G_STEER_MAX];
+            s->gate_val[0] = L_SQRT(lam1 * lam1 + beta1 * beta1);
+            s->gate_val[1] = L_COS(G[LAW_G_STEER_MAX]);
+            s->gate_ok = 1;
+        }
+        dnorm = b2n * s->gate_val[0];
+        floor_ = G[LAW_G_DEN_FLOOR] * dnorm;
+        don = lmax(s->gate_val[1], R(2.0) * G[LAW_G_DEN_FLOOR]) * dnorm;
         wgate = lmin(lmax((den - floor_) / (don - floor_), R(0.0)), R(1.0));
         if (den < floor_) den = floor_;
     }

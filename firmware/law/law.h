@@ -56,6 +56,8 @@ typedef struct law_state {
     int q_next;                       /* derived: the neuron whose q is recomputed exactly next */
     law_real up[4];                   /* the update law_output leaves to law_update: w1, w2, gc, gb of eq. 43 */
     int up_nd, up_m;                  /* its inputs and neurons; up_m = 0: nothing to update */
+    law_real gate_key[3], gate_val[2]; /* derived: lam1, beta1, steer_max and their |(lam1, beta1)|, cos */
+    int gate_ok;                      /* gate_val belongs to gate_key (0 in a zeroed state: recomputed) */
 } law_state;
 
 /* One control period of BHSMC / ABHSMC / RBFN-SOSMC; updates the state in place.

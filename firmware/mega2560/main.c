@@ -434,7 +434,8 @@ static void control_step(void)
             xm[4] = cfg.wheel_radius_m * (w[0] - w[1]) / (2.0f * cfg.half_track_m);
         }
         law_real out[LAW_N_OUT];
-        int rc = law_step(cfg.kind, cfg.variant, gains, cfg.b1, cfg.b2, xm, last_state.ref, dt, &law, out);
+        /* the torques first; the network's update (law_update) after the answer below */
+        int rc = law_output(cfg.kind, cfg.variant, gains, cfg.b1, cfg.b2, xm, last_state.ref, dt, &law, out);
         if (rc == LAW_OK && isfinite(out[LAW_OUT_T1]) && isfinite(out[LAW_OUT_T2])) {
             T[0] = out[LAW_OUT_T1];
             T[1] = out[LAW_OUT_T2];
@@ -491,6 +492,9 @@ static void control_step(void)
         if (status & LINK_ST_OVERRUN) fl |= ABHSMC_FLAG_OVERRUN;
         telemetry(xm, &last_state, fl, period_cycles);
     }
+    /* eq. 43 for this period, after the torques are out (nothing pending after a braked or refused step:
+     * law_init clears it) */
+    law_update(&law, gains);
 
     in_step = 0;
     PORTB &= (uint8_t)~(1 << PB7);
