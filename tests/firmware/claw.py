@@ -47,7 +47,8 @@ class CLaw:
             _fields_ = [("W", real * M_CAP * 2), ("C", real * M_CAP * D_MAX), ("B", real * M_CAP),
                         ("st", real * 2), ("q", real * M_CAP), ("h", real * M_CAP), ("sc", real), ("sb", real),
                         ("cabs", real), ("bmin_s", real), ("bmax_s", real), ("q_next", ctypes.c_int),
-                        ("up", real * 4), ("up_nd", ctypes.c_int), ("up_m", ctypes.c_int)]
+                        ("up", real * 4), ("up_nd", ctypes.c_int), ("up_m", ctypes.c_int),
+                        ("gate_key", real * 3), ("gate_val", real * 2), ("gate_ok", ctypes.c_int)]
 
         self.State = State
         self.lib = ctypes.CDLL(str(path))
