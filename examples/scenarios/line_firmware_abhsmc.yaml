@@ -1,8 +1,9 @@
-# The paper's straight line q_r1 = [0.25 t, 0.25 t, pi/4] with ABHSMC (Table 2, 10 RBF neurons) at the
-# Arduino Mega 2560's control period of 20 ms (50 Hz): the run of `abhsmc firmware pil`, whose law runs on
-# the simulated ATmega2560 (docs/firmware.md); `abhsmc run` gives the same scenario with the Python law.
-# The paper's 30 neurons put the torques 11-13 ms after each tick, a delay the 50 Hz loop does not keep
-# (docs/firmware.md, "In the loop"); 10 neurons take 6-7 ms.
+# The paper's straight line q_r1 = [0.25 t, 0.25 t, pi/4] with ABHSMC (Table 2, the paper's 30 RBF neurons) at the
+# firmware's control period for it, 16 ms (62.5 Hz): the run of `abhsmc firmware pil`, whose law runs on the
+# simulated ATmega2560 (docs/firmware.md); `abhsmc run` gives the same scenario with the Python law. The
+# board writes the torques after the law's forward pass (about 9-10 ms after the tick) and adapts the
+# network after; a whole step takes up to 15 ms. At 20 ms (50 Hz) the same delay leaves the line 6.8 mm
+# off (the Python law in the same loop too): the sampled law keeps a delay of about 8 ms at 50 Hz.
 name: line_firmware_abhsmc
 trajectory:
   kind: line
@@ -14,11 +15,11 @@ controller:
   id: abhsmc
   variant: corrected
   gains:
-    n_neurons: 10
+    n_neurons: 30
 plant:
   mode: paper
 simulation:
   duration_s: 20.0
   plant_dt_s: 0.001
-  control_dt_s: 0.02
+  control_dt_s: 0.016
   record_every: 1
