@@ -245,7 +245,7 @@ def measure(out_dir: Path, cid: str, variant: str, G: np.ndarray, b1: float, b2:
     flash, static = _footprint(out_dir, defs)
     fwd = [c - overhead for c in cyc[1::2]]
     upd = [c - overhead for c in cyc[2::2]]
-    return Measured([a + b for a, b in zip(fwd, upd)], fwd, np.array(outs, dtype=float), codes, stack, flash,
+    return Measured([a + b for a, b in zip(fwd, upd, strict=True)], fwd, np.array(outs, dtype=float), codes, stack, flash,
                     static, f_cpu)
 
 

@@ -49,7 +49,8 @@ static law_real wrap_angle(law_real a) { return a - L_2PI * L_FLOOR((a + L_PI) /
 
 /* ---- exp for x <= 0 --------------------------------------------------------------------------- */
 #ifdef LAW_FLOAT32
-typedef union { float f; unsigned long u; long i; } fbits;
+/* the bit pattern of a float: 32-bit integers (a 64-bit long would leave half of it undefined on a host) */
+typedef union { float f; uint32_t u; int32_t i; } fbits;
 #ifdef __AVR__
 #include <avr/pgmspace.h> /* the table stays in flash */
 #define TAB_ATTR PROGMEM
@@ -64,15 +65,12 @@ static const unsigned long exp2_tab[257] TAB_ATTR = LAW_EXP2_TABLE;
  * fraction's top 8 bits index the table of 2^(i/256), its next 16 bits interpolate linearly (relative
  * error of the chord <= (ln 2 / 256)^2 / 8 = 9.2e-7), and n becomes the exponent field. t below -126 2^24
  * gives 0 (exp of less than -87.3 is below float32's normal range). */
-static float exp2_fixed(float t)
+/* 2^(k 2^-24) for -126 2^24 <= k <= 0 */
+static float exp2_int(long k)
 {
     fbits u;
-    long k;
     unsigned long f, a, b;
     unsigned char i;
-    u.f = t;
-    if ((u.u & 0x7fffffffUL) > 0x4efc0000UL) return 0.0f; /* |t| > 126 2^24 */
-    k = (long)t;                                        /* t <= 0: truncation is within 2^-24 */
     f = (unsigned long)k & 0xffffffUL;                  /* fraction of floor: k = 2^24 n + f */
     i = (unsigned char)(f >> 16);
     a = TAB_READ(i);
@@ -80,6 +78,14 @@ static float exp2_fixed(float t)
     a += ((b - a) * (f & 0xffffUL)) >> 16;
     u.u = ((unsigned long)((k >> 24) + 127) << 23) | (a & 0x7fffffUL);
     return u.f;
+}
+
+static float exp2_fixed(float t)
+{
+    fbits u;
+    u.f = t;
+    if ((u.u & 0x7fffffffUL) > 0x4efc0000UL) return 0.0f; /* |t| > 126 2^24 */
+    return exp2_int((long)t);                           /* t <= 0: truncation is within 2^-24 */
 }
 #define Q_SCALE 24204406.0f /* log2(e) 2^24: the fast path keeps q and the exponents in units of exp2_fixed */
 
@@ -113,6 +119,11 @@ law_real law_exp_nonpos(law_real x)
 #define QS R(1.0)
 #endif
 
+/* float32 fast path: the distances of the hidden layer in fixed point (docs/firmware.md) */
+#if defined(LAW_FLOAT32) && !defined(LAW_STRAIGHT) && !defined(LAW_EXACT_EXP) && !defined(LAW_FLOAT_DIST)
+#define LAW_FIXED_DIST 1
+#endif
+
 /* ---- clips of the projection ------------------------------------------------------------------ */
 #if defined(LAW_FLOAT32) && !defined(LAW_STRAIGHT)
 /* clip(x, -c, c) for c > 0: |x| > c compared on the bit patterns (IEEE 754 order of magnitudes) */
@@ -131,12 +142,12 @@ static inline law_real clip_sym(law_real x, law_real c) { return clip(x, -c, c);
 /* Order keys: compare magnitudes (key_abs) and positive values (key_pos) with integer compares in float32
  * builds (the IEEE 754 bit patterns of non-negative floats are ordered like their values). */
 #if defined(LAW_FLOAT32) && !defined(LAW_STRAIGHT)
-typedef long law_key;
+typedef int32_t law_key;
 static law_key key_abs(float x)
 {
     fbits u;
     u.f = x;
-    return (long)(u.u & 0x7fffffffUL);
+    return (int32_t)(u.u & 0x7fffffffUL);
 }
 static law_key key_pos(float x)
 {
@@ -151,6 +162,9 @@ static inline law_key key_pos(law_real x) { return x; }
 #endif
 
 /* ---- the RBF network ---------------------------------------------------------------------------- */
+#ifdef LAW_FIXED_DIST
+static int cfx_sync(law_state *s, int rows, int m, float zmax);
+#endif
 /* cth, sth: cos and sin of the measured heading xm[2], which law_output has already computed */
 static int rbf_inputs(int kind_in, const law_real xm[5], const law_real *G, law_real cth, law_real sth,
                       law_real z[LAW_D_MAX])
@@ -278,8 +292,77 @@ void law_sync(law_state *s, int m)
     for (j = 0; j < m; ++j) s->q[j] = R(-0.5) * QS / (s->B[j] * s->B[j]);
     s->sc = s->sb = R(1.0);
     s->q_next = 0;
+    s->cfx_ok = 0;
+    s->zmax = R(0.0);
     if (m > 0) network_bounds(s, m);
+#ifdef LAW_FIXED_DIST
+    if (m > 0) cfx_sync(s, LAW_D_MAX, m, R(0.0));
+#endif
 }
+
+#ifdef LAW_FIXED_DIST
+/* 2^e as a float (|e| <= 100), from its bit pattern */
+static float pow2f(int e)
+{
+    fbits u;
+    u.u = (unsigned long)(127 + e) << 23;
+    return u.f;
+}
+
+/* the smallest e in [-60, 60] with x < 2^e, from the bit pattern of x >= 0 (x < 2^-60: -60) */
+static int exp_above(float x)
+{
+    fbits u;
+    int e;
+    u.f = x;
+    e = (int)(u.u >> 23) - 126; /* x in [2^(e-1), 2^e) */
+    return e < -60 ? -60 : e;
+}
+
+/* The fixed-point copy of the stored centres: cfx = C 2^(29 - e), e the smallest exponent with the stored
+ * centres below 2^e and zmax below 2^(e - 1) (a factor 2 of headroom for the inputs of the coming steps;
+ * the centres only shrink until the next copy).
+ * Rows (inputs) below rows. Returns 0 (and leaves cfx_ok 0) when they are beyond 2^59: the float
+ * distances then. */
+static int cfx_sync(law_state *s, int rows, int m, float zmax)
+{
+    int i, j, e = exp_above(s->cabs), ez = exp_above(zmax) + 1;
+    if (ez > e) e = ez;
+    float k;
+    s->cfx_ok = 0;
+    if (e > 60) return 0;
+    k = pow2f(29 - e);
+    for (i = 0; i < rows; ++i)
+        for (j = 0; j < m; ++j) s->cfx[i][j] = (int32_t)(s->C[i][j] * k);
+    s->cfx_e = e;
+    s->cfx_scale = k;
+    s->cfx_ok = 1;
+    return 1;
+}
+
+/* squared distances of the stored centres from zs in fixed point (the caller checked |zs_i| < 2^cfx_e):
+ * with a = |zs_i - c_ij| in units u = 2^(e - 29) (a < 2^30, a = 2^16 ah + al), a^2 2^-32 is
+ * ah^2 + 2 ah al 2^-16 + al^2 2^-32, computed as ah^2 + 2 floor(ah al 2^-16) (at most 3 below it: 2^-32 al^2
+ * < 1 and twice the floor), summed in 32 bits (< 6 2^28 + 12 2^14); the distance is the sum times 2^32 u^2. Writes
+ * the sums times q_j into h (the factor 2^(2e - 26) is the caller's). */
+static void fixed_distances(law_state *s, const float zs[LAW_D_MAX], int nd, int m)
+{
+    int32_t zq[LAW_D_MAX];
+    int i, j;
+    for (i = 0; i < nd; ++i) zq[i] = (int32_t)(zs[i] * s->cfx_scale);
+    for (j = 0; j < m; ++j) {
+        uint32_t acc = 0;
+        for (i = 0; i < nd; ++i) {
+            int32_t d = zq[i] - s->cfx[i][j];
+            uint32_t a = d < 0 ? (uint32_t)(-d) : (uint32_t)d;
+            uint16_t ah = (uint16_t)(a >> 16), al = (uint16_t)a;
+            uint32_t t = ((uint32_t)ah * al) >> 16; /* a shift by whole bytes: a byte move on the AVR */
+            acc += (uint32_t)ah * ah + t + t;
+        }
+        s->h[j] = (float)acc * s->q[j];
+    }
+}
+#endif
 
 void law_flush(law_state *s, int m, int nd)
 {
@@ -301,6 +384,9 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
     law_real zs[LAW_D_MAX];
     law_real mx, kk, tot = R(0.0), inv, a1 = R(0.0), a2 = R(0.0);
     int i, j;
+#ifdef LAW_FIXED_DIST
+    int fixed = 0;
+#endif
     if (s->sc != R(1.0)) {
         law_real isc = R(1.0) / s->sc;
         for (i = 0; i < nd; ++i) zs[i] = z[i] * isc;
@@ -309,6 +395,28 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
     }
     kk = s->sc / s->sb;
     kk *= kk;
+#ifdef LAW_FIXED_DIST
+    {
+        law_key kz = key_abs(zs[0]), k;
+        float zmax = zs[0];
+        for (i = 1; i < nd; ++i) {
+            k = key_abs(zs[i]);
+            if (k > kz) {
+                kz = k;
+                zmax = zs[i];
+            }
+        }
+        zmax = L_FABS(zmax);
+        s->zmax = zmax;
+        /* inputs below 2^cfx_e with the stored copy, or a new copy (inputs grown past it) */
+        if ((s->cfx_ok && kz < (law_key)((unsigned long)(127 + s->cfx_e) << 23)) || cfx_sync(s, nd, m, zmax)) {
+            fixed_distances(s, zs, nd, m);
+            kk *= pow2f(2 * s->cfx_e - 26);
+            fixed = 1;
+            goto exponents;
+        }
+    }
+#endif
     for (j = 0; j < m; ++j) {
         law_real dz = zs[0] - s->C[0][j];
         law_real d2 = dz * dz;
@@ -318,6 +426,9 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
         }
         h[j] = d2 * s->q[j];
     }
+#ifdef LAW_FIXED_DIST
+exponents:
+#endif
     {
         /* the largest exponent (all are <= 0): the one of least magnitude */
         law_key km = key_abs(h[0]), k;
@@ -330,6 +441,27 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
             }
         }
     }
+#ifdef LAW_FIXED_DIST
+    /* the exponents' differences from the largest in integer arithmetic: kk h_j and kk mx are truncated to
+     * integers (units 2^-24 of a base-2 exponent) before the subtraction, which moves a difference by less
+     * than 2 units (a relative 1e-7 of the exponential); an exponent below -2^31 units is more than 64 below
+     * the largest (>= -2^30 here), its exponential (< 2^-64 of the largest) is taken as 0 */
+    if (fixed && kk * mx > R(-1073741824.0)) {
+        long kmx = (long)(kk * mx);
+        for (j = 0; j < m; ++j) {
+            fbits u;
+            law_real e;
+            long d;
+            u.f = kk * h[j];
+            d = (u.u & 0x7fffffffUL) >= 0x4f000000UL ? -0x7f000000L : (long)u.f - kmx; /* |kk h_j| >= 2^31 */
+            e = d < -0x7e000000L ? R(0.0) : exp2_int(d);
+            h[j] = e;
+            tot += e;
+            a1 += s->W[0][j] * e;
+            a2 += s->W[1][j] * e;
+        }
+    } else
+#endif
     if (kk == R(1.0)) {
         for (j = 0; j < m; ++j) {
             law_real e = EXPN(h[j] - mx);
@@ -400,12 +532,20 @@ static law_real rbf_adapt(law_state *s, const law_real *G, int nd, int m, law_re
             }
         s->cabs = L_FABS(c_abs);
         sc = R(1.0);
+#ifdef LAW_FIXED_DIST
+        cfx_sync(s, nd, m, s->zmax); /* here, after the torques, not in the next forward pass */
+#endif
     } else if (L_FABS(sc) * s->cabs > cmax) {
         law_real lim = cmax / L_FABS(sc);
         law_key kl = key_abs(lim);
         for (i = 0; i < nd; ++i)
             for (j = 0; j < m; ++j)
-                if (key_abs(s->C[i][j]) > kl) s->C[i][j] = s->C[i][j] > R(0.0) ? lim : -lim;
+                if (key_abs(s->C[i][j]) > kl) {
+                    s->C[i][j] = s->C[i][j] > R(0.0) ? lim : -lim;
+#ifdef LAW_FIXED_DIST
+                    s->cfx[i][j] = (int32_t)(s->C[i][j] * s->cfx_scale); /* lim < the old max: in range */
+#endif
+                }
         s->cabs = lim;
     }
     s->sc = sc;

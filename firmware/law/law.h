@@ -9,6 +9,7 @@
  *   -DLAW_STRAIGHT      the straightforward port (libm exp, one division per neuron, a normalisation
  *                       pass, float compares): the peer the benchmark measures the fast path against
  *   -DLAW_EXACT_EXP     the fast path with libm exp instead of law_exp_nonpos
+ *   -DLAW_FLOAT_DIST    float32 fast path: the hidden layer's distances in float instead of fixed point
  *
  * The gain vector (LAW_NG values, indices LAW_G_*) and the output vector (LAW_N_OUT, LAW_OUT_*) have the
  * layout of the Python kernel; law_layout.h and law_gains.h are generated from the Python specification
@@ -18,6 +19,8 @@
 #define LAW_H
 
 #include "law_layout.h"
+
+#include <stdint.h>
 
 /* a compiler whose double has 32 bits (avr-gcc) builds the float32 law */
 #if !defined(LAW_FLOAT32) && defined(__SIZEOF_DOUBLE__) && __SIZEOF_DOUBLE__ == 4
@@ -58,6 +61,10 @@ typedef struct law_state {
     int up_nd, up_m;                  /* its inputs and neurons; up_m = 0: nothing to update */
     law_real gate_key[3], gate_val[2]; /* derived: lam1, beta1, steer_max and their |(lam1, beta1)|, cos */
     int gate_ok;                      /* gate_val belongs to gate_key (0 in a zeroed state: recomputed) */
+    int32_t cfx[LAW_D_MAX][LAW_M_CAP]; /* derived, float32 fast path: C in fixed point, units 2^(cfx_e - 29) */
+    law_real cfx_scale;               /* 2^(29 - cfx_e) */
+    int cfx_e, cfx_ok;                /* |C|, |z / sc| < 2^cfx_e; cfx_ok = 0: cfx is recomputed */
+    law_real zmax;                    /* derived: max |z / sc| of the last step */
 } law_state;
 
 /* One control period of BHSMC / ABHSMC / RBFN-SOSMC; updates the state in place.

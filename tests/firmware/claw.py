@@ -48,7 +48,9 @@ class CLaw:
                         ("st", real * 2), ("q", real * M_CAP), ("h", real * M_CAP), ("sc", real), ("sb", real),
                         ("cabs", real), ("bmin_s", real), ("bmax_s", real), ("q_next", ctypes.c_int),
                         ("up", real * 4), ("up_nd", ctypes.c_int), ("up_m", ctypes.c_int),
-                        ("gate_key", real * 3), ("gate_val", real * 2), ("gate_ok", ctypes.c_int)]
+                        ("gate_key", real * 3), ("gate_val", real * 2), ("gate_ok", ctypes.c_int),
+                        ("cfx", ctypes.c_int32 * M_CAP * D_MAX), ("cfx_scale", real), ("cfx_e", ctypes.c_int),
+                        ("cfx_ok", ctypes.c_int), ("zmax", real)]
 
         self.State = State
         self.lib = ctypes.CDLL(str(path))

@@ -33,6 +33,7 @@ def libs(tmp_path_factory):
         "f32": claw.CLaw(claw.build(d, float32=True), float32=True),
         "f32_straight": claw.CLaw(claw.build(d, float32=True, defines=("LAW_STRAIGHT",)), float32=True),
         "f32_exact_exp": claw.CLaw(claw.build(d, float32=True, defines=("LAW_EXACT_EXP",)), float32=True),
+        "f32_float_dist": claw.CLaw(claw.build(d, float32=True, defines=("LAW_FLOAT_DIST",)), float32=True),
     }
 
 
@@ -160,7 +161,7 @@ def test_output_then_update_is_law_step_bit_for_bit(libs, cid, variant, build):
 
 @pytest.mark.parametrize("variant", VARIANTS)
 @pytest.mark.parametrize("cid", LAWS)
-@pytest.mark.parametrize("build", ["f32", "f32_straight", "f32_exact_exp"])
+@pytest.mark.parametrize("build", ["f32", "f32_straight", "f32_exact_exp", "f32_float_dist"])
 def test_float32_build_within_2e4_of_float64(libs, cid, variant, build):
     rng = np.random.default_rng([11, list(LAWS).index(cid), list(VARIANTS).index(variant)])
     kind, var = LAWS[cid], VARIANTS[variant]
@@ -178,6 +179,27 @@ def test_float32_build_within_2e4_of_float64(libs, cid, variant, build):
         co, _ = c_step(libs[build], kind, var, case, float(np.float32(NOMINAL.b1)), float(np.float32(NOMINAL.b2)))
         worst = max(worst, rel_err(co[:2], po[:2]))
     assert worst <= 2e-4, worst
+
+
+@pytest.mark.parametrize("operating", [True, False])
+def test_fixed_point_distances_error_bound(libs, operating):
+    """The float32 fast path computes the hidden layer's distances in fixed point (docs/firmware.md): its
+    estimates f1, f2 are within 2e-6 of max(1, |f|) of the float64 kernel on 1,000 operating states and
+    within 1e-4 on 1,000 states of any kind (centres at the projection bound c_max = 10 with widths down
+    to b_min = 0.1, where the 32-bit sum's resolution 2^(2e - 26) with e = 4 limits it), both input modes;
+    the same build with float distances (LAW_FLOAT_DIST) differs from it (the fixed-point path is taken)."""
+    rng = np.random.default_rng([23, operating])
+    worst, differ, paper = 0.0, 0, 0
+    for _ in range(N_STATES):
+        case = as_float32(random_case(rng, "abhsmc", "corrected", operating=operating))
+        paper += int(case["G"][K.G_INPUTS]) == K.INPUTS_PAPER
+        a, _ = c_step(libs["f32"], K.KIND_ABHSMC, K.VARIANT_CORRECTED, case, NOMINAL.b1, NOMINAL.b2)
+        b, _ = c_step(libs["f32_float_dist"], K.KIND_ABHSMC, K.VARIANT_CORRECTED, case, NOMINAL.b1, NOMINAL.b2)
+        p, _ = python_step(K.KIND_ABHSMC, K.VARIANT_CORRECTED, case, NOMINAL.b1, NOMINAL.b2)
+        worst = max(worst, rel_err(a[K.OUT_F1:K.OUT_F2 + 1], p[K.OUT_F1:K.OUT_F2 + 1]))
+        differ += bool(np.any(a[:4] != b[:4]))
+    assert worst <= (2e-6 if operating else 1e-4), worst
+    assert differ > N_STATES // 4 and 100 < paper < N_STATES - 100
 
 
 def test_fast_exp_error_bound(libs):
