@@ -9,8 +9,10 @@ straightforward float32 port of the Python kernel (``-DLAW_STRAIGHT``: avr-libc 
 neuron, a normalisation pass, every centre and width multiplied and clipped every step). Both run the same
 cases (``scripts/avr_law.py``: operating states plus a quarter of wide ones that take the gate, the
 projection rescaling and the clips) on the simulated chip; the cycle counter of simavr gives the cycles of
-each ``law_step``. Printed per row: worst and mean cycles, worst step in µs at 16 MHz, the load (worst
-step over the period) at 50 Hz and 100 Hz, the law's flash, SRAM (static data with one law_state plus
+each step's two halves as the board runs them, ``law_output`` (the torques) and ``law_update`` (the
+network's adaptation, after the torques are out). Printed per row: worst and mean cycles of the whole
+step, its worst in µs at 16 MHz, the worst forward pass (tick to torques on the board) in µs, the load
+(worst step over the period) at 50 Hz and 100 Hz, the law's flash, SRAM (static data with one law_state plus
 the measured stack peak), the worst torque difference from the Python kernel in float64 relative to
 max(1, |T|) (on the operating cases; the chip's target is 2e-4), and the peer's worst step over ours.
 """
@@ -48,7 +50,8 @@ def row(tmp: Path, runner: Path, cid: str, variant: str, m: int, n_cases: int, s
         if any(r.codes):
             raise RuntimeError(f"law_step returned {r.codes} for {cid}")
         T, Tp = r.outputs[n_wide:, :2], ref[n_wide:, :2]
-        res[name] = {"max": max(r.cycles), "mean": float(np.mean(r.cycles)), "flash": r.flash_bytes,
+        res[name] = {"max": max(r.cycles), "mean": float(np.mean(r.cycles)), "fwd_max": max(r.output_cycles),
+                     "flash": r.flash_bytes,
                      "sram": r.sram_bytes, "stack": r.stack_bytes,
                      "err": float(np.max(np.abs(T - Tp) / np.maximum(1.0, np.abs(Tp)))), "f_cpu": r.f_cpu_hz}
     return {"law": cid, "variant": variant, "neurons": m if cid != "bhsmc" else 0, **res}
@@ -76,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     f = rows[0]["fast"]["f_cpu"]
     print(f"ATmega2560 at {f / 1e6:g} MHz (simavr), avr-gcc -O2, float32; {args.cases} cases per row")
-    hdr = ("| law | variant | neurons | cycles max | cycles mean | µs max | load 50 Hz | load 100 Hz | flash B | "
+    hdr = ("| law | variant | neurons | cycles max | cycles mean | µs max | forward µs max | load 50 Hz | load 100 Hz | "
+           "flash B | "
            "SRAM B (stack) | max dT/max(1,T) | straight µs max | straight/fast |")
     print(hdr)
     print("|" + "|".join("---" for _ in range(hdr.count("|") - 1)) + "|")
@@ -84,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         a, b = r["fast"], r["straight"]
         us = a["max"] / f * 1e6
         print(f"| {r['law']} | {r['variant']} | {r['neurons'] or '-'} | {a['max']} | {a['mean']:.0f} | {us:.0f} | "
+              f"{a['fwd_max'] / f * 1e6:.0f} | "
               f"{us / 20000:.2f} | {us / 10000:.2f} | {a['flash']} | {a['sram']} ({a['stack']}) | {a['err']:.1e} | "
               f"{b['max'] / f * 1e6:.0f} | {b['max'] / a['max']:.2f} |")
     return 0

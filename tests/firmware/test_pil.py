@@ -116,3 +116,28 @@ def test_cli_without_an_action_says_what_to_do():
                          cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)})
     assert res.returncode == 2 and "abhsmc firmware build, or abhsmc firmware pil SCENARIO.yaml --out DIR" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_the_paper_experiment_reaches_its_goal_with_the_law_on_the_chip(tmp_path, mega_build):
+    """examples/worlds/paper_experiment.yaml: A*/TEB on the host, ABHSMC with 30 neurons on the simulated
+    chip at the firmware's 16 ms; the goal is reached, as with the Python law in the same loop."""
+    out = tmp_path / "nav"
+    res = subprocess.run([sys.executable, "-m", "abhsmc", "firmware", "pil", "examples/worlds/paper_experiment.yaml",
+                          "--out", str(out), "--quiet", "--build-dir", str(mega_build.elf.parent.parent)],
+                         capture_output=True, text=True, timeout=1200, cwd=REPO,
+                         env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert res.returncode == 0, res.stderr + res.stdout
+    rec = json.loads((out / "pil_nav.json").read_text())
+    assert rec["controller"] == "abhsmc" and rec["neurons"] == 30 and rec["control_dt_s"] == 0.016
+    assert rec["goal_reached"] and rec["nav_state"] == "goal_reached" and rec["final_goal_distance_m"] < 0.05
+    assert rec["python_goal_reached"] and abs(rec["time_s"] - rec["python_time_s"]) < 0.5
+    assert rec["frames_bad"] == 0 and rec["overruns"] == 0 and rec["load_max"] < 1.0
+    assert rec["torque_delay_us_max"] < 0.016e6 and rec["steps"] > 500
+    assert "goal reached" in res.stdout
+
+
+def test_cli_refuses_a_control_period_the_timer_cannot_keep(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "abhsmc", "firmware", "pil", "examples/worlds/paper_experiment.yaml",
+                          "--out", str(tmp_path), "--control-dt", "0.0165"], capture_output=True, text=True,
+                         timeout=120, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert res.returncode == 2 and "--control-dt 0.0165" in res.stderr and "Traceback" not in res.stderr
