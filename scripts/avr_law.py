@@ -3,8 +3,8 @@
 Used by ``bench/bench_firmware.py`` and the firmware tests. :func:`measure` writes a table of cases
 (gains, measured state, reference, controller state) as ``cases.h``, builds ``firmware/law/avr/law_cycles.c``
 with the law for the chip (avr-gcc, float32, avr-libc's libm), runs it under simavr with
-``law_cycles_runner`` (built against libsimavr) and returns per case the cycles of ``law_step`` and the
-outputs the chip computed, plus the law's flash and SRAM (avr-size of a minimal program around the law,
+``law_cycles_runner`` (built against libsimavr) and returns per case the cycles of the step's two halves
+as the board runs them (``law_output``, the torques, then ``law_update``) and the outputs the chip computed, plus the law's flash and SRAM (avr-size of a minimal program around the law,
 and the stack peak the harness measured by painting the free SRAM).
 
 Toolchain (Debian): ``apt-get install gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev gcc``.
