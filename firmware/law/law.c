@@ -119,11 +119,6 @@ law_real law_exp_nonpos(law_real x)
 #define QS R(1.0)
 #endif
 
-/* float32 fast path: the distances of the hidden layer in fixed point (docs/firmware.md) */
-#if defined(LAW_FLOAT32) && !defined(LAW_STRAIGHT) && !defined(LAW_EXACT_EXP) && !defined(LAW_FLOAT_DIST)
-#define LAW_FIXED_DIST 1
-#endif
-
 /* ---- clips of the projection ------------------------------------------------------------------ */
 #if defined(LAW_FLOAT32) && !defined(LAW_STRAIGHT)
 /* clip(x, -c, c) for c > 0: |x| > c compared on the bit patterns (IEEE 754 order of magnitudes) */
@@ -292,10 +287,10 @@ void law_sync(law_state *s, int m)
     for (j = 0; j < m; ++j) s->q[j] = R(-0.5) * QS / (s->B[j] * s->B[j]);
     s->sc = s->sb = R(1.0);
     s->q_next = 0;
-    s->cfx_ok = 0;
-    s->zmax = R(0.0);
     if (m > 0) network_bounds(s, m);
 #ifdef LAW_FIXED_DIST
+    s->cfx_ok = 0;
+    s->zmax = R(0.0);
     if (m > 0) cfx_sync(s, LAW_D_MAX, m, R(0.0));
 #endif
 }

@@ -33,6 +33,11 @@ typedef float law_real;
 typedef double law_real;
 #endif
 
+/* the float32 fast path computes the hidden layer's distances in fixed point unless told otherwise */
+#if defined(LAW_FLOAT32) && !defined(LAW_STRAIGHT) && !defined(LAW_EXACT_EXP) && !defined(LAW_FLOAT_DIST)
+#define LAW_FIXED_DIST 1
+#endif
+
 #ifndef LAW_M_CAP
 #define LAW_M_CAP LAW_M_MAX
 #endif
@@ -61,10 +66,12 @@ typedef struct law_state {
     int up_nd, up_m;                  /* its inputs and neurons; up_m = 0: nothing to update */
     law_real gate_key[3], gate_val[2]; /* derived: lam1, beta1, steer_max and their |(lam1, beta1)|, cos */
     int gate_ok;                      /* gate_val belongs to gate_key (0 in a zeroed state: recomputed) */
-    int32_t cfx[LAW_D_MAX][LAW_M_CAP]; /* derived, float32 fast path: C in fixed point, units 2^(cfx_e - 29) */
+#ifdef LAW_FIXED_DIST
+    int32_t cfx[LAW_D_MAX][LAW_M_CAP]; /* derived: C in fixed point, units 2^(cfx_e - 29) */
     law_real cfx_scale;               /* 2^(29 - cfx_e) */
     int cfx_e, cfx_ok;                /* |C|, |z / sc| < 2^cfx_e; cfx_ok = 0: cfx is recomputed */
-    law_real zmax;                    /* derived: max |z / sc| of the last step */
+    law_real zmax;                    /* max |z / sc| of the last step */
+#endif
 } law_state;
 
 /* One control period of BHSMC / ABHSMC / RBFN-SOSMC; updates the state in place.

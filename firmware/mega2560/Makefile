@@ -4,11 +4,13 @@
 MCU ?= atmega2560
 F_CPU ?= 16000000UL
 NEURONS ?= 30
+# extra law options, e.g. LAWFLAGS=-DLAW_FLOAT_DIST (float distances: 720 B less SRAM, 0.7 ms more to the torques)
+LAWFLAGS ?=
 BUILD ?= build
 CC = avr-gcc
 OBJCOPY = avr-objcopy
 CFLAGS = -std=gnu99 -mmcu=$(MCU) -DF_CPU=$(F_CPU) -O2 -Wall -Wextra \
-         -ffunction-sections -fdata-sections -DLAW_FLOAT32 -DLAW_M_CAP=$(NEURONS) -I../law -I../common
+         -ffunction-sections -fdata-sections -DLAW_FLOAT32 -DLAW_M_CAP=$(NEURONS) $(LAWFLAGS) -I../law -I../common
 LDFLAGS = -mmcu=$(MCU) -Wl,--gc-sections -lm
 SRC = main.c link.c ../law/law.c
 ELF = $(BUILD)/abhsmc_mega2560.elf
