@@ -49,7 +49,8 @@ static law_real wrap_angle(law_real a) { return a - L_2PI * L_FLOOR((a + L_PI) /
 
 /* ---- exp for x <= 0 --------------------------------------------------------------------------- */
 #ifdef LAW_FLOAT32
-typedef union { float f; unsigned long u; long i; } fbits;
+/* the bit pattern of a float: 32-bit integers (a 64-bit long would leave half of it undefined on a host) */
+typedef union { float f; uint32_t u; int32_t i; } fbits;
 #ifdef __AVR__
 #include <avr/pgmspace.h> /* the table stays in flash */
 #define TAB_ATTR PROGMEM
@@ -64,15 +65,12 @@ static const unsigned long exp2_tab[257] TAB_ATTR = LAW_EXP2_TABLE;
  * fraction's top 8 bits index the table of 2^(i/256), its next 16 bits interpolate linearly (relative
  * error of the chord <= (ln 2 / 256)^2 / 8 = 9.2e-7), and n becomes the exponent field. t below -126 2^24
  * gives 0 (exp of less than -87.3 is below float32's normal range). */
-static float exp2_fixed(float t)
+/* 2^(k 2^-24) for -126 2^24 <= k <= 0 */
+static float exp2_int(long k)
 {
     fbits u;
-    long k;
     unsigned long f, a, b;
     unsigned char i;
-    u.f = t;
-    if ((u.u & 0x7fffffffUL) > 0x4efc0000UL) return 0.0f; /* |t| > 126 2^24 */
-    k = (long)t;                                        /* t <= 0: truncation is within 2^-24 */
     f = (unsigned long)k & 0xffffffUL;                  /* fraction of floor: k = 2^24 n + f */
     i = (unsigned char)(f >> 16);
     a = TAB_READ(i);
@@ -80,6 +78,14 @@ static float exp2_fixed(float t)
     a += ((b - a) * (f & 0xffffUL)) >> 16;
     u.u = ((unsigned long)((k >> 24) + 127) << 23) | (a & 0x7fffffUL);
     return u.f;
+}
+
+static float exp2_fixed(float t)
+{
+    fbits u;
+    u.f = t;
+    if ((u.u & 0x7fffffffUL) > 0x4efc0000UL) return 0.0f; /* |t| > 126 2^24 */
+    return exp2_int((long)t);                           /* t <= 0: truncation is within 2^-24 */
 }
 #define Q_SCALE 24204406.0f /* log2(e) 2^24: the fast path keeps q and the exponents in units of exp2_fixed */
 
@@ -131,12 +137,12 @@ static inline law_real clip_sym(law_real x, law_real c) { return clip(x, -c, c);
 /* Order keys: compare magnitudes (key_abs) and positive values (key_pos) with integer compares in float32
  * builds (the IEEE 754 bit patterns of non-negative floats are ordered like their values). */
 #if defined(LAW_FLOAT32) && !defined(LAW_STRAIGHT)
-typedef long law_key;
+typedef int32_t law_key;
 static law_key key_abs(float x)
 {
     fbits u;
     u.f = x;
-    return (long)(u.u & 0x7fffffffUL);
+    return (int32_t)(u.u & 0x7fffffffUL);
 }
 static law_key key_pos(float x)
 {
@@ -151,20 +157,25 @@ static inline law_key key_pos(law_real x) { return x; }
 #endif
 
 /* ---- the RBF network ---------------------------------------------------------------------------- */
-static int rbf_inputs(int kind_in, const law_real xm[5], const law_real *G, law_real z[LAW_D_MAX])
+#ifdef LAW_FIXED_DIST
+static int cfx_sync(law_state *s, int rows, int m, float zmax);
+#endif
+/* cth, sth: cos and sin of the measured heading xm[2], which law_output has already computed */
+static int rbf_inputs(int kind_in, const law_real xm[5], const law_real *G, law_real cth, law_real sth,
+                      law_real z[LAW_D_MAX])
 {
-    law_real th = xm[2], v = xm[3], om = xm[4];
+    law_real v = xm[3], om = xm[4];
     if (kind_in == LAW_INPUTS_PAPER) {
         z[0] = xm[0];
         z[1] = xm[1];
-        z[2] = th;
-        z[3] = v * L_COS(th);
-        z[4] = v * L_SIN(th);
+        z[2] = xm[2];
+        z[3] = v * cth;
+        z[4] = v * sth;
         z[5] = om;
         return 6;
     }
-    z[0] = L_COS(th);
-    z[1] = L_SIN(th);
+    z[0] = cth;
+    z[1] = sth;
     z[2] = v / G[LAW_G_V_SCALE];
     z[3] = om / G[LAW_G_W_SCALE];
     return 4;
@@ -277,7 +288,76 @@ void law_sync(law_state *s, int m)
     s->sc = s->sb = R(1.0);
     s->q_next = 0;
     if (m > 0) network_bounds(s, m);
+#ifdef LAW_FIXED_DIST
+    s->cfx_ok = 0;
+    s->zmax = R(0.0);
+    if (m > 0) cfx_sync(s, LAW_D_MAX, m, R(0.0));
+#endif
 }
+
+#ifdef LAW_FIXED_DIST
+/* 2^e as a float (|e| <= 100), from its bit pattern */
+static float pow2f(int e)
+{
+    fbits u;
+    u.u = (unsigned long)(127 + e) << 23;
+    return u.f;
+}
+
+/* the smallest e in [-60, 60] with x < 2^e, from the bit pattern of x >= 0 (x < 2^-60: -60) */
+static int exp_above(float x)
+{
+    fbits u;
+    int e;
+    u.f = x;
+    e = (int)(u.u >> 23) - 126; /* x in [2^(e-1), 2^e) */
+    return e < -60 ? -60 : e;
+}
+
+/* The fixed-point copy of the stored centres: cfx = C 2^(29 - e), e the smallest exponent with the stored
+ * centres below 2^e and zmax below 2^(e - 1) (a factor 2 of headroom for the inputs of the coming steps;
+ * the centres only shrink until the next copy).
+ * Rows (inputs) below rows. Returns 0 (and leaves cfx_ok 0) when they are beyond 2^59: the float
+ * distances then. */
+static int cfx_sync(law_state *s, int rows, int m, float zmax)
+{
+    int i, j, e = exp_above(s->cabs), ez = exp_above(zmax) + 1;
+    if (ez > e) e = ez;
+    float k;
+    s->cfx_ok = 0;
+    if (e > 60) return 0;
+    k = pow2f(29 - e);
+    for (i = 0; i < rows; ++i)
+        for (j = 0; j < m; ++j) s->cfx[i][j] = (int32_t)(s->C[i][j] * k);
+    s->cfx_e = e;
+    s->cfx_scale = k;
+    s->cfx_ok = 1;
+    return 1;
+}
+
+/* squared distances of the stored centres from zs in fixed point (the caller checked |zs_i| < 2^cfx_e):
+ * with a = |zs_i - c_ij| in units u = 2^(e - 29) (a < 2^30, a = 2^16 ah + al), a^2 2^-32 is
+ * ah^2 + 2 ah al 2^-16 + al^2 2^-32, computed as ah^2 + 2 floor(ah al 2^-16) (at most 3 below it: 2^-32 al^2
+ * < 1 and twice the floor), summed in 32 bits (< 6 2^28 + 12 2^14); the distance is the sum times 2^32 u^2. Writes
+ * the sums times q_j into h (the factor 2^(2e - 26) is the caller's). */
+static void fixed_distances(law_state *s, const float zs[LAW_D_MAX], int nd, int m)
+{
+    int32_t zq[LAW_D_MAX];
+    int i, j;
+    for (i = 0; i < nd; ++i) zq[i] = (int32_t)(zs[i] * s->cfx_scale);
+    for (j = 0; j < m; ++j) {
+        uint32_t acc = 0;
+        for (i = 0; i < nd; ++i) {
+            int32_t d = zq[i] - s->cfx[i][j];
+            uint32_t a = d < 0 ? (uint32_t)(-d) : (uint32_t)d;
+            uint16_t ah = (uint16_t)(a >> 16), al = (uint16_t)a;
+            uint32_t t = ((uint32_t)ah * al) >> 16; /* a shift by whole bytes: a byte move on the AVR */
+            acc += (uint32_t)ah * ah + t + t;
+        }
+        s->h[j] = (float)acc * s->q[j];
+    }
+}
+#endif
 
 void law_flush(law_state *s, int m, int nd)
 {
@@ -299,6 +379,9 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
     law_real zs[LAW_D_MAX];
     law_real mx, kk, tot = R(0.0), inv, a1 = R(0.0), a2 = R(0.0);
     int i, j;
+#ifdef LAW_FIXED_DIST
+    int fixed = 0;
+#endif
     if (s->sc != R(1.0)) {
         law_real isc = R(1.0) / s->sc;
         for (i = 0; i < nd; ++i) zs[i] = z[i] * isc;
@@ -307,6 +390,28 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
     }
     kk = s->sc / s->sb;
     kk *= kk;
+#ifdef LAW_FIXED_DIST
+    {
+        law_key kz = key_abs(zs[0]), k;
+        float zmax = zs[0];
+        for (i = 1; i < nd; ++i) {
+            k = key_abs(zs[i]);
+            if (k > kz) {
+                kz = k;
+                zmax = zs[i];
+            }
+        }
+        zmax = L_FABS(zmax);
+        s->zmax = zmax;
+        /* inputs below 2^cfx_e with the stored copy, or a new copy (inputs grown past it) */
+        if ((s->cfx_ok && kz < (law_key)((unsigned long)(127 + s->cfx_e) << 23)) || cfx_sync(s, nd, m, zmax)) {
+            fixed_distances(s, zs, nd, m);
+            kk *= pow2f(2 * s->cfx_e - 26);
+            fixed = 1;
+            goto exponents;
+        }
+    }
+#endif
     for (j = 0; j < m; ++j) {
         law_real dz = zs[0] - s->C[0][j];
         law_real d2 = dz * dz;
@@ -316,6 +421,9 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
         }
         h[j] = d2 * s->q[j];
     }
+#ifdef LAW_FIXED_DIST
+exponents:
+#endif
     {
         /* the largest exponent (all are <= 0): the one of least magnitude */
         law_key km = key_abs(h[0]), k;
@@ -328,6 +436,27 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
             }
         }
     }
+#ifdef LAW_FIXED_DIST
+    /* the exponents' differences from the largest in integer arithmetic: kk h_j and kk mx are truncated to
+     * integers (units 2^-24 of a base-2 exponent) before the subtraction, which moves a difference by less
+     * than 2 units (a relative 1e-7 of the exponential); an exponent below -2^31 units is more than 64 below
+     * the largest (>= -2^30 here), its exponential (< 2^-64 of the largest) is taken as 0 */
+    if (fixed && kk * mx > R(-1073741824.0)) {
+        long kmx = (long)(kk * mx);
+        for (j = 0; j < m; ++j) {
+            fbits u;
+            law_real e;
+            long d;
+            u.f = kk * h[j];
+            d = (u.u & 0x7fffffffUL) >= 0x4f000000UL ? -0x7f000000L : (long)u.f - kmx; /* |kk h_j| >= 2^31 */
+            e = d < -0x7e000000L ? R(0.0) : exp2_int(d);
+            h[j] = e;
+            tot += e;
+            a1 += s->W[0][j] * e;
+            a2 += s->W[1][j] * e;
+        }
+    } else
+#endif
     if (kk == R(1.0)) {
         for (j = 0; j < m; ++j) {
             law_real e = EXPN(h[j] - mx);
@@ -398,12 +527,20 @@ static law_real rbf_adapt(law_state *s, const law_real *G, int nd, int m, law_re
             }
         s->cabs = L_FABS(c_abs);
         sc = R(1.0);
+#ifdef LAW_FIXED_DIST
+        cfx_sync(s, nd, m, s->zmax); /* here, after the torques, not in the next forward pass */
+#endif
     } else if (L_FABS(sc) * s->cabs > cmax) {
         law_real lim = cmax / L_FABS(sc);
         law_key kl = key_abs(lim);
         for (i = 0; i < nd; ++i)
             for (j = 0; j < m; ++j)
-                if (key_abs(s->C[i][j]) > kl) s->C[i][j] = s->C[i][j] > R(0.0) ? lim : -lim;
+                if (key_abs(s->C[i][j]) > kl) {
+                    s->C[i][j] = s->C[i][j] > R(0.0) ? lim : -lim;
+#ifdef LAW_FIXED_DIST
+                    s->cfx[i][j] = (int32_t)(s->C[i][j] * s->cfx_scale); /* lim < the old max: in range */
+#endif
+                }
         s->cabs = lim;
     }
     s->sc = sc;
@@ -475,6 +612,7 @@ int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0)
     }
     s->st[0] = s->st[1] = R(0.0);
     s->q_next = 0;
+    s->up_m = s->up_nd = 0;
     for (j = 0; j < m; ++j) {
         if (paper) {
             /* numpy linspace(-1.5, 1.5, m): start + j step, the last point exactly the stop */
@@ -497,8 +635,24 @@ int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0)
     return LAW_OK;
 }
 
+law_real law_update(law_state *s, const law_real G[LAW_NG])
+{
+    int m = s->up_m;
+    if (m < 1 || m > LAW_M_CAP) return R(0.0);
+    s->up_m = 0;
+    return rbf_adapt(s, G, s->up_nd, m, s->up[0], s->up[1], s->up[2], s->up[3]);
+}
+
 int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_real b2n,
              const law_real xm[5], const law_real ref[9], law_real dt, law_state *s, law_real out[LAW_N_OUT])
+{
+    int rc = law_output(kind, variant, G, b1n, b2n, xm, ref, dt, s, out);
+    if (rc == LAW_OK) out[LAW_OUT_WNORM] = law_update(s, G);
+    return rc;
+}
+
+int law_output(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_real b2n,
+               const law_real xm[5], const law_real ref[9], law_real dt, law_state *s, law_real out[LAW_N_OUT])
 {
     law_real x = xm[0], y = xm[1], th = xm[2], v = xm[3], om = xm[4];
     law_real xr = ref[0], yr = ref[1], thr = ref[2], dxr = ref[3], dyr = ref[4], dthr = ref[5];
@@ -520,6 +674,7 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         if (m < 1 || m > LAW_M_CAP) return LAW_E_NEURONS;
         if (in != LAW_INPUTS_PAPER && in != LAW_INPUTS_HEADING_VELOCITY) return LAW_E_INPUTS;
     }
+    if (s->up_m) law_update(s, G); /* an update law_update was not called for */
     cth = L_COS(th);
     sth = L_SIN(th);
     dx = v * cth;
@@ -530,7 +685,7 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         f1 = -om * v * sth;
         f2 = om * v * cth;
     } else {
-        nd = rbf_inputs((int)G[LAW_G_INPUTS], xm, G, z);
+        nd = rbf_inputs((int)G[LAW_G_INPUTS], xm, G, cth, sth, z);
         hn = rbf_layer(s, z, nd, m, &f1, &f2);
     }
 
@@ -567,9 +722,19 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
     den = lam1 * ga + beta1 * gl;
     /* heading-first gate (corrected variant), docs/controllers.md flaw 1 */
     if (corrected) {
-        law_real dnorm = b2n * L_SQRT(lam1 * lam1 + beta1 * beta1);
-        law_real floor_ = G[LAW_G_DEN_FLOOR] * dnorm;
-        law_real don = lmax(L_COS(G[LAW_G_STEER_MAX]), R(2.0) * G[LAW_G_DEN_FLOOR]) * dnorm;
+        law_real dnorm, floor_, don;
+        /* |(lam1, beta1)| and cos(steer_max) change only with the gains: kept with the gains they came from */
+        if (!s->gate_ok || s->gate_key[0] != lam1 || s->gate_key[1] != beta1 || s->gate_key[2] != G[LAW_G_STEER_MAX]) {
+            s->gate_key[0] = lam1;
+            s->gate_key[1] = beta1;
+            s->gate_key[2] = G[LAW_G_STEER_MAX];
+            s->gate_val[0] = L_SQRT(lam1 * lam1 + beta1 * beta1);
+            s->gate_val[1] = L_COS(G[LAW_G_STEER_MAX]);
+            s->gate_ok = 1;
+        }
+        dnorm = b2n * s->gate_val[0];
+        floor_ = G[LAW_G_DEN_FLOOR] * dnorm;
+        don = lmax(s->gate_val[1], R(2.0) * G[LAW_G_DEN_FLOOR]) * dnorm;
         wgate = lmin(lmax((den - floor_) / (don - floor_), R(0.0)), R(1.0));
         if (den < floor_) den = floor_;
     }
@@ -646,7 +811,12 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         law_real w2 = G[LAW_G_GAMMA2] * (lam1 * sp + beta1 * cp) * S2 * dta;
         law_real gc = R(1.0) + G[LAW_G_GAMMA_C] * S2 * dta;
         law_real gb = R(1.0) + G[LAW_G_GAMMA_B] * S2 * dta;
-        wn = rbf_adapt(s, G, nd, m, w1 * hn, w2 * hn, gc, gb);
+        s->up[0] = w1 * hn;
+        s->up[1] = w2 * hn;
+        s->up[2] = gc;
+        s->up[3] = gb;
+        s->up_nd = nd;
+        s->up_m = m;
         out[LAW_OUT_F1] = f1;
         out[LAW_OUT_F2] = f2;
     } else {

@@ -9,6 +9,7 @@
  *   -DLAW_STRAIGHT      the straightforward port (libm exp, one division per neuron, a normalisation
  *                       pass, float compares): the peer the benchmark measures the fast path against
  *   -DLAW_EXACT_EXP     the fast path with libm exp instead of law_exp_nonpos
+ *   -DLAW_FLOAT_DIST    float32 fast path: the hidden layer's distances in float instead of fixed point
  *
  * The gain vector (LAW_NG values, indices LAW_G_*) and the output vector (LAW_N_OUT, LAW_OUT_*) have the
  * layout of the Python kernel; law_layout.h and law_gains.h are generated from the Python specification
@@ -19,6 +20,8 @@
 
 #include "law_layout.h"
 
+#include <stdint.h>
+
 /* a compiler whose double has 32 bits (avr-gcc) builds the float32 law */
 #if !defined(LAW_FLOAT32) && defined(__SIZEOF_DOUBLE__) && __SIZEOF_DOUBLE__ == 4
 #define LAW_FLOAT32
@@ -28,6 +31,11 @@
 typedef float law_real;
 #else
 typedef double law_real;
+#endif
+
+/* the float32 fast path computes the hidden layer's distances in fixed point unless told otherwise */
+#if defined(LAW_FLOAT32) && !defined(LAW_STRAIGHT) && !defined(LAW_EXACT_EXP) && !defined(LAW_FLOAT_DIST)
+#define LAW_FIXED_DIST 1
 #endif
 
 #ifndef LAW_M_CAP
@@ -54,6 +62,16 @@ typedef struct law_state {
     law_real sc, sb;                  /* fast path: the centres are sc C, the widths sb B (1 after law_sync) */
     law_real cabs, bmin_s, bmax_s;    /* derived: max |C|, min B, max B of the stored values */
     int q_next;                       /* derived: the neuron whose q is recomputed exactly next */
+    law_real up[4];                   /* the update law_output leaves to law_update: w1, w2, gc, gb of eq. 43 */
+    int up_nd, up_m;                  /* its inputs and neurons; up_m = 0: nothing to update */
+    law_real gate_key[3], gate_val[2]; /* derived: lam1, beta1, steer_max and their |(lam1, beta1)|, cos */
+    int gate_ok;                      /* gate_val belongs to gate_key (0 in a zeroed state: recomputed) */
+#ifdef LAW_FIXED_DIST
+    int32_t cfx[LAW_D_MAX][LAW_M_CAP]; /* derived: C in fixed point, units 2^(cfx_e - 29) */
+    law_real cfx_scale;               /* 2^(29 - cfx_e) */
+    int cfx_e, cfx_ok;                /* |C|, |z / sc| < 2^cfx_e; cfx_ok = 0: cfx is recomputed */
+    law_real zmax;                    /* max |z / sc| of the last step */
+#endif
 } law_state;
 
 /* One control period of BHSMC / ABHSMC / RBFN-SOSMC; updates the state in place.
@@ -68,6 +86,16 @@ typedef struct law_state {
  * Returns LAW_OK, or a LAW_E_* code (then nothing is written). */
 int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_real b2n,
              const law_real xm[5], const law_real ref[9], law_real dt, law_state *s, law_real out[LAW_N_OUT]);
+
+/* The same period in two halves, for a board that writes its torques before it adapts:
+ * law_output computes everything law_step writes except |W|_F (out[LAW_OUT_WNORM] = 0), and updates the
+ * super-twisting integrators; it leaves the network's update (eq. 43 with its projection) in the state;
+ * law_update then applies it and returns |W|_F (0 for BHSMC or when nothing is pending). law_step is
+ * law_output followed by law_update: the values are the same, only the torques come before the update.
+ * The next law_output (or law_step) applies a pending update first, so none is lost. */
+int law_output(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_real b2n,
+               const law_real xm[5], const law_real ref[9], law_real dt, law_state *s, law_real out[LAW_N_OUT]);
+law_real law_update(law_state *s, const law_real G[LAW_NG]);
 
 /* The initial state of the law (controller.gains initial_network): weights 0, integrators 0, centres
  * linspace(-1.5, 1.5, M) in every input (paper inputs) or the first M Halton points (bases 2, 3, 5, 7)
