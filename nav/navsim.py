@@ -259,6 +259,7 @@ class NavSimulation:
                                     world.lidar.unknown_is_obstacle)
         self._dynamic = self.truth.dynamic
         self.controller_id = check_controller_id(controller_id)
+        self._controller_factory = None  # use_controller_factory
         self._controller = _make_controller(self.controller_id, self.params, self.control_dt_s,
                                             torque_limit_nm=self.controller_torque_limit_nm)
         self._local_kind = local_planner or "teb"
@@ -381,10 +382,24 @@ class NavSimulation:
         """The controller's gains as a plain dict (names as in :mod:`controller.gains`)."""
         return dict(self._controller.gains.to_dict())
 
+    def use_controller_factory(self, factory) -> None:
+        """Make the tracking controllers with ``factory(controller_id, params, control_dt_s, gains,
+        torque_limit_nm)`` from now on (e.g. the law on a simulated board), starting with the active one
+        and its gains; ``None`` goes back to the registry's."""
+        self._controller_factory = factory
+        gains = self.current_gains()
+        new = self._new_controller(self.controller_id, gains)
+        self._controller = new
+        self.navigator.controller = new
+
+    def _new_controller(self, controller_id: str, gains: dict | None = None):
+        make = self._controller_factory or _make_controller
+        return make(controller_id, self.params, self.control_dt_s, gains,
+                    torque_limit_nm=self.controller_torque_limit_nm)
+
     def set_controller(self, controller_id: str) -> None:
         check_controller_id(controller_id)
-        new = _make_controller(controller_id, self.params, self.control_dt_s,
-                               torque_limit_nm=self.controller_torque_limit_nm)
+        new = self._new_controller(controller_id)
         self.controller_id = controller_id
         self._controller = new
         self.navigator.controller = new

@@ -42,6 +42,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the robot reports a 'restarted' event with N and --last-exit-code")
     parser.add_argument("--last-exit-code", type=int, default=None, metavar="CODE",
                         help="exit code of the previous robot process (negative: killed by that signal)")
+    board = parser.add_argument_group(
+        "the paper's robot boards (docs/firmware.md)",
+        "--firmware mega2560 runs the tracking law in the Mega 2560 firmware on a simulated ATmega2560 "
+        "(simavr); the navigation stays here. The board's I2C telemetry goes to the ESP32 link logic "
+        "(its host build), which posts it to the service's REST ingest as robot <id>-esp32 with the "
+        "ingest token of ABHSMC_INGEST_TOKEN. Needs: sudo apt-get install make gcc g++ gcc-avr avr-libc "
+        "binutils-avr simavr libsimavr-dev")
+    board.add_argument("--firmware", choices=("mega2560",), default=None,
+                       help="run the law on this board's firmware, simulated (default: the Python law)")
+    board.add_argument("--esp32-host", default="127.0.0.1", metavar="HOST",
+                       help="the service's HTTP address the ESP32 posts to (default 127.0.0.1)")
+    board.add_argument("--esp32-port", type=int, default=8000, metavar="PORT",
+                       help="the service's HTTP port the ESP32 posts to (default 8000)")
+    board.add_argument("--esp32-api", choices=("rest", "firebase"), default="rest",
+                       help="the ESP32's path: REST ingest (default) or the Firebase-compatible one")
     security = parser.add_argument_group(
         "zenoh security (docs/zenoh.md)",
         "Needed for any endpoint that is not on loopback (which must then be tls/...). Each option "
@@ -139,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
             nav.set_controller(args.controller)
     except (ValueError, OSError) as exc:
         raise UserError(f"{world_path}: {exc}") from None
+    board = _start_board(args, nav) if args.firmware else None
     auto = None
     if args.auto_goals:
         world = nav.world
@@ -167,10 +183,87 @@ def run(args: argparse.Namespace) -> int:
         node = run_robot_process(nav, args.robot_id, config, speed=args.speed, auto_goals=auto,
                                           ready=ready)
     except zenoh.ZError as exc:
+        if board is not None:
+            board.close()
         hint = ("is the zenoh router running there, and does it accept this robot's user, password and CA? "
                 "(client mode needs it; peer mode retries by itself)"
                 if args.zenoh_mode == "client" else "check the --zenoh-listen/--zenoh-connect endpoints")
         raise UserError(f"cannot open the zenoh session: {str(exc).split('  at ')[0]}; {hint}") from None
     print(f"robot {node.robot_id}: stopped at t = {nav.t_s:.2f} s ({node.seq} telemetry samples, "
           f"{node.overruns} real-time overruns)", file=sys.stderr, flush=True)
+    if board is not None:
+        board.close()
     return 0
+
+
+class _Board:
+    """The simulated Mega 2560 and the ESP32 link of a robot, closed together."""
+
+    def __init__(self, chip, link, robot_id: str):
+        self.chip, self.link, self.robot_id = chip, link, robot_id
+        self.controllers: list = []
+
+    def close(self) -> None:
+        import sys
+
+        ctrl = self.controllers[-1] if self.controllers else None
+        self.chip.close()
+        status = self.link.close()
+        if ctrl is not None:
+            st = ctrl.status()
+            posted = (status or {}).get("esp32", {}).get("samples_posted")
+            print(f"robot {self.robot_id}: the Mega 2560 ran {st['steps']} control steps, worst "
+                  f"{st['step_us_max'] / 1e3:.2f} ms ({st['step_us_max'] * 1e-6 / ctrl.control_dt_s:.2f} of the "
+                  f"period), {st['overruns']} over their period; the ESP32 got {self.link.transactions} I2C "
+                  f"frames and posted {posted} samples as {self.link.robot_id}", file=sys.stderr, flush=True)
+
+
+def _start_board(args: argparse.Namespace, nav) -> _Board:
+    """Build and start the simulated Mega 2560 and its ESP32, and put the law on the board."""
+    import os
+    import sys
+
+    from abhsmc.errors import UserError
+
+    token = os.environ.get("ABHSMC_INGEST_TOKEN")
+    if not token:
+        raise UserError("--firmware: the ESP32 posts with the service's ingest token; set ABHSMC_INGEST_TOKEN to "
+                        "the token 'abhsmc serve' printed or was given")
+    if not 1 <= args.esp32_port <= 65535:
+        raise UserError(f"--esp32-port must be 1..65535, got {args.esp32_port}")
+    from controller import GainError
+    from pil.build import DEFAULT_NEURONS, BuildError, build
+    from pil.chip import ChipError, SimulatedMega
+    from pil.esp32 import Esp32Link, build_host
+    from pil.tracking import ChipController
+
+    neurons = max(DEFAULT_NEURONS, int(nav.current_gains().get("n_neurons", DEFAULT_NEURONS)))
+    say = lambda m: print(f"robot {args.robot_id}: {m}", file=sys.stderr, flush=True)  # noqa: E731
+    try:
+        products = build(neurons=neurons, progress=say)
+        say("[3/3] ESP32 link, host build (g++)")
+        exe = build_host()
+    except BuildError as exc:
+        raise UserError(f"--firmware {args.firmware}: {exc}") from None
+    chip = SimulatedMega(products.elf, products.runner, own_session=True)
+    esp32_id = f"{args.robot_id}-esp32"
+    link = Esp32Link(exe, esp32_id, args.esp32_port, token, host=args.esp32_host, api=args.esp32_api)
+    board = _Board(chip, link, args.robot_id)
+
+    def factory(controller_id, params, control_dt_s, gains=None, torque_limit_nm=None):
+        ctrl = ChipController(chip, controller_id, params, control_dt_s, gains=gains,
+                              torque_limit_nm=torque_limit_nm,
+                              goal=lambda: nav.navigator.goal, i2c_sink=link.feed)
+        board.controllers.append(ctrl)
+        del board.controllers[:-1]
+        return ctrl
+
+    try:
+        nav.use_controller_factory(factory)
+    except (ChipError, GainError) as exc:
+        board.close()
+        raise UserError(f"--firmware {args.firmware}: {exc}") from None
+    say(f"the law ({nav.controller_id}) runs on the simulated ATmega2560 at {nav.control_dt_s * 1e3:g} ms; its "
+        f"telemetry goes over I2C to the ESP32, which posts to http://{args.esp32_host}:{args.esp32_port} "
+        f"as {esp32_id}")
+    return board
