@@ -17,6 +17,8 @@ import argparse
 import math
 
 DEFAULT_WORLD = "examples/worlds/paper_experiment.yaml"
+#: the world of --firmware mega2560: the paper's experiment at the board's 50 Hz
+FIRMWARE_WORLD = "examples/worlds/paper_experiment_mega2560.yaml"
 
 
 def _positive_float(text: str) -> float:
@@ -68,6 +70,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also watch the ROS 2 robots of an rmw_zenoh system: the service dials its zenoh "
                              "router at this endpoint (e.g. tcp/127.0.0.1:7447) and runs its ROS 2 bridge "
                              "(ABHSMC_ROS2_* settings apply; docs/ecosystem.md)")
+    parser.add_argument("--firmware", choices=("mega2560",), default=None,
+                        help="the robots' law runs in the Mega 2560 firmware on a simulated ATmega2560, and its "
+                             "telemetry goes over I2C to the ESP32 link, which posts it as robot<N>-esp32 "
+                             f"(abhsmc robot --firmware; default world {FIRMWARE_WORLD}, docs/firmware.md)")
     parser.add_argument("--stop-timeout", type=_positive_float, default=10.0, metavar="S",
                         help="on exit, wait this long for the children before killing them (default 10 s)")
 
@@ -111,6 +117,22 @@ def _check_data_store(data_dir) -> None:
         raise UserError(str(exc), exit_code=EXIT_DATA_STORE) from None
 
 
+def _build_boards() -> None:
+    """Build the firmware, the simavr runner and the ESP32 host build once, before the robots start (each
+    robot's own build then finds them done); a missing toolchain is named with its install line."""
+    import sys
+
+    from abhsmc.errors import UserError
+    from pil.build import BuildError, build
+    from pil.esp32 import build_host
+
+    try:
+        build(progress=lambda m: print(f"demo: {m}", file=sys.stderr, flush=True))
+        build_host()
+    except BuildError as exc:
+        raise UserError(f"--firmware: {exc}") from None
+
+
 def _restart_args(info) -> list[str]:
     """What a restarted robot is told, so it reports the ``restarted`` event."""
     return ["--restart-count", str(info.restart), "--last-exit-code", str(info.exit_code)]
@@ -128,12 +150,14 @@ def run(args: argparse.Namespace) -> int:
     from abhsmc.launcher import Launcher, free_ports, port_is_free
 
     repo = Path(__file__).resolve().parents[2]
-    world = Path(args.world) if args.world else repo / DEFAULT_WORLD
+    world = Path(args.world) if args.world else repo / (FIRMWARE_WORLD if args.firmware else DEFAULT_WORLD)
     if not world.is_file():
         raise UserError(f"--world: file {world} not found (e.g. {DEFAULT_WORLD})")
     world = world.resolve()
     data_dir = Path(args.data_dir).expanduser().resolve()
     _check_data_store(data_dir)
+    if args.firmware:
+        _build_boards()
 
     probe_host = "127.0.0.1" if args.host in ("0.0.0.0", "::", "") else args.host
     n = args.robots
@@ -191,6 +215,8 @@ def run(args: argparse.Namespace) -> int:
                     "--seed", str(i), "--zenoh-listen", robot_eps[i], "--zenoh-connect", svc_ep]
             if not args.no_auto_goals:
                 argv.append("--auto-goals")
+            if args.firmware:
+                argv += ["--firmware", args.firmware, "--esp32-host", probe_host, "--esp32-port", str(http_port)]
             # exit status 2 is a bad option or file: the same command line would fail the same way
             robots.append(launcher.start(rid, argv, env=robot_env, restart=True, give_up_after=None,
                                          final_codes=(2,), restart_args=_restart_args))
