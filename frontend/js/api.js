@@ -40,6 +40,8 @@ export const routes = {
   telemetry: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/telemetry?${new URLSearchParams(q)}`,
   events: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/events?${new URLSearchParams(q)}`,
   runs: (/** @type {string} */ id) => `/api/robots/${enc(id)}/runs`,
+  // the node an ESP32 link writes its board's status to (Firebase-compatible tree, docs/esp32.md)
+  firmware: (/** @type {string} */ id) => `/robots/${enc(id)}/firmware.json`,
   csv: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/telemetry.csv?${new URLSearchParams(q)}`,
   ws: () => `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`,
 };
@@ -185,6 +187,8 @@ export const api = {
   events: (id, q) => request("GET", routes.events(id, q)),
   /** @param {string} id */
   runs: (id) => request("GET", routes.runs(id)),
+  /** @param {string} id */
+  firmware: (id) => request("GET", routes.firmware(id)),
   /** @param {string} id @param {Query} q @param {string} filename */
   csv: (id, q, filename) => downloadCsv(routes.csv(id, q), filename),
   /** a control call that can change nothing (no coordinates): 401 = token refused, 422 = token good @param {string} id */

@@ -5,6 +5,7 @@
 import { api, authMessage, routes } from "./api.js";
 import { Commands } from "./commands.js";
 import { EventsView } from "./events.js";
+import { FirmwareView } from "./firmware.js";
 import { GainsView } from "./gainsview.js";
 import { HistoryView } from "./history.js";
 import { MapPanel } from "./mappanel.js";
@@ -30,6 +31,7 @@ const mapPanel = new MapPanel(store, commands);
 const gains = new GainsView(store, commands, tokens);
 new HistoryView(store, plots, tokens);
 new EventsView(store);
+new FirmwareView(store);
 
 /** @param {Record<string, any>} msg @param {number} receivedAt */
 const receive = (msg, receivedAt) => store.apply(msg, receivedAt);
