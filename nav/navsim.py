@@ -383,14 +383,10 @@ class NavSimulation:
         return dict(self._controller.gains.to_dict())
 
     def use_controller_factory(self, factory) -> None:
-        """Make the tracking controllers with ``factory(controller_id, params, control_dt_s, gains,
-        torque_limit_nm)`` from now on (e.g. the law on a simulated board), starting with the active one
-        and its gains; ``None`` goes back to the registry's."""
+        """Make the controllers with ``factory(controller_id, params, control_dt_s, gains, torque_limit_nm)``
+        (e.g. the law on a simulated board; None: the registry's), the active one first, with its gains."""
         self._controller_factory = factory
-        gains = self.current_gains()
-        new = self._new_controller(self.controller_id, gains)
-        self._controller = new
-        self.navigator.controller = new
+        self._controller = self.navigator.controller = self._new_controller(self.controller_id, self.current_gains())
 
     def _new_controller(self, controller_id: str, gains: dict | None = None):
         make = self._controller_factory or _make_controller

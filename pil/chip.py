@@ -71,12 +71,12 @@ class SimulatedMega:
         The runner executable (``firmware/simavr/build/abhsmc_simavr``).
     f_cpu_hz : int
         Clock of the simulated chip [Hz].
-    own_session : bool
-        Start the runner in a session of its own, so a Ctrl-C or SIGTERM meant for the program that
+    own_group : bool
+        Start the runner in a process group of its own, so a Ctrl-C or SIGTERM meant for the program that
         drives it leaves it running until that program closes it (at the end of its input it exits).
     """
 
-    def __init__(self, elf: Path, runner: Path, f_cpu_hz: int = 16_000_000, own_session: bool = False):
+    def __init__(self, elf: Path, runner: Path, f_cpu_hz: int = 16_000_000, own_group: bool = False):
         self.f_cpu_hz = int(f_cpu_hz)
         for what, p in (("firmware", elf), ("simavr runner", runner)):
             if not Path(p).is_file():
@@ -87,7 +87,7 @@ class SimulatedMega:
         self.rises: list[int] = []
         self._p = subprocess.Popen([str(runner), str(elf), str(self.f_cpu_hz)], stdin=subprocess.PIPE,
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1,
-                                   start_new_session=own_session)
+                                   start_new_session=own_group)
 
     def __enter__(self) -> SimulatedMega:
         return self

@@ -245,7 +245,7 @@ def _start_board(args: argparse.Namespace, nav) -> _Board:
         exe = build_host()
     except BuildError as exc:
         raise UserError(f"--firmware {args.firmware}: {exc}") from None
-    chip = SimulatedMega(products.elf, products.runner, own_session=True)
+    chip = SimulatedMega(products.elf, products.runner, own_group=True)
     esp32_id = f"{args.robot_id}-esp32"
     link = Esp32Link(exe, esp32_id, args.esp32_port, token, host=args.esp32_host, api=args.esp32_api)
     board = _Board(chip, link, args.robot_id)
