@@ -85,6 +85,8 @@ class SimulatedMega:
         self.pulses: list[tuple[int, int]] = []
         #: the cycles at which the step pin rose (a step started), since the start
         self.rises: list[int] = []
+        #: the encoder counts (right, left) the inputs were last told to reach (:meth:`encoders_to`)
+        self.encoder_target: tuple[float, float] = (0.0, 0.0)
         self._p = subprocess.Popen([str(runner), str(elf), str(self.f_cpu_hz)], stdin=subprocess.PIPE,
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1,
                                    start_new_session=own_group)
@@ -131,6 +133,7 @@ class SimulatedMega:
     def encoders_to(self, cycle: int, right_counts: float, left_counts: float) -> None:
         """Move the encoder inputs at a steady rate so they read these counts at chip cycle ``cycle``."""
         self._send(f"A {int(cycle)} {float(right_counts)!r} {float(left_counts)!r}")
+        self.encoder_target = (float(right_counts), float(left_counts))
 
     def _events(self) -> Events:
         ev = Events()

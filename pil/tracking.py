@@ -77,7 +77,6 @@ class ChipController:
         self.step_us = 0.0
         self.step_us_max = 0.0
         self.torque_diff_max_nm = 0.0
-        self.angle_rad = np.zeros(2)
         self.last_output: L.Output | None = None
         self._configure()
 
@@ -123,10 +122,10 @@ class ChipController:
         p = self._params
         wheel = np.array([(xm[3] + p.half_track_m * xm[4]) / p.wheel_radius_m,
                           (xm[3] - p.half_track_m * xm[4]) / p.wheel_radius_m])
+        # (from where the board's encoders are: a controller made later on the same board goes on from there)
         tick = self.chip.rises[-1] + self._period_cyc
-        self.chip.encoders_to(tick + self._period_cyc,
-                              *((self.angle_rad + self.control_dt_s * wheel) * COUNTS_PER_REV / (2 * math.pi)))
-        self.angle_rad = self.angle_rad + self.control_dt_s * wheel
+        target = np.array(self.chip.encoder_target) + self.control_dt_s * wheel * COUNTS_PER_REV / (2 * math.pi)
+        self.chip.encoders_to(tick + self._period_cyc, *target)
         out = None
         for _ in range(4):
             ev = self.chip.run_frames(1, max_cycles=3 * self._period_cyc)
