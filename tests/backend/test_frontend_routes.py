@@ -57,7 +57,10 @@ def app(tmp_path_factory):
 
 
 def _path(url: str) -> str:
-    return unquote(urlsplit(url).path)
+    """The OpenAPI path of a URL; a node of the Firebase-compatible tree (outside ``/api``) is its one
+    route ``/{path}.json``."""
+    path = unquote(urlsplit(url).path)
+    return "/{path}.json" if path.endswith(".json") and not path.startswith("/api/") else path
 
 
 def test_every_route_of_the_page_is_in_the_openapi(page_calls, app):
