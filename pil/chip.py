@@ -108,7 +108,10 @@ class SimulatedMega:
                 self._p.wait()
         for s in (self._p.stdin, self._p.stdout, self._p.stderr):
             if s is not None:
-                s.close()
+                try:
+                    s.close()
+                except OSError:  # a runner that died leaves unsent bytes in a broken pipe
+                    pass
 
     def _send(self, line: str) -> None:
         try:

@@ -49,17 +49,21 @@ class ChipController:
         ``goal() -> (x_m, y_m) or None``: the goal the STATE frame carries (its distance is telemetry).
     i2c_sink : callable, optional
         Called with the list of I2C write transactions (bytes) of each period.
+    on_board_lost : callable, optional
+        Called with the reason when the board stops answering (its runner ended or sent nothing for
+        twelve periods), before :class:`pil.chip.ChipError` is raised: a robot whose board is gone stops.
     """
 
     def __init__(self, chip: SimulatedMega, controller_id: str, robot_params, control_dt_s: float, gains=None,
                  torque_limit_nm: float | None = None, goal: Callable[[], object] | None = None,
-                 i2c_sink: Callable[[list], None] | None = None):
+                 i2c_sink: Callable[[list], None] | None = None, on_board_lost: Callable[[str], None] | None = None):
         self.chip = chip
         self.controller_id = controller_id
         self.control_dt_s = float(control_dt_s)
         self._params = robot_params
         self._goal = goal
         self._sink = i2c_sink
+        self._lost = on_board_lost
         # the Python law owns the gains (their checks are the service's) and gives the torques the
         # float64 kernel would have given the same inputs
         self.shadow = make_controller(controller_id, gains=gains, variant="corrected",
@@ -108,6 +112,14 @@ class ChipController:
 
     def step(self, state, reference, dt_s: float | None = None) -> np.ndarray:
         """One period on the chip: STATE frame in, the OUTPUT frame's torques ``[T1 right, T2 left]`` [N m] out."""
+        try:
+            return self._step(state, reference)
+        except ChipError as exc:
+            if self._lost is not None:
+                self._lost(str(exc))
+            raise
+
+    def _step(self, state, reference) -> np.ndarray:
         q, dq, ddq = (np.asarray(a, dtype=float).reshape(3) for a in reference)
         xm = np.asarray(state, dtype=float).reshape(5)
         ref = np.concatenate([q, dq, ddq])

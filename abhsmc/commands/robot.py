@@ -171,6 +171,8 @@ def run(args: argparse.Namespace) -> int:
             auto = [(float(start[0]), float(start[1]), float(start[2])), tuple(world.goal)]
 
     def ready(node) -> None:
+        if board is not None:
+            board.node = node
         if args.restart_count > 0:
             node.announce("restarted", restart=args.restart_count, exit_code=args.last_exit_code)
         print(f"robot {node.robot_id}: world {world_path}, speed x{node.speed:g}, zenoh {args.zenoh_mode} "
@@ -193,6 +195,8 @@ def run(args: argparse.Namespace) -> int:
           f"{node.overruns} real-time overruns)", file=sys.stderr, flush=True)
     if board is not None:
         board.close()
+        if board.lost_reason is not None:
+            return 1
     return 0
 
 
@@ -202,6 +206,19 @@ class _Board:
     def __init__(self, chip, link, robot_id: str):
         self.chip, self.link, self.robot_id = chip, link, robot_id
         self.controllers: list = []
+        self.node = None
+        #: why the board stopped answering (the robot then stops and exits with status 1), or None
+        self.lost_reason: str | None = None
+
+    def lost(self, reason: str) -> None:
+        import sys
+
+        if self.lost_reason is None:
+            self.lost_reason = reason
+            print(f"robot {self.robot_id}: the simulated board stopped answering ({reason}); stopping",
+                  file=sys.stderr, flush=True)
+        if self.node is not None:
+            self.node.stop()
 
     def close(self) -> None:
         import sys
@@ -252,8 +269,8 @@ def _start_board(args: argparse.Namespace, nav) -> _Board:
 
     def factory(controller_id, params, control_dt_s, gains=None, torque_limit_nm=None):
         ctrl = ChipController(chip, controller_id, params, control_dt_s, gains=gains,
-                              torque_limit_nm=torque_limit_nm,
-                              goal=lambda: nav.navigator.goal, i2c_sink=link.feed)
+                              torque_limit_nm=torque_limit_nm, goal=lambda: nav.navigator.goal,
+                              i2c_sink=link.feed, on_board_lost=board.lost)
         board.controllers.append(ctrl)
         del board.controllers[:-1]
         return ctrl

@@ -94,3 +94,23 @@ def test_gains_and_controller_switch_reach_the_board(chip):
         nav.step()
     b = made[-1]
     assert b.steps == 10 and b.torque_diff_max_nm < 1e-3 and b.step_us_max < 5e-3 * 1e6
+
+
+def test_a_board_that_stops_answering_is_reported_and_raises():
+    from nav.navsim import NavSimulation
+    from pil.build import ensure_built
+    from pil.chip import ChipError, SimulatedMega
+    from pil.tracking import ChipController
+
+    p = ensure_built()
+    nav = NavSimulation.from_file(WORLD, record=False)
+    lost: list[str] = []
+    with SimulatedMega(p.elf, p.runner) as chip:
+        ctrl = ChipController(chip, "bhsmc", nav.params, nav.control_dt_s, on_board_lost=lost.append)
+        ref = (np.zeros(3), np.array([0.2, 0.0, 0.0]), np.zeros(3))
+        ctrl.step(np.array([0.0, 0.0, 0.0, 0.2, 0.0]), ref)
+        chip._p.kill()
+        chip._p.wait()
+        with pytest.raises(ChipError, match="stopped"):
+            ctrl.step(np.array([0.0, 0.0, 0.0, 0.2, 0.0]), ref)
+    assert len(lost) == 1 and "stopped" in lost[0]
