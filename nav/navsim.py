@@ -259,6 +259,7 @@ class NavSimulation:
                                     world.lidar.unknown_is_obstacle)
         self._dynamic = self.truth.dynamic
         self.controller_id = check_controller_id(controller_id)
+        self._controller_factory = None  # use_controller_factory
         self._controller = _make_controller(self.controller_id, self.params, self.control_dt_s,
                                             torque_limit_nm=self.controller_torque_limit_nm)
         self._local_kind = local_planner or "teb"
@@ -381,10 +382,20 @@ class NavSimulation:
         """The controller's gains as a plain dict (names as in :mod:`controller.gains`)."""
         return dict(self._controller.gains.to_dict())
 
+    def use_controller_factory(self, factory) -> None:
+        """Make the controllers with ``factory(controller_id, params, control_dt_s, gains, torque_limit_nm)``
+        (e.g. the law on a simulated board; None: the registry's), the active one first, with its gains."""
+        self._controller_factory = factory
+        self._controller = self.navigator.controller = self._new_controller(self.controller_id, self.current_gains())
+
+    def _new_controller(self, controller_id: str, gains: dict | None = None):
+        make = self._controller_factory or _make_controller
+        return make(controller_id, self.params, self.control_dt_s, gains,
+                    torque_limit_nm=self.controller_torque_limit_nm)
+
     def set_controller(self, controller_id: str) -> None:
         check_controller_id(controller_id)
-        new = _make_controller(controller_id, self.params, self.control_dt_s,
-                               torque_limit_nm=self.controller_torque_limit_nm)
+        new = self._new_controller(controller_id)
         self.controller_id = controller_id
         self._controller = new
         self.navigator.controller = new

@@ -71,9 +71,12 @@ class SimulatedMega:
         The runner executable (``firmware/simavr/build/abhsmc_simavr``).
     f_cpu_hz : int
         Clock of the simulated chip [Hz].
+    own_group : bool
+        Start the runner in a process group of its own, so a Ctrl-C or SIGTERM meant for the program that
+        drives it leaves it running until that program closes it (at the end of its input it exits).
     """
 
-    def __init__(self, elf: Path, runner: Path, f_cpu_hz: int = 16_000_000):
+    def __init__(self, elf: Path, runner: Path, f_cpu_hz: int = 16_000_000, own_group: bool = False):
         self.f_cpu_hz = int(f_cpu_hz)
         for what, p in (("firmware", elf), ("simavr runner", runner)):
             if not Path(p).is_file():
@@ -82,8 +85,11 @@ class SimulatedMega:
         self.pulses: list[tuple[int, int]] = []
         #: the cycles at which the step pin rose (a step started), since the start
         self.rises: list[int] = []
+        #: the encoder counts (right, left) the inputs were last told to reach (:meth:`encoders_to`)
+        self.encoder_target: tuple[float, float] = (0.0, 0.0)
         self._p = subprocess.Popen([str(runner), str(elf), str(self.f_cpu_hz)], stdin=subprocess.PIPE,
-                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1)
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1,
+                                   start_new_session=own_group)
 
     def __enter__(self) -> SimulatedMega:
         return self
@@ -102,7 +108,10 @@ class SimulatedMega:
                 self._p.wait()
         for s in (self._p.stdin, self._p.stdout, self._p.stderr):
             if s is not None:
-                s.close()
+                try:
+                    s.close()
+                except OSError:  # a runner that died leaves unsent bytes in a broken pipe
+                    pass
 
     def _send(self, line: str) -> None:
         try:
@@ -127,6 +136,7 @@ class SimulatedMega:
     def encoders_to(self, cycle: int, right_counts: float, left_counts: float) -> None:
         """Move the encoder inputs at a steady rate so they read these counts at chip cycle ``cycle``."""
         self._send(f"A {int(cycle)} {float(right_counts)!r} {float(left_counts)!r}")
+        self.encoder_target = (float(right_counts), float(left_counts))
 
     def _events(self) -> Events:
         ev = Events()
