@@ -26,6 +26,8 @@ COPY study study
 COPY robot robot
 COPY controller controller
 COPY planner planner
+COPY firmware firmware
+COPY pil pil
 COPY backend backend
 COPY frontend frontend
 COPY examples examples

@@ -30,7 +30,7 @@ from controller.errors import GainError
 #: the paper's three controllers, in the order the paper compares them (tables, figures, studies)
 PAPER_CONTROLLER_IDS: tuple[str, ...] = ("abhsmc", "bhsmc", "rbfn_sosmc")
 #: what a controller id may be (the wire's pattern: a short safe identifier)
-ID_PATTERN = re.compile(r"^[A-Za-z0-9_.-]{1,32}$")
+ID_PATTERN = re.compile(r"^[A-Za-z0-9_.-]{1,32}\Z")
 
 
 @dataclass(frozen=True)
