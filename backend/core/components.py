@@ -27,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from backend.core.budget import ReadBudget
 from backend.core.events import EventLog
 from backend.core.gateway import CommandGateway
 from backend.core.hub import Hub
@@ -55,13 +56,15 @@ class Components:
     maps: MapCache
     ingest: Ingest
     latest: LatestState
+    #: the budget of heavy reads (history, CSV, MCAP) shared by every reader
+    reads: ReadBudget = field(default_factory=lambda: ReadBudget(4, 256 * 2**20))
     #: adapter name -> its counters for :meth:`stats` (None: nothing to report)
     adapter_stats: dict[str, Callable[[], dict[str, Any] | None]] = field(default_factory=dict)
     _retention: asyncio.Task | None = None
 
     @classmethod
     def build(cls, settings: Settings, storage: Storage) -> Components:
-        writer = BatchWriter(storage, settings.writer_max_batch)
+        writer = BatchWriter(storage, settings.writer_max_batch, settings.writer_queue_bytes)
         hub = Hub(settings)
         registry = RobotRegistry(hub, settings.online_timeout_s)
         events = EventLog(writer, hub)
@@ -71,7 +74,8 @@ class Components:
         ingest = Ingest(settings, writer, hub, registry, maps, events,
                         TokenBucket(settings.ingest_rate_hz, settings.ingest_burst))
         latest = LatestState(storage, hub, registry, maps)
-        return cls(settings, storage, writer, hub, registry, events, gateway, maps, ingest, latest)
+        reads = ReadBudget(settings.max_heavy_reads, settings.heavy_read_bytes)
+        return cls(settings, storage, writer, hub, registry, events, gateway, maps, ingest, latest, reads)
 
     async def start(self) -> None:
         """Writer thread, zenoh bridge (its batches go to :meth:`Ingest.handle_batch`), retention."""
@@ -94,7 +98,7 @@ class Components:
 
     def stats(self) -> dict[str, Any]:
         out: dict[str, Any] = {"writer": self.writer.stats(), "hub": self.hub.stats(), "zenoh": self.gateway.stats(),
-                               "invalid_messages": self.ingest.invalid_messages}
+                               "invalid_messages": self.ingest.invalid_messages, "heavy_reads": self.reads.stats()}
         for name, stats in self.adapter_stats.items():
             got = stats()
             if got is not None:

@@ -14,6 +14,7 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Path, Query
 from starlette.requests import HTTPConnection
 
+from backend.core.budget import ReadBudget
 from backend.core.components import Components
 from backend.core.gateway import CommandGateway
 from backend.core.hub import Hub
@@ -45,6 +46,7 @@ get_ingest = _part("ingest")
 get_maps = _part("maps")
 get_gateway = _part("gateway")
 get_latest = _part("latest")
+get_reads = _part("reads")
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StorageDep = Annotated[Storage, Depends(get_storage)]
@@ -55,6 +57,7 @@ IngestDep = Annotated[Ingest, Depends(get_ingest)]
 MapsDep = Annotated[MapCache, Depends(get_maps)]
 GatewayDep = Annotated[CommandGateway, Depends(get_gateway)]
 LatestDep = Annotated[LatestState, Depends(get_latest)]
+ReadsDep = Annotated[ReadBudget, Depends(get_reads)]
 
 RobotId = Annotated[
     str,

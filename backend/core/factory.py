@@ -310,7 +310,7 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
     app.state.components = parts
     app.state.adapters = adapters
     for name in ("settings", "storage", "writer", "hub", "registry", "events", "gateway", "maps", "ingest",
-                 "latest"):
+                 "latest", "reads"):
         setattr(app.state, name, getattr(parts, name))
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)

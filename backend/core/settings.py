@@ -83,11 +83,24 @@ variable                        default                    meaning
                                                            gets 503 with ``Retry-After``
 ``ABHSMC_WS_QUEUE_BYTES``       ``4194304``                bytes queued for one websocket client (snapshots,
                                                            status, plans, telemetry)
-``ABHSMC_STREAM_QUEUE_BYTES``   ``1048576``                bytes of events queued for one Firebase event
+``ABHSMC_STREAM_QUEUE_BYTES``   ``131072``                 bytes of events queued for one Firebase event
                                                            stream beyond its first snapshot; past it the
                                                            stream is cancelled
 ``ABHSMC_HEADER_TIMEOUT_S``     ``5``                      a connection must complete its request line and
                                                            headers within this [s] or it is closed (408)
+``ABHSMC_BODY_TIMEOUT_S``       ``10``                     then its body within this [s] or 408 and closed
+``ABHSMC_MAX_CONNECTIONS_..``   ``512``                    ``ABHSMC_MAX_CONNECTIONS_PER_CLIENT``: connections
+                                                           open at once from one address; more are closed
+``ABHSMC_WS_UNAUTHENTICATED``   ``16``                     websockets not yet authenticated and subscribed;
+                                                           the oldest gives way to a new one when full
+``ABHSMC_WS_UNAUTHENTICAT..``   ``5``                      ``ABHSMC_WS_UNAUTHENTICATED_TIMEOUT_S``: the time
+                                                           they have to authenticate and subscribe [s]
+``ABHSMC_MAX_HEAVY_READS``      ``4``                      history reads and CSV/MCAP exports at once; more
+                                                           get 503 with ``Retry-After``
+``ABHSMC_HEAVY_READ_BYTES``     ``268435456``              their estimated memory together [bytes]
+``ABHSMC_MAX_ROBOTS_PER_TOKEN`` ``64``                     robot ids the ingest token may create; more: 409
+``ABHSMC_WRITER_QUEUE_BYTES``   ``33554432``               zenoh samples waiting for a commit [bytes]; past
+                                                           it they are dropped and counted in ``/api/stats``
 ==============================  =========================  ===================================================
 
 A ``.env`` file is not read; an explicit config file can be given to ``abhsmc serve --config``.
@@ -212,6 +225,9 @@ class Settings(BaseSettings):
     ws_ring_s: float = Field(60.0, ge=0.0, le=3600.0, description="recent telemetry kept in memory per robot [s]")
 
     writer_max_batch: int = Field(5000, ge=1, description="largest zenoh telemetry batch per commit")
+    writer_queue_bytes: int = Field(32 * 1024 * 1024, ge=1024 * 1024, le=1024 ** 3,
+                                    description="memory the queue of zenoh samples waiting for a commit may "
+                                    "hold [bytes]; past it samples are dropped and counted (stats)")
     online_timeout_s: float = Field(3.0, gt=0.0, description="robot counts as online this long after a message")
 
     firebase_keepalive_s: float = Field(30.0, gt=0.0, le=3600.0,
@@ -244,10 +260,29 @@ class Settings(BaseSettings):
     max_streams: int = Field(128, ge=1, le=100_000, description="Firebase event streams open at once")
     ws_queue_bytes: int = Field(4 * 1024 * 1024, ge=64 * 1024, le=1024 ** 3,
                                 description="bytes queued for one websocket client [bytes]")
-    stream_queue_bytes: int = Field(1024 * 1024, ge=64 * 1024, le=1024 ** 3,
+    stream_queue_bytes: int = Field(128 * 1024, ge=16 * 1024, le=1024 ** 3,
                                     description="bytes of events queued for one Firebase event stream [bytes]")
     header_timeout_s: float = Field(5.0, gt=0.0, le=300.0,
                                     description="time to send the request line and headers [s]")
+
+    body_timeout_s: float = Field(10.0, gt=0.0, le=600.0,
+                                  description="time to send a request's body once its headers are in [s]")
+    max_connections_per_client: int = Field(512, ge=1, le=100_000,
+                                            description="HTTP and websocket connections open at once from one "
+                                            "client address")
+    ws_unauthenticated: int = Field(16, ge=1, le=100_000,
+                                    description="websockets open at once that have not yet authenticated "
+                                    "and subscribed; when full, the oldest of them is closed for a new one")
+    ws_unauthenticated_timeout_s: float = Field(5.0, gt=0.0, le=300.0,
+                                                description="time a websocket has to authenticate and "
+                                                "subscribe [s]")
+    max_heavy_reads: int = Field(4, ge=1, le=1000,
+                                 description="history reads and CSV/MCAP exports running at once")
+    heavy_read_bytes: int = Field(256 * 1024 * 1024, ge=16 * 1024 * 1024, le=64 * 1024 ** 3,
+                                  description="estimated memory of the heavy reads running together [bytes]")
+    max_robots_per_token: int = Field(64, ge=1, le=1_000_000,
+                                      description="robot ids one ingest token may create (HTTP and Firebase "
+                                      "ingest); a new one past it gets 409")
 
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
 

@@ -6,6 +6,12 @@ rows). Under load batches grow, so throughput rises without delaying commits; th
 commit is measured (``stats()["max_commit_delay_s"]``) and stays well under the 100 ms bound unless the
 disk cannot keep up.
 
+The queue of those best-effort puts is bounded in bytes (``max_queue_bytes``, an estimate of the
+memory each queued item holds): a put that would take it over is dropped and counted
+(``stats()["dropped_telemetry"]``, ``["dropped_items"]``), so a flood faster than the disk can never
+grow the service's memory nor the commit delay without bound; the bound is chosen so that a full queue
+commits within about a second.
+
 The HTTP path uses :meth:`BatchWriter.submit` which returns a :class:`concurrent.futures.Future` that
 resolves only after the rows are committed (answer 2xx only then); concurrent HTTP requests share
 commits (group commit).
@@ -27,13 +33,26 @@ log = logging.getLogger("abhsmc.writer")
 
 _STOP = object()
 
+#: estimated memory of one queued telemetry sample (a dict of about 20 fields, its floats and strings)
+#: [bytes]; measured with tracemalloc over 10^5 samples from the zenoh path: 1.3-1.5 kB
+SAMPLE_BYTES = 1500
+#: estimated overhead of one queued item besides its samples or text [bytes]
+ITEM_BYTES = 200
+#: default bound of the best-effort queue [bytes] (about 22,000 samples: well under a second of commits)
+MAX_QUEUE_BYTES = 32 * 1024 * 1024
+
 
 class BatchWriter:
     """Single writer thread in front of a :class:`~backend.core.storage.Storage`."""
 
-    def __init__(self, storage: Storage, max_batch: int = 5000):
+    def __init__(self, storage: Storage, max_batch: int = 5000, max_queue_bytes: int = MAX_QUEUE_BYTES):
         self.storage = storage
         self.max_batch = int(max_batch)
+        self.max_queue_bytes = int(max_queue_bytes)
+        #: estimated bytes held by the queue (best-effort puts and HTTP batches alike)
+        self.queued_bytes = 0
+        self.dropped_telemetry = 0
+        self.dropped_items = 0
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._run, name="abhsmc-writer", daemon=True)
         self._started = False
@@ -57,28 +76,41 @@ class BatchWriter:
     def stop(self, timeout_s: float = 10.0) -> None:
         """Commit everything queued, then stop the thread."""
         if self._started and self._thread.is_alive():
-            self._q.put((_STOP, None, time.monotonic()))
+            self._q.put((_STOP, None, time.monotonic(), 0))
             self._thread.join(timeout_s)
 
     # ---------------------------------------------------------------- producers (any thread)
+    def _offer(self, tag: str, payload: Any, nbytes: int, n_samples: int = 0) -> bool:
+        """Queue a best-effort item unless the queue would hold more than ``max_queue_bytes``."""
+        with self._lock:
+            if self.queued_bytes + nbytes > self.max_queue_bytes:
+                self.dropped_items += 1
+                self.dropped_telemetry += n_samples
+                return False
+            self.queued_bytes += nbytes
+            self.enqueued += n_samples
+        self._q.put((tag, payload, time.monotonic(), nbytes))
+        return True
+
     def put_telemetry(self, robot_id: str, sample: dict[str, Any], source: str, kind: str | None = None,
-                      t_recv_s: float | None = None) -> None:
-        self.enqueued += 1
-        self._q.put(("t", (robot_id, sample, source, kind, t_recv_s or time.time()), time.monotonic()))
+                      t_recv_s: float | None = None) -> bool:
+        """Queue one sample; False if the queue is full (the sample is dropped and counted)."""
+        return self._offer("t", (robot_id, sample, source, kind, t_recv_s or time.time()),
+                           ITEM_BYTES + SAMPLE_BYTES, 1)
 
     def put_telemetry_many(self, items: list[tuple[str, dict[str, Any]]], source: str, t_recv_s: float,
-                           kind: str | None = None) -> None:
-        """Enqueue ``(robot_id, sample)`` pairs as one queue item."""
-        self.enqueued += len(items)
-        self._q.put(("m", (items, source, kind, t_recv_s), time.monotonic()))
+                           kind: str | None = None) -> bool:
+        """Enqueue ``(robot_id, sample)`` pairs as one queue item; False if it was dropped (queue full)."""
+        return self._offer("m", (items, source, kind, t_recv_s), ITEM_BYTES + SAMPLE_BYTES * len(items), len(items))
 
     def put_latest(self, robot_id: str, topic: str, t_s: float, text: str, source: str = "zenoh",
-                   kind: str | None = None) -> None:
-        self._q.put(("l", (robot_id, topic, t_s, text, source, kind), time.monotonic()))
+                   kind: str | None = None) -> bool:
+        return self._offer("l", (robot_id, topic, t_s, text, source, kind), ITEM_BYTES + len(text))
 
     def put_event(self, robot_id: str, t_wall_s: float, t_robot_s: float | None, kind: str,
-                  detail: dict[str, Any], source: str = "robot") -> None:
-        self._q.put(("e", (robot_id, t_wall_s, t_robot_s, kind, detail, source), time.monotonic()))
+                  detail: dict[str, Any], source: str = "robot") -> bool:
+        return self._offer("e", (robot_id, t_wall_s, t_robot_s, kind, detail, source),
+                           ITEM_BYTES + 100 * (1 + len(detail)))
 
     def submit(self, batch: WriteBatch) -> concurrent.futures.Future:
         """Commit ``batch`` (with whatever else is queued); the future resolves after the commit."""
@@ -86,8 +118,11 @@ class BatchWriter:
         if not self._started or not self._thread.is_alive():
             fut.set_exception(RuntimeError("the storage writer is not running"))
             return fut
-        self.enqueued += len(batch.telemetry)
-        self._q.put(("b", (batch, fut), time.monotonic()))
+        nbytes = ITEM_BYTES + SAMPLE_BYTES * len(batch.telemetry) + sum(len(x[3]) for x in batch.latest)
+        with self._lock:  # never dropped: the caller waits for the commit (back-pressure on HTTP clients)
+            self.enqueued += len(batch.telemetry)
+            self.queued_bytes += nbytes
+        self._q.put(("b", (batch, fut), time.monotonic(), nbytes))
         return fut
 
     def flush(self, timeout_s: float = 10.0) -> bool:
@@ -111,8 +146,10 @@ class BatchWriter:
             futures: list[concurrent.futures.Future] = []
             first_t = item[2]
             n = 0
+            taken = 0
             while True:
-                tag, payload, _t = item
+                tag, payload, _t, nbytes = item
+                taken += nbytes
                 if tag is _STOP:
                     stop = True
                 elif tag == "t":
@@ -151,6 +188,8 @@ class BatchWriter:
                     item = self._q.get_nowait()
                 except queue.Empty:
                     break
+            with self._lock:
+                self.queued_bytes -= taken
             self._commit(batch, futures, first_t)
 
     def _commit(self, batch: WriteBatch, futures: list, first_t: float) -> None:
@@ -218,5 +257,9 @@ class BatchWriter:
                 "write_cpu_s": round(self.write_cpu_s, 3),
                 "max_commit_delay_s": round(self.max_commit_delay_s, 6),
                 "queued_items": self._q.qsize(),
+                "queued_bytes": self.queued_bytes,
+                "max_queue_bytes": self.max_queue_bytes,
+                "dropped_telemetry": self.dropped_telemetry,
+                "dropped_items": self.dropped_items,
                 "last_error": self.last_error,
             }

@@ -54,7 +54,7 @@ class TelemetryRejected(Exception):
 
 
 #: default bound of the events queued for one stream beyond its first snapshot [bytes]
-STREAM_QUEUE_BYTES = 1024 * 1024
+STREAM_QUEUE_BYTES = 128 * 1024
 
 
 @dataclass(eq=False)

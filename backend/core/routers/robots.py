@@ -12,11 +12,13 @@ from fastapi import APIRouter, HTTPException, Query, Response
 from fastapi.responses import StreamingResponse
 
 from backend.core.auth import ViewerAuth
+from backend.core.budget import HISTORY_VALUE_BYTES, STREAM_BYTES, ReadBudget
 from backend.core.deps import (
     ComponentsDep,
     GatewayDep,
     LatestDep,
     MapsDep,
+    ReadsDep,
     RegistryDep,
     RobotId,
     StorageDep,
@@ -93,24 +95,32 @@ def _parse_fields(fields: str | None, allowed: tuple[str, ...], default: tuple[s
 
 
 def _read_columns(storage, robot_id: str, start: float | None, end: float | None, qcols: list[str],
-                  run_id: str | None) -> tuple[np.ndarray, bool]:
+                  run_id: str | None, budget: ReadBudget | None = None) -> tuple[np.ndarray, bool]:
     """``(t_wall_s, *qcols)`` of at most :data:`MAX_ROWS` rows as one float array (None -> NaN) and
     whether the range held more.
 
     The rows come from the database cursor in chunks of :data:`CHUNK_ROWS` straight into an array
-    allocated once: memory is 8 bytes per value, not a Python tuple per row.
+    allocated once: memory is 8 bytes per value, not a Python tuple per row. With a ``budget`` the read
+    takes its ticket once the rows are counted, before any is read (503 past the budget).
     """
     page = storage.telemetry_page(robot_id, start, end, MAX_ROWS, run_id=run_id)
-    arr = np.empty((page.rows, 1 + len(qcols)), dtype=float)
-    filled = 0
-    for chunk in storage.iter_telemetry(robot_id, start, end, qcols, run_id=run_id, through=page.through,
-                                        chunk_rows=CHUNK_ROWS):
-        take = min(len(chunk), page.rows - filled)  # rows added to the range since the count are left out
-        if take <= 0:
-            break
-        arr[filled:filled + take] = np.array(chunk[:take], dtype=float)
-        filled += take
-    return arr[:filled], page.through is not None
+    ticket = None
+    if budget is not None:
+        ticket = budget.take(page.rows * (1 + len(qcols)) * HISTORY_VALUE_BYTES, "history read")
+    try:
+        arr = np.empty((page.rows, 1 + len(qcols)), dtype=float)
+        filled = 0
+        for chunk in storage.iter_telemetry(robot_id, start, end, qcols, run_id=run_id, through=page.through,
+                                            chunk_rows=CHUNK_ROWS):
+            take = min(len(chunk), page.rows - filled)  # rows added to the range since the count are left out
+            if take <= 0:
+                break
+            arr[filled:filled + take] = np.array(chunk[:take], dtype=float)
+            filled += take
+        return arr[:filled], page.through is not None
+    finally:
+        if ticket is not None:
+            ticket.release()
 
 
 def _cursor(after: str | None) -> TelemetryCursor | None:
@@ -187,6 +197,7 @@ def telemetry(
     robot_id: RobotId,
     registry: RegistryDep,
     storage: StorageDep,
+    reads: ReadsDep,
     _: ViewerAuth,
     span: TimeRangeDep,
     fields: Annotated[str | None, Query(max_length=2000, description="comma-separated field names")] = None,
@@ -209,7 +220,7 @@ def telemetry(
     for c in cols:
         if _column_of(c) not in qcols:
             qcols.append(_column_of(c))
-    arr, truncated = _read_columns(storage, robot_id, start, end, qcols, run_id)
+    arr, truncated = _read_columns(storage, robot_id, start, end, qcols, run_id, reads)
     series: dict[str, Any] = {}
     if arr.shape[0]:
         x = arr[:, 0] if time_axis == "wall" else arr[:, 1]
@@ -237,6 +248,7 @@ def telemetry_csv(
     robot_id: RobotId,
     registry: RegistryDep,
     storage: StorageDep,
+    reads: ReadsDep,
     _: ViewerAuth,
     span: TimeRangeDep,
     fields: Annotated[str | None, Query(max_length=2000, description="comma-separated; default all")] = None,
@@ -252,11 +264,12 @@ def telemetry_csv(
     ``X-Rows`` is the number of rows in it; when the range holds more, ``X-Truncated: true`` and
     ``X-Next-Cursor`` is the cursor to pass as ``after`` for the next page (same range and filters).
     The rows are streamed from the database cursor in chunks, so the memory a download takes does not
-    grow with its size."""
+    grow with its size. Past the heavy-read budget (backend/core/budget.py): 503 with ``Retry-After``."""
     registry.require(robot_id)
     start, end = span.bounds()
     cols = _parse_fields(fields, CSV_FIELDS, CSV_FIELDS)
     cursor = _cursor(after)
+    ticket = reads.take(STREAM_BYTES, "CSV export")
     qcols: list[str] = []
     for c in cols:
         if _column_of(c) not in qcols:
@@ -298,7 +311,7 @@ def telemetry_csv(
                "X-Rows": str(page.rows), "X-Truncated": "true" if page.through is not None else "false"}
     if page.through is not None:
         headers["X-Next-Cursor"] = page.through.text()
-    return StreamingResponse(gen(), media_type="text/csv; charset=utf-8", headers=headers)
+    return StreamingResponse(ticket.stream(gen()), media_type="text/csv; charset=utf-8", headers=headers)
 
 
 @router.get("/robots/{robot_id}/runs", responses=_NUM_404)

@@ -1,0 +1,109 @@
+"""One budget for the heavy reads of the whole service: history reads, CSV and MCAP exports.
+
+Each heavy read takes a ticket before it touches the database: at most ``max_reads`` run at once and
+together they may hold at most ``max_bytes`` of estimated memory. Past either, the request is answered
+``503`` with ``Retry-After`` and the reason, before any row is read. Streamed exports (CSV, MCAP) hold
+their ticket until their last byte has been sent or the client has gone, so stalled downloads count
+too. Ingest never takes a ticket: robots are served whatever the readers do, and the few reads allowed
+at once leave the server's worker threads and the database to them.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterable, Iterator
+
+from fastapi import HTTPException
+
+#: estimated memory of one value of a history read [bytes]: the float array (8), the database
+#: cursor's chunk of Python floats and tuples while it is copied, the served lists
+HISTORY_VALUE_BYTES = 40
+#: estimated memory of one streamed export while it runs (one chunk of rows and its text) [bytes]
+STREAM_BYTES = 8 * 1024 * 1024
+#: ``Retry-After`` of a refused read [s]
+RETRY_AFTER_S = 2
+
+
+class Ticket:
+    """A reservation of :class:`ReadBudget`; :meth:`release` gives it back (once, whoever calls it)."""
+
+    def __init__(self, budget: ReadBudget, nbytes: int):
+        self._budget = budget
+        self.nbytes = nbytes
+        self._released = False
+
+    def release(self) -> None:
+        with self._budget._lock:
+            if self._released:
+                return
+            self._released = True
+            self._budget.reads -= 1
+            self._budget.bytes -= self.nbytes
+
+    def __enter__(self) -> Ticket:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+    def stream(self, chunks: Iterable) -> Iterator:
+        """``chunks`` passed through; the ticket is released when they end, fail or are closed."""
+        try:
+            yield from chunks
+        finally:
+            close = getattr(chunks, "close", None)
+            if close is not None:
+                close()
+            self.release()
+
+    def __del__(self):  # a stream that was never iterated (the client left before the first byte)
+        if not self._released:
+            self.release()
+
+
+class ReadBudget:
+    """Concurrent heavy reads and their estimated bytes, shared by every reader (thread-safe).
+
+    Parameters
+    ----------
+    max_reads : int
+        Heavy reads running at once (``ABHSMC_MAX_HEAVY_READS``).
+    max_bytes : int
+        Their estimated memory together [bytes] (``ABHSMC_HEAVY_READ_BYTES``). One read larger than
+        this alone is still admitted when nothing else runs (it is capped by its own row limit).
+    """
+
+    def __init__(self, max_reads: int, max_bytes: int):
+        self.max_reads = int(max_reads)
+        self.max_bytes = int(max_bytes)
+        self.reads = 0
+        self.bytes = 0
+        self.refused = 0
+        self.admitted = 0
+        self._lock = threading.RLock()  # re-entrant: a ticket's __del__ may run inside take()
+
+    def take(self, nbytes: int, what: str) -> Ticket:
+        """A ticket for a read of about ``nbytes`` bytes, or ``HTTPException(503)`` with ``Retry-After``."""
+        nbytes = max(0, int(nbytes))
+        with self._lock:
+            reason = None
+            if self.reads >= self.max_reads:
+                reason = (f"{self.reads} history reads and exports are running, the limit is {self.max_reads} "
+                          "(ABHSMC_MAX_HEAVY_READS)")
+            elif self.reads and self.bytes + nbytes > self.max_bytes:
+                reason = (f"the running reads hold about {self.bytes // 2**20} MiB and this {what} needs about "
+                          f"{nbytes // 2**20} MiB, over the budget of {self.max_bytes // 2**20} MiB "
+                          "(ABHSMC_HEAVY_READ_BYTES); a narrower time range or fewer fields need less")
+            if reason is not None:
+                self.refused += 1
+                raise HTTPException(503, f"busy: {reason}; retry after {RETRY_AFTER_S} s",
+                                    headers={"Retry-After": str(RETRY_AFTER_S)})
+            self.reads += 1
+            self.bytes += nbytes
+            self.admitted += 1
+        return Ticket(self, nbytes)
+
+    def stats(self) -> dict[str, int]:
+        with self._lock:
+            return {"running": self.reads, "bytes": self.bytes, "max_reads": self.max_reads,
+                    "max_bytes": self.max_bytes, "admitted": self.admitted, "refused": self.refused}
