@@ -31,6 +31,7 @@ Use :func:`run` to serve, or :func:`build_config` for a
 from __future__ import annotations
 
 import functools
+import weakref
 from typing import Any
 
 import h11
@@ -87,6 +88,10 @@ class TitleCaseConnection(h11.Connection):
 
 #: default time a connection has to send its request line and headers [s] (``ABHSMC_HEADER_TIMEOUT_S``)
 HEADER_TIMEOUT_S = 5.0
+#: default time a request has to send its body once its headers are in [s] (``ABHSMC_BODY_TIMEOUT_S``)
+BODY_TIMEOUT_S = 10.0
+#: default connections open at once from one client address (``ABHSMC_MAX_CONNECTIONS_PER_CLIENT``)
+MAX_CONNECTIONS_PER_CLIENT = 512
 
 
 class TitleCaseH11Protocol(H11Protocol):
@@ -99,26 +104,70 @@ class TitleCaseH11Protocol(H11Protocol):
     request line and every header, and again from the first byte of each further request on a
     keep-alive connection. When it fires the connection is answered ``408 Request Timeout`` (JSON body
     saying why) if it sent anything, and closed. A request whose headers are complete is never touched
-    by it (its body, the response and websocket traffic are not timed here).
+    by it.
+
+    The body has its own timer: :attr:`body_timeout_s` seconds from the end of the headers until the
+    last byte of the body (a request that trickles its body, or announces a ``Content-Length`` and
+    sends nothing, is answered 408 if nothing was answered yet, and closed). The response and
+    websocket traffic are not timed here.
+
+    At most :attr:`max_connections_per_client` connections (kept-alive, streaming and upgraded to
+    websockets included) are open at once from one client address; one more is answered ``503`` with
+    the reason and closed before anything of it is read.
     """
 
     header_timeout_s: float = HEADER_TIMEOUT_S
+    body_timeout_s: float = BODY_TIMEOUT_S
+    max_connections_per_client: int = MAX_CONNECTIONS_PER_CLIENT
+    #: client address -> its open transports (shared by the connections of one server: see
+    #: :func:`protocol_class`); weak, so a closed connection leaves by itself
+    _open_by_address: dict[str, weakref.WeakSet] = {}
 
     def __init__(self, config, server_state, app_state, _loop=None) -> None:  # noqa: ANN001
         super().__init__(config, server_state, app_state, _loop)
         old = self.conn
         self.conn = TitleCaseConnection(h11.SERVER, old._max_incomplete_event_size)
         self._header_timer = None
+        self._body_timer = None
         self._header_bytes = 0
         self.header_timeouts = 0
+
+    # ------------------------------------------------------------------ connections per client address
+    def _admit_address(self, transport) -> str | None:  # noqa: ANN001
+        """None if one more connection from the peer's address is allowed, else the reason."""
+        peer = transport.get_extra_info("peername")
+        if not isinstance(peer, tuple) or not peer:
+            return None
+        address = str(peer[0])
+        table = self._open_by_address
+        open_ = table.get(address)
+        if open_ is None:
+            open_ = table[address] = weakref.WeakSet()
+        live = [t for t in open_ if not t.is_closing()]
+        if len(live) >= self.max_connections_per_client:
+            return (f"{len(live)} connections are open from {address}, the limit is "
+                    f"{self.max_connections_per_client} (ABHSMC_MAX_CONNECTIONS_PER_CLIENT); close some")
+        open_.add(transport)
+        if len(table) > 1024:  # forget addresses whose connections are all gone
+            for a in [a for a, ts in table.items() if not any(not t.is_closing() for t in ts)]:
+                del table[a]
+        return None
 
     # ------------------------------------------------------------------ request-header time-out
     def connection_made(self, transport) -> None:  # noqa: ANN001
         super().connection_made(transport)
+        refused = self._admit_address(transport)
+        if refused is not None:
+            body = b'{"detail":"too many connections: %s"}' % refused.encode()
+            transport.write(b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\n"
+                            b"Retry-After: 1\r\nContent-Length: %d\r\nConnection: close\r\n\r\n%s" % (len(body), body))
+            transport.close()
+            return
         self._arm_header_timer()
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._cancel_header_timer()
+        self._cancel_body_timer()
         super().connection_lost(exc)
 
     def data_received(self, data: bytes) -> None:
@@ -127,9 +176,37 @@ class TitleCaseH11Protocol(H11Protocol):
             if self._header_timer is None:
                 self._arm_header_timer()  # first bytes of a further request on a kept-alive connection
         super().data_received(data)
-        if self.conn.their_state is not h11.IDLE:  # request line and headers parsed (or an error)
+        state = self.conn.their_state
+        if state is not h11.IDLE:  # request line and headers parsed (or an error)
             self._cancel_header_timer()
             self._header_bytes = 0
+        if state is h11.SEND_BODY:
+            if self._body_timer is None:
+                self._body_timer = self.loop.call_later(self.body_timeout_s, self._on_body_timeout)
+        else:
+            self._cancel_body_timer()
+
+    # ------------------------------------------------------------------ request-body time-out
+    def _cancel_body_timer(self) -> None:
+        if self._body_timer is not None:
+            self._body_timer.cancel()
+            self._body_timer = None
+
+    def _on_body_timeout(self) -> None:
+        self._body_timer = None
+        if self.transport.is_closing() or self.conn.their_state is not h11.SEND_BODY:
+            return
+        self.body_timeouts = getattr(self, "body_timeouts", 0) + 1
+        cycle = getattr(self, "cycle", None)
+        if cycle is None or not getattr(cycle, "response_started", False):
+            body = (b'{"detail":"request body not complete within %g s of its headers; send the whole body '
+                    b'at once"}' % self.body_timeout_s)
+            self.transport.write(b"HTTP/1.1 408 Request Timeout\r\nContent-Type: application/json\r\n"
+                                 b"Content-Length: %d\r\nConnection: close\r\n\r\n%s" % (len(body), body))
+        if cycle is not None:  # the route waiting for the body sees the client gone
+            cycle.disconnected = True
+            cycle.message_event.set()
+        self.transport.close()
 
     def _arm_header_timer(self) -> None:
         self._cancel_header_timer()
@@ -153,13 +230,18 @@ class TitleCaseH11Protocol(H11Protocol):
         self.transport.close()
 
 
-def protocol_class(header_timeout_s: float = HEADER_TIMEOUT_S) -> type[TitleCaseH11Protocol]:
-    """:class:`TitleCaseH11Protocol` with its request-header time-out set to ``header_timeout_s`` [s]."""
-    if not header_timeout_s > 0:
-        raise ValueError(f"header_timeout_s must be > 0 s, got {header_timeout_s!r}")
-    if header_timeout_s == TitleCaseH11Protocol.header_timeout_s:
-        return TitleCaseH11Protocol
-    return type("TitleCaseH11Protocol", (TitleCaseH11Protocol,), {"header_timeout_s": float(header_timeout_s)})
+def protocol_class(header_timeout_s: float = HEADER_TIMEOUT_S, body_timeout_s: float = BODY_TIMEOUT_S,
+                   max_connections_per_client: int = MAX_CONNECTIONS_PER_CLIENT) -> type[TitleCaseH11Protocol]:
+    """:class:`TitleCaseH11Protocol` with its time-outs [s] and its cap of connections per client address.
+
+    Each call makes a new class, with its own table of open connections (one per server)."""
+    for name, value in (("header_timeout_s", header_timeout_s), ("body_timeout_s", body_timeout_s),
+                        ("max_connections_per_client", max_connections_per_client)):
+        if not value > 0:
+            raise ValueError(f"{name} must be > 0, got {value!r}")
+    return type("TitleCaseH11Protocol", (TitleCaseH11Protocol,), {
+        "header_timeout_s": float(header_timeout_s), "body_timeout_s": float(body_timeout_s),
+        "max_connections_per_client": int(max_connections_per_client), "_open_by_address": {}})
 
 
 def build_config(app: Any, host: str = "127.0.0.1", port: int = 8000,
@@ -167,7 +249,9 @@ def build_config(app: Any, host: str = "127.0.0.1", port: int = 8000,
     """A :class:`uvicorn.Config` serving ``app`` with :class:`TitleCaseH11Protocol`.
 
     ``header_timeout_s`` [s] is the request-header time-out (default: the app's
-    ``settings.header_timeout_s`` when it has one, else :data:`HEADER_TIMEOUT_S`).
+    ``settings.header_timeout_s`` when it has one, else :data:`HEADER_TIMEOUT_S`); the body time-out and
+    the connections per client address are the app's ``settings.body_timeout_s`` and
+    ``settings.max_connections_per_client`` (else :data:`BODY_TIMEOUT_S`, :data:`MAX_CONNECTIONS_PER_CLIENT`).
 
     Every request goes through the whole application, middleware included (the Host check, the
     token-in-URL refusal, the body limit). Extra keyword arguments go to :class:`uvicorn.Config`
@@ -178,12 +262,14 @@ def build_config(app: Any, host: str = "127.0.0.1", port: int = 8000,
 
     if "http" in kwargs:
         raise TypeError("build_config fixes http= to TitleCaseH11Protocol; do not pass it")
+    settings = getattr(getattr(app, "state", None), "settings", None)
     if header_timeout_s is None:
-        settings = getattr(getattr(app, "state", None), "settings", None)
         header_timeout_s = getattr(settings, "header_timeout_s", HEADER_TIMEOUT_S)
+    protocol = protocol_class(header_timeout_s, getattr(settings, "body_timeout_s", BODY_TIMEOUT_S),
+                              getattr(settings, "max_connections_per_client", MAX_CONNECTIONS_PER_CLIENT))
     kwargs.setdefault("access_log", False)
     kwargs.setdefault("lifespan", "on")
-    return uvicorn.Config(app, host=host, port=port, http=protocol_class(header_timeout_s), workers=1, **kwargs)
+    return uvicorn.Config(app, host=host, port=port, http=protocol, workers=1, **kwargs)
 
 
 def run(app: Any, host: str = "127.0.0.1", port: int = 8000, **kwargs: Any) -> None:

@@ -61,6 +61,7 @@ class Components:
     #: adapter name -> its counters for :meth:`stats` (None: nothing to report)
     adapter_stats: dict[str, Callable[[], dict[str, Any] | None]] = field(default_factory=dict)
     _retention: asyncio.Task | None = None
+    _pruner: asyncio.Task | None = None
 
     @classmethod
     def build(cls, settings: Settings, storage: Storage) -> Components:
@@ -85,12 +86,20 @@ class Components:
         await self.gateway.start(self.ingest.handle_batch)
         if self.settings.retention_days > 0:
             self._retention = asyncio.create_task(retention_loop(self.storage, self.settings.retention_days))
+        self._pruner = asyncio.create_task(self._prune_rings())
+
+    async def _prune_rings(self, period_s: float = 5.0) -> None:
+        """The telemetry rings of robots that stopped sending are emptied even when nothing else is sent."""
+        while True:
+            await asyncio.sleep(period_s)
+            self.hub.prune_rings()
 
     async def stop(self) -> None:
-        if self._retention is not None:
-            self._retention.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._retention
+        for task in (self._retention, self._pruner):
+            if task is not None:
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
         for c in list(self.hub.clients):
             c.disconnect(1001, "server shutting down")
         await self.gateway.stop()

@@ -67,3 +67,12 @@ class BatchTooLarge(ServiceError):
         super().__init__(message, burst=burst, limit=limit)
         self.burst = burst
         self.limit = limit
+
+
+class TooManyRobots(ServiceError):
+    """The ingest token has created as many robot ids as it may (HTTP 409, ``limit: "robots"``)."""
+
+    status = 409
+
+    def __init__(self, message: str, max_robots: int):
+        super().__init__(message, limit="robots", max_robots=max_robots)

@@ -26,6 +26,7 @@ from starlette.staticfiles import StaticFiles
 from backend.core.adapter import Adapter, check_adapters
 from backend.core.auth import NoTokenInUrl, check_token, require_control, require_ingest, require_viewer
 from backend.core.components import Components
+from backend.core.early_auth import TokenBeforeBody
 from backend.core.errors import RateLimited, ServiceError
 from backend.core.hosts import HostCheck, HostPolicy
 from backend.core.routers import commands, export, ingest, robots, ws
@@ -314,6 +315,7 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
         setattr(app.state, name, getattr(parts, name))
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(TokenBeforeBody)  # a route's token is checked before its body is read
     app.add_middleware(NoTokenInUrl)  # outermost: a token in a URL is refused before anything else
     if settings.cors_origins:
         from fastapi.middleware.cors import CORSMiddleware

@@ -398,8 +398,13 @@ class Hub:
         self._next_id = 0
         self.published = 0
         self._listeners: tuple[LiveListener, ...] = ()
-        #: websocket connections open (authenticating ones included), against ``settings.max_websockets``
+        #: websocket connections open (authenticating ones included)
         self.sockets = 0
+        #: websockets not yet authenticated and subscribed, oldest first (their own small quota,
+        #: ``settings.ws_unauthenticated``; see backend/core/routers/ws.py)
+        self.pending_sockets: dict[int, Any] = {}
+        self._pruned_at = 0.0
+        self.rings_pruned = 0
 
     # ---------------------------------------------------------------- other live sinks
     def add_listener(self, listener: LiveListener) -> None:
@@ -417,6 +422,37 @@ class Hub:
                 getattr(listener, method)(*args)
             except Exception:  # a sink's failure never reaches the producer
                 log.exception("live listener %r failed in %s", listener, method)
+
+    #: rings of all robots are swept at most this often [s]
+    PRUNE_EVERY_S = 1.0
+
+    def prune_rings(self, now: float | None = None) -> int:
+        """Drop the samples older than ``ws_ring_s`` from every robot's ring, also of robots that stopped
+        sending (their rings are otherwise only trimmed when they send); returns the samples dropped.
+
+        The ring of an idle robot ends empty; its sequence number stays, so a client's catch-up stays
+        right if the robot comes back."""
+        now = time.time() if now is None else now
+        cutoff = now - self.settings.ws_ring_s
+        dropped = 0
+        with self._lock:
+            self._pruned_at = now
+            for ring in self._rings.values():
+                items = ring.items
+                while items and items[0][0] < cutoff:
+                    items.popleft()
+                    dropped += 1
+        self.rings_pruned += dropped
+        return dropped
+
+    def _maybe_prune(self, now: float) -> None:
+        if now - self._pruned_at >= self.PRUNE_EVERY_S:
+            self.prune_rings(now)
+
+    def ring_samples(self) -> int:
+        """Samples held by all rings together."""
+        with self._lock:
+            return sum(len(r.items) for r in self._rings.values())
 
     # ---------------------------------------------------------------- producer side (any thread)
     def publish_telemetry(self, robot_id: str, sample: dict[str, Any], source: str = "zenoh") -> None:
@@ -438,6 +474,7 @@ class Hub:
             ring.items.append((t, n, d, source))
             while ring.items and ring.items[0][0] < now - ring_s:
                 ring.items.popleft()
+        self._maybe_prune(now)
         self.published += 1
         if self._listeners:
             self._notify("on_telemetry", [(robot_id, d)])
@@ -464,6 +501,7 @@ class Hub:
                 ring = self._rings[robot_id]
                 while ring.items and ring.items[0][0] < cutoff:
                     ring.items.popleft()
+        self._maybe_prune(now)
         self.published += len(items)
         if self._listeners:
             self._notify("on_telemetry", [(rid, d) for rid, _n, d in numbered])
@@ -626,9 +664,12 @@ class Hub:
         return {
             "clients": len(self.clients),
             "sockets": self.sockets,
+            "sockets_unauthenticated": len(self.pending_sockets),
             "snapshots_built": self.snapshots_built,
             "snapshots_shared": self.snapshots_shared,
             "published_telemetry": self.published,
+            "ring_samples": self.ring_samples(),
+            "ring_samples_pruned": self.rings_pruned,
             "per_client": [
                 {"id": c.id, "sent": c.sent, "dropped": c.dropped, "coalesced": c.coalesced,
                  "snapshots": {"sent": c.sent_snapshots, "replaced": c.replaced_snapshots,

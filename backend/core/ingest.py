@@ -17,7 +17,7 @@ from typing import Any
 
 from pydantic import TypeAdapter, ValidationError
 
-from backend.core.errors import BatchTooLarge, NotFound, RateLimited, SourceConflict
+from backend.core.errors import BatchTooLarge, NotFound, RateLimited, SourceConflict, TooManyRobots
 from backend.core.events import EventLog
 from backend.core.hub import Hub
 from backend.core.maps import MapCache
@@ -208,6 +208,7 @@ class Ingest:
             store nothing); ``limit`` says which.
         """
         st = self.settings
+        self.check_new_robot(robot_id)
         for limit, rate, burst, env in (("robot", st.ingest_rate_hz, st.ingest_burst, "ABHSMC_INGEST_BURST"),
                                         ("token", st.ingest_token_rate_hz, st.ingest_token_burst,
                                          "ABHSMC_INGEST_TOKEN_BURST")):
@@ -234,6 +235,27 @@ class Ingest:
                 f"{st.ingest_token_rate_hz:g} samples/s (burst {st.ingest_token_burst}); retry after {wait:.2f} s",
                 retry_after_s=wait, limit="token",
             )
+
+    #: sources whose robots an ingest token creates
+    TOKEN_SOURCES = ("http", "firebase")
+    #: a robot counts against ``max_robots_per_token`` while heard from within this [s]
+    ROBOT_ACTIVE_S = 3600.0
+
+    def check_new_robot(self, robot_id: str) -> None:
+        """Refuse a robot id never seen before once the ingest token has created ``max_robots_per_token``
+        robots that were heard from within :data:`ROBOT_ACTIVE_S` (:class:`TooManyRobots`, 409): one token
+        cannot fill the service with robots (each one a registry row, a telemetry ring, rate-limit
+        buckets). Robots already known are always admitted."""
+        if self.registry.known(robot_id):
+            return
+        cap = self.settings.max_robots_per_token
+        have = self.registry.count(self.TOKEN_SOURCES, time.time() - self.ROBOT_ACTIVE_S)
+        if have >= cap:
+            raise TooManyRobots(
+                f"robot {robot_id!r} is new, and {have} robots created with the ingest token sent within the "
+                f"last {self.ROBOT_ACTIVE_S:g} s, the limit is {cap} (ABHSMC_MAX_ROBOTS_PER_TOKEN); send under "
+                "a robot id already in use, or raise the limit; nothing of this request was stored",
+                max_robots=cap)
 
     #: transports whose robots own their stream while online: no other client may write into it
     LIVE_SOURCES = ("zenoh", "ros2")

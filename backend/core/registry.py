@@ -81,6 +81,11 @@ class RobotRegistry:
             ids = sorted(self._robots)
         return [self.info(r) for r in ids]
 
+    def count(self, sources: tuple[str, ...], since_s: float = float("-inf")) -> int:
+        """How many robots were last heard from over one of ``sources``, at ``since_s`` (unix s) or later."""
+        with self._lock:
+            return sum(1 for r in self._robots.values() if r["source"] in sources and r["last_seen_s"] >= since_s)
+
     def known(self, robot_id: str) -> bool:
         with self._lock:
             return robot_id in self._robots

@@ -80,4 +80,6 @@ def test_title_case_headers_on_the_wire_with_keep_alive():
 def test_protocol_class_is_used():
     cfg = build_config(_mini_app(), port=0)
     cfg.load()
-    assert cfg.http_protocol_class is TitleCaseH11Protocol
+    assert issubclass(cfg.http_protocol_class, TitleCaseH11Protocol)
+    assert cfg.http_protocol_class.header_timeout_s == 5.0  # the defaults, one class per server
+    assert cfg.http_protocol_class._open_by_address is not TitleCaseH11Protocol._open_by_address

@@ -170,6 +170,11 @@ def test_websocket_over_the_cap_is_closed_with_1013_and_the_reason(tmp_path):
     try:
         with connect(srv.ws_url, open_timeout=5) as a, connect(srv.ws_url, open_timeout=5) as b:
             assert json.loads(a.recv(5))["type"] == "hello" and json.loads(b.recv(5))["type"] == "hello"
+            for s in (a, b):  # subscribed: they count against the cap (waiting ones have their own quota)
+                s.send(json.dumps({"type": "subscribe", "robots": ["*"]}))
+                assert json.loads(s.recv(5))["type"] == "subscribed"
+            wait_for(lambda: srv.http.get("/api/stats").json()["hub"]["sockets_unauthenticated"] == 0, 10,
+                     "the two sockets to leave the waiting quota")
             with connect(srv.ws_url, open_timeout=5) as c, pytest.raises(ConnectionClosed) as info:
                 c.recv(5)
             assert info.value.rcvd.code == 1013

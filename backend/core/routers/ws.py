@@ -38,13 +38,68 @@ router = APIRouter(tags=["websocket"])
 
 #: the longest text frame a client may send [characters]; longer ones are refused with an error
 MAX_CLIENT_MESSAGE = 64 * 1024
-#: how long a socket that must authenticate may take to send its auth message
-AUTH_TIMEOUT_S = 10.0
 #: close code for a refused or missing token (the websocket counterpart of HTTP 401)
 CLOSE_UNAUTHORIZED = 4401
+#: close code of a socket that did not authenticate and subscribe in time (policy violation)
+CLOSE_TOO_LATE = 1008
 
 
-async def _authenticate(ws: WebSocket) -> str | None:
+class Pending:
+    """A websocket that has not yet authenticated and subscribed.
+
+    These have their own quota (``ws_unauthenticated``) and a short time-out
+    (``ws_unauthenticated_timeout_s``), so sockets that never authenticate cannot hold the connection
+    cap: when the quota is full, the oldest pending socket that has sent nothing gives way to the new
+    one (else the oldest), and a viewer who connects always gets in."""
+
+    def __init__(self, deadline_s: float):
+        self.deadline_s = deadline_s  # loop time
+        self.spoke = False  # it has sent a message
+        self.gone = asyncio.Event()  # set: close it (it gave way, or its time is up)
+        self.reason = ""
+
+    def give_way(self, reason: str) -> None:
+        self.reason = reason
+        self.gone.set()
+
+
+def _admit_pending(settings: Settings, hub, entry: Pending) -> None:
+    """Register ``entry``; when the quota is full the oldest silent pending socket gives way (else the
+    oldest)."""
+    pending = hub.pending_sockets
+    while len(pending) >= settings.ws_unauthenticated:
+        victim_id = next((k for k, p in pending.items() if not p.spoke and not p.gone.is_set()), None)
+        if victim_id is None:
+            victim_id = next(iter(pending))
+        victim = pending.pop(victim_id)
+        victim.give_way(f"try again later: gave way to a newer connection; at most {settings.ws_unauthenticated} "
+                        "connections may wait to authenticate and subscribe (ABHSMC_WS_UNAUTHENTICATED)")
+    pending[id(entry)] = entry
+
+
+async def _receive(ws: WebSocket, entry: Pending | None) -> dict:
+    """``ws.receive()``, unless ``entry`` (a pending socket) gives way or runs out of time first:
+    then ``{"type": "abhsmc.gone", "reason": ...}``."""
+    if entry is None:
+        return await ws.receive()
+    loop = asyncio.get_running_loop()
+    recv = asyncio.ensure_future(ws.receive())
+    gone = asyncio.ensure_future(entry.gone.wait())
+    try:
+        done, _ = await asyncio.wait({recv, gone}, timeout=max(0.0, entry.deadline_s - loop.time()),
+                                     return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        gone.cancel()
+    if recv in done:
+        entry.spoke = True
+        return recv.result()
+    recv.cancel()
+    with contextlib.suppress(BaseException):
+        await recv
+    return {"type": "abhsmc.gone", "reason": entry.reason or "time out"}
+
+
+async def _authenticate(ws: WebSocket, entry: Pending | None = None, timeout_s: float = 5.0) -> str | None:
     """None if the socket may read, else the reason to close it with 4401.
 
     A token in the URL is always refused; when reading needs a token and the upgrade request carried no
@@ -54,10 +109,11 @@ async def _authenticate(ws: WebSocket) -> str | None:
         return "tokens in URLs are refused: send {\"type\": \"auth\", \"token\": ...} as the first message"
     if not websocket_needs_token(ws):
         return None
-    try:
-        event = await asyncio.wait_for(ws.receive(), AUTH_TIMEOUT_S)
-    except TimeoutError:
-        return f"no auth message within {AUTH_TIMEOUT_S:g} s: send {{\"type\": \"auth\", \"token\": ...}} first"
+    event = await _receive(ws, entry)
+    if event["type"] == "abhsmc.gone":
+        if entry is not None and entry.reason:
+            return entry.reason
+        return f"no auth message within {timeout_s:g} s: send {{\"type\": \"auth\", \"token\": ...}} first"
     if event["type"] == "websocket.disconnect":
         return ""
     text = event.get("text")
@@ -115,9 +171,11 @@ CLOSE_TRY_AGAIN = 1013
 
 
 def _over_capacity(settings: Settings, hub) -> str | None:
-    """The close reason when ``max_websockets`` sockets are already open, else None."""
-    if hub.sockets >= settings.max_websockets:
-        return (f"try again later: {hub.sockets} connections open, limit {settings.max_websockets} "
+    """The close reason when ``max_websockets`` authenticated and subscribed sockets are already open,
+    else None (sockets still waiting to do so have their own quota, :class:`Pending`)."""
+    admitted = hub.sockets - len(hub.pending_sockets)
+    if admitted >= settings.max_websockets:
+        return (f"try again later: {admitted} connections open, limit {settings.max_websockets} "
                 "(ABHSMC_MAX_WEBSOCKETS)")
     return None
 
@@ -144,11 +202,30 @@ async def _serve(ws: WebSocket, settings: Settings, hub, registry: RobotRegistry
     await ws.accept()
     if await close_if_foreign_origin(ws):  # a page of another site (4403); see backend/core/hosts.py
         return
-    reason = await _authenticate(ws)
+    timeout_s = settings.ws_unauthenticated_timeout_s
+    entry = Pending(asyncio.get_running_loop().time() + timeout_s)
+    _admit_pending(settings, hub, entry)
+    try:
+        await _serve_pending(ws, settings, hub, registry, latest, entry)
+    finally:
+        hub.pending_sockets.pop(id(entry), None)
+
+
+def _promote(hub, entry: Pending | None) -> None:
+    """The socket has authenticated and subscribed: it leaves the pending quota."""
+    if entry is not None:
+        hub.pending_sockets.pop(id(entry), None)
+
+
+async def _serve_pending(ws: WebSocket, settings: Settings, hub, registry: RobotRegistry, latest: LatestState,
+                         entry: Pending) -> None:
+    timeout_s = settings.ws_unauthenticated_timeout_s
+    reason = await _authenticate(ws, entry, timeout_s)
     if reason is not None:
         if reason:  # "" = the client left before authenticating
+            code = CLOSE_TRY_AGAIN if reason.startswith("try again later") else CLOSE_UNAUTHORIZED
             with contextlib.suppress(Exception):
-                await ws.close(code=CLOSE_UNAUTHORIZED, reason=reason.encode()[:123].decode("utf-8", "ignore"))
+                await ws.close(code=code, reason=reason.encode()[:123].decode("utf-8", "ignore"))
         return
     client = hub.add_client(ws.send_text)
     client.offer_control(dumps(Hello(server_time_s=time.time(), robots=[RobotInfo(**r) for r in registry.list()],
@@ -164,8 +241,18 @@ async def _serve(ws: WebSocket, settings: Settings, hub, registry: RobotRegistry
                 _error(client, f"?robots=: {exc}")
             else:
                 await _subscribe(settings, registry, latest, client, first)
+                _promote(hub, entry)
         while True:
-            event = await ws.receive()
+            waiting = entry if id(entry) in hub.pending_sockets else None
+            event = await _receive(ws, waiting)
+            if event["type"] == "abhsmc.gone":
+                if entry.reason:
+                    client.disconnect(CLOSE_TRY_AGAIN, entry.reason)
+                else:
+                    client.disconnect(CLOSE_TOO_LATE, f"no subscribe within {timeout_s:g} s of connecting: send "
+                                                      "{\"type\": \"subscribe\", \"robots\": [...]} "
+                                                      "(ABHSMC_WS_UNAUTHENTICATED_TIMEOUT_S)")
+                return
             if event["type"] == "websocket.disconnect":
                 return
             text = event.get("text")
@@ -190,6 +277,7 @@ async def _serve(ws: WebSocket, settings: Settings, hub, registry: RobotRegistry
                 continue
             if isinstance(request, SubscribeRequest):
                 await _subscribe(settings, registry, latest, client, request)
+                _promote(hub, entry)
             elif isinstance(request, UnsubscribeRequest):
                 if request.robots == ["*"]:
                     client.all_robots = False
