@@ -3,19 +3,16 @@
 FastAPI reads and parses a route's body before it solves the route's dependencies, the token check
 among them: a client without a token could make the service receive, hold and parse up to
 ``ABHSMC_MAX_BODY_BYTES`` per request (or keep a connection waiting for a body it sends one byte at a
-time). :class:`TokenBeforeBody` finds the route a request with a body will reach and, if that route
-needs a token (its ``require_*`` dependency from :mod:`backend.core.auth`), checks the token from the
-headers first: a missing or wrong one is answered 401, exactly as the route would, and nothing of the
-body is read. Routes that check their token themselves before reading (HTTP ingest, the
+time). :class:`TokenBeforeBody` checks, when the route asks for the first part of the body, the token
+the route needs (its ``require_*`` dependency from :mod:`backend.core.auth`) from the headers: a
+missing or wrong one is answered 401, exactly as the route would, and nothing of the body is read. Routes that check their token themselves before reading (HTTP ingest, the
 Firebase-compatible tree) are not touched.
 """
 
 from __future__ import annotations
 
-from fastapi import HTTPException
-from fastapi.responses import JSONResponse
-from starlette.routing import Match
-from starlette.types import ASGIApp, Receive, Scope, Send
+from starlette.datastructures import Headers, QueryParams
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend.core.auth import check_token, require_control, require_ingest, require_viewer
 
@@ -37,37 +34,39 @@ def route_role(route) -> str | None:
 
 
 class TokenBeforeBody:
-    """ASGI middleware: a request with a body to a route that needs a token gets 401 before its body
-    is read when the headers carry no good token."""
+    """ASGI middleware: the first time a route reads its request's body, the token its ``require_*``
+    dependency asks for is checked from the headers; a missing or wrong one raises
+    ``HTTPException(401)`` (answered as the route would answer it) and the body is never read.
+
+    The route is known by then (the router has put it in the scope before calling the endpoint), so no
+    second route table is kept here."""
 
     def __init__(self, app: ASGIApp):
         self.app = app
         self._roles: dict[int, str | None] = {}
 
     def _role(self, scope: Scope) -> str | None:
-        app = scope.get("app")
-        for route in getattr(getattr(app, "router", None), "routes", ()):
-            match, _ = route.matches(scope)
-            if match is Match.FULL:
-                key = id(route)
-                if key not in self._roles:
-                    self._roles[key] = route_role(route)
-                return self._roles[key]
-            if match is Match.PARTIAL:  # the path is right, the method not: the route answers 405
-                return None
-        return None
+        route = scope.get("route")
+        if route is None:
+            return None
+        key = id(route)
+        if key not in self._roles:
+            self._roles[key] = route_role(route)
+        return self._roles[key]
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] == "http" and scope.get("method") in _BODY_METHODS:
-            role = self._role(scope)
-            if role is not None:
-                from starlette.datastructures import Headers, QueryParams
+        if scope["type"] != "http" or scope.get("method") not in _BODY_METHODS:
+            return await self.app(scope, receive, send)
+        checked = False
 
-                try:
+        async def receive_after_token() -> Message:
+            nonlocal checked
+            if not checked:
+                checked = True
+                role = self._role(scope)
+                if role is not None:
                     check_token(role, scope["app"].state.settings, Headers(scope=scope),
-                                QueryParams(scope.get("query_string", b"")))
-                except HTTPException as denied:
-                    resp = JSONResponse({"detail": denied.detail}, status_code=denied.status_code,
-                                        headers=denied.headers)
-                    return await resp(scope, receive, send)
-        return await self.app(scope, receive, send)
+                                QueryParams(scope.get("query_string", b"")))  # HTTPException(401)
+            return await receive()
+
+        return await self.app(scope, receive_after_token, send)

@@ -1,0 +1,303 @@
+"""Floods hold within their bounds: every test fills a bound exactly and checks what happens past it.
+
+The zenoh writer's queue in bytes, the budget of heavy reads (history, CSV, MCAP), the telemetry rings
+of robots that stopped, the robots one ingest token may create, the body time-out, the token checked
+before the body, the connections per client address, and the quota of websockets that have not yet
+authenticated and subscribed. None of them asserts a duration: each asserts a count or an answer.
+The memory these bounds give is measured in bench/bench_security.py.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+
+import pytest
+from conftest import CONTROL, INGEST, LiveServer
+from support import wait_for
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+from backend.core.budget import ReadBudget
+from backend.core.hub import Hub
+from backend.core.settings import Settings
+from backend.core.storage import SqliteStorage
+from backend.core.writer import ITEM_BYTES, SAMPLE_BYTES, BatchWriter
+
+AUTH = {"Authorization": f"Bearer {INGEST}"}
+
+
+def _sample(rid: str, i: int) -> dict:
+    return {"robot_id": rid, "t_robot_s": i * 0.01, "t_wall_s": 1e9 + i, "seq": i}
+
+
+# ------------------------------------------------------------------------------------------ the writer
+def test_writer_queue_never_holds_more_than_its_bytes_and_counts_what_it_drops(tmp_path):
+    storage = SqliteStorage(tmp_path / "w.sqlite3")
+    per_item = ITEM_BYTES + 100 * SAMPLE_BYTES
+    bound = 7 * per_item + per_item // 2  # room for 7 items of 100 samples, not 8
+    w = BatchWriter(storage, max_batch=1000, max_queue_bytes=bound)  # not started: nothing drains
+    accepted = [w.put_telemetry_many([("f", _sample("f", 100 * k + i)) for i in range(100)], "zenoh", 1e9)
+                for k in range(20)]
+    assert accepted == [True] * 7 + [False] * 13
+    st = w.stats()
+    assert st["queued_bytes"] == 7 * per_item <= bound
+    assert (st["dropped_items"], st["dropped_telemetry"], st["enqueued_telemetry"]) == (13, 1300, 700)
+    w.start()
+    try:
+        assert w.flush(10)
+        assert storage.count_telemetry() == 700 == w.stats()["committed_telemetry"]
+        assert w.stats()["queued_bytes"] == 0  # drained: new puts are admitted again
+        assert w.put_telemetry("f", _sample("f", 5000), "zenoh")
+        assert w.flush(10) and storage.count_telemetry() == 701
+    finally:
+        w.stop()
+        storage.close()
+
+
+def test_http_batches_wait_for_the_writer_instead_of_being_dropped(tmp_path):
+    """A full queue drops best-effort zenoh puts, never an HTTP batch (its client waits for the commit)."""
+    from backend.core.storage import WriteBatch
+
+    storage = SqliteStorage(tmp_path / "w.sqlite3")
+    w = BatchWriter(storage, max_queue_bytes=ITEM_BYTES + SAMPLE_BYTES)
+    w.start()
+    try:
+        w._started = True
+        batch = WriteBatch()
+        for i in range(50):
+            batch.telemetry.append(("http", 1e9, _sample("h", i)))
+        batch.touch("h", "real", "http", 1e9)
+        w.submit(batch).result(10)
+        assert storage.count_telemetry() == 50 and w.stats()["dropped_telemetry"] == 0
+    finally:
+        w.stop()
+        storage.close()
+
+
+# ------------------------------------------------------------------------------------- the read budget
+def test_read_budget_counts_reads_and_bytes_and_gives_back_once():
+    from fastapi import HTTPException
+
+    b = ReadBudget(max_reads=2, max_bytes=100)
+    t1 = b.take(60, "history read")
+    with pytest.raises(HTTPException) as info:  # 60 + 50 > 100 while one runs
+        b.take(50, "history read")
+    assert info.value.status_code == 503 and info.value.headers["Retry-After"] == "2"
+    assert "ABHSMC_HEAVY_READ_BYTES" in info.value.detail
+    t2 = b.take(40, "CSV export")
+    with pytest.raises(HTTPException) as info:
+        b.take(0, "CSV export")
+    assert "ABHSMC_MAX_HEAVY_READS" in info.value.detail
+    t1.release()
+    t1.release()  # once only
+    assert b.stats() == {"running": 1, "bytes": 40, "max_reads": 2, "max_bytes": 100, "admitted": 2,
+                         "refused": 2}
+    t2.release()
+    big = b.take(1000, "history read")  # alone, a read over the budget is still served
+    big.release()
+    assert b.stats()["running"] == 0 and b.stats()["bytes"] == 0
+
+
+def test_past_the_read_budget_reads_get_503_and_ingest_is_still_served(tmp_path):
+    srv = LiveServer(tmp_path, max_heavy_reads=1, zenoh_enabled=False)
+    try:
+        r = srv.http.post("/api/robots/b1/telemetry", json=[{"t": i * 0.01, "v": 0.1} for i in range(100)],
+                          headers=AUTH)
+        assert r.status_code == 200
+        held = srv.app.state.reads.take(0, "test")  # the one slot, held as a stalled download would
+        for path in ("/api/robots/b1/telemetry.csv", "/api/robots/b1/telemetry?last_s=3600",
+                     "/api/robots/b1/export.mcap"):
+            r = srv.http.get(path)
+            assert r.status_code == 503, (path, r.text)
+            assert r.headers["Retry-After"] == "2" and "ABHSMC_MAX_HEAVY_READS" in r.json()["detail"]
+        r = srv.http.post("/api/robots/b1/telemetry", json={"t": 5.0, "v": 0.2}, headers=AUTH)
+        assert r.status_code == 200  # ingest takes no ticket
+        held.release()
+        r = srv.http.get("/api/robots/b1/telemetry.csv")
+        assert r.status_code == 200 and r.headers["X-Rows"] == "101"
+        r = srv.http.get("/api/robots/b1/export.mcap")
+        assert r.status_code == 200 and r.content[:8] == b"\x89MCAP0\r\n"
+        # the streamed exports gave their tickets back once sent
+        wait_for(lambda: srv.http.get("/api/stats").json()["heavy_reads"]["running"] == 0, 10, "tickets back")
+        assert srv.http.get("/api/stats").json()["heavy_reads"]["refused"] == 3
+    finally:
+        srv.stop()
+
+
+# ------------------------------------------------------------------------------ rings and robot count
+def test_rings_of_robots_that_stopped_are_emptied_and_keep_their_sequence():
+    hub = Hub(Settings(ws_ring_s=10.0, zenoh_enabled=False))
+    t0 = time.time()  # the rings are also trimmed on publish, against the clock
+    hub._pruned_at = float("inf")  # no sweep on publish here: the test calls it
+    for rid in ("gone", "live"):
+        hub.publish_telemetry_many([(rid, {"t_wall_s": t0 + i * 0.01, "t_robot_s": i * 0.01}) for i in range(500)])
+    hub.publish_telemetry_many([("live", {"t_wall_s": t0 + 20.0, "t_robot_s": 20.0})])
+    assert hub.ring_samples() == 1001
+    assert hub.prune_rings(now=t0 + 25.0) == 1000  # everything older than 10 s, the idle robot's too
+    assert hub.ring_samples() == 1
+    assert hub.recent_telemetry("gone", 0.0) == ([], 500)  # empty, its sequence kept for catch-ups
+    assert hub.stats()["ring_samples_pruned"] == 1000
+
+
+def test_one_ingest_token_creates_at_most_max_robots_per_token(tmp_path):
+    srv = LiveServer(tmp_path, max_robots_per_token=2, zenoh_enabled=False)
+    try:
+        for rid in ("c1", "c2"):
+            assert srv.http.post(f"/api/robots/{rid}/telemetry", json={"t": 1.0}, headers=AUTH).status_code == 200
+        r = srv.http.post("/api/robots/c3/telemetry", json={"t": 1.0}, headers=AUTH)
+        assert r.status_code == 409, r.text
+        body = r.json()
+        assert body["limit"] == "robots" and body["max_robots"] == 2 and "ABHSMC_MAX_ROBOTS_PER_TOKEN" in body["detail"]
+        r = srv.http.put("/robots/c4/telemetry/a.json", json={"t": 1.0}, headers=AUTH)  # Firebase ingest
+        assert r.status_code == 409, r.text
+        assert srv.http.post("/api/robots/c1/telemetry", json={"t": 2.0}, headers=AUTH).status_code == 200
+        ids = {x["robot_id"] for x in srv.http.get("/api/robots").json()["robots"]}
+        assert ids == {"c1", "c2"}
+    finally:
+        srv.stop()
+
+
+# ------------------------------------------------------------------------------------ slow bodies
+def _raw(port: int) -> socket.socket:
+    s = socket.create_connection(("127.0.0.1", port), timeout=10)
+    return s
+
+
+def _read_response(s: socket.socket) -> bytes:
+    data = b""
+    while True:
+        try:
+            chunk = s.recv(65536)
+        except (ConnectionResetError, TimeoutError):
+            break
+        if not chunk:
+            break
+        data += chunk
+    return data
+
+
+def test_a_command_without_token_is_refused_before_its_body_is_sent(tmp_path):
+    srv = LiveServer(tmp_path, zenoh_enabled=False)
+    try:
+        s = _raw(srv.port)
+        s.sendall(f"POST /api/robots/r1/goal HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\n"
+                  "Content-Type: application/json\r\nContent-Length: 1000000\r\n\r\n".encode())
+        s.settimeout(5)  # not one byte of the body is sent: the answer comes anyway
+        head = _read_response(s)  # answered, then closed: the unread body cannot be skipped
+        assert head.startswith(b"HTTP/1.1 401"), head
+        assert b"missing control token" in head
+        s.close()
+        # with the token the route is reached (and waits for its body)
+        s = _raw(srv.port)
+        body = json.dumps({"x_m": 1.0, "y_m": 2.0}).encode()
+        s.sendall(f"POST /api/robots/r1/goal HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\nAuthorization: Bearer {CONTROL}\r\n"
+                  f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n\r\n".encode() + body)
+        assert s.recv(65536).startswith(b"HTTP/1.1 404")  # unknown robot: past the token and the body
+        s.close()
+    finally:
+        srv.stop()
+
+
+def test_a_body_not_sent_within_the_body_timeout_gets_408_and_is_closed(tmp_path):
+    srv = LiveServer(tmp_path, body_timeout_s=0.5, zenoh_enabled=False)
+    try:
+        s = _raw(srv.port)
+        s.sendall(f"POST /api/robots/r1/goal HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\nAuthorization: Bearer {CONTROL}\r\n"
+                  "Content-Type: application/json\r\nContent-Length: 1000\r\n\r\n{\"x".encode())
+        data = _read_response(s)
+        assert data.startswith(b"HTTP/1.1 408"), data
+        assert b"request body not complete within 0.5 s" in data
+        s.close()
+    finally:
+        srv.stop()
+
+
+def test_connections_per_client_address_are_capped(tmp_path):
+    srv = LiveServer(tmp_path, max_connections_per_client=3, zenoh_enabled=False)
+    held = []
+    try:
+        for _ in range(3):
+            s = _raw(srv.port)
+            s.sendall(f"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\n\r\n".encode())
+            assert s.recv(65536).startswith(b"HTTP/1.1 200")  # kept alive, open
+            held.append(s)
+        s = _raw(srv.port)
+        data = _read_response(s)
+        assert data.startswith(b"HTTP/1.1 503"), data
+        assert b"3 connections are open from 127.0.0.1, the limit is 3" in data
+        s.close()
+        held.pop().close()
+
+        def admitted() -> bool:
+            c = _raw(srv.port)
+            c.sendall(f"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\nConnection: close\r\n\r\n".encode())
+            ok = _read_response(c).startswith(b"HTTP/1.1 200")
+            c.close()
+            return ok
+
+        wait_for(admitted, 10, "a connection to be admitted after one closed")
+    finally:
+        for s in held:
+            s.close()
+        srv.stop()
+
+
+# ------------------------------------------------------------------------------------ websockets
+def test_sockets_that_never_authenticate_give_way_to_a_viewer(tmp_path):
+    """With the waiting quota full of silent sockets, a viewer still gets in; the oldest silent socket
+    gives way (1013, with the reason); the cap of subscribed sockets does not count waiting ones."""
+    viewer = "viewer-secret"
+    srv = LiveServer(tmp_path, viewer_token=viewer, ws_unauthenticated=3, max_websockets=2,
+                     ws_unauthenticated_timeout_s=60, zenoh_enabled=False)
+    silent = []
+    try:
+        for _ in range(3):
+            silent.append(connect(srv.ws_url, open_timeout=5))
+        wait_for(lambda: srv.http.get("/api/stats", headers={"Authorization": f"Bearer {viewer}"}).json()["hub"]
+                 ["sockets_unauthenticated"] == 3, 10, "three waiting sockets")
+        viewers = []
+        for k in range(2):  # two viewers, each one past a full quota
+            v = connect(srv.ws_url, open_timeout=5)
+            viewers.append(v)
+            v.send(json.dumps({"type": "auth", "token": viewer}))
+            assert json.loads(v.recv(5))["type"] == "hello"
+            v.send(json.dumps({"type": "subscribe", "robots": ["*"]}))
+            assert json.loads(v.recv(5))["type"] == "subscribed"
+            with pytest.raises(ConnectionClosed) as info:
+                silent[k].recv(5)
+            assert info.value.rcvd.code == 1013 and "gave way to a newer connection" in info.value.rcvd.reason
+            silent.append(connect(srv.ws_url, open_timeout=5))  # the quota full again
+        # the two subscribed viewers fill max_websockets=2 although three more sockets wait
+        with connect(srv.ws_url, open_timeout=5) as late, pytest.raises(ConnectionClosed) as info:
+            late.recv(5)
+        assert info.value.rcvd.code == 1013 and "ABHSMC_MAX_WEBSOCKETS" in info.value.rcvd.reason
+        for v in viewers:
+            v.close()
+    finally:
+        for s in silent:
+            s.close()
+        srv.stop()
+
+
+def test_a_socket_that_does_not_subscribe_in_time_is_closed(tmp_path):
+    srv = LiveServer(tmp_path, ws_unauthenticated_timeout_s=0.5, zenoh_enabled=False)
+    try:
+        with connect(srv.ws_url, open_timeout=5) as ws:
+            assert json.loads(ws.recv(5))["type"] == "hello"
+            with pytest.raises(ConnectionClosed) as info:
+                while True:
+                    ws.recv(5)
+            assert info.value.rcvd.code == 1008 and "no subscribe within 0.5 s" in info.value.rcvd.reason
+        with connect(srv.ws_url, open_timeout=5) as ws:  # one that subscribes stays
+            ws.recv(5)
+            ws.send(json.dumps({"type": "subscribe", "robots": ["*"]}))
+            assert json.loads(ws.recv(5))["type"] == "subscribed"
+            time.sleep(1.0)  # past the time-out: a subscribed socket is no longer timed
+            ws.send(json.dumps({"type": "ping", "id": 7}))
+            while (msg := json.loads(ws.recv(5)))["type"] != "pong":
+                pass
+            assert msg["id"] == 7
+    finally:
+        srv.stop()
