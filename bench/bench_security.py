@@ -19,8 +19,22 @@ Scenarios, each printed against the goal and against the same measurement withou
    during the load and without it.
 4. ``reads``: one telemetry history read over 300,000 rows and four concurrent CSV exports of them;
    wall time and the server's peak RSS growth [MB] (sampled every 20 ms).
+5. ``zenoh``: a zenoh peer in this process publishes telemetry of 2 robots as fast as it can
+   (``CongestionControl.BLOCK``, 600,000 samples); server RSS growth [MB], the writer's largest commit
+   delay [s] (goal <= 1 s) and the samples it dropped at its byte bound.
+6. ``heavy``: 8 concurrent history reads and 10 CSV/MCAP exports, 12 of them stalled (never read), over
+   300,000 rows, while a robot posts at 50 Hz; server RSS growth [MB], how many reads got 503, the
+   robot's posts that got through (goal: all) and ``/api/health`` p99.
+7. ``rings``: two 15 s floods over 20 new robot ids each (HTTP ingest at the per-robot limit), then
+   100 more new ids; server RSS growth [MB] per flood, samples left in the rings once the flooding
+   robots are idle, and the new ids refused with 409 past ``ABHSMC_MAX_ROBOTS_PER_TOKEN``.
+8. ``slowbody``: 1000 ``POST /goal`` without a token announcing ``Content-Length: 1000000``, half
+   sending a byte every 2 s and half nothing; how long they stay open [s], answered with what, and the
+   connections per address at the peak.
+9. ``wsauth``: 256 websockets that never send ``auth`` (viewer token set), reopened every 10 s; how
+   many of 14 viewers connecting meanwhile get in (goal: 14).
 
-    .venv/bin/python bench/bench_security.py [--seconds 8] [--websockets 200] [--streams 100] [--slow 2000]
+    .venv/bin/python bench/bench_security.py [--seconds 8] [--websockets 200] [--streams 128] [--slow 2000]
 """
 
 from __future__ import annotations
@@ -274,6 +288,7 @@ def run_ws(args, loop: Loop) -> None:
     port = free_ports(1)[0]
     with tempfile.TemporaryDirectory() as d:
         proc = start_server(d, port, {"ABHSMC_MAX_WEBSOCKETS": str(args.websockets + 10),
+                                      "ABHSMC_WS_UNAUTHENTICATED": str(args.websockets + 10),
                                       "ABHSMC_WS_QUEUE_BYTES": str(args.ws_queue_bytes)})
         try:
             preload(port, 3000, firebase=False)  # 60 s at 50 Hz per robot: the snapshot ring holds them
@@ -344,7 +359,9 @@ def run_sse(args, loop: Loop) -> None:
 def run_slow(args, loop: Loop) -> None:
     port = free_ports(1)[0]
     with tempfile.TemporaryDirectory() as d:
-        proc = start_server(d, port, {})
+        # every client here shares 127.0.0.1: the per-address cap (measured in ``slowbody``) is lifted so
+        # this measures the header time-out alone
+        proc = start_server(d, port, {"ABHSMC_MAX_CONNECTIONS_PER_CLIENT": "100000"})
         try:
             quiet = health_latencies_ms(port, 200)
             base = rss_mb(proc.pid)
@@ -447,15 +464,341 @@ def run_reads(args, loop: Loop) -> None:
             proc.wait()
 
 
+
+
+# ------------------------------------------------------------------------------------------ floods
+def _stats(port: int, headers: dict | None = None) -> dict:
+    return httpx.get(f"http://127.0.0.1:{port}/api/stats", timeout=30, headers=headers or {}).json()
+
+
+def run_zenoh(args) -> None:
+    """Telemetry over zenoh faster than the disk takes it: the writer's queue holds its byte bound."""
+    import zenoh
+
+    from protocol import keys
+    from zenohsec.config import make_config
+
+    port, zport = free_ports(2)
+    endpoint = f"tcp/127.0.0.1:{zport}"
+    with tempfile.TemporaryDirectory() as d:
+        proc = start_server(d, port, {"ABHSMC_ZENOH_ENABLED": "true", "ABHSMC_ZENOH_LISTEN": endpoint})
+        session = zenoh.open(make_config("peer", connect=[endpoint]))
+        try:
+            pubs = [session.declare_publisher(keys.telemetry(f"flood{i}"),
+                                              congestion_control=zenoh.CongestionControl.BLOCK) for i in range(2)]
+            time.sleep(2.0)
+            tmpl = ('{{"schema_version":1,"seq":{seq},"t_robot_s":{t:.3f},"t_wall_s":{w:.6f},"x_m":1.25,"y_m":-0.5,'
+                    '"theta_rad":0.785,"v_mps":0.3,"omega_radps":0.05,"x_r_m":1.26,"y_r_m":-0.49,"theta_r_rad":0.78,'
+                    '"v_r_mps":0.3,"omega_r_radps":0.0,"e_x_m":-0.01,"e_y_m":-0.01,"e_theta_rad":0.005,'
+                    '"controller_id":"abhsmc","nav_state":"following"}}')
+            base = rss_mb(proc.pid)
+            mon = RssSampler(proc.pid)
+            mon.start()
+            t0 = time.perf_counter()
+            n = args.zenoh_samples
+            for k in range(n):
+                pubs[k & 1].put(tmpl.format(seq=k, t=k * 0.001, w=time.time()).encode())
+            pub_s = time.perf_counter() - t0
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                w = _stats(port)["writer"]
+                if w["queued_items"] == 0 and w["committed_telemetry"] + w["dropped_telemetry"] >= n * 0.99:
+                    break
+                time.sleep(0.5)
+            time.sleep(2.0)
+            mon.stop.set()
+            mon.join()
+            st = _stats(port)
+            w = st["writer"]
+            end = rss_mb(proc.pid)
+            growth = mon.peak - base
+            print(f"zenoh: {n} samples of 2 robots published in {pub_s:.1f} s ({n / pub_s:,.0f}/s offered)")
+            print(f"    writer: committed {w['committed_telemetry']}, dropped at its byte bound {w['dropped_telemetry']} "
+                  f"(bound {w['max_queue_bytes'] // 2**20} MiB), largest commit delay {w['max_commit_delay_s']:.3f} s "
+                  f"(goal <= 1 s: {w['max_commit_delay_s'] / 1.0:.2f} x)")
+            print(f"    server RSS {base:.1f} MB before, peak {mon.peak:.1f} MB, end {end:.1f} MB: growth "
+                  f"{growth:.1f} MB; samples in the live rings {st['hub']['ring_samples']}")
+        finally:
+            session.close()
+            proc.kill()
+            proc.wait()
+
+
+def _load_rows(port: int, rid: str, rows: int) -> float:
+    with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=120,
+                      headers={"Authorization": f"Bearer {TOKEN}"}) as c:
+        t0 = time.time() - rows * 0.001 - 10
+        for k in range(0, rows, 2000):
+            body = [{"t": (k + i) * 0.001, "seq": k + i, "t_wall_s": t0 + (k + i) * 0.001, "v": 0.5, "w": 0.1,
+                     "x": 1.0, "y": 2.0, "theta": 0.3, "ex": 0.01, "ey": -0.02, "etheta": 0.003}
+                    for i in range(min(2000, rows - k))]
+            c.post(f"/api/robots/{rid}/telemetry", json=body).raise_for_status()
+    return t0
+
+
+async def _stalled_get(port: int, path: str, held: list) -> None:
+    r, w = await _open(port)
+    w.write(f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n".encode())
+    await w.drain()
+    held.append(w)  # never read
+
+
+def run_heavy(args, loop: Loop) -> None:
+    """Concurrent history reads and exports, stalled ones among them, while a robot posts at 50 Hz."""
+    port = free_ports(1)[0]
+    with tempfile.TemporaryDirectory() as d:
+        proc = start_server(d, port, {"ABHSMC_INGEST_RATE_HZ": "1000"})
+        try:
+            rid = ROBOTS[0]
+            t0 = _load_rows(port, rid, args.rows)
+            q = f"start_s={t0 - 1}"
+            httpx.get(f"http://127.0.0.1:{port}/api/robots/{rid}/telemetry?{q}&max_points=100", timeout=60)
+            quiet = health_latencies_ms(port, 50)
+            base = rss_mb(proc.pid)
+            mon = RssSampler(proc.pid)
+            mon.start()
+            held: list = []
+            loop.gather([_stalled_get(port, f"/api/robots/{rid}/telemetry.csv?{q}" if i % 2 else
+                                      f"/api/robots/{rid}/export.mcap?{q}", held) for i in range(12)])
+            codes: list[int] = []
+
+            def reader(path: str) -> None:
+                with httpx.Client(timeout=300) as c, c.stream("GET", f"http://127.0.0.1:{port}{path}") as r:
+                    for _ in r.iter_bytes():
+                        pass
+                    codes.append(r.status_code)
+
+            posts = {"ok": 0, "tried": 0}
+            stop = threading.Event()
+
+            def robot() -> None:
+                with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30,
+                                  headers={"Authorization": f"Bearer {TOKEN}"}) as c:
+                    seq = 0
+                    next_t = time.perf_counter()
+                    while not stop.is_set():
+                        seq += 1
+                        posts["tried"] += 1
+                        try:
+                            r = c.post("/api/robots/live50/telemetry", json={"t": seq * 0.02, "v": 0.1})
+                            posts["ok"] += r.status_code == 200
+                        except httpx.HTTPError:
+                            pass
+                        next_t += 0.02
+                        time.sleep(max(0.0, next_t - time.perf_counter()))
+
+            rb = threading.Thread(target=robot, daemon=True)
+            rb.start()
+            paths = ([f"/api/robots/{rid}/telemetry?{q}"] * 8 + [f"/api/robots/{rid}/telemetry.csv?{q}"] * 5
+                     + [f"/api/robots/{rid}/export.mcap?{q}"] * 5)
+            ths = [threading.Thread(target=reader, args=(p,)) for p in paths]
+            t = time.perf_counter()
+            for th in ths:
+                th.start()
+            lat = health_latencies_ms(port, 50)
+            for th in ths:
+                th.join()
+            took = time.perf_counter() - t
+            stop.set()
+            rb.join()
+            mon.stop.set()
+            mon.join()
+            hr = _stats(port)["heavy_reads"]
+            print(f"heavy: 12 stalled exports held, then 8 history reads + 10 exports of {args.rows} rows at once "
+                  f"({took:.1f} s); answers {sorted(set(codes))}: {codes.count(200)} served, {codes.count(503)} "
+                  f"got 503 (budget: {hr['max_reads']} reads, {hr['max_bytes'] // 2**20} MiB; refused {hr['refused']})")
+            print(f"    server RSS {base:.1f} MB before, peak {mon.peak:.1f} MB: growth {mon.peak - base:.1f} MB")
+            print(f"    a 50 Hz robot meanwhile: {posts['ok']} of {posts['tried']} posts stored "
+                  f"({posts['ok'] / max(1, posts['tried']):.2f} of the goal of all)")
+            print(f"    /api/health: p99 {pct(lat, 99):.1f} ms during it, {pct(quiet, 99):.1f} ms without "
+                  f"(goal p99 <= {GOAL_MS:g} ms: {pct(lat, 99) / GOAL_MS:.2f} x)")
+            for w in held:
+                w.close()
+        finally:
+            proc.kill()
+            proc.wait()
+
+
+def run_rings(args) -> None:
+    """Floods over new robot ids: idle rings emptied, robots per token capped."""
+    port = free_ports(1)[0]
+    with tempfile.TemporaryDirectory() as d:
+        proc = start_server(d, port, {"ABHSMC_INGEST_RATE_HZ": "1000", "ABHSMC_WS_RING_S": "10"})
+        try:
+            def flood(prefix: str, seconds: float) -> int:
+                sent = 0
+                end = time.monotonic() + seconds
+                with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30,
+                                  headers={"Authorization": f"Bearer {TOKEN}"}) as c:
+                    seq = 0
+                    while time.monotonic() < end:
+                        for i in range(20):
+                            body = [{"t": (seq + j) * 0.001, "v": 0.5, "x": 1.0, "y": 2.0, "theta": 0.3}
+                                    for j in range(200)]
+                            if c.post(f"/api/robots/{prefix}{i}/telemetry", json=body).status_code == 200:
+                                sent += 200
+                        seq += 200
+                return sent
+
+            base = rss_mb(proc.pid)
+            growth = []
+            for k in range(2):
+                before = rss_mb(proc.pid)
+                n = flood(f"flood{k}-", args.seconds * 2)
+                growth.append((rss_mb(proc.pid) - before, n))
+                time.sleep(12.0)  # the flooding robots are idle longer than the ring keeps samples
+            left = _stats(port)["hub"]["ring_samples"]
+            refused = 0
+            with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30,
+                              headers={"Authorization": f"Bearer {TOKEN}"}) as c:
+                for i in range(100):
+                    r = c.post(f"/api/robots/extra{i}/telemetry", json={"t": 1.0})
+                    refused += r.status_code == 409
+            robots = len(httpx.get(f"http://127.0.0.1:{port}/api/robots", timeout=30).json()["robots"])
+            print(f"rings: two {args.seconds * 2:g} s floods over 20 new robot ids each "
+                  f"({growth[0][1]} and {growth[1][1]} samples): server RSS +{growth[0][0]:.0f} MB, then "
+                  f"+{growth[1][0]:.0f} MB (the second reuses what the emptied rings gave back); "
+                  f"{rss_mb(proc.pid) - base:.0f} MB over the start at the end")
+            print(f"    samples left in the rings after 12 s idle: {left} (goal 0); then 100 more new ids: "
+                  f"{refused} refused with 409, {robots} robots in all (cap 64 per token)")
+        finally:
+            proc.kill()
+            proc.wait()
+
+
+async def _slow_body(port: int, dribble: bool, out: list) -> None:
+    try:
+        r, w = await asyncio.open_connection("127.0.0.1", port)
+    except OSError:
+        out.append(("connect error", 0.0))
+        return
+    t0 = time.monotonic()
+    w.write(b"POST /api/robots/r1/goal HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+            b"Content-Length: 1000000\r\n\r\n")
+    status = "closed without an answer"
+    try:
+        while True:
+            try:
+                line = await asyncio.wait_for(r.readline(), 2.0)
+            except TimeoutError:
+                if dribble:
+                    w.write(b"a")
+                continue
+            if not line:
+                break
+            if line.startswith(b"HTTP/1.1 ") and status.startswith("closed"):
+                status = line[9:12].decode()
+    except (ConnectionError, OSError):
+        pass
+    out.append((status, time.monotonic() - t0))
+    w.close()
+
+
+def run_slowbody(args, loop: Loop) -> None:
+    port = free_ports(1)[0]
+    with tempfile.TemporaryDirectory() as d:
+        proc = start_server(d, port, {})
+        try:
+            out: list = []
+            peak = {"open": 0}
+
+            async def watch(stop: asyncio.Event):
+                while not stop.is_set():
+                    peak["open"] = max(peak["open"], sum(1 for line in open(f"/proc/{proc.pid}/net/tcp")
+                                                         if f":{port:04X} " in line.split()[1] and
+                                                         line.split()[3] == "01"))
+                    await asyncio.sleep(0.5)
+
+            async def all_of():
+                stop = asyncio.Event()
+                wt = asyncio.ensure_future(watch(stop))
+                await asyncio.gather(*[_slow_body(port, i % 2 == 0, out) for i in range(1000)])
+                stop.set()
+                await wt
+
+            loop.run(all_of(), timeout_s=300)
+            by: dict = {}
+            for status, dt in out:
+                by.setdefault(status, []).append(dt)
+            print("slowbody: 1000 POST /goal without a token, Content-Length 1000000, half dribbling a byte "
+                  "every 2 s, half sending nothing:")
+            for status, dts in sorted(by.items()):
+                print(f"    {len(dts)} answered {status}: open {statistics.median(dts):.1f} s median, "
+                      f"{max(dts):.1f} s at most (goal: closed within the body time-out of 10 s)")
+            print(f"    connections open at once at the peak: {peak['open']} (cap per address 512)")
+        finally:
+            proc.kill()
+            proc.wait()
+
+
+async def _silent_ws(port: int, stop: asyncio.Event, counts: dict) -> None:
+    """A websocket that never sends auth, reopened 10 s after it opened (or when closed)."""
+    while not stop.is_set():
+        try:
+            r, w = await _open(port)
+            key = base64.b64encode(os.urandom(16)).decode()
+            w.write((f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                     f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+            await w.drain()
+            counts["opened"] += 1
+            try:
+                await asyncio.wait_for(stop.wait(), 10.0)
+            except TimeoutError:
+                pass
+            w.close()
+        except (OSError, ConnectionError):
+            await asyncio.sleep(0.5)
+
+
+def run_wsauth(args, loop: Loop) -> None:
+    from websockets.sync.client import connect
+
+    port = free_ports(1)[0]
+    viewer = "bench-viewer"
+    with tempfile.TemporaryDirectory() as d:
+        proc = start_server(d, port, {"ABHSMC_VIEWER_TOKEN": viewer})
+        try:
+            stop = asyncio.Event()
+            counts = {"opened": 0}
+
+            async def launch():
+                for _ in range(256):
+                    asyncio.ensure_future(_silent_ws(port, stop, counts))
+
+            loop.run(launch())
+            time.sleep(3.0)
+            got_in = 0
+            for _ in range(14):
+                try:
+                    with connect(f"ws://127.0.0.1:{port}/ws", open_timeout=5) as v:
+                        v.send(json.dumps({"type": "auth", "token": viewer}))
+                        if json.loads(v.recv(5))["type"] == "hello":
+                            v.send(json.dumps({"type": "subscribe", "robots": ["*"]}))
+                            got_in += json.loads(v.recv(5))["type"] == "subscribed"
+                except Exception:
+                    pass
+                time.sleep(1.0)
+            loop.loop.call_soon_threadsafe(stop.set)
+            hub = _stats(port, {"Authorization": f"Bearer {viewer}"})["hub"]
+            print(f"wsauth: 256 websockets never sending auth, reopened every 10 s ({counts['opened']} opened): "
+                  f"{got_in} of 14 viewers got in (goal 14: {got_in / 14:.2f}); waiting sockets at the end "
+                  f"{hub['sockets_unauthenticated']} (quota 16)")
+        finally:
+            proc.kill()
+            proc.wait()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--websockets", type=int, default=200)
-    ap.add_argument("--streams", type=int, default=100)
+    ap.add_argument("--streams", type=int, default=128)
     ap.add_argument("--slow", type=int, default=2000)
     ap.add_argument("--rows", type=int, default=300_000, help="rows behind the history read and CSV exports")
     ap.add_argument("--ws-queue-bytes", type=int, default=4 * 1024 * 1024, help="ABHSMC_WS_QUEUE_BYTES")
-    ap.add_argument("--only", choices=["ws", "sse", "slow", "reads"], default=None)
+    ap.add_argument("--only", choices=["ws", "sse", "slow", "reads", "zenoh", "heavy", "rings", "slowbody",
+                                       "wsauth"], default=None)
+    ap.add_argument("--zenoh-samples", type=int, default=600_000)
     ap.add_argument("--server-root", default=None, help="run the server from this checkout instead (a peer)")
     args = ap.parse_args()
     if args.server_root:
@@ -474,6 +817,16 @@ def main() -> None:
             run_slow(args, loop)
         if args.only in (None, "reads"):
             run_reads(args, loop)
+        if args.only in (None, "zenoh"):
+            run_zenoh(args)
+        if args.only in (None, "heavy"):
+            run_heavy(args, loop)
+        if args.only in (None, "rings"):
+            run_rings(args)
+        if args.only in (None, "slowbody"):
+            run_slowbody(args, loop)
+        if args.only in (None, "wsauth"):
+            run_wsauth(args, loop)
     finally:
         loop.close()
 

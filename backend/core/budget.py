@@ -11,7 +11,7 @@ at once leave the server's worker threads and the database to them.
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import AsyncIterator, Iterable
 
 from fastapi import HTTPException
 
@@ -46,15 +46,23 @@ class Ticket:
     def __exit__(self, *exc) -> None:
         self.release()
 
-    def stream(self, chunks: Iterable) -> Iterator:
-        """``chunks`` passed through; the ticket is released when they end, fail or are closed."""
+    async def stream(self, chunks: Iterable) -> AsyncIterator:
+        """``chunks`` (a blocking iterator, advanced in the thread pool) as an async iterator; the ticket is
+        released when they end or fail, or when the client goes away: the response's task is cancelled
+        and the cancellation reaches this frame, so nothing waits for a garbage collection."""
+        from starlette.concurrency import iterate_in_threadpool
+
         try:
-            yield from chunks
+            async for chunk in iterate_in_threadpool(chunks):
+                yield chunk
         finally:
+            self.release()
             close = getattr(chunks, "close", None)
             if close is not None:
-                close()
-            self.release()
+                try:
+                    close()
+                except ValueError:  # "generator already executing": a thread still runs it; it ends there
+                    pass
 
     def __del__(self):  # a stream that was never iterated (the client left before the first byte)
         if not self._released:

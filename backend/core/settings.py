@@ -101,6 +101,7 @@ variable                        default                    meaning
 ``ABHSMC_MAX_ROBOTS_PER_TOKEN`` ``64``                     robot ids the ingest token may create; more: 409
 ``ABHSMC_WRITER_QUEUE_BYTES``   ``33554432``               zenoh samples waiting for a commit [bytes]; past
                                                            it they are dropped and counted in ``/api/stats``
+``ABHSMC_WRITER_QUEUE_DELAY_S`` ``0.5``                    and while the queued ones waited longer than this
 ==============================  =========================  ===================================================
 
 A ``.env`` file is not read; an explicit config file can be given to ``abhsmc serve --config``.
@@ -228,6 +229,9 @@ class Settings(BaseSettings):
     writer_queue_bytes: int = Field(32 * 1024 * 1024, ge=1024 * 1024, le=1024 ** 3,
                                     description="memory the queue of zenoh samples waiting for a commit may "
                                     "hold [bytes]; past it samples are dropped and counted (stats)")
+    writer_queue_delay_s: float = Field(0.5, gt=0.0, le=60.0,
+                                        description="while the queued zenoh samples waited longer than this "
+                                        "[s], new ones are dropped and counted: commits stay this fresh")
     online_timeout_s: float = Field(3.0, gt=0.0, description="robot counts as online this long after a message")
 
     firebase_keepalive_s: float = Field(30.0, gt=0.0, le=3600.0,

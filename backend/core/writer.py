@@ -6,11 +6,11 @@ rows). Under load batches grow, so throughput rises without delaying commits; th
 commit is measured (``stats()["max_commit_delay_s"]``) and stays well under the 100 ms bound unless the
 disk cannot keep up.
 
-The queue of those best-effort puts is bounded in bytes (``max_queue_bytes``, an estimate of the
-memory each queued item holds): a put that would take it over is dropped and counted
+The queue of those best-effort puts is bounded twice: in bytes (``max_queue_bytes``, an estimate of the
+memory each queued item holds) and in time (``max_queue_delay_s``: while the item the writer takes next
+waited longer than this, the disk is not keeping up). A put past either bound is dropped and counted
 (``stats()["dropped_telemetry"]``, ``["dropped_items"]``), so a flood faster than the disk can never
-grow the service's memory nor the commit delay without bound; the bound is chosen so that a full queue
-commits within about a second.
+grow the service's memory nor the commit delay without bound.
 
 The HTTP path uses :meth:`BatchWriter.submit` which returns a :class:`concurrent.futures.Future` that
 resolves only after the rows are committed (answer 2xx only then); concurrent HTTP requests share
@@ -38,17 +38,27 @@ _STOP = object()
 SAMPLE_BYTES = 1500
 #: estimated overhead of one queued item besides its samples or text [bytes]
 ITEM_BYTES = 200
-#: default bound of the best-effort queue [bytes] (about 22,000 samples: well under a second of commits)
+#: default bound of the best-effort queue [bytes] (about 22,000 samples)
 MAX_QUEUE_BYTES = 32 * 1024 * 1024
+#: default bound of the time an item may wait in the queue before best-effort puts are dropped [s]
+MAX_QUEUE_DELAY_S = 0.5
+#: the time bound applies once the queue holds this much [bytes] (about 700 samples): a robot at a few
+#: hundred samples/s never loses one to a disk that stalls for a moment
+DELAY_BOUND_FROM_BYTES = 1024 * 1024
 
 
 class BatchWriter:
     """Single writer thread in front of a :class:`~backend.core.storage.Storage`."""
 
-    def __init__(self, storage: Storage, max_batch: int = 5000, max_queue_bytes: int = MAX_QUEUE_BYTES):
+    def __init__(self, storage: Storage, max_batch: int = 5000, max_queue_bytes: int = MAX_QUEUE_BYTES,
+                 max_queue_delay_s: float = MAX_QUEUE_DELAY_S):
         self.storage = storage
         self.max_batch = int(max_batch)
         self.max_queue_bytes = int(max_queue_bytes)
+        self.max_queue_delay_s = float(max_queue_delay_s)
+        #: enqueue time (monotonic) of the item at the head of the queue (the one the writer took last,
+        #: or the first put into an empty queue)
+        self._taken_t = float("inf")
         #: estimated bytes held by the queue (best-effort puts and HTTP batches alike)
         self.queued_bytes = 0
         self.dropped_telemetry = 0
@@ -81,15 +91,21 @@ class BatchWriter:
 
     # ---------------------------------------------------------------- producers (any thread)
     def _offer(self, tag: str, payload: Any, nbytes: int, n_samples: int = 0) -> bool:
-        """Queue a best-effort item unless the queue would hold more than ``max_queue_bytes``."""
+        """Queue a best-effort item unless the queue would hold more than ``max_queue_bytes``, or the
+        items the writer takes now waited longer than ``max_queue_delay_s``."""
+        now = time.monotonic()
         with self._lock:
-            if self.queued_bytes + nbytes > self.max_queue_bytes:
+            lagging = (self.queued_bytes > DELAY_BOUND_FROM_BYTES
+                       and now - self._taken_t > self.max_queue_delay_s)
+            if lagging or self.queued_bytes + nbytes > self.max_queue_bytes:
                 self.dropped_items += 1
                 self.dropped_telemetry += n_samples
                 return False
+            if self.queued_bytes == 0:  # the queue was empty: this item is its head
+                self._taken_t = now
             self.queued_bytes += nbytes
             self.enqueued += n_samples
-        self._q.put((tag, payload, time.monotonic(), nbytes))
+        self._q.put((tag, payload, now, nbytes))
         return True
 
     def put_telemetry(self, robot_id: str, sample: dict[str, Any], source: str, kind: str | None = None,
@@ -120,6 +136,8 @@ class BatchWriter:
             return fut
         nbytes = ITEM_BYTES + SAMPLE_BYTES * len(batch.telemetry) + sum(len(x[3]) for x in batch.latest)
         with self._lock:  # never dropped: the caller waits for the commit (back-pressure on HTTP clients)
+            if self.queued_bytes == 0:
+                self._taken_t = time.monotonic()
             self.enqueued += len(batch.telemetry)
             self.queued_bytes += nbytes
         self._q.put(("b", (batch, fut), time.monotonic(), nbytes))
@@ -148,7 +166,8 @@ class BatchWriter:
             n = 0
             taken = 0
             while True:
-                tag, payload, _t, nbytes = item
+                tag, payload, t_enq, nbytes = item
+                self._taken_t = t_enq
                 taken += nbytes
                 if tag is _STOP:
                     stop = True
@@ -259,6 +278,7 @@ class BatchWriter:
                 "queued_items": self._q.qsize(),
                 "queued_bytes": self.queued_bytes,
                 "max_queue_bytes": self.max_queue_bytes,
+                "max_queue_delay_s": self.max_queue_delay_s,
                 "dropped_telemetry": self.dropped_telemetry,
                 "dropped_items": self.dropped_items,
                 "last_error": self.last_error,

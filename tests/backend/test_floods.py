@@ -23,7 +23,7 @@ from backend.core.budget import ReadBudget
 from backend.core.hub import Hub
 from backend.core.settings import Settings
 from backend.core.storage import SqliteStorage
-from backend.core.writer import ITEM_BYTES, SAMPLE_BYTES, BatchWriter
+from backend.core.writer import DELAY_BOUND_FROM_BYTES, ITEM_BYTES, SAMPLE_BYTES, BatchWriter
 
 AUTH = {"Authorization": f"Bearer {INGEST}"}
 
@@ -51,6 +51,24 @@ def test_writer_queue_never_holds_more_than_its_bytes_and_counts_what_it_drops(t
         assert w.stats()["queued_bytes"] == 0  # drained: new puts are admitted again
         assert w.put_telemetry("f", _sample("f", 5000), "zenoh")
         assert w.flush(10) and storage.count_telemetry() == 701
+    finally:
+        w.stop()
+        storage.close()
+
+
+def test_writer_drops_while_the_queue_head_waited_longer_than_its_delay(tmp_path):
+    storage = SqliteStorage(tmp_path / "w.sqlite3")
+    w = BatchWriter(storage, max_queue_delay_s=0.5)  # not started: the head of the queue only ages
+    try:
+        many = [("d", _sample("d", i)) for i in range(1 + DELAY_BOUND_FROM_BYTES // SAMPLE_BYTES)]
+        assert w.put_telemetry("d", _sample("d", -1), "zenoh")
+        w._taken_t -= 0.6  # the head has now waited 0.6 s, but the queue is small: still admitted
+        assert w.put_telemetry_many(many, "zenoh", 1e9)
+        assert not w.put_telemetry("d", _sample("d", 10**6), "zenoh")  # now it holds over 1 MiB
+        assert w.stats()["dropped_telemetry"] == 1
+        w.start()
+        assert w.flush(10) and storage.count_telemetry() == 1 + len(many)
+        assert w.put_telemetry("d", _sample("d", 10**6), "zenoh")  # drained: a new head, fresh again
     finally:
         w.stop()
         storage.close()
@@ -101,7 +119,7 @@ def test_read_budget_counts_reads_and_bytes_and_gives_back_once():
 
 
 def test_past_the_read_budget_reads_get_503_and_ingest_is_still_served(tmp_path):
-    srv = LiveServer(tmp_path, max_heavy_reads=1, zenoh_enabled=False)
+    srv = LiveServer(tmp_path, max_heavy_reads=1, ingest_rate_hz=0, ingest_token_rate_hz=0, zenoh_enabled=False)
     try:
         r = srv.http.post("/api/robots/b1/telemetry", json=[{"t": i * 0.01, "v": 0.1} for i in range(100)],
                           headers=AUTH)
@@ -122,6 +140,26 @@ def test_past_the_read_budget_reads_get_503_and_ingest_is_still_served(tmp_path)
         # the streamed exports gave their tickets back once sent
         wait_for(lambda: srv.http.get("/api/stats").json()["heavy_reads"]["running"] == 0, 10, "tickets back")
         assert srv.http.get("/api/stats").json()["heavy_reads"]["refused"] == 3
+        # clients that read the status line and leave a download larger than the sockets' buffers: each
+        # ticket comes back (no garbage collection needed), so the one slot serves them all in turn
+        import gc
+
+        for k in range(20):  # 40,000 rows more: megabytes of CSV and MCAP
+            r = srv.http.post("/api/robots/b1/telemetry", json=[{"t": 10 + k * 20 + i * 0.01, "v": 0.1, "x": 1.0}
+                                                                 for i in range(2000)], headers=AUTH)
+            assert r.status_code == 200
+
+        gc.disable()
+        try:
+            for path in ("/api/robots/b1/export.mcap", "/api/robots/b1/telemetry.csv") * 3:
+                s = _raw(srv.port)
+                s.sendall(f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\n\r\n".encode())
+                assert s.recv(12) == b"HTTP/1.1 200"
+                s.close()
+                wait_for(lambda: srv.http.get("/api/stats").json()["heavy_reads"]["running"] == 0, 10,
+                         "the ticket of a download whose client left")
+        finally:
+            gc.enable()
     finally:
         srv.stop()
 
