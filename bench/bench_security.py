@@ -481,7 +481,9 @@ def run_zenoh(args) -> None:
     port, zport = free_ports(2)
     endpoint = f"tcp/127.0.0.1:{zport}"
     with tempfile.TemporaryDirectory() as d:
-        proc = start_server(d, port, {"ABHSMC_ZENOH_ENABLED": "true", "ABHSMC_ZENOH_LISTEN": endpoint})
+        proc = start_server(d, port, {"ABHSMC_ZENOH_ENABLED": "true", "ABHSMC_ZENOH_LISTEN": endpoint,
+                                      **({"ABHSMC_WRITER_MAX_BATCH": str(args.writer_max_batch)}
+                                         if args.writer_max_batch else {})})
         session = zenoh.open(make_config("peer", connect=[endpoint]))
         try:
             pubs = [session.declare_publisher(keys.telemetry(f"flood{i}"),
@@ -502,7 +504,7 @@ def run_zenoh(args) -> None:
             deadline = time.monotonic() + 120
             while time.monotonic() < deadline:
                 w = _stats(port)["writer"]
-                if w["queued_items"] == 0 and w["committed_telemetry"] + w["dropped_telemetry"] >= n * 0.99:
+                if w["queued_items"] == 0 and w["committed_telemetry"] + w.get("dropped_telemetry", 0) >= n * 0.99:
                     break
                 time.sleep(0.5)
             time.sleep(2.0)
@@ -512,12 +514,16 @@ def run_zenoh(args) -> None:
             w = st["writer"]
             end = rss_mb(proc.pid)
             growth = mon.peak - base
+            p50, p99 = w.get("commit_delay_p50_s") or float("nan"), w.get("commit_delay_p99_s") or float("nan")
             print(f"zenoh: {n} samples of 2 robots published in {pub_s:.1f} s ({n / pub_s:,.0f}/s offered)")
-            print(f"    writer: committed {w['committed_telemetry']}, dropped at its byte bound {w['dropped_telemetry']} "
-                  f"(bound {w['max_queue_bytes'] // 2**20} MiB), largest commit delay {w['max_commit_delay_s']:.3f} s "
-                  f"(goal <= 1 s: {w['max_commit_delay_s'] / 1.0:.2f} x)")
+            print(f"    writer: committed {w['committed_telemetry']}, dropped at its bounds {w.get('dropped_telemetry', 0)} "
+                  f"(bound {w.get('max_queue_bytes', 0) // 2**20} MiB, {w.get('max_queue_delay_s', 0):g} s), commit delay "
+                  f"p50 {p50:.3f} s, p99 {p99:.3f} s, largest {w['max_commit_delay_s']:.3f} s "
+                  f"(goal <= 1 s: p99 {p99 / 1.0:.2f} x, largest {w['max_commit_delay_s']:.2f} x)")
+            print(f"    {w['batches']} commits, largest {w['max_batch']} samples, {w['write_s']:.1f} s writing "
+                  f"({w['write_s'] / max(1, w['batches']) * 1000:.0f} ms per commit)")
             print(f"    server RSS {base:.1f} MB before, peak {mon.peak:.1f} MB, end {end:.1f} MB: growth "
-                  f"{growth:.1f} MB; samples in the live rings {st['hub']['ring_samples']}")
+                  f"{growth:.1f} MB; samples in the live rings {st['hub'].get('ring_samples', '?')}")
         finally:
             session.close()
             proc.kill()
@@ -799,6 +805,7 @@ def main() -> None:
     ap.add_argument("--only", choices=["ws", "sse", "slow", "reads", "zenoh", "heavy", "rings", "slowbody",
                                        "wsauth"], default=None)
     ap.add_argument("--zenoh-samples", type=int, default=600_000)
+    ap.add_argument("--writer-max-batch", type=int, default=None, help="ABHSMC_WRITER_MAX_BATCH (zenoh)")
     ap.add_argument("--server-root", default=None, help="run the server from this checkout instead (a peer)")
     args = ap.parse_args()
     if args.server_root:

@@ -59,6 +59,7 @@ class BatchWriter:
         #: enqueue time (monotonic) of the item at the head of the queue (the one the writer took last,
         #: or the first put into an empty queue)
         self._taken_t = float("inf")
+        self._last_write_s = 0.0
         #: estimated bytes held by the queue (best-effort puts and HTTP batches alike)
         self.queued_bytes = 0
         self.dropped_telemetry = 0
@@ -95,8 +96,9 @@ class BatchWriter:
         items the writer takes now waited longer than ``max_queue_delay_s``."""
         now = time.monotonic()
         with self._lock:
+            # the wait of the queue's head plus the last commit's duration: what a new item would wait
             lagging = (self.queued_bytes > DELAY_BOUND_FROM_BYTES
-                       and now - self._taken_t > self.max_queue_delay_s)
+                       and now - self._taken_t + self._last_write_s > self.max_queue_delay_s)
             if lagging or self.queued_bytes + nbytes > self.max_queue_bytes:
                 self.dropped_items += 1
                 self.dropped_telemetry += n_samples
@@ -226,7 +228,8 @@ class BatchWriter:
                 time.sleep(0.2 * (attempt + 1))
         delay = time.monotonic() - first_t
         with self._lock:
-            self.write_s += time.perf_counter() - t_write
+            self._last_write_s = time.perf_counter() - t_write
+            self.write_s += self._last_write_s
             self.write_cpu_s += time.thread_time() - c_write
             self.batches += 1
             self.max_batch_seen = max(self.max_batch_seen, len(batch.telemetry))
@@ -265,8 +268,11 @@ class BatchWriter:
         return out
 
     def stats(self) -> dict[str, Any]:
+        p = self.commit_delay_percentiles((50, 99))
         with self._lock:
             return {
+                "commit_delay_p50_s": None if p[50] != p[50] else round(p[50], 6),
+                "commit_delay_p99_s": None if p[99] != p[99] else round(p[99], 6),
                 "enqueued_telemetry": self.enqueued,
                 "committed_telemetry": self.committed_telemetry,
                 "failed_telemetry": self.failed_telemetry,

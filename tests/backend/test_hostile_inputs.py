@@ -157,8 +157,10 @@ def raw_request(port: int, data: bytes, timeout_s: float = 5.0, half_close: bool
 
 @pytest.fixture(scope="module")
 def target(tmp_path_factory):
+    # the heavy-read budget is lifted: one connection after another leaves exports mid-stream faster than
+    # a loaded machine notices, and a 503 "busy" past the budget is load shedding, not a bad input's fault
     srv = LiveServer(tmp_path_factory.mktemp("hostile"), ingest_rate_hz=0, ingest_token_rate_hz=0,
-                     command_timeout_s=1.0)
+                     command_timeout_s=1.0, max_heavy_reads=1000)
     robot = connect_robot(srv, ROBOT)
     yield srv
     robot.close()
