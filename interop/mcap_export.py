@@ -1,5 +1,7 @@
 """One robot's recording as an MCAP file (profile ``ros2``): what ``ros2 bag play`` and Foxglove open.
 
+(With ``records="json"`` the file declares no profile: see :func:`profile_of`.)
+
 Pure: :func:`iter_recording` takes iterables of our records (telemetry samples, events, and timed
 wire messages: map, plans, scan, status, gains) and yields the bytes of the file as they are written, one
 MCAP chunk at a time, so a long range is never held in memory; :func:`write_recording` writes them to a
@@ -38,7 +40,7 @@ Our own records go one of two ways (``records``):
 * ``"json"``: ``/telemetry`` is JSON ``abhsmc.Telemetry`` (``None`` fields left out), ``/events`` JSON
   ``foxglove.Log`` with ``kind``, ``detail``, ``source``, ``t_wall_s`` and ``t_robot_s`` alongside,
   ``/status`` and ``/gains`` JSON with the models' JSON Schemas: the easiest to read anywhere, but such a
-  file does not play with ``ros2 bag play``.
+  file does not play with ``ros2 bag play``; its profile is empty (no well-known profile), not ``ros2``.
 
 A topic without a message is left out. Every message is logged (and published) at its time [s] ``t``
 (the sample's ``t_wall_s``, else ``time_origin_s + t_robot_s``); ROS header stamps are that time too. The
@@ -195,16 +197,24 @@ def _has(d: dict[str, Any], *names: str) -> bool:
     return all(d.get(n) is not None for n in names)
 
 
+def profile_of(records: str) -> str:
+    """The MCAP profile of a recording: ``ros2`` when every channel is CDR with a ``ros2msg`` schema
+    (``records="cdr"``), else empty, MCAP's "no well-known profile": a ``records="json"`` file mixes CDR
+    and JSON channels, which the ``ros2`` profile does not allow (rosbag2 readers then refuse the file
+    by its profile instead of failing on its first JSON schema)."""
+    return "ros2" if records == "cdr" else ""
+
+
 class _Recorder:
     def __init__(self, sink: _Sink, robot_id: str, metadata: dict[str, str] | None, records: str):
         from mcap.writer import CompressionType, Writer
 
         self.sink = sink
         self.robot_id = robot_id
-        self.w = Writer(sink, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
-        self.w.start(profile="ros2", library="abhsmc")
         if records not in ("cdr", "json"):
             raise ValueError(f"records must be 'cdr' or 'json', got {records!r}")
+        self.w = Writer(sink, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+        self.w.start(profile=profile_of(records), library="abhsmc")
         self.records = records
         self._record: list[tuple[str, float, bytes]] = []
         self.channels: dict[str, int] = {}

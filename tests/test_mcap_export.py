@@ -173,7 +173,7 @@ def test_writer_round_trip_of_every_kind_of_record(records):
     stats = write_recording(buf, "r1", iter(samples), iter(events), iter(messages), metadata={"note": "x"},
                             records=records)
     header, topics, summary = read_mcap(buf.getvalue())
-    assert header.profile == "ros2"
+    assert header.profile == ("ros2" if records == "cdr" else "")  # json channels are outside the ros2 profile
     encodings = {c.message_encoding for c in summary.channels.values()}
     # rosbag2 refuses a file whose topics mix serialization formats: the default keeps every topic CDR
     assert encodings == ({"cdr"} if records == "cdr" else {"cdr", "json"})
@@ -221,6 +221,33 @@ def test_writer_round_trip_of_every_kind_of_record(records):
         fields = [ln for ln in TELEMETRY_MSG.splitlines() if ln and not ln.startswith("#")]
         assert tschema.name == "abhsmc_msgs/msg/Telemetry" and tschema.data.decode().splitlines() == fields
         assert topics["/events"][0][1].name == "rcl_interfaces/msg/Log"
+
+
+def test_rosbags_reads_cdr_recordings_and_refuses_json_ones_by_their_profile(tmp_path):
+    """rosbags (the independent rosbag2 reader) opens a ``records=cdr`` file and decodes every message
+    of the ROS topics with its Jazzy and Humble type stores; a ``records=json`` file is refused with its
+    own error naming the profile, never a KeyError on the first JSON schema."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.typesys import Stores, get_typestore
+
+    samples = [sample(i) for i in range(50)]
+    for records in ("cdr", "json"):
+        with open(tmp_path / f"{records}.mcap", "wb") as f:
+            write_recording(f, "r1", iter(samples), (), iter([(T0, "map", GRID)]), records=records)
+    for store in (Stores.ROS2_JAZZY, Stores.ROS2_HUMBLE):
+        with AnyReader([tmp_path / "cdr.mcap"], default_typestore=get_typestore(store)) as reader:
+            conns = [c for c in reader.connections if c.topic in ("/odom", "/tf", "/map")]
+            got = {}
+            for conn, _t, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                got.setdefault(conn.topic, []).append(msg)
+        want = expected_counts(samples)
+        assert {k: len(v) for k, v in got.items()} == {"/odom": want["/odom"], "/tf": want["/tf"], "/map": 1}
+        posed = [d for d in samples if all(d.get(k) is not None for k in ("x_m", "y_m", "theta_rad"))]
+        assert [m.transforms[0].transform.translation.x for m in got["/tf"]] == [d["x_m"] for d in posed]
+        assert list(got["/map"][0].data) == [0, 100, -1, 0, 0, 50]
+    with pytest.raises(AnyReaderError, match="Profile is not ros2"), AnyReader([tmp_path / "json.mcap"]):
+        pass
 
 
 def test_writer_yields_the_file_in_pieces_while_it_writes():
@@ -320,7 +347,8 @@ def test_route_json_records(stored):
     s, samples = stored
     r = _get(s, "?records=json&run_id=" + RUN_A)
     assert r.status_code == 200
-    _, topics, summary = read_mcap(r.content)
+    header, topics, summary = read_mcap(r.content)
+    assert header.profile == ""
     assert {c.topic: c.message_encoding for c in summary.channels.values()}["/telemetry"] == "json"
     check_samples({k: v for k, v in topics.items() if k in expected_counts([])}, samples[:N_A], "r1")
     assert [d["t_robot_s"] for *_, d in topics["/events"]] == [10.0]
