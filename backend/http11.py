@@ -186,6 +186,14 @@ class TitleCaseH11Protocol(H11Protocol):
         else:
             self._cancel_body_timer()
 
+    def on_response_complete(self) -> None:
+        super().on_response_complete()
+        # answered before the request's body was all in (a refused token, a body over the limit): close
+        # now rather than wait for the rest of a body nobody will read
+        if self.conn.their_state is h11.SEND_BODY and not self.transport.is_closing():
+            self._cancel_body_timer()
+            self.transport.close()
+
     # ------------------------------------------------------------------ request-body time-out
     def _cancel_body_timer(self) -> None:
         if self._body_timer is not None:

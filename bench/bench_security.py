@@ -553,7 +553,7 @@ def run_heavy(args, loop: Loop) -> None:
     """Concurrent history reads and exports, stalled ones among them, while a robot posts at 50 Hz."""
     port = free_ports(1)[0]
     with tempfile.TemporaryDirectory() as d:
-        proc = start_server(d, port, {"ABHSMC_INGEST_RATE_HZ": "1000"})
+        proc = start_server(d, port, {})
         try:
             rid = ROBOTS[0]
             t0 = _load_rows(port, rid, args.rows)
@@ -652,7 +652,7 @@ def run_rings(args) -> None:
                 before = rss_mb(proc.pid)
                 n = flood(f"flood{k}-", args.seconds * 2)
                 growth.append((rss_mb(proc.pid) - before, n))
-                time.sleep(12.0)  # the flooding robots are idle longer than the ring keeps samples
+                time.sleep(17.0)  # idle longer than the ring keeps samples (10 s) and one sweep (5 s)
             left = _stats(port)["hub"]["ring_samples"]
             refused = 0
             with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30,
@@ -665,7 +665,7 @@ def run_rings(args) -> None:
                   f"({growth[0][1]} and {growth[1][1]} samples): server RSS +{growth[0][0]:.0f} MB, then "
                   f"+{growth[1][0]:.0f} MB (the second reuses what the emptied rings gave back); "
                   f"{rss_mb(proc.pid) - base:.0f} MB over the start at the end")
-            print(f"    samples left in the rings after 12 s idle: {left} (goal 0); then 100 more new ids: "
+            print(f"    samples left in the rings after 17 s idle: {left} (goal 0); then 100 more new ids: "
                   f"{refused} refused with 409, {robots} robots in all (cap 64 per token)")
         finally:
             proc.kill()
@@ -711,7 +711,7 @@ def run_slowbody(args, loop: Loop) -> None:
             async def watch(stop: asyncio.Event):
                 while not stop.is_set():
                     peak["open"] = max(peak["open"], sum(1 for line in open(f"/proc/{proc.pid}/net/tcp")
-                                                         if f":{port:04X} " in line.split()[1] and
+                                                         if line.split()[1].endswith(f":{port:04X}") and
                                                          line.split()[3] == "01"))
                     await asyncio.sleep(0.5)
 
