@@ -390,6 +390,62 @@ def test_a_map_published_before_the_service_started_arrives(tmp_path):
         session.close()
 
 
+def test_transient_local_samples_before_the_robot_appears_are_kept_in_automatic_mode(tmp_path):
+    """In automatic mode a namespace becomes a robot with its first odometry; the map, tf_static and action
+    status its publishers cached arrive before that (at subscription) and are held, then applied when the
+    robot appears, whatever the order."""
+    import zenoh
+    import zenoh.ext as zext
+    from support import free_port
+
+    from zenohsec.config import make_config
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    conf = make_config("peer", listen=[ep])
+    conf.insert_json5("timestamping/enabled", "true")
+    session = zenoh.open(conf)
+    pubs = []
+    try:
+        def cached(topic, typ, msg):
+            key = rz.topic_key(DOMAIN, f"/tb3_7/{topic}", typ, rm.type_hash(typ))
+            pub = zext.declare_advanced_publisher(session, key, cache=zext.CacheConfig(max_samples=1),
+                                                  publisher_detection=True)
+            pub.put(rm.encode(msg, typ), attachment=rz.encode_attachment(rz.Attachment(1, time.time_ns(), bytes(16))))
+            pubs.append(pub)
+
+        cells = np.zeros((2, 4), dtype=np.int8)
+        cells[1, 3] = 100
+        cached("map", rm.OCCUPANCY_GRID, rm.occupancy_grid(OccupancyGrid.from_cells(cells, 0.5, (1.0, 2.0, 0.0))))
+        cached("tf_static", rm.TF_MESSAGE, rm.tf_message([rm.Transform2D("base_link", "base_scan", 0.2, 0.0, 0.0, 1.0)]))
+        cached("navigate_to_pose/_action/status", rm.GOAL_STATUS_ARRAY,
+               rm.goal_status_array([rm.GoalState(b"\x07" * 16, 3.0, 4)]))
+        server = LiveServer(tmp_path, ros2_enabled=True, zenoh_connect=[ep], ros2_map_hz=50.0)
+        try:
+            ros2 = lambda: _get(server, "/api/stats")["ros2"]  # noqa: E731
+            wait_for(lambda: ros2()["counts"]["held"] >= 3, 20, "the three cached samples, held")
+            assert server.http.get("/api/robots/tb3_7").status_code == 404  # no robot before its odometry
+            okey = rz.topic_key(DOMAIN, "/tb3_7/odom", rm.ODOMETRY, rm.type_hash(rm.ODOMETRY))
+            for i in range(3):
+                session.put(okey, rm.encode(rm.odometry(0.1 * i, 0.0, 0.0, 0.2, 0.0, 10.0 + i), rm.ODOMETRY),
+                            attachment=rz.encode_attachment(rz.Attachment(i + 1, time.time_ns(), bytes(16))))
+            m = wait_for(lambda: (r := server.http.get("/api/robots/tb3_7/map")).status_code == 200 and r.json(),
+                         20, "the held map")
+            assert np.array_equal(np.array(m["data"]).reshape(2, 4), cells)
+            st = wait_for(lambda: (x := _get(server, "/api/robots/tb3_7")["status"]) and x, 20, "the held status")
+            assert st["nav_state"] == "goal_reached"
+            counts = ros2()["counts"]
+            assert counts["replayed"] == 3 and counts["unmapped"] == 0
+            bridge = next(a for a in server.app.state.adapters if a.name == "ros2").bridge
+            t = wait_for(lambda: bridge._by_id["tb3_7"].transforms.get(("base_link", "base_scan")), 20, "tf_static")
+            assert (t.x_m, t.y_m) == (pytest.approx(0.2), pytest.approx(0.0))
+        finally:
+            server.stop()
+    finally:
+        for p in pubs:
+            p.undeclare()
+        session.close()
+
+
 # --------------------------------------------------------------------------- Nav2: navigation state, laser, graph
 
 A, B, C = (bytes([n]) * 16 for n in (0xA1, 0xB2, 0xC3))

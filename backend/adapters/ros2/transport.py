@@ -100,6 +100,10 @@ MAX_AUTO_ROBOTS = 256
 MAX_ROUTES = 10_000
 #: liveliness entities remembered for diagnostics
 MAX_ENTITIES = 4_096
+#: transient-local samples of namespaces that are not (yet) robots, kept for when they become one: the
+#: newest per namespace and topic, at most this many and this many bytes
+MAX_HELD = 256
+MAX_HELD_BYTES = 32 * 1024 * 1024
 #: the node name the service appears under in the ROS graph
 NODE_NAME = "abhsmc_service"
 
@@ -151,6 +155,11 @@ class Ros2Bridge:
         self._lock = threading.Lock()
         self._robots: dict[str, _Robot] = {}  # by namespace
         self._by_id: dict[str, _Robot] = {}
+        #: (namespace, topic) -> (key, payload, attachment) of transient-local samples that came before their
+        #: namespace was a robot (automatic mode: a map or tf_static from the publisher's cache often arrives
+        #: before the first odometry); replayed when the robot appears
+        self._held: dict[tuple[str, str], tuple[str, bytes, bytes | None]] = {}
+        self._held_bytes = 0
         for ns, rid in settings.ros2_namespaces.items():
             self._add_robot(ns, rid)
         self._entity_ids = itertools.count(1)
@@ -159,7 +168,7 @@ class Ros2Bridge:
         self._zid = ""
         self.counts: dict[str, int] = {k: 0 for k in (
             "received", "accepted", "rate_skipped", "unchanged", "queue_full", "too_large", "bad_key", "unmapped",
-            "wrong_type", "bad_attachment", "bad_cdr", "invalid", "bad_token")}
+            "wrong_type", "bad_attachment", "bad_cdr", "invalid", "bad_token", "held", "replayed")}
         self.last_errors: dict[str, str] = {}
         self._diag_lock = threading.Lock()  # last_errors, _logged and entities change on two threads
         self._logged: set[tuple[str, str]] = set()
@@ -220,7 +229,36 @@ class Ros2Bridge:
         self._by_id[robot_id] = r
         if self.session is not None:
             self._token_q.put(r)  # declared on the bridge's thread, not in a zenoh callback
+        self._replay_held(namespace)
         return r
+
+    def _hold(self, namespace: str, base: str, key: str, payload: bytes, att: bytes | None) -> None:
+        """Keep the newest transient-local sample of a namespace that is no robot yet (bounded)."""
+        with self._q_lock:
+            old = self._held.pop((namespace, base), None)
+            if old is not None:
+                self._held_bytes -= len(old[1])
+            if len(self._held) >= MAX_HELD or self._held_bytes + len(payload) > MAX_HELD_BYTES:
+                return
+            self._held[(namespace, base)] = (key, payload, att)
+            self._held_bytes += len(payload)
+            self.counts["held"] += 1
+
+    def _replay_held(self, namespace: str) -> None:
+        """Queue the held samples of a namespace that just became a robot, as if they came now."""
+        with self._q_lock:
+            items = [self._held.pop(k) for k in [k for k in self._held if k[0] == namespace]]
+            for _key, payload, _att in items:
+                self._held_bytes -= len(payload)
+        for item in items:
+            with self._q_lock:
+                try:
+                    self._q.put_nowait(item)
+                except queue.Full:
+                    self.counts["queue_full"] += 1
+                    continue
+                self._q_bytes += len(item[1])
+                self.counts["replayed"] += 1
 
     def _declare_pending_tokens(self) -> None:
         """Declare the subscription tokens (``MS``) of robots added since the last call, one per topic."""
@@ -362,6 +400,9 @@ class Ros2Bridge:
         expected = TOPICS[base]
         r = self._robot_for(ns, create=base == "odom" and tk.ros_type == expected)
         if r is None:
+            if base in TRANSIENT_LOCAL and not self.settings.ros2_namespaces and tk.ros_type == expected:
+                self._hold(ns, base, key, payload, att)  # published once: kept until its robot appears
+                return
             self._bad("unmapped", tk.topic, f"namespace {ns!r} has no robot id (ABHSMC_ROS2_NAMESPACES)")
             return
         if tk.ros_type != expected:
