@@ -425,10 +425,14 @@ class Hub:
 
     #: rings of all robots are swept at most this often [s]
     PRUNE_EVERY_S = 1.0
+    #: samples all rings together keep at most (about 1 kB each): past it every ring is trimmed to an
+    #: equal share, so many robots flooding at once cannot grow the memory with their number
+    MAX_RING_SAMPLES = 100_000
 
     def prune_rings(self, now: float | None = None) -> int:
         """Drop the samples older than ``ws_ring_s`` from every robot's ring, also of robots that stopped
-        sending (their rings are otherwise only trimmed when they send); returns the samples dropped.
+        sending (their rings are otherwise only trimmed when they send), and trim every ring to an equal
+        share of :data:`MAX_RING_SAMPLES` when they hold more together; returns the samples dropped.
 
         The ring of an idle robot ends empty; its sequence number stays, so a client's catch-up stays
         right if the robot comes back."""
@@ -442,6 +446,14 @@ class Hub:
                 while items and items[0][0] < cutoff:
                     items.popleft()
                     dropped += 1
+            busy = [r for r in self._rings.values() if r.items]
+            total = sum(len(r.items) for r in busy)
+            if total > self.MAX_RING_SAMPLES:
+                share = max(1, self.MAX_RING_SAMPLES // len(busy))
+                for ring in busy:
+                    while len(ring.items) > share:
+                        ring.items.popleft()
+                        dropped += 1
         self.rings_pruned += dropped
         return dropped
 

@@ -179,6 +179,20 @@ def test_rings_of_robots_that_stopped_are_emptied_and_keep_their_sequence():
     assert hub.stats()["ring_samples_pruned"] == 1000
 
 
+def test_rings_together_keep_at_most_their_total_in_equal_shares():
+    hub = Hub(Settings(ws_ring_s=3600.0, zenoh_enabled=False))
+    hub.MAX_RING_SAMPLES = 1000
+    hub._pruned_at = float("inf")
+    t0 = time.time()
+    for k in range(8):
+        hub.publish_telemetry_many([(f"r{k}", {"t_wall_s": t0 + i * 1e-3, "t_robot_s": i * 1e-3}) for i in range(400)])
+    hub.publish_telemetry_many([("small", {"t_wall_s": t0, "t_robot_s": 0.0})])
+    assert hub.ring_samples() == 3201
+    assert hub.prune_rings(now=t0 + 1.0) == 3201 - (8 * 111 + 1)  # nine rings, a share of 111 each
+    samples, n = hub.recent_telemetry("r3", 0.0)
+    assert n == 400 and [d["t_robot_s"] for d in samples] == [i * 1e-3 for i in range(289, 400)]  # the newest kept
+
+
 def test_one_ingest_token_creates_at_most_max_robots_per_token(tmp_path):
     srv = LiveServer(tmp_path, max_robots_per_token=2, zenoh_enabled=False)
     try:
