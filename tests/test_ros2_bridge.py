@@ -446,6 +446,52 @@ def test_transient_local_samples_before_the_robot_appears_are_kept_in_automatic_
         session.close()
 
 
+def test_goals_reach_a_humble_system_and_are_refused_when_nobody_subscribes(tmp_path):
+    """A Humble rmw_zenoh announces no type hashes (``TypeHashNotSupported``): its odometry is read, and the
+    goal goes on the key its ``goal_pose`` subscriber announced, not Jazzy's; a namespace whose goal_pose
+    nobody subscribes to gets 409 with the reason, never 200."""
+    import zenoh
+
+    from zenohsec.config import make_config
+
+    server = LiveServer(tmp_path, ros2_enabled=True)
+    conf = make_config("peer", connect=[server.zenoh_endpoint])
+    conf.insert_json5("timestamping/enabled", "true")
+    session = zenoh.open(conf)
+    got: list[str] = []
+    try:
+        zid = str(session.info.zid())
+        none = rz.NO_TYPE_HASH
+        toks = [session.liveliness().declare_token(rz.node_token(DOMAIN, zid, 0, "/humble", "bt_navigator"))]
+        gkey = rz.topic_key(DOMAIN, "/humble/goal_pose", rm.POSE_STAMPED, none)
+        sub = session.declare_subscriber(gkey, lambda smp: got.append(str(smp.key_expr)))
+        toks.append(session.liveliness().declare_token(rz.endpoint_token(
+            DOMAIN, zid, 0, 2, "MS", "/humble", "bt_navigator", "/humble/goal_pose", rm.POSE_STAMPED, none)))
+        for ns in ("/humble", "/deaf"):  # /deaf: odometry, but nobody takes goals
+            okey = rz.topic_key(DOMAIN, f"{ns}/odom", rm.ODOMETRY, none)
+            for i in range(3):
+                session.put(okey, rm.encode(rm.odometry(0.1 * i, 0.0, 0.0, 0.2, 0.0, 10.0 + i), rm.ODOMETRY),
+                            attachment=rz.encode_attachment(rz.Attachment(i + 1, time.time_ns(), bytes(16))))
+        for rid in ("humble", "deaf"):
+            wait_for(lambda rid=rid: server.http.get(f"/api/robots/{rid}").status_code == 200, 20, f"robot {rid}")
+        wait_for(lambda: next(a for a in server.app.state.adapters if a.name == "ros2").bridge
+                 .goal_type_hashes("/humble") == [none], 20, "the Humble subscriber's token")
+        r = server.http.post("/api/robots/humble/goal", json={"x_m": 1.0, "y_m": 2.0, "theta_rad": 0.0},
+                             headers=server.control())
+        assert r.status_code == 200, r.text
+        assert r.json()["detail"]["type_hash"] == none
+        assert wait_for(lambda: got, 10, "the goal at the Humble node") == [gkey]
+        r = server.http.post("/api/robots/deaf/goal", json={"x_m": 1.0, "y_m": 2.0}, headers=server.control())
+        assert r.status_code == 409, r.text
+        assert "no subscriber of /deaf/goal_pose" in r.text
+        sub.undeclare()
+        for t in toks:
+            t.undeclare()
+    finally:
+        session.close()
+        server.stop()
+
+
 # --------------------------------------------------------------------------- Nav2: navigation state, laser, graph
 
 A, B, C = (bytes([n]) * 16 for n in (0xA1, 0xB2, 0xC3))

@@ -43,11 +43,13 @@ class Nav2Client:
         self._entity_ids = entity_ids
         self._lock = lock
 
-    def send_goal(self, r, goal: GoalCommand) -> CommandReply:
+    def send_goal(self, r, goal: GoalCommand, type_hash: str | None = None) -> CommandReply:
         """Publish ``goal`` as a ``geometry_msgs/msg/PoseStamped`` on ``<namespace>/goal_pose``.
 
-        Without ``theta_rad`` the goal faces away from the robot's current position (the direction of
-        travel), or along x when the position is unknown.
+        ``type_hash`` is the one the robot's ``goal_pose`` subscriber announced (Jazzy's ``RIHS01_...``,
+        or ``TypeHashNotSupported`` from a Humble system): the goal goes on that key, the only one its
+        subscriber listens to. Without ``theta_rad`` the goal faces away from the robot's current position
+        (the direction of travel), or along x when the position is unknown.
         """
         theta = goal.theta_rad
         if theta is None:
@@ -55,10 +57,18 @@ class Nav2Client:
             theta = math.atan2(goal.y_m - p.y, goal.x_m - p.x) if p is not None and (
                 goal.x_m, goal.y_m) != (p.x, p.y) else 0.0
         topic = rz.join_name(r.namespace, "goal_pose")
-        thash = rm.type_hash(rm.POSE_STAMPED)
+        thash = type_hash or rm.type_hash(rm.POSE_STAMPED)
         key = rz.topic_key(self.domain_id, topic, rm.POSE_STAMPED, thash)
         with self._lock:
+            if r.goal_pub is not None and getattr(r, "goal_key", key) != key:  # the subscriber's key changed
+                for obj in (r.goal_pub, r.goal_token):
+                    try:
+                        obj.undeclare()
+                    except Exception:  # already gone with its session
+                        pass
+                r.goal_pub = r.goal_token = None
             if r.goal_pub is None:
+                r.goal_key = key
                 eid = next(self._entity_ids)
                 r.goal_gid = os.urandom(rz.GID_LEN)
                 r.goal_pub = self.session.declare_publisher(key)
@@ -70,7 +80,7 @@ class Nav2Client:
             r.goal_pub.put(payload, attachment=att)
             r.sent_goal = Goal(x_m=goal.x_m, y_m=goal.y_m, theta_rad=theta)
         return CommandReply(accepted=True, detail={"topic": topic, "frame_id": "map", "theta_rad": theta,
-                                                   "type": rm.POSE_STAMPED})
+                                                   "type": rm.POSE_STAMPED, "type_hash": thash})
 
     def cancel(self, r, timeout_s: float) -> CommandReply:
         """Cancel every goal of the namespace's ``navigate_to_pose`` action (its ``cancel_goal`` service).

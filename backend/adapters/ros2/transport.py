@@ -114,6 +114,7 @@ class _Robot(RobotState):
 
     goal_pub: Any = None
     goal_token: Any = None
+    goal_key: str = ""
     goal_seq: int = 0
     goal_gid: bytes = b""
     cancel_token: Any = None
@@ -513,12 +514,32 @@ class Ros2Bridge:
             r = self._by_id.get(robot_id)
         return None if r is None or self._nav2 is None else r
 
+    def goal_type_hashes(self, namespace: str) -> list[str]:
+        """Type hashes announced by the subscribers of ``<namespace>/goal_pose`` (``MS`` liveliness tokens
+        for ``geometry_msgs/msg/PoseStamped``): Jazzy's ``RIHS01_...``, Humble's ``TypeHashNotSupported``."""
+        topic = rz.join_name(namespace, "goal_pose")
+        with self._diag_lock:
+            ents = list(self.entities.values())
+        return sorted({e.type_hash for e in ents if e.kind == "MS" and e.topic == topic
+                       and e.ros_type == rm.POSE_STAMPED and e.zid != self._zid and e.type_hash})
+
     def send_goal(self, robot_id: str, goal: GoalCommand) -> CommandReply:
-        """Publish ``goal`` to Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.send_goal`)."""
+        """Publish ``goal`` to Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.send_goal`) on the key of
+        the robot's ``goal_pose`` subscriber; refused (never "accepted") when no subscriber is seen, since a
+        goal on a key nobody listens to is lost."""
         r = self._commandable(robot_id)
         if r is None:
             return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
-        return self._nav2.send_goal(r, goal)
+        hashes = self.goal_type_hashes(r.namespace)
+        if not hashes:
+            topic = rz.join_name(r.namespace, "goal_pose")
+            return CommandReply(accepted=False, reason=f"no subscriber of {topic} ({rm.POSE_STAMPED}) is seen in the "
+                                f"ROS graph of domain {self.domain_id}, so a goal would reach nobody: is Nav2's "
+                                "bt_navigator running in that namespace?")
+        reply = None
+        for thash in hashes:  # one, unless Jazzy and Humble nodes share the namespace
+            reply = self._nav2.send_goal(r, goal, thash)
+        return reply
 
     def cancel(self, robot_id: str) -> CommandReply:
         """Cancel every goal of the robot's Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.cancel`).
