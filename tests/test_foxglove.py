@@ -464,3 +464,19 @@ def test_a_stored_robot_has_its_channels_and_stored_map_at_start(tmp_path):
         assert [q["position"]["x"] for q in p["poses"]] == [0, 1, 2]
     finally:
         s.stop()
+
+
+def test_a_client_offering_only_the_older_subprotocol_is_refused_at_the_handshake(service):
+    """docs/ecosystem.md: the server accepts ``foxglove.sdk.v1`` only; ``foxglove.websocket.v1`` alone gets 400."""
+    import websockets
+    from websockets.exceptions import InvalidStatus
+
+    async def attempt(subprotocols):
+        async with websockets.connect(f"ws://127.0.0.1:{service.foxglove_port}", subprotocols=subprotocols,
+                                      open_timeout=10) as ws:
+            return ws.subprotocol
+
+    with pytest.raises(InvalidStatus) as info:
+        asyncio.run(attempt(["foxglove.websocket.v1"]))
+    assert info.value.response.status_code == 400
+    assert asyncio.run(attempt(["foxglove.websocket.v1", SUBPROTOCOL])) == SUBPROTOCOL  # offering both works
