@@ -86,11 +86,16 @@ async def _receive(ws: WebSocket, entry: Pending | None) -> dict:
     recv = asyncio.ensure_future(ws.receive())
     gone = asyncio.ensure_future(entry.gone.wait())
     try:
-        done, _ = await asyncio.wait({recv, gone}, timeout=max(0.0, entry.deadline_s - loop.time()),
-                                     return_when=asyncio.FIRST_COMPLETED)
+        await asyncio.wait({recv, gone}, timeout=max(0.0, entry.deadline_s - loop.time()),
+                           return_when=asyncio.FIRST_COMPLETED)
+        if not recv.done() and not entry.gone.is_set():
+            # a busy loop may reach this socket after its deadline although its message is waiting: let
+            # the receive take what is already there before calling the socket silent
+            for _ in range(3):
+                await asyncio.sleep(0)
     finally:
         gone.cancel()
-    if recv in done:
+    if recv.done():
         entry.spoke = True
         return recv.result()
     recv.cancel()
@@ -240,8 +245,8 @@ async def _serve_pending(ws: WebSocket, settings: Settings, hub, registry: Robot
             except ClientMessageError as exc:
                 _error(client, f"?robots=: {exc}")
             else:
+                _promote(hub, entry)  # subscribed: out of the waiting quota before its snapshots are built
                 await _subscribe(settings, registry, latest, client, first)
-                _promote(hub, entry)
         while True:
             waiting = entry if id(entry) in hub.pending_sockets else None
             event = await _receive(ws, waiting)
@@ -276,8 +281,8 @@ async def _serve_pending(ws: WebSocket, settings: Settings, hub, registry: Robot
                 _error(client, str(exc))
                 continue
             if isinstance(request, SubscribeRequest):
-                await _subscribe(settings, registry, latest, client, request)
                 _promote(hub, entry)
+                await _subscribe(settings, registry, latest, client, request)
             elif isinstance(request, UnsubscribeRequest):
                 if request.robots == ["*"]:
                     client.all_robots = False
