@@ -143,13 +143,15 @@ class TitleCaseH11Protocol(H11Protocol):
         open_ = table.get(address)
         if open_ is None:
             open_ = table[address] = weakref.WeakSet()
-        live = [t for t in open_ if not t.is_closing()]
-        if len(live) >= self.max_connections_per_client:
-            return (f"{len(live)} connections are open from {address}, the limit is "
-                    f"{self.max_connections_per_client} (ABHSMC_MAX_CONNECTIONS_PER_CLIENT); close some")
+        # a closed transport leaves the weak set once freed: its size is the count, scanned only near the cap
+        if len(open_) >= self.max_connections_per_client:
+            live = sum(1 for t in list(open_) if not t.is_closing())
+            if live >= self.max_connections_per_client:
+                return (f"{live} connections are open from {address}, the limit is "
+                        f"{self.max_connections_per_client} (ABHSMC_MAX_CONNECTIONS_PER_CLIENT); close some")
         open_.add(transport)
         if len(table) > 1024:  # forget addresses whose connections are all gone
-            for a in [a for a, ts in table.items() if not any(not t.is_closing() for t in ts)]:
+            for a in [a for a, ts in table.items() if not len(ts)]:
                 del table[a]
         return None
 
