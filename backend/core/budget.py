@@ -1,10 +1,10 @@
 """One budget for the heavy reads of the whole service: history reads, CSV and MCAP exports.
 
-Each heavy read takes a ticket before it touches the database: at most ``max_reads`` run at once and
+Each heavy read takes a lease before it touches the database: at most ``max_reads`` run at once and
 together they may hold at most ``max_bytes`` of estimated memory. Past either, the request is answered
 ``503`` with ``Retry-After`` and the reason, before any row is read. Streamed exports (CSV, MCAP) hold
-their ticket until their last byte has been sent or the client has gone, so stalled downloads count
-too. Ingest never takes a ticket: robots are served whatever the readers do, and the few reads allowed
+their lease until their last byte has been sent or the client has gone, so stalled downloads count
+too. Ingest never takes a lease: robots are served whatever the readers do, and the few reads allowed
 at once leave the server's worker threads and the database to them.
 """
 
@@ -24,7 +24,7 @@ STREAM_BYTES = 8 * 1024 * 1024
 RETRY_AFTER_S = 2
 
 
-class Ticket:
+class Lease:
     """A reservation of :class:`ReadBudget`; :meth:`release` gives it back (once, whoever calls it)."""
 
     def __init__(self, budget: ReadBudget, nbytes: int):
@@ -40,15 +40,15 @@ class Ticket:
             self._budget.reads -= 1
             self._budget.bytes -= self.nbytes
 
-    def __enter__(self) -> Ticket:
+    def __enter__(self) -> Lease:
         return self
 
     def __exit__(self, *exc) -> None:
         self.release()
 
     async def stream(self, chunks: Iterable) -> AsyncIterator:
-        """``chunks`` (a blocking iterator, advanced in the thread pool) as an async iterator; the ticket is
-        released when they end or fail, or when the client goes away: the response's task is cancelled
+        """``chunks`` (a blocking iterator, advanced in the thread pool) as an async iterator; the lease is
+        released when they end or fail, or when the client goes away: the response's coroutine is cancelled
         and the cancellation reaches this frame, so nothing waits for a garbage collection."""
         from starlette.concurrency import iterate_in_threadpool
 
@@ -88,10 +88,10 @@ class ReadBudget:
         self.bytes = 0
         self.refused = 0
         self.admitted = 0
-        self._lock = threading.RLock()  # re-entrant: a ticket's __del__ may run inside take()
+        self._lock = threading.RLock()  # re-entrant: a lease's __del__ may run inside take()
 
-    def take(self, nbytes: int, what: str) -> Ticket:
-        """A ticket for a read of about ``nbytes`` bytes, or ``HTTPException(503)`` with ``Retry-After``."""
+    def take(self, nbytes: int, what: str) -> Lease:
+        """A lease for a read of about ``nbytes`` bytes, or ``HTTPException(503)`` with ``Retry-After``."""
         nbytes = max(0, int(nbytes))
         with self._lock:
             reason = None
@@ -109,7 +109,7 @@ class ReadBudget:
             self.reads += 1
             self.bytes += nbytes
             self.admitted += 1
-        return Ticket(self, nbytes)
+        return Lease(self, nbytes)
 
     def stats(self) -> dict[str, int]:
         with self._lock:

@@ -96,11 +96,11 @@ class Components:
             self.hub.prune_rings()
 
     async def stop(self) -> None:
-        for task in (self._retention, self._pruner):
-            if task is not None:
-                task.cancel()
+        for loop_job in (self._retention, self._pruner):
+            if loop_job is not None:
+                loop_job.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
-                    await task
+                    await loop_job
         for c in list(self.hub.clients):
             c.disconnect(1001, "server shutting down")
         await self.gateway.stop()

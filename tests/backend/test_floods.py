@@ -131,17 +131,17 @@ def test_past_the_read_budget_reads_get_503_and_ingest_is_still_served(tmp_path)
             assert r.status_code == 503, (path, r.text)
             assert r.headers["Retry-After"] == "2" and "ABHSMC_MAX_HEAVY_READS" in r.json()["detail"]
         r = srv.http.post("/api/robots/b1/telemetry", json={"t": 5.0, "v": 0.2}, headers=AUTH)
-        assert r.status_code == 200  # ingest takes no ticket
+        assert r.status_code == 200  # ingest takes no lease
         held.release()
         r = srv.http.get("/api/robots/b1/telemetry.csv")
         assert r.status_code == 200 and r.headers["X-Rows"] == "101"
         r = srv.http.get("/api/robots/b1/export.mcap")
         assert r.status_code == 200 and r.content[:8] == b"\x89MCAP0\r\n"
-        # the streamed exports gave their tickets back once sent
-        wait_for(lambda: srv.http.get("/api/stats").json()["heavy_reads"]["running"] == 0, 10, "tickets back")
+        # the streamed exports gave their leases back once sent
+        wait_for(lambda: srv.http.get("/api/stats").json()["heavy_reads"]["running"] == 0, 10, "leases back")
         assert srv.http.get("/api/stats").json()["heavy_reads"]["refused"] == 3
         # clients that read the status line and leave a download larger than the sockets' buffers: each
-        # ticket comes back (no garbage collection needed), so the one slot serves them all in turn
+        # lease comes back (no garbage collection needed), so the one slot serves them all in turn
         import gc
 
         for k in range(20):  # 40,000 rows more: megabytes of CSV and MCAP
@@ -157,7 +157,7 @@ def test_past_the_read_budget_reads_get_503_and_ingest_is_still_served(tmp_path)
                 assert s.recv(12) == b"HTTP/1.1 200"
                 s.close()
                 wait_for(lambda: srv.http.get("/api/stats").json()["heavy_reads"]["running"] == 0, 10,
-                         "the ticket of a download whose client left")
+                         "the lease of a download whose client left")
         finally:
             gc.enable()
     finally:

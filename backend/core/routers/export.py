@@ -50,8 +50,8 @@ def export_mcap(
         raise HTTPException(404, str(exc)) from None
     meta = {"first_s": repr(rec.first_s), "last_s": repr(rec.last_s), "samples": str(rec.samples),
             **({"run_id": run_id} if run_id else {})}
-    ticket = reads.take(STREAM_BYTES, "MCAP export")  # 503 with Retry-After past the heavy-read budget
+    lease = reads.take(STREAM_BYTES, "MCAP export")  # 503 with Retry-After past the heavy-read budget
     body = iter_recording(robot_id, rec.telemetry(), rec.events(), rec.messages(), metadata=meta, records=records)
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", f"{robot_id}-{run_id}" if run_id else robot_id)
     headers = {"Content-Disposition": f'attachment; filename="{name}.mcap"', "X-Rows": str(rec.samples)}
-    return StreamingResponse(ticket.stream(body), media_type=MCAP_MEDIA_TYPE, headers=headers)
+    return StreamingResponse(lease.stream(body), media_type=MCAP_MEDIA_TYPE, headers=headers)

@@ -101,12 +101,12 @@ def _read_columns(storage, robot_id: str, start: float | None, end: float | None
 
     The rows come from the database cursor in chunks of :data:`CHUNK_ROWS` straight into an array
     allocated once: memory is 8 bytes per value, not a Python tuple per row. With a ``budget`` the read
-    takes its ticket once the rows are counted, before any is read (503 past the budget).
+    takes its lease once the rows are counted, before any is read (503 past the budget).
     """
     page = storage.telemetry_page(robot_id, start, end, MAX_ROWS, run_id=run_id)
-    ticket = None
+    lease = None
     if budget is not None:
-        ticket = budget.take(page.rows * (1 + len(qcols)) * HISTORY_VALUE_BYTES, "history read")
+        lease = budget.take(page.rows * (1 + len(qcols)) * HISTORY_VALUE_BYTES, "history read")
     try:
         arr = np.empty((page.rows, 1 + len(qcols)), dtype=float)
         filled = 0
@@ -119,8 +119,8 @@ def _read_columns(storage, robot_id: str, start: float | None, end: float | None
             filled += take
         return arr[:filled], page.through is not None
     finally:
-        if ticket is not None:
-            ticket.release()
+        if lease is not None:
+            lease.release()
 
 
 def _cursor(after: str | None) -> TelemetryCursor | None:
@@ -269,7 +269,7 @@ def telemetry_csv(
     start, end = span.bounds()
     cols = _parse_fields(fields, CSV_FIELDS, CSV_FIELDS)
     cursor = _cursor(after)
-    ticket = reads.take(STREAM_BYTES, "CSV export")
+    lease = reads.take(STREAM_BYTES, "CSV export")
     qcols: list[str] = []
     for c in cols:
         if _column_of(c) not in qcols:
@@ -311,7 +311,7 @@ def telemetry_csv(
                "X-Rows": str(page.rows), "X-Truncated": "true" if page.through is not None else "false"}
     if page.through is not None:
         headers["X-Next-Cursor"] = page.through.text()
-    return StreamingResponse(ticket.stream(gen()), media_type="text/csv; charset=utf-8", headers=headers)
+    return StreamingResponse(lease.stream(gen()), media_type="text/csv; charset=utf-8", headers=headers)
 
 
 @router.get("/robots/{robot_id}/runs", responses=_NUM_404)
