@@ -90,6 +90,8 @@ class TitleCaseConnection(h11.Connection):
 HEADER_TIMEOUT_S = 5.0
 #: default time a request has to send its body once its headers are in [s] (``ABHSMC_BODY_TIMEOUT_S``)
 BODY_TIMEOUT_S = 10.0
+#: a request answered before its body was all in is closed this long after the answer [s]
+EARLY_ANSWER_CLOSE_S = 1.0
 #: default connections open at once from one client address (``ABHSMC_MAX_CONNECTIONS_PER_CLIENT``)
 MAX_CONNECTIONS_PER_CLIENT = 512
 
@@ -190,10 +192,15 @@ class TitleCaseH11Protocol(H11Protocol):
 
     def on_response_complete(self) -> None:
         super().on_response_complete()
-        # answered before the request's body was all in (a refused token, a body over the limit): close
-        # now rather than wait for the rest of a body nobody will read
+        # answered before the request's body was all in (a refused token, a body over the limit): the
+        # client gets a moment to read the answer (closing at once would reset a client still sending),
+        # then the connection is closed rather than kept for the rest of a body nobody will read
         if self.conn.their_state is h11.SEND_BODY and not self.transport.is_closing():
             self._cancel_body_timer()
+            self.loop.call_later(EARLY_ANSWER_CLOSE_S, self._close_unless_done)
+
+    def _close_unless_done(self) -> None:
+        if not self.transport.is_closing() and self.conn.their_state is h11.SEND_BODY:
             self.transport.close()
 
     # ------------------------------------------------------------------ request-body time-out

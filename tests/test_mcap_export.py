@@ -511,3 +511,39 @@ def test_a_record_that_cannot_be_encoded_is_left_out_whole_and_counted():
     meta = {m.name: m.metadata for m in make_reader(io.BytesIO(buf.getvalue())).iter_metadata()}
     assert meta["abhsmc.summary"] == {"telemetry": "49", "skipped": "1"}
     assert meta["abhsmc"]["robot_id"] == "r1" and meta["abhsmc"]["records"] == "cdr"
+
+
+def test_scans_are_stored_at_their_rate_and_exported_as_laser_scans(tmp_path):
+    """Scans offered 20 times a second are stored at ``ABHSMC_SCAN_STORE_HZ`` (2 by default) and come back
+    in the export as ``sensor_msgs/msg/LaserScan`` on ``/scan``, read by rosbags with the Jazzy type store."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from protocol.messages import LaserScan
+
+    s = Service(tmp_path)
+    try:
+        samples = [sample(i) for i in range(100)]  # T0 .. T0 + 1.98 s
+        r = s.http.post("/api/robots/r1/telemetry", json=samples, headers={"Authorization": f"Bearer {INGEST}"})
+        assert r.status_code == 200, r.text
+        ingest = s.app.state.ingest
+        for k in range(40):  # 20 Hz for 2 s
+            scan = LaserScan(angle_min=-1.0, angle_max=1.0, angle_increment=0.5, range_min=0.1, range_max=8.0,
+                             ranges=[1.0 + k, 2.0, None, 3.0, 4.0], frame_id="base_scan")
+            ingest.record_latest("r1", "scan", scan, "zenoh", T0 + 0.05 * k)
+        assert s.app.state.writer.flush(10)
+        r = _get(s)
+        assert r.status_code == 200, r.text
+        _, topics, _ = read_mcap(r.content)
+        stamps = [t for t, *_ in topics["/scan"]]
+        assert stamps == [round((T0 + 0.5 * j) * 1e9) for j in range(4)]  # 2 per second, within the span
+        assert topics["/scan"][0][1].name == "sensor_msgs/msg/LaserScan"
+        (tmp_path / "r1.mcap").write_bytes(r.content)
+        with AnyReader([tmp_path / "r1.mcap"], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            conns = [c for c in reader.connections if c.topic == "/scan"]
+            msgs = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=conns)]
+        assert [m.ranges[0] for m in msgs] == [1.0, 11.0, 21.0, 31.0]  # the scans of k = 0, 10, 20, 30
+        assert msgs[0].header.frame_id == "base_scan"
+        assert not math.isfinite(msgs[0].ranges[2])  # a ray without a return
+    finally:
+        s.stop()

@@ -71,6 +71,7 @@ class Ingest:
         self.invalid_messages = 0
         self._invalid_noted: dict[tuple[str, str], float] = {}
         self._key_cache: dict[str, tuple[str, str]] = {}
+        self._scan_stored: dict[str, float] = {}  # robot id -> receive time of its last stored scan
 
     # ------------------------------------------------------------------ zenoh messages
     def _parse_key(self, key_expr: str) -> tuple[str, str] | None:
@@ -159,8 +160,10 @@ class Ingest:
         self.registry.seen(robot_id, source, kind, now)
         prev = self.hub.get_latest(robot_id, topic)
         self.hub.set_latest(robot_id, topic, m)
-        if topic != "scan":  # scans are kept in memory only (they are replaced 10 times a second)
+        if topic != "scan":
             self.writer.put_latest(robot_id, topic, now, m.to_json(), source, kind)
+        elif self._scan_due(robot_id, now):  # scans come 5-10 times a second: a few of them are stored
+            self.writer.put_scan(robot_id, now, m.to_json())
         if isinstance(m, Path):
             self.hub.publish(PlanUpdate(robot_id=robot_id, kind=topic.split("/")[1], path=m), key=topic)
         elif isinstance(m, LaserScan):
@@ -180,6 +183,19 @@ class Ingest:
                 self.events.add(robot_id, "nav_state", {"from": prev.nav_state, "to": m.nav_state},
                                 m.t_robot_s, "service")
             self.maps.notice(robot_id, m.map_revision, source)
+
+    def _scan_due(self, robot_id: str, now: float) -> bool:
+        """True if a scan of ``robot_id`` received at ``now`` is to be stored (``scan_store_hz``)."""
+        hz = self.settings.scan_store_hz
+        if hz <= 0:
+            return False
+        last = self._scan_stored.get(robot_id)
+        if last is not None and now - last < 1.0 / hz:
+            return False
+        if len(self._scan_stored) >= 100_000:
+            self._scan_stored.clear()
+        self._scan_stored[robot_id] = now
+        return True
 
     def _invalid(self, robot_id: str, topic: str, exc: ValidationError, now: float) -> None:
         self.invalid_messages += 1

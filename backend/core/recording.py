@@ -9,7 +9,8 @@ What the storage keeps (:mod:`backend.core.storage`) and what a recording gets o
 * map, plans (global, local), status, gains: the storage keeps only the newest message of each, so a
   recording carries that one message if it was received before the end of the span, logged at its
   receive time or at the start of the span, whichever is later;
-* scans are kept in memory only (never stored), so a stored recording has none.
+* scans: those stored (``ABHSMC_SCAN_STORE_HZ``, a few per second) in the span, at their receive
+  times, paged the same way, merged in time order with the newest messages above.
 
 The pages come from the storage's repository methods (:meth:`Storage.telemetry_span`,
 :meth:`Storage.telemetry_rows_after`, :meth:`Storage.events_after`, :meth:`Storage.get_latest`).
@@ -79,9 +80,30 @@ class StoredRecording:
                 return
             last_t, last_id = rows[-1][1], rows[-1][0]
 
-    def messages(self) -> list[tuple[float, str, Message]]:
+    def messages(self) -> Iterator[tuple[float, str, Message]]:
         """The newest map, plans, status and gains received before :attr:`last_s`, each at
-        ``max(receive time, first_s)``, in time order."""
+        ``max(receive time, first_s)``, and the stored scans of the span, in time order."""
+        import heapq
+
+        return heapq.merge(self._latest_messages(), self._scans(), key=lambda x: x[0])
+
+    def _scans(self) -> Iterator[tuple[float, str, Message]]:
+        from protocol.messages import LaserScan
+
+        after = (float("-inf"), -1)
+        while True:
+            rows = self.storage.scans_after(self.robot_id, self.first_s, self.last_s, after, PAGE_ROWS)
+            for _sid, t_s, payload in rows:
+                try:
+                    m = LaserScan.model_validate_json(payload)
+                except ValueError:  # a row edited by hand: leave it out rather than fail the export
+                    continue
+                yield float(t_s), "scan", m
+            if len(rows) < PAGE_ROWS:
+                return
+            after = (rows[-1][1], rows[-1][0])
+
+    def _latest_messages(self) -> list[tuple[float, str, Message]]:
         out = []
         for i, topic in enumerate(LATEST_IN_RECORDING):
             row = self.storage.get_latest(self.robot_id, topic)

@@ -99,6 +99,8 @@ variable                        default                    meaning
                                                            get 503 with ``Retry-After``
 ``ABHSMC_HEAVY_READ_BYTES``     ``268435456``              their estimated memory together [bytes]
 ``ABHSMC_MAX_ROBOTS_PER_TOKEN`` ``64``                     robot ids the ingest token may create; more: 409
+``ABHSMC_SCAN_STORE_HZ``        ``2``                      laser scans stored per robot [1/s] (recordings
+                                                           get them as ``/scan``); 0 = none
 ``ABHSMC_WRITER_QUEUE_BYTES``   ``33554432``               zenoh samples waiting for a commit [bytes]; past
                                                            it they are dropped and counted in ``/api/stats``
 ``ABHSMC_WRITER_QUEUE_DELAY_S`` ``0.5``                    and while the queued ones waited longer than this
@@ -225,6 +227,9 @@ class Settings(BaseSettings):
     ws_snapshot_s: float = Field(30.0, ge=0.0, le=3600.0, description="telemetry seconds in a snapshot")
     ws_ring_s: float = Field(60.0, ge=0.0, le=3600.0, description="recent telemetry kept in memory per robot [s]")
 
+    scan_store_hz: float = Field(2.0, ge=0.0, le=50.0,
+                                 description="scans stored per robot [1/s] (for recordings; kept for "
+                                 "retention_days like telemetry), 0 = none")
     writer_max_batch: int = Field(5000, ge=1, description="largest zenoh telemetry batch per commit")
     writer_queue_bytes: int = Field(32 * 1024 * 1024, ge=1024 * 1024, le=1024 ** 3,
                                     description="memory the queue of zenoh samples waiting for a commit may "

@@ -125,6 +125,10 @@ class BatchWriter:
                    kind: str | None = None) -> bool:
         return self._offer("l", (robot_id, topic, t_s, text, source, kind), ITEM_BYTES + len(text))
 
+    def put_scan(self, robot_id: str, t_s: float, text: str) -> bool:
+        """Queue one scan (LaserScan JSON) for the scans table; False if dropped (queue full)."""
+        return self._offer("s", (robot_id, t_s, text), ITEM_BYTES + len(text))
+
     def put_event(self, robot_id: str, t_wall_s: float, t_robot_s: float | None, kind: str,
                   detail: dict[str, Any], source: str = "robot") -> bool:
         return self._offer("e", (robot_id, t_wall_s, t_robot_s, kind, detail, source),
@@ -194,11 +198,14 @@ class BatchWriter:
                     batch.touch(robot_id, kind, source, time.time())
                 elif tag == "e":
                     batch.events.append(payload)
+                elif tag == "s":
+                    batch.scans.append(payload)
                 elif tag == "b":
                     b, fut = payload
                     batch.telemetry.extend(b.telemetry)
                     batch.latest.extend(b.latest)
                     batch.events.extend(b.events)
+                    batch.scans.extend(b.scans)
                     for r in b.robots.values():
                         batch.touch(r.robot_id, r.kind, r.source, r.t_s)
                     n += len(b.telemetry)

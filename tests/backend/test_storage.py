@@ -68,6 +68,7 @@ def test_events_latest_and_prune(storage):
     b.events += [("r1", 100.0 + i, float(i), "goal" if i % 2 else "nav_state", {"i": i}, "robot") for i in range(6)]
     b.latest.append(("r1", "status", 100.0, '{"nav_state":"idle"}'))
     b.latest.append(("r1", "status", 101.0, '{"nav_state":"following"}'))
+    b.scans += [("r1", 100.0 + i, f'{{"i":{i}}}') for i in range(4)]
     storage.write_batch(b)
     ev = storage.events("r1", None, None, 3)
     assert [e["detail"]["i"] for e in ev] == [3, 4, 5]  # newest 3, oldest first
@@ -75,8 +76,11 @@ def test_events_latest_and_prune(storage):
     assert storage.get_latest("r1", "status") == (101.0, '{"nav_state":"following"}')
     assert storage.get_latest("r1", "map") is None
     storage.insert_telemetry("r1", [{"t_robot_s": 0.0, "t_wall_s": 50.0}, {"t_robot_s": 1.0, "t_wall_s": 150.0}], "http")
-    assert storage.prune(102.5) == {"telemetry": 1, "events": 3}
+    page = storage.scans_after("r1", 100.5, 200.0, (100.5, -1), 2)
+    assert [(t, p) for _i, t, p in page] == [(101.0, '{"i":1}'), (102.0, '{"i":2}')]
+    assert storage.prune(102.5) == {"telemetry": 1, "events": 3, "scans": 3}
     assert storage.count_telemetry("r1") == 1
+    assert [t for _i, t, _p in storage.scans_after("r1", 0.0, 1e9, (0.0, -1), 10)] == [103.0]
 
 
 def test_transaction_rolls_back_and_replaces_json_subtrees(storage):

@@ -41,6 +41,7 @@ class WriteBatch:
     latest: list[tuple[str, str, float, str]] = field(default_factory=list)
     events: list[tuple[str, float, float | None, str, dict[str, Any], str]] = field(default_factory=list)
     robots: dict[str, RobotSeen] = field(default_factory=dict)
+    scans: list[tuple[str, float, str]] = field(default_factory=list)
 
     def touch(self, robot_id: str, kind: str | None, source: str, t_s: float) -> None:
         prev = self.robots.get(robot_id)
@@ -53,7 +54,7 @@ class WriteBatch:
                 prev.kind = kind
 
     def __len__(self) -> int:
-        return len(self.telemetry) + len(self.latest) + len(self.events) + len(self.robots)
+        return len(self.telemetry) + len(self.latest) + len(self.events) + len(self.robots) + len(self.scans)
 
 
 @dataclass(frozen=True, order=True)
@@ -136,6 +137,9 @@ class Storage(Protocol):
         self, robot_id: str, start_s: float | None, end_s: float | None, limit: int, kind: str | None = None
     ) -> list[dict[str, Any]]: ...
     def get_latest(self, robot_id: str, topic: str) -> tuple[float, str] | None: ...
+
+    def scans_after(self, robot_id: str, first_s: float, last_s: float, after: tuple[float, int],
+                    limit: int) -> list[tuple[int, float, str]]: ...
     def prune(self, before_s: float) -> dict[str, int]: ...
     def transaction(self) -> contextlib.AbstractContextManager[Transaction]: ...
     def telemetry_span(

@@ -61,6 +61,13 @@ CREATE TABLE IF NOT EXISTS latest (
     PRIMARY KEY (robot_id, topic)
 );
 CREATE TABLE IF NOT EXISTS firebase_nodes (path TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS scans (
+    id INTEGER PRIMARY KEY,
+    robot_id TEXT NOT NULL,
+    t_s REAL NOT NULL,
+    payload TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS scans_robot_time ON scans (robot_id, t_s);
 """
 
 #: run after the migration (an older file gets its run_id column first)
@@ -156,6 +163,8 @@ class _SqliteTransaction:
             c.executemany(_INSERT_TELEMETRY, telemetry_rows(batch.telemetry))
         if batch.latest:
             c.executemany(_UPSERT_LATEST, batch.latest)
+        if batch.scans:
+            c.executemany("INSERT INTO scans (robot_id, t_s, payload) VALUES (?, ?, ?)", batch.scans)
         if batch.events:
             c.executemany(
                 _INSERT_EVENT,
@@ -376,11 +385,12 @@ class SqliteStorage:
         return len(b.telemetry)
 
     def prune(self, before_s: float) -> dict[str, int]:
-        """Delete telemetry and events with ``t_wall_s < before_s``."""
+        """Delete telemetry and events with ``t_wall_s < before_s``, and scans received before it."""
         with self.transaction() as tx:
             n_t = tx._execute("DELETE FROM telemetry WHERE t_wall_s < ?", (before_s,))
             n_e = tx._execute("DELETE FROM events WHERE t_wall_s < ?", (before_s,))
-        return {"telemetry": n_t, "events": n_e}
+            n_s = tx._execute("DELETE FROM scans WHERE t_s < ?", (before_s,))
+        return {"telemetry": n_t, "events": n_e, "scans": n_s}
 
     # ------------------------------------------------------------------ reads
     def list_robots(self) -> list[dict[str, Any]]:
@@ -562,6 +572,15 @@ class SqliteStorage:
         sql = ("SELECT id, t_wall_s, t_robot_s, kind, detail, source FROM events WHERE robot_id = ? AND "
                "t_wall_s >= ? AND t_wall_s <= ? AND (t_wall_s > ? OR (t_wall_s = ? AND id > ?)) "
                "ORDER BY t_wall_s, id LIMIT ?")
+        last_t, last_id = after
+        return self.query(sql, (robot_id, first_s, last_s, last_t, last_t, last_id, int(limit)))
+
+    def scans_after(self, robot_id: str, first_s: float, last_s: float, after: tuple[float, int],
+                    limit: int) -> list[tuple[int, float, str]]:
+        """One page of the robot's stored scans in ``[first_s, last_s]`` ordered by ``(t_s, id)``, after
+        ``after`` = ``(t_s, id)``: rows ``(id, t_s, LaserScan JSON)``, at most ``limit``."""
+        sql = ("SELECT id, t_s, payload FROM scans WHERE robot_id = ? AND t_s >= ? AND t_s <= ? AND "
+               "(t_s > ? OR (t_s = ? AND id > ?)) ORDER BY t_s, id LIMIT ?")
         last_t, last_id = after
         return self.query(sql, (robot_id, first_s, last_s, last_t, last_t, last_id, int(limit)))
 
