@@ -17,7 +17,7 @@ from typing import Any
 
 from pydantic import TypeAdapter, ValidationError
 
-from backend.core.errors import BatchTooLarge, NotFound, RateLimited, SourceConflict
+from backend.core.errors import BatchTooLarge, NotFound, RateLimited, SourceConflict, TooManyRobots
 from backend.core.events import EventLog
 from backend.core.hub import Hub
 from backend.core.maps import MapCache
@@ -71,6 +71,7 @@ class Ingest:
         self.invalid_messages = 0
         self._invalid_noted: dict[tuple[str, str], float] = {}
         self._key_cache: dict[str, tuple[str, str]] = {}
+        self._scan_stored: dict[str, float] = {}  # robot id -> receive time of its last stored scan
 
     # ------------------------------------------------------------------ zenoh messages
     def _parse_key(self, key_expr: str) -> tuple[str, str] | None:
@@ -159,8 +160,10 @@ class Ingest:
         self.registry.seen(robot_id, source, kind, now)
         prev = self.hub.get_latest(robot_id, topic)
         self.hub.set_latest(robot_id, topic, m)
-        if topic != "scan":  # scans are kept in memory only (they are replaced 10 times a second)
+        if topic != "scan":
             self.writer.put_latest(robot_id, topic, now, m.to_json(), source, kind)
+        elif self._scan_due(robot_id, now):  # scans come 5-10 times a second: a few of them are stored
+            self.writer.put_scan(robot_id, now, m.to_json())
         if isinstance(m, Path):
             self.hub.publish(PlanUpdate(robot_id=robot_id, kind=topic.split("/")[1], path=m), key=topic)
         elif isinstance(m, LaserScan):
@@ -180,6 +183,19 @@ class Ingest:
                 self.events.add(robot_id, "nav_state", {"from": prev.nav_state, "to": m.nav_state},
                                 m.t_robot_s, "service")
             self.maps.notice(robot_id, m.map_revision, source)
+
+    def _scan_due(self, robot_id: str, now: float) -> bool:
+        """True if a scan of ``robot_id`` received at ``now`` is to be stored (``scan_store_hz``)."""
+        hz = self.settings.scan_store_hz
+        if hz <= 0:
+            return False
+        last = self._scan_stored.get(robot_id)
+        if last is not None and now - last < 1.0 / hz:
+            return False
+        if len(self._scan_stored) >= 100_000:
+            self._scan_stored.clear()
+        self._scan_stored[robot_id] = now
+        return True
 
     def _invalid(self, robot_id: str, topic: str, exc: ValidationError, now: float) -> None:
         self.invalid_messages += 1
@@ -208,6 +224,7 @@ class Ingest:
             store nothing); ``limit`` says which.
         """
         st = self.settings
+        self.check_new_robot(robot_id)
         for limit, rate, burst, env in (("robot", st.ingest_rate_hz, st.ingest_burst, "ABHSMC_INGEST_BURST"),
                                         ("token", st.ingest_token_rate_hz, st.ingest_token_burst,
                                          "ABHSMC_INGEST_TOKEN_BURST")):
@@ -234,6 +251,27 @@ class Ingest:
                 f"{st.ingest_token_rate_hz:g} samples/s (burst {st.ingest_token_burst}); retry after {wait:.2f} s",
                 retry_after_s=wait, limit="token",
             )
+
+    #: sources whose robots an ingest token creates
+    TOKEN_SOURCES = ("http", "firebase")
+    #: a robot counts against ``max_robots_per_token`` while heard from within this [s]
+    ROBOT_ACTIVE_S = 3600.0
+
+    def check_new_robot(self, robot_id: str) -> None:
+        """Refuse a robot id never seen before once the ingest token has created ``max_robots_per_token``
+        robots that were heard from within :data:`ROBOT_ACTIVE_S` (:class:`TooManyRobots`, 409): one token
+        cannot fill the service with robots (each one a registry row, a telemetry ring, rate-limit
+        buckets). Robots already known are always admitted."""
+        if self.registry.known(robot_id):
+            return
+        cap = self.settings.max_robots_per_token
+        have = self.registry.count(self.TOKEN_SOURCES, time.time() - self.ROBOT_ACTIVE_S)
+        if have >= cap:
+            raise TooManyRobots(
+                f"robot {robot_id!r} is new, and {have} robots created with the ingest token sent within the "
+                f"last {self.ROBOT_ACTIVE_S:g} s, the limit is {cap} (ABHSMC_MAX_ROBOTS_PER_TOKEN); send under "
+                "a robot id already in use, or raise the limit; nothing of this request was stored",
+                max_robots=cap)
 
     #: transports whose robots own their stream while online: no other client may write into it
     LIVE_SOURCES = ("zenoh", "ros2")
