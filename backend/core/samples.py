@@ -10,7 +10,6 @@ parse it, validate every sample strictly, all or nothing.
 
 from __future__ import annotations
 
-import json
 import math
 import re
 import time
@@ -19,6 +18,7 @@ from typing import Any
 from pydantic import ValidationError
 from starlette.requests import Request
 
+from backend.core import strictjson
 from common.hints import closest
 from protocol.keys import ROBOT_ID_PATTERN
 from protocol.messages import TELEMETRY_ALIASES, TELEMETRY_FIELDS, Telemetry
@@ -29,12 +29,10 @@ MAX_BODY_BYTES = 1024 * 1024
 MAX_JSON_DEPTH = 32
 """Deepest accepted nesting of JSON arrays/objects in a body (a telemetry batch needs 2); deeper gets 422."""
 
-MAX_INT_DIGITS = 100
+MAX_INT_DIGITS = strictjson.MAX_INT_DIGITS
 """Longest accepted JSON integer literal [digits]; every integer field fits in 20, longer ones get 422."""
 
-# a string literal, also an unterminated one (to the end); possessive, so linear on any input
-_JSON_STRING = re.compile(r'"(?:[^"\\]++|\\.)*+"?', re.DOTALL)
-_NOT_BRACKET = re.compile(r"[^\[\]{}]+")
+json_depth = strictjson.json_depth
 
 _KNOWN_NAMES = sorted(set(TELEMETRY_FIELDS) | set(TELEMETRY_ALIASES))
 
@@ -66,46 +64,12 @@ def json_constant(name: str) -> float:
     return {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}[name]
 
 
-class _TooManyDigits(ValueError):
-    pass
-
-
-def _parse_int(literal: str) -> int:
-    if len(literal.lstrip("-")) > MAX_INT_DIGITS:
-        raise _TooManyDigits(literal)
-    return int(literal)
-
-
-def json_depth(text: str, stop: int | None = None) -> int:
-    """The deepest nesting of arrays/objects in ``text`` (brackets inside strings do not count).
-
-    Linear in the length of ``text``; with ``stop`` it returns as soon as the depth exceeds ``stop``.
-    """
-    if text.count("[") + text.count("{") <= 1:
-        return 1 if text.count("[") + text.count("{") else 0
-    brackets = _NOT_BRACKET.sub("", _JSON_STRING.sub("", text))
-    depth = deepest = 0
-    for c in brackets:
-        if c in "[{":
-            depth += 1
-            if depth > deepest:
-                deepest = depth
-                if stop is not None and deepest > stop:
-                    return deepest
-        else:
-            depth -= 1
-    return deepest
-
-
-def _json_error(msg: str, type_: str = "json_invalid") -> SampleValidationError:
-    return SampleValidationError([{"loc": ["body"], "msg": msg, "type": type_}])
-
-
 def parse_body_json(body: bytes, max_depth: int = MAX_JSON_DEPTH) -> Any:
     """Parse a raw body as JSON; raises :class:`SampleValidationError` when it is not JSON.
 
     Nesting deeper than ``max_depth`` and integer literals longer than :data:`MAX_INT_DIGITS` digits are
-    refused before they cost deep recursion or quadratic integer conversion.
+    refused before they cost deep recursion or quadratic integer conversion; so are duplicate keys and
+    strings holding a lone surrogate (:mod:`backend.core.strictjson`).
     """
     try:
         text = body.decode("utf-8")
@@ -118,19 +82,13 @@ def parse_body_json(body: bytes, max_depth: int = MAX_JSON_DEPTH) -> Any:
             [{"loc": ["body"], "msg": "empty body; send a JSON object (one sample) or an array of samples",
               "type": "missing"}]
         )
-    if json_depth(text, stop=max_depth) > max_depth:
-        raise _json_error(f"JSON nested more than {max_depth} levels deep; at most {max_depth} levels are accepted "
-                          "(a sample is a flat object, a batch an array of them)", "json_too_deep")
     try:
-        return json.loads(text, parse_constant=json_constant, parse_int=_parse_int)
-    except json.JSONDecodeError as exc:
-        raise _json_error(f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
-    except _TooManyDigits as exc:
-        raise _json_error(f"integer literal of {len(str(exc).lstrip('-'))} digits; at most {MAX_INT_DIGITS} "
-                          "are accepted (integer fields are 64-bit)", "int_too_long") from None
-    except RecursionError:
-        raise _json_error(f"JSON nested too deeply; at most {max_depth} levels are accepted",
-                          "json_too_deep") from None
+        return strictjson.loads(text, max_depth, parse_constant=json_constant)
+    except strictjson.JsonRefused as exc:
+        msg = exc.message
+        if exc.kind == "json_too_deep":
+            msg += " (a sample is a flat object, a batch an array of them)"
+        raise SampleValidationError([{"loc": ["body", *exc.loc], "msg": msg, "type": exc.kind}]) from None
 
 
 def _field_label(client_key: str) -> str:
@@ -185,7 +143,9 @@ def _sample_errors(robot_id: str, raw: Any, loc0: list, now_s: float) -> tuple[T
 def _jsonable(value: Any) -> bool:
     if isinstance(value, float):
         return math.isfinite(value)
-    return isinstance(value, str | int | bool) or value is None
+    if isinstance(value, str):
+        return not strictjson.has_surrogate(value)
+    return isinstance(value, int | bool) or value is None
 
 
 def validate_robot_id(robot_id: str) -> None:

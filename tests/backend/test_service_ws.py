@@ -286,7 +286,8 @@ def test_bad_client_messages_get_their_refusal_and_the_socket_stays_usable(live,
         ("x" * 70_000, "message too large: 70000 characters, the limit is 65536; send shorter messages "
                        "(e.g. fewer robot ids per subscribe)"),
         ("{", 'invalid JSON at line 1 column 2: send one JSON object per text frame, e.g. {"type": "ping"}'),
-        ("[" * 20_000 + "]" * 20_000, 'invalid JSON: send one JSON object per text frame, e.g. {"type": "ping"}'),
+        ("[" * 20_000 + "]" * 20_000, 'JSON nested more than 32 levels deep; at most 32 levels are accepted: send '
+                                      'one JSON object per text frame, e.g. {"type": "ping"}'),
         ("[1]", 'messages must be JSON objects with a "type", got [1]; ' + hint),
         ("{}", 'a message needs a "type": ' + hint),
         ('{"type": "goal", "x_m": 1}', 'unknown message type "goal"; ' + hint),

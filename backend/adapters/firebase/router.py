@@ -51,6 +51,7 @@ from backend.adapters.firebase.service import (
     etag,
     sse_event,
 )
+from backend.core import strictjson
 from backend.core.errors import RateLimited
 from backend.core.hosts import refused_origin
 from backend.core.samples import body_limit, json_constant, read_limited_body
@@ -166,7 +167,7 @@ async def _handle(request: Request, path: str) -> Response:
             return raw
         lenient = keys[:1] == ("robots",) or len(keys) == 0
         try:
-            body = _parse(raw, lenient)
+            body = _parse(raw, lenient, keys, request.app.state.settings.max_json_depth)
         except T.FirebaseError as exc:
             return _error(exc.status, exc.message)
     try:
@@ -190,22 +191,27 @@ async def _handle(request: Request, path: str) -> Response:
     return _render(result, request, headers=headers)
 
 
-def _parse(raw: bytes, lenient: bool) -> Any:
-    if not lenient:
-        return T.parse_json(raw)
-    # under robots/ NaN/Infinity are parsed so the telemetry validation can name the field (422)
-    import json
-
+def _parse(raw: bytes, lenient: bool, keys: T.Path, max_depth: int) -> Any:
+    """The body as JSON, under the same limits as the REST ingest (:mod:`backend.core.strictjson`):
+    nesting deeper than ``max_depth`` and integers over 100 digits are 422 before parsing; duplicate keys
+    and lone surrogates are Firebase's 400 "Invalid data", naming where."""
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise T.InvalidData("Invalid data; the body is not UTF-8 encoded text") from exc
     if not text.strip():
         raise T.InvalidData("No data supplied.")
+    # under robots/ NaN/Infinity are parsed so the telemetry validation can name the field (422)
     try:
-        return json.loads(text, parse_constant=json_constant)
-    except json.JSONDecodeError as exc:
-        raise T.InvalidData(f"Invalid data; couldn't parse JSON object, array, or value ({exc.msg}).") from exc
+        return strictjson.loads(text, max_depth, parse_constant=json_constant if lenient else None)
+    except strictjson.JsonRefused as exc:
+        status = 422 if exc.kind in ("json_too_deep", "int_too_long") else 400
+        where = f" at {T.path_str((*keys, *(strictjson.scrub(str(p)) for p in exc.loc)))}" if exc.loc else ""
+        if exc.kind == "json_invalid" and not lenient and exc.message.startswith("invalid JSON"):
+            message = f"Invalid data; couldn't parse JSON object, array, or value ({exc.message[14:]})."
+        else:
+            message = f"Invalid data{where}; {exc.message}"
+        raise T.InvalidData(message, status=status) from None
 
 
 #: a large event (a snapshot of a big node) is written in slices of this size [bytes], so a client that

@@ -127,7 +127,7 @@ def etag(value: Any) -> str:
 
     if value is None:
         return "null_etag"
-    canon = json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode()
+    canon = json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode("utf-8", "replace")
     return base64.urlsafe_b64encode(hashlib.sha1(canon).digest()).decode()
 
 

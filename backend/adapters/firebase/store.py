@@ -28,6 +28,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from backend.adapters.firebase import tree as T
+from backend.core import strictjson
 
 log = logging.getLogger("abhsmc.firebase")
 
@@ -49,6 +50,28 @@ def _leaves_of_rows(rows: Iterable[tuple[str, str]]) -> Iterable[tuple[T.Path, T
             log.warning("firebase_nodes row %r holds %r, not a leaf; it reads as null", p, v)
             continue
         yield (tuple(p.split("/")[1:]) if p else ()), value
+
+
+def scrub_rows(rows: Iterable[tuple[str, str]]) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    """The rows with every string leaf that holds a lone surrogate repaired, and the repaired rows alone.
+
+    Such a string (``"\\ud800"``) is no Unicode text: it cannot be served as UTF-8, so every read of its
+    node and its ancestors would fail. Writes refuse it now (:mod:`backend.core.strictjson`); a tree stored
+    before that is repaired at start-up, each lone surrogate replaced by U+FFFD (the replacement character).
+    """
+    out: list[tuple[str, str]] = []
+    fixed: list[tuple[str, str]] = []
+    for p, v in rows:
+        if "\\u" in v:
+            try:
+                value = json.loads(v)
+            except (TypeError, ValueError):
+                value = None
+            if isinstance(value, str) and strictjson.has_surrogate(value):
+                v = json.dumps(strictjson.scrub(value), separators=(",", ":"))
+                fixed.append((p, v))
+        out.append((p, v))
+    return out, fixed
 
 
 def tree_from_rows(rows: Iterable[tuple[str, str]]) -> T.Node | None:

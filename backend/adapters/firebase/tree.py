@@ -50,6 +50,7 @@ MAX_KEY_BYTES = 768
 _FORBIDDEN_KEY_CHARS = frozenset(".$#[]/") | frozenset(chr(c) for c in range(0x20)) | {"\x7f"}
 _ARRAY_INDEX_RE = re.compile(r"^(0|[1-9][0-9]*)\Z")
 _INT_KEY_RE = re.compile(r"^-?(0|[1-9][0-9]*)\Z")
+_LONE_SURROGATE = re.compile("[\ud800-\udfff]")
 _INT32_MAX = 2**31 - 1
 _INT32_MIN = -(2**31)
 
@@ -425,13 +426,21 @@ def finite_only(value: Any) -> Any:
     return value
 
 
+def _utf8(text: str) -> bytes:
+    # a lone surrogate (never written now, but the last line of defence for any read) reads as U+FFFD
+    try:
+        return text.encode("utf-8")
+    except UnicodeEncodeError:
+        return _LONE_SURROGATE.sub("\ufffd", text).encode("utf-8")
+
+
 def dumps_compact(value: Any) -> bytes:
     """Compact JSON as Firebase writes it (``{"name":"-N..."}``); non-finite numbers read as ``null``."""
     try:
         text = json.dumps(value, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
     except ValueError:
         text = json.dumps(finite_only(value), separators=(",", ":"), ensure_ascii=False, allow_nan=False)
-    return text.encode("utf-8")
+    return _utf8(text)
 
 
 def dumps_pretty(value: Any) -> bytes:
@@ -441,7 +450,7 @@ def dumps_pretty(value: Any) -> bytes:
     except ValueError:
         text = json.dumps(finite_only(value), indent=2, separators=(",", " : "), ensure_ascii=False,
                           allow_nan=False)
-    return text.encode("utf-8")
+    return _utf8(text)
 
 
 def error_body(message: str) -> bytes:

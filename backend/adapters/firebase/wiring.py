@@ -9,6 +9,7 @@ from :class:`~backend.core.settings.Settings`, over the application's storage
 from __future__ import annotations
 
 import hmac
+import logging
 import time
 from typing import Any
 
@@ -22,6 +23,8 @@ from backend.core.ingest import Ingest
 from backend.core.settings import Settings
 from backend.core.storage import Storage, WriteBatch
 
+log = logging.getLogger("abhsmc.firebase")
+
 
 class StorageCommitBackend:
     """Adapter over the service's :class:`backend.core.storage.SqliteStorage` (same database file).
@@ -34,7 +37,16 @@ class StorageCommitBackend:
         self.storage = storage
 
     def load_tree(self) -> T.Node | None:
-        return S.tree_from_rows(self.storage.tree_leaves())
+        """The stored tree; string leaves holding a lone surrogate are repaired in the file first
+        (:func:`backend.adapters.firebase.store.scrub_rows`)."""
+        rows, fixed = S.scrub_rows(self.storage.tree_leaves())
+        if fixed:
+            with self.storage.transaction() as tx:
+                for path, value in fixed:
+                    tx.replace_subtree(path, [(path, value)])
+            log.warning("firebase tree: %d string(s) held a lone UTF-16 surrogate and could not be served; each "
+                        "one is replaced by U+FFFD: %s", len(fixed), ", ".join(p or "/" for p, _ in fixed[:10]))
+        return S.tree_from_rows(rows)
 
     def commit(self, updates: list[T.Update], samples: list[tuple[str, Any]]) -> None:
         now = time.time()

@@ -5,12 +5,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import functools
-import json
 import time
 
 from fastapi import APIRouter, WebSocket
 from starlette.concurrency import run_in_threadpool
 
+from backend.core import strictjson
 from backend.core.auth import token_in_url, websocket_needs_token, websocket_token_ok
 from backend.core.deps import HubDep, LatestDep, RegistryDep, SettingsDep
 from backend.core.errors import NotFound
@@ -18,6 +18,7 @@ from backend.core.hosts import close_if_foreign_origin
 from backend.core.hub import Client
 from backend.core.latest import LatestState
 from backend.core.registry import RobotRegistry
+from backend.core.samples import json_constant
 from backend.core.settings import Settings
 from protocol.live import (
     AuthRequest,
@@ -38,6 +39,8 @@ router = APIRouter(tags=["websocket"])
 
 #: the longest text frame a client may send [characters]; longer ones are refused with an error
 MAX_CLIENT_MESSAGE = 64 * 1024
+#: deepest nesting of arrays/objects accepted in a client message (a subscribe needs 2)
+MAX_MESSAGE_DEPTH = 32
 #: how long a socket that must authenticate may take to send its auth message
 AUTH_TIMEOUT_S = 10.0
 #: close code for a refused or missing token (the websocket counterpart of HTTP 401)
@@ -63,8 +66,8 @@ async def _authenticate(ws: WebSocket) -> str | None:
     text = event.get("text")
     msg = None
     if isinstance(text, str) and len(text) <= MAX_CLIENT_MESSAGE:
-        with contextlib.suppress(ValueError, RecursionError):
-            msg = json.loads(text)
+        with contextlib.suppress(strictjson.JsonRefused):
+            msg = strictjson.loads(text, MAX_MESSAGE_DEPTH, parse_constant=json_constant)
     try:
         request = parse_client_message(msg)
     except ClientMessageError as exc:
@@ -77,7 +80,8 @@ async def _authenticate(ws: WebSocket) -> str | None:
 
 
 def _error(client: Client, message: str) -> None:
-    client.offer_control(dumps(Error(message=message)))
+    # scrubbed: a message may quote the client's text, and a lone surrogate cannot be sent as UTF-8
+    client.offer_control(dumps(Error(message=strictjson.scrub(message))))
 
 
 async def _subscribe(settings: Settings, registry: RobotRegistry, latest: LatestState, client: Client,
@@ -177,11 +181,11 @@ async def _serve(ws: WebSocket, settings: Settings, hub, registry: RobotRegistry
                                "send shorter messages (e.g. fewer robot ids per subscribe)")
                 continue
             try:
-                msg = json.loads(text)
-            except (ValueError, RecursionError) as exc:  # RecursionError: nested too deeply to parse
-                where = f" at line {exc.lineno} column {exc.colno}" if isinstance(exc, json.JSONDecodeError) else ""
-                _error(client, f"invalid JSON{where}: send one JSON object per text frame, e.g. "
-                               "{\"type\": \"ping\"}")
+                msg = strictjson.loads(text, MAX_MESSAGE_DEPTH, parse_constant=json_constant)
+            except strictjson.JsonRefused as exc:  # also nesting, long integers, duplicate keys, lone surrogates
+                what = (f"invalid JSON at line {exc.position[0]} column {exc.position[1]}" if exc.position
+                        else exc.message)
+                _error(client, f"{what}: send one JSON object per text frame, e.g. {{\"type\": \"ping\"}}")
                 continue
             try:
                 request = parse_client_message(msg)
