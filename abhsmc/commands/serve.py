@@ -19,6 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--config", default=None,
                         help="YAML file of settings (names as in backend/core/settings.py, e.g. zenoh_mode: client)")
+    parser.add_argument("--integrity-check", default=None, choices=["quick", "full", "off"],
+                        help="check of the database at start-up (default quick; full also checks every index, "
+                             "slower; env ABHSMC_INTEGRITY_CHECK)")
     parser.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
 
 
@@ -73,7 +76,8 @@ def build_settings(args: argparse.Namespace):
     file_values = load_config_file(args.config) if args.config else {}
     # the environment wins over the file: drop file values the environment sets
     file_values = {k: v for k, v in file_values.items() if f"ABHSMC_{k.upper()}" not in os.environ}
-    cli = {k: v for k, v in {"host": args.host, "port": args.port, "data_dir": args.data_dir}.items()
+    cli = {k: v for k, v in {"host": args.host, "port": args.port, "data_dir": args.data_dir,
+                             "integrity_check": getattr(args, "integrity_check", None)}.items()
            if v is not None}
     try:
         return Settings(**{**file_values, **cli})

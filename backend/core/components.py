@@ -94,7 +94,8 @@ class Components:
 
     def stats(self) -> dict[str, Any]:
         out: dict[str, Any] = {"writer": self.writer.stats(), "hub": self.hub.stats(), "zenoh": self.gateway.stats(),
-                               "invalid_messages": self.ingest.invalid_messages}
+                               "invalid_messages": self.ingest.invalid_messages,
+                               "storage": self.storage.condition()}
         for name, stats in self.adapter_stats.items():
             got = stats()
             if got is not None:

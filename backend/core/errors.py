@@ -67,3 +67,15 @@ class BatchTooLarge(ServiceError):
         super().__init__(message, burst=burst, limit=limit)
         self.burst = burst
         self.limit = limit
+
+
+class StorageUnavailable(ServiceError):
+    """The database cannot do what was asked (HTTP 503 with ``Retry-After``): its disk is full, or the part
+    of the file a read needs is corrupt. ``problem`` is ``"full"``, ``"corrupt"`` or ``"io"``."""
+
+    status = 503
+
+    def __init__(self, message: str, problem: str, retry_after_s: float = 30.0):
+        super().__init__(message, storage=problem, retry_after_s=retry_after_s)
+        self.problem = problem
+        self.retry_after_s = retry_after_s

@@ -26,7 +26,7 @@ from starlette.staticfiles import StaticFiles
 from backend.core.adapter import Adapter, check_adapters
 from backend.core.auth import NoTokenInUrl, check_token, require_control, require_ingest, require_viewer
 from backend.core.components import Components
-from backend.core.errors import RateLimited, ServiceError
+from backend.core.errors import RateLimited, ServiceError, StorageUnavailable
 from backend.core.hosts import HostCheck, HostPolicy
 from backend.core.routers import commands, export, ingest, robots, ws
 from backend.core.settings import Settings
@@ -222,6 +222,11 @@ def install_error_handlers(app: FastAPI) -> None:
         return JSONResponse({"detail": str(exc), "limit": exc.limit}, status_code=429,
                             headers={"Retry-After": str(max(1, math.ceil(exc.retry_after_s)))})
 
+    @app.exception_handler(StorageUnavailable)
+    async def _storage(request: Request, exc: StorageUnavailable):
+        return JSONResponse({"detail": str(exc), "storage": exc.problem}, status_code=503,
+                            headers={"Retry-After": str(max(1, math.ceil(exc.retry_after_s)))})
+
     @app.exception_handler(ServiceError)
     async def _service(request: Request, exc: ServiceError):
         body = {"detail": str(exc)}
@@ -273,7 +278,8 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
     settings = settings or Settings()
     adapters = check_adapters(adapters)
     own_storage = storage is None
-    storage = storage if storage is not None else SqliteStorage(settings.db_path)
+    storage = storage if storage is not None else SqliteStorage(settings.db_path,
+                                                                integrity_check=settings.integrity_check)
     parts = Components.build(settings, storage)
     for adapter in adapters:
         parts.adapter_stats[adapter.name] = adapter.stats

@@ -196,6 +196,9 @@ class Settings(BaseSettings):
     zenoh_tls_mtls: bool = Field(False, description="require client certificates signed by zenoh_tls_root_ca")
 
     retention_days: float = Field(30.0, ge=0.0, description="delete telemetry/events older than this (0 = never)")
+    integrity_check: Literal["quick", "full", "off"] = Field(
+        "quick", description="check of the database file at start-up: quick (PRAGMA quick_check: every page "
+        "readable and well formed), full (integrity_check: also every index against its table; slower), off")
     ingest_rate_hz: float = Field(1000.0, ge=0.0, description="per-robot HTTP ingest rate [samples/s], 0 = off")
     ingest_burst: int = Field(2000, ge=1, description="per-robot ingest burst [samples]")
     ingest_token_rate_hz: float = Field(5000.0, ge=0.0, description="ingest rate of all robots sending with "

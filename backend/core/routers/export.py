@@ -42,6 +42,7 @@ def export_mcap(
 
     registry.require(robot_id)
     start, end = span.bounds()
+    storage.check_readable(robot_id, start, end, run_id)  # a corrupt page answers 503 here, not mid-file
     try:
         rec = stored_recording(storage, robot_id, start, end, run_id)
     except NothingToRecord as exc:

@@ -127,9 +127,12 @@ RunIdQuery = Annotated[str | None, Query(min_length=1, max_length=64, pattern=r"
 
 
 @router.get("/health", tags=["meta"])
-def health(gateway: GatewayDep) -> dict[str, Any]:
-    """Liveness (no token needed): ``status`` and whether the zenoh bridge runs."""
-    return {"status": "ok", "zenoh": gateway.running, "zenoh_error": gateway.error, "time_s": time.time()}
+def health(gateway: GatewayDep, storage: StorageDep) -> dict[str, Any]:
+    """Liveness (no token needed): ``status`` (``ok``, or ``degraded`` while the database cannot store or
+    serve: ``storage`` says why, e.g. a full disk), and whether the zenoh bridge runs."""
+    condition = storage.condition()
+    return {"status": "ok" if condition is None else "degraded", "storage": condition, "zenoh": gateway.running,
+            "zenoh_error": gateway.error, "time_s": time.time()}
 
 
 @router.get("/stats", tags=["meta"])
@@ -232,6 +235,16 @@ def telemetry(
     }
 
 
+#: a text cell starting with one of these is a formula to a spreadsheet (CSV injection): it gets a leading '
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_text(text: str) -> str:
+    """A text cell as exported: ``'`` before a leading ``= + - @``, tab or carriage return, so a spreadsheet
+    shows the text instead of evaluating it (numbers are written as numbers and never escaped)."""
+    return "'" + text if text.startswith(FORMULA_STARTS) else text
+
+
 @router.get("/robots/{robot_id}/telemetry.csv", responses={**_NUM_404, 200: {"content": {"text/csv": {}}}})
 def telemetry_csv(
     robot_id: RobotId,
@@ -262,6 +275,7 @@ def telemetry_csv(
         if _column_of(c) not in qcols:
             qcols.append(_column_of(c))
     page = storage.telemetry_page(robot_id, start, end, limit, run_id=run_id, after=cursor)
+    storage.check_readable(robot_id, start, end, run_id)  # a corrupt page answers 503 here, not mid-file
     chunks = storage.iter_telemetry(robot_id, start, end, qcols, run_id=run_id, after=cursor, through=page.through,
                                     chunk_rows=CHUNK_ROWS)
     # per output column: its index in a row and whether it is the wrapped heading
@@ -272,6 +286,8 @@ def telemetry_csv(
             return ""
         if wrap:
             v = float(wrap_heading(v))
+        if isinstance(v, str):
+            return csv_text(v)
         return repr(v) if isinstance(v, float) else v
 
     def gen():

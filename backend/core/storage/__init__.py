@@ -58,11 +58,12 @@ from backend.core.storage.sqlite import (
     robot_time_range,
     telemetry_row,
     telemetry_rows,
+    unavailable_reason,
     unusable_reason,
 )
 
 __all__ = [
     "NUMERIC_COLUMNS", "SOURCES", "TELEMETRY_COLUMNS", "TEXT_COLUMNS", "RobotSeen", "Storage", "TelemetryCursor",
     "TelemetryPage", "Transaction", "WriteBatch", "SqliteStorage", "StorageUnusable", "robot_time_range",
-    "telemetry_row", "telemetry_rows", "unusable_reason",
+    "telemetry_row", "telemetry_rows", "unavailable_reason", "unusable_reason",
 ]

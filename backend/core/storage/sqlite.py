@@ -15,6 +15,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from backend.core.errors import StorageUnavailable
 from backend.core.storage.interface import (
     TELEMETRY_COLUMNS,
     TEXT_COLUMNS,
@@ -223,6 +224,29 @@ def unusable_reason(path: Path, exc: BaseException) -> StorageUnusable:
                            "created on the next start")
 
 
+# SQLite's primary result codes (``sqlite3.Error.sqlite_errorcode & 0xff``)
+_SQLITE_IOERR, _SQLITE_CORRUPT, _SQLITE_FULL, _SQLITE_NOTADB = 10, 11, 13, 26
+
+
+def unavailable_reason(path: Path, exc: BaseException) -> StorageUnavailable | None:
+    """The :class:`~backend.core.errors.StorageUnavailable` (503) a database error of a running service
+    stands for (disk full, a corrupt page, an I/O error), or None for any other error."""
+    code = getattr(exc, "sqlite_errorcode", None)
+    primary = code & 0xFF if isinstance(code, int) else None
+    low = str(exc).lower()
+    if primary == _SQLITE_FULL or "disk is full" in low:
+        return StorageUnavailable(f"the disk of the database {path} is full ({exc}); nothing was stored. Free "
+                                  "space on it: the service resumes storing by itself", "full", 30.0)
+    if primary in (_SQLITE_CORRUPT, _SQLITE_NOTADB) or "malformed" in low:
+        return StorageUnavailable(f"the database {path} is corrupt where this request needs it ({exc}); stop "
+                                  "the service, move the file aside and restore a backup (abhsmc serve "
+                                  "--integrity-check full lists the damage)", "corrupt", 3600.0)
+    if primary == _SQLITE_IOERR or "disk i/o" in low:
+        return StorageUnavailable(f"the database {path} could not be read or written ({exc}); check its disk",
+                                  "io", 30.0)
+    return None
+
+
 class SqliteStorage:
     """SQLite (WAL) implementation of :class:`Storage`.
 
@@ -230,27 +254,37 @@ class SqliteStorage:
     ----------
     path : str or Path
         Database file; its directory is created. ``":memory:"`` is not supported (readers need the file).
+    integrity_check : {"off", "quick", "full"}
+        Check of an existing file before it is used: ``quick`` (``PRAGMA quick_check``: every page readable
+        and well formed, corrupt interior pages included), ``full`` (``PRAGMA integrity_check``: also every
+        index against its table; slower), ``off``.
 
     Raises
     ------
     StorageUnusable
-        The file is corrupt (random bytes, a truncated file), read-only, or its directory cannot be
-        created or written; the message says which and what to do. Nothing has been changed then.
+        The file is corrupt (random bytes, a truncated file, a damaged page), read-only, or its directory
+        cannot be created or written; the message says which and what to do. Nothing has been changed then.
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, integrity_check: str = "off"):
         self.path = Path(path)
         self._lock = threading.RLock()
         self._local = threading.local()
         self._readers: list[sqlite3.Connection] = []
         self._readers_lock = threading.Lock()
         self._closed = False
+        self._condition_lock = threading.Lock()
+        #: the newest write failure (disk full, I/O) until a write succeeds again, and the newest corrupt read
+        self._write_problem: dict[str, Any] | None = None
+        self._read_problem: dict[str, Any] | None = None
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._w = self._connect()
         except (OSError, sqlite3.Error) as exc:
             raise unusable_reason(self.path, exc) from None
         try:
+            if integrity_check != "off":
+                self._check_integrity(integrity_check == "full")
             self._w.execute("PRAGMA journal_mode=WAL")
             # checkpoints (copying the WAL into the database file, with an fsync) run on their own thread
             # and connection, so a commit never waits for one
@@ -260,6 +294,10 @@ class SqliteStorage:
             self._w.executescript(_DDL_AFTER_MIGRATION)
             self._w.commit()
             self._probe_write()
+        except StorageUnusable:
+            with contextlib.suppress(sqlite3.Error):
+                self._w.close()
+            raise
         except sqlite3.Error as exc:
             with contextlib.suppress(sqlite3.Error):
                 self._w.close()
@@ -267,6 +305,19 @@ class SqliteStorage:
         self._stop_ckpt = threading.Event()
         self._ckpt = threading.Thread(target=self._checkpointer, name="abhsmc-sqlite-checkpoint", daemon=True)
         self._ckpt.start()
+
+    def _check_integrity(self, full: bool) -> None:
+        """``PRAGMA quick_check`` (or ``integrity_check``): raise :class:`StorageUnusable` naming the first
+        problem SQLite reports."""
+        pragma = "integrity_check" if full else "quick_check"
+        rows = self._w.execute(f"PRAGMA {pragma}(3)").fetchall()
+        found = [str(r[0]) for r in rows]
+        if found != ["ok"]:
+            first = " ".join(found[0].split())[:200]
+            raise StorageUnusable(self.path, "corrupt", f"database {self.path} failed its start-up check ({pragma}: "
+                                  f"{first}{'; ...' if len(found) > 1 else ''}); move it aside (keep it for "
+                                  "recovery, e.g. sqlite3 .recover) or restore a backup; a new empty database is "
+                                  "created on the next start")
 
     def _probe_write(self) -> None:
         """Write the header's ``user_version`` back unchanged, rolled back: SQLite opens a file it may not
@@ -319,23 +370,76 @@ class SqliteStorage:
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[Transaction]:
-        """Write transaction on the writer connection; commit on exit, rollback on an exception."""
+        """Write transaction on the writer connection; commit on exit, rollback on an exception.
+
+        A full disk, an I/O error or a corrupt page raises :class:`~backend.core.errors.StorageUnavailable`
+        (nothing of the transaction is kept) and is reported by :meth:`condition` until a write succeeds.
+        """
         with self._lock:
             if self._closed:
                 raise RuntimeError("storage is closed")
-            self._w.execute("BEGIN IMMEDIATE")
             try:
-                yield _SqliteTransaction(self._w)
-            except BaseException:
-                self._w.execute("ROLLBACK")
-                raise
-            else:
+                self._w.execute("BEGIN IMMEDIATE")
+                try:
+                    yield _SqliteTransaction(self._w)
+                except BaseException:
+                    if self._w.in_transaction:
+                        with contextlib.suppress(sqlite3.Error):
+                            self._w.execute("ROLLBACK")
+                    raise
                 self._w.execute("COMMIT")
+            except sqlite3.Error as exc:
+                if self._w.in_transaction:
+                    with contextlib.suppress(sqlite3.Error):
+                        self._w.execute("ROLLBACK")
+                err = self._note(exc, write=True)
+                if err is None:
+                    raise
+                raise err from exc
+        if self._write_problem is not None:
+            with self._condition_lock:
+                if self._write_problem is not None:
+                    logging.getLogger("abhsmc.storage").warning("database %s: writes work again after %s",
+                                                                self.path, self._write_problem["problem"])
+                    self._write_problem = None
+
+    def _note(self, exc: BaseException, write: bool) -> StorageUnavailable | None:
+        """Translate ``exc`` (:func:`unavailable_reason`) and remember it for :meth:`condition`."""
+        err = unavailable_reason(self.path, exc)
+        if err is not None:
+            entry = {"problem": err.problem, "message": str(err), "since_s": time.time(),
+                     "during": "write" if write else "read"}
+            with self._condition_lock:
+                if write and err.problem != "corrupt":
+                    old = self._write_problem
+                    self._write_problem = entry if old is None or old["problem"] != err.problem else old
+                else:
+                    self._read_problem = self._read_problem or entry
+        return err
+
+    def condition(self) -> dict[str, Any] | None:
+        """None while the database works; else ``{"problem": "full"|"io"|"corrupt", "message", "since_s",
+        "during": "write"|"read"}``: the current write failure (cleared by the next successful write), else
+        the first corrupt page a read met (until the service is restarted on a repaired file)."""
+        with self._condition_lock:
+            problem = self._write_problem or self._read_problem
+            return dict(problem) if problem else None
+
+    @contextlib.contextmanager
+    def _reading(self) -> Iterator[None]:
+        try:
+            yield
+        except sqlite3.Error as exc:
+            err = self._note(exc, write=False)
+            if err is None:
+                raise
+            raise err from exc
 
     def query(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:
         """Run a read-only statement on this thread's reader connection; rows as tuples. SQLite only (not
         part of :class:`Storage`): the methods below and diagnostics use it."""
-        return self._reader().execute(sql, tuple(params)).fetchall()
+        with self._reading():
+            return self._reader().execute(sql, tuple(params)).fetchall()
 
     def close(self) -> None:
         self._stop_ckpt.set()
@@ -410,7 +514,8 @@ class SqliteStorage:
         if limit is not None:
             sql += " LIMIT ?"
             params.append(int(limit))
-        return [tuple(r) for r in self._reader().execute(sql, params).fetchall()]
+        with self._reading():
+            return [tuple(r) for r in self._reader().execute(sql, params).fetchall()]
 
     @staticmethod
     def _page_where(robot_id: str, start_s: float | None, end_s: float | None, run_id: str | None,
@@ -469,16 +574,38 @@ class SqliteStorage:
     def _chunks(self, sql: str, params: list[Any], chunk_rows: int) -> Iterator[list[tuple]]:
         conn = self._connect()
         try:
-            conn.execute("PRAGMA query_only=ON")
-            conn.execute("BEGIN")  # one read snapshot for the whole iteration
-            cur = conn.execute(sql, params)
+            with self._reading():
+                conn.execute("PRAGMA query_only=ON")
+                conn.execute("BEGIN")  # one read snapshot for the whole iteration
+                cur = conn.execute(sql, params)
             while True:
-                rows = cur.fetchmany(chunk_rows)
+                with self._reading():
+                    rows = cur.fetchmany(chunk_rows)
                 if not rows:
                     return
                 yield rows
         finally:
             conn.close()
+
+    def check_readable(self, robot_id: str, start_s: float | None, end_s: float | None,
+                       run_id: str | None = None) -> None:
+        """Read every telemetry and event row of the range once (index and table pages), so a streamed
+        export meets a corrupt page here, before its first byte, rather than mid-file.
+
+        Raises
+        ------
+        StorageUnavailable
+            A page the range needs is corrupt (or cannot be read).
+        """
+        where, params = robot_time_range(robot_id, start_s, end_s)
+        tel_where, tel_params = where, list(params)
+        if run_id is not None:
+            tel_where += " AND run_id = ?"
+            tel_params.append(run_id)
+        # x_m and detail are in no index: counting them fetches every row from the table itself
+        self.query(f"SELECT COUNT(x_m), COUNT(run_id), COUNT(controller_id) FROM telemetry{tel_where}", tel_params)
+        self.query(f"SELECT COUNT(detail) FROM events{where}", params)
+        self.query("SELECT COUNT(payload) FROM latest WHERE robot_id = ?", (robot_id,))
 
     def runs(self, robot_id: str, limit: int = 1000) -> list[dict[str, Any]]:
         """The robot's runs, oldest first (the newest ``limit``): ``run_id`` (None for samples that
