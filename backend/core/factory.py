@@ -23,6 +23,7 @@ from fastapi.responses import FileResponse, JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.staticfiles import StaticFiles
 
+from backend.core import strictjson
 from backend.core.adapter import Adapter, check_adapters
 from backend.core.auth import NoTokenInUrl, check_token, require_control, require_ingest, require_viewer
 from backend.core.components import Components
@@ -159,11 +160,14 @@ class BodySizeLimit:
 def _clean_errors(errors) -> list[dict[str, Any]]:
     """Validation errors as JSON-safe dicts (loc, msg, type; input only when it is plain JSON)."""
     out = []
+    scrub = strictjson.scrub  # a lone surrogate in the client's text cannot be sent back as UTF-8
     for e in errors:
-        d = {"loc": [p if isinstance(p, (int, str)) else str(p) for p in e.get("loc", ())],
-             "msg": str(e.get("msg", "")), "type": str(e.get("type", "value_error"))}
+        d = {"loc": [p if isinstance(p, int) else scrub(str(p)) for p in e.get("loc", ())],
+             "msg": scrub(str(e.get("msg", ""))), "type": str(e.get("type", "value_error"))}
         inp = e.get("input")
-        if isinstance(inp, (str, int, bool)) and not (isinstance(inp, str) and len(inp) > 200):
+        if isinstance(inp, str) and len(inp) <= 200:
+            d["input"] = scrub(inp)
+        elif isinstance(inp, (int, bool)) and not isinstance(inp, str):
             d["input"] = inp
         elif isinstance(inp, float) and math.isfinite(inp):
             d["input"] = inp

@@ -204,6 +204,10 @@ class Settings(BaseSettings):
     ingest_token_rate_hz: float = Field(5000.0, ge=0.0, description="ingest rate of all robots sending with "
                                         "one ingest token together [samples/s], 0 = off")
     ingest_token_burst: int = Field(10_000, ge=1, description="per-token ingest burst [samples]")
+    auth_failure_rate_hz: float = Field(1.0, gt=0.0, description="failed authentications a client address may "
+                                        "make per second once its burst is spent; more get 429 with Retry-After")
+    auth_failure_burst: int = Field(20, ge=1, description="failed authentications a client address may make "
+                                    "at once before the rate applies")
     max_body_bytes: int = Field(1024 * 1024, ge=1024, description="request bodies larger than this get 413")
     max_json_depth: int = Field(32, ge=2, le=200, description="deeper JSON nesting in an ingest body gets 422")
     command_timeout_s: float = Field(5.0, gt=0.0, le=120.0, description="robot must answer commands within [s]")

@@ -141,3 +141,13 @@ def test_duplicate_keys_are_refused_on_ingest_and_firebase_writes(served):
     assert r.status_code == 400
     assert http.get("/z.json").json() is None
     assert http.get("/api/robots/r1").status_code == 404
+
+
+def test_csv_text_cells_a_spreadsheet_would_evaluate_are_escaped_numbers_are_not(served):
+    _, http = served
+    body = {"t": 1.0, "t_wall_s": 1000.0, "x": -1.5, "controller_id": "-A1", "run_id": "-A1:A9"}
+    assert http.post("/api/robots/r1/telemetry", json=body, headers=ING).status_code == 200
+    r = http.get("/api/robots/r1/telemetry.csv?fields=x_m,controller_id,run_id&start_s=0",
+                 headers={"Authorization": f"Bearer {CONTROL}"})
+    assert r.status_code == 200
+    assert r.text.splitlines() == ["t_wall_s,x_m,controller_id,run_id", "1000.0,-1.5,'-A1,'-A1:A9"]
