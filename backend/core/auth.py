@@ -13,6 +13,12 @@ with ``?token=`` or ``?access_token=`` is refused with 401 before any route runs
 (:class:`NoTokenInUrl`; a websocket is closed with code 4401). The one exception is the Firebase-style
 ``?auth=`` of the ingest role, which the ESP32 Firebase client library can only send that way.
 
+Failed authentication is rate limited per client address (:class:`AuthFailures`): a client that sent
+``auth_failure_burst`` wrong tokens gets ``429`` with ``Retry-After`` for every further request carrying a
+token, right or wrong, until its budget refills at ``auth_failure_rate_hz`` (its tokens are not even
+compared meanwhile, so guessing is slowed to that rate). A request without any token is not a guess: it
+gets its 401 and costs nothing.
+
 A role whose token is unset in the settings is open (``abhsmc serve`` always sets ingest and control
 tokens, generating them if the environment has none). Comparison is constant-time
 (:func:`hmac.compare_digest`). A missing or wrong token answers 401 with a JSON body saying which token
@@ -27,9 +33,55 @@ Usage::
 from __future__ import annotations
 
 import hmac
-from typing import Annotated
+import math
+from typing import Annotated, Any
 
 from fastapi import Depends, HTTPException, Request, WebSocket
+
+from backend.core.ratelimit import TokenBucket
+
+
+class AuthFailures:
+    """Failed authentications per client address: a token bucket of ``burst`` failures refilled at
+    ``rate_hz``; an address whose bucket is empty is refused (429) before its token is compared."""
+
+    def __init__(self, rate_hz: float, burst: int) -> None:
+        self.bucket = TokenBucket(rate_hz, burst)
+        self.rate_hz = float(rate_hz)
+        self.burst = int(burst)
+        self.failures = 0
+        self.refused = 0
+
+    def retry_after_s(self, client: str) -> float:
+        """0 while ``client`` may try a token, else the seconds until it may."""
+        return self.bucket.wait(client)
+
+    def failed(self, client: str) -> None:
+        self.failures += 1
+        self.bucket.take(client)
+
+    def refusal(self, client: str, wait_s: float) -> HTTPException:
+        self.refused += 1
+        seconds = max(1, math.ceil(wait_s))
+        return HTTPException(429, detail=f"too many failed authentications from {client}: try again in {seconds} s "
+                             f"(at most {self.burst} wrong tokens at once, then {self.rate_hz:g} per second: "
+                             "ABHSMC_AUTH_FAILURE_BURST, ABHSMC_AUTH_FAILURE_RATE_HZ)",
+                             headers={"Retry-After": str(seconds)})
+
+    def stats(self) -> dict[str, int]:
+        return {"failures": self.failures, "refused": self.refused, "clients_limited": len(self.bucket)}
+
+
+def client_address(conn: Any) -> str:
+    """The client's address of a request or websocket (``"unknown"`` without one)."""
+    client = getattr(conn, "client", None)
+    return client.host if client is not None and client.host else "unknown"
+
+
+def auth_failures(conn: Any) -> AuthFailures | None:
+    """The app's :class:`AuthFailures` (None for an app built without one)."""
+    app = getattr(conn, "app", None)
+    return getattr(getattr(app, "state", None), "auth_failures", None)
 
 _ROLES = {
     "ingest": ("ingest_token", "ABHSMC_INGEST_TOKEN", "'Authorization: Bearer <token>' or '?auth=<token>'"),
@@ -57,8 +109,12 @@ def _matches(given: str | None, secret) -> bool:
     return hmac.compare_digest(given.encode("utf-8", "surrogatepass"), secret.get_secret_value().encode())
 
 
-def check_token(role: str, settings, headers, query_params) -> None:
-    """Raise HTTPException(401) unless the request carries the token of ``role``."""
+def check_token(role: str, settings, headers, query_params, conn: Any = None) -> None:
+    """Raise HTTPException(401) unless the request carries the token of ``role``.
+
+    With ``conn`` (the request or websocket) a wrong token counts against its client address, and an
+    address past its budget gets HTTPException(429) with ``Retry-After`` instead (:class:`AuthFailures`).
+    """
     attr, env, how = _ROLES[role]
     secret = getattr(settings, attr)
     if secret is None:
@@ -67,11 +123,18 @@ def check_token(role: str, settings, headers, query_params) -> None:
     if role == "ingest":
         candidates.append(query_params.get("auth"))
     candidates = [c for c in candidates if c]
+    failures = auth_failures(conn) if conn is not None and candidates else None
+    if failures is not None:
+        wait = failures.retry_after_s(client_address(conn))
+        if wait > 0:
+            raise failures.refusal(client_address(conn), wait)
     ok = any(_matches(c, secret) for c in candidates)
     if not ok and role == "viewer" and settings.control_token is not None:
         ok = any(_matches(c, settings.control_token) for c in candidates)
     if ok:
         return
+    if failures is not None:
+        failures.failed(client_address(conn))
     what = "missing" if not candidates else "wrong"
     raise HTTPException(
         status_code=401,
@@ -81,15 +144,15 @@ def check_token(role: str, settings, headers, query_params) -> None:
 
 
 def require_ingest(request: Request) -> None:
-    check_token("ingest", request.app.state.settings, request.headers, request.query_params)
+    check_token("ingest", request.app.state.settings, request.headers, request.query_params, request)
 
 
 def require_control(request: Request) -> None:
-    check_token("control", request.app.state.settings, request.headers, request.query_params)
+    check_token("control", request.app.state.settings, request.headers, request.query_params, request)
 
 
 def require_viewer(request: Request) -> None:
-    check_token("viewer", request.app.state.settings, request.headers, request.query_params)
+    check_token("viewer", request.app.state.settings, request.headers, request.query_params, request)
 
 
 #: query parameters that would carry a token in a URL (refused everywhere)
@@ -142,8 +205,10 @@ def websocket_token_ok(websocket: WebSocket, token) -> str | None:
         return "missing viewer token: send the value of ABHSMC_VIEWER_TOKEN (or the control token) as " \
                "the first message {\"type\": \"auth\", \"token\": ...}"
     try:
-        check_token("viewer", websocket.app.state.settings, {"authorization": f"Bearer {token}"}, {})
-    except HTTPException:
+        check_token("viewer", websocket.app.state.settings, {"authorization": f"Bearer {token}"}, {}, websocket)
+    except HTTPException as exc:
+        if exc.status_code == 429:
+            return str(exc.detail)
         return "wrong viewer token: send the value of ABHSMC_VIEWER_TOKEN (or the control token)"
     return None
 

@@ -25,7 +25,14 @@ from starlette.staticfiles import StaticFiles
 
 from backend.core import strictjson
 from backend.core.adapter import Adapter, check_adapters
-from backend.core.auth import NoTokenInUrl, check_token, require_control, require_ingest, require_viewer
+from backend.core.auth import (
+    AuthFailures,
+    NoTokenInUrl,
+    check_token,
+    require_control,
+    require_ingest,
+    require_viewer,
+)
 from backend.core.components import Components
 from backend.core.errors import RateLimited, ServiceError, StorageUnavailable
 from backend.core.hosts import HostCheck, HostPolicy
@@ -209,9 +216,9 @@ def install_error_handlers(app: FastAPI) -> None:
         role = _required_role(request)
         if role is not None:
             try:
-                check_token(role, request.app.state.settings, request.headers, request.query_params)
+                check_token(role, request.app.state.settings, request.headers, request.query_params, request)
             except HTTPException as denied:
-                return JSONResponse({"detail": denied.detail}, status_code=401, headers=denied.headers)
+                return JSONResponse({"detail": denied.detail}, status_code=denied.status_code, headers=denied.headers)
         errors = _clean_errors(exc.errors())
         what = "nothing stored" if request.method in ("POST", "PUT", "PATCH") else "nothing done"
         message = f"invalid request, {what}: {_summary(errors)}"
@@ -318,6 +325,8 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
         redoc_url=None,
     )
     app.state.components = parts
+    app.state.auth_failures = AuthFailures(settings.auth_failure_rate_hz, settings.auth_failure_burst)
+    parts.adapter_stats["auth"] = app.state.auth_failures.stats
     app.state.adapters = adapters
     for name in ("settings", "storage", "writer", "hub", "registry", "events", "gateway", "maps", "ingest",
                  "latest"):

@@ -53,6 +53,16 @@ class TokenBucket:
                 self._sweep(now)
             return 0.0
 
+    def wait(self, key: str, n: int = 1) -> float:
+        """Seconds until ``n`` tokens are there for ``key`` (0 now); takes nothing."""
+        if self.rate <= 0:
+            return 0.0
+        now = time.monotonic()
+        with self._lock:
+            tokens, t = self._state.get(key, (self.burst, now))
+        tokens = min(self.burst, tokens + (now - t) * self.rate)
+        return 0.0 if tokens >= n else (n - tokens) / self.rate
+
     def refund(self, key: str, n: int) -> None:
         """Give back ``n`` tokens taken by :meth:`take` (another limit refused the request)."""
         if self.rate <= 0:

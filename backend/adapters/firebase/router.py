@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 from typing import Any
 
 from fastapi import APIRouter, Request
@@ -124,6 +125,10 @@ async def _handle(request: Request, path: str) -> Response:
     except T.FirebaseError as exc:
         return _error(exc.status, exc.message)
     write = method in _WRITE_METHODS
+    if (wait := wiring.auth_retry_after_s(request)) > 0:
+        seconds = max(1, math.ceil(wait))
+        return _error(429, f"Too many failed authentications from this address; try again in {seconds} s.",
+                      headers={"Retry-After": str(seconds)})
     if not _authorized(request, write=write):
         if write:
             which = "the service's ingest token"
@@ -179,8 +184,6 @@ async def _handle(request: Request, path: str) -> Response:
     except CommitFailed as exc:
         return _error(503, str(exc))
     except RateLimited as exc:
-        import math
-
         return _error(429, f"{exc}; nothing of this request was stored",
                       headers={"Retry-After": str(max(1, math.ceil(exc.retry_after_s)))})
     except T.FirebaseError as exc:

@@ -18,7 +18,7 @@ from fastapi import HTTPException, Request
 from backend.adapters.firebase import store as S
 from backend.adapters.firebase import tree as T
 from backend.adapters.firebase.service import FirebaseService
-from backend.core.auth import check_token
+from backend.core.auth import auth_failures, check_token, client_address
 from backend.core.ingest import Ingest
 from backend.core.settings import Settings
 from backend.core.storage import Storage, WriteBatch
@@ -86,9 +86,31 @@ def _matches(token: str | None, secret: Any) -> bool:
     return token is not None and hmac.compare_digest(token.encode("utf-8", "surrogatepass"), expected.encode())
 
 
+def auth_retry_after_s(request: Request) -> float:
+    """0, or the seconds the client must wait after too many wrong tokens (:class:`backend.core.auth.AuthFailures`);
+    asked only of a request that carries a token."""
+    failures = auth_failures(request)
+    has_token = request.query_params.get("auth") or request.headers.get("authorization")
+    if failures is None or not has_token:
+        return 0.0
+    wait = failures.retry_after_s(client_address(request))
+    if wait > 0:
+        failures.refused += 1
+    return wait
+
+
 def authorized(request: Request, write: bool) -> bool:
     """Writes need the ingest token (``?auth=`` or Bearer, :func:`backend.core.auth.check_token`); reads are
-    open unless a viewer token is set, then the viewer, control or ingest token is accepted."""
+    open unless a viewer token is set, then the viewer, control or ingest token is accepted. A wrong token
+    counts against the client's address (:class:`backend.core.auth.AuthFailures`)."""
+    ok = _authorized(request, write)
+    failures = auth_failures(request)
+    if not ok and failures is not None and (request.query_params.get("auth") or request.headers.get("authorization")):
+        failures.failed(client_address(request))
+    return ok
+
+
+def _authorized(request: Request, write: bool) -> bool:
     settings = request.app.state.settings
     roles = ("ingest",) if write else ("viewer",)
     if not write:

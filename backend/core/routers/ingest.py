@@ -90,7 +90,7 @@ async def ingest_telemetry(robot_id: RobotId, request: Request) -> JSONResponse:
     settings = get_settings(request)
     # the ingest token, checked inline (backend.core.auth.check_token): a sync dependency would cost a
     # thread-pool round trip per request
-    check_token("ingest", settings, request.headers, request.query_params)
+    check_token("ingest", settings, request.headers, request.query_params, request)
     limit = body_limit(request)
     raw = await read_limited_body(request, limit)
     if raw is None:
