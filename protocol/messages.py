@@ -210,6 +210,29 @@ class Twist(Message):
 
 _OptF = float | None
 
+#: physical range of each kind of telemetry quantity: a value outside it is no measurement (an overflow, a
+#: unit mistake, a hostile client) and is refused at ingest, so no reader or plot meets 1e308
+MAX_TIME_S = 1e10
+"""robot and wall-clock times [s] (unix time up to the year 2286)"""
+MAX_POSITION_M = 1e6
+"""|x|, |y| of poses, references, errors and true poses [m] (1,000 km)"""
+MAX_HEADING_RAD = 1e7
+"""|theta| of headings [rad]; a heading may be unwrapped (about 1.6 million turns)"""
+MAX_SPEED_MPS = 100.0
+"""|v| of velocities and their references [m/s]; errors up to twice that"""
+MAX_TURN_RATE_RADPS = 1000.0
+"""|omega| of angular velocities and their references [rad/s]; errors up to twice that"""
+MAX_TORQUE_NM = 1e4
+"""|torque| of a wheel [N m]"""
+MAX_DISTANCE_M = 1e9
+"""distances to the goal and travelled [m]"""
+
+
+def _within(limit: float, description: str, lower: float | None = None) -> Any:
+    """An optional finite float field ``lower`` (default ``-limit``) .. ``limit``, stated in its description."""
+    lo = -limit if lower is None else lower
+    return Field(None, ge=lo, le=limit, description=f"{description}; within [{lo:g}, {limit:g}]")
+
 
 class Telemetry(Message):
     """One telemetry sample, ``robots/<id>/telemetry`` (about 50 Hz). Flat, SI units in the names.
@@ -228,35 +251,35 @@ class Telemetry(Message):
 
     robot_id: RobotId | None = Field(None, description="robot id (the key's <robot_id>; filled in by receivers)")
     seq: int | None = Field(None, ge=0, le=MAX_INT64, description="sample counter, increments by one per sample")
-    t_robot_s: float = Field(ge=0.0, description="robot (simulation) time [s]")
-    t_wall_s: float | None = Field(None, gt=0.0, description="wall-clock time, unix epoch [s]")
-    x_m: _OptF = Field(None, description="pose x [m]")
-    y_m: _OptF = Field(None, description="pose y [m]")
-    theta_rad: _OptF = Field(None, description="heading [rad]")
-    v_mps: _OptF = Field(None, description="linear velocity v [m/s]")
-    omega_radps: _OptF = Field(None, description="angular velocity omega [rad/s]")
-    x_r_m: _OptF = Field(None, description="reference x_r [m]")
-    y_r_m: _OptF = Field(None, description="reference y_r [m]")
-    theta_r_rad: _OptF = Field(None, description="reference heading theta_r [rad]")
-    v_r_mps: _OptF = Field(None, description="reference linear velocity v_r [m/s]")
-    omega_r_radps: _OptF = Field(None, description="reference angular velocity omega_r [rad/s]")
-    e_x_m: _OptF = Field(None, description="x - x_r [m]")
-    e_y_m: _OptF = Field(None, description="y - y_r [m]")
-    e_theta_rad: _OptF = Field(None, description="wrap(theta - theta_r) [rad]")
-    e_v_mps: _OptF = Field(None, description="v - v_r [m/s]")
-    e_omega_radps: _OptF = Field(None, description="omega - omega_r [rad/s]")
-    torque_right_nm: _OptF = Field(None, description="right wheel torque [N m]")
-    torque_left_nm: _OptF = Field(None, description="left wheel torque [N m]")
-    distance_to_goal_m: float | None = Field(None, ge=0.0, description="remaining distance to the goal [m]")
-    distance_from_start_m: float | None = Field(None, ge=0.0, description="distance travelled [m]")
+    t_robot_s: float = Field(ge=0.0, le=MAX_TIME_S, description=f"robot (simulation) time [s]; within [0, {MAX_TIME_S:g}]")
+    t_wall_s: float | None = Field(None, gt=0.0, le=MAX_TIME_S,
+                                   description=f"wall-clock time, unix epoch [s]; within (0, {MAX_TIME_S:g}]")
+    x_m: _OptF = _within(MAX_POSITION_M, "pose x [m]")
+    y_m: _OptF = _within(MAX_POSITION_M, "pose y [m]")
+    theta_rad: _OptF = _within(MAX_HEADING_RAD, "heading [rad]")
+    v_mps: _OptF = _within(MAX_SPEED_MPS, "linear velocity v [m/s]")
+    omega_radps: _OptF = _within(MAX_TURN_RATE_RADPS, "angular velocity omega [rad/s]")
+    x_r_m: _OptF = _within(MAX_POSITION_M, "reference x_r [m]")
+    y_r_m: _OptF = _within(MAX_POSITION_M, "reference y_r [m]")
+    theta_r_rad: _OptF = _within(MAX_HEADING_RAD, "reference heading theta_r [rad]")
+    v_r_mps: _OptF = _within(MAX_SPEED_MPS, "reference linear velocity v_r [m/s]")
+    omega_r_radps: _OptF = _within(MAX_TURN_RATE_RADPS, "reference angular velocity omega_r [rad/s]")
+    e_x_m: _OptF = _within(2 * MAX_POSITION_M, "x - x_r [m]")
+    e_y_m: _OptF = _within(2 * MAX_POSITION_M, "y - y_r [m]")
+    e_theta_rad: _OptF = _within(MAX_HEADING_RAD, "wrap(theta - theta_r) [rad]")
+    e_v_mps: _OptF = _within(2 * MAX_SPEED_MPS, "v - v_r [m/s]")
+    e_omega_radps: _OptF = _within(2 * MAX_TURN_RATE_RADPS, "omega - omega_r [rad/s]")
+    torque_right_nm: _OptF = _within(MAX_TORQUE_NM, "right wheel torque [N m]")
+    torque_left_nm: _OptF = _within(MAX_TORQUE_NM, "left wheel torque [N m]")
+    distance_to_goal_m: float | None = _within(MAX_DISTANCE_M, "remaining distance to the goal [m]", lower=0.0)
+    distance_from_start_m: float | None = _within(MAX_DISTANCE_M, "distance travelled [m]", lower=0.0)
     controller_id: ControllerId | None = Field(None, description="'abhsmc' | 'bhsmc' | 'rbfn_sosmc'")
     nav_state: NavState | None = Field(None, description="navigator state")
     run_id: RunId | None = Field(
         None, description="one start of the robot process, e.g. '20261216T193542Z-3fa9c1' (None: not told)")
-    x_true_m: _OptF = Field(None, description="true pose x of a simulated robot that estimates its pose [m]")
-    y_true_m: _OptF = Field(None, description="true pose y of a simulated robot that estimates its pose [m]")
-    theta_true_rad: _OptF = Field(
-        None, description="true heading of a simulated robot that estimates its pose [rad]")
+    x_true_m: _OptF = _within(MAX_POSITION_M, "true pose x of a simulated robot that estimates its pose [m]")
+    y_true_m: _OptF = _within(MAX_POSITION_M, "true pose y of a simulated robot that estimates its pose [m]")
+    theta_true_rad: _OptF = _within(MAX_HEADING_RAD, "true heading of a simulated robot that estimates its pose [rad]")
 
 
 def new_run_id(now_s: float | None = None) -> str:

@@ -91,6 +91,31 @@ def parse_body_json(body: bytes, max_depth: int = MAX_JSON_DEPTH) -> Any:
         raise SampleValidationError([{"loc": ["body", *exc.loc], "msg": msg, "type": exc.kind}]) from None
 
 
+_RANGE_ERRORS = ("less_than_equal", "less_than", "greater_than_equal", "greater_than")
+
+
+def field_range(field: str) -> str | None:
+    """The accepted range of a telemetry field as ``[lo, hi]`` (``(`` for an exclusive bound), or None."""
+    info = Telemetry.model_fields.get(field)
+    if info is None:
+        return None
+    lo = hi = None
+    lo_open = hi_open = False
+    for m in info.metadata:
+        if getattr(m, "ge", None) is not None:
+            lo = m.ge
+        if getattr(m, "gt", None) is not None:
+            lo, lo_open = m.gt, True
+        if getattr(m, "le", None) is not None:
+            hi = m.le
+        if getattr(m, "lt", None) is not None:
+            hi, hi_open = m.lt, True
+    if lo is None and hi is None:
+        return None
+    return (f"{'(' if lo_open else '['}{'-inf' if lo is None else format(lo, 'g')}, "
+            f"{'inf' if hi is None else format(hi, 'g')}{')' if hi_open else ']'}")
+
+
 def _field_label(client_key: str) -> str:
     full = TELEMETRY_ALIASES.get(client_key)
     return f"'{client_key}' ({full})" if full else f"'{client_key}'"
@@ -134,6 +159,8 @@ def _sample_errors(robot_id: str, raw: Any, loc0: list, now_s: float) -> tuple[T
             msg = err["msg"]
             if err["type"] == "missing" and field == "t_robot_s":
                 msg = "field required: the robot time 't_robot_s' (alias 't') [s]"
+            elif err["type"] in _RANGE_ERRORS and (span := field_range(field)) is not None:
+                msg = f"{msg}: outside the physical range {span} of {field}"
             errors.append({"loc": [*loc0, client_key, *err["loc"][1:]], "field": field or None,
                            "msg": f"{_field_label(client_key)}: {msg}", "type": err["type"],
                            **({"input": err["input"]} if _jsonable(err.get("input")) else {})})

@@ -151,3 +151,27 @@ def test_csv_text_cells_a_spreadsheet_would_evaluate_are_escaped_numbers_are_not
                  headers={"Authorization": f"Bearer {CONTROL}"})
     assert r.status_code == 200
     assert r.text.splitlines() == ["t_wall_s,x_m,controller_id,run_id", "1000.0,-1.5,'-A1,'-A1:A9"]
+
+
+def test_values_outside_a_fields_physical_range_are_refused_naming_field_and_range(served):
+    from protocol.messages import MAX_POSITION_M, MAX_TIME_S
+
+    _, http = served
+    r = http.post("/api/robots/r1/telemetry", json={"t": 1e300, "x": 1e308, "v": -1e5, "dist": 1e10}, headers=ING)
+    assert r.status_code == 422
+    msgs = {e["field"]: e["msg"] for e in r.json()["detail"]}
+    assert set(msgs) == {"t_robot_s", "x_m", "v_mps", "distance_to_goal_m"}
+    assert f"physical range [0, {MAX_TIME_S:g}] of t_robot_s" in msgs["t_robot_s"]
+    assert f"physical range [{-MAX_POSITION_M:g}, {MAX_POSITION_M:g}] of x_m" in msgs["x_m"]
+    assert "[-100, 100] of v_mps" in msgs["v_mps"]
+    assert http.get("/api/robots/r1").status_code == 404
+    # the largest accepted values are stored and served as they are
+    top = {"t": MAX_TIME_S, "t_wall_s": MAX_TIME_S, "x": MAX_POSITION_M, "y": -MAX_POSITION_M, "v": 100.0,
+           "vr": -100.0, "ev": 200.0, "dist": 1e9}
+    body = {k: v for k, v in top.items() if k != "ev"} | {"e_v_mps": 200.0}
+    assert http.post("/api/robots/r1/telemetry", json=body, headers=ING).status_code == 200
+    r = http.get("/api/robots/r1", headers={"Authorization": f"Bearer {CONTROL}"}).json()["telemetry"]
+    assert (r["x_m"], r["y_m"], r["v_mps"], r["v_r_mps"], r["e_v_mps"]) == (1e6, -1e6, 100.0, -100.0, 200.0)
+    # firebase writes under robots/<id>/telemetry obey the same ranges
+    r = http.post("/robots/r2/telemetry.json", json={"t": 1, "x": 1e308}, headers=ING)
+    assert r.status_code == 422 and "x_m" in r.text
