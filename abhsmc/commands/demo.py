@@ -119,8 +119,10 @@ def _restart_args(info) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     import os
     import secrets
+    import shutil
     import signal
     import sys
+    import tempfile
     import threading
     from pathlib import Path
 
@@ -157,18 +159,33 @@ def run(args: argparse.Namespace) -> int:
     control_token = os.environ.get("ABHSMC_CONTROL_TOKEN") or secrets.token_urlsafe(18)
     ingest_token = os.environ.get("ABHSMC_INGEST_TOKEN") or secrets.token_urlsafe(18)
 
+    from zenohsec.local import ENV_LOCAL_DIR, ENV_OPEN_LOOPBACK, LocalCredentials
+
+    rids = [f"robot{i + 1}" for i in range(n)]
+    # zenoh closed on loopback too: credentials of this run only, the service's users file lists its robots.
+    # rmw_zenoh nodes carry no credentials, so watching a ROS 2 system needs an open loopback (said below)
+    open_loopback = bool(ros2_eps)
+    secrets_dir = None
+    if not open_loopback:
+        secrets_dir = Path(tempfile.mkdtemp(prefix="abhsmc-demo-zenoh-"))
+        LocalCredentials(secrets_dir).ensure(rids)
     env = dict(os.environ)
     env.update(
         ABHSMC_CONTROL_TOKEN=control_token,
         ABHSMC_INGEST_TOKEN=ingest_token,
         ABHSMC_ZENOH_MODE="peer",
         ABHSMC_ZENOH_LISTEN=svc_ep,
-        # the service also dials every robot: whichever side comes back first re-links the pair
-        ABHSMC_ZENOH_CONNECT=",".join(robot_eps + ros2_eps),
         PYTHONUNBUFFERED="1",
     )
-    if ros2_eps:
-        env["ABHSMC_ROS2_ENABLED"] = "true"
+    for name in ("ABHSMC_ZENOH_USER", "ABHSMC_ZENOH_PASSWORD", "ABHSMC_ZENOH_PASSWORD_FILE", "ABHSMC_ZENOH_USERS_FILE"):
+        env.pop(name, None)
+    if open_loopback:
+        # the service also dials every robot: whichever side comes back first re-links the pair
+        env.update(ABHSMC_ZENOH_CONNECT=",".join(robot_eps + ros2_eps), ABHSMC_ROS2_ENABLED="true")
+        env[ENV_OPEN_LOOPBACK] = "true"
+    else:
+        env[ENV_LOCAL_DIR] = str(secrets_dir)
+        env.pop("ABHSMC_ZENOH_CONNECT", None)
     py = [sys.executable, "-m", "abhsmc.cli"]
     stop = threading.Event()
 
@@ -184,11 +201,16 @@ def run(args: argparse.Namespace) -> int:
             env=env, restart=True, final_codes=(EXIT_DATA_STORE,),
         )
         robot_env = {k: v for k, v in env.items() if not k.startswith("ABHSMC_ZENOH_")}
+        if open_loopback:
+            robot_env[ENV_OPEN_LOOPBACK] = "true"
+        else:
+            robot_env[ENV_LOCAL_DIR] = str(secrets_dir)
         robots = []
-        for i in range(n):
-            rid = f"robot{i + 1}"
+        for i, rid in enumerate(rids):
+            # a robot with credentials listens nowhere: it dials the service (and dials again after a restart)
+            listen = ["--zenoh-listen", robot_eps[i]] if open_loopback else []
             argv = [*py, "robot", "--world", str(world), "--id", rid, "--speed", f"{args.speed:g}",
-                    "--seed", str(i), "--zenoh-listen", robot_eps[i], "--zenoh-connect", svc_ep]
+                    "--seed", str(i), *listen, "--zenoh-connect", svc_ep]
             if not args.no_auto_goals:
                 argv.append("--auto-goals")
             # exit status 2 is a bad option or file: the same command line would fail the same way
@@ -205,8 +227,10 @@ def run(args: argparse.Namespace) -> int:
             f"  foxglove:       ws://{env.get('ABHSMC_FOXGLOVE_HOST') or '127.0.0.1'}:{env.get('ABHSMC_FOXGLOVE_PORT') or 8765}  (Foxglove app: Open connection > Foxglove WebSocket; layout examples/foxglove/abhsmc-layout.json)\n"
             f"  data directory: {data_dir}\n"
             f"  world:          {world} x{n} ({', '.join(r.name for r in robots)}), speed x{args.speed:g}\n"
-            f"  zenoh (peer):   service {svc_ep}; robots {', '.join(robot_eps)}"
-            + (f"; ROS 2 router {ros2_eps[0]} (ROS 2 bridge on)" if ros2_eps else "") + "\n"
+            f"  zenoh (peer):   service {svc_ep}; "
+            + (f"robots {', '.join(robot_eps)}; ROS 2 router {ros2_eps[0]} (ROS 2 bridge on); OPEN to every local "
+               "process (rmw_zenoh nodes carry no credentials)" if open_loopback else
+               f"closed: user/password and access control, credentials of this run in {secrets_dir}") + "\n"
             f"  processes:      service pid {service.pid}; "
             + ", ".join(f"{r.name} pid {r.pid}" for r in robots)
             + "\nPress Ctrl-C to stop.\n",
@@ -232,3 +256,5 @@ def run(args: argparse.Namespace) -> int:
         launcher.stop_all(timeout_s=args.stop_timeout)
         for s, h in old.items():
             signal.signal(s, h)
+        if secrets_dir is not None:
+            shutil.rmtree(secrets_dir, ignore_errors=True)

@@ -47,6 +47,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "Needed for any endpoint that is not on loopback (which must then be tls/...). Each option "
         "defaults to its environment variable; the password is only ever read from a file or the "
         "environment (ABHSMC_ZENOH_PASSWORD), never from the command line.")
+    security.add_argument("--zenoh-open-loopback", action="store_true",
+                          help="on loopback without credentials, connect openly instead of with this installation's "
+                               "generated credentials (env ABHSMC_ZENOH_OPEN_LOOPBACK=true); the service must be open "
+                               "as well")
     security.add_argument("--zenoh-user", default=None, metavar="USER",
                           help="zenoh user (env ABHSMC_ZENOH_USER; default: the robot id, which is what the "
                                "service's and the router's access control expect)")
@@ -104,6 +108,30 @@ def robot_security(args: argparse.Namespace, environ=None):
     return security.with_access_control(zc.robot_access_control(args.robot_id))
 
 
+def local_security(args: argparse.Namespace, connect: list[str], environ=None):
+    """On loopback without credentials: the installation's generated ones for this robot id
+    (:class:`zenohsec.local.LocalCredentials`), with the robot's access control; None with
+    ``--zenoh-open-loopback`` (or ``ABHSMC_ZENOH_OPEN_LOOPBACK=true``), in client mode or off loopback (where
+    the start-up check asks for credentials)."""
+    import os
+    import sys
+
+    from zenohsec import config as zc
+    from zenohsec.local import LocalCredentials, default_directory, open_loopback_requested
+
+    env = os.environ if environ is None else environ
+    endpoints = [*connect, *(args.zenoh_listen or [])]
+    if (getattr(args, "zenoh_open_loopback", False) or open_loopback_requested(env) or args.zenoh_mode != "peer"
+            or not all(zc.is_loopback_endpoint(e) for e in endpoints)):
+        return None
+    creds = LocalCredentials(default_directory(env))
+    if creds.ensure([args.robot_id]):
+        print(f"robot {args.robot_id}: registered in the local zenoh users ({creds.users_file}); a service "
+              "started before does not know it yet: restart abhsmc serve", file=sys.stderr)
+    security = zc.load_security(user=args.robot_id, password_file=creds.password_file(args.robot_id))
+    return security.with_access_control(zc.robot_access_control(args.robot_id))
+
+
 def run(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
@@ -124,6 +152,8 @@ def run(args: argparse.Namespace) -> int:
     connect = args.zenoh_connect or ([DEFAULT_ENDPOINT] if args.zenoh_mode == "peer" else [])
     try:
         security = robot_security(args)
+        if security is None:
+            security = local_security(args, connect)
         settings = make_config_dict(args.zenoh_mode, args.zenoh_listen or None, connect or None, security=security)
         config = make_config(args.zenoh_mode, listen=args.zenoh_listen or None, connect=connect or None,
                              security=security)

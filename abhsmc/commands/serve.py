@@ -90,6 +90,40 @@ def build_settings(args: argparse.Namespace):
         raise UserError(f"invalid settings: {errs}") from None
 
 
+def close_loopback(settings):
+    """Give a service with zenoh on loopback and no credentials the installation's generated ones
+    (:class:`zenohsec.local.LocalCredentials`): its users file, hence the same access control as on a
+    network. Returns the credentials' directory, or None when the settings name credentials already, zenoh is
+    off or in client mode (the router's configuration decides), or ``zenoh_open_loopback`` is set.
+
+    Raises
+    ------
+    UserError
+        The directory cannot be created, or ROS 2 in peer mode (rmw_zenoh nodes carry no credentials).
+    """
+    from abhsmc.errors import UserError
+    from zenohsec.config import DEFAULT_SERVICE_USER
+    from zenohsec.local import LocalCredentials, default_directory
+
+    if not settings.zenoh_enabled or settings.zenoh_open_loopback or settings.zenoh_security() is not None:
+        return None
+    if settings.ros2_enabled:
+        raise UserError("ABHSMC_ROS2_ENABLED=true on a loopback zenoh without credentials: rmw_zenoh nodes carry "
+                        "none, so the closed default would refuse them; set ABHSMC_ZENOH_OPEN_LOOPBACK=true to accept "
+                        "every local process, or join the ROS 2 router in client mode (docs/zenoh.md)")
+    if settings.zenoh_mode == "client":  # a router's own configuration says who may connect to it
+        return None
+    creds = LocalCredentials(settings.zenoh_local_dir or default_directory())
+    try:
+        creds.ensure()
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    settings.zenoh_user = DEFAULT_SERVICE_USER
+    settings.zenoh_password_file = creds.password_file(DEFAULT_SERVICE_USER)
+    settings.zenoh_users_file = creds.users_file
+    return creds.directory
+
+
 def run(args: argparse.Namespace) -> int:
     import logging
     import secrets
@@ -101,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
     from abhsmc.errors import UserError
 
     settings = build_settings(args)
+    closed_loopback = close_loopback(settings)
     generated = []
     if settings.ingest_token is None:
         settings.ingest_token = SecretStr(secrets.token_urlsafe(24))
@@ -133,6 +168,12 @@ def run(args: argparse.Namespace) -> int:
                                           else [], settings.zenoh_connect, security=settings.zenoh_security())
         print(f"abhsmc serve: zenoh {settings.zenoh_mode} {', '.join(where)}; {describe(zenoh_settings)}",
               file=sys.stderr)
+        if closed_loopback is not None:
+            print(f"abhsmc serve: zenoh on loopback closed with this installation's credentials ({closed_loopback}); "
+                  "robots started with abhsmc robot use them", file=sys.stderr)
+        elif settings.zenoh_security() is None:
+            print("abhsmc serve: zenoh on loopback is OPEN: any local process may command robots and publish "
+                  "telemetry (ABHSMC_ZENOH_OPEN_LOOPBACK=true)", file=sys.stderr)
     for name, value in generated:
         print(f"abhsmc serve: generated {name}={value}  (set it in the environment to keep it)", file=sys.stderr)
     from backend.http11 import run as run_http11

@@ -194,6 +194,11 @@ class Settings(BaseSettings):
     zenoh_tls_cert: Path | None = Field(None, description="the service's TLS certificate (PEM)")
     zenoh_tls_key: Path | None = Field(None, description="private key of zenoh_tls_cert (PEM)")
     zenoh_tls_mtls: bool = Field(False, description="require client certificates signed by zenoh_tls_root_ca")
+    zenoh_open_loopback: bool = Field(False, description="abhsmc serve on loopback without zenoh credentials: "
+                                      "false (default) uses the installation's generated credentials and access "
+                                      "control (zenoh_local_dir); true lets every local process connect")
+    zenoh_local_dir: Path | None = Field(None, description="directory of the installation's zenoh credentials "
+                                         "(default $XDG_DATA_HOME/abhsmc/zenoh-local)")
 
     retention_days: float = Field(30.0, ge=0.0, description="delete telemetry/events older than this (0 = never)")
     integrity_check: Literal["quick", "full", "off"] = Field(
