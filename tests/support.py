@@ -85,4 +85,19 @@ class AppServer:
         self.stop()
 
 
-__all__ = ["AppServer", "free_port", "free_ports", "wait_for"]
+def local_zenoh(directory, robot_ids):
+    """The installation's zenoh credentials in ``directory`` (zenohsec.local) with ``robot_ids`` registered:
+    the :class:`zenohsec.config.ZenohSecurity` of a session standing in for the service (its users file and
+    access control), and the environment that makes ``abhsmc robot`` use them."""
+    from zenohsec import config as zc
+    from zenohsec.local import ENV_LOCAL_DIR, LocalCredentials
+
+    creds = LocalCredentials(directory)
+    creds.ensure(list(robot_ids))
+    robots = zc.robot_ids_of_users(list(creds.users()), zc.DEFAULT_SERVICE_USER)
+    security = zc.load_security(user=zc.DEFAULT_SERVICE_USER, password_file=creds.password_file(zc.DEFAULT_SERVICE_USER),
+                                users_file=creds.users_file).with_access_control(zc.service_access_control(robots))
+    return security, {ENV_LOCAL_DIR: str(directory)}
+
+
+__all__ = ["AppServer", "free_port", "free_ports", "local_zenoh", "wait_for"]

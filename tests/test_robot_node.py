@@ -24,7 +24,7 @@ import pytest
 
 zenoh = pytest.importorskip("zenoh")
 
-from support import free_port, free_ports, wait_for  # noqa: E402
+from support import free_port, free_ports, local_zenoh, wait_for  # noqa: E402
 
 from protocol import keys  # noqa: E402
 from protocol.messages import (  # noqa: E402
@@ -48,8 +48,9 @@ ALONE_S = 1.5
 class Recorder:
     """Service-side zenoh session that records everything a robot publishes."""
 
-    def __init__(self, endpoint: str, listen: bool = True):
-        cfg = make_config("peer", listen=[endpoint]) if listen else make_config("peer", connect=[endpoint])
+    def __init__(self, endpoint: str, listen: bool = True, security=None):
+        cfg = (make_config("peer", listen=[endpoint], security=security) if listen
+               else make_config("peer", connect=[endpoint], security=security))
         self.session = zenoh.open(cfg)
         self.lock = threading.Lock()
         self.msgs: list[tuple[float, str, bytes]] = []
@@ -379,13 +380,16 @@ def test_controller_switch_and_cancel(robot):
 @pytest.mark.slow
 def test_robot_process_survives_service_restart_and_stops_on_sigterm(repo_root, tmp_path):
     ep = f"tcp/127.0.0.1:{free_port()}"
+    # the robot on loopback uses the installation's credentials; the recording "service" holds the users file
+    security, zenoh_env = local_zenoh(tmp_path / "zenoh-local", [RID])
     proc = subprocess.Popen(
         [sys.executable, "-m", "abhsmc.cli", "robot", "--world", str(repo_root / WORLD), "--id", RID,
          "--speed", "2", "--zenoh-connect", ep],
-        cwd=repo_root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        cwd=repo_root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1", **zenoh_env},
     )
     try:
-        rec = Recorder(ep)  # the "service" comes up after the robot
+        rec = Recorder(ep, security=security)  # the "service" comes up after the robot
         first = Telemetry.from_bytes(rec.wait_for(keys.TELEMETRY, timeout=180))
         # the run's start reaches the service whenever it linked: held until a status subscriber matched
         started = rec.wait_for(keys.STATUS, lambda p: any(e.kind == "run_started" for e in Status.from_bytes(p).events),
@@ -395,7 +399,7 @@ def test_robot_process_survives_service_restart_and_stops_on_sigterm(repo_root, 
         rec.close()  # service down for ALONE_S: the scenario itself, not a wait for something
         time.sleep(ALONE_S)
         assert proc.poll() is None, "the robot keeps running without the service"
-        rec = Recorder(ep)  # service back on the same endpoint
+        rec = Recorder(ep, security=security)  # service back on the same endpoint
         again = Telemetry.from_bytes(rec.wait_for(keys.TELEMETRY, timeout=30))
         assert again.seq > first.seq and again.t_robot_s > first.t_robot_s
         reply = rec.command(keys.CMD_CANCEL, {})
@@ -484,13 +488,15 @@ def test_robot_dials_the_service_default_endpoint_unless_told_otherwise(argv, co
 
 
 @pytest.mark.slow
-def test_robot_process_stops_cleanly_on_sigint(repo_root):
+def test_robot_process_stops_cleanly_on_sigint(repo_root, tmp_path):
     """Ctrl-C (SIGINT) stops the robot like SIGTERM does: exit 0, its summary line, no traceback."""
     port = free_port()  # nothing listens there: the robot runs on its own meanwhile
+    _, zenoh_env = local_zenoh(tmp_path / "zenoh-local", [RID])
     proc = subprocess.Popen(
         [sys.executable, "-m", "abhsmc.cli", "robot", "--world", str(repo_root / WORLD), "--id", RID,
          "--speed", "2", "--zenoh-connect", f"tcp/127.0.0.1:{port}"],
-        cwd=repo_root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        cwd=repo_root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1", **zenoh_env},
     )
     try:
         first = proc.stdout.readline()

@@ -24,7 +24,7 @@ zenoh = pytest.importorskip("zenoh")
 
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
-from support import free_port, wait_for  # noqa: E402
+from support import free_port, local_zenoh, wait_for  # noqa: E402
 
 from controller.specs import gain_specs  # noqa: E402
 from protocol import keys  # noqa: E402
@@ -57,8 +57,8 @@ class Watcher:
     """Service-side zenoh session: checks each message of the robot on arrival, keeps counts, the
     problems found and the last status and gains (bounded memory)."""
 
-    def __init__(self, endpoint: str):
-        self.session = zenoh.open(make_config("peer", listen=[endpoint]))
+    def __init__(self, endpoint: str, security=None):
+        self.session = zenoh.open(make_config("peer", listen=[endpoint], security=security))
         self.lock = threading.Lock()
         self.counts: dict[str, int] = {}
         self.problems: list[str] = []
@@ -110,12 +110,15 @@ def live(repo_root, tmp_path_factory):
     map_path = repo_root / "examples/worlds/maps/linorobot_lab.yaml"
     world.write_text(src.replace("map: maps/linorobot_lab.yaml", f"map: {map_path}\nplant: {{saturate_torque: false}}"))
     ep = f"tcp/127.0.0.1:{free_port()}"
-    watcher = Watcher(ep)
+    # the robot on loopback uses the installation's credentials; the watching "service" holds the users file
+    security, zenoh_env = local_zenoh(tmp / "zenoh-local", [RID])
+    watcher = Watcher(ep, security=security)
     log = open(tmp / "robot.log", "wb")  # a file, not a pipe nobody reads (it could fill and block the robot)
     proc = subprocess.Popen(
         [sys.executable, "-m", "abhsmc.cli", "robot", "--world", str(world), "--id", RID, "--speed", f"{SPEED:g}",
          "--zenoh-connect", ep],
-        cwd=repo_root, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        cwd=repo_root, stdout=log, stderr=subprocess.STDOUT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1", **zenoh_env},
     )
     try:
         wait_for(lambda: watcher.count(keys.TELEMETRY) > 0 or proc.poll() is not None, 180, "first telemetry")
