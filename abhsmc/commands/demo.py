@@ -99,14 +99,15 @@ def _wait_http(url: str, launcher, service, timeout_s: float) -> None:
 
 
 def _check_data_store(data_dir) -> None:
-    """Open and close the service's database once, so an unusable one is one line and exit status 3
-    before any process starts (:class:`backend.core.storage.StorageUnusable`)."""
+    """Open and close the service's database once (with the quick integrity check the service runs too), so an
+    unusable one is one line and exit status 3 before any process starts
+    (:class:`backend.core.storage.StorageUnusable`)."""
     from abhsmc.errors import EXIT_DATA_STORE, UserError
     from backend.core.settings import DB_FILENAME
     from backend.core.storage import SqliteStorage, StorageUnusable
 
     try:
-        SqliteStorage(data_dir / DB_FILENAME).close()
+        SqliteStorage(data_dir / DB_FILENAME, integrity_check="quick").close()
     except StorageUnusable as exc:
         raise UserError(str(exc), exit_code=EXIT_DATA_STORE) from None
 
