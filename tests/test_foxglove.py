@@ -245,7 +245,7 @@ def test_telemetry_schema_lists_every_numeric_field(service, robot):
     schema = telemetry_schema()
     for f in TELEMETRY_NUMERIC_FIELDS:
         assert schema["properties"][f]["type"] in ("number", "integer"), f
-    assert schema["properties"]["e_omega_radps"]["description"] == "omega - omega_r [rad/s]"
+    assert schema["properties"]["e_omega_radps"]["description"] == "omega - omega_r [rad/s]; within [-2000, 2000]"
     assert "schema_version" not in schema["properties"]
     assert schema["properties"]["nav_state"]["enum"][0] == "idle"
 
