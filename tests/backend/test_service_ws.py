@@ -149,7 +149,7 @@ def test_slow_client_is_dropped_and_never_delays_others(tmp_path):
             _recv_until(fast, lambda m: m["type"] == "snapshot")
             wait_for(lambda: len(srv.parts.hub.clients) == 2, 5, "two clients")
             fast_id = max(c.id for c in srv.parts.hub.clients)
-            pad = {f: 123456.789012 for f in ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "x_r_m", "y_r_m",
+            pad = {f: 98.7654321012345 for f in ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "x_r_m", "y_r_m",
                                                "theta_r_rad", "v_r_mps", "omega_r_radps", "e_x_m", "e_y_m")}
             seqs: list[int] = []
             stop = threading.Event()
