@@ -108,7 +108,8 @@ class Components:
 
     def stats(self) -> dict[str, Any]:
         out: dict[str, Any] = {"writer": self.writer.stats(), "hub": self.hub.stats(), "zenoh": self.gateway.stats(),
-                               "invalid_messages": self.ingest.invalid_messages, "heavy_reads": self.reads.stats()}
+                               "invalid_messages": self.ingest.invalid_messages, "heavy_reads": self.reads.stats(),
+                               "storage": self.storage.condition()}
         for name, stats in self.adapter_stats.items():
             got = stats()
             if got is not None:

@@ -210,13 +210,25 @@ class Settings(BaseSettings):
     zenoh_tls_cert: Path | None = Field(None, description="the service's TLS certificate (PEM)")
     zenoh_tls_key: Path | None = Field(None, description="private key of zenoh_tls_cert (PEM)")
     zenoh_tls_mtls: bool = Field(False, description="require client certificates signed by zenoh_tls_root_ca")
+    zenoh_open_loopback: bool = Field(False, description="abhsmc serve on loopback without zenoh credentials: "
+                                      "false (default) uses the installation's generated credentials and access "
+                                      "control (zenoh_local_dir); true lets every local process connect")
+    zenoh_local_dir: Path | None = Field(None, description="directory of the installation's zenoh credentials "
+                                         "(default $XDG_DATA_HOME/abhsmc/zenoh-local)")
 
     retention_days: float = Field(30.0, ge=0.0, description="delete telemetry/events older than this (0 = never)")
+    integrity_check: Literal["quick", "full", "off"] = Field(
+        "quick", description="check of the database file at start-up: quick (PRAGMA quick_check: every page "
+        "readable and well formed), full (integrity_check: also every index against its table; slower), off")
     ingest_rate_hz: float = Field(1000.0, ge=0.0, description="per-robot HTTP ingest rate [samples/s], 0 = off")
     ingest_burst: int = Field(2000, ge=1, description="per-robot ingest burst [samples]")
     ingest_token_rate_hz: float = Field(5000.0, ge=0.0, description="ingest rate of all robots sending with "
                                         "one ingest token together [samples/s], 0 = off")
     ingest_token_burst: int = Field(10_000, ge=1, description="per-token ingest burst [samples]")
+    auth_failure_rate_hz: float = Field(1.0, gt=0.0, description="failed authentications a client address may "
+                                        "make per second once its burst is spent; more get 429 with Retry-After")
+    auth_failure_burst: int = Field(20, ge=1, description="failed authentications a client address may make "
+                                    "at once before the rate applies")
     max_body_bytes: int = Field(1024 * 1024, ge=1024, description="request bodies larger than this get 413")
     max_json_depth: int = Field(32, ge=2, le=200, description="deeper JSON nesting in an ingest body gets 422")
     command_timeout_s: float = Field(5.0, gt=0.0, le=120.0, description="robot must answer commands within [s]")

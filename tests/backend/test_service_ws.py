@@ -149,7 +149,7 @@ def test_slow_client_is_dropped_and_never_delays_others(tmp_path):
             _recv_until(fast, lambda m: m["type"] == "snapshot")
             wait_for(lambda: len(srv.parts.hub.clients) == 2, 5, "two clients")
             fast_id = max(c.id for c in srv.parts.hub.clients)
-            pad = {f: 123456.789012 for f in ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "x_r_m", "y_r_m",
+            pad = {f: 98.7654321012345 for f in ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "x_r_m", "y_r_m",
                                                "theta_r_rad", "v_r_mps", "omega_r_radps", "e_x_m", "e_y_m")}
             seqs: list[int] = []
             stop = threading.Event()
@@ -286,7 +286,8 @@ def test_bad_client_messages_get_their_refusal_and_the_socket_stays_usable(live,
         ("x" * 70_000, "message too large: 70000 characters, the limit is 65536; send shorter messages "
                        "(e.g. fewer robot ids per subscribe)"),
         ("{", 'invalid JSON at line 1 column 2: send one JSON object per text frame, e.g. {"type": "ping"}'),
-        ("[" * 20_000 + "]" * 20_000, 'invalid JSON: send one JSON object per text frame, e.g. {"type": "ping"}'),
+        ("[" * 20_000 + "]" * 20_000, 'JSON nested more than 32 levels deep; at most 32 levels are accepted: send '
+                                      'one JSON object per text frame, e.g. {"type": "ping"}'),
         ("[1]", 'messages must be JSON objects with a "type", got [1]; ' + hint),
         ("{}", 'a message needs a "type": ' + hint),
         ('{"type": "goal", "x_m": 1}', 'unknown message type "goal"; ' + hint),
