@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -13,6 +14,10 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 # Foxglove server instead of the fixed default 8765, which two workers, or the tests of another checkout
 # on the machine, would compete for
 os.environ.setdefault("ABHSMC_FOXGLOVE_PORT", "0")
+# the zenoh credentials that `abhsmc serve` and `abhsmc robot` generate on a closed loopback go into a
+# folder of this test run (one per worker), not into the user's own installation
+if "ABHSMC_ZENOH_LOCAL_DIR" not in os.environ:
+    os.environ["ABHSMC_ZENOH_LOCAL_DIR"] = tempfile.mkdtemp(prefix="abhsmc-test-zenoh-local-")
 # every compiled function the workers of a parallel run save to the shared numba cache is saved under the
 # cache index's lock (common.jitcache), also those of modules that do not import it themselves
 import common.jitcache  # noqa: E402, F401
