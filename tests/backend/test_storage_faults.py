@@ -85,11 +85,10 @@ def test_a_real_full_tmpfs_answers_503_and_heals(tmp_path):
         settings = _settings(mnt / "data")
         with AppServer(create_app(settings)) as srv, httpx.Client(base_url=srv.url, timeout=30.0) as http:
             filler = mnt / "filler"
-            with open(filler, "wb") as f:  # fill the disk up
+            with open(filler, "wb", buffering=0) as f:  # fill the disk up (unbuffered: closing has nothing left to write)
                 try:
                     while True:
                         f.write(b"\0" * 65536)
-                        f.flush()
                 except OSError:
                     pass
             statuses = [http.post("/api/robots/r1/telemetry", json=_batch(1500, 1.0 + 100 * k), headers=ING)

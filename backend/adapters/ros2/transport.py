@@ -123,6 +123,82 @@ class _Robot(RobotState):
     sub_tokens: list = field(default_factory=list)
 
 
+class Inbox:
+    """The raw samples between zenoh's callbacks and the bridge's thread, bounded in count and bytes,
+    and the transient-local samples held for namespaces that are no robot yet.
+
+    Parameters
+    ----------
+    counts : dict
+        The bridge's counters; ``queue_full``, ``held`` and ``replayed`` are counted here.
+    """
+
+    def __init__(self, counts: dict[str, int]):
+        self.counts = counts
+        self._q: queue.Queue = queue.Queue(QUEUE_CAPACITY)
+        self._bytes = 0
+        self._lock = threading.Lock()
+        #: (namespace, topic) -> (key, payload, attachment) of transient-local samples that came before their
+        #: namespace was a robot (automatic mode: a map or tf_static from the publisher's cache often arrives
+        #: before the first odometry); replayed when the robot appears
+        self._held: dict[tuple[str, str], tuple[str, bytes, bytes | None]] = {}
+        self._held_bytes = 0
+
+    def put(self, item: tuple[str, bytes, bytes | None]) -> bool:
+        """Queue ``(key, payload, attachment)``; False (counted as ``queue_full``) past either bound."""
+        with self._lock:
+            if self._bytes + len(item[1]) > QUEUE_MAX_BYTES:
+                self.counts["queue_full"] += 1
+                return False
+            try:
+                self._q.put_nowait(item)
+            except queue.Full:
+                self.counts["queue_full"] += 1
+                return False
+            self._bytes += len(item[1])
+            return True
+
+    def get_batch(self, timeout_s: float, most: int) -> list[tuple[str, bytes, bytes | None]]:
+        """Up to ``most`` queued samples, waiting at most ``timeout_s`` for the first; [] if none came."""
+        try:
+            batch = [self._q.get(timeout=timeout_s)]
+        except queue.Empty:
+            return []
+        while len(batch) < most:
+            try:
+                batch.append(self._q.get_nowait())
+            except queue.Empty:
+                break
+        with self._lock:
+            self._bytes -= sum(len(p) for _, p, _ in batch)
+        return batch
+
+    def qsize(self) -> int:
+        return self._q.qsize()
+
+    def hold(self, namespace: str, base: str, key: str, payload: bytes, att: bytes | None) -> None:
+        """Keep the newest transient-local sample of a namespace that is no robot yet (bounded)."""
+        with self._lock:
+            old = self._held.pop((namespace, base), None)
+            if old is not None:
+                self._held_bytes -= len(old[1])
+            if len(self._held) >= MAX_HELD or self._held_bytes + len(payload) > MAX_HELD_BYTES:
+                return
+            self._held[(namespace, base)] = (key, payload, att)
+            self._held_bytes += len(payload)
+            self.counts["held"] += 1
+
+    def replay(self, namespace: str) -> None:
+        """Queue the held samples of a namespace that just became a robot, as if they came now."""
+        with self._lock:
+            items = [self._held.pop(k) for k in [k for k in self._held if k[0] == namespace]]
+            for _key, payload, _att in items:
+                self._held_bytes -= len(payload)
+        for item in items:
+            if self.put(item):
+                self.counts["replayed"] += 1
+
+
 class Ros2Bridge:
     """Subscribes to the ROS 2 topics of every watched namespace and publishes goals.
 
@@ -148,28 +224,21 @@ class Ros2Bridge:
         self._nav2: Nav2Client | None = None
         self._subs: list = []
         self._tokens: list = []
-        self._q: queue.Queue = queue.Queue(QUEUE_CAPACITY)
-        self._q_bytes = 0
-        self._q_lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._robots: dict[str, _Robot] = {}  # by namespace
         self._by_id: dict[str, _Robot] = {}
-        #: (namespace, topic) -> (key, payload, attachment) of transient-local samples that came before their
-        #: namespace was a robot (automatic mode: a map or tf_static from the publisher's cache often arrives
-        #: before the first odometry); replayed when the robot appears
-        self._held: dict[tuple[str, str], tuple[str, bytes, bytes | None]] = {}
-        self._held_bytes = 0
+        self.counts: dict[str, int] = {k: 0 for k in (
+            "received", "accepted", "rate_skipped", "unchanged", "queue_full", "too_large", "bad_key", "unmapped",
+            "wrong_type", "bad_attachment", "bad_cdr", "invalid", "bad_token", "held", "replayed")}
+        self._inbox = Inbox(self.counts)
         for ns, rid in settings.ros2_namespaces.items():
             self._add_robot(ns, rid)
         self._entity_ids = itertools.count(1)
         self._token_q: queue.SimpleQueue[_Robot] = queue.SimpleQueue()  # robots whose tokens are to declare
         self._routes: dict[str, tuple[rz.TopicKey, str, str] | None] = {}  # key -> (parsed, topic name, namespace)
         self._zid = ""
-        self.counts: dict[str, int] = {k: 0 for k in (
-            "received", "accepted", "rate_skipped", "unchanged", "queue_full", "too_large", "bad_key", "unmapped",
-            "wrong_type", "bad_attachment", "bad_cdr", "invalid", "bad_token", "held", "replayed")}
         self.last_errors: dict[str, str] = {}
         self._diag_lock = threading.Lock()  # last_errors, _logged and entities change on two threads
         self._logged: set[tuple[str, str]] = set()
@@ -230,36 +299,8 @@ class Ros2Bridge:
         self._by_id[robot_id] = r
         if self.session is not None:
             self._token_q.put(r)  # declared on the bridge's thread, not in a zenoh callback
-        self._replay_held(namespace)
+        self._inbox.replay(namespace)
         return r
-
-    def _hold(self, namespace: str, base: str, key: str, payload: bytes, att: bytes | None) -> None:
-        """Keep the newest transient-local sample of a namespace that is no robot yet (bounded)."""
-        with self._q_lock:
-            old = self._held.pop((namespace, base), None)
-            if old is not None:
-                self._held_bytes -= len(old[1])
-            if len(self._held) >= MAX_HELD or self._held_bytes + len(payload) > MAX_HELD_BYTES:
-                return
-            self._held[(namespace, base)] = (key, payload, att)
-            self._held_bytes += len(payload)
-            self.counts["held"] += 1
-
-    def _replay_held(self, namespace: str) -> None:
-        """Queue the held samples of a namespace that just became a robot, as if they came now."""
-        with self._q_lock:
-            items = [self._held.pop(k) for k in [k for k in self._held if k[0] == namespace]]
-            for _key, payload, _att in items:
-                self._held_bytes -= len(payload)
-        for item in items:
-            with self._q_lock:
-                try:
-                    self._q.put_nowait(item)
-                except queue.Full:
-                    self.counts["queue_full"] += 1
-                    continue
-                self._q_bytes += len(item[1])
-                self.counts["replayed"] += 1
 
     def _declare_pending_tokens(self) -> None:
         """Declare the subscription tokens (``MS``) of robots added since the last call, one per topic."""
@@ -330,32 +371,14 @@ class Ros2Bridge:
             return
         payload = sample.payload.to_bytes()
         att = sample.attachment
-        with self._q_lock:
-            if self._q_bytes + len(payload) > QUEUE_MAX_BYTES:
-                self.counts["queue_full"] += 1
-                return
-            try:
-                self._q.put_nowait((key, payload, None if att is None else att.to_bytes()))
-            except queue.Full:
-                self.counts["queue_full"] += 1
-                return
-            self._q_bytes += len(payload)
+        self._inbox.put((key, payload, None if att is None else att.to_bytes()))
 
     def _run(self) -> None:
         while not self._stop.is_set():
             self._declare_pending_tokens()
-            try:
-                item = self._q.get(timeout=0.25)
-            except queue.Empty:
+            batch = self._inbox.get_batch(0.25, 500)
+            if not batch:
                 continue
-            batch = [item]
-            while len(batch) < 500:
-                try:
-                    batch.append(self._q.get_nowait())
-                except queue.Empty:
-                    break
-            with self._q_lock:
-                self._q_bytes -= sum(len(p) for _, p, _ in batch)
             tel: list[tuple[str, dict[str, Any]]] = []
             for key, payload, att in batch:
                 try:
@@ -402,7 +425,7 @@ class Ros2Bridge:
         r = self._robot_for(ns, create=base == "odom" and tk.ros_type == expected)
         if r is None:
             if base in TRANSIENT_LOCAL and not self.settings.ros2_namespaces and tk.ros_type == expected:
-                self._hold(ns, base, key, payload, att)  # published once: kept until its robot appears
+                self._inbox.hold(ns, base, key, payload, att)  # published once: kept until its robot appears
                 return
             self._bad("unmapped", tk.topic, f"namespace {ns!r} has no robot id (ABHSMC_ROS2_NAMESPACES)")
             return
@@ -564,4 +587,4 @@ class Ros2Bridge:
         nodes = sorted({f"{e.namespace.rstrip('/')}/{e.node_name}" for e in ents if e.kind == "NN" and e.zid != self._zid})
         return {"domain_id": self.domain_id, "robots": robots, "counts": dict(self.counts),
                 "errors": errors, "nodes": nodes[:200],
-                "queued": self._q.qsize()}
+                "queued": self._inbox.qsize()}

@@ -40,6 +40,7 @@ All methods are blocking; call them from a thread of the pool (``starlette.concu
 or from sync FastAPI routes, not directly from ``async def`` code on the event loop.
 """
 
+from backend.core.storage.health import StorageUnusable, unavailable_reason, unusable_reason
 from backend.core.storage.interface import (
     NUMERIC_COLUMNS,
     SOURCES,
@@ -52,15 +53,7 @@ from backend.core.storage.interface import (
     Transaction,
     WriteBatch,
 )
-from backend.core.storage.sqlite import (
-    SqliteStorage,
-    StorageUnusable,
-    robot_time_range,
-    telemetry_row,
-    telemetry_rows,
-    unavailable_reason,
-    unusable_reason,
-)
+from backend.core.storage.sqlite import SqliteStorage, robot_time_range, telemetry_row, telemetry_rows
 
 __all__ = [
     "NUMERIC_COLUMNS", "SOURCES", "TELEMETRY_COLUMNS", "TEXT_COLUMNS", "RobotSeen", "Storage", "TelemetryCursor",

@@ -7,7 +7,6 @@ import contextlib
 import json
 import logging
 import operator
-import os
 import sqlite3
 import threading
 import time
@@ -15,7 +14,13 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from backend.core.errors import StorageUnavailable
+from backend.core.storage.health import (
+    Health,
+    StorageUnusable,
+    check_integrity,
+    probe_write,
+    unusable_reason,
+)
 from backend.core.storage.interface import (
     TELEMETRY_COLUMNS,
     TEXT_COLUMNS,
@@ -138,6 +143,23 @@ def robot_time_range(robot_id: str, start_s: float | None, end_s: float | None) 
     return where, params
 
 
+def page_where(robot_id: str, start_s: float | None, end_s: float | None, run_id: str | None,
+               after: TelemetryCursor | None, through: TelemetryCursor | None = None) -> tuple[str, list[Any]]:
+    """The WHERE clause and parameters of one robot's telemetry in a time range, optionally one run, after
+    the cursor ``after`` and up to and including ``through`` (a page of a paged read)."""
+    where, params = robot_time_range(robot_id, start_s, end_s)
+    if run_id is not None:
+        where += " AND run_id = ?"
+        params.append(run_id)
+    if after is not None:
+        where += " AND (t_wall_s > ? OR (t_wall_s = ? AND rowid > ?))"
+        params += [after.t_wall_s, after.t_wall_s, after.row_id]
+    if through is not None:
+        where += " AND (t_wall_s < ? OR (t_wall_s = ? AND rowid <= ?))"
+        params += [through.t_wall_s, through.t_wall_s, through.row_id]
+    return where, params
+
+
 class _SqliteTransaction:
     """:class:`Transaction` over the writer connection (valid inside ``SqliteStorage.transaction()`` only)."""
 
@@ -182,80 +204,6 @@ _ROBOT_COLUMNS = ("robot_id", "kind", "source", "first_seen_s", "last_seen_s")
 _EVENT_COLUMNS = ("id", "robot_id", "t_wall_s", "t_robot_s", "kind", "detail", "source")
 
 
-class StorageUnusable(Exception):
-    """The database file cannot be used at all: corrupt, read-only, or its directory cannot be written.
-
-    Raised when the storage is opened, before anything is served; ``str(exc)`` is one line naming the
-    file, what is wrong and what to do (``abhsmc serve`` prints it and exits with status 3).
-
-    Attributes
-    ----------
-    path : Path
-        The database file.
-    problem : str
-        What is wrong (``"corrupt"``, ``"read-only"``, ``"directory"``, ``"locked"``, ``"full"``).
-    """
-
-    def __init__(self, path: Path, problem: str, message: str):
-        super().__init__(message)
-        self.path = path
-        self.problem = problem
-
-
-def _writable_dir(directory: Path) -> bool:
-    return os.access(directory, os.W_OK | os.X_OK)
-
-
-def unusable_reason(path: Path, exc: BaseException) -> StorageUnusable:
-    """The :class:`StorageUnusable` an error raised while opening ``path`` stands for."""
-    text = str(exc)
-    low = text.lower()
-    directory = path.parent
-    if isinstance(exc, OSError):
-        what = exc.strerror or text
-        return StorageUnusable(path, "directory", f"cannot create the data directory {directory} ({what}); "
-                               "create it writable for this user, or choose another --data-dir")
-    if "readonly" in low or "read-only" in low or "unable to open" in low:
-        if not _writable_dir(directory):
-            return StorageUnusable(path, "read-only", f"database {path}: its directory {directory} is not "
-                                   "writable (SQLite writes its -wal and -shm files beside the database); make "
-                                   "the directory writable for this user, or choose another --data-dir")
-        return StorageUnusable(path, "read-only", f"database {path} is read-only ({text}); make the file "
-                               "writable for this user (e.g. chmod u+w), or choose another --data-dir")
-    if "locked" in low or "busy" in low:
-        return StorageUnusable(path, "locked", f"database {path} is in use by another process ({text}); stop "
-                               "the other service using this data directory, or choose another --data-dir")
-    if "disk is full" in low or "disk i/o" in low:
-        return StorageUnusable(path, "full", f"database {path}: {text}; free space on its disk, or choose "
-                               "another --data-dir")
-    return StorageUnusable(path, "corrupt", f"database {path} is not a usable SQLite database ({text}); move "
-                           "it aside (keep it for recovery) or restore a backup; a new empty database is "
-                           "created on the next start")
-
-
-# SQLite's primary result codes (``sqlite3.Error.sqlite_errorcode & 0xff``)
-_SQLITE_IOERR, _SQLITE_CORRUPT, _SQLITE_FULL, _SQLITE_NOTADB = 10, 11, 13, 26
-
-
-def unavailable_reason(path: Path, exc: BaseException) -> StorageUnavailable | None:
-    """The :class:`~backend.core.errors.StorageUnavailable` (503) a database error of a running service
-    stands for (disk full, a corrupt page, an I/O error), or None for any other error."""
-    code = getattr(exc, "sqlite_errorcode", None)
-    primary = code & 0xFF if isinstance(code, int) else None
-    low = str(exc).lower()
-    if primary == _SQLITE_FULL or "disk is full" in low:
-        return StorageUnavailable(f"the disk of the database {path} is full ({exc}); nothing was stored. Free "
-                                  "space on it: the service resumes storing by itself", "full", 30.0)
-    if primary in (_SQLITE_CORRUPT, _SQLITE_NOTADB) or "malformed" in low:
-        return StorageUnavailable(f"the database {path} is corrupt where this request needs it ({exc}); stop "
-                                  "the service, move the file aside and restore a backup (abhsmc serve "
-                                  "--integrity-check full lists the damage)", "corrupt", 3600.0)
-    if primary == _SQLITE_IOERR or "disk i/o" in low:
-        return StorageUnavailable(f"the database {path} could not be read or written ({exc}); check its disk",
-                                  "io", 30.0)
-    return None
-
-
 class SqliteStorage:
     """SQLite (WAL) implementation of :class:`Storage`.
 
@@ -282,10 +230,7 @@ class SqliteStorage:
         self._readers: list[sqlite3.Connection] = []
         self._readers_lock = threading.Lock()
         self._closed = False
-        self._condition_lock = threading.Lock()
-        #: the newest write failure (disk full, I/O) until a write succeeds again, and the newest corrupt read
-        self._write_problem: dict[str, Any] | None = None
-        self._read_problem: dict[str, Any] | None = None
+        self._health = Health(self.path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._w = self._connect()
@@ -293,7 +238,7 @@ class SqliteStorage:
             raise unusable_reason(self.path, exc) from None
         try:
             if integrity_check != "off":
-                self._check_integrity(integrity_check == "full")
+                check_integrity(self._w, self.path, integrity_check == "full")
             self._w.execute("PRAGMA journal_mode=WAL")
             # checkpoints (copying the WAL into the database file, with an fsync) run on their own thread
             # and connection, so a commit never waits for one
@@ -302,7 +247,7 @@ class SqliteStorage:
             self._migrate()
             self._w.executescript(_DDL_AFTER_MIGRATION)
             self._w.commit()
-            self._probe_write()
+            probe_write(self._w)
         except StorageUnusable:
             with contextlib.suppress(sqlite3.Error):
                 self._w.close()
@@ -314,29 +259,6 @@ class SqliteStorage:
         self._stop_ckpt = threading.Event()
         self._ckpt = threading.Thread(target=self._checkpointer, name="abhsmc-sqlite-checkpoint", daemon=True)
         self._ckpt.start()
-
-    def _check_integrity(self, full: bool) -> None:
-        """``PRAGMA quick_check`` (or ``integrity_check``): raise :class:`StorageUnusable` naming the first
-        problem SQLite reports."""
-        pragma = "integrity_check" if full else "quick_check"
-        rows = self._w.execute(f"PRAGMA {pragma}(3)").fetchall()
-        found = [str(r[0]) for r in rows]
-        if found != ["ok"]:
-            first = " ".join(found[0].split())[:200]
-            raise StorageUnusable(self.path, "corrupt", f"database {self.path} failed its start-up check ({pragma}: "
-                                  f"{first}{'; ...' if len(found) > 1 else ''}); move it aside (keep it for "
-                                  "recovery, e.g. sqlite3 .recover) or restore a backup; a new empty database is "
-                                  "created on the next start")
-
-    def _probe_write(self) -> None:
-        """Write the header's ``user_version`` back unchanged, rolled back: SQLite opens a file it may not
-        write read-only and, when the schema is already there, nothing before this would write."""
-        self._w.execute("BEGIN IMMEDIATE")
-        try:
-            version = int(self._w.execute("PRAGMA user_version").fetchone()[0])
-            self._w.execute(f"PRAGMA user_version = {version}")
-        finally:
-            self._w.execute("ROLLBACK")
 
     def _migrate(self) -> None:
         """Bring a file written by an older version up to date: add each telemetry column it lacks
@@ -401,45 +323,22 @@ class SqliteStorage:
                 if self._w.in_transaction:
                     with contextlib.suppress(sqlite3.Error):
                         self._w.execute("ROLLBACK")
-                err = self._note(exc, write=True)
+                err = self._health.note(exc, write=True)
                 if err is None:
                     raise
                 raise err from exc
-        if self._write_problem is not None:
-            with self._condition_lock:
-                if self._write_problem is not None:
-                    logging.getLogger("abhsmc.storage").warning("database %s: writes work again after %s",
-                                                                self.path, self._write_problem["problem"])
-                    self._write_problem = None
-
-    def _note(self, exc: BaseException, write: bool) -> StorageUnavailable | None:
-        """Translate ``exc`` (:func:`unavailable_reason`) and remember it for :meth:`condition`."""
-        err = unavailable_reason(self.path, exc)
-        if err is not None:
-            entry = {"problem": err.problem, "message": str(err), "since_s": time.time(),
-                     "during": "write" if write else "read"}
-            with self._condition_lock:
-                if write and err.problem != "corrupt":
-                    old = self._write_problem
-                    self._write_problem = entry if old is None or old["problem"] != err.problem else old
-                else:
-                    self._read_problem = self._read_problem or entry
-        return err
+        self._health.wrote()
 
     def condition(self) -> dict[str, Any] | None:
-        """None while the database works; else ``{"problem": "full"|"io"|"corrupt", "message", "since_s",
-        "during": "write"|"read"}``: the current write failure (cleared by the next successful write), else
-        the first corrupt page a read met (until the service is restarted on a repaired file)."""
-        with self._condition_lock:
-            problem = self._write_problem or self._read_problem
-            return dict(problem) if problem else None
+        """None while the database works, else its problem (:meth:`Health.condition`)."""
+        return self._health.condition()
 
     @contextlib.contextmanager
     def _reading(self) -> Iterator[None]:
         try:
             yield
         except sqlite3.Error as exc:
-            err = self._note(exc, write=False)
+            err = self._health.note(exc, write=False)
             if err is None:
                 raise
             raise err from exc
@@ -527,21 +426,6 @@ class SqliteStorage:
         with self._reading():
             return [tuple(r) for r in self._reader().execute(sql, params).fetchall()]
 
-    @staticmethod
-    def _page_where(robot_id: str, start_s: float | None, end_s: float | None, run_id: str | None,
-                    after: TelemetryCursor | None, through: TelemetryCursor | None = None) -> tuple[str, list[Any]]:
-        where, params = robot_time_range(robot_id, start_s, end_s)
-        if run_id is not None:
-            where += " AND run_id = ?"
-            params.append(run_id)
-        if after is not None:
-            where += " AND (t_wall_s > ? OR (t_wall_s = ? AND rowid > ?))"
-            params += [after.t_wall_s, after.t_wall_s, after.row_id]
-        if through is not None:
-            where += " AND (t_wall_s < ? OR (t_wall_s = ? AND rowid <= ?))"
-            params += [through.t_wall_s, through.t_wall_s, through.row_id]
-        return where, params
-
     def telemetry_page(
         self, robot_id: str, start_s: float | None, end_s: float | None, limit: int,
         run_id: str | None = None, after: TelemetryCursor | None = None,
@@ -550,7 +434,7 @@ class SqliteStorage:
         ``after`` (oldest first; ``run_id`` keeps one run). Reads the index only, not the rows."""
         if limit < 1:
             raise ValueError(f"limit must be >= 1, got {limit}")
-        where, params = self._page_where(robot_id, start_s, end_s, run_id, after)
+        where, params = page_where(robot_id, start_s, end_s, run_id, after)
         probe = self.query(f"SELECT t_wall_s, rowid FROM telemetry{where} ORDER BY t_wall_s, rowid LIMIT 2 OFFSET ?",
                            [*params, int(limit) - 1])
         if len(probe) == 2:
@@ -575,7 +459,7 @@ class SqliteStorage:
             raise ValueError(f"unknown telemetry column(s): {', '.join(bad)}")
         if chunk_rows < 1:
             raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
-        where, params = self._page_where(robot_id, start_s, end_s, run_id, after, through)
+        where, params = page_where(robot_id, start_s, end_s, run_id, after, through)
         sql = f"SELECT {', '.join(('t_wall_s', *columns))} FROM telemetry{where} ORDER BY t_wall_s, rowid"
         if self._closed:
             raise RuntimeError("storage is closed")
