@@ -9,7 +9,7 @@ import socket
 import time
 
 import pytest
-from conftest import LiveServer, small_grid
+from conftest import LiveServer, connect_robot, small_grid
 from support import wait_for
 from websockets.sync.client import connect
 
@@ -141,8 +141,6 @@ def test_slow_client_is_dropped_and_never_delays_others(tmp_path):
     srv = LiveServer(tmp_path, ws_telemetry_hz=0, ws_queue=512, ws_overflow_s=1.0)
     robot = None
     try:
-        from conftest import connect_robot
-
         robot = connect_robot(srv, "slow1")
         slow = _raw_ws_that_never_reads(srv.port, "/ws?robots=slow1")
         with connect(srv.ws_url + "?robots=slow1", open_timeout=5, max_queue=None) as fast:
@@ -357,7 +355,6 @@ def test_subscribe_during_publishing_has_no_gap_and_no_duplicate(tmp_path):
     """Snapshot (from the in-memory ring) + live messages = every sample exactly once, in order."""
     import threading
 
-    from conftest import connect_robot
 
     srv = LiveServer(tmp_path, ws_telemetry_hz=0, ws_queue=5000)
     robot = None
