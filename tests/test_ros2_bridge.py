@@ -21,7 +21,7 @@ from interop import ros2msg as rm
 from protocol.messages import LaserScan, OccupancyGrid
 from protocol.messages import Path as PlanPath
 
-_spec = importlib.util.spec_from_file_location("backend_test_servers", Path(__file__).parent / "backend" / "conftest.py")
+_spec = importlib.util.spec_from_file_location("service_support", Path(__file__).parent / "backend" / "service_support.py")
 _servers = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_servers)
 LiveServer = _servers.LiveServer

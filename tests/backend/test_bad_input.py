@@ -9,7 +9,7 @@ import sqlite3
 
 import httpx
 import pytest
-from conftest import CONTROL, INGEST
+from service_support import CONTROL, INGEST
 from support import AppServer
 from websockets.sync.client import connect
 

@@ -8,9 +8,9 @@ from urllib.parse import quote
 
 import httpx
 import pytest
-from conftest import AppServer as LiveServer
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from service_support import AppServer as LiveServer
 from test_firebase_rest import TOKEN, make_app
 
 from backend.adapters.firebase import tree as T

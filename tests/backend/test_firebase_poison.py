@@ -9,7 +9,7 @@ import time
 
 import httpx
 import pytest
-from conftest import AppServer as LiveServer
+from service_support import AppServer as LiveServer
 from support import wait_for
 from test_firebase_rest import TOKEN, client, make_app, put, server, tree  # noqa: F401 (fixtures)
 

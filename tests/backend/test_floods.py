@@ -14,7 +14,7 @@ import socket
 import time
 
 import pytest
-from conftest import CONTROL, INGEST, LiveServer
+from service_support import CONTROL, INGEST, LiveServer
 from support import wait_for
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import abhsmc_gains
+from service_support import abhsmc_gains
 
 from controller.gains import GainError, gains_from_dict
 from controller.specs import gain_specs

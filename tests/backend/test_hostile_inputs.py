@@ -30,7 +30,7 @@ from urllib.parse import quote
 
 import httpx
 import pytest
-from conftest import CONTROL, INGEST, LiveServer, connect_robot
+from service_support import CONTROL, INGEST, LiveServer, connect_robot
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 

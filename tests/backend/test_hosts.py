@@ -10,8 +10,8 @@ import socket
 
 import httpx
 import pytest
-from conftest import INGEST, AppServer
 from pydantic import ValidationError
+from service_support import INGEST, AppServer
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import connect
 

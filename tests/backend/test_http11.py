@@ -7,9 +7,9 @@ import threading
 
 import pytest
 import uvicorn
-from conftest import AppServer, EspClient
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse, Response
+from service_support import AppServer, EspClient
 from support import wait_for
 
 from backend.http11 import TitleCaseH11Protocol, build_config, title_case

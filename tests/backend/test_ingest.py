@@ -8,8 +8,8 @@ import sqlite3
 
 import httpx
 import pytest
-from conftest import AppServer as LiveServer
-from conftest import EspClient
+from service_support import AppServer as LiveServer
+from service_support import EspClient
 
 from backend.core.samples import SampleValidationError, parse_samples
 

@@ -20,7 +20,7 @@ from types import SimpleNamespace
 
 import httpx
 import pytest
-from conftest import INGEST, LiveServer
+from service_support import INGEST, LiveServer
 from support import wait_for
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect

@@ -12,7 +12,7 @@ import time
 import zlib
 
 import numpy as np
-from conftest import FakeRobot
+from service_support import FakeRobot
 from support import wait_for
 from test_service_ws import _recv_until
 from websockets.sync.client import connect

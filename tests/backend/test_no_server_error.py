@@ -12,9 +12,9 @@ from urllib.parse import quote
 
 import httpx
 import pytest
-from conftest import CONTROL, INGEST
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from service_support import CONTROL, INGEST
 from support import AppServer
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect

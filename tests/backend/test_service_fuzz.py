@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 import schemathesis
-from conftest import LiveServer, connect_robot
 from hypothesis import HealthCheck, settings
+from service_support import LiveServer, connect_robot
 
 from protocol.messages import Gains, Telemetry
 

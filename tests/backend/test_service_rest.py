@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import CONTROL, HOLD, INGEST, LiveServer, small_grid
+from service_support import CONTROL, HOLD, INGEST, LiveServer, small_grid
 from support import wait_for
 
 from protocol.messages import (

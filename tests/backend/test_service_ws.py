@@ -9,7 +9,7 @@ import socket
 import time
 
 import pytest
-from conftest import LiveServer, connect_robot, small_grid
+from service_support import LiveServer, connect_robot, small_grid
 from support import wait_for
 from websockets.sync.client import connect
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from conftest import CONTROL, INGEST
+from service_support import CONTROL, INGEST
 from support import AppServer
 
 ING = {"Authorization": f"Bearer {INGEST}"}
