@@ -30,9 +30,12 @@ from numba import njit
 from common.jitcache import stamp_covers
 from controller import kernel_abi
 from controller.kernel_abi import (
+    ADAPT_LUMPED,
     FASTMATH,
     G_A1,
     G_A2,
+    G_ADAPT,
+    G_B2_MIN,
     G_B_MAX,
     G_B_MIN,
     G_BETA1,
@@ -45,12 +48,18 @@ from controller.kernel_abi import (
     G_GAMMA1,
     G_GAMMA2,
     G_GAMMA_B,
+    G_GAMMA_B2,
     G_GAMMA_C,
+    G_GAMMA_DV,
+    G_GAMMA_DW,
     G_INPUTS,
     G_K2,
     G_K_LAT,
     G_LAM1,
     G_N_NEURONS,
+    G_PRED_RATE,
+    G_SIGMA,
+    G_SLIDE_W,
     G_ST_K1_HEAD,
     G_ST_K1_POS,
     G_ST_K2_HEAD,
@@ -63,7 +72,10 @@ from controller.kernel_abi import (
     INPUTS_PAPER,
     KIND_BHSMC,
     KIND_SOSMC,
+    OUT_B2,
     OUT_DEN,
+    OUT_DV,
+    OUT_DW,
     OUT_F1,
     OUT_F2,
     OUT_S2,
@@ -71,6 +83,10 @@ from controller.kernel_abi import (
     OUT_T2,
     OUT_WNORM,
     OUT_Z1,
+    ST_B2_HAT,
+    ST_STARTED,
+    ST_V_HAT,
+    ST_W_HAT,
     VARIANT_CORRECTED,
 )
 
@@ -258,11 +274,34 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
         RBF centres (column j = centre of neuron j), adapted in place (eq. 43).
     B : float64[M]
         RBF widths, adapted in place (eq. 43).
-    st : float64[2]
-        Super-twisting integrators [v_pos, v_head] (RBFN-SOSMC only).
+    st : float64[N_ST]
+        Controller state (slots ``ST_*``): super-twisting integrators [v_pos, v_head] (RBFN-SOSMC), the
+        predicted [v_hat, omega_hat], the adapted b2 / b2n and the predictor's started flag (lumped
+        adaptation; zeros before the first step).
     h, z : float64 buffers (2 M_MAX,), (D_MAX,) (hidden-layer output in h[:M]; the rest is unused)
     out : float64[N_OUT]
-        Written: T1, T2, f1_hat, f2_hat, |W|_F, S2, z1, denominator.
+        Written: T1, T2, f1_hat, f2_hat, |W|_F, S2, z1, denominator, dv_hat, dw_hat, b2 used.
+
+    Notes
+    -----
+    ``adaptation: lumped`` (ABHSMC, ``G[G_ADAPT] == ADAPT_LUMPED``; docs/controllers.md, "The lumped
+    adaptation"), with h the hidden layer at the measured state and Euler steps of ``dt``:
+
+    * estimates ``dv_hat = W[0] . h``, ``dw_hat = W[1] . h`` (``out[OUT_DV]`` reports
+      ``dv_hat + (rho - 1) b2n u2``, the estimate of the whole unknown of the nominal model); the position loop uses
+      ``f1 = -omega v sin(theta) + cos(theta) dv_hat``, ``f2 = omega v cos(theta) + sin(theta) dv_hat`` and
+      ``b2 = rho b2n`` (rho = 1 unless ``G_GAMMA_B2 > 0``); the heading loop
+      ``u1 = (-z1 - a2 z2 + alpha1' - dw_hat) / b1n``;
+    * prediction errors ``ev = v - v_hat``, ``ew = omega - omega_hat`` (measured minus predicted);
+    * weights ``W[0] += dt (gamma_dv h (ev + k_s g_v S2 w_gate c2) - sigma W[0])``,
+      ``W[1] += dt (gamma_dw h (ew + k_s z2 c1) - sigma W[1])``, then each row projected onto
+      ``|W_i| <= w_max``; ``g_v = lambda1 cos(theta - phi) + beta1 sin(theta - phi)``; ``c2``, ``c1`` are 0
+      in a period whose u2, u1 the allocation clipped, else 1;
+    * ``rho += dt gamma_b2 b2n u2 (ev + k_s g_v S2 w_gate c2)``, clipped to [b2_min, 1/b2_min];
+    * predictor ``v_hat += dt (rho b2n u2 + dv_hat + a_p ev)``, ``omega_hat += dt (b1n u1 + dw_hat + a_p ew)``
+      with the u1, u2 of this period after allocation and the rho, dv_hat, dw_hat before their update.
+
+    At the first step the predictor starts at the measurement (``v_hat = v``, ``omega_hat = omega``, rho = 1).
     """
     x, y, th, v, om = xm[0], xm[1], xm[2], xm[3], xm[4]
     xr, yr, thr, dxr, dyr, dthr, ddxr, ddyr, ddthr = (
@@ -273,6 +312,17 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     dx, dy = v * cth, v * sth
 
     # --- model terms f1, f2: known (BHSMC, eq. 2) or RBF estimates (eq. 32) ---------------
+    lumped = kind != KIND_BHSMC and kind != KIND_SOSMC and G[G_ADAPT] == ADAPT_LUMPED
+    if lumped and st[ST_STARTED] == 0.0:  # the predictor starts at the first measurement
+        st[ST_V_HAT] = v
+        st[ST_W_HAT] = om
+        st[ST_B2_HAT] = 1.0
+        st[ST_STARTED] = 1.0
+    dvh = 0.0
+    dwh = 0.0
+    b2u = b2n  # the input gain of the position loop: b2n, or the adapted rho b2n (lumped, gamma_b2 > 0)
+    if lumped:
+        b2u = b2n * st[ST_B2_HAT]
     m = int(G[G_N_NEURONS])
     # columns of W, C, B: m for the controller objects, m rounded up to whole SIMD vectors in the
     # batch kernel (padding columns: h = 0, so W stays 0 there; see rbf_hidden_padded)
@@ -281,6 +331,15 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     if kind == KIND_BHSMC:
         f1 = -om * v * sth
         f2 = om * v * cth
+    elif lumped:
+        # nominal model plus the lumped unknown along the heading (the lateral acceleration omega v is known)
+        nd = rbf_inputs(int(G[G_INPUTS]), xm, G, z)
+        rbf_hidden_padded(z, nd, C, B, m, mp, h)
+        for j in range(mp):
+            dvh += W[0, j] * h[j]
+            dwh += W[1, j] * h[j]
+        f1 = -om * v * sth + cth * dvh
+        f2 = om * v * cth + sth * dvh
     else:
         nd = rbf_inputs(int(G[G_INPUTS]), xm, G, z)
         rbf_hidden_padded(z, nd, C, B, m, mp, h)
@@ -304,8 +363,8 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     e2l = -sp * edx + cp * edy
     fa = cp * (f1 - ddxr) + sp * (f2 - ddyr)
     fl = -sp * (f1 - ddxr) + cp * (f2 - ddyr)
-    ga = b2n * (cth * cp + sth * sp)  # b2 cos(theta - phi) = g1 for phi = 0
-    gl = b2n * (sth * cp - cth * sp)  # b2 sin(theta - phi) = g2 for phi = 0
+    ga = b2u * (cth * cp + sth * sp)  # b2 cos(theta - phi) = g1 for phi = 0
+    gl = b2u * (sth * cp - cth * sp)  # b2 sin(theta - phi) = g2 for phi = 0
     s1 = c1 * e1a + e2a  # S1 = c1 e1 + e2
     s2 = c2 * e1l + e2l  # s2 = c2 e3 + e4
     S2 = lam1 * s1 + beta1 * s2  # S2 = lambda1 S1 + beta1 s2
@@ -324,7 +383,7 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     # takes over; adaptation and the super-twisting position integrator are scaled by w.
     wgate = 1.0
     if variant == VARIANT_CORRECTED:
-        dnorm = b2n * math.sqrt(lam1 * lam1 + beta1 * beta1)
+        dnorm = b2u * math.sqrt(lam1 * lam1 + beta1 * beta1)
         floor = G[G_DEN_FLOOR] * dnorm
         don = max(math.cos(G[G_STEER_MAX]), 2.0 * G[G_DEN_FLOOR]) * dnorm
         wgate = min(max((den - floor) / (don - floor), 0.0), 1.0)
@@ -364,7 +423,7 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
             cz = math.cos(z1)
             wgate = min(wgate, min(max((cz - _GATE_COS_OFF) / (_GATE_COS_ON - _GATE_COS_OFF), 0.0), 1.0))
         if wgate < 1.0:
-            u2 = wgate * u2 - (1.0 - wgate) * BRAKE_RATE_PER_S * v / b2n
+            u2 = wgate * u2 - (1.0 - wgate) * BRAKE_RATE_PER_S * v / b2u
     else:
         thc, dthc, ddthc = thr, dthr, ddthr
         z1 = th - thc
@@ -377,7 +436,7 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
         usth = -G[G_ST_K1_HEAD] * math.sqrt(abs(z2)) * sgn(z2) + st[1]
         u1 = (-z1 + dalpha1 + usth) / b1n
     else:
-        u1 = (-z1 - a2 * z2 + dalpha1) / b1n
+        u1 = (-z1 - a2 * z2 + dalpha1 - dwh) / b1n  # (dwh = 0 unless lumped)
 
     # --- heading-priority allocation within a known actuator limit (off unless G_TLIM finite) --
     # |T1|, |T2| <= T_max  <=>  |u1| + |u2| <= 2 T_max: keep the steering input u1, give u2 the rest
@@ -402,7 +461,56 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
 
     # --- adaptation (eq. 43) with projection onto the documented bounds ----------------------
     wn = 0.0
-    if kind != KIND_BHSMC:
+    if lumped:
+        # composite adaptation (docs/controllers.md, "The lumped adaptation"): the predictor's errors and the
+        # sliding variables, whose terms are dropped in a period whose input the allocation clipped
+        ev = v - st[ST_V_HAT]
+        ew = om - st[ST_W_HAT]
+        ks = G[G_SLIDE_W]
+        gv = lam1 * (cth * cp + sth * sp) + beta1 * (sth * cp - cth * sp)  # dS2/d(dv): g_v
+        sv = ks * gv * S2 * wgate
+        if clipped2:
+            sv = 0.0
+        sw = ks * z2
+        if clipped1:
+            sw = 0.0
+        av = G[G_GAMMA_DV] * (ev + sv) * dt
+        aw = G[G_GAMMA_DW] * (ew + sw) * dt
+        leak = 1.0 - G[G_SIGMA] * dt
+        n0 = 0.0
+        n1 = 0.0
+        for j in range(mp):
+            W[0, j] = leak * W[0, j] + av * h[j]
+            W[1, j] = leak * W[1, j] + aw * h[j]
+            n0 += W[0, j] * W[0, j]
+            n1 += W[1, j] * W[1, j]
+        wmax = G[G_W_MAX]
+        n0 = math.sqrt(n0)
+        n1 = math.sqrt(n1)
+        if n0 > wmax:
+            for j in range(mp):
+                W[0, j] *= wmax / n0
+            n0 = wmax
+        if n1 > wmax:
+            for j in range(mp):
+                W[1, j] *= wmax / n1
+            n1 = wmax
+        wn = math.sqrt(n0 * n0 + n1 * n1)
+        rho = st[ST_B2_HAT]
+        # predictor, with this period's inputs and the estimates the law used
+        st[ST_V_HAT] += dt * (rho * b2n * u2 + dvh + G[G_PRED_RATE] * ev)
+        st[ST_W_HAT] += dt * (b1n * u1 + dwh + G[G_PRED_RATE] * ew)
+        if G[G_GAMMA_B2] > 0.0:
+            rmin = G[G_B2_MIN]
+            rho += G[G_GAMMA_B2] * b2n * u2 * (ev + sv) * dt
+            st[ST_B2_HAT] = min(max(rho, rmin), 1.0 / rmin)
+        out[OUT_F1] = f1
+        out[OUT_F2] = f2
+        # the estimate of the unknown of the nominal model v' = b2n u2 + dv: the network's part plus the
+        # input-gain part (rho - 1) b2n u2 (rho as the law used it)
+        out[OUT_DV] = dvh + (b2u - b2n) * u2
+        out[OUT_DW] = dwh
+    elif kind != KIND_BHSMC:
         # dS2/dt contains f1 (lambda1 cp - beta1 sp) + f2 (lambda1 sp + beta1 cp); phi = 0 gives eq. 43.
         # Scaled by the heading-first gate: while the brake acts, S2 is not driven by the sliding law,
         # so its growth says nothing about the estimate and must not wind the network up.
@@ -441,6 +549,10 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     else:
         out[OUT_F1] = np.nan
         out[OUT_F2] = np.nan
+    if not lumped:
+        out[OUT_DV] = np.nan
+        out[OUT_DW] = np.nan
+    out[OUT_B2] = b2u
 
     out[OUT_T1] = 0.5 * (u1 + u2)
     out[OUT_T2] = 0.5 * (u2 - u1)

@@ -163,20 +163,24 @@ class Controller:
         else:
             self._C = np.zeros((K.D_MAX, m))
             self._B = np.ones(m)
-        self._st = np.zeros(2)
+        self._st = np.zeros(K.N_ST)
         self._out[:] = 0.0
         self._out[K.OUT_F1] = self._out[K.OUT_F2] = np.nan
+        self._out[K.OUT_DV] = self._out[K.OUT_DW] = np.nan
 
     @property
     def state(self) -> dict[str, Any]:
         """Copy of the internal state: RBF weights (2, M), centres (M, D), widths (M,),
-        super-twisting integrators (2,), last S2, z1, denominator."""
+        super-twisting integrators (2,), the lumped adaptation's predicted ``[v, omega]`` and adapted
+        ``b2 / b2n`` (zeros before the first step; unused by the other laws), last S2, z1, denominator."""
         d = int(self._G[K.G_N_INPUTS])
         return {
             "rbf_weights": self._W.copy(),
             "rbf_centres": self._C[:d].T.copy(),
             "rbf_widths": self._B.copy(),
-            "st_integrators": self._st.copy(),
+            "st_integrators": self._st[K.ST_V_POS:K.ST_V_HEAD + 1].copy(),
+            "predictor": self._st[K.ST_V_HAT:K.ST_W_HAT + 1].copy(),
+            "b2_ratio": float(self._st[K.ST_B2_HAT]),
             "S2": float(self._out[K.OUT_S2]),
             "z1_rad": float(self._out[K.OUT_Z1]),
             "denominator": float(self._out[K.OUT_DEN]),
@@ -185,6 +189,11 @@ class Controller:
     def estimates(self) -> np.ndarray:
         """Last estimates ``[f1_hat, f2_hat]`` [m/s^2] (NaN for BHSMC, which uses the model)."""
         return self._out[K.OUT_F1:K.OUT_F2 + 1].copy()
+
+    def lumped_estimates(self) -> np.ndarray:
+        """Last estimates ``[dv_hat [m/s^2], dw_hat [rad/s^2]]`` of the lumped unknowns of
+        ``v' = b2n u2 + dv``, ``omega' = b1n u1 + dw`` (NaN unless ABHSMC with ``adaptation: lumped``)."""
+        return self._out[K.OUT_DV:K.OUT_DW + 1].copy()
 
     # -- law -----------------------------------------------------------------------------------
     def step(self, state, reference, dt_s: float | None = None) -> np.ndarray:

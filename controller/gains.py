@@ -124,8 +124,9 @@ def _gain_error(model: type, exc: ValidationError) -> GainError:
         return GainError(f"gain {name} = {value!r} violates the {what} {name} {_OPS[key]} {bound:g}{unit_text} "
                          f"({field.description})", name)
     if kind == "literal_error":
-        return GainError(f"gain {name} must be one of {', '.join(RBF_INPUTS)}, got {value!r}"
-                         f"{did_you_mean(value, RBF_INPUTS)}", name)
+        choices = tuple(str(c) for c in getattr(field.annotation, "__args__", RBF_INPUTS))
+        return GainError(f"gain {name} must be one of {', '.join(choices)}, got {value!r}"
+                         f"{did_you_mean(value, choices)}", name)
     if field.annotation is int:
         return GainError(f"gain {name} must be a whole number ({cond}), got {value!r}", name)
     return GainError(f"gain {name} must be a finite number ({cond}), got {value!r}", name)
@@ -254,8 +255,44 @@ class _RBF(_GainsModel):
         return C, np.full(m, float(self.width0))
 
 
+#: the values of ``adaptation``
+ADAPTATIONS = ("paper", "lumped")
+
+
 class ABHSMCGains(_RBF, BHSMCGains):
-    """ABHSMC gains: BHSMC gains plus the RBF network's (paper §4, Table 2)."""
+    """ABHSMC gains: BHSMC gains plus the RBF network's (paper §4, Table 2) and the choice of adaptation.
+
+    ``adaptation: paper`` is eq. 43 (the network estimates f1, f2, driven by S2). ``adaptation: lumped``
+    writes the loops as ``v' = b2n u2 + dv``, ``omega' = b1n u1 + dw`` with the lumped unknowns dv, dw
+    (input-gain mismatch, friction, disturbance), estimated by the network with fixed centres and widths;
+    its weights are driven by the errors of a state predictor and by S2, z2 (composite adaptation), with
+    sigma-modification and the norm projection ``w_max``; optionally b2 itself is adapted
+    (``gamma_b2 > 0``). Equations and the Lyapunov argument: ``docs/controllers.md``, "The lumped adaptation".
+    """
+
+    adaptation: Literal["paper", "lumped"] = _gain(
+        "paper", "what the RBF network learns: paper = f₁, f₂ by eq. 43 (driven by S₂ alone); lumped = the unknown "
+        "lumped terms Δv, Δω of v̇ = b₂ₙu₂ + Δv, ω̇ = b₁ₙu₁ + Δω (input-gain mismatch, friction, disturbance), its "
+        "weights driven by a state predictor's error and by S₂, z₂ (composite adaptation)")
+    gamma_dv: float = _gain(40.0, "lumped adaptation: rate Γ_v of the weights of Δv, Ŵ̇_v = Γ_v h (ṽ + k_s g_v S₂) "
+                            "− σŴ_v", unit="1/s", symbol="Γ_v", gt=0.0)
+    gamma_dw: float = _gain(40.0, "lumped adaptation: rate Γ_ω of the weights of Δω, Ŵ̇_ω = Γ_ω h (ω̃ + k_s z₂) "
+                            "− σŴ_ω", unit="1/s", symbol="Γ_ω", gt=0.0)
+    predictor_rate_per_s: float = _gain(
+        20.0, "lumped adaptation: rate a_p of the state predictor v̂̇ = b₂u₂ + Δ̂v + a_p(v − v̂) (and of ω̂)",
+        unit="1/s", symbol="a_p", gt=0.0)
+    sliding_weight: float = _gain(
+        1.0, "lumped adaptation: weight k_s of the sliding variables S₂, z₂ next to the prediction errors ṽ, ω̃ "
+        "(0: pure prediction-error adaptation)", symbol="k_s", ge=0.0)
+    sigma_per_s: float = _gain(0.02, "lumped adaptation: σ-modification leakage of the weights (−σŴ)", unit="1/s",
+                               symbol="σ", ge=0.0)
+    gamma_b2: float = _gain(
+        0.0, "lumped adaptation: rate of the input gain b̂₂ (as a fraction of b₂ₙ), "
+        "ρ̇ = γ_b u₂ b₂ₙ (ṽ + k_s g_v S₂) projected on [b2_min_fraction, 1/b2_min_fraction]; 0: b₂ = b₂ₙ",
+        unit="s^2/m^2", symbol="γ_b", ge=0.0)
+    b2_min_fraction: float = _gain(
+        0.2, "lumped adaptation: projection bounds of the adapted b̂₂/b₂ₙ, [b2_min_fraction, 1/b2_min_fraction]",
+        gt=0.0, lt=1.0)
 
     kernel_id: ClassVar[str] = "abhsmc"
 
@@ -448,7 +485,9 @@ def sampled_conditions(gains, control_period_s: float, b1: float | None = None, 
         out.append(SampledCondition("heading_stiffness", ("a1", "a2"),
                                     (1.0 + gains.a1 * gains.a2) * dt / (2.0 * (gains.a1 + gains.a2)),
                                     "(1 + a1 a2) dt < 2 (a1 + a2)", zoh + ", heading loop"))
-        if isinstance(gains, _RBF):
+        if isinstance(gains, ABHSMCGains) and gains.adaptation == "lumped":
+            out.extend(_lumped_conditions(gains, dt, K, reach, b2, torque_limit_nm))
+        elif isinstance(gains, _RBF):
             g2 = gains.lam1 ** 2 + gains.beta1 ** 2
             for name in ("gamma1", "gamma2"):
                 out.append(SampledCondition(
@@ -482,6 +521,46 @@ def sampled_conditions(gains, control_period_s: float, b1: float | None = None, 
         out.append(SampledCondition("cross_track", ("k_lat_per_m", "steer_max_rad"), rate * dt / 2.0,
                                     "v_max k_lat_per_m (2 steer_max_rad / pi) dt < 2",
                                     "speed envelope: the sampled cross-track loop at the robot's top speed"))
+    return out
+
+
+def _lumped_conditions(g, dt: float, K: float, reach: tuple[str, ...], b2: float | None,
+                       torque_limit_nm: float | None) -> list[SampledCondition]:
+    """The sampled conditions of the lumped adaptation (docs/controllers.md, "The lumped adaptation").
+
+    Each sub-loop is a second-order loop ``e' = -a e + w~ . h``, ``w~' = -gamma h e`` Euler-integrated at
+    ``dt`` as the kernel does; with ``|h| <= 1`` Jury's test on its characteristic polynomial
+    ``z^2 + (a dt - 2) z + 1 - a dt + gamma |h|^2 dt^2`` gives ``a dt < 2`` and ``gamma dt < a``:
+
+    * the predictor errors (``a = a_p``): ``a_p dt < 2``, ``gamma_dv dt < a_p``, ``gamma_dw dt < a_p``;
+    * the sliding variables: S2 (``a = K``, ``g_v^2 <= lam1^2 + beta1^2``):
+      ``gamma_dv k_s (lam1^2 + beta1^2) dt < K``; z2 (``a = a2``): ``gamma_dw k_s dt < a2``;
+    * the input-gain adaptation, with a torque limit and b2 given (``|b2n u2| <= 2 T_max b2n``):
+      ``gamma_b2 (2 T_max b2n)^2 dt < a_p``.
+    """
+    zoh = "stability of the sampled lumped adaptation loop"
+    g2 = g.lam1 ** 2 + g.beta1 ** 2
+    ap = g.predictor_rate_per_s
+    out = [
+        SampledCondition("predictor", ("predictor_rate_per_s",), ap * dt / 2.0, "predictor_rate_per_s dt < 2",
+                         zoh + ": the state predictor"),
+        SampledCondition("adaptation_gamma_dv_predictor", ("gamma_dv", "predictor_rate_per_s"), g.gamma_dv * dt / ap,
+                         "gamma_dv dt < predictor_rate_per_s", zoh + ": weights of dv with the predictor error"),
+        SampledCondition("adaptation_gamma_dw_predictor", ("gamma_dw", "predictor_rate_per_s"), g.gamma_dw * dt / ap,
+                         "gamma_dw dt < predictor_rate_per_s", zoh + ": weights of dw with the predictor error"),
+        SampledCondition("adaptation_gamma_dv_sliding", ("gamma_dv", "sliding_weight", "lam1", "beta1", *reach),
+                         g.gamma_dv * g.sliding_weight * g2 * dt / K,
+                         "gamma_dv sliding_weight (lam1^2 + beta1^2) dt < k2 + eta2/boundary_layer",
+                         zoh + ": weights of dv with S2 and the reaching law"),
+        SampledCondition("adaptation_gamma_dw_sliding", ("gamma_dw", "sliding_weight", "a2"),
+                         g.gamma_dw * g.sliding_weight * dt / g.a2, "gamma_dw sliding_weight dt < a2",
+                         zoh + ": weights of dw with the heading error z2"),
+    ]
+    if g.gamma_b2 > 0 and torque_limit_nm is not None and b2 is not None:
+        span = 2.0 * float(torque_limit_nm) * b2
+        out.append(SampledCondition(
+            "adaptation_gamma_b2", ("gamma_b2", "predictor_rate_per_s"), g.gamma_b2 * span * span * dt / ap,
+            "gamma_b2 (2 T_max b2)^2 dt < predictor_rate_per_s", zoh + ": the input gain b2 with the predictor error"))
     return out
 
 

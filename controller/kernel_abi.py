@@ -49,6 +49,15 @@ VARIANT_CORRECTED = 1
 INPUTS_PAPER = 0
 #: RBF inputs [cos theta, sin theta, v/v_scale, omega/omega_scale]; the value of slot ``G_INPUTS``
 INPUTS_HEADING_VELOCITY = 1
+#: ABHSMC adaptation (the value of slot ``G_ADAPT``): the paper's eq. 43 (the network estimates f1, f2,
+#: its weights, centres and widths driven by S2)
+ADAPT_PAPER = 0
+#: ABHSMC adaptation: the network estimates the lumped unknowns dv, dw of v' = b2n u2 + dv,
+#: omega' = b1n u1 + dw (fixed centres and widths), its weights driven by the errors of a state predictor
+#: and by S2, z2 (composite adaptation, docs/controllers.md "The lumped adaptation")
+ADAPT_LUMPED = 1
+#: the ``adaptation`` gain's values
+ADAPT_OF: dict[str, int] = {"paper": ADAPT_PAPER, "lumped": ADAPT_LUMPED}
 
 #: kernel law (``KIND_*``) of each built-in controller id
 KIND_OF: dict[str, int] = {"abhsmc": KIND_ABHSMC, "bhsmc": KIND_BHSMC, "rbfn_sosmc": KIND_SOSMC}
@@ -65,14 +74,18 @@ G_ST_K1_POS, G_ST_K2_POS, G_ST_K1_HEAD, G_ST_K2_HEAD = 18, 19, 20, 21
 G_BOUNDARY, G_INPUTS, G_N_NEURONS, G_N_INPUTS, G_DEN_FLOOR, G_V_SCALE, G_W_SCALE = 22, 23, 24, 25, 26, 27, 28
 #: known per-wheel actuator limit [N m] for heading-priority allocation (inf = none, the paper's law)
 G_TLIM = 29
-#: length of the gain vector (slots 30 and 31 are unused, zero)
-NG = 32
+#: the lumped adaptation (ABHSMC, ``adaptation: lumped``): mode, rates, predictor, sliding weight, leakage,
+#: input-gain adaptation rate and its lower projection bound
+G_ADAPT, G_GAMMA_DV, G_GAMMA_DW, G_PRED_RATE, G_SLIDE_W, G_SIGMA, G_GAMMA_B2, G_B2_MIN = 30, 31, 32, 33, 34, 35, 36, 37
+#: length of the gain vector (slots 38 and 39 are unused, zero)
+NG = 40
 
 # -- output vector ----------------------------------------------------------------------------------
 
 #: length of the ``out`` vector written by :func:`control_step`
-N_OUT = 8
+N_OUT = 11
 OUT_T1, OUT_T2, OUT_F1, OUT_F2, OUT_WNORM, OUT_S2, OUT_Z1, OUT_DEN = 0, 1, 2, 3, 4, 5, 6, 7
+OUT_DV, OUT_DW, OUT_B2 = 8, 9, 10
 
 #: what each output slot holds (name -> (index, meaning with unit))
 OUT_SLOTS: dict[str, tuple[int, str]] = {
@@ -84,7 +97,16 @@ OUT_SLOTS: dict[str, tuple[int, str]] = {
     "s2": (OUT_S2, "position sliding surface S2 = lambda1 S1 + beta1 s2 [m/s] (eq. 20)"),
     "z1": (OUT_Z1, "heading-loop error z1 = theta - theta_c [rad] (eq. 11)"),
     "den": (OUT_DEN, "position-loop denominator b2 (lambda1 cos e + beta1 sin e)"),
+    "dv": (OUT_DV, "estimate of the lumped unknown dv of v' = b2n u2 + dv [m/s^2] (NaN unless lumped)"),
+    "dw": (OUT_DW, "estimate of the lumped unknown dw of omega' = b1n u1 + dw [rad/s^2] (NaN unless lumped)"),
+    "b2": (OUT_B2, "input gain b2 the position loop used [m/(s^2 N m)] (b2n unless it is adapted)"),
 }
+
+#: length of the controller-state vector ``st`` of :func:`control_step`
+N_ST = 6
+#: slots of ``st``: super-twisting integrators (RBFN-SOSMC), predicted v and omega and the adapted b2
+#: (lumped adaptation), and the flag that the predictor has been started from a measurement
+ST_V_POS, ST_V_HEAD, ST_V_HAT, ST_W_HAT, ST_B2_HAT, ST_STARTED = 0, 1, 2, 3, 4, 5
 
 # -- sizes and compile flags ------------------------------------------------------------------------
 
@@ -164,6 +186,14 @@ GAIN_SLOTS: dict[str, tuple[int, str, str]] = {
     "v_scale": (G_V_SCALE, "double", "scale of v in the heading_velocity inputs [m/s]"),
     "w_scale": (G_W_SCALE, "double", "scale of omega in the heading_velocity inputs [rad/s]"),
     "tlim": (G_TLIM, "double", "known per-wheel actuator limit [N m] (inf: none)"),
+    "adapt": (G_ADAPT, "int32_t", "ABHSMC adaptation: ADAPT_PAPER (eq. 43) or ADAPT_LUMPED"),
+    "gamma_dv": (G_GAMMA_DV, "double", "adaptation rate of the weights of the lumped unknown dv"),
+    "gamma_dw": (G_GAMMA_DW, "double", "adaptation rate of the weights of the lumped unknown dw"),
+    "pred_rate": (G_PRED_RATE, "double", "rate a_p [1/s] of the state predictor of v, omega"),
+    "slide_w": (G_SLIDE_W, "double", "weight k_s of the sliding variables S2, z2 in the composite adaptation"),
+    "sigma": (G_SIGMA, "double", "sigma-modification leakage [1/s] of the lumped weights"),
+    "gamma_b2": (G_GAMMA_B2, "double", "adaptation rate of the input gain b2 (0: b2 = b2n, not adapted)"),
+    "b2_min": (G_B2_MIN, "double", "lower projection bound of the adapted b2, a fraction of b2n"),
 }
 
 _COMMON = {"k_lat": "k_lat_per_m", "steer_max": "steer_max_rad", "den_floor": "den_floor", "tlim": "argument torque_limit_nm (inf if None)"}
@@ -173,6 +203,9 @@ _RBF = {"gamma1": "gamma1", "gamma2": "gamma2", "gamma_c": "gamma_c", "gamma_b":
         "c_max": "c_max", "b_min": "b_min", "b_max": "b_max", "n_neurons": "n_neurons",
         "inputs": "rbf_inputs (resolved by the variant)", "n_inputs": "6 if inputs is INPUTS_PAPER else 4",
         "v_scale": "v_scale_m_s", "w_scale": "omega_scale_rad_s"}
+_LUMPED = {"adapt": "adaptation (ADAPT_OF)", "gamma_dv": "gamma_dv", "gamma_dw": "gamma_dw",
+           "pred_rate": "predictor_rate_per_s", "slide_w": "sliding_weight", "sigma": "sigma_per_s",
+           "gamma_b2": "gamma_b2", "b2_min": "b2_min_fraction"}
 _SOSMC = {"a1": "a1", "c1": "c1", "c2": "c2", "lam1": "lam1", "beta1": "beta1", "a2": "=1", "k2": "=0",
           "eta2": "=0", "boundary": "=1", "st_k1_pos": "levant(lipschitz_pos)[0]",
           "st_k2_pos": "levant(lipschitz_pos)[1]", "st_k1_head": "levant(lipschitz_head)[0]",
@@ -180,7 +213,7 @@ _SOSMC = {"a1": "a1", "c1": "c1", "c2": "c2", "lam1": "lam1", "beta1": "beta1", 
 #: the slots each law fills and where each value comes from (slots not listed are zero)
 _SOURCES: dict[int, dict[str, str]] = {
     KIND_BHSMC: {**_SMC, **_COMMON, "n_neurons": "=0"},
-    KIND_ABHSMC: {**_SMC, **_COMMON, **_RBF},
+    KIND_ABHSMC: {**_SMC, **_COMMON, **_RBF, **_LUMPED},
     KIND_SOSMC: {**_SOSMC, **_COMMON, **_RBF},
 }
 
@@ -257,6 +290,8 @@ def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
             value = levant(getattr(gains, gain))[int(part.strip("[]"))]
         elif slot.name == "inputs":
             value = INPUTS_PAPER if resolved_inputs(gains.rbf_inputs, variant) == "paper" else INPUTS_HEADING_VELOCITY
+        elif slot.name == "adapt":
+            value = ADAPT_OF[gains.adaptation]
         elif slot.name == "n_inputs":
             value = 6 if resolved_inputs(gains.rbf_inputs, variant) == "paper" else 4
         else:
@@ -286,24 +321,33 @@ def c_defines() -> list[tuple[str, int, str]]:
     out.append(("NG", NG, "length of the gain vector"))
     out += [(f"OUT_{name.upper()}", index, desc) for name, (index, desc) in OUT_SLOTS.items()]
     out.append(("N_OUT", N_OUT, "length of the output vector"))
+    out += [(f"ST_{name}", index, desc) for name, index, desc in (
+        ("V_POS", ST_V_POS, "super-twisting integrator of S2"), ("V_HEAD", ST_V_HEAD, "super-twisting integrator of z2"),
+        ("V_HAT", ST_V_HAT, "predicted v [m/s]"), ("W_HAT", ST_W_HAT, "predicted omega [rad/s]"),
+        ("B2_HAT", ST_B2_HAT, "adapted input gain b2"), ("STARTED", ST_STARTED, "predictor started (1) or not (0)"))]
+    out.append(("N_ST", N_ST, "length of the controller-state vector"))
     out += [("KIND_BHSMC", KIND_BHSMC, "law: BHSMC"), ("KIND_ABHSMC", KIND_ABHSMC, "law: ABHSMC"),
             ("KIND_SOSMC", KIND_SOSMC, "law: RBFN-SOSMC"),
             ("VARIANT_LITERAL", VARIANT_LITERAL, "the paper's law as written"),
             ("VARIANT_CORRECTED", VARIANT_CORRECTED, "the corrected law"),
             ("INPUTS_PAPER", INPUTS_PAPER, "RBF inputs [x, y, theta, x', y', theta'] (eq. 31)"),
             ("INPUTS_HEADING_VELOCITY", INPUTS_HEADING_VELOCITY, "RBF inputs [cos, sin theta, v, omega] scaled"),
+            ("ADAPT_PAPER", ADAPT_PAPER, "ABHSMC adaptation of eq. 43"),
+            ("ADAPT_LUMPED", ADAPT_LUMPED, "ABHSMC lumped composite adaptation"),
             ("M_MAX", M_MAX, "most RBF neurons"), ("D_MAX", D_MAX, "most RBF inputs")]
     return out
 
 
 __all__ = [
-    "D_MAX", "FASTMATH", "GAIN_SLOTS", "INPUTS_HEADING_VELOCITY", "INPUTS_PAPER", "KIND_ABHSMC", "KIND_BHSMC",
+    "ADAPT_LUMPED", "ADAPT_OF", "ADAPT_PAPER", "D_MAX", "FASTMATH", "GAIN_SLOTS", "INPUTS_HEADING_VELOCITY", "INPUTS_PAPER", "KIND_ABHSMC", "KIND_BHSMC",
     "KIND_OF", "KIND_SOSMC", "M_MAX", "NG", "N_OUT", "OUT_SLOTS", "VARIANT_CORRECTED", "VARIANT_LITERAL",
     "VARIANT_OF", "GainSlot", "c_defines", "compiled_law", "gain_vector", "gain_vector_layout", "kind_of",
     "levant", "resolved_inputs",
     "G_A1", "G_A2", "G_C1", "G_C2", "G_K2", "G_ETA2", "G_LAM1", "G_BETA1", "G_GAMMA1", "G_GAMMA2", "G_GAMMA_C",
     "G_GAMMA_B", "G_K_LAT", "G_STEER_MAX", "G_W_MAX", "G_C_MAX", "G_B_MIN", "G_B_MAX", "G_ST_K1_POS",
     "G_ST_K2_POS", "G_ST_K1_HEAD", "G_ST_K2_HEAD", "G_BOUNDARY", "G_INPUTS", "G_N_NEURONS", "G_N_INPUTS",
-    "G_DEN_FLOOR", "G_V_SCALE", "G_W_SCALE", "G_TLIM",
-    "OUT_T1", "OUT_T2", "OUT_F1", "OUT_F2", "OUT_WNORM", "OUT_S2", "OUT_Z1", "OUT_DEN",
+    "G_DEN_FLOOR", "G_V_SCALE", "G_W_SCALE", "G_TLIM", "G_ADAPT", "G_GAMMA_DV", "G_GAMMA_DW", "G_PRED_RATE",
+    "G_SLIDE_W", "G_SIGMA", "G_GAMMA_B2", "G_B2_MIN",
+    "OUT_T1", "OUT_T2", "OUT_F1", "OUT_F2", "OUT_WNORM", "OUT_S2", "OUT_Z1", "OUT_DEN", "OUT_DV", "OUT_DW", "OUT_B2",
+    "N_ST", "ST_V_POS", "ST_V_HEAD", "ST_V_HAT", "ST_W_HAT", "ST_B2_HAT", "ST_STARTED",
 ]

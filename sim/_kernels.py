@@ -40,6 +40,9 @@ from controller.kernel_abi import (
     FASTMATH,
     M_MAX,
     N_OUT,
+    N_ST,
+    OUT_DV,
+    OUT_DW,
     OUT_F1,
     OUT_F2,
     OUT_T1,
@@ -233,9 +236,15 @@ def hold(x, T1, T2, P, t, plant_dt, n_sub, g, nd, D):
 @njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq, phase, nd, C0, B0,
             n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
-            rec_state, rec_torque, rec_fhat, rec_wnorm, ctl):
+            rec_state, rec_torque, rec_fhat, rec_wnorm, rec_delta, ctl):
     """Simulate one run through the closed-loop core; fills the record rows and returns the number of
     valid records (negative if the run diverged: ``-(valid + 1)``).
+
+    ``rec_delta`` (rows as the other records, 4 columns): the lumped estimates ``dv_hat, dw_hat`` of the law
+    (NaN unless ABHSMC with the lumped adaptation) and the true lumped terms of the period that follows the
+    record, ``dv = (v_{k+1} - v_k)/control_dt - b2n u2``, ``dw = (omega_{k+1} - omega_k)/control_dt - b1n u1``
+    with the true state and the applied (clipped) inputs ``u2 = T1 + T2``, ``u1 = T1 - T2``: what the law's
+    nominal model ``v' = b2n u2 + dv``, ``omega' = b1n u1 + dw`` misses, averaged over the period.
 
     ``ctl`` (length :data:`N_CTL`) accumulates, over every control period that is held (at the control
     rate, whatever ``rec_every`` is): the sum of ``T1^2 + T2^2`` [N^2 m^2], the number of periods with a
@@ -249,7 +258,7 @@ def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq,
     C[:, :m] = C0
     B = np.ones(mp)
     B[:m] = B0
-    st = np.zeros(2)
+    st = np.zeros(N_ST)
     h = np.zeros(2 * M_MAX)
     z = np.zeros(D_MAX)
     out = np.zeros(N_OUT)
@@ -267,7 +276,8 @@ def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq,
         control_step(kind, variant, G, b1n, b2n, xm, rk, control_dt, W, C, B, st, h, z, out)
         T1 = out[OUT_T1]
         T2 = out[OUT_T2]
-        if rec_left == 0:  # every rec_every-th step (a countdown: no integer division per step)
+        recorded = rec_left == 0
+        if recorded:  # every rec_every-th step (a countdown: no integer division per step)
             rec_left = rec_every
             for j in range(5):
                 rec_state[r, j] = x[j]
@@ -276,6 +286,8 @@ def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq,
             rec_fhat[r, 0] = out[OUT_F1]
             rec_fhat[r, 1] = out[OUT_F2]
             rec_wnorm[r] = out[OUT_WNORM]
+            rec_delta[r, 0] = out[OUT_DV]
+            rec_delta[r, 1] = out[OUT_DW]
             r += 1
         rec_left -= 1
         ok = math.isfinite(T1) and math.isfinite(T2)
@@ -296,14 +308,22 @@ def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq,
             ctl[CTL_N_SAT] += 1.0
         ctl[CTL_PEAK] = max(ctl[CTL_PEAK], a1, a2)
         ctl[CTL_N_HELD] += 1.0
+        v0 = x[3]
+        w0 = x[4]
         g = hold(x, T1, T2, P, k * control_dt, plant_dt, n_sub, g, nd, D)
+        if recorded:
+            if P[P_REAL] != 0.0:
+                T1 = min(max(T1, -P[P_TLIM]), P[P_TLIM])
+                T2 = min(max(T2, -P[P_TLIM]), P[P_TLIM])
+            rec_delta[r - 1, 2] = (x[3] - v0) / control_dt - b2n * (T1 + T2)
+            rec_delta[r - 1, 3] = (x[4] - w0) / control_dt - b1n * (T1 - T2)
     return r
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
 def run_batch(kind, variant, G, b1n, b2n, P, traj_idx, refs, x0, noise_idx, noise, n_dist, amp, freq, phase,
               n_neur, C0, B0, n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
-              rec_state, rec_torque, rec_fhat, rec_wnorm, ctl, status):
+              rec_state, rec_torque, rec_fhat, rec_wnorm, rec_delta, ctl, status):
     """All runs of a batch, one per thread iteration (``prange``)."""
     n = kind.shape[0]
     for i in prange(n):
@@ -314,4 +334,4 @@ def run_batch(kind, variant, G, b1n, b2n, P, traj_idx, refs, x0, noise_idx, nois
         status[i] = run_one(kind[i], variant[i], G[i], b1n[i], b2n[i], P[i], refs[traj_idx[i]], x0[i], nz, has_noise,
                             amp[i], freq[i], phase[i], n_dist[i], C0[i, :, :m], B0[i, :m], n_sub, plant_dt,
                             control_dt, n_ctrl, rec_every, err_bound, tlim[i],
-                            rec_state[i], rec_torque[i], rec_fhat[i], rec_wnorm[i], ctl[i])
+                            rec_state[i], rec_torque[i], rec_fhat[i], rec_wnorm[i], rec_delta[i], ctl[i])

@@ -173,6 +173,12 @@ class SimResult:
     diverged : bool
     diverged_at_s : float or None
         Time of the last valid record if diverged.
+    delta_hat : (K, 2) or None
+        The law's estimates ``[dv_hat, dw_hat]`` of the lumped unknowns of ``v' = b2n u2 + dv`` [m/s^2],
+        ``omega' = b1n u1 + dw`` [rad/s^2] (NaN unless ABHSMC with ``adaptation: lumped``).
+    delta_true : (K, 2) or None
+        The true ``[dv, dw]`` over the control period after each record (``sim._kernels.run_one``): the
+        velocity change of the true plant minus the nominal model's, per second (NaN at the last record).
     control : dict or None
         Control-rate figures over the held control periods (:func:`control_rate_stats`), whatever
         ``record_every`` is: ``control_effort`` [N^2 m^2 s], ``torque_saturation_fraction``,
@@ -190,6 +196,8 @@ class SimResult:
     diverged: bool
     diverged_at_s: float | None = None
     control: dict | None = None
+    delta_hat: np.ndarray | None = None
+    delta_true: np.ndarray | None = None
 
     @property
     def error(self) -> np.ndarray:
@@ -334,6 +342,7 @@ def _run_group(specs: list[RunSpec], progress, done: list[int], total: int) -> l
     rec_torque = np.full((n, n_rec, 2), np.nan)
     rec_fhat = np.full((n, n_rec, 2), np.nan)
     rec_wnorm = np.full((n, n_rec), np.nan)
+    rec_delta = np.full((n, n_rec, 4), np.nan)
     status = np.zeros(n, dtype=np.int64)
     # control-rate figures accumulated by the kernel at every held control period, whatever record_every is
     limits = [sp.true_params.torque_limit_nm if sp.mode == "realistic" else None for sp in specs]
@@ -345,7 +354,7 @@ def _run_group(specs: list[RunSpec], progress, done: list[int], total: int) -> l
                      noise_idx[a:b], noise, n_dist[a:b], amp[a:b], freq[a:b], phase[a:b], n_neur[a:b], C0[a:b],
                      B0[a:b], n_sub, s0.plant_dt_s, s0.control_dt_s, n_ctrl, rec_every,
                      float(s0.divergence_error_m), tlim[a:b], rec_state[a:b], rec_torque[a:b], rec_fhat[a:b],
-                     rec_wnorm[a:b], ctl[a:b], status[a:b])
+                     rec_wnorm[a:b], rec_delta[a:b], ctl[a:b], status[a:b])
         steps = (b - a) * n_ctrl
         done[0] += steps
         _progress_update(progress, steps, total)
@@ -361,7 +370,7 @@ def _run_group(specs: list[RunSpec], progress, done: list[int], total: int) -> l
             spec=sp, t_s=t_rec, state=rec_state[i], reference=ref, torque=rec_torque[i],
             f_true=unknown_terms(rec_state[i]), f_hat=rec_fhat[i], rbf_param_norm=rec_wnorm[i],
             diverged=diverged, diverged_at_s=float(t_rec[max(valid - 1, 0)]) if diverged else None,
-            control=control[i],
+            control=control[i], delta_hat=rec_delta[i, :, :2], delta_true=rec_delta[i, :, 2:],
         ))
     return out
 
@@ -482,14 +491,21 @@ def simulate_reference(spec: RunSpec) -> SimResult:
     torques = np.full((n_rec, 2), np.nan)
     fhat = np.full((n_rec, 2), np.nan)
     wn = np.full(n_rec, np.nan)
+    dhat = np.full((n_rec, 2), np.nan)
+    dtrue = np.full((n_rec, 2), np.nan)
+    model = spec.nominal_params.nominal_model()
+    tlim = spec.true_params.torque_limit_nm if spec.mode == "realistic" else None
     diverged = False
     r = 0
     for k in range(n_ctrl + 1):
         xm = loop.measure(x, noise[k] if noise is not None else None)
         u = ctrl.step(xm, ref[k])
-        if k % rec == 0:
+        recorded = k % rec == 0
+        if recorded:
             states[r], torques[r], fhat[r] = x, u, ctrl.estimates()
             wn[r] = float(np.sqrt(np.sum(ctrl.state["rbf_weights"] ** 2)))
+            if hasattr(ctrl, "lumped_estimates"):
+                dhat[r] = ctrl.lumped_estimates()
             r += 1
         if (not np.all(np.isfinite(u)) or not np.all(np.isfinite(x))
                 or math.hypot(x[0] - ref[k, 0], x[1] - ref[k, 1]) > spec.divergence_error_m):
@@ -497,8 +513,14 @@ def simulate_reference(spec: RunSpec) -> SimResult:
             break
         if k == n_ctrl:
             break
+        v0, w0 = x[3], x[4]
         loop.advance(x, u, k * spec.control_dt_s)
+        if recorded:
+            ua = u if tlim is None else np.clip(u, -tlim, tlim)
+            dtrue[r - 1] = ((x[3] - v0) / spec.control_dt_s - model.b2 * (ua[0] + ua[1]),
+                            (x[4] - w0) / spec.control_dt_s - model.b1 * (ua[0] - ua[1]))
     t_rec = np.arange(n_rec) * rec * spec.control_dt_s
     return SimResult(spec=spec, t_s=t_rec, state=states, reference=ref[::rec][:n_rec], torque=torques,
                      f_true=unknown_terms(states), f_hat=fhat, rbf_param_norm=wn, diverged=diverged,
-                     diverged_at_s=float(t_rec[max(r - 1, 0)]) if diverged else None)
+                     diverged_at_s=float(t_rec[max(r - 1, 0)]) if diverged else None, delta_hat=dhat,
+                     delta_true=dtrue)

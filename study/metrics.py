@@ -47,9 +47,43 @@ RESEARCH_METRIC_KEYS = (
     "torque_saturation_fraction",
     "peak_commanded_torque_nm",
     "peak_applied_torque_nm",
+    "final_window_rms_m",
+    "final_window_s",
+    "torque_total_variation_nm_s",
 )
 #: default band [m] of ``time_to_within_s``
 WITHIN_M = 0.01
+#: default length [s] of the final window of ``final_window_rms_m``
+FINAL_WINDOW_S = 10.0
+
+
+def final_window_rms(t_s: np.ndarray, err: np.ndarray, window_s: float = FINAL_WINDOW_S) -> float:
+    """RMS of ``err`` over the samples with ``t >= t_end - window_s`` (the whole run if it is shorter).
+
+    The samples are equally spaced in the engine's records, so the plain mean of the squares is the
+    time average. NaN if a sample in the window is not finite.
+    """
+    t = np.asarray(t_s, dtype=float)
+    e = np.asarray(err, dtype=float)
+    sel = t >= t[-1] - window_s - 1e-9 * max(1.0, abs(t[-1]))
+    w = e[sel]
+    return float(np.sqrt(np.mean(w * w))) if np.all(np.isfinite(w)) else math.nan
+
+
+def torque_total_variation(t_s: np.ndarray, torque: np.ndarray) -> float:
+    """Total variation of the wheel torques per second [N m/s]: ``sum_k (|T1_{k+1} - T1_k| + |T2_{k+1} - T2_k|)
+    / (t_end - t_0)`` (the chattering figure: a smooth torque of amplitude A at frequency f gives about
+    ``4 A f`` per wheel, a torque that flips sign every period of dt about ``2 A / dt``).
+
+    Computed on the samples given: at the control rate (records every control period) it is the law's
+    chattering; at a coarser recording it under-counts. NaN if a torque is not finite.
+    """
+    t = np.asarray(t_s, dtype=float)
+    T = np.asarray(torque, dtype=float).reshape(-1, 2)
+    span = t[-1] - t[0]
+    if T.shape[0] < 2 or not span > 0 or not np.all(np.isfinite(T)):
+        return math.nan
+    return float(np.sum(np.abs(np.diff(T, axis=0))) / span)
 
 
 def time_to_within_index(err: np.ndarray, within_m: float) -> int | None:
@@ -120,6 +154,7 @@ def run_metrics(
     diverged_at_s: float | None = None,
     settling_fraction: float = SETTLING_FRACTION,
     settling_floor_m: float = SETTLING_FLOOR_M,
+    final_window_s: float = FINAL_WINDOW_S,
 ) -> dict[str, Any]:
     """Metrics of one run, as a JSON-ready dict (keys :data:`METRIC_KEYS`).
 
@@ -140,8 +175,10 @@ def run_metrics(
         The engine's control-rate figures (:attr:`sim.engine.SimResult.control`).  Given, ``control_effort``
         is theirs (independent of the recording interval) and the keys :data:`RESEARCH_METRIC_KEYS` are
         added: ``time_to_within_s`` (first time after which the position error stays below ``within_m``
-        [m]), ``within_m``, ``diverged_at_s``, the fraction of control periods in torque saturation and the
-        peak commanded and applied torques [N m].
+        [m]), ``within_m``, ``diverged_at_s``, the fraction of control periods in torque saturation, the
+        peak commanded and applied torques [N m], ``final_window_rms_m`` (:func:`final_window_rms` of the
+        position error over the last ``final_window_s``, also reported) and ``torque_total_variation_nm_s``
+        (:func:`torque_total_variation` of the recorded commanded torques).
     within_m : float
         Band [m] of ``time_to_within_s``.
     diverged_at_s : float or None
@@ -149,6 +186,8 @@ def run_metrics(
     settling_fraction, settling_floor_m : float
         The settling band ``max(settling_fraction * e_p(0), settling_floor_m)`` [m] of ``settling_time_s``
         and of the after-settling metrics (:func:`settling_index`).
+    final_window_s : float
+        Length [s] of the final window of ``final_window_rms_m``.
     """
     t = np.asarray(t_s, dtype=float)
     torque = np.asarray(torque, dtype=float)
@@ -161,6 +200,7 @@ def run_metrics(
     if control is not None:
         out.update(dict.fromkeys(RESEARCH_METRIC_KEYS))
         out["within_m"] = float(within_m)
+        out["final_window_s"] = float(final_window_s)
         out["diverged_at_s"] = diverged_at_s if diverged else None
         if diverged and diverged_at_s is None and t.size:
             bad = np.flatnonzero(~(np.isfinite(ep) & np.isfinite(eth)))
@@ -187,6 +227,8 @@ def run_metrics(
             out[key] = None if v is None else _f(v)
         if control.get("control_effort") is not None:
             out["control_effort"] = _f(control["control_effort"])
+        out["final_window_rms_m"] = _f(final_window_rms(t, ep, final_window_s))
+        out["torque_total_variation_nm_s"] = _f(torque_total_variation(t, torque))
     return out
 
 

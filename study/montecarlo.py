@@ -11,7 +11,10 @@ What is drawn, which controllers and references run, and what counts as success 
 * an initial offset from the reference start pose: ``dx, dy ~ U(-0.3, 0.3)`` m,
   ``dtheta ~ U(-pi/6, pi/6)`` rad, at rest;
 * the seed of the run's disturbance and sensor noise; then, if it is not a fixed value, a scale of the
-  sensor noise (realistic mode).
+  sensor noise (realistic mode);
+* then, each only if it is not a fixed value (default 1: nothing is drawn, so older specs draw the same
+  samples), scales of the true viscous and Coulomb wheel friction (realistic mode) and of the true wheel
+  radius (the controllers keep the nominal robot's).
 
 Every sample is run with each controller on each reference (paired comparison: the same robot,
 disturbance realisation and start for all), in engine batches, in process or in chunks on a Dask cluster
@@ -95,13 +98,16 @@ class Distributions(StrictModel):
     dy_m: Distribution = Distribution(uniform=(-OFFSET_XY_M, OFFSET_XY_M))
     dtheta_rad: Distribution = Distribution(uniform=(-OFFSET_THETA_RAD, OFFSET_THETA_RAD))
     noise_scale: Distribution = Distribution(value=1.0)
+    viscous_scale: Distribution = Distribution(value=1.0)
+    coulomb_scale: Distribution = Distribution(value=1.0)
+    wheel_radius_scale: Distribution = Distribution(value=1.0)
 
 
 class McController(StrictModel):
     """A controller of the study: its id, gain overrides of Table 2 and the label of its records."""
 
     id: ControllerId
-    gains: dict[str, Number] = Field(default_factory=dict)
+    gains: dict[str, Number | str] = Field(default_factory=dict)
     label: str | None = None
 
     @property
@@ -125,10 +131,14 @@ class MonteCarloSpec(StrictModel):
     mode: Literal["paper", "realistic"] = "paper"
     variant: Literal["literal", "corrected"] = "corrected"
     controllers: list[ControllerId | McController] = Field(default_factory=lambda: list(CONTROLLERS))
-    trajectories: list[Literal["line", "sine"] | TrajectoryConfig] = Field(default_factory=lambda: ["line"])
+    trajectories: list[Literal["line", "sine", "lemniscate"] | TrajectoryConfig] = Field(
+        default_factory=lambda: ["line"])
     distributions: Distributions = Field(default_factory=Distributions)
     success: SuccessConfig = Field(default_factory=SuccessConfig)
     mass_bins_kg: list[Number] = Field(default_factory=lambda: list(MASS_BINS_KG))
+    #: label of the controller the others are compared with on the same samples (:func:`paired_summary`);
+    #: None: no paired comparison
+    paired_baseline: str | None = None
 
     @model_validator(mode="after")
     def _check(self) -> MonteCarloSpec:
@@ -139,6 +149,9 @@ class MonteCarloSpec(StrictModel):
         names = [c if isinstance(c, str) else c.name for c in self.controllers]
         if len(set(names)) != len(names):
             raise ValueError(f"controllers: labels must differ, got {names}; give each a label")
+        if self.paired_baseline is not None and self.paired_baseline not in names:
+            raise ValueError(f"paired_baseline {self.paired_baseline!r} is not a controller label of the study; "
+                             f"the labels are {names}")
         if len(self.mass_bins_kg) < 2 or any(b <= a for a, b in zip(self.mass_bins_kg, self.mass_bins_kg[1:],
                                                                        strict=False)):
             raise ValueError("mass_bins_kg must be at least 2 increasing edges [kg]")
@@ -194,6 +207,9 @@ class Sample:
     dtheta_rad: float
     seed: int
     noise_scale: float = 1.0
+    viscous_scale: float = 1.0
+    coulomb_scale: float = 1.0
+    wheel_radius_scale: float = 1.0
 
 
 def draw_samples(runs: int, seed: int, dist: Distributions | None = None) -> list[Sample]:
@@ -209,7 +225,10 @@ def draw_samples(runs: int, seed: int, dist: Distributions | None = None) -> lis
         dth = dist.dtheta_rad.draw(rng)
         run_seed = int(rng.integers(0, 2**31 - 1))
         ns = dist.noise_scale.draw(rng)
-        out.append(Sample(i, m, a, dx, dy, dth, run_seed, ns))
+        vs = dist.viscous_scale.draw(rng)
+        cs = dist.coulomb_scale.draw(rng)
+        rs = dist.wheel_radius_scale.draw(rng)
+        out.append(Sample(i, m, a, dx, dy, dth, run_seed, ns, vs, cs, rs))
     return out
 
 
@@ -243,8 +262,15 @@ def _sample_spec(spec: MonteCarloSpec, s: Sample, tc: TrajectoryConfig, traj, q0
 
     x0 = np.array([q0[0] + s.dx_m, q0[1] + s.dy_m, q0[2] + s.dtheta_rad, 0.0, 0.0])
     true_over: dict[str, Any] = {"m": s.mass_kg}
+    base = RobotParams()
     if s.noise_scale != 1.0:
-        true_over["noise_std"] = tuple(s.noise_scale * v for v in RobotParams().noise_std)
+        true_over["noise_std"] = tuple(s.noise_scale * v for v in base.noise_std)
+    if s.viscous_scale != 1.0:
+        true_over["viscous_nm_s_rad"] = s.viscous_scale * base.viscous_nm_s_rad
+    if s.coulomb_scale != 1.0:
+        true_over["coulomb_nm"] = s.coulomb_scale * base.coulomb_nm
+    if s.wheel_radius_scale != 1.0:
+        true_over["wheel_radius_m"] = s.wheel_radius_scale * base.wheel_radius_m
     dt_c = runspec.default_control_dt_s(spec.mode)
     return runspec.make_spec(
         trajectory=traj, controller_id=c.id, variant=spec.variant, gains=runspec.make_gains(c.id, c.gains),
@@ -272,12 +298,13 @@ def build_specs(samples: list[Sample], spec: MonteCarloSpec) -> list[tuple[Sampl
 def run_record(sample: Sample, trajectory: str, controller: str, result, spec: MonteCarloSpec) -> dict[str, Any]:
     """Per-run record: the sample, the reference, the controller, the study metrics and success."""
     m = run_metrics(result.t_s, result.state, result.reference, result.torque, result.diverged,
-                    control=result.control, diverged_at_s=result.diverged_at_s)
+                    control=result.control, diverged_at_s=result.diverged_at_s, final_window_s=spec.window_s)
     fe = final_window_error_m(result.t_s, result.state, result.reference, spec.window_s)
     return {
         "sample": sample.index, "trajectory": trajectory, "controller": controller, "mass_kg": sample.mass_kg,
         "disturbance_scale": sample.disturbance_scale, "dx_m": sample.dx_m, "dy_m": sample.dy_m,
-        "dtheta_rad": sample.dtheta_rad, "noise_scale": sample.noise_scale, "seed": sample.seed,
+        "dtheta_rad": sample.dtheta_rad, "noise_scale": sample.noise_scale, "viscous_scale": sample.viscous_scale,
+        "coulomb_scale": sample.coulomb_scale, "wheel_radius_scale": sample.wheel_radius_scale, "seed": sample.seed,
         "final_window_max_error_m": fe if math.isfinite(fe) else None,
         "success": is_success(m["diverged"], fe, spec.success.tol_m), **m,
     }
@@ -384,6 +411,9 @@ def summarize(records: list[dict[str, Any]], controllers=None, mass_bins_kg=MASS
                 "final_window_max_error_m": percentiles([r["final_window_max_error_m"] for r in recs]),
                 "iae_position_m_s": percentiles([r["iae_position_m_s"] for r in recs]),
                 "settling_time_s": percentiles([r["settling_time_s"] for r in recs]),
+                "final_window_rms_m": percentiles([r.get("final_window_rms_m") for r in recs]),
+                "control_effort": percentiles([r.get("control_effort") for r in recs]),
+                "torque_total_variation_nm_s": percentiles([r.get("torque_total_variation_nm_s") for r in recs]),
                 "success_rate_by_mass_kg": {b: v["rate"] for b, v in by.items()},
                 "success_by_mass_kg": by,
             }
@@ -430,3 +460,88 @@ def summary_table(summary: dict[str, Any]) -> str:
         rows2.append(row)
     return (table + "\n\nsuccess by true mass [kg] (successes/runs, rate [95 % Wilson interval, %]):\n\n"
             + markdown_table(rows2, ["controller"] + bins))
+
+
+def paired_ratio(records: list[dict[str, Any]], controller: str, baseline: str, key: str, trajectory=None,
+                 q: float = 50.0, n_boot: int = 2000, seed: int = 0) -> dict[str, Any]:
+    """The paired ratio of ``key`` of ``controller`` to ``baseline`` on the same samples: the ``q``-th
+    percentile of ``value(controller) / value(baseline)`` over the samples where both are finite and the
+    baseline's is > 0, with a 95 % percentile-bootstrap interval (``n_boot`` resamples of the samples,
+    generator ``default_rng(seed)``); ``n`` = the number of samples. A diverged run has no value, so its
+    sample is left out (the success rates count it).
+    """
+    def by_sample(name):
+        return {r["sample"]: r.get(key) for r in records if r["controller"] == name
+                and (trajectory is None or r.get("trajectory") == trajectory)}
+
+    a, b = by_sample(controller), by_sample(baseline)
+    ratios = np.array([a[s] / b[s] for s in a if s in b and a[s] is not None and b[s] is not None
+                       and math.isfinite(a[s]) and math.isfinite(b[s]) and b[s] > 0], dtype=float)
+    if ratios.size == 0:
+        return {"n": 0, "ratio": None, "ci95": [None, None]}
+    rng = np.random.default_rng(seed)
+    boot = np.percentile(ratios[rng.integers(0, ratios.size, (n_boot, ratios.size))], q, axis=1)
+    return {"n": int(ratios.size), "ratio": float(np.percentile(ratios, q)),
+            "ci95": [float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))]}
+
+
+#: the per-run keys of the paired comparison, with their table headings
+PAIRED_KEYS = (("final_window_rms_m", "final-window RMS"), ("control_effort", "effort"),
+               ("torque_total_variation_nm_s", "torque variation"))
+
+
+def paired_summary(records: list[dict[str, Any]], baseline: str, controllers=None, seed: int = 0) -> dict[str, Any]:
+    """Per reference and controller: success with its interval, percentiles of ``final_window_rms_m``,
+    settling, effort and torque variation, and the paired median ratios (:func:`paired_ratio`) of
+    :data:`PAIRED_KEYS` to ``baseline`` on the same samples."""
+    refs = list(dict.fromkeys(r.get("trajectory", "") for r in records))
+    names = list(controllers) if controllers is not None else list(dict.fromkeys(r["controller"] for r in records))
+    out: dict[str, Any] = {}
+    for ref in refs:
+        block: dict[str, Any] = {}
+        for c in names:
+            recs = [r for r in records if r["controller"] == c and r.get("trajectory", "") == ref]
+            if not recs:
+                continue
+            k = sum(bool(r["success"]) for r in recs)
+            row = {"runs": len(recs), "success_rate": k / len(recs), "success_ci95": list(wilson_interval(k, len(recs))),
+                   "diverged": sum(bool(r["diverged"]) for r in recs)}
+            for key in ("final_window_rms_m", "settling_time_s", "control_effort", "torque_total_variation_nm_s"):
+                row[key] = percentiles([r.get(key) for r in recs], (10.0, 50.0, 90.0))
+            row["paired_median_ratio"] = {key: paired_ratio(records, c, baseline, key, ref, seed=seed)
+                                          for key, _ in PAIRED_KEYS}
+            block[c] = row
+        out[ref] = block
+    return out
+
+
+def paired_table(paired: dict[str, Any], baseline: str) -> str:
+    """:func:`paired_summary` as one Markdown table per reference."""
+    from study.tables import fmt, markdown_table
+
+    def pct(v):
+        return fmt(None if v is None else 100 * v, "{:.1f}")
+
+    def ratio(d):
+        if d["ratio"] is None:
+            return "–"
+        return f"{d['ratio']:.2f} [{d['ci95'][0]:.2f}, {d['ci95'][1]:.2f}]"
+
+    parts = []
+    header = ["controller", "success [95 % CI]", "div.", "final-window RMS p10 / p50 / p90 [mm]",
+              f"RMS ratio to {baseline} (paired median [95 % CI])", "settling p50 / p90 [s]",
+              "effort p50 [N²m²s]", "effort ratio", "torque variation p50 [N·m/s]", "variation ratio"]
+    for ref, block in paired.items():
+        rows = []
+        for c, r in block.items():
+            fw, st, ef, tv = (r[k] for k in ("final_window_rms_m", "settling_time_s", "control_effort",
+                                             "torque_total_variation_nm_s"))
+            pr = r["paired_median_ratio"]
+            mm = "/".join(fmt(None if fw[q] is None else 1e3 * fw[q], "{:.2f}") for q in ("p10", "p50", "p90"))
+            rows.append([c, f"{100 * r['success_rate']:.1f} % [{pct(r['success_ci95'][0])}, {pct(r['success_ci95'][1])}]",
+                         str(r["diverged"]), mm, ratio(pr["final_window_rms_m"]),
+                         f"{fmt(st['p50'], '{:.2f}')} / {fmt(st['p90'], '{:.2f}')} (n = {st['n']})",
+                         fmt(ef["p50"], "{:.1f}"), ratio(pr["control_effort"]), fmt(tv["p50"], "{:.1f}"),
+                         ratio(pr["torque_total_variation_nm_s"])])
+        parts.append(f"**{ref}**\n\n" + markdown_table(rows, header))
+    return "\n\n".join(parts)

@@ -329,7 +329,8 @@ def scenario_record(cfg: ScenarioConfig, spec, res, source: str = "") -> dict[st
     rec.update(run_metrics(res.t_s, res.state, res.reference, res.torque, res.diverged, control=res.control,
                            within_m=cfg.metrics.within_m, diverged_at_s=res.diverged_at_s,
                            settling_fraction=cfg.metrics.settling_fraction,
-                           settling_floor_m=cfg.metrics.settling_floor_m))
+                           settling_floor_m=cfg.metrics.settling_floor_m,
+                           final_window_s=cfg.metrics.final_window_s))
     rec["config"] = cfg.model_dump(mode="json")
     return rec
 

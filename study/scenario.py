@@ -219,9 +219,11 @@ class MetricsConfig(StrictModel):
     """Bands of the run's metrics: ``within_m`` [m] of ``time_to_within_s`` (the first time after which the
     position error stays below it); the settling band ``max(settling_fraction * e_p(0), settling_floor_m)``
     [m] of ``settling_time_s`` and of the metrics after settling; ``divergence_m`` [m], the position error
-    beyond which a run counts as diverged and is stopped."""
+    beyond which a run counts as diverged and is stopped; ``final_window_s`` [s], the final window of
+    ``final_window_rms_m``."""
 
     within_m: PositiveNumber = 0.01
+    final_window_s: PositiveNumber = 10.0
     settling_fraction: Annotated[Number, Field(ge=0.0, le=1.0)] = 0.02
     settling_floor_m: PositiveNumber = 0.005
     divergence_m: PositiveNumber = 10.0

@@ -25,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=None, help="random samples (each run by all controllers); 1000")
     parser.add_argument("--seed", type=int, default=None, help="seed of the draws (sample i uses [seed, i]); 0")
     parser.add_argument("--out", type=Path, default=None, help="directory for montecarlo.json (summary + runs)")
-    parser.add_argument("--trajectory", choices=("line", "sine"), default=None, help="reference; line")
+    parser.add_argument("--trajectory", choices=("line", "sine", "lemniscate"), default=None, help="reference; line")
     parser.add_argument("--mode", choices=("paper", "realistic"), default=None, help="plant mode; paper")
     parser.add_argument("--variant", choices=("literal", "corrected"), default=None, help="law variant; corrected")
     parser.add_argument("--duration-s", type=float, default=None, help="length of each run [s]; 20")
@@ -76,6 +76,9 @@ def run(args: argparse.Namespace) -> int:
     t_sim = time.perf_counter() - t0
     summary = mc.summarize(records, mass_bins_kg=tuple(spec.mass_bins_kg))
     refs = [label for label, _ in spec.trajectory_list()]
+    names = [c.name for c in spec.controller_list()]
+    paired = None if spec.paired_baseline is None else mc.paired_summary(records, spec.paired_baseline, names,
+                                                                          seed=spec.seed)
     # results go to disk before anything is printed: a closed stdout (`| head`) must not lose them
     path = None
     if args.out is not None:
@@ -89,6 +92,9 @@ def run(args: argparse.Namespace) -> int:
                              "disturbance_scale_range": d.disturbance_scale.uniform,
                              "offset_xy_m": d.dx_m.uniform[1], "offset_theta_rad": d.dtheta_rad.uniform[1]})
         doc = {"settings": settings, "wall_s": t_sim, "summary": summary, "runs": records}
+        if paired is not None:
+            doc["paired"] = {"baseline": spec.paired_baseline, "by_reference": paired}
+            (args.out / "paired.md").write_text(mc.paired_table(paired, spec.paired_baseline) + "\n", encoding="utf-8")
         path = args.out / "montecarlo.json"
         path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
     print(f"Monte Carlo: {spec.runs} samples x {n_c} controllers x {n_t} reference(s) ({', '.join(refs)}), "
@@ -98,6 +104,9 @@ def run(args: argparse.Namespace) -> int:
                                    f"; m ~ U{mc.MASS_RANGE_KG} kg, disturbance scale ~ U{mc.DISTURBANCE_SCALE_RANGE}, "
                                    f"offsets ±{mc.OFFSET_XY_M} m, ±{math.degrees(mc.OFFSET_THETA_RAD):.0f}°"))
     print(mc.summary_table(summary))
+    if paired is not None:
+        print(f"\npaired on the same samples, ratios to {spec.paired_baseline}:\n")
+        print(mc.paired_table(paired, spec.paired_baseline))
     if any(c.id == "rbfn_sosmc" for c in spec.controller_list()):
         print("rbfn_sosmc = RBFN-SOSMC, our reconstruction of the paper's baseline [23] (docs/controllers.md)")
     if path is not None:
