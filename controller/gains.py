@@ -274,17 +274,17 @@ class ABHSMCGains(_RBF, BHSMCGains):
         "paper", "what the RBF network learns: paper = f₁, f₂ by eq. 43 (driven by S₂ alone); lumped = the unknown "
         "lumped terms Δv, Δω of v̇ = b₂ₙu₂ + Δv, ω̇ = b₁ₙu₁ + Δω (input-gain mismatch, friction, disturbance), its "
         "weights driven by a state predictor's error and by S₂, z₂ (composite adaptation)")
-    gamma_dv: float = _gain(40.0, "lumped adaptation: rate Γ_v of the weights of Δv, Ŵ̇_v = Γ_v h (ṽ + k_s g_v S₂) "
-                            "− σŴ_v", unit="1/s", symbol="Γ_v", gt=0.0)
-    gamma_dw: float = _gain(40.0, "lumped adaptation: rate Γ_ω of the weights of Δω, Ŵ̇_ω = Γ_ω h (ω̃ + k_s z₂) "
-                            "− σŴ_ω", unit="1/s", symbol="Γ_ω", gt=0.0)
+    gamma_dv: float = _gain(100.0, "lumped adaptation: rate Γ_v of the weights of Δv, Ŵ̇_v = Γ_v h (ṽ + k_s g_v S₂) "
+                            "− σŴ_v (0: not adapted)", unit="1/s", symbol="Γ_v", ge=0.0)
+    gamma_dw: float = _gain(1000.0, "lumped adaptation: rate Γ_ω of the weights of Δω, Ŵ̇_ω = Γ_ω h (ω̃ + k_s z₂) "
+                            "− σŴ_ω (0: not adapted)", unit="1/s", symbol="Γ_ω", ge=0.0)
     predictor_rate_per_s: float = _gain(
         20.0, "lumped adaptation: rate a_p of the state predictor v̂̇ = b₂u₂ + Δ̂v + a_p(v − v̂) (and of ω̂)",
         unit="1/s", symbol="a_p", gt=0.0)
     sliding_weight: float = _gain(
-        1.0, "lumped adaptation: weight k_s of the sliding variables S₂, z₂ next to the prediction errors ṽ, ω̃ "
+        0.3, "lumped adaptation: weight k_s of the sliding variables S₂, z₂ next to the prediction errors ṽ, ω̃ "
         "(0: pure prediction-error adaptation)", symbol="k_s", ge=0.0)
-    sigma_per_s: float = _gain(0.02, "lumped adaptation: σ-modification leakage of the weights (−σŴ)", unit="1/s",
+    sigma_per_s: float = _gain(0.1, "lumped adaptation: σ-modification leakage of the weights (−σŴ)", unit="1/s",
                                symbol="σ", ge=0.0)
     gamma_b2: float = _gain(
         0.0, "lumped adaptation: rate of the input gain b̂₂ (as a fraction of b₂ₙ), "

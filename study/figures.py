@@ -230,3 +230,35 @@ def write_html(fig: dict, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     pio.write_html(fig, str(path), include_plotlyjs="directory", full_html=True, auto_open=False, validate=False)
     return path
+
+
+def lumped_figure(t_s: np.ndarray, runs: Sequence[tuple[str, np.ndarray, np.ndarray]], title: str) -> dict:
+    """The lumped estimates Δ̂v, Δ̂ω of ABHSMC's lumped adaptation against the true Δv, Δω over time.
+
+    Parameters
+    ----------
+    t_s : (K,) array
+        Sample times [s].
+    runs : sequence of (label, delta_hat (K, 2), delta_true (K, 2))
+        One entry per run (:attr:`sim.engine.SimResult.delta_hat`, ``delta_true``); the true terms of the
+        first run are drawn once per run in grey (dotted), the estimates in colour.
+    title : str
+        Figure title.
+    """
+    layout = _subplot_layout(2, 1, shared_xaxes=True, vertical_spacing=0.08,
+                             subplot_titles=("Δv of v̇ = b₂ₙu₂ + Δv [m/s²]: true (grey) and estimate Δ̂v",
+                                             "Δω of ω̇ = b₁ₙu₁ + Δω [rad/s²]: true (grey) and estimate Δ̂ω"))
+    palette = ("#d62728", "#9467bd", "#ff7f0e", "#8c564b")
+    idx = _decimate(np.asarray(t_s).size, 2000)
+    t = np.asarray(t_s)[idx]
+    data: list[dict] = []
+    for i, (label, dh, dt_) in enumerate(runs):
+        for row, (xa, ya) in ((0, ("x", "y")), (1, ("x2", "y2"))):
+            data.append(_scatter(t, dt_[idx, row], xa, ya, name=f"{label}: true Δ", showlegend=row == 0,
+                                 legendgroup=label + "true", line={"color": "#7f7f7f", "width": 1.0, "dash": "dot"}))
+            data.append(_scatter(t, dh[idx, row], xa, ya, name=f"{label}: estimate Δ̂", showlegend=row == 0,
+                                 legendgroup=label, line={"color": palette[i % len(palette)], "width": 1.6}))
+    layout["xaxis2"]["title"] = {"text": "t [s]"}
+    layout.update({"title": {"text": title, "x": 0.5}, "height": 640, "template": _template(),
+                   "legend": {"orientation": "h", "y": -0.12}})
+    return {"data": data, "layout": layout}

@@ -15,11 +15,13 @@ from sim.trajectories import LineTrajectory, SineTrajectory, WaypointSplineTraje
 
 def _specs():
     out = []
-    for cid in ("bhsmc", "abhsmc", "rbfn_sosmc"):
+    lumped = {"adaptation": "lumped"}
+    for cid, gains in (("bhsmc", None), ("abhsmc", None), ("rbfn_sosmc", None), ("abhsmc", lumped),
+                       ("abhsmc", {**lumped, "gamma_b2": 0.02})):
         for variant in ("literal", "corrected"):
             for mode in ("paper", "realistic"):
                 out.append(RunSpec(
-                    cid, variant, None, RobotParams().with_mass(15.0), RobotParams(), mode,
+                    cid, variant, gains, RobotParams().with_mass(15.0), RobotParams(), mode,
                     DisturbanceSpec(seed=3), np.array([0.9, 1.1, 0.5, 0.0, 0.0]), SineTrajectory(),
                     duration_s=1.5, control_dt_s=1e-3 if mode == "paper" else 1e-2, seed=5, record_every=1))
     return out
@@ -35,6 +37,10 @@ def test_kernel_matches_object_interface():
         assert np.max(np.abs(res.torque - ref.torque)) < 1e-7
         assert np.allclose(res.f_hat, ref.f_hat, atol=1e-9, equal_nan=True)
         assert np.allclose(res.rbf_param_norm, ref.rbf_param_norm, atol=1e-9)
+        # the lumped estimates (NaN but for the lumped adaptation) and the true lumped terms of each period
+        assert np.allclose(res.delta_hat, ref.delta_hat, atol=1e-7, equal_nan=True)
+        assert np.allclose(res.delta_true, ref.delta_true, atol=1e-6, equal_nan=True)
+        assert np.isfinite(res.delta_hat).all() == (sp.gains.model_dump().get("adaptation") == "lumped")
 
 
 def test_result_shapes_and_reference_layout():

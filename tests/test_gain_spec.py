@@ -61,9 +61,14 @@ def test_a_value_at_a_bound_of_the_spec_is_what_the_model_decides():
             if spec["type"] != "number":
                 continue
             lo, hi = spec["minimum"], spec["maximum"]
-            assert spec["exclusive_minimum"] and lo == 0.0, name  # every number gain is > 0
-            with pytest.raises(GainError, match=rf"gain {name} = 0\.0 violates the stability condition {name} > 0"):
-                cls(**{name: 0.0})
+            assert lo == 0.0, name  # every number gain is > 0, or >= 0 where 0 switches a term off
+            if spec["exclusive_minimum"]:
+                with pytest.raises(GainError, match=rf"gain {name} = 0\.0 violates the stability condition {name} > 0"):
+                    cls(**{name: 0.0})
+            else:
+                assert getattr(cls(**{name: 0.0}), name) == 0.0
+                with pytest.raises(GainError, match=rf"gain {name} = -1\.0 violates the condition {name} >= 0"):
+                    cls(**{name: -1.0})
             if hi is not None:
                 with pytest.raises(GainError, match=rf"{name} < {hi:g}") as err:
                     cls(**{name: hi})
@@ -236,6 +241,9 @@ def test_gain_vector_of_table2_by_hand():
     want[[abi.G_K_LAT, abi.G_STEER_MAX, abi.G_DEN_FLOOR, abi.G_BOUNDARY]] = (6.0, math.pi / 3, 0.1, 1.0)
     want[[abi.G_W_MAX, abi.G_C_MAX, abi.G_B_MIN, abi.G_B_MAX, abi.G_V_SCALE, abi.G_W_SCALE]] = (20, 10, 0.1, 10, 1, 1)
     want[[abi.G_N_NEURONS, abi.G_INPUTS, abi.G_N_INPUTS, abi.G_TLIM]] = (30, abi.INPUTS_HEADING_VELOCITY, 4, np.inf)
+    # the lumped adaptation's gains (read only when G_ADAPT is ADAPT_LUMPED; ADAPT_PAPER is 0)
+    want[[abi.G_ADAPT, abi.G_GAMMA_DV, abi.G_GAMMA_DW, abi.G_PRED_RATE, abi.G_SLIDE_W, abi.G_SIGMA, abi.G_GAMMA_B2,
+          abi.G_B2_MIN]] = (abi.ADAPT_PAPER, 100.0, 1000.0, 20.0, 0.3, 0.1, 0.0, 0.2)
     assert np.array_equal(v, want)
     lit = abi.gain_vector("abhsmc", g, "literal", torque_limit_nm=5.0)
     assert (lit[abi.G_INPUTS], lit[abi.G_N_INPUTS], lit[abi.G_TLIM]) == (abi.INPUTS_PAPER, 6, 5.0)

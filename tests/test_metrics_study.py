@@ -177,3 +177,27 @@ def test_scenario_metrics_section_reaches_the_record():
     # the start is 0.283 m off the line: beyond a 0.1 m threshold the run stops at once
     tight = run_scenario(parse_scenario({**base, "metrics": {"divergence_m": 0.1}}))
     assert tight["diverged"] is True and tight["diverged_at_s"] == 0.0 and tight["iae_position_m_s"] is None
+
+
+def test_final_window_rms_and_torque_variation_known_answers():
+    """A sinusoidal position error of amplitude A over whole periods has RMS A/sqrt(2); a torque square wave
+    of amplitude A flipping every sample varies by 2A per sample; a ramp by its slope."""
+    t = np.arange(0, 20.0 + 1e-9, 0.01)
+    a = 0.004
+    err = np.abs(a * np.sin(2 * np.pi * t / 2.5))  # the norm of a sinusoidal error: same RMS
+    assert metrics.final_window_rms(t, err, 10.0) == pytest.approx(a / np.sqrt(2), rel=2e-3)
+    assert metrics.final_window_rms(t, np.where(t < 10.0 - 1e-9, 1.0, 0.5), 10.0) == pytest.approx(0.5)
+    assert math.isnan(metrics.final_window_rms(t, np.where(t > 15, np.nan, 0.0), 10.0))
+    sq = np.where(np.arange(t.size) % 2 == 0, 1.5, -1.5)
+    T = np.column_stack([sq, np.zeros_like(t)])
+    assert metrics.torque_total_variation(t, T) == pytest.approx(3.0 * (t.size - 1) / 20.0)
+    ramp = np.column_stack([0.2 * t, -0.1 * t])  # slopes 0.2 and 0.1 N m/s
+    assert metrics.torque_total_variation(t, ramp) == pytest.approx(0.3)
+    # in every research record (control figures given), not in the paper study's
+    state = np.zeros((t.size, 5))
+    state[:, 0] = err
+    ref = np.zeros((t.size, 3))
+    m = metrics.run_metrics(t, state, ref, ramp, control={"control_effort": 1.0}, final_window_s=10.0)
+    assert m["final_window_rms_m"] == pytest.approx(a / np.sqrt(2), rel=2e-3)
+    assert m["torque_total_variation_nm_s"] == pytest.approx(0.3) and m["final_window_s"] == 10.0
+    assert "final_window_rms_m" not in metrics.run_metrics(t, state, ref, ramp)
