@@ -30,7 +30,9 @@ The constants are plain Python integers; :func:`c_defines` returns every one of 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -57,12 +59,12 @@ ADAPT_PAPER = 0
 #: and by S2, z2 (composite adaptation, docs/controllers.md "The lumped adaptation")
 ADAPT_LUMPED = 1
 #: the ``adaptation`` gain's values
-ADAPT_OF: dict[str, int] = {"paper": ADAPT_PAPER, "lumped": ADAPT_LUMPED}
+ADAPT_OF: Mapping[str, int] = MappingProxyType({"paper": ADAPT_PAPER, "lumped": ADAPT_LUMPED})
 
 #: kernel law (``KIND_*``) of each built-in controller id
-KIND_OF: dict[str, int] = {"abhsmc": KIND_ABHSMC, "bhsmc": KIND_BHSMC, "rbfn_sosmc": KIND_SOSMC}
+KIND_OF: Mapping[str, int] = MappingProxyType({"abhsmc": KIND_ABHSMC, "bhsmc": KIND_BHSMC, "rbfn_sosmc": KIND_SOSMC})
 #: ``VARIANT_*`` of each variant name
-VARIANT_OF: dict[str, int] = {"corrected": VARIANT_CORRECTED, "literal": VARIANT_LITERAL}
+VARIANT_OF: Mapping[str, int] = MappingProxyType({"corrected": VARIANT_CORRECTED, "literal": VARIANT_LITERAL})
 
 # -- gain vector ------------------------------------------------------------------------------------
 
@@ -88,7 +90,7 @@ OUT_T1, OUT_T2, OUT_F1, OUT_F2, OUT_WNORM, OUT_S2, OUT_Z1, OUT_DEN = 0, 1, 2, 3,
 OUT_DV, OUT_DW, OUT_B2 = 8, 9, 10
 
 #: what each output slot holds (name -> (index, meaning with unit))
-OUT_SLOTS: dict[str, tuple[int, str]] = {
+OUT_SLOTS: Mapping[str, tuple[int, str]] = MappingProxyType({
     "t1": (OUT_T1, "right-wheel torque T1 [N m]"),
     "t2": (OUT_T2, "left-wheel torque T2 [N m]"),
     "f1": (OUT_F1, "estimate of f1 [m/s^2] (NaN for BHSMC, which uses the model)"),
@@ -100,7 +102,7 @@ OUT_SLOTS: dict[str, tuple[int, str]] = {
     "dv": (OUT_DV, "estimate of the lumped unknown dv of v' = b2n u2 + dv [m/s^2] (NaN unless lumped)"),
     "dw": (OUT_DW, "estimate of the lumped unknown dw of omega' = b1n u1 + dw [rad/s^2] (NaN unless lumped)"),
     "b2": (OUT_B2, "input gain b2 the position loop used [m/(s^2 N m)] (b2n unless it is adapted)"),
-}
+})
 
 #: length of the controller-state vector ``st`` of :func:`control_step`
 N_ST = 6
@@ -155,7 +157,7 @@ class GainSlot:
 
 
 #: every slot of the gain vector: name -> (index, C type, description)
-GAIN_SLOTS: dict[str, tuple[int, str, str]] = {
+GAIN_SLOTS: Mapping[str, tuple[int, str, str]] = MappingProxyType({
     "a1": (G_A1, "double", "heading-loop gain a1 [1/s] (eq. 11)"),
     "a2": (G_A2, "double", "heading-loop gain a2 [1/s] (eq. 11)"),
     "c1": (G_C1, "double", "slope c1 [1/s] of S1 = c1 e1 + e2 (eq. 18)"),
@@ -194,7 +196,7 @@ GAIN_SLOTS: dict[str, tuple[int, str, str]] = {
     "sigma": (G_SIGMA, "double", "sigma-modification leakage [1/s] of the lumped weights"),
     "gamma_b2": (G_GAMMA_B2, "double", "adaptation rate of the input gain b2 (0: b2 = b2n, not adapted)"),
     "b2_min": (G_B2_MIN, "double", "lower projection bound of the adapted b2, a fraction of b2n"),
-}
+})
 
 _COMMON = {"k_lat": "k_lat_per_m", "steer_max": "steer_max_rad", "den_floor": "den_floor", "tlim": "argument torque_limit_nm (inf if None)"}
 _SMC = {"a1": "a1", "a2": "a2", "c1": "c1", "c2": "c2", "k2": "k2", "eta2": "eta2", "lam1": "lam1",
@@ -211,11 +213,11 @@ _SOSMC = {"a1": "a1", "c1": "c1", "c2": "c2", "lam1": "lam1", "beta1": "beta1", 
           "st_k2_pos": "levant(lipschitz_pos)[1]", "st_k1_head": "levant(lipschitz_head)[0]",
           "st_k2_head": "levant(lipschitz_head)[1]"}
 #: the slots each law fills and where each value comes from (slots not listed are zero)
-_SOURCES: dict[int, dict[str, str]] = {
-    KIND_BHSMC: {**_SMC, **_COMMON, "n_neurons": "=0"},
-    KIND_ABHSMC: {**_SMC, **_COMMON, **_RBF, **_LUMPED},
-    KIND_SOSMC: {**_SOSMC, **_COMMON, **_RBF},
-}
+_SOURCES: Mapping[int, Mapping[str, str]] = MappingProxyType({
+    KIND_BHSMC: MappingProxyType({**_SMC, **_COMMON, "n_neurons": "=0"}),
+    KIND_ABHSMC: MappingProxyType({**_SMC, **_COMMON, **_RBF, **_LUMPED}),
+    KIND_SOSMC: MappingProxyType({**_SOSMC, **_COMMON, **_RBF}),
+})
 
 
 def kind_of(controller_id: str) -> int:
