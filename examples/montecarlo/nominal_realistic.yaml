@@ -11,6 +11,7 @@ controllers:
   - bhsmc
   - {id: abhsmc, label: abhsmc_paper}
   - {id: abhsmc, gains: {adaptation: lumped}, label: abhsmc_lumped}
+  - {id: abhsmc, gains: {adaptation: lumped, gamma_b2: 2.0}, label: abhsmc_lumped_b2}
   - rbfn_sosmc
 trajectories: [line, sine, lemniscate]
 distributions:
