@@ -435,8 +435,10 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     if kind == KIND_SOSMC:
         usth = -G[G_ST_K1_HEAD] * math.sqrt(abs(z2)) * sgn(z2) + st[1]
         u1 = (-z1 + dalpha1 + usth) / b1n
-    else:
-        u1 = (-z1 - a2 * z2 + dalpha1 - dwh) / b1n  # (dwh = 0 unless lumped)
+    elif lumped:
+        u1 = (-z1 - a2 * z2 + dalpha1 - dwh) / b1n
+    else:  # (its own expression: the paper's law keeps its compiled arithmetic bit for bit)
+        u1 = (-z1 - a2 * z2 + dalpha1) / b1n
 
     # --- heading-priority allocation within a known actuator limit (off unless G_TLIM finite) --
     # |T1|, |T2| <= T_max  <=>  |u1| + |u2| <= 2 T_max: keep the steering input u1, give u2 the rest
