@@ -140,14 +140,17 @@ class Controller:
         """Replace the gains in place (e.g. live tuning); the adaptive state is kept.
 
         Invalid gains raise :class:`GainError` and leave the controller unchanged.  A different
-        RBF size resets the network.
+        RBF size, other inputs or another ``adaptation`` (the weights then mean other quantities) resets
+        the network.
         """
         new = self._checked(self._coerce(gains))
         old_m = int(self._G[K.G_N_NEURONS])
         old_inputs = self._G[K.G_INPUTS]
+        old_adapt = self._G[K.G_ADAPT]
         self._gains = new
         self._G = self._gain_vector(new)
-        if int(self._G[K.G_N_NEURONS]) != old_m or self._G[K.G_INPUTS] != old_inputs:
+        if (int(self._G[K.G_N_NEURONS]) != old_m or self._G[K.G_INPUTS] != old_inputs
+                or self._G[K.G_ADAPT] != old_adapt):
             self.reset()
 
     # -- state ---------------------------------------------------------------------------------

@@ -167,3 +167,17 @@ def test_lumped_sampled_conditions_are_the_documented_bounds():
     assert sampled_range(g, "predictor_rate_per_s", dt)[1] == pytest.approx(2.0 / dt, rel=1e-3)
     # the paper adaptation keeps its own condition
     assert "adaptation_gamma1" in {c.name for c in sampled_conditions(gains_from_dict("abhsmc"), dt)}
+
+
+def test_switching_the_adaptation_live_resets_the_network():
+    """set_gains keeps the adaptive state, except when the weights change meaning (paper f1, f2 vs lumped)."""
+    ctrl = make_controller("abhsmc", None, "corrected", RobotParams(), 0.01)
+    q, dq, ddq = SineTrajectory().sample(0.0)
+    for _ in range(50):
+        ctrl.step(np.array([0.8, 1.2, 0.0, 0.1, 0.0]), (q, dq, ddq))
+    assert np.abs(ctrl.state["rbf_weights"]).max() > 0
+    ctrl.set_gains(ctrl.gains.replace(k2=30.0))
+    assert np.abs(ctrl.state["rbf_weights"]).max() > 0  # kept
+    ctrl.set_gains(ctrl.gains.replace(adaptation="lumped"))
+    assert np.abs(ctrl.state["rbf_weights"]).max() == 0.0 and ctrl.state["predictor"].tolist() == [0.0, 0.0]
+    assert np.isnan(ctrl.lumped_estimates()).all()
