@@ -70,6 +70,7 @@ from controller.kernel_abi import (
     G_W_MAX,
     G_W_SCALE,
     INPUTS_PAPER,
+    KIND_ABHSMC,
     KIND_BHSMC,
     KIND_SOSMC,
     OUT_B2,
@@ -248,8 +249,235 @@ def rbf_hidden_padded(z, nd, C, B, m, mp, h):
 
 
 @njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)
-def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out):
-    """One control period of BHSMC / ABHSMC / RBFN-SOSMC; updates the controller state in place.
+def paper_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out):
+    """:func:`control_step` without the lumped adaptation (``adaptation: paper``, eq. 43, and BHSMC, RBFN-SOSMC).
+
+    The text of the law that produced the published study, kept apart so that its compiled arithmetic
+    stays bit for bit what it was (under the fast-math flags any change of the function can reorder its
+    floating-point operations at the 1e-15 level); :func:`lumped_step` with ``adaptation: paper`` equals it
+    to rounding (tested).  Arguments as :func:`control_step`; ``out`` slots 0-7 written.
+
+    Parameters
+    ----------
+    kind : int
+        KIND_BHSMC, KIND_ABHSMC or KIND_SOSMC.
+    variant : int
+        VARIANT_LITERAL (paper as written) or VARIANT_CORRECTED (reference-heading frame +
+        cross-track heading reference).
+    G : float64[NG]
+        Gain vector.
+    b1n, b2n : float
+        Nominal input gains b1 = L/(rJ), b2 = 1/(rm) the controller believes in.
+    xm : float64[5]
+        Measured state [x, y, theta, v, omega].
+    ref : float64[9]
+        [x_r, y_r, theta_r, x_r', y_r', theta_r', x_r'', y_r'', theta_r''].
+    dt : float
+        Control period [s] (adaptation laws and super-twisting integrators are Euler-integrated).
+    W : float64[2, M]
+        RBF output weights (eq. 32), adapted in place (eq. 43).
+    C : float64[D_MAX, M]
+        RBF centres (column j = centre of neuron j), adapted in place (eq. 43).
+    B : float64[M]
+        RBF widths, adapted in place (eq. 43).
+    st : float64[2]
+        Super-twisting integrators [v_pos, v_head] (RBFN-SOSMC only).
+    h, z : float64 buffers (2 M_MAX,), (D_MAX,) (hidden-layer output in h[:M]; the rest is unused)
+    out : float64[N_OUT]
+        Written: T1, T2, f1_hat, f2_hat, |W|_F, S2, z1, denominator.
+    """
+    x, y, th, v, om = xm[0], xm[1], xm[2], xm[3], xm[4]
+    xr, yr, thr, dxr, dyr, dthr, ddxr, ddyr, ddthr = (
+        ref[0], ref[1], ref[2], ref[3], ref[4], ref[5], ref[6], ref[7], ref[8])
+    a1, a2, c1, c2 = G[G_A1], G[G_A2], G[G_C1], G[G_C2]
+    k2, eta2, lam1, beta1 = G[G_K2], G[G_ETA2], G[G_LAM1], G[G_BETA1]
+    cth, sth = math.cos(th), math.sin(th)
+    dx, dy = v * cth, v * sth
+
+    # --- model terms f1, f2: known (BHSMC, eq. 2) or RBF estimates (eq. 32) ---------------
+    m = int(G[G_N_NEURONS])
+    # columns of W, C, B: m for the controller objects, m rounded up to whole SIMD vectors in the
+    # batch kernel (padding columns: h = 0, so W stays 0 there; see rbf_hidden_padded)
+    mp = W.shape[1]
+    nd = 0
+    if kind == KIND_BHSMC:
+        f1 = -om * v * sth
+        f2 = om * v * cth
+    else:
+        nd = rbf_inputs(int(G[G_INPUTS]), xm, G, z)
+        rbf_hidden_padded(z, nd, C, B, m, mp, h)
+        f1 = 0.0
+        f2 = 0.0
+        for j in range(mp):
+            f1 += W[0, j] * h[j]
+            f2 += W[1, j] * h[j]
+
+    # --- position loop: hierarchical sliding surfaces (eqs. 18-25) -------------------------
+    # literal: world frame (phi = 0).  corrected: frame rotated with the reference heading.
+    if variant == VARIANT_CORRECTED:
+        phi, dphi = thr, dthr
+    else:
+        phi, dphi = 0.0, 0.0
+    cp, sp = math.cos(phi), math.sin(phi)
+    ex, ey, edx, edy = x - xr, y - yr, dx - dxr, dy - dyr
+    e1a = cp * ex + sp * ey
+    e1l = -sp * ex + cp * ey
+    e2a = cp * edx + sp * edy
+    e2l = -sp * edx + cp * edy
+    fa = cp * (f1 - ddxr) + sp * (f2 - ddyr)
+    fl = -sp * (f1 - ddxr) + cp * (f2 - ddyr)
+    ga = b2n * (cth * cp + sth * sp)  # b2 cos(theta - phi) = g1 for phi = 0
+    gl = b2n * (sth * cp - cth * sp)  # b2 sin(theta - phi) = g2 for phi = 0
+    s1 = c1 * e1a + e2a  # S1 = c1 e1 + e2
+    s2 = c2 * e1l + e2l  # s2 = c2 e3 + e4
+    S2 = lam1 * s1 + beta1 * s2  # S2 = lambda1 S1 + beta1 s2
+    num = (lam1 * (c1 * (e2a + dphi * e1l) + fa + dphi * e2l)
+           + beta1 * (c2 * (e2l - dphi * e1a) + fl - dphi * e2a))
+    den = lam1 * ga + beta1 * gl  # lambda1 g1 + beta1 g2 (zero at theta = atan2(b1, l1) +- 90 deg)
+    # heading-first gate (corrected variant).  D = b2 sqrt(l1^2 + b1^2) cos(theta - phi - atan2(b1, l1))
+    # is how strongly u2 moves S2.  Near D = 0 the sliding law needs unbounded u2, and for D < 0 (heading
+    # error beyond -84.8 / +95.2 deg, e.g. a reference-heading step or an in-place turn of ~180 deg) a law
+    # divided by the positive floor D_f pushes S2 the WRONG way (positive feedback: measured run-away to
+    # 8e8 m/s).  So the position action is blended from the sliding law (weight w = 1) to a speed brake
+    # v' = -BRAKE_RATE_PER_S v (w = 0); w = min(w_D, w_z), each a linear ramp:
+    #   w_D: 0 at D <= D_f, 1 at D >= D_on = max(cos(steer_max), 2 den_floor) b2 sqrt(l1^2 + b1^2)
+    #   w_z: 0 at |z1| >= 60 deg, 1 at |z1| <= 30 deg (z1 = heading-loop error, below)
+    # The robot stops, the heading loop (which does not depend on u2) turns it, then the position loop
+    # takes over; adaptation and the super-twisting position integrator are scaled by w.
+    wgate = 1.0
+    if variant == VARIANT_CORRECTED:
+        dnorm = b2n * math.sqrt(lam1 * lam1 + beta1 * beta1)
+        floor = G[G_DEN_FLOOR] * dnorm
+        don = max(math.cos(G[G_STEER_MAX]), 2.0 * G[G_DEN_FLOOR]) * dnorm
+        wgate = min(max((den - floor) / (don - floor), 0.0), 1.0)
+        if den < floor:
+            den = floor
+    if kind == KIND_SOSMC:
+        # super-twisting on S2: u_st = -k1 |S2|^(1/2) sgn S2 + v,  v' = -k2 sgn S2
+        ust = -G[G_ST_K1_POS] * math.sqrt(abs(S2)) * sgn(S2) + st[0]
+        u2 = (-num + ust) / den
+    else:
+        u2 = -(num + k2 * S2 + eta2 * sat(S2 / G[G_BOUNDARY])) / den  # eq. 25
+
+    # --- heading reference -----------------------------------------------------------------
+    if variant == VARIANT_CORRECTED:
+        vr = cp * dxr + sp * dyr
+        sg = sgn(vr)
+        kl = G[G_K_LAT]
+        scl = 2.0 * G[G_STEER_MAX] / math.pi
+        el = e1l
+        del_ = e2l - dphi * e1a
+        # second derivative of e_lat from kinematics (the unicycle's lateral acceleration omega v,
+        # measured, not the RBF estimate); its input-dependent part b2 sin(theta - phi) u2 is left
+        # out: it vanishes as theta -> theta_r and keeping it couples the two loops with high gain
+        # (limit cycles under torque saturation at 100 Hz)
+        flk = -sp * (-om * v * sth - ddxr) + cp * (om * v * cth - ddyr)
+        ddel = (flk - dphi * e2a) - ddthr * e1a - dphi * (e2a + dphi * e1l)
+        q = kl * el
+        dd = 1.0 + q * q
+        thc = thr - sg * scl * math.atan(q)
+        dthc = dthr - sg * scl * kl * del_ / dd
+        ddthc = ddthr - sg * scl * (kl * ddel / dd - 2.0 * kl * kl * kl * el * del_ * del_ / (dd * dd))
+        z1 = wrap_angle(th - thc)
+        # second factor of the heading-first gate: the heading loop's own error z1 (small in normal
+        # tracking, where theta_c may be up to steer_max off theta_r; large after a reference step)
+        # (|z1| <= 30 deg gives w_z = 1 exactly: skip the cos in normal tracking)
+        if abs(z1) > _GATE_Z_ON:
+            cz = math.cos(z1)
+            wgate = min(wgate, min(max((cz - _GATE_COS_OFF) / (_GATE_COS_ON - _GATE_COS_OFF), 0.0), 1.0))
+        if wgate < 1.0:
+            u2 = wgate * u2 - (1.0 - wgate) * BRAKE_RATE_PER_S * v / b2n
+    else:
+        thc, dthc, ddthc = thr, dthr, ddthr
+        z1 = th - thc
+
+    # --- heading loop: backstepping (eq. 11) -------------------------------------------------
+    alpha1 = -a1 * z1 + dthc
+    z2 = om - alpha1
+    dalpha1 = -a1 * (om - dthc) + ddthc
+    if kind == KIND_SOSMC:
+        usth = -G[G_ST_K1_HEAD] * math.sqrt(abs(z2)) * sgn(z2) + st[1]
+        u1 = (-z1 + dalpha1 + usth) / b1n
+    else:
+        u1 = (-z1 - a2 * z2 + dalpha1) / b1n
+
+    # --- heading-priority allocation within a known actuator limit (off unless G_TLIM finite) --
+    # |T1|, |T2| <= T_max  <=>  |u1| + |u2| <= 2 T_max: keep the steering input u1, give u2 the rest
+    clipped1 = False
+    clipped2 = False
+    tl = G[G_TLIM]
+    if tl < np.inf:
+        lim = 2.0 * tl
+        if abs(u1) > lim:
+            u1 = lim * sgn(u1)
+            clipped1 = True
+        rem = lim - abs(u1)
+        if abs(u2) > rem:
+            u2 = rem * sgn(u2)
+            clipped2 = True
+    if kind == KIND_SOSMC:
+        # super-twisting integrators (conditional integration: frozen while their input is clipped)
+        if not clipped2:  # and scaled by the heading-first gate (frozen while the brake acts)
+            st[0] += -G[G_ST_K2_POS] * sgn(S2) * dt * wgate
+        if not clipped1:
+            st[1] += -G[G_ST_K2_HEAD] * sgn(z2) * dt
+
+    # --- adaptation (eq. 43) with projection onto the documented bounds ----------------------
+    wn = 0.0
+    if kind != KIND_BHSMC:
+        # dS2/dt contains f1 (lambda1 cp - beta1 sp) + f2 (lambda1 sp + beta1 cp); phi = 0 gives eq. 43.
+        # Scaled by the heading-first gate: while the brake acts, S2 is not driven by the sliding law,
+        # so its growth says nothing about the estimate and must not wind the network up.
+        dta = dt * wgate
+        w1 = G[G_GAMMA1] * (lam1 * cp - beta1 * sp) * S2 * dta
+        w2 = G[G_GAMMA2] * (lam1 * sp + beta1 * cp) * S2 * dta
+        n0 = 0.0
+        n1 = 0.0
+        for j in range(mp):
+            W[0, j] += w1 * h[j]
+            W[1, j] += w2 * h[j]
+            n0 += W[0, j] * W[0, j]
+            n1 += W[1, j] * W[1, j]
+        wmax = G[G_W_MAX]
+        n0 = math.sqrt(n0)
+        n1 = math.sqrt(n1)
+        if n0 > wmax:
+            for j in range(mp):
+                W[0, j] *= wmax / n0
+            n0 = wmax
+        if n1 > wmax:
+            for j in range(mp):
+                W[1, j] *= wmax / n1
+            n1 = wmax
+        wn = math.sqrt(n0 * n0 + n1 * n1)
+        gc = 1.0 + G[G_GAMMA_C] * S2 * dta  # c' = gamma_c c S2
+        gb = 1.0 + G[G_GAMMA_B] * S2 * dta  # b' = gamma_b b S2
+        cmax, bmin, bmax = G[G_C_MAX], G[G_B_MIN], G[G_B_MAX]
+        for i in range(nd):
+            for j in range(mp):
+                C[i, j] = min(max(C[i, j] * gc, -cmax), cmax)
+        for j in range(mp):
+            B[j] = min(max(B[j] * gb, bmin), bmax)
+        out[OUT_F1] = f1
+        out[OUT_F2] = f2
+    else:
+        out[OUT_F1] = np.nan
+        out[OUT_F2] = np.nan
+
+    out[OUT_T1] = 0.5 * (u1 + u2)
+    out[OUT_T2] = 0.5 * (u2 - u1)
+    out[OUT_WNORM] = wn
+    out[OUT_S2] = S2
+    out[OUT_Z1] = z1
+    out[OUT_DEN] = den
+
+
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)
+def lumped_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out):
+    """The whole law of :func:`control_step` with the lumped adaptation (the one function a port needs).
+
+    For ``adaptation: paper`` and the other controllers it computes what :func:`paper_step` computes, to
+    rounding; :func:`control_step` calls it only for ABHSMC with ``adaptation: lumped``.
 
     Parameters
     ----------
@@ -331,15 +559,6 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     if kind == KIND_BHSMC:
         f1 = -om * v * sth
         f2 = om * v * cth
-    elif lumped:
-        # nominal model plus the lumped unknown along the heading (the lateral acceleration omega v is known)
-        nd = rbf_inputs(int(G[G_INPUTS]), xm, G, z)
-        rbf_hidden_padded(z, nd, C, B, m, mp, h)
-        for j in range(mp):
-            dvh += W[0, j] * h[j]
-            dwh += W[1, j] * h[j]
-        f1 = -om * v * sth + cth * dvh
-        f2 = om * v * cth + sth * dvh
     else:
         nd = rbf_inputs(int(G[G_INPUTS]), xm, G, z)
         rbf_hidden_padded(z, nd, C, B, m, mp, h)
@@ -348,6 +567,13 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
         for j in range(mp):
             f1 += W[0, j] * h[j]
             f2 += W[1, j] * h[j]
+        if lumped:
+            # the network's outputs are the lumped unknowns; the model adds them along the heading (the
+            # lateral acceleration omega v is known)
+            dvh = f1
+            dwh = f2
+            f1 = -om * v * sth + cth * dvh
+            f2 = om * v * cth + sth * dvh
 
     # --- position loop: hierarchical sliding surfaces (eqs. 18-25) -------------------------
     # literal: world frame (phi = 0).  corrected: frame rotated with the reference heading.
@@ -562,3 +788,20 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     out[OUT_S2] = S2
     out[OUT_Z1] = z1
     out[OUT_DEN] = den
+
+
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)
+def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out):
+    """One control period of BHSMC / ABHSMC / RBFN-SOSMC; updates the controller state in place.
+
+    ABHSMC with ``adaptation: lumped`` (``G[G_ADAPT] == ADAPT_LUMPED``) runs :func:`lumped_step`, every
+    other law :func:`paper_step` (then ``OUT_DV``, ``OUT_DW`` are NaN and ``OUT_B2`` is b2n).  Arguments and
+    outputs: :func:`lumped_step`.
+    """
+    if kind == KIND_ABHSMC and G[G_ADAPT] == ADAPT_LUMPED:
+        lumped_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out)
+    else:
+        paper_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out)
+        out[OUT_DV] = np.nan
+        out[OUT_DW] = np.nan
+        out[OUT_B2] = b2n

@@ -181,3 +181,39 @@ def test_switching_the_adaptation_live_resets_the_network():
     ctrl.set_gains(ctrl.gains.replace(adaptation="lumped"))
     assert np.abs(ctrl.state["rbf_weights"]).max() == 0.0 and ctrl.state["predictor"].tolist() == [0.0, 0.0]
     assert np.isnan(ctrl.lumped_estimates()).all()
+
+
+@pytest.mark.parametrize("cid", ["bhsmc", "abhsmc", "rbfn_sosmc"])
+@pytest.mark.parametrize("variant", ["literal", "corrected"])
+def test_the_law_with_the_lumped_additions_is_the_paper_law_for_adaptation_paper(cid, variant):
+    """lumped_step (the whole law, the port's one function) equals paper_step (the study's law, kept apart
+    for bit-identical results) for every other law: same torques, outputs and adaptive state over a
+    sequence of measured states, to rounding."""
+    law = K.compiled_law()
+    g = gains_from_dict(cid)
+    G = g.to_array(variant)
+    G[K.G_TLIM] = 5.0
+    m = max(int(G[K.G_N_NEURONS]), 1)
+    arrays = []
+    for _ in range(2):
+        C = np.zeros((K.D_MAX, m))
+        B = np.ones(m)
+        if cid != "bhsmc":
+            c0, b0 = g.initial_network(variant)
+            C[: c0.shape[1]] = c0.T
+            B[:] = b0
+        arrays.append([np.zeros((2, m)), C, B, np.zeros(K.N_ST), np.zeros(2 * K.M_MAX), np.zeros(K.D_MAX),
+                       np.zeros(K.N_OUT)])
+    rng = np.random.default_rng(7)
+    model = RobotParams().nominal_model()
+    traj = SineTrajectory()
+    for k in range(200):
+        q, dq, ddq = traj.sample(0.01 * k)
+        ref = np.concatenate([q, dq, ddq])
+        xm = np.array([q[0], q[1], q[2], 0.25, 0.0]) + rng.normal(0.0, [0.05, 0.05, 0.3, 0.1, 0.2])
+        for fn, (W, C, B, st, h, z, out) in zip((law.paper_step, law.lumped_step), arrays, strict=True):
+            fn(K.kind_of(cid), K.VARIANT_OF[variant], G, model.b1, model.b2, xm, ref, 0.01, W, C, B, st, h, z, out)
+        (Wp, Cp, Bp, sp, _, _, op), (Wl, Cl, Bl, sl, _, _, ol) = arrays
+        assert np.allclose(ol[:8], op[:8], rtol=1e-9, atol=1e-9, equal_nan=True)
+        assert np.allclose(Wl, Wp, rtol=1e-9, atol=1e-12) and np.allclose(Cl, Cp) and np.allclose(Bl, Bp)
+        assert np.allclose(sl[:2], sp[:2], rtol=1e-9, atol=1e-12)
