@@ -95,3 +95,35 @@ def test_spec_noise_scale_and_a_reference_of_ones_own_reach_the_runs():
     assert quiet[0] == quiet[1] == quiet[2]
     noisy = iae(1.0)
     assert len(set(noisy)) == 3 and all(v != quiet[0] for v in noisy)
+
+
+def test_paired_ratio_and_the_uncertain_spec():
+    """The paired ratio is the median of per-sample ratios (not the ratio of medians), over the samples both
+    controllers have a value for; the uncertain-robot spec parses with its drawn friction and wheel radius."""
+    from pathlib import Path
+
+    from study import montecarlo as mc
+
+    recs = []
+    for s, (a, b) in enumerate([(1.0, 2.0), (3.0, 3.0), (1.0, 10.0), (None, 1.0), (2.0, 8.0)]):
+        recs += [{"sample": s, "controller": "x", "trajectory": "line", "final_window_rms_m": a},
+                 {"sample": s, "controller": "base", "trajectory": "line", "final_window_rms_m": b}]
+    r = mc.paired_ratio(recs, "x", "base", "final_window_rms_m", "line")
+    assert r["n"] == 4 and r["ratio"] == pytest.approx(0.375)  # median of 0.5, 1, 0.1, 0.25
+    assert r["ci95"][0] <= r["ratio"] <= r["ci95"][1]
+    spec = mc.load_spec(Path(__file__).resolve().parent.parent / "examples/montecarlo/uncertain.yaml")
+    assert spec.runs >= 200 and spec.mode == "realistic" and spec.paired_baseline == "bhsmc"
+    s = mc.draw_samples(50, spec.seed, spec.distributions)
+    assert all(0 <= x.viscous_scale <= 10 and 0 <= x.coulomb_scale <= 10 and 0.95 <= x.wheel_radius_scale <= 1.05
+               for x in s)
+    assert {"abhsmc_lumped", "rbfn_sosmc", "bhsmc"} <= {c.name for c in spec.controller_list()}
+    # the new quantities at their default (fixed) draw nothing: a sample is what the documented order of
+    # draws gives, so an older spec's samples are unchanged
+    rng = np.random.default_rng([0, 2])
+    want = (rng.uniform(8, 30), rng.uniform(0, 2), rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3),
+            rng.uniform(-math.pi / 6, math.pi / 6), int(rng.integers(0, 2**31 - 1)))
+    got = mc.draw_samples(3, 0)[2]
+    assert (got.mass_kg, got.disturbance_scale, got.dx_m, got.dy_m, got.dtheta_rad, got.seed) == want
+    assert (got.viscous_scale, got.coulomb_scale, got.wheel_radius_scale) == (1.0, 1.0, 1.0)
+    with pytest.raises(mc.MonteCarloSpecError, match="paired_baseline 'nobody'"):
+        mc.parse_spec({"controllers": ["bhsmc"], "paired_baseline": "nobody"})
