@@ -458,6 +458,34 @@ static law_real rbf_adapt(law_state *s, const law_real *G, int nd, int m, law_re
 }
 #endif
 
+/* The lumped adaptation's weight update (docs/controllers.md, "The lumped adaptation"): W_0 = (1 - sigma dt) W_0
+ * + av h, W_1 likewise with aw (h = hn s->h, the normalised hidden layer), then each row projected onto
+ * |W_i| <= w_max; the centres and widths stay fixed. Returns |W|_F. */
+static law_real lumped_adapt(law_state *s, const law_real *G, int m, law_real av, law_real aw, law_real leak)
+{
+    law_real n0 = R(0.0), n1 = R(0.0), wmax = G[LAW_G_W_MAX];
+    int j;
+    for (j = 0; j < m; ++j) {
+        law_real a = leak * s->W[0][j] + av * s->h[j];
+        law_real b = leak * s->W[1][j] + aw * s->h[j];
+        s->W[0][j] = a;
+        s->W[1][j] = b;
+        n0 += a * a;
+        n1 += b * b;
+    }
+    n0 = L_SQRT(n0);
+    n1 = L_SQRT(n1);
+    if (n0 > wmax) {
+        for (j = 0; j < m; ++j) s->W[0][j] *= wmax / n0;
+        n0 = wmax;
+    }
+    if (n1 > wmax) {
+        for (j = 0; j < m; ++j) s->W[1][j] *= wmax / n1;
+        n1 = wmax;
+    }
+    return L_SQRT(n0 * n0 + n1 * n1);
+}
+
 int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0)
 {
     int i, j, m, paper;
@@ -467,13 +495,15 @@ int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0)
     if (kind != LAW_KIND_BHSMC && (m < 1 || m > LAW_M_CAP)) return LAW_E_NEURONS;
     paper = (int)G[LAW_G_INPUTS] == LAW_INPUTS_PAPER;
     if (kind != LAW_KIND_BHSMC && !paper && (int)G[LAW_G_INPUTS] != LAW_INPUTS_HEADING_VELOCITY) return LAW_E_INPUTS;
+    if (kind == LAW_KIND_ABHSMC && G[LAW_G_ADAPT] != R(LAW_ADAPT_PAPER) && G[LAW_G_ADAPT] != R(LAW_ADAPT_LUMPED))
+        return LAW_E_ADAPT;
     for (j = 0; j < LAW_M_CAP; ++j) {
         s->W[0][j] = s->W[1][j] = R(0.0);
         s->B[j] = width0;
         s->h[j] = R(0.0);
         for (i = 0; i < LAW_D_MAX; ++i) s->C[i][j] = R(0.0);
     }
-    s->st[0] = s->st[1] = R(0.0);
+    for (i = 0; i < LAW_N_ST; ++i) s->st[i] = R(0.0);
     s->q_next = 0;
     for (j = 0; j < m; ++j) {
         if (paper) {
@@ -509,8 +539,10 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
     law_real phi, dphi, cp, sp, ex, ey, edx, edy, e1a, e1l, e2a, e2l, fa, fl, ga, gl, s1, s2, S2, num, den;
     law_real wgate = R(1.0), u1, u2, thc, dthc, ddthc, z1, alpha1, z2, dalpha1, tl, wn = R(0.0);
     law_real z[LAW_D_MAX];
+    law_real dvh = R(0.0), dwh = R(0.0), b2u = b2n; /* lumped: the network's dv, dw; the b2 the position loop uses */
     int m = 0, nd = 0, clipped1 = 0, clipped2 = 0;
     int corrected = variant == LAW_VARIANT_CORRECTED;
+    int lumped = kind == LAW_KIND_ABHSMC && G[LAW_G_ADAPT] == R(LAW_ADAPT_LUMPED);
 
     if (kind != LAW_KIND_BHSMC && kind != LAW_KIND_ABHSMC && kind != LAW_KIND_SOSMC) return LAW_E_KIND;
     if (variant != LAW_VARIANT_CORRECTED && variant != LAW_VARIANT_LITERAL) return LAW_E_VARIANT;
@@ -519,6 +551,16 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         m = (int)G[LAW_G_N_NEURONS];
         if (m < 1 || m > LAW_M_CAP) return LAW_E_NEURONS;
         if (in != LAW_INPUTS_PAPER && in != LAW_INPUTS_HEADING_VELOCITY) return LAW_E_INPUTS;
+    }
+    if (kind == LAW_KIND_ABHSMC && !lumped && G[LAW_G_ADAPT] != R(LAW_ADAPT_PAPER)) return LAW_E_ADAPT;
+    if (lumped) {
+        if (s->st[LAW_ST_STARTED] == R(0.0)) { /* the predictor starts at the first measurement */
+            s->st[LAW_ST_V_HAT] = v;
+            s->st[LAW_ST_W_HAT] = om;
+            s->st[LAW_ST_B2_HAT] = R(1.0);
+            s->st[LAW_ST_STARTED] = R(1.0);
+        }
+        b2u = b2n * s->st[LAW_ST_B2_HAT];
     }
     cth = L_COS(th);
     sth = L_SIN(th);
@@ -532,6 +574,12 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
     } else {
         nd = rbf_inputs((int)G[LAW_G_INPUTS], xm, G, z);
         hn = rbf_layer(s, z, nd, m, &f1, &f2);
+        if (lumped) { /* the network's outputs are the lumped unknowns, added along the heading */
+            dvh = f1;
+            dwh = f2;
+            f1 = -om * v * sth + cth * dvh;
+            f2 = om * v * cth + sth * dvh;
+        }
     }
 
     /* position loop: hierarchical sliding surfaces (eqs. 18-25); corrected: frame of the reference heading */
@@ -557,8 +605,8 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
     e2l = -sp * edx + cp * edy;
     fa = cp * (f1 - ddxr) + sp * (f2 - ddyr);
     fl = -sp * (f1 - ddxr) + cp * (f2 - ddyr);
-    ga = b2n * (cth * cp + sth * sp);
-    gl = b2n * (sth * cp - cth * sp);
+    ga = b2u * (cth * cp + sth * sp);
+    gl = b2u * (sth * cp - cth * sp);
     s1 = c1 * e1a + e2a;
     s2 = c2 * e1l + e2l;
     S2 = lam1 * s1 + beta1 * s2;
@@ -567,7 +615,7 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
     den = lam1 * ga + beta1 * gl;
     /* heading-first gate (corrected variant), docs/controllers.md flaw 1 */
     if (corrected) {
-        law_real dnorm = b2n * L_SQRT(lam1 * lam1 + beta1 * beta1);
+        law_real dnorm = b2u * L_SQRT(lam1 * lam1 + beta1 * beta1);
         law_real floor_ = G[LAW_G_DEN_FLOOR] * dnorm;
         law_real don = lmax(L_COS(G[LAW_G_STEER_MAX]), R(2.0) * G[LAW_G_DEN_FLOOR]) * dnorm;
         wgate = lmin(lmax((den - floor_) / (don - floor_), R(0.0)), R(1.0));
@@ -601,7 +649,7 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
             wgate = lmin(wgate, lmin(lmax((cz - R(LAW_GATE_COS_OFF)) / (R(LAW_GATE_COS_ON) - R(LAW_GATE_COS_OFF)),
                                           R(0.0)), R(1.0)));
         }
-        if (wgate < R(1.0)) u2 = wgate * u2 - (R(1.0) - wgate) * R(LAW_BRAKE_RATE_PER_S) * v / b2n;
+        if (wgate < R(1.0)) u2 = wgate * u2 - (R(1.0) - wgate) * R(LAW_BRAKE_RATE_PER_S) * v / b2u;
     } else {
         thc = thr;
         dthc = dthr;
@@ -616,6 +664,8 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
     if (kind == LAW_KIND_SOSMC) {
         law_real usth = -G[LAW_G_ST_K1_HEAD] * L_SQRT(L_FABS(z2)) * sgn(z2) + s->st[1];
         u1 = (-z1 + dalpha1 + usth) / b1n;
+    } else if (lumped) {
+        u1 = (-z1 - a2 * z2 + dalpha1 - dwh) / b1n;
     } else {
         u1 = (-z1 - a2 * z2 + dalpha1) / b1n;
     }
@@ -639,8 +689,30 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         if (!clipped1) s->st[1] += -G[LAW_G_ST_K2_HEAD] * sgn(z2) * dt;
     }
 
-    /* adaptation (eq. 43) with projection, scaled by the heading-first gate */
-    if (kind != LAW_KIND_BHSMC) {
+    /* adaptation (eq. 43) with projection, scaled by the heading-first gate; or the lumped composite adaptation
+     * (the predictor's errors and the sliding variables, whose terms drop in a period the allocation clipped) */
+    if (lumped) {
+        law_real ev = v - s->st[LAW_ST_V_HAT], ew = om - s->st[LAW_ST_W_HAT], ks = G[LAW_G_SLIDE_W];
+        law_real gv = lam1 * (cth * cp + sth * sp) + beta1 * (sth * cp - cth * sp); /* dS2/d(dv) */
+        law_real sv = clipped2 ? R(0.0) : ks * gv * S2 * wgate;
+        law_real sw = clipped1 ? R(0.0) : ks * z2;
+        law_real av = G[LAW_G_GAMMA_DV] * (ev + sv) * dt;
+        law_real aw = G[LAW_G_GAMMA_DW] * (ew + sw) * dt;
+        law_real rho = s->st[LAW_ST_B2_HAT];
+        wn = lumped_adapt(s, G, m, av * hn, aw * hn, R(1.0) - G[LAW_G_SIGMA] * dt);
+        /* predictor, with this period's inputs and the estimates the law used */
+        s->st[LAW_ST_V_HAT] += dt * (rho * b2n * u2 + dvh + G[LAW_G_PRED_RATE] * ev);
+        s->st[LAW_ST_W_HAT] += dt * (b1n * u1 + dwh + G[LAW_G_PRED_RATE] * ew);
+        if (G[LAW_G_GAMMA_B2] > R(0.0)) {
+            law_real rmin = G[LAW_G_B2_MIN];
+            rho += G[LAW_G_GAMMA_B2] * b2n * u2 * (ev + sv) * dt;
+            s->st[LAW_ST_B2_HAT] = lmin(lmax(rho, rmin), R(1.0) / rmin);
+        }
+        out[LAW_OUT_F1] = f1;
+        out[LAW_OUT_F2] = f2;
+        out[LAW_OUT_DV] = dvh + (b2u - b2n) * u2; /* the unknown of the nominal model v' = b2n u2 + dv */
+        out[LAW_OUT_DW] = dwh;
+    } else if (kind != LAW_KIND_BHSMC) {
         law_real dta = dt * wgate;
         law_real w1 = G[LAW_G_GAMMA1] * (lam1 * cp - beta1 * sp) * S2 * dta;
         law_real w2 = G[LAW_G_GAMMA2] * (lam1 * sp + beta1 * cp) * S2 * dta;
@@ -653,6 +725,11 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         out[LAW_OUT_F1] = (law_real)NAN;
         out[LAW_OUT_F2] = (law_real)NAN;
     }
+    if (!lumped) {
+        out[LAW_OUT_DV] = (law_real)NAN;
+        out[LAW_OUT_DW] = (law_real)NAN;
+    }
+    out[LAW_OUT_B2] = b2u;
     out[LAW_OUT_T1] = R(0.5) * (u1 + u2);
     out[LAW_OUT_T2] = R(0.5) * (u2 - u1);
     out[LAW_OUT_WNORM] = wn;

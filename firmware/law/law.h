@@ -40,6 +40,7 @@ typedef double law_real;
 #define LAW_E_VARIANT (-2)  /* variant not one of LAW_VARIANT_* */
 #define LAW_E_NEURONS (-3)  /* G[LAW_G_N_NEURONS] not in [1, LAW_M_CAP] for an RBF law */
 #define LAW_E_INPUTS (-4)   /* G[LAW_G_INPUTS] not one of LAW_INPUTS_* */
+#define LAW_E_ADAPT (-5)    /* ABHSMC: G[LAW_G_ADAPT] not one of LAW_ADAPT_* */
 
 /* The controller's state, owned by the caller (static or on its stack). C[i][j] = input i of the centre
  * of neuron j (input-major, as the Python kernel). The fast path holds the centres and widths as sc C and
@@ -48,7 +49,8 @@ typedef struct law_state {
     law_real W[2][LAW_M_CAP];         /* RBF output weights (eq. 32), adapted (eq. 43) */
     law_real C[LAW_D_MAX][LAW_M_CAP]; /* RBF centres, adapted (eq. 43) */
     law_real B[LAW_M_CAP];            /* RBF widths, adapted (eq. 43) */
-    law_real st[2];                   /* super-twisting integrators [v_pos, v_head] (RBFN-SOSMC) */
+    law_real st[LAW_N_ST];            /* controller state, slots LAW_ST_*: super-twisting integrators (RBFN-SOSMC),
+                                       * predicted v, omega, adapted b2 / b2n, predictor started (lumped) */
     law_real q[LAW_M_CAP];            /* derived: -1 / (2 B_j^2), kept in step with B */
     law_real h[LAW_M_CAP];            /* scratch: the hidden layer's (unnormalised) outputs */
     law_real sc, sb;                  /* fast path: the centres are sc C, the widths sb B (1 after law_sync) */
@@ -64,7 +66,11 @@ typedef struct law_state {
  *   xm       measured state [x_m, y_m, theta_rad, v_m_s, omega_rad_s]
  *   ref      [x_r, y_r, theta_r, x_r', y_r', theta_r', x_r'', y_r'', theta_r'']
  *   dt       control period [s]
- *   out      written [LAW_N_OUT]: T1, T2 [N m], f1_hat, f2_hat (NaN for BHSMC), |W|_F, S2, z1, denominator
+ *   out      written [LAW_N_OUT]: T1, T2 [N m], f1_hat, f2_hat (NaN for BHSMC), |W|_F, S2, z1, denominator,
+ *            dv_hat, dw_hat (NaN unless ABHSMC with G[LAW_G_ADAPT] = LAW_ADAPT_LUMPED), the b2 the position loop used
+ * ABHSMC with G[LAW_G_ADAPT] = LAW_ADAPT_LUMPED runs the lumped composite adaptation (docs/controllers.md,
+ * "The lumped adaptation"; the Python kernel's lumped_step): fixed centres and widths, the weights driven by
+ * the errors of a state predictor and by S2, z2, optionally an adapted b2; its state is st[LAW_ST_V_HAT ..]. 
  * Returns LAW_OK, or a LAW_E_* code (then nothing is written). */
 int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_real b2n,
              const law_real xm[5], const law_real ref[9], law_real dt, law_state *s, law_real out[LAW_N_OUT]);

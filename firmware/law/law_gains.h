@@ -67,6 +67,14 @@ static const float LAW_DEFAULT_BHSMC_LITERAL[LAW_NG] LAW_ROM = {
     LAW_INF,
     0.0,
     0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
 };
 
 /* bhsmc, corrected variant: the default gain vector (Table 2) */
@@ -101,6 +109,14 @@ static const float LAW_DEFAULT_BHSMC_CORRECTED[LAW_NG] LAW_ROM = {
     0.0,
     0.0,
     LAW_INF,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
     0.0,
     0.0,
 };
@@ -155,6 +171,14 @@ static const float LAW_DEFAULT_ABHSMC_LITERAL[LAW_NG] LAW_ROM = {
     1.0,
     LAW_INF,
     0.0,
+    100.0,
+    1000.0,
+    20.0,
+    0.3,
+    0.1,
+    0.0,
+    0.2,
+    0.0,
     0.0,
 };
 
@@ -191,11 +215,19 @@ static const float LAW_DEFAULT_ABHSMC_CORRECTED[LAW_NG] LAW_ROM = {
     1.0,
     LAW_INF,
     0.0,
+    100.0,
+    1000.0,
+    20.0,
+    0.3,
+    0.1,
+    0.0,
+    0.2,
+    0.0,
     0.0,
 };
 
-/* abhsmc: ranges of the gains stored as themselves in the vector (23) */
-#define LAW_N_RANGES_ABHSMC 23
+/* abhsmc: ranges of the gains stored as themselves in the vector (30) */
+#define LAW_N_RANGES_ABHSMC 30
 static const law_gain_range LAW_RANGES_ABHSMC[LAW_N_RANGES_ABHSMC] LAW_ROM = {
     {12, 5, 0.0f, 0.0f}, /* k_lat_per_m */
     {13, 3, 0.0f, 1.4660765716752369f}, /* steer_max_rad */
@@ -220,6 +252,13 @@ static const law_gain_range LAW_RANGES_ABHSMC[LAW_N_RANGES_ABHSMC] LAW_ROM = {
     {17, 5, 0.0f, 0.0f}, /* b_max */
     {27, 5, 0.0f, 0.0f}, /* v_scale_m_s */
     {28, 5, 0.0f, 0.0f}, /* omega_scale_rad_s */
+    {31, 4, 0.0f, 0.0f}, /* gamma_dv */
+    {32, 4, 0.0f, 0.0f}, /* gamma_dw */
+    {33, 5, 0.0f, 0.0f}, /* predictor_rate_per_s */
+    {34, 4, 0.0f, 0.0f}, /* sliding_weight */
+    {35, 4, 0.0f, 0.0f}, /* sigma_per_s */
+    {36, 4, 0.0f, 0.0f}, /* gamma_b2 */
+    {37, 3, 0.0f, 1.0f}, /* b2_min_fraction */
 };
 
 /* rbfn_sosmc, literal variant: the default gain vector (Table 2) */
@@ -256,6 +295,14 @@ static const float LAW_DEFAULT_RBFN_SOSMC_LITERAL[LAW_NG] LAW_ROM = {
     LAW_INF,
     0.0,
     0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
 };
 
 /* rbfn_sosmc, corrected variant: the default gain vector (Table 2) */
@@ -290,6 +337,14 @@ static const float LAW_DEFAULT_RBFN_SOSMC_CORRECTED[LAW_NG] LAW_ROM = {
     1.0,
     1.0,
     LAW_INF,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
     0.0,
     0.0,
 };

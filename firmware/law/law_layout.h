@@ -17,6 +17,10 @@
 #define LAW_INPUTS_PAPER 0
 #define LAW_INPUTS_HEADING_VELOCITY 1
 
+/* ABHSMC adaptation modes */
+#define LAW_ADAPT_PAPER 0
+#define LAW_ADAPT_LUMPED 1
+
 /* gain-vector indices */
 #define LAW_G_A1 0
 #define LAW_G_A2 1
@@ -48,6 +52,14 @@
 #define LAW_G_V_SCALE 27
 #define LAW_G_W_SCALE 28
 #define LAW_G_TLIM 29
+#define LAW_G_ADAPT 30
+#define LAW_G_GAMMA_DV 31
+#define LAW_G_GAMMA_DW 32
+#define LAW_G_PRED_RATE 33
+#define LAW_G_SLIDE_W 34
+#define LAW_G_SIGMA 35
+#define LAW_G_GAMMA_B2 36
+#define LAW_G_B2_MIN 37
 
 /* output-vector indices */
 #define LAW_OUT_T1 0
@@ -58,10 +70,22 @@
 #define LAW_OUT_S2 5
 #define LAW_OUT_Z1 6
 #define LAW_OUT_DEN 7
+#define LAW_OUT_DV 8
+#define LAW_OUT_DW 9
+#define LAW_OUT_B2 10
+
+/* controller-state indices */
+#define LAW_ST_V_POS 0
+#define LAW_ST_V_HEAD 1
+#define LAW_ST_V_HAT 2
+#define LAW_ST_W_HAT 3
+#define LAW_ST_B2_HAT 4
+#define LAW_ST_STARTED 5
 
 /* sizes */
-#define LAW_NG 32  /* length of the gain vector */
-#define LAW_N_OUT 8  /* length of the output vector */
+#define LAW_NG 40  /* length of the gain vector */
+#define LAW_N_OUT 11  /* length of the output vector */
+#define LAW_N_ST 6  /* length of the controller-state vector */
 #define LAW_M_MAX 64  /* most RBF neurons the law supports */
 #define LAW_D_MAX 6  /* most RBF inputs */
 

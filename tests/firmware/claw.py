@@ -2,7 +2,7 @@
 
 :func:`build` compiles ``firmware/law/law.c`` with gcc (float64 by default, ``float32=True`` for the
 chip's float type) into a directory; :class:`CLaw` calls ``law_step`` / ``law_init`` / ``law_sync`` on
-numpy arrays laid out as the Python kernel's (``W (2, m)``, ``C (D_MAX, m)``, ``B (m,)``, ``st (2,)``).
+numpy arrays laid out as the Python kernel's (``W (2, m)``, ``C (D_MAX, m)``, ``B (m,)``, ``st (N_ST,)``).
 """
 
 from __future__ import annotations
@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.kernel_abi import D_MAX, N_OUT, N_ST
+
 REPO = Path(__file__).resolve().parents[2]
 LAW_DIR = REPO / "firmware" / "law"
 M_CAP = 64  # the host builds keep the default capacity LAW_M_MAX
-D_MAX = 6
 
 
 def build(out_dir: Path, float32: bool = False, defines: tuple[str, ...] = ()) -> Path:
@@ -45,7 +46,7 @@ class CLaw:
 
         class State(ctypes.Structure):
             _fields_ = [("W", real * M_CAP * 2), ("C", real * M_CAP * D_MAX), ("B", real * M_CAP),
-                        ("st", real * 2), ("q", real * M_CAP), ("h", real * M_CAP), ("sc", real), ("sb", real),
+                        ("st", real * N_ST), ("q", real * M_CAP), ("h", real * M_CAP), ("sc", real), ("sb", real),
                         ("cabs", real), ("bmin_s", real), ("bmax_s", real), ("q_next", ctypes.c_int)]
 
         self.State = State
@@ -93,7 +94,7 @@ class CLaw:
         Gc = np.ascontiguousarray(G, dtype=self.dtype)
         xc = np.ascontiguousarray(xm, dtype=self.dtype)
         rc_ = np.ascontiguousarray(ref, dtype=self.dtype)
-        out = np.zeros(8, dtype=self.dtype)
+        out = np.zeros(N_OUT, dtype=self.dtype)
         rc = self.lib.law_step(kind, variant, self._ptr(Gc), b1n, b2n, self._ptr(xc), self._ptr(rc_), dt,
                                ctypes.byref(s), self._ptr(out))
         return rc, out.astype(float)

@@ -2,8 +2,9 @@
 
 The C law is built with gcc into a temporary directory (float64 and float32, fast path and the
 straightforward port) and driven through ctypes with the same inputs and state as the Python kernel:
-1,000 random states per law and variant, covering both RBF input modes, 1..64 neurons, the heading-first
-gate, the actuator allocation and the projection bounds.
+1,000 random states per law, variant and (ABHSMC) adaptation, covering both RBF input modes, 1..64 neurons,
+the heading-first gate, the actuator allocation and the projection bounds, and for the lumped adaptation the
+predictor's start, the adapted b2 and its projection.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from controller.model import NominalModel
 
 LAWS = {"bhsmc": K.KIND_BHSMC, "abhsmc": K.KIND_ABHSMC, "rbfn_sosmc": K.KIND_SOSMC}
 VARIANTS = {"literal": K.VARIANT_LITERAL, "corrected": K.VARIANT_CORRECTED}
+#: (law, ABHSMC adaptation) pairs: every law, ABHSMC with both adaptations
+CASES = [("bhsmc", "paper"), ("abhsmc", "paper"), ("abhsmc", "lumped"), ("rbfn_sosmc", "paper")]
 N_STATES = 1000
 
 
@@ -36,15 +39,26 @@ def libs(tmp_path_factory):
     }
 
 
-def random_case(rng: np.random.Generator, cid: str, variant: str, operating: bool = False) -> dict:
+def random_case(rng: np.random.Generator, cid: str, variant: str, operating: bool = False,
+                adaptation: str = "paper") -> dict:
     """One random input: gains, measured state, reference, period and controller state.
 
     ``operating``: a state of normal operation (positions within a few metres, heading errors below
-    90 deg, moderate weights); otherwise wide ranges reaching every branch (gate, floors, clips)."""
+    90 deg, moderate weights); otherwise wide ranges reaching every branch (gate, floors, clips).
+    ``adaptation`` (ABHSMC): ``"lumped"`` draws its rates, leakage and b2 adaptation (on in half the
+    cases), and a predictor state that is started in 3 of 4 cases."""
     values = {}
     if cid != "bhsmc":
         values["n_neurons"] = int(rng.integers(1, 65))
         values["rbf_inputs"] = str(rng.choice(["paper", "heading_velocity"]))
+    if adaptation == "lumped":
+        values.update(adaptation="lumped", gamma_dv=float(rng.uniform(0.0, 300.0)),
+                      gamma_dw=float(rng.uniform(0.0, 3000.0)), predictor_rate_per_s=float(rng.uniform(0.0, 50.0)),
+                      sliding_weight=float(rng.uniform(0.0, 1.0)), sigma_per_s=float(rng.uniform(0.0, 1.0)),
+                      gamma_b2=float(rng.choice([0.0, rng.uniform(0.1, 50.0)])),
+                      b2_min_fraction=float(rng.uniform(0.1, 0.9)))
+        if not operating:
+            values["w_max"] = float(rng.choice([20.0, 2.0]))  # 2: the projection acts often
     G = gains_from_dict(cid, values).to_array(variant)
     if rng.random() < 0.5:
         G[K.G_TLIM] = rng.uniform(0.5, 10.0)
@@ -65,7 +79,13 @@ def random_case(rng: np.random.Generator, cid: str, variant: str, operating: boo
         hot = rng.random(m) < 0.3
         C[:, hot] = rng.choice([-1, 1], (K.D_MAX, int(hot.sum()))) * rng.uniform(9.9, 10.0, (K.D_MAX, int(hot.sum())))
         B[rng.random(m) < 0.2] = rng.choice([0.1, 10.0, 0.1001, 9.999])
-    st = rng.normal(0, 5.0, 2)
+    st = np.zeros(K.N_ST)
+    st[[K.ST_V_POS, K.ST_V_HEAD]] = rng.normal(0, 5.0, 2)
+    if adaptation == "lumped" and rng.random() < 0.75:
+        st[K.ST_V_HAT] = xm[3] + rng.normal(0, 0.05 if operating else 0.5)
+        st[K.ST_W_HAT] = xm[4] + rng.normal(0, 0.05 if operating else 0.5)
+        st[K.ST_B2_HAT] = rng.uniform(0.2, 2.0) if rng.random() < 0.5 else 1.0
+        st[K.ST_STARTED] = 1.0
     dt = float(rng.choice([0.001, 0.01, 0.02]))
     return {"G": G, "xm": xm, "ref": ref, "dt": dt, "W": W, "C": C, "B": B, "st": st, "m": m}
 
@@ -104,15 +124,17 @@ NOMINAL = NominalModel.of(None)
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
-@pytest.mark.parametrize("cid", LAWS)
+@pytest.mark.parametrize(("cid", "adaptation"), CASES)
 @pytest.mark.parametrize("build", ["f64", "f64_straight"])
-def test_float64_build_equals_python_kernel(libs, cid, variant, build):
-    rng = np.random.default_rng([7, list(LAWS).index(cid), list(VARIANTS).index(variant)])
+def test_float64_build_equals_python_kernel(libs, cid, adaptation, variant, build):
+    rng = np.random.default_rng([7, CASES.index((cid, adaptation)), list(VARIANTS).index(variant)])
     kind, var = LAWS[cid], VARIANTS[variant]
+    lumped = adaptation == "lumped"
     worst = {"out": 0.0, "W": 0.0, "C": 0.0, "B": 0.0, "st": 0.0}
-    gated = clipped = projected = 0
+    gated = clipped = projected = started = rho_clipped = 0
     for _ in range(N_STATES):
-        case = random_case(rng, cid, variant)
+        case = random_case(rng, cid, variant, adaptation=adaptation)
+        started += case["st"][K.ST_STARTED] == 0.0
         po, ps = python_step(kind, var, case, NOMINAL.b1, NOMINAL.b2)
         co, cs = c_step(libs[build], kind, var, case, NOMINAL.b1, NOMINAL.b2)
         worst["out"] = max(worst["out"], rel_err(co, po))
@@ -120,26 +142,36 @@ def test_float64_build_equals_python_kernel(libs, cid, variant, build):
             worst[k] = max(worst[k], rel_err(cs[k], ps[k]))
         gated += variant == "corrected" and abs(po[K.OUT_Z1]) > math.radians(30)
         clipped += abs(max(abs(po[0]), abs(po[1])) - case["G"][K.G_TLIM]) <= 1e-9 * case["G"][K.G_TLIM]
-        projected += cid != "bhsmc" and abs(np.abs(ps["C"]).max() - 10.0) < 1e-12
+        if lumped:
+            # the weight projection (|W_i| = w_max after the step) and the b2 projection's bounds
+            projected += bool(np.isclose(np.linalg.norm(ps["W"], axis=1), case["G"][K.G_W_MAX], rtol=1e-12).any())
+            rmin = case["G"][K.G_B2_MIN]
+            rho_clipped += bool(np.isclose(ps["st"][K.ST_B2_HAT], [rmin, 1.0 / rmin], rtol=1e-12).any())
+            assert not np.isnan(po[[K.OUT_DV, K.OUT_DW]]).any()
+        else:
+            projected += cid != "bhsmc" and abs(np.abs(ps["C"]).max() - 10.0) < 1e-12
+            assert np.isnan(po[[K.OUT_DV, K.OUT_DW]]).all() and po[K.OUT_B2] == NOMINAL.b2
     assert max(worst.values()) <= 1e-9, worst
     # the random states reach the branches the comparison is meant to cover
     if variant == "corrected":
         assert gated > 50
     if cid != "bhsmc":
         assert projected > 50
+    if lumped:
+        assert started > 50 and rho_clipped > 20
     assert clipped > 50
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
-@pytest.mark.parametrize("cid", LAWS)
+@pytest.mark.parametrize(("cid", "adaptation"), CASES)
 @pytest.mark.parametrize("build", ["f32", "f32_straight", "f32_exact_exp"])
-def test_float32_build_within_2e4_of_float64(libs, cid, variant, build):
-    rng = np.random.default_rng([11, list(LAWS).index(cid), list(VARIANTS).index(variant)])
+def test_float32_build_within_2e4_of_float64(libs, cid, adaptation, variant, build):
+    rng = np.random.default_rng([11, CASES.index((cid, adaptation)), list(VARIANTS).index(variant)])
     kind, var = LAWS[cid], VARIANTS[variant]
     worst = 0.0
     for _ in range(N_STATES):
         while True:
-            case = as_float32(random_case(rng, cid, variant, operating=True))
+            case = as_float32(random_case(rng, cid, variant, operating=True, adaptation=adaptation))
             po, _ = python_step(kind, var, case, NOMINAL.b1, NOMINAL.b2)
             # the literal law divides by b2 (lam1 cos th + beta1 sin th), zero at two headings (flaw 1);
             # within 10 % of its largest value the law's own condition number exceeds 10, and float32
@@ -185,19 +217,22 @@ def test_init_equals_python_initial_network(libs, inputs, m):
 def test_bad_arguments_are_refused_and_write_nothing(libs):
     lib = libs["f64"]
     G = gains_from_dict("abhsmc").to_array("corrected")
-    s = lib.new_state(np.zeros((2, 30)), np.zeros((K.D_MAX, 30)), np.ones(30), np.zeros(2))
+    s = lib.new_state(np.zeros((2, 30)), np.zeros((K.D_MAX, 30)), np.ones(30), np.zeros(K.N_ST))
     xm, ref = np.zeros(5), np.zeros(9)
     for kind, variant, change, code in [(7, 1, {}, -1), (1, 5, {}, -2), (1, 1, {K.G_N_NEURONS: 0}, -3),
-                                        (1, 1, {K.G_N_NEURONS: 65}, -3), (2, 1, {K.G_INPUTS: 3}, -4)]:
+                                        (1, 1, {K.G_N_NEURONS: 65}, -3), (2, 1, {K.G_INPUTS: 3}, -4),
+                                        (1, 1, {K.G_ADAPT: 2}, -5), (1, 0, {K.G_ADAPT: 0.5}, -5)]:
         Gx = G.copy()
         for i, v in change.items():
             Gx[i] = v
         Gc = np.ascontiguousarray(Gx)
-        out = np.full(8, 123.0)
+        out = np.full(K.N_OUT, 123.0)
         rc = lib.lib.law_step(kind, variant, lib._ptr(Gc), 1.0, 1.0, lib._ptr(xm), lib._ptr(ref), 0.01,
                               claw.ctypes.byref(s), lib._ptr(out))
         assert rc == code
         assert (out == 123.0).all()
+        st_after = lib.read_state(s, 30)["st"]
+        assert not st_after.any()  # the predictor is not started by a refused call
     # BHSMC needs no network: any neuron count is accepted
     Gb = gains_from_dict("bhsmc").to_array("corrected")
     assert lib.step(K.KIND_BHSMC, 1, Gb, 1.0, 1.0, xm, ref, 0.01, s)[0] == 0
@@ -211,7 +246,8 @@ def test_committed_headers_are_what_the_generator_writes():
 
 def test_generated_layout_matches_the_kernel():
     text = (claw.LAW_DIR / "law_layout.h").read_text()
-    for name in ("G_TLIM", "G_N_NEURONS", "OUT_DEN", "NG", "M_MAX", "KIND_SOSMC", "INPUTS_HEADING_VELOCITY"):
+    for name in ("G_TLIM", "G_N_NEURONS", "OUT_DEN", "NG", "M_MAX", "KIND_SOSMC", "INPUTS_HEADING_VELOCITY",
+                 "G_ADAPT", "G_B2_MIN", "OUT_B2", "N_OUT", "N_ST", "ST_V_HAT", "ST_STARTED", "ADAPT_LUMPED"):
         assert f"#define LAW_{name} {getattr(K, name)}" in text
 
 
@@ -238,7 +274,7 @@ def test_float64_build_follows_python_over_many_steps(libs, cid, inputs):
     C0, B0 = g.initial_network("corrected")
     C = np.zeros((K.D_MAX, 12))
     C[: C0.shape[1]] = C0.T
-    W, B, st = np.zeros((2, 12)), B0.copy(), np.zeros(2)
+    W, B, st = np.zeros((2, 12)), B0.copy(), np.zeros(K.N_ST)
     lib = libs["f64"]
     s = lib.new_state(W, C, B, st)
     kind = LAWS[cid]
@@ -260,6 +296,50 @@ def test_float64_build_follows_python_over_many_steps(libs, cid, inputs):
     assert max(rel_err(got["W"], W), rel_err(got["C"], C), rel_err(got["B"], B)) <= 1e-9
     assert scaled > 100  # the scales were in use
     assert np.isclose(np.abs(C[:nd]).max(), 2.0) and (np.isclose(B, 0.5) | np.isclose(B, 2.0)).any()
+
+
+def test_init_refuses_an_unknown_adaptation(libs):
+    G = gains_from_dict("abhsmc").to_array("corrected")
+    G[K.G_ADAPT] = 3.0
+    assert libs["f64"].init(K.KIND_ABHSMC, G, 1.0)[0] == -5
+    G[K.G_ADAPT] = K.ADAPT_LUMPED
+    rc, s = libs["f64"].init(K.KIND_ABHSMC, G, 1.0)
+    assert rc == 0 and not libs["f64"].read_state(s, 30)["st"].any()
+
+
+@pytest.mark.parametrize("gamma_b2", [0.0, 5.0])
+@pytest.mark.parametrize("inputs", ["paper", "heading_velocity"])
+@pytest.mark.parametrize("build", ["f64", "f64_straight"])
+def test_float64_lumped_adaptation_follows_python_over_many_steps(libs, build, inputs, gamma_b2):
+    """400 consecutive steps of ABHSMC with the lumped adaptation from the initial network and a zero state:
+    the predictor starts at the first measurement, the weights and (gamma_b2 > 0) b2 adapt over the steps,
+    and the torques, estimates, weights and the whole controller state still equal the Python kernel's."""
+    rng = np.random.default_rng(5)
+    g = gains_from_dict("abhsmc", {"n_neurons": 12, "rbf_inputs": inputs, "adaptation": "lumped",
+                                   "gamma_b2": gamma_b2, "w_max": 3.0})
+    G = g.to_array("corrected")
+    C0, B0 = g.initial_network("corrected")
+    C = np.zeros((K.D_MAX, 12))
+    C[: C0.shape[1]] = C0.T
+    W, B, st = np.zeros((2, 12)), B0.copy(), np.zeros(K.N_ST)
+    lib = libs[build]
+    s = lib.new_state(W, C, B, st)
+    worst = 0.0
+    for k in range(400):
+        t = 0.02 * k
+        xm = np.array([0.3 * math.sin(t), 0.2 * math.cos(0.7 * t), 0.5 * math.sin(0.3 * t), 0.4 * math.sin(t), 0.3])
+        ref = np.array([0.25 * t, 0.1, 0.2, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0]) + rng.normal(0, 0.05, 9)
+        out = np.zeros(K.N_OUT)
+        K.compiled_law().control_step(K.KIND_ABHSMC, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02,
+                                      W, C, B, st, np.zeros(2 * K.M_MAX), np.zeros(K.D_MAX), out)
+        rc, co = lib.step(K.KIND_ABHSMC, K.VARIANT_CORRECTED, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.02, s)
+        assert rc == 0
+        worst = max(worst, rel_err(co, out))
+    got = lib.read_state(s, 12, int(G[K.G_N_INPUTS]))
+    assert worst <= 1e-9, worst
+    assert max(rel_err(got["W"], W), rel_err(got["st"], st), rel_err(got["C"], C), rel_err(got["B"], B)) <= 1e-9
+    assert st[K.ST_STARTED] == 1.0 and np.abs(W).max() > 1e-3  # the predictor ran and the weights moved
+    assert (st[K.ST_B2_HAT] != 1.0) == (gamma_b2 > 0.0)
 
 
 def test_generated_ranges_name_the_right_gain_vector_entries():
