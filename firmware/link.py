@@ -5,8 +5,10 @@ put between two 0x00 delimiters.  The CRC is CRC-16/CCITT-FALSE over version, ty
 numbers are little-endian, reals float32.  Each type has a fixed payload (the ``struct`` formats
 below, field for field the C structs of ``link.h``).  ``docs/firmware.md`` lists the fields.
 
-Nothing here imports the rest of the project: the navigation computer needs only this file and numpy-free
-Python to talk to the board.
+Nothing here imports the rest of the project: the navigation computer needs only this file, its generated
+layout ``firmware/link_layout.py`` (the gain vector's length and slots, from ``controller/kernel_abi.py``,
+the same numbers the board reads from ``firmware/law/law_layout.h``) and numpy-free Python to talk to the
+board.
 """
 
 from __future__ import annotations
@@ -15,19 +17,18 @@ import math
 import struct
 from dataclasses import dataclass, field
 
+from firmware.link_layout import G_TLIM, NG
+
 VERSION = 1
 T_CONFIG, T_GAIN, T_STATE, T_QUERY = 0x01, 0x02, 0x03, 0x04
 T_OUTPUT, T_STATUS = 0x81, 0x82
-NG = 32
-#: the actuator-limit entry of the gain vector (controller/kernel_abi.py G_TLIM), the one real that may be +inf
-G_TLIM = 29
 CFG_ENCODER_VELOCITY = 0x01
 ST_CONFIGURED, ST_BRAKE, ST_TIMEOUT, ST_OVERRUN, ST_NONFINITE = 0x01, 0x02, 0x04, 0x08, 0x10
 #: parse results, as ``enum link_error`` of link.h
 ERRORS = ("ok", "cobs", "length", "crc", "version", "type", "nonfinite", "range", "overflow")
 E_OK, E_COBS, E_LENGTH, E_CRC, E_VERSION, E_TYPE, E_NONFINITE, E_RANGE, E_OVERFLOW = range(9)
 #: the board's receive buffer [bytes of one COBS block]; a longer block is dropped and counted
-MAX_BLOCK = 3 + 168 + 2 + (3 + 168 + 2) // 254 + 2
+MAX_BLOCK = 3 + (40 + 4 * NG) + 2 + (3 + (40 + 4 * NG) + 2) // 254 + 2
 
 _FORMATS = {
     T_CONFIG: struct.Struct(f"<BBBBIHH4fHH2f{NG}f"),

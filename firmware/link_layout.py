@@ -7,5 +7,3 @@ to the board. Regenerate: PYTHONPATH=. .venv/bin/python scripts/gen_firmware_hea
 NG = 40
 #: the actuator-limit slot (LAW_G_TLIM), the one real of the vector that may be +inf
 G_TLIM = 29
-#: the hidden-neuron count slot (LAW_G_N_NEURONS), which only a CONFIG frame may change
-G_N_NEURONS = 24

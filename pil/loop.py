@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.controllers import KIND_OF, make_controller
+from controller.kernel_abi import G_N_NEURONS, G_TLIM
 from firmware import link as L
 from pil.chip import SimulatedMega
 
@@ -64,9 +65,9 @@ def config_of(spec, flags: int = 0) -> L.Config:
     """The CONFIG frame of a :class:`sim.engine.RunSpec`: its law, gains, period and robot."""
     G = spec.gains.to_array(spec.variant)
     lim = spec.controller_torque_limit_nm
-    G[29] = math.inf if lim is None else lim
+    G[G_TLIM] = math.inf if lim is None else lim
     model = spec.nominal_params.nominal_model()
-    n = int(G[24])
+    n = int(G[G_N_NEURONS])
     period_us = int(round(spec.control_dt_s * 1e6))
     if abs(period_us * 1e-6 - spec.control_dt_s) > 1e-12:
         raise PilError(f"simulation.control_dt_s {spec.control_dt_s} s is not a whole number of microseconds, "

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.kernel_abi import G_N_NEURONS
 from firmware import link as L
 from pil.build import ensure_built
 from pil.chip import SimulatedMega
@@ -29,7 +30,7 @@ def pil_record(cfg, spec, build_dir: Path, progress=None, say=None) -> tuple[dic
     from sim.engine import simulate
 
     spec = dataclasses.replace(spec, record_every=1)
-    n = int(spec.gains.to_array(spec.variant)[24])
+    n = int(spec.gains.to_array(spec.variant)[G_N_NEURONS])
     prod = ensure_built(build_dir, max(n, 1) if n else 30, progress=say)
     with SimulatedMega(prod.elf, prod.runner, F_CPU_HZ) as chip:
         run = run_in_loop(spec, chip, progress=progress)

@@ -180,8 +180,6 @@ def link_layout_module(lay: dict) -> str:
         f"NG = {int(c['NG'])}",
         "#: the actuator-limit slot (LAW_G_TLIM), the one real of the vector that may be +inf",
         f"G_TLIM = {int(c['G_TLIM'])}",
-        "#: the hidden-neuron count slot (LAW_G_N_NEURONS), which only a CONFIG frame may change",
-        f"G_N_NEURONS = {int(c['G_N_NEURONS'])}",
         ""])
 
 

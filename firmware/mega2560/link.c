@@ -336,6 +336,8 @@ static int gains_hold(uint8_t kind, const float g[LINK_NG])
         if (!(g[LAW_G_B_MIN] <= g[LAW_G_B_MAX]))
             return 0;
     }
+    if (kind == LAW_KIND_ABHSMC && g[LAW_G_ADAPT] != (float)LAW_ADAPT_PAPER && g[LAW_G_ADAPT] != (float)LAW_ADAPT_LUMPED)
+        return 0; /* the adaptation: a choice, not a range */
     return 1;
 }
 

@@ -18,6 +18,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "law_layout.h" /* the kernel layout, generated from controller/kernel_abi.py */
+
 #define LINK_VERSION 1u
 
 /* frame types: host -> board */
@@ -29,16 +31,16 @@
 #define LINK_T_OUTPUT 0x81u /* torques and counters of one control step */
 #define LINK_T_STATUS 0x82u /* error counters, memory, timing */
 
-#define LINK_NG 32       /* length of the gain vector (controller/_kernels.py NG) */
+#define LINK_NG LAW_NG   /* length of the gain vector (controller/kernel_abi.py NG, via law_layout.h) */
 #define LINK_HEADER 3    /* version, type, seq */
 #define LINK_CRC 2
-#define LINK_MAX_PAYLOAD 168
+#define LINK_MAX_PAYLOAD LINK_LEN_CONFIG
 #define LINK_MAX_PACKET (LINK_HEADER + LINK_MAX_PAYLOAD + LINK_CRC)
 /* COBS adds one byte per 254 and one in front; plus the delimiter */
 #define LINK_MAX_WIRE (LINK_MAX_PACKET + LINK_MAX_PACKET / 254 + 2)
 
 /* payload lengths [bytes] */
-#define LINK_LEN_CONFIG 168
+#define LINK_LEN_CONFIG (40 + 4 * LINK_NG) /* 40 bytes of settings, then the gain vector */
 #define LINK_LEN_GAIN 8
 #define LINK_LEN_STATE 76
 #define LINK_LEN_QUERY 0

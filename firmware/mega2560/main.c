@@ -70,6 +70,8 @@ static uint16_t stack_peak_bytes(void)
  * No call, so the common path (a byte inside a block) costs some 30 cycles: a flood at full baud
  * leaves the control step most of the chip. */
 #define RX_SLOTS 2u
+/* the receive interrupt counts a block's bytes in a uint8_t: the longest frame must fit */
+typedef char rx_block_fits_u8[LINK_MAX_WIRE <= 255 ? 1 : -1];
 #define BLOCK(len) ((len) + LINK_HEADER + LINK_CRC + 1)
 static uint8_t slot_buf[RX_SLOTS][LINK_MAX_WIRE];
 static uint8_t rx_scratch[LINK_MAX_WIRE]; /* where a block goes while both slots wait */

@@ -13,8 +13,10 @@ import struct
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from controller import kernel_abi as K
 from controller.gains import GainError, gains_from_dict
 from controller.specs import gain_specs
 from firmware import link as L
@@ -58,12 +60,12 @@ def c_decode(lib, block: bytes):
 
 def messages(rng: random.Random) -> list:
     f = lambda: rng.uniform(-50, 50)  # noqa: E731
-    gains = tuple(f() for _ in range(L.NG - 3)) + (math.inf, 0.0, 0.0)
+    gains = tuple(math.inf if i == L.G_TLIM else f() for i in range(L.NG))
     return [
         L.Config(kind=1, variant=1, n_neurons=30, period_us=20000, gains=gains, b1=0.71, b2=1.43, width0=1.0,
                  flags=1, timeout_periods=7, telemetry_every=5, torque_full_scale_nm=5.0, counts_per_rev=2400,
                  wheel_radius_m=0.07, half_track_m=0.19),
-        L.Gain(index=rng.randrange(32), value=f()),
+        L.Gain(index=rng.randrange(L.NG), value=f()),
         L.State(t_ms=rng.randrange(2**32), xm=tuple(f() for _ in range(5)), ref=tuple(f() for _ in range(9)),
                 v_r=f(), w_r=f(), goal=(f(), f())),
         L.Query(),
@@ -157,7 +159,7 @@ def _config(controller_id: str, **over) -> L.Config:
     G = g.to_array("corrected")
     for k, v in over.items():
         G[int(k)] = v
-    n = int(G[24])
+    n = int(G[K.G_N_NEURONS])
     return L.Config(kind={"bhsmc": 0, "abhsmc": 1, "rbfn_sosmc": 2}[controller_id], variant=1, n_neurons=n,
                     period_us=20000, gains=tuple(float(x) for x in G), b1=0.71, b2=1.43,
                     width0=float(getattr(g, "width0", 1.0)))
@@ -174,7 +176,7 @@ def _index_of(controller_id: str, name: str) -> int | None:
     v = getattr(base, name)
     moved = gains_from_dict(controller_id, {name: v * 0.5 if name == "den_floor" else v * 1.25})
     a, b = base.to_array("corrected"), moved.to_array("corrected")
-    diff = [i for i in range(32) if a[i] != b[i]]
+    diff = [i for i in range(K.NG) if a[i] != b[i]]
     return diff[0] if len(diff) == 1 and b[diff[0]] == getattr(moved, name) else None
 
 
@@ -213,5 +215,24 @@ def test_config_refusals(clink):
         bad = L.Config(**{**good.__dict__, **change})
         assert _c_check(clink, bad) == L.E_RANGE, change
     G = list(good.gains)
-    G[29] = -1.0  # a negative actuator limit
+    G[K.G_TLIM] = -1.0  # a negative actuator limit
     assert _c_check(clink, L.Config(**{**good.__dict__, "gains": tuple(G)})) == L.E_RANGE
+    # the adaptation is a choice (no range row): the lumped one is taken, any other value refused
+    lumped = _config("abhsmc", **{str(K.G_ADAPT): K.ADAPT_LUMPED})
+    assert _c_check(clink, lumped) == L.E_OK
+    for adapt in (2.0, 0.5, -1.0):
+        assert _c_check(clink, _config("abhsmc", **{str(K.G_ADAPT): adapt})) == L.E_RANGE, adapt
+
+
+def test_the_layout_numbers_are_the_kernels(clink):
+    """The link's gain vector is the kernel's whole vector (generated, not written by hand), on both sides:
+    the Python codec's and the C codec's CONFIG payload hold 40 bytes of settings and NG float32 gains."""
+    assert (L.NG, L.G_TLIM) == (K.NG, K.G_TLIM)
+    clink.link_payload_length.argtypes = [ctypes.c_uint8]
+    assert clink.link_payload_length(L.T_CONFIG) == 40 + 4 * K.NG
+    cfg = _config("abhsmc", **{str(K.G_B2_MIN): 0.375})
+    got = L.decode(L.encode(cfg)[1:-1])[1].gains
+    assert len(got) == K.NG and got == tuple(float(np.float32(g)) for g in cfg.gains)
+    _, _, body = c_decode(clink, L.encode(cfg)[1:-1])
+    gains = struct.unpack_from(f"<{K.NG}f", body.raw, 40)  # link_config_t: 40 bytes, then the gains
+    assert gains[K.G_B2_MIN] == 0.375 and gains[K.G_TLIM] == math.inf

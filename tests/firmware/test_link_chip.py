@@ -78,7 +78,9 @@ def bad_inputs(rng: random.Random) -> list[tuple[int, bytes]]:
     st = L.State(0, (0.1,) * 5, (0.2,) * 9)
     pkt = L.packet(st, 9)
     wrap = lambda p: b"\x00" + L.cobs_encode(p) + b"\x00"  # noqa: E731
-    big = L.Config(**{**bhsmc_config().__dict__, "gains": (1.0,) * 13 + (2.0,) + (1.0,) * 15 + (math.inf, 0.0, 0.0)})
+    big_gains = list(bhsmc_config().gains)
+    big_gains[13] = 2.0  # G_STEER_MAX
+    big = L.Config(**{**bhsmc_config().__dict__, "gains": tuple(big_gains)})
     out = [
         (L.E_CRC, wrap(pkt[:-1] + bytes([pkt[-1] ^ 0xFF]))),
         (L.E_VERSION, wrap(recrc(bytes([7]) + pkt[1:]))),
