@@ -70,13 +70,18 @@ class Case:
     W: np.ndarray  # (2, m)
     C: np.ndarray  # (D_MAX, m)
     B: np.ndarray  # (m,)
-    st: np.ndarray  # (2,)
+    st: np.ndarray  # (N_ST,) controller state, slots ST_* of controller/kernel_abi.py
 
 
-def make_cases(cid: str, variant: str, m: int, n: int, seed: int, wide_fraction: float = 0.25) -> list[Case]:
+def make_cases(cid: str, variant: str, m: int, n: int, seed: int, wide_fraction: float = 0.25,
+               lumped: bool = False) -> list[Case]:
     """Random cases: operating states (small errors, moderate weights) and a fraction of wide ones
     (heading errors up to 180 deg, weights beyond the projection ball, centres and widths at their
-    bounds) that take the law's longer branches (gate, projection rescaling, clips)."""
+    bounds) that take the law's longer branches (gate, projection rescaling, clips).  ``lumped``: the
+    controller state of the lumped adaptation too (a started predictor near the measurement, an adapted b2;
+    the first case not started)."""
+    from controller import kernel_abi as K
+
     rng = np.random.default_rng(seed)
     cases = []
     mm = max(m, 1)
@@ -104,7 +109,13 @@ def make_cases(cid: str, variant: str, m: int, n: int, seed: int, wide_fraction:
             ref[2] = th
             ref[0], ref[1] = x + 1.5 * math.cos(th), y + 1.5 * math.sin(th)
             ref[3], ref[4], ref[5] = 0.25 * math.cos(th), 0.25 * math.sin(th), 0.0
-        cases.append(Case(xm, ref, W, C, B, rng.normal(0, 2.0, 2)))
+        st = np.zeros(K.N_ST)
+        st[[K.ST_V_POS, K.ST_V_HEAD]] = rng.normal(0, 2.0, 2)
+        if lumped and k > 0:
+            st[[K.ST_V_HAT, K.ST_W_HAT]] = xm[3:5] + rng.normal(0, 0.05, 2)
+            st[K.ST_B2_HAT] = rng.uniform(0.5, 1.5)
+            st[K.ST_STARTED] = 1.0
+        cases.append(Case(xm, ref, W, C, B, st))
     return cases
 
 
@@ -139,7 +150,7 @@ def cases_header(kind: int, variant: int, G: np.ndarray, b1: float, b2: float, d
              f"#define CASE_B1 {_cf(b1)}", f"#define CASE_B2 {_cf(b2)}", f"#define CASE_DT {_cf(dt)}",
              f"static const law_real CASE_G[LAW_NG] PROGMEM = {_arr(G)};",
              "typedef struct { law_real xm[5]; law_real ref[9]; law_real W[2][LAW_M_CAP];",
-             "    law_real C[LAW_D_MAX][LAW_M_CAP]; law_real B[LAW_M_CAP]; law_real st[2]; } law_case;",
+             "    law_real C[LAW_D_MAX][LAW_M_CAP]; law_real B[LAW_M_CAP]; law_real st[LAW_N_ST]; } law_case;",
              "static const law_case CASES[N_CASES] PROGMEM = {"]
     for c in cases:
         Bp = np.ones(m_cap)

@@ -28,12 +28,16 @@ def runner(tmp_path_factory):
     return A.build_runner(tmp_path_factory.mktemp("runner"))
 
 
-@pytest.mark.parametrize(("cid", "variant", "m"), [("abhsmc", "corrected", 30), ("abhsmc", "literal", 30),
-                                                   ("bhsmc", "corrected", 0), ("rbfn_sosmc", "corrected", 30)])
-def test_chip_torques_within_2e4_of_the_float64_kernel(tmp_path, runner, cid, variant, m):
-    G = gains_from_dict(cid, {} if cid == "bhsmc" else {"n_neurons": m}).to_array(variant)
+@pytest.mark.parametrize(("cid", "variant", "m", "adaptation"), [
+    ("abhsmc", "corrected", 30, "paper"), ("abhsmc", "literal", 30, "paper"), ("abhsmc", "corrected", 30, "lumped"),
+    ("bhsmc", "corrected", 0, "paper"), ("rbfn_sosmc", "corrected", 30, "paper")])
+def test_chip_torques_within_2e4_of_the_float64_kernel(tmp_path, runner, cid, variant, m, adaptation):
+    values = {} if cid == "bhsmc" else {"n_neurons": m}
+    if adaptation == "lumped":
+        values.update(adaptation="lumped", gamma_b2=5.0)
+    G = gains_from_dict(cid, values).to_array(variant)
     n, n_wide = 12, 3
-    cases = A.make_cases(cid, variant, m, n, seed=5)
+    cases = A.make_cases(cid, variant, m, n, seed=5, lumped=adaptation == "lumped")
     ref = A.reference_outputs(cid, variant, G, NOMINAL.b1, NOMINAL.b2, 0.02, cases)
     fast = A.measure(tmp_path / "fast", cid, variant, G, NOMINAL.b1, NOMINAL.b2, 0.02, cases, (), runner)
     assert fast.codes == [0] * n
@@ -44,6 +48,12 @@ def test_chip_torques_within_2e4_of_the_float64_kernel(tmp_path, runner, cid, va
     wide = np.abs(fast.outputs[:n_wide, :2] - ref[:n_wide, :2]) / np.maximum(1.0, np.abs(ref[:n_wide, :2]))
     assert wide.max() <= 2e-3, wide.max()
     assert 0 < fast.stack_bytes < 1024 and fast.sram_bytes < 4096
+    if adaptation == "lumped":  # the estimates of the lumped unknowns and the b2 used, as the torques
+        from controller import kernel_abi as K
+
+        cols = [K.OUT_DV, K.OUT_DW, K.OUT_B2]
+        e = np.abs(fast.outputs[n_wide:, cols] - ref[n_wide:, cols]) / np.maximum(1.0, np.abs(ref[n_wide:, cols]))
+        assert e.max() <= 2e-4, e.max()
     if cid == "abhsmc" and variant == "corrected":
         straight = A.measure(tmp_path / "straight", cid, variant, G, NOMINAL.b1, NOMINAL.b2, 0.02, cases,
                              ("LAW_STRAIGHT",), runner)
