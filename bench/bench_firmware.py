@@ -3,7 +3,8 @@
 Run: ``PYTHONPATH=. .venv/bin/python bench/bench_firmware.py [--cases 12] [--neurons 10 20 30]``
 
 For each law (BHSMC; ABHSMC and RBFN-SOSMC with 10, 20, 30 neurons; corrected variant, Table 2 gains,
-heading_velocity RBF inputs, plus ABHSMC with 30 neurons in the literal variant, paper inputs) the law is
+heading_velocity RBF inputs, plus ABHSMC with 30 neurons in the literal variant, paper inputs, and ABHSMC with
+30 neurons and the lumped adaptation, b2 adapted, in the corrected variant) the law is
 built twice for the chip, the fast path (``firmware/law/law.c`` as shipped) and the peer: the
 straightforward float32 port of the Python kernel (``-DLAW_STRAIGHT``: avr-libc ``expf``, one division per
 neuron, a normalisation pass, every centre and width multiplied and clipped every step). Both run the same
@@ -31,19 +32,22 @@ import avr_law as A  # noqa: E402
 DT_S = 0.02  # the firmware's control period (50 Hz)
 
 
-def row(tmp: Path, runner: Path, cid: str, variant: str, m: int, n_cases: int, seed: int) -> dict:
+def row(tmp: Path, runner: Path, cid: str, variant: str, m: int, n_cases: int, seed: int,
+        adaptation: str = "paper") -> dict:
     from controller.gains import gains_from_dict
     from controller.model import NominalModel
 
     nom = NominalModel.of(None)
     values = {} if cid == "bhsmc" else {"n_neurons": m}
+    if adaptation == "lumped":
+        values.update(adaptation="lumped", gamma_b2=5.0)
     G = gains_from_dict(cid, values).to_array(variant)
-    cases = A.make_cases(cid, variant, m, n_cases, seed)
+    cases = A.make_cases(cid, variant, m, n_cases, seed, lumped=adaptation == "lumped")
     n_wide = round(0.25 * n_cases)
     ref = A.reference_outputs(cid, variant, G, nom.b1, nom.b2, DT_S, cases)
     res = {}
     for name, defines in (("fast", ()), ("straight", ("LAW_STRAIGHT",))):
-        r = A.measure(tmp / f"{cid}_{variant}_{m}_{name}", cid, variant, G, nom.b1, nom.b2, DT_S, cases, defines,
+        r = A.measure(tmp / f"{cid}_{variant}_{m}_{adaptation}_{name}", cid, variant, G, nom.b1, nom.b2, DT_S, cases, defines,
                       runner)
         if any(r.codes):
             raise RuntimeError(f"law_step returned {r.codes} for {cid}")
@@ -51,7 +55,8 @@ def row(tmp: Path, runner: Path, cid: str, variant: str, m: int, n_cases: int, s
         res[name] = {"max": max(r.cycles), "mean": float(np.mean(r.cycles)), "flash": r.flash_bytes,
                      "sram": r.sram_bytes, "stack": r.stack_bytes,
                      "err": float(np.max(np.abs(T - Tp) / np.maximum(1.0, np.abs(Tp)))), "f_cpu": r.f_cpu_hz}
-    return {"law": cid, "variant": variant, "neurons": m if cid != "bhsmc" else 0, **res}
+    law = cid if adaptation == "paper" else f"{cid} ({adaptation})"
+    return {"law": law, "variant": variant, "neurons": m if cid != "bhsmc" else 0, **res}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,13 +69,13 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as d:
             tmp = Path(d)
             runner = A.build_runner(tmp)
-            plan = [("bhsmc", "corrected", 0)]
-            plan += [(c, "corrected", m) for c in ("abhsmc", "rbfn_sosmc") for m in args.neurons]
-            plan += [("abhsmc", "literal", max(args.neurons))]
+            plan = [("bhsmc", "corrected", 0, "paper")]
+            plan += [(c, "corrected", m, "paper") for c in ("abhsmc", "rbfn_sosmc") for m in args.neurons]
+            plan += [("abhsmc", "literal", max(args.neurons), "paper"), ("abhsmc", "corrected", max(args.neurons), "lumped")]
             rows = []
-            for cid, variant, m in plan:
-                print(f"  measuring {cid} {variant} {m or '-'} neurons ...", file=sys.stderr, flush=True)
-                rows.append(row(tmp, runner, cid, variant, m, args.cases, args.seed))
+            for cid, variant, m, adaptation in plan:
+                print(f"  measuring {cid} {variant} {m or '-'} neurons {adaptation} ...", file=sys.stderr, flush=True)
+                rows.append(row(tmp, runner, cid, variant, m, args.cases, args.seed, adaptation))
     except A.ToolchainMissing as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
