@@ -52,7 +52,7 @@ def python_control_run(duration_s: float, reps: int = 3):
     h = np.zeros(2 * K.M_MAX)
     z = np.zeros(K.D_MAX)
     out = np.zeros(K.N_OUT)
-    st = np.zeros(2)
+    st = np.zeros(K.N_ST)
     Cfull = np.zeros((m, K.D_MAX))
     lam1, beta1 = g.lam1, g.beta1
 

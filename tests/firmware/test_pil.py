@@ -53,6 +53,19 @@ def test_the_line_on_the_chip_ends_within_1_mm_of_the_python_law(mega_build):
     assert len(fig["data"]) >= 8
 
 
+def test_the_lumped_adaptation_on_the_chip_ends_within_1_mm_of_the_python_law(mega_build):
+    """ABHSMC with the lumped adaptation (b2 adapted too) on the chip: the CONFIG frame carries its slots,
+    the chip runs the predictor and the composite update, and ends where the Python law in the same loop does."""
+    cfg, spec = short("line_firmware_abhsmc", 4.0)
+    gains = spec.gains.model_copy(update={"adaptation": "lumped", "gamma_dw": 500.0, "gamma_b2": 2.0})
+    spec = dataclasses.replace(spec, gains=gains)
+    rec, _ = pil_record(cfg, spec, mega_build.elf.parent.parent)
+    assert rec["steps"] == 201 and rec["frames_bad"] == 0 and rec["overruns"] == 0 and rec["resets"] == 0
+    assert rec["final_position_difference_m"] < 1e-3
+    assert rec["max_torque_diff_rel"] < 2e-4
+    assert 8192 > rec["sram_bytes"]
+
+
 def test_a_step_that_overruns_the_period_fails_the_run(mega_build):
     cfg, spec = short("line_firmware_bhsmc", 0.2, control_dt_s=0.002, plant_dt_s=0.001)
     with pytest.raises(PilError, match="period 0: the control step took .* over the period of 2 ms"):
