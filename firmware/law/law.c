@@ -539,7 +539,7 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
     law_real phi, dphi, cp, sp, ex, ey, edx, edy, e1a, e1l, e2a, e2l, fa, fl, ga, gl, s1, s2, S2, num, den;
     law_real wgate = R(1.0), u1, u2, thc, dthc, ddthc, z1, alpha1, z2, dalpha1, tl, wn = R(0.0);
     law_real z[LAW_D_MAX];
-    law_real dvh = R(0.0), dwh = R(0.0), b2u = b2n; /* lumped: the network's dv, dw; the b2 the position loop uses */
+    law_real dvh = R(0.0), dwh = R(0.0), b2nom = b2n; /* lumped: the network's dv, dw; the nominal b2 */
     int m = 0, nd = 0, clipped1 = 0, clipped2 = 0;
     int corrected = variant == LAW_VARIANT_CORRECTED;
     int lumped = kind == LAW_KIND_ABHSMC && G[LAW_G_ADAPT] == R(LAW_ADAPT_LUMPED);
@@ -553,15 +553,6 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         if (in != LAW_INPUTS_PAPER && in != LAW_INPUTS_HEADING_VELOCITY) return LAW_E_INPUTS;
     }
     if (kind == LAW_KIND_ABHSMC && !lumped && G[LAW_G_ADAPT] != R(LAW_ADAPT_PAPER)) return LAW_E_ADAPT;
-    if (lumped) {
-        if (s->st[LAW_ST_STARTED] == R(0.0)) { /* the predictor starts at the first measurement */
-            s->st[LAW_ST_V_HAT] = v;
-            s->st[LAW_ST_W_HAT] = om;
-            s->st[LAW_ST_B2_HAT] = R(1.0);
-            s->st[LAW_ST_STARTED] = R(1.0);
-        }
-        b2u = b2n * s->st[LAW_ST_B2_HAT];
-    }
     cth = L_COS(th);
     sth = L_SIN(th);
     dx = v * cth;
@@ -575,6 +566,13 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         nd = rbf_inputs((int)G[LAW_G_INPUTS], xm, G, z);
         hn = rbf_layer(s, z, nd, m, &f1, &f2);
         if (lumped) { /* the network's outputs are the lumped unknowns, added along the heading */
+            if (s->st[LAW_ST_STARTED] == R(0.0)) { /* the predictor starts at the first measurement */
+                s->st[LAW_ST_V_HAT] = v;
+                s->st[LAW_ST_W_HAT] = om;
+                s->st[LAW_ST_B2_HAT] = R(1.0);
+                s->st[LAW_ST_STARTED] = R(1.0);
+            }
+            b2n = b2nom * s->st[LAW_ST_B2_HAT]; /* from here on b2n is the b2 the position loop uses */
             dvh = f1;
             dwh = f2;
             f1 = -om * v * sth + cth * dvh;
@@ -605,8 +603,8 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
     e2l = -sp * edx + cp * edy;
     fa = cp * (f1 - ddxr) + sp * (f2 - ddyr);
     fl = -sp * (f1 - ddxr) + cp * (f2 - ddyr);
-    ga = b2u * (cth * cp + sth * sp);
-    gl = b2u * (sth * cp - cth * sp);
+    ga = b2n * (cth * cp + sth * sp);
+    gl = b2n * (sth * cp - cth * sp);
     s1 = c1 * e1a + e2a;
     s2 = c2 * e1l + e2l;
     S2 = lam1 * s1 + beta1 * s2;
@@ -615,7 +613,7 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
     den = lam1 * ga + beta1 * gl;
     /* heading-first gate (corrected variant), docs/controllers.md flaw 1 */
     if (corrected) {
-        law_real dnorm = b2u * L_SQRT(lam1 * lam1 + beta1 * beta1);
+        law_real dnorm = b2n * L_SQRT(lam1 * lam1 + beta1 * beta1);
         law_real floor_ = G[LAW_G_DEN_FLOOR] * dnorm;
         law_real don = lmax(L_COS(G[LAW_G_STEER_MAX]), R(2.0) * G[LAW_G_DEN_FLOOR]) * dnorm;
         wgate = lmin(lmax((den - floor_) / (don - floor_), R(0.0)), R(1.0));
@@ -649,7 +647,7 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
             wgate = lmin(wgate, lmin(lmax((cz - R(LAW_GATE_COS_OFF)) / (R(LAW_GATE_COS_ON) - R(LAW_GATE_COS_OFF)),
                                           R(0.0)), R(1.0)));
         }
-        if (wgate < R(1.0)) u2 = wgate * u2 - (R(1.0) - wgate) * R(LAW_BRAKE_RATE_PER_S) * v / b2u;
+        if (wgate < R(1.0)) u2 = wgate * u2 - (R(1.0) - wgate) * R(LAW_BRAKE_RATE_PER_S) * v / b2n;
     } else {
         thc = thr;
         dthc = dthr;
@@ -691,6 +689,8 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
 
     /* adaptation (eq. 43) with projection, scaled by the heading-first gate; or the lumped composite adaptation
      * (the predictor's errors and the sliding variables, whose terms drop in a period the allocation clipped) */
+    out[LAW_OUT_DV] = (law_real)NAN; /* (no estimates of the lumped unknowns unless lumped) */
+    out[LAW_OUT_DW] = (law_real)NAN;
     if (lumped) {
         law_real ev = v - s->st[LAW_ST_V_HAT], ew = om - s->st[LAW_ST_W_HAT], ks = G[LAW_G_SLIDE_W];
         law_real gv = lam1 * (cth * cp + sth * sp) + beta1 * (sth * cp - cth * sp); /* dS2/d(dv) */
@@ -701,16 +701,16 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         law_real rho = s->st[LAW_ST_B2_HAT];
         wn = lumped_adapt(s, G, m, av * hn, aw * hn, R(1.0) - G[LAW_G_SIGMA] * dt);
         /* predictor, with this period's inputs and the estimates the law used */
-        s->st[LAW_ST_V_HAT] += dt * (rho * b2n * u2 + dvh + G[LAW_G_PRED_RATE] * ev);
+        s->st[LAW_ST_V_HAT] += dt * (rho * b2nom * u2 + dvh + G[LAW_G_PRED_RATE] * ev);
         s->st[LAW_ST_W_HAT] += dt * (b1n * u1 + dwh + G[LAW_G_PRED_RATE] * ew);
         if (G[LAW_G_GAMMA_B2] > R(0.0)) {
             law_real rmin = G[LAW_G_B2_MIN];
-            rho += G[LAW_G_GAMMA_B2] * b2n * u2 * (ev + sv) * dt;
+            rho += G[LAW_G_GAMMA_B2] * b2nom * u2 * (ev + sv) * dt;
             s->st[LAW_ST_B2_HAT] = lmin(lmax(rho, rmin), R(1.0) / rmin);
         }
         out[LAW_OUT_F1] = f1;
         out[LAW_OUT_F2] = f2;
-        out[LAW_OUT_DV] = dvh + (b2u - b2n) * u2; /* the unknown of the nominal model v' = b2n u2 + dv */
+        out[LAW_OUT_DV] = dvh + (b2n - b2nom) * u2; /* the unknown of the nominal model v' = b2n u2 + dv */
         out[LAW_OUT_DW] = dwh;
     } else if (kind != LAW_KIND_BHSMC) {
         law_real dta = dt * wgate;
@@ -725,11 +725,7 @@ int law_step(int kind, int variant, const law_real G[LAW_NG], law_real b1n, law_
         out[LAW_OUT_F1] = (law_real)NAN;
         out[LAW_OUT_F2] = (law_real)NAN;
     }
-    if (!lumped) {
-        out[LAW_OUT_DV] = (law_real)NAN;
-        out[LAW_OUT_DW] = (law_real)NAN;
-    }
-    out[LAW_OUT_B2] = b2u;
+    out[LAW_OUT_B2] = b2n;
     out[LAW_OUT_T1] = R(0.5) * (u1 + u2);
     out[LAW_OUT_T2] = R(0.5) * (u2 - u1);
     out[LAW_OUT_WNORM] = wn;
