@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.controllers import KIND_OF
+from controller.kernel_abi import G_N_NEURONS, G_TLIM
 from firmware import link as L
 from pil.loop import COUNTS_PER_REV, TELEMETRY_HZ, PilError, configure
 
@@ -55,11 +56,11 @@ class ChipController:
         sim, py = self.sim, self.py
         G = py.gains.to_array("corrected")
         lim = sim.controller_torque_limit_nm
-        G[29] = math.inf if lim is None else lim
+        G[G_TLIM] = math.inf if lim is None else lim
         model = sim.params.nominal_model()
         tp = sim.true_params
         full = tp.torque_limit_nm if math.isfinite(tp.torque_limit_nm) else 10.0
-        return L.Config(kind=KIND_OF[sim.controller_id], variant=1, n_neurons=int(G[24]),
+        return L.Config(kind=KIND_OF[sim.controller_id], variant=1, n_neurons=int(G[G_N_NEURONS]),
                         period_us=int(round(self.P * 1e6)), gains=tuple(float(g) for g in G), b1=model.b1,
                         b2=model.b2, width0=float(getattr(py.gains, "width0", 1.0)), flags=0, timeout_periods=5,
                         telemetry_every=max(1, int(round(1.0 / (TELEMETRY_HZ * self.P)))),

@@ -22,6 +22,7 @@ from collections.abc import Callable
 import numpy as np
 
 from controller.controllers import KIND_OF, make_controller
+from controller.kernel_abi import G_N_NEURONS, G_TLIM
 from firmware import link as L
 from pil.chip import ChipError, SimulatedMega
 from pil.loop import COUNTS_PER_REV, TELEMETRY_HZ
@@ -168,7 +169,7 @@ class ChipController:
     def config(self) -> L.Config:
         """The CONFIG frame of this controller, period and robot."""
         G = self.shadow.gains.to_array(self.variant)
-        G[29] = math.inf if self._limit is None else self._limit
+        G[G_TLIM] = math.inf if self._limit is None else self._limit
         model = self._params.nominal_model()
         period_us = int(round(self.control_dt_s * 1e6))
         if abs(period_us * 1e-6 - self.control_dt_s) > 1e-12 or not 1000 <= period_us <= 32000:
@@ -176,7 +177,7 @@ class ChipController:
                             "in [1, 32] ms for the firmware's timer")
         lim = self._params.torque_limit_nm if math.isfinite(self._params.torque_limit_nm) else 10.0
         return L.Config(kind=KIND_OF[self.controller_id], variant=1 if self.variant == "corrected" else 0,
-                        n_neurons=int(G[24]), period_us=period_us, gains=tuple(float(g) for g in G), b1=model.b1,
+                        n_neurons=int(G[G_N_NEURONS]), period_us=period_us, gains=tuple(float(g) for g in G), b1=model.b1,
                         b2=model.b2, width0=float(getattr(self.shadow.gains, "width0", 1.0)), timeout_periods=5,
                         telemetry_every=max(1, int(round(1.0 / (TELEMETRY_HZ * self.control_dt_s)))),
                         torque_full_scale_nm=lim, counts_per_rev=COUNTS_PER_REV,
@@ -200,7 +201,7 @@ class ChipController:
         """The board as the page shows it: firmware, load and counters."""
         o = self.last_output
         return {"mcu": "atmega2560", "f_cpu_hz": self.chip.f_cpu_hz, "controller": self.controller_id,
-                "neurons": int(self.shadow.gains.to_array(self.variant)[24]), "steps": self.steps,
+                "neurons": int(self.shadow.gains.to_array(self.variant)[G_N_NEURONS]), "steps": self.steps,
                 "step_us": self.step_us, "step_us_max": self.step_us_max, "load": self.load,
                 "overruns": self.overruns, "late_frames": self.late_frames,
                 "frames_ok": o.frames_ok if o else 0, "frames_bad": o.frames_bad if o else 0,
