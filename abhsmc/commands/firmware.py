@@ -50,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _pil(args: argparse.Namespace, build_dir: Path) -> int:
+    from controller import GainError, make_controller
     from pil.build import BuildError
     from pil.chip import ChipError
     from pil.loop import PilError
@@ -62,6 +63,11 @@ def _pil(args: argparse.Namespace, build_dir: Path) -> int:
         return _pil_world(args, build_dir)
     cfg = load_scenario(args.scenario)
     spec = scenario_spec(cfg)
+    try:  # the gains at the scenario's control period, with the Python law's rules, before the firmware is built
+        make_controller(spec.controller_id, spec.gains, spec.variant, spec.nominal_params, spec.control_dt_s,
+                        spec.controller_torque_limit_nm)
+    except GainError as exc:
+        raise UserError(f"{args.scenario}: {exc}") from None
     out = args.out
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} is a file; give a directory (pil.json and pil.html are written into it)")
@@ -75,6 +81,8 @@ def _pil(args: argparse.Namespace, build_dir: Path) -> int:
                                   say=None if args.quiet else (lambda m: bar.write(m)))
         except BuildError as exc:
             raise UserError(str(exc), exit_code=1) from None
+        except GainError as exc:  # the scenario's gains at its control period: an input to correct
+            raise UserError(f"{args.scenario}: {exc}") from None
         except (PilError, ChipError) as exc:
             raise UserError(f"{cfg.name}: {exc}", exit_code=1) from None
     (out / "pil.json").write_text(json.dumps(rec, indent=1, allow_nan=False) + "\n", encoding="utf-8")
@@ -105,6 +113,8 @@ def _pil_world(args: argparse.Namespace, build_dir: Path) -> int:
     import math
 
     from common.jsonsafe import json_safe
+    from controller import GainError
+    from controller.kernel_abi import G_N_NEURONS
     from nav.metrics import compute_metrics
     from nav.navsim import NavSimulation
     from nav.world import load_world
@@ -141,8 +151,11 @@ def _pil_world(args: argparse.Namespace, build_dir: Path) -> int:
         return {"goal_reached": bool(m.get("reached_goal")), "nav_state": state, "time_s": float(sim.t_s),
                 "final_goal_distance_m": m.get("final_goal_distance_m"), "metrics": m}
 
-    probe = make_sim()
-    n = int(probe._controller.gains.to_array("corrected")[24]) if probe.controller_id != "bhsmc" else 0
+    try:
+        probe = make_sim()
+    except GainError as exc:  # the law's gains at the firmware's period
+        raise UserError(f"{args.scenario} at --control-dt {P:g} s: {exc}") from None
+    n = int(probe._controller.gains.to_array("corrected")[G_N_NEURONS]) if probe.controller_id != "bhsmc" else 0
     out = args.out
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} is a file; give a directory (pil_nav.json is written into it)")

@@ -154,3 +154,32 @@ def test_cli_refuses_a_control_period_the_timer_cannot_keep(tmp_path):
                           "--out", str(tmp_path), "--control-dt", "0.0165"], capture_output=True, text=True,
                          timeout=120, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)})
     assert res.returncode == 2 and "--control-dt 0.0165" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_cli_refuses_gains_the_period_breaks_in_one_line(tmp_path):
+    """The lumped adaptation's default gamma_dw = 1000 at 20 ms breaks gamma_dw dt < predictor_rate_per_s: the
+    command names the file, the gain and the condition on one line, exit status 2, before building anything."""
+    src = (SCENARIOS / "line_firmware_abhsmc.yaml").read_text()
+    src = src.replace("    n_neurons: 30", "    n_neurons: 30\n    adaptation: lumped").replace(
+        "control_dt_s: 0.016", "control_dt_s: 0.02")
+    scen = tmp_path / "lumped.yaml"
+    scen.write_text(src)
+    res = subprocess.run([sys.executable, "-m", "abhsmc", "firmware", "pil", str(scen), "--out", str(tmp_path / "o"),
+                          "--quiet", "--build-dir", str(tmp_path / "build")], capture_output=True, text=True,
+                         timeout=120, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert str(scen) in res.stderr and "gamma_dw = 1000.0" in res.stderr and "gamma_dw dt < predictor_rate_per_s" in res.stderr
+    assert not (tmp_path / "build").exists()
+
+
+def test_cli_refuses_a_world_whose_gains_the_period_breaks_in_one_line(tmp_path):
+    """At 32 ms the default ABHSMC gains break the sampled law's (c1 + k2 + eta2/boundary) dt < 2."""
+    res = subprocess.run([sys.executable, "-m", "abhsmc", "firmware", "pil", "examples/worlds/paper_experiment.yaml",
+                          "--out", str(tmp_path / "o"), "--quiet", "--control-dt", "0.032", "--build-dir",
+                          str(tmp_path / "build")], capture_output=True, text=True, timeout=120, cwd=REPO,
+                         env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert "--control-dt 0.032" in res.stderr and "gain c1 = 50.0" in res.stderr
+    assert not (tmp_path / "build").exists()
