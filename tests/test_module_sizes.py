@@ -20,8 +20,11 @@ MAX_CLASS_LINES = 400
 
 #: ``path`` (a file over MAX_FILE_LINES) or ``path::Class`` (a class over MAX_CLASS_LINES) -> why it may be
 EXCEPTIONS: dict[str, str] = {
-    "protocol/messages.py": "the wire contract's models, one after the other (table-like); the zenoh "
-                            "security configuration is leaving protocol/, which brings it under the limit",
+    "protocol/messages.py": "the wire contract's models, one after the other, each field with its range and "
+                            "unit (table-like)",
+    "controller/_kernels.py": "the compiled law: the step of the paper's adaptation kept as it is (the studies "
+                              "stay bit-identical) beside the step with the lumped adaptation; their shared "
+                              "parts are to move into modules of their own under the numba cache rule",
     "interop/ros2msg.py": "one encoder/decoder pair per ROS 2 message type the product speaks (table-like)",
 }
 
