@@ -252,7 +252,7 @@ def test_telemetry_schema_lists_every_numeric_field(service, robot):
     schema = telemetry_schema()
     for f in TELEMETRY_NUMERIC_FIELDS:
         assert schema["properties"][f]["type"] in ("number", "integer"), f
-    assert schema["properties"]["e_omega_radps"]["description"] == "omega - omega_r [rad/s]"
+    assert schema["properties"]["e_omega_radps"]["description"] == "omega - omega_r [rad/s]; within [-2000, 2000]"
     assert "schema_version" not in schema["properties"]
     assert schema["properties"]["nav_state"]["enum"][0] == "idle"
 
@@ -471,3 +471,19 @@ def test_a_stored_robot_has_its_channels_and_stored_map_at_start(tmp_path):
         assert [q["position"]["x"] for q in p["poses"]] == [0, 1, 2]
     finally:
         s.stop()
+
+
+def test_a_client_offering_only_the_older_subprotocol_is_refused_at_the_handshake(service):
+    """docs/ecosystem.md: the server accepts ``foxglove.sdk.v1`` only; ``foxglove.websocket.v1`` alone gets 400."""
+    import websockets
+    from websockets.exceptions import InvalidStatus
+
+    async def attempt(subprotocols):
+        async with websockets.connect(f"ws://127.0.0.1:{service.foxglove_port}", subprotocols=subprotocols,
+                                      open_timeout=10) as ws:
+            return ws.subprotocol
+
+    with pytest.raises(InvalidStatus) as info:
+        asyncio.run(attempt(["foxglove.websocket.v1"]))
+    assert info.value.response.status_code == 400
+    assert asyncio.run(attempt(["foxglove.websocket.v1", SUBPROTOCOL])) == SUBPROTOCOL  # offering both works

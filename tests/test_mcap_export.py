@@ -173,7 +173,7 @@ def test_writer_round_trip_of_every_kind_of_record(records):
     stats = write_recording(buf, "r1", iter(samples), iter(events), iter(messages), metadata={"note": "x"},
                             records=records)
     header, topics, summary = read_mcap(buf.getvalue())
-    assert header.profile == "ros2"
+    assert header.profile == ("ros2" if records == "cdr" else "")  # json channels are outside the ros2 profile
     encodings = {c.message_encoding for c in summary.channels.values()}
     # rosbag2 refuses a file whose topics mix serialization formats: the default keeps every topic CDR
     assert encodings == ({"cdr"} if records == "cdr" else {"cdr", "json"})
@@ -221,6 +221,33 @@ def test_writer_round_trip_of_every_kind_of_record(records):
         fields = [ln for ln in TELEMETRY_MSG.splitlines() if ln and not ln.startswith("#")]
         assert tschema.name == "abhsmc_msgs/msg/Telemetry" and tschema.data.decode().splitlines() == fields
         assert topics["/events"][0][1].name == "rcl_interfaces/msg/Log"
+
+
+def test_rosbags_reads_cdr_recordings_and_refuses_json_ones_by_their_profile(tmp_path):
+    """rosbags (the independent rosbag2 reader) opens a ``records=cdr`` file and decodes every message
+    of the ROS topics with its Jazzy and Humble type stores; a ``records=json`` file is refused with its
+    own error naming the profile, never a KeyError on the first JSON schema."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.typesys import Stores, get_typestore
+
+    samples = [sample(i) for i in range(50)]
+    for records in ("cdr", "json"):
+        with open(tmp_path / f"{records}.mcap", "wb") as f:
+            write_recording(f, "r1", iter(samples), (), iter([(T0, "map", GRID)]), records=records)
+    for store in (Stores.ROS2_JAZZY, Stores.ROS2_HUMBLE):
+        with AnyReader([tmp_path / "cdr.mcap"], default_typestore=get_typestore(store)) as reader:
+            conns = [c for c in reader.connections if c.topic in ("/odom", "/tf", "/map")]
+            got = {}
+            for conn, _t, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                got.setdefault(conn.topic, []).append(msg)
+        want = expected_counts(samples)
+        assert {k: len(v) for k, v in got.items()} == {"/odom": want["/odom"], "/tf": want["/tf"], "/map": 1}
+        posed = [d for d in samples if all(d.get(k) is not None for k in ("x_m", "y_m", "theta_rad"))]
+        assert [m.transforms[0].transform.translation.x for m in got["/tf"]] == [d["x_m"] for d in posed]
+        assert list(got["/map"][0].data) == [0, 100, -1, 0, 0, 50]
+    with pytest.raises(AnyReaderError, match="Profile is not ros2"), AnyReader([tmp_path / "json.mcap"]):
+        pass
 
 
 def test_writer_yields_the_file_in_pieces_while_it_writes():
@@ -320,7 +347,8 @@ def test_route_json_records(stored):
     s, samples = stored
     r = _get(s, "?records=json&run_id=" + RUN_A)
     assert r.status_code == 200
-    _, topics, summary = read_mcap(r.content)
+    header, topics, summary = read_mcap(r.content)
+    assert header.profile == ""
     assert {c.topic: c.message_encoding for c in summary.channels.values()}["/telemetry"] == "json"
     check_samples({k: v for k, v in topics.items() if k in expected_counts([])}, samples[:N_A], "r1")
     assert [d["t_robot_s"] for *_, d in topics["/events"]] == [10.0]
@@ -483,3 +511,39 @@ def test_a_record_that_cannot_be_encoded_is_left_out_whole_and_counted():
     meta = {m.name: m.metadata for m in make_reader(io.BytesIO(buf.getvalue())).iter_metadata()}
     assert meta["abhsmc.summary"] == {"telemetry": "49", "skipped": "1"}
     assert meta["abhsmc"]["robot_id"] == "r1" and meta["abhsmc"]["records"] == "cdr"
+
+
+def test_scans_are_stored_at_their_rate_and_exported_as_laser_scans(tmp_path):
+    """Scans offered 20 times a second are stored at ``ABHSMC_SCAN_STORE_HZ`` (2 by default) and come back
+    in the export as ``sensor_msgs/msg/LaserScan`` on ``/scan``, read by rosbags with the Jazzy type store."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from protocol.messages import LaserScan
+
+    s = Service(tmp_path)
+    try:
+        samples = [sample(i) for i in range(100)]  # T0 .. T0 + 1.98 s
+        r = s.http.post("/api/robots/r1/telemetry", json=samples, headers={"Authorization": f"Bearer {INGEST}"})
+        assert r.status_code == 200, r.text
+        ingest = s.app.state.ingest
+        for k in range(40):  # 20 Hz for 2 s
+            scan = LaserScan(angle_min=-1.0, angle_max=1.0, angle_increment=0.5, range_min=0.1, range_max=8.0,
+                             ranges=[1.0 + k, 2.0, None, 3.0, 4.0], frame_id="base_scan")
+            ingest.record_latest("r1", "scan", scan, "zenoh", T0 + 0.05 * k)
+        assert s.app.state.writer.flush(10)
+        r = _get(s)
+        assert r.status_code == 200, r.text
+        _, topics, _ = read_mcap(r.content)
+        stamps = [t for t, *_ in topics["/scan"]]
+        assert stamps == [round((T0 + 0.5 * j) * 1e9) for j in range(4)]  # 2 per second, within the span
+        assert topics["/scan"][0][1].name == "sensor_msgs/msg/LaserScan"
+        (tmp_path / "r1.mcap").write_bytes(r.content)
+        with AnyReader([tmp_path / "r1.mcap"], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            conns = [c for c in reader.connections if c.topic == "/scan"]
+            msgs = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=conns)]
+        assert [m.ranges[0] for m in msgs] == [1.0, 11.0, 21.0, 31.0]  # the scans of k = 0, 10, 20, 30
+        assert msgs[0].header.frame_id == "base_scan"
+        assert not math.isfinite(msgs[0].ranges[2])  # a ray without a return
+    finally:
+        s.stop()

@@ -23,10 +23,19 @@ from fastapi.responses import FileResponse, JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.staticfiles import StaticFiles
 
+from backend.core import strictjson
 from backend.core.adapter import Adapter, check_adapters
-from backend.core.auth import NoTokenInUrl, check_token, require_control, require_ingest, require_viewer
+from backend.core.auth import (
+    AuthFailures,
+    NoTokenInUrl,
+    check_token,
+    require_control,
+    require_ingest,
+    require_viewer,
+)
 from backend.core.components import Components
-from backend.core.errors import RateLimited, ServiceError
+from backend.core.early_auth import TokenBeforeBody
+from backend.core.errors import RateLimited, ServiceError, StorageUnavailable
 from backend.core.hosts import HostCheck, HostPolicy
 from backend.core.routers import commands, export, ingest, robots, ws
 from backend.core.settings import Settings
@@ -159,11 +168,14 @@ class BodySizeLimit:
 def _clean_errors(errors) -> list[dict[str, Any]]:
     """Validation errors as JSON-safe dicts (loc, msg, type; input only when it is plain JSON)."""
     out = []
+    scrub = strictjson.scrub  # a lone surrogate in the client's text cannot be sent back as UTF-8
     for e in errors:
-        d = {"loc": [p if isinstance(p, (int, str)) else str(p) for p in e.get("loc", ())],
-             "msg": str(e.get("msg", "")), "type": str(e.get("type", "value_error"))}
+        d = {"loc": [p if isinstance(p, int) else scrub(str(p)) for p in e.get("loc", ())],
+             "msg": scrub(str(e.get("msg", ""))), "type": str(e.get("type", "value_error"))}
         inp = e.get("input")
-        if isinstance(inp, (str, int, bool)) and not (isinstance(inp, str) and len(inp) > 200):
+        if isinstance(inp, str) and len(inp) <= 200:
+            d["input"] = scrub(inp)
+        elif isinstance(inp, (int, bool)) and not isinstance(inp, str):
             d["input"] = inp
         elif isinstance(inp, float) and math.isfinite(inp):
             d["input"] = inp
@@ -205,9 +217,9 @@ def install_error_handlers(app: FastAPI) -> None:
         role = _required_role(request)
         if role is not None:
             try:
-                check_token(role, request.app.state.settings, request.headers, request.query_params)
+                check_token(role, request.app.state.settings, request.headers, request.query_params, request)
             except HTTPException as denied:
-                return JSONResponse({"detail": denied.detail}, status_code=401, headers=denied.headers)
+                return JSONResponse({"detail": denied.detail}, status_code=denied.status_code, headers=denied.headers)
         errors = _clean_errors(exc.errors())
         what = "nothing stored" if request.method in ("POST", "PUT", "PATCH") else "nothing done"
         message = f"invalid request, {what}: {_summary(errors)}"
@@ -220,6 +232,11 @@ def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(RateLimited)
     async def _rate(request: Request, exc: RateLimited):
         return JSONResponse({"detail": str(exc), "limit": exc.limit}, status_code=429,
+                            headers={"Retry-After": str(max(1, math.ceil(exc.retry_after_s)))})
+
+    @app.exception_handler(StorageUnavailable)
+    async def _storage(request: Request, exc: StorageUnavailable):
+        return JSONResponse({"detail": str(exc), "storage": exc.problem}, status_code=503,
                             headers={"Retry-After": str(max(1, math.ceil(exc.retry_after_s)))})
 
     @app.exception_handler(ServiceError)
@@ -273,7 +290,8 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
     settings = settings or Settings()
     adapters = check_adapters(adapters)
     own_storage = storage is None
-    storage = storage if storage is not None else SqliteStorage(settings.db_path)
+    storage = storage if storage is not None else SqliteStorage(settings.db_path,
+                                                                integrity_check=settings.integrity_check)
     parts = Components.build(settings, storage)
     for adapter in adapters:
         parts.adapter_stats[adapter.name] = adapter.stats
@@ -308,12 +326,15 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
         redoc_url=None,
     )
     app.state.components = parts
+    app.state.auth_failures = AuthFailures(settings.auth_failure_rate_hz, settings.auth_failure_burst)
+    parts.adapter_stats["auth"] = app.state.auth_failures.stats
     app.state.adapters = adapters
     for name in ("settings", "storage", "writer", "hub", "registry", "events", "gateway", "maps", "ingest",
-                 "latest"):
+                 "latest", "reads"):
         setattr(app.state, name, getattr(parts, name))
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(TokenBeforeBody)  # a route's token is checked before its body is read
     app.add_middleware(NoTokenInUrl)  # outermost: a token in a URL is refused before anything else
     if settings.cors_origins:
         from fastapi.middleware.cors import CORSMiddleware

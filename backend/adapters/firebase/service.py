@@ -54,7 +54,7 @@ class TelemetryRejected(Exception):
 
 
 #: default bound of the events queued for one stream beyond its first snapshot [bytes]
-STREAM_QUEUE_BYTES = 1024 * 1024
+STREAM_QUEUE_BYTES = 128 * 1024
 
 
 @dataclass(eq=False)
@@ -127,7 +127,7 @@ def etag(value: Any) -> str:
 
     if value is None:
         return "null_etag"
-    canon = json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode()
+    canon = json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode("utf-8", "replace")
     return base64.urlsafe_b64encode(hashlib.sha1(canon).digest()).decode()
 
 

@@ -7,7 +7,6 @@ import contextlib
 import json
 import logging
 import operator
-import os
 import sqlite3
 import threading
 import time
@@ -15,6 +14,13 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from backend.core.storage.health import (
+    Health,
+    StorageUnusable,
+    check_integrity,
+    probe_write,
+    unusable_reason,
+)
 from backend.core.storage.interface import (
     TELEMETRY_COLUMNS,
     TEXT_COLUMNS,
@@ -61,6 +67,13 @@ CREATE TABLE IF NOT EXISTS latest (
     PRIMARY KEY (robot_id, topic)
 );
 CREATE TABLE IF NOT EXISTS firebase_nodes (path TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS scans (
+    id INTEGER PRIMARY KEY,
+    robot_id TEXT NOT NULL,
+    t_s REAL NOT NULL,
+    payload TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS scans_robot_time ON scans (robot_id, t_s);
 """
 
 #: run after the migration (an older file gets its run_id column first)
@@ -130,6 +143,23 @@ def robot_time_range(robot_id: str, start_s: float | None, end_s: float | None) 
     return where, params
 
 
+def page_where(robot_id: str, start_s: float | None, end_s: float | None, run_id: str | None,
+               after: TelemetryCursor | None, through: TelemetryCursor | None = None) -> tuple[str, list[Any]]:
+    """The WHERE clause and parameters of one robot's telemetry in a time range, optionally one run, after
+    the cursor ``after`` and up to and including ``through`` (a page of a paged read)."""
+    where, params = robot_time_range(robot_id, start_s, end_s)
+    if run_id is not None:
+        where += " AND run_id = ?"
+        params.append(run_id)
+    if after is not None:
+        where += " AND (t_wall_s > ? OR (t_wall_s = ? AND rowid > ?))"
+        params += [after.t_wall_s, after.t_wall_s, after.row_id]
+    if through is not None:
+        where += " AND (t_wall_s < ? OR (t_wall_s = ? AND rowid <= ?))"
+        params += [through.t_wall_s, through.t_wall_s, through.row_id]
+    return where, params
+
+
 class _SqliteTransaction:
     """:class:`Transaction` over the writer connection (valid inside ``SqliteStorage.transaction()`` only)."""
 
@@ -156,6 +186,8 @@ class _SqliteTransaction:
             c.executemany(_INSERT_TELEMETRY, telemetry_rows(batch.telemetry))
         if batch.latest:
             c.executemany(_UPSERT_LATEST, batch.latest)
+        if batch.scans:
+            c.executemany("INSERT INTO scans (robot_id, t_s, payload) VALUES (?, ?, ?)", batch.scans)
         if batch.events:
             c.executemany(
                 _INSERT_EVENT,
@@ -172,57 +204,6 @@ _ROBOT_COLUMNS = ("robot_id", "kind", "source", "first_seen_s", "last_seen_s")
 _EVENT_COLUMNS = ("id", "robot_id", "t_wall_s", "t_robot_s", "kind", "detail", "source")
 
 
-class StorageUnusable(Exception):
-    """The database file cannot be used at all: corrupt, read-only, or its directory cannot be written.
-
-    Raised when the storage is opened, before anything is served; ``str(exc)`` is one line naming the
-    file, what is wrong and what to do (``abhsmc serve`` prints it and exits with status 3).
-
-    Attributes
-    ----------
-    path : Path
-        The database file.
-    problem : str
-        What is wrong (``"corrupt"``, ``"read-only"``, ``"directory"``, ``"locked"``, ``"full"``).
-    """
-
-    def __init__(self, path: Path, problem: str, message: str):
-        super().__init__(message)
-        self.path = path
-        self.problem = problem
-
-
-def _writable_dir(directory: Path) -> bool:
-    return os.access(directory, os.W_OK | os.X_OK)
-
-
-def unusable_reason(path: Path, exc: BaseException) -> StorageUnusable:
-    """The :class:`StorageUnusable` an error raised while opening ``path`` stands for."""
-    text = str(exc)
-    low = text.lower()
-    directory = path.parent
-    if isinstance(exc, OSError):
-        what = exc.strerror or text
-        return StorageUnusable(path, "directory", f"cannot create the data directory {directory} ({what}); "
-                               "create it writable for this user, or choose another --data-dir")
-    if "readonly" in low or "read-only" in low or "unable to open" in low:
-        if not _writable_dir(directory):
-            return StorageUnusable(path, "read-only", f"database {path}: its directory {directory} is not "
-                                   "writable (SQLite writes its -wal and -shm files beside the database); make "
-                                   "the directory writable for this user, or choose another --data-dir")
-        return StorageUnusable(path, "read-only", f"database {path} is read-only ({text}); make the file "
-                               "writable for this user (e.g. chmod u+w), or choose another --data-dir")
-    if "locked" in low or "busy" in low:
-        return StorageUnusable(path, "locked", f"database {path} is in use by another process ({text}); stop "
-                               "the other service using this data directory, or choose another --data-dir")
-    if "disk is full" in low or "disk i/o" in low:
-        return StorageUnusable(path, "full", f"database {path}: {text}; free space on its disk, or choose "
-                               "another --data-dir")
-    return StorageUnusable(path, "corrupt", f"database {path} is not a usable SQLite database ({text}); move "
-                           "it aside (keep it for recovery) or restore a backup; a new empty database is "
-                           "created on the next start")
-
-
 class SqliteStorage:
     """SQLite (WAL) implementation of :class:`Storage`.
 
@@ -230,27 +211,34 @@ class SqliteStorage:
     ----------
     path : str or Path
         Database file; its directory is created. ``":memory:"`` is not supported (readers need the file).
+    integrity_check : {"off", "quick", "full"}
+        Check of an existing file before it is used: ``quick`` (``PRAGMA quick_check``: every page readable
+        and well formed, corrupt interior pages included), ``full`` (``PRAGMA integrity_check``: also every
+        index against its table; slower), ``off``.
 
     Raises
     ------
     StorageUnusable
-        The file is corrupt (random bytes, a truncated file), read-only, or its directory cannot be
-        created or written; the message says which and what to do. Nothing has been changed then.
+        The file is corrupt (random bytes, a truncated file, a damaged page), read-only, or its directory
+        cannot be created or written; the message says which and what to do. Nothing has been changed then.
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, integrity_check: str = "off"):
         self.path = Path(path)
         self._lock = threading.RLock()
         self._local = threading.local()
         self._readers: list[sqlite3.Connection] = []
         self._readers_lock = threading.Lock()
         self._closed = False
+        self._health = Health(self.path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._w = self._connect()
         except (OSError, sqlite3.Error) as exc:
             raise unusable_reason(self.path, exc) from None
         try:
+            if integrity_check != "off":
+                check_integrity(self._w, self.path, integrity_check == "full")
             self._w.execute("PRAGMA journal_mode=WAL")
             # checkpoints (copying the WAL into the database file, with an fsync) run on their own thread
             # and connection, so a commit never waits for one
@@ -259,7 +247,11 @@ class SqliteStorage:
             self._migrate()
             self._w.executescript(_DDL_AFTER_MIGRATION)
             self._w.commit()
-            self._probe_write()
+            probe_write(self._w)
+        except StorageUnusable:
+            with contextlib.suppress(sqlite3.Error):
+                self._w.close()
+            raise
         except sqlite3.Error as exc:
             with contextlib.suppress(sqlite3.Error):
                 self._w.close()
@@ -267,16 +259,6 @@ class SqliteStorage:
         self._stop_ckpt = threading.Event()
         self._ckpt = threading.Thread(target=self._checkpointer, name="abhsmc-sqlite-checkpoint", daemon=True)
         self._ckpt.start()
-
-    def _probe_write(self) -> None:
-        """Write the header's ``user_version`` back unchanged, rolled back: SQLite opens a file it may not
-        write read-only and, when the schema is already there, nothing before this would write."""
-        self._w.execute("BEGIN IMMEDIATE")
-        try:
-            version = int(self._w.execute("PRAGMA user_version").fetchone()[0])
-            self._w.execute(f"PRAGMA user_version = {version}")
-        finally:
-            self._w.execute("ROLLBACK")
 
     def _migrate(self) -> None:
         """Bring a file written by an older version up to date: add each telemetry column it lacks
@@ -319,23 +301,53 @@ class SqliteStorage:
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[Transaction]:
-        """Write transaction on the writer connection; commit on exit, rollback on an exception."""
+        """Write transaction on the writer connection; commit on exit, rollback on an exception.
+
+        A full disk, an I/O error or a corrupt page raises :class:`~backend.core.errors.StorageUnavailable`
+        (nothing of the transaction is kept) and is reported by :meth:`condition` until a write succeeds.
+        """
         with self._lock:
             if self._closed:
                 raise RuntimeError("storage is closed")
-            self._w.execute("BEGIN IMMEDIATE")
             try:
-                yield _SqliteTransaction(self._w)
-            except BaseException:
-                self._w.execute("ROLLBACK")
-                raise
-            else:
+                self._w.execute("BEGIN IMMEDIATE")
+                try:
+                    yield _SqliteTransaction(self._w)
+                except BaseException:
+                    if self._w.in_transaction:
+                        with contextlib.suppress(sqlite3.Error):
+                            self._w.execute("ROLLBACK")
+                    raise
                 self._w.execute("COMMIT")
+            except sqlite3.Error as exc:
+                if self._w.in_transaction:
+                    with contextlib.suppress(sqlite3.Error):
+                        self._w.execute("ROLLBACK")
+                err = self._health.note(exc, write=True)
+                if err is None:
+                    raise
+                raise err from exc
+        self._health.wrote()
+
+    def condition(self) -> dict[str, Any] | None:
+        """None while the database works, else its problem (:meth:`Health.condition`)."""
+        return self._health.condition()
+
+    @contextlib.contextmanager
+    def _reading(self) -> Iterator[None]:
+        try:
+            yield
+        except sqlite3.Error as exc:
+            err = self._health.note(exc, write=False)
+            if err is None:
+                raise
+            raise err from exc
 
     def query(self, sql: str, params: Sequence[Any] = ()) -> list[tuple]:
         """Run a read-only statement on this thread's reader connection; rows as tuples. SQLite only (not
         part of :class:`Storage`): the methods below and diagnostics use it."""
-        return self._reader().execute(sql, tuple(params)).fetchall()
+        with self._reading():
+            return self._reader().execute(sql, tuple(params)).fetchall()
 
     def close(self) -> None:
         self._stop_ckpt.set()
@@ -376,11 +388,12 @@ class SqliteStorage:
         return len(b.telemetry)
 
     def prune(self, before_s: float) -> dict[str, int]:
-        """Delete telemetry and events with ``t_wall_s < before_s``."""
+        """Delete telemetry and events with ``t_wall_s < before_s``, and scans received before it."""
         with self.transaction() as tx:
             n_t = tx._execute("DELETE FROM telemetry WHERE t_wall_s < ?", (before_s,))
             n_e = tx._execute("DELETE FROM events WHERE t_wall_s < ?", (before_s,))
-        return {"telemetry": n_t, "events": n_e}
+            n_s = tx._execute("DELETE FROM scans WHERE t_s < ?", (before_s,))
+        return {"telemetry": n_t, "events": n_e, "scans": n_s}
 
     # ------------------------------------------------------------------ reads
     def list_robots(self) -> list[dict[str, Any]]:
@@ -410,22 +423,8 @@ class SqliteStorage:
         if limit is not None:
             sql += " LIMIT ?"
             params.append(int(limit))
-        return [tuple(r) for r in self._reader().execute(sql, params).fetchall()]
-
-    @staticmethod
-    def _page_where(robot_id: str, start_s: float | None, end_s: float | None, run_id: str | None,
-                    after: TelemetryCursor | None, through: TelemetryCursor | None = None) -> tuple[str, list[Any]]:
-        where, params = robot_time_range(robot_id, start_s, end_s)
-        if run_id is not None:
-            where += " AND run_id = ?"
-            params.append(run_id)
-        if after is not None:
-            where += " AND (t_wall_s > ? OR (t_wall_s = ? AND rowid > ?))"
-            params += [after.t_wall_s, after.t_wall_s, after.row_id]
-        if through is not None:
-            where += " AND (t_wall_s < ? OR (t_wall_s = ? AND rowid <= ?))"
-            params += [through.t_wall_s, through.t_wall_s, through.row_id]
-        return where, params
+        with self._reading():
+            return [tuple(r) for r in self._reader().execute(sql, params).fetchall()]
 
     def telemetry_page(
         self, robot_id: str, start_s: float | None, end_s: float | None, limit: int,
@@ -435,7 +434,7 @@ class SqliteStorage:
         ``after`` (oldest first; ``run_id`` keeps one run). Reads the index only, not the rows."""
         if limit < 1:
             raise ValueError(f"limit must be >= 1, got {limit}")
-        where, params = self._page_where(robot_id, start_s, end_s, run_id, after)
+        where, params = page_where(robot_id, start_s, end_s, run_id, after)
         probe = self.query(f"SELECT t_wall_s, rowid FROM telemetry{where} ORDER BY t_wall_s, rowid LIMIT 2 OFFSET ?",
                            [*params, int(limit) - 1])
         if len(probe) == 2:
@@ -460,7 +459,7 @@ class SqliteStorage:
             raise ValueError(f"unknown telemetry column(s): {', '.join(bad)}")
         if chunk_rows < 1:
             raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
-        where, params = self._page_where(robot_id, start_s, end_s, run_id, after, through)
+        where, params = page_where(robot_id, start_s, end_s, run_id, after, through)
         sql = f"SELECT {', '.join(('t_wall_s', *columns))} FROM telemetry{where} ORDER BY t_wall_s, rowid"
         if self._closed:
             raise RuntimeError("storage is closed")
@@ -469,16 +468,38 @@ class SqliteStorage:
     def _chunks(self, sql: str, params: list[Any], chunk_rows: int) -> Iterator[list[tuple]]:
         conn = self._connect()
         try:
-            conn.execute("PRAGMA query_only=ON")
-            conn.execute("BEGIN")  # one read snapshot for the whole iteration
-            cur = conn.execute(sql, params)
+            with self._reading():
+                conn.execute("PRAGMA query_only=ON")
+                conn.execute("BEGIN")  # one read snapshot for the whole iteration
+                cur = conn.execute(sql, params)
             while True:
-                rows = cur.fetchmany(chunk_rows)
+                with self._reading():
+                    rows = cur.fetchmany(chunk_rows)
                 if not rows:
                     return
                 yield rows
         finally:
             conn.close()
+
+    def check_readable(self, robot_id: str, start_s: float | None, end_s: float | None,
+                       run_id: str | None = None) -> None:
+        """Read every telemetry and event row of the range once (index and table pages), so a streamed
+        export meets a corrupt page here, before its first byte, rather than mid-file.
+
+        Raises
+        ------
+        StorageUnavailable
+            A page the range needs is corrupt (or cannot be read).
+        """
+        where, params = robot_time_range(robot_id, start_s, end_s)
+        tel_where, tel_params = where, list(params)
+        if run_id is not None:
+            tel_where += " AND run_id = ?"
+            tel_params.append(run_id)
+        # x_m and detail are in no index: counting them fetches every row from the table itself
+        self.query(f"SELECT COUNT(x_m), COUNT(run_id), COUNT(controller_id) FROM telemetry{tel_where}", tel_params)
+        self.query(f"SELECT COUNT(detail) FROM events{where}", params)
+        self.query("SELECT COUNT(payload) FROM latest WHERE robot_id = ?", (robot_id,))
 
     def runs(self, robot_id: str, limit: int = 1000) -> list[dict[str, Any]]:
         """The robot's runs, oldest first (the newest ``limit``): ``run_id`` (None for samples that
@@ -562,6 +583,15 @@ class SqliteStorage:
         sql = ("SELECT id, t_wall_s, t_robot_s, kind, detail, source FROM events WHERE robot_id = ? AND "
                "t_wall_s >= ? AND t_wall_s <= ? AND (t_wall_s > ? OR (t_wall_s = ? AND id > ?)) "
                "ORDER BY t_wall_s, id LIMIT ?")
+        last_t, last_id = after
+        return self.query(sql, (robot_id, first_s, last_s, last_t, last_t, last_id, int(limit)))
+
+    def scans_after(self, robot_id: str, first_s: float, last_s: float, after: tuple[float, int],
+                    limit: int) -> list[tuple[int, float, str]]:
+        """One page of the robot's stored scans in ``[first_s, last_s]`` ordered by ``(t_s, id)``, after
+        ``after`` = ``(t_s, id)``: rows ``(id, t_s, LaserScan JSON)``, at most ``limit``."""
+        sql = ("SELECT id, t_s, payload FROM scans WHERE robot_id = ? AND t_s >= ? AND t_s <= ? AND "
+               "(t_s > ? OR (t_s = ? AND id > ?)) ORDER BY t_s, id LIMIT ?")
         last_t, last_id = after
         return self.query(sql, (robot_id, first_s, last_s, last_t, last_t, last_id, int(limit)))
 
