@@ -51,6 +51,8 @@ from controller.kernel_abi import (
     G_K_LAT,
     G_LAM1,
     G_N_NEURONS,
+    G_PROJECTION,
+    G_RBF_LAYER,
     G_ST_K1_HEAD,
     G_ST_K1_POS,
     G_ST_K2_HEAD,
@@ -71,6 +73,7 @@ from controller.kernel_abi import (
     OUT_T2,
     OUT_WNORM,
     OUT_Z1,
+    RBF_LAYER_PRINTED,
     VARIANT_CORRECTED,
 )
 
@@ -165,7 +168,7 @@ def exp_nonpos1(x):
 
 @njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)
 def rbf_hidden(z, nd, C, B, m, h):
-    """Normalised Gaussian hidden layer (paper eq. 31) computed with log-sum-exp.
+    """Normalised Gaussian hidden layer (the named deviation ``rbf_layer="normalised"`` from eq. 31), log-sum-exp.
 
     ``h_j = exp(-|z - c_j|^2 / (2 b_j^2)) / sum_k exp(-|z - c_k|^2 / (2 b_k^2))``.  The largest
     exponent is subtracted before exponentiating, so h is finite and sums to 1 for any input
@@ -232,6 +235,24 @@ def rbf_hidden_padded(z, nd, C, B, m, mp, h):
 
 
 @njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)
+def rbf_hidden_printed(z, nd, C, B, m, mp, h):
+    """Gaussian hidden layer exactly as eq. 31 prints it: ``h_j = exp(-|z - c_j|^2 / b_j^2)``.
+
+    Not normalised and with ``b_j^2`` (not ``2 b_j^2``) in the denominator.  With the paper inputs
+    ``z = [q, q']`` and centre columns whose q and q' halves are equal (they start equal and eq. 43
+    scales both alike), ``|z - c_j|^2 = |q - c_j|^2 + |q' - c_j|^2`` as printed.  Columns ``j >= m``
+    (SIMD padding) get ``h_j = 0``.
+    """
+    for j in range(mp):
+        d = 0.0
+        for i in range(nd):
+            dz = z[i] - C[i, j]
+            d += dz * dz
+        e = math.exp(-d / (B[j] * B[j]))  # eq. 31
+        h[j] = e if j < m else 0.0
+
+
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)
 def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out):
     """One control period of BHSMC / ABHSMC / RBFN-SOSMC; updates the controller state in place.
 
@@ -279,16 +300,19 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     mp = W.shape[1]
     nd = 0
     if kind == KIND_BHSMC:
-        f1 = -om * v * sth
-        f2 = om * v * cth
+        f1 = -om * v * sth  # eq. 2: f1 = -theta' v sin(theta)
+        f2 = om * v * cth  # eq. 2: f2 = theta' v cos(theta)
     else:
         nd = rbf_inputs(int(G[G_INPUTS]), xm, G, z)
-        rbf_hidden_padded(z, nd, C, B, m, mp, h)
+        if int(G[G_RBF_LAYER]) == RBF_LAYER_PRINTED:
+            rbf_hidden_printed(z, nd, C, B, m, mp, h)  # eq. 31 as printed
+        else:
+            rbf_hidden_padded(z, nd, C, B, m, mp, h)  # normalised layer (named deviation from eq. 31)
         f1 = 0.0
         f2 = 0.0
         for j in range(mp):
-            f1 += W[0, j] * h[j]
-            f2 += W[1, j] * h[j]
+            f1 += W[0, j] * h[j]  # eq. 32: f1_hat = W1^T h
+            f2 += W[1, j] * h[j]  # eq. 32: f2_hat = W2^T h
 
     # --- position loop: hierarchical sliding surfaces (eqs. 18-25) -------------------------
     # literal: world frame (phi = 0).  corrected: frame rotated with the reference heading.
@@ -306,9 +330,11 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     fl = -sp * (f1 - ddxr) + cp * (f2 - ddyr)
     ga = b2n * (cth * cp + sth * sp)  # b2 cos(theta - phi) = g1 for phi = 0
     gl = b2n * (sth * cp - cth * sp)  # b2 sin(theta - phi) = g2 for phi = 0
-    s1 = c1 * e1a + e2a  # S1 = c1 e1 + e2
-    s2 = c2 * e1l + e2l  # s2 = c2 e3 + e4
-    S2 = lam1 * s1 + beta1 * s2  # S2 = lambda1 S1 + beta1 s2
+    s1 = c1 * e1a + e2a  # eq. 18: S1 = c1 e1 + e2
+    s2 = c2 * e1l + e2l  # eq. 19: s2 = c2 e3 + e4
+    S2 = lam1 * s1 + beta1 * s2  # eq. 20: S2 = lambda1 S1 + beta1 s2
+    # numerator and denominator of eq. 25 (BHSMC, model f) / eq. 33 (ABHSMC, f_hat of eq. 32); phi = 0:
+    # num = lambda1 (c1 e2 + f1 - x_r'') + beta1 (c2 e4 + f2 - y_r''), den = lambda1 g1 + beta1 g2
     num = (lam1 * (c1 * (e2a + dphi * e1l) + fa + dphi * e2l)
            + beta1 * (c2 * (e2l - dphi * e1a) + fl - dphi * e2a))
     den = lam1 * ga + beta1 * gl  # lambda1 g1 + beta1 g2 (zero at theta = atan2(b1, l1) +- 90 deg)
@@ -335,7 +361,7 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
         ust = -G[G_ST_K1_POS] * math.sqrt(abs(S2)) * sgn(S2) + st[0]
         u2 = (-num + ust) / den
     else:
-        u2 = -(num + k2 * S2 + eta2 * sat(S2 / G[G_BOUNDARY])) / den  # eq. 25
+        u2 = -(num + k2 * S2 + eta2 * sat(S2 / G[G_BOUNDARY])) / den  # eq. 25 / eq. 33
 
     # --- heading reference -----------------------------------------------------------------
     if variant == VARIANT_CORRECTED:
@@ -367,17 +393,17 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
             u2 = wgate * u2 - (1.0 - wgate) * BRAKE_RATE_PER_S * v / b2n
     else:
         thc, dthc, ddthc = thr, dthr, ddthr
-        z1 = th - thc
+        z1 = th - thc  # eq. 11: z1 = theta - theta_r (no wrap: the law as printed)
 
     # --- heading loop: backstepping (eq. 11) -------------------------------------------------
-    alpha1 = -a1 * z1 + dthc
-    z2 = om - alpha1
-    dalpha1 = -a1 * (om - dthc) + ddthc
+    alpha1 = -a1 * z1 + dthc  # eq. 11: alpha1 = -a1 z1 + theta_c'
+    z2 = om - alpha1  # eq. 11: z2 = omega - alpha1
+    dalpha1 = -a1 * (om - dthc) + ddthc  # eq. 11: alpha1' = -a1 z1' + theta_c''
     if kind == KIND_SOSMC:
         usth = -G[G_ST_K1_HEAD] * math.sqrt(abs(z2)) * sgn(z2) + st[1]
         u1 = (-z1 + dalpha1 + usth) / b1n
     else:
-        u1 = (-z1 - a2 * z2 + dalpha1) / b1n
+        u1 = (-z1 - a2 * z2 + dalpha1) / b1n  # eq. 11: u1 = (-z1 - a2 z2 + alpha1') / b1
 
     # --- heading-priority allocation within a known actuator limit (off unless G_TLIM finite) --
     # |T1|, |T2| <= T_max  <=>  |u1| + |u2| <= 2 T_max: keep the steering input u1, give u2 the rest
@@ -400,7 +426,7 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
         if not clipped1:
             st[1] += -G[G_ST_K2_HEAD] * sgn(z2) * dt
 
-    # --- adaptation (eq. 43) with projection onto the documented bounds ----------------------
+    # --- adaptation (eq. 43); projection onto the documented bounds only if G_PROJECTION ------
     wn = 0.0
     if kind != KIND_BHSMC:
         # dS2/dt contains f1 (lambda1 cp - beta1 sp) + f2 (lambda1 sp + beta1 cp); phi = 0 gives eq. 43.
@@ -412,11 +438,12 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
         n0 = 0.0
         n1 = 0.0
         for j in range(mp):
-            W[0, j] += w1 * h[j]
-            W[1, j] += w2 * h[j]
+            W[0, j] += w1 * h[j]  # eq. 43: W1' = gamma1 lambda1 S2 h
+            W[1, j] += w2 * h[j]  # eq. 43: W2' = gamma2 beta1 S2 h
             n0 += W[0, j] * W[0, j]
             n1 += W[1, j] * W[1, j]
-        wmax = G[G_W_MAX]
+        project = G[G_PROJECTION] != 0.0
+        wmax = G[G_W_MAX] if project else np.inf
         n0 = math.sqrt(n0)
         n1 = math.sqrt(n1)
         if n0 > wmax:
@@ -430,19 +457,26 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
         wn = math.sqrt(n0 * n0 + n1 * n1)
         gc = 1.0 + G[G_GAMMA_C] * S2 * dta  # c' = gamma_c c S2
         gb = 1.0 + G[G_GAMMA_B] * S2 * dta  # b' = gamma_b b S2
-        cmax, bmin, bmax = G[G_C_MAX], G[G_B_MIN], G[G_B_MAX]
-        for i in range(nd):
+        if project:
+            cmax, bmin, bmax = G[G_C_MAX], G[G_B_MIN], G[G_B_MAX]
+            for i in range(nd):
+                for j in range(mp):
+                    C[i, j] = min(max(C[i, j] * gc, -cmax), cmax)
             for j in range(mp):
-                C[i, j] = min(max(C[i, j] * gc, -cmax), cmax)
-        for j in range(mp):
-            B[j] = min(max(B[j] * gb, bmin), bmax)
+                B[j] = min(max(B[j] * gb, bmin), bmax)
+        else:
+            for i in range(nd):
+                for j in range(mp):
+                    C[i, j] = C[i, j] * gc  # eq. 43: c' = gamma_c c S2
+            for j in range(mp):
+                B[j] = B[j] * gb  # eq. 43: b' = gamma_b b S2
         out[OUT_F1] = f1
         out[OUT_F2] = f2
     else:
         out[OUT_F1] = np.nan
         out[OUT_F2] = np.nan
 
-    out[OUT_T1] = 0.5 * (u1 + u2)
+    out[OUT_T1] = 0.5 * (u1 + u2)  # u1 = T1 - T2, u2 = T1 + T2 (eq. 1)
     out[OUT_T2] = 0.5 * (u2 - u1)
     out[OUT_WNORM] = wn
     out[OUT_S2] = S2

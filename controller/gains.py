@@ -19,7 +19,7 @@ import functools
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal, get_args
 
 import numpy as np
 from pydantic import AllowInfNan, Field, Strict, TypeAdapter, ValidationError, model_validator
@@ -77,6 +77,10 @@ DEFAULT_LIPSCHITZ_HEAD = disturbance_lipschitz(input_gain=0.19 / (0.07 * 3.818))
 
 #: the values of ``rbf_inputs``
 RBF_INPUTS = ("auto", "paper", "heading_velocity")
+#: the values of ``rbf_layer``
+RBF_LAYERS = ("auto", "printed", "normalised")
+#: the values of ``projection``
+PROJECTIONS = ("auto", "on", "off")
 #: the largest heading correction [rad]: with Table 2's lambda1, beta1 the position-loop denominator
 #: vanishes at atan(lambda1/beta1) = 84.8 deg
 STEER_MAX_LIMIT_RAD = math.radians(84.0)
@@ -124,8 +128,9 @@ def _gain_error(model: type, exc: ValidationError) -> GainError:
         return GainError(f"gain {name} = {value!r} violates the {what} {name} {_OPS[key]} {bound:g}{unit_text} "
                          f"({field.description})", name)
     if kind == "literal_error":
-        return GainError(f"gain {name} must be one of {', '.join(RBF_INPUTS)}, got {value!r}"
-                         f"{did_you_mean(value, RBF_INPUTS)}", name)
+        choices = get_args(field.annotation) or RBF_INPUTS
+        return GainError(f"gain {name} must be one of {', '.join(choices)}, got {value!r}"
+                         f"{did_you_mean(value, choices)}", name)
     if field.annotation is int:
         return GainError(f"gain {name} must be a whole number ({cond}), got {value!r}", name)
     return GainError(f"gain {name} must be a finite number ({cond}), got {value!r}", name)
@@ -211,6 +216,14 @@ class _RBF(_GainsModel):
         "auto", "network inputs: paper = [x, y, θ, ẋ, ẏ, θ̇] raw (eq. 31); heading_velocity = [cos θ, sin θ, v, ω] "
         "scaled (bounded, translation invariant: f₁, f₂ depend only on these); auto = paper for the literal law, "
         "heading_velocity for the corrected one")
+    rbf_layer: Literal["auto", "printed", "normalised"] = _gain(
+        "auto", "hidden layer: printed = h_j = exp(−‖z − c_j‖²/b_j²), eq. 31 as printed; normalised = "
+        "exp(−‖z − c_j‖²/(2b_j²)) / Σ_k exp(−‖z − c_k‖²/(2b_k²)), a softmax that sums to 1 for any input; "
+        "auto = printed for the literal law, normalised for the corrected one")
+    projection: Literal["auto", "on", "off"] = _gain(
+        "auto", "after each step of eq. 43, project the weights onto |W_i| <= w_max, the centres onto "
+        "|c| <= c_max and the widths onto [b_min, b_max] (on), or not (off: eq. 43 as printed); "
+        "auto = off for the literal law, on for the corrected one")
     width0: float = _gain(1.0, "initial width b of every neuron (within [b_min, b_max])", gt=0.0)
     w_max: float = _gain(20.0, "projection bound on the norm of each weight vector |W_i| <= w_max", unit="m/s^2",
                          gt=0.0)
@@ -230,6 +243,14 @@ class _RBF(_GainsModel):
     def resolved_inputs(self, variant: str) -> str:
         """``"paper"`` or ``"heading_velocity"``: what ``rbf_inputs`` means for ``variant``."""
         return K.resolved_inputs(self.rbf_inputs, variant)
+
+    def resolved_rbf_layer(self, variant: str) -> str:
+        """``"printed"`` or ``"normalised"``: what ``rbf_layer`` means for ``variant``."""
+        return K.resolved_rbf_layer(self.rbf_layer, variant)
+
+    def resolved_projection(self, variant: str) -> str:
+        """``"on"`` or ``"off"``: what ``projection`` means for ``variant``."""
+        return K.resolved_projection(self.projection, variant)
 
     def initial_network(self, variant: str) -> tuple[np.ndarray, np.ndarray]:
         """Initial centres ``(M, D)`` and widths ``(M,)``.

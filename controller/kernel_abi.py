@@ -51,6 +51,10 @@ VARIANT_CORRECTED = 1
 INPUTS_PAPER = 0
 #: RBF inputs [cos theta, sin theta, v/v_scale, omega/omega_scale]; the value of slot ``G_INPUTS``
 INPUTS_HEADING_VELOCITY = 1
+#: hidden layer exp(-|z - c_j|^2 / (2 b_j^2)) / sum_k exp(-|z - c_k|^2 / (2 b_k^2)); the value of slot ``G_RBF_LAYER``
+RBF_LAYER_NORMALISED = 0
+#: hidden layer exp(-|z - c_j|^2 / b_j^2), eq. 31 as printed (not normalised); the value of slot ``G_RBF_LAYER``
+RBF_LAYER_PRINTED = 1
 
 #: kernel law (``KIND_*``) of each built-in controller id
 KIND_OF: Mapping[str, int] = MappingProxyType({"abhsmc": KIND_ABHSMC, "bhsmc": KIND_BHSMC, "rbfn_sosmc": KIND_SOSMC})
@@ -67,7 +71,11 @@ G_ST_K1_POS, G_ST_K2_POS, G_ST_K1_HEAD, G_ST_K2_HEAD = 18, 19, 20, 21
 G_BOUNDARY, G_INPUTS, G_N_NEURONS, G_N_INPUTS, G_DEN_FLOOR, G_V_SCALE, G_W_SCALE = 22, 23, 24, 25, 26, 27, 28
 #: known per-wheel actuator limit [N m] for heading-priority allocation (inf = none, the paper's law)
 G_TLIM = 29
-#: length of the gain vector (slots 30 and 31 are unused, zero)
+#: hidden-layer form of the RBF network: RBF_LAYER_NORMALISED or RBF_LAYER_PRINTED (eq. 31 as printed)
+G_RBF_LAYER = 30
+#: 1: project the adapted RBF parameters onto w_max, c_max, [b_min, b_max] after eq. 43; 0: eq. 43 as printed
+G_PROJECTION = 31
+#: length of the gain vector
 NG = 32
 
 # -- output vector ----------------------------------------------------------------------------------
@@ -166,6 +174,8 @@ GAIN_SLOTS: Mapping[str, tuple[int, str, str]] = MappingProxyType({
     "v_scale": (G_V_SCALE, "double", "scale of v in the heading_velocity inputs [m/s]"),
     "w_scale": (G_W_SCALE, "double", "scale of omega in the heading_velocity inputs [rad/s]"),
     "tlim": (G_TLIM, "double", "known per-wheel actuator limit [N m] (inf: none)"),
+    "rbf_layer": (G_RBF_LAYER, "int32_t", "RBF hidden layer: RBF_LAYER_NORMALISED or RBF_LAYER_PRINTED (eq. 31)"),
+    "projection": (G_PROJECTION, "int32_t", "1: project W, c, b onto their bounds after eq. 43; 0: none"),
 })
 
 _COMMON = {"k_lat": "k_lat_per_m", "steer_max": "steer_max_rad", "den_floor": "den_floor", "tlim": "argument torque_limit_nm (inf if None)"}
@@ -174,7 +184,8 @@ _SMC = {"a1": "a1", "a2": "a2", "c1": "c1", "c2": "c2", "k2": "k2", "eta2": "eta
 _RBF = {"gamma1": "gamma1", "gamma2": "gamma2", "gamma_c": "gamma_c", "gamma_b": "gamma_b", "w_max": "w_max",
         "c_max": "c_max", "b_min": "b_min", "b_max": "b_max", "n_neurons": "n_neurons",
         "inputs": "rbf_inputs (resolved by the variant)", "n_inputs": "6 if inputs is INPUTS_PAPER else 4",
-        "v_scale": "v_scale_m_s", "w_scale": "omega_scale_rad_s"}
+        "v_scale": "v_scale_m_s", "w_scale": "omega_scale_rad_s",
+        "rbf_layer": "rbf_layer (resolved by the variant)", "projection": "projection (resolved by the variant)"}
 _SOSMC = {"a1": "a1", "c1": "c1", "c2": "c2", "lam1": "lam1", "beta1": "beta1", "a2": "=1", "k2": "=0",
           "eta2": "=0", "boundary": "=1", "st_k1_pos": "levant(lipschitz_pos)[0]",
           "st_k2_pos": "levant(lipschitz_pos)[1]", "st_k1_head": "levant(lipschitz_head)[0]",
@@ -228,6 +239,22 @@ def resolved_inputs(rbf_inputs: str, variant: str) -> str:
     return "paper" if variant == "literal" else "heading_velocity"
 
 
+def resolved_rbf_layer(rbf_layer: str, variant: str) -> str:
+    """``"printed"`` or ``"normalised"``: what the setting ``rbf_layer`` means for ``variant``
+    (``"auto"``: eq. 31 as printed for the literal law, the normalised layer for the corrected one)."""
+    if rbf_layer != "auto":
+        return rbf_layer
+    return "printed" if variant == "literal" else "normalised"
+
+
+def resolved_projection(projection: str, variant: str) -> str:
+    """``"on"`` or ``"off"``: what the setting ``projection`` means for ``variant``
+    (``"auto"``: off for the literal law, which is eq. 43 as printed, on for the corrected one)."""
+    if projection != "auto":
+        return projection
+    return "off" if variant == "literal" else "on"
+
+
 def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
                 torque_limit_nm: float | None = None) -> np.ndarray:
     """The float64 gain vector (length :data:`NG`) the compiled law reads, filled from a gains model.
@@ -239,7 +266,8 @@ def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
     gains : gains model
         Its validated gains (:func:`controller.gains.gains_type`); read by attribute, one per slot source.
     variant : {"corrected", "literal"}
-        Decides the RBF inputs when ``gains.rbf_inputs`` is ``"auto"``.
+        Decides the RBF inputs, hidden layer and projection when ``gains.rbf_inputs``,
+        ``gains.rbf_layer``, ``gains.projection`` are ``"auto"``.
     torque_limit_nm : float, optional
         Known per-wheel actuator limit [N m] (slot ``G_TLIM``); None: inf (the paper's unlimited law).
 
@@ -259,6 +287,11 @@ def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
             value = levant(getattr(gains, gain))[int(part.strip("[]"))]
         elif slot.name == "inputs":
             value = INPUTS_PAPER if resolved_inputs(gains.rbf_inputs, variant) == "paper" else INPUTS_HEADING_VELOCITY
+        elif slot.name == "rbf_layer":
+            value = RBF_LAYER_PRINTED if resolved_rbf_layer(gains.rbf_layer, variant) == "printed" \
+                else RBF_LAYER_NORMALISED
+        elif slot.name == "projection":
+            value = 1.0 if resolved_projection(gains.projection, variant) == "on" else 0.0
         elif slot.name == "n_inputs":
             value = 6 if resolved_inputs(gains.rbf_inputs, variant) == "paper" else 4
         else:
@@ -294,6 +327,8 @@ def c_defines() -> list[tuple[str, int, str]]:
             ("VARIANT_CORRECTED", VARIANT_CORRECTED, "the corrected law"),
             ("INPUTS_PAPER", INPUTS_PAPER, "RBF inputs [x, y, theta, x', y', theta'] (eq. 31)"),
             ("INPUTS_HEADING_VELOCITY", INPUTS_HEADING_VELOCITY, "RBF inputs [cos, sin theta, v, omega] scaled"),
+            ("RBF_LAYER_NORMALISED", RBF_LAYER_NORMALISED, "RBF layer exp(-d^2/(2b^2)) / sum (softmax)"),
+            ("RBF_LAYER_PRINTED", RBF_LAYER_PRINTED, "RBF layer exp(-d^2/b^2), eq. 31 as printed"),
             ("M_MAX", M_MAX, "most RBF neurons"), ("D_MAX", D_MAX, "most RBF inputs")]
     return out
 
@@ -306,6 +341,7 @@ __all__ = [
     "G_A1", "G_A2", "G_C1", "G_C2", "G_K2", "G_ETA2", "G_LAM1", "G_BETA1", "G_GAMMA1", "G_GAMMA2", "G_GAMMA_C",
     "G_GAMMA_B", "G_K_LAT", "G_STEER_MAX", "G_W_MAX", "G_C_MAX", "G_B_MIN", "G_B_MAX", "G_ST_K1_POS",
     "G_ST_K2_POS", "G_ST_K1_HEAD", "G_ST_K2_HEAD", "G_BOUNDARY", "G_INPUTS", "G_N_NEURONS", "G_N_INPUTS",
-    "G_DEN_FLOOR", "G_V_SCALE", "G_W_SCALE", "G_TLIM",
+    "G_DEN_FLOOR", "G_V_SCALE", "G_W_SCALE", "G_TLIM", "G_RBF_LAYER", "G_PROJECTION",
+    "RBF_LAYER_NORMALISED", "RBF_LAYER_PRINTED", "resolved_projection", "resolved_rbf_layer",
     "OUT_T1", "OUT_T2", "OUT_F1", "OUT_F2", "OUT_WNORM", "OUT_S2", "OUT_Z1", "OUT_DEN",
 ]

@@ -150,8 +150,9 @@ def test_literal_law_is_singular_at_95_degrees_and_reported_not_crashed():
 @pytest.mark.parametrize("variant", ["corrected", "literal"])
 @pytest.mark.parametrize("cid", ["abhsmc", "rbfn_sosmc"])
 def test_rbf_parameters_stay_in_bounds_200s_disturbed(cid, variant):
-    """200 s, 25 kg, disturbance: network finite and inside the projection bounds; tracking holds."""
-    g = gains_from_dict(cid, {})
+    """200 s, 25 kg, disturbance: network finite and inside the projection bounds; tracking holds
+    (the literal law projects only when told to: eq. 43 as printed has no bounds)."""
+    g = gains_from_dict(cid, {"projection": "on"})
     c = make_controller(cid, g, variant, control_dt_s=1e-3)
     spec = RunSpec(cid, variant, g, true_params=RobotParams().with_mass(25.0), x0=np.array([0, 0, math.pi / 4, 0, 0]),
                    disturbance=DisturbanceSpec(seed=11), trajectory=LineTrajectory(), duration_s=200.0,

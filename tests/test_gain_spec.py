@@ -236,9 +236,16 @@ def test_gain_vector_of_table2_by_hand():
     want[[abi.G_K_LAT, abi.G_STEER_MAX, abi.G_DEN_FLOOR, abi.G_BOUNDARY]] = (6.0, math.pi / 3, 0.1, 1.0)
     want[[abi.G_W_MAX, abi.G_C_MAX, abi.G_B_MIN, abi.G_B_MAX, abi.G_V_SCALE, abi.G_W_SCALE]] = (20, 10, 0.1, 10, 1, 1)
     want[[abi.G_N_NEURONS, abi.G_INPUTS, abi.G_N_INPUTS, abi.G_TLIM]] = (30, abi.INPUTS_HEADING_VELOCITY, 4, np.inf)
+    want[[abi.G_RBF_LAYER, abi.G_PROJECTION]] = (abi.RBF_LAYER_NORMALISED, 1)
     assert np.array_equal(v, want)
     lit = abi.gain_vector("abhsmc", g, "literal", torque_limit_nm=5.0)
     assert (lit[abi.G_INPUTS], lit[abi.G_N_INPUTS], lit[abi.G_TLIM]) == (abi.INPUTS_PAPER, 6, 5.0)
+    # the literal law: eq. 31 as printed, eq. 43 without projection; today's choices by name
+    assert (lit[abi.G_RBF_LAYER], lit[abi.G_PROJECTION]) == (abi.RBF_LAYER_PRINTED, 0)
+    named = abi.gain_vector("abhsmc", g.replace(rbf_layer="normalised", projection="on"), "literal")
+    assert (named[abi.G_RBF_LAYER], named[abi.G_PROJECTION]) == (abi.RBF_LAYER_NORMALISED, 1)
+    with pytest.raises(GainError, match=r"projection must be one of auto, on, off, got 'of'"):
+        g.replace(projection="of")
     b = abi.gain_vector("bhsmc", G.BHSMCGains(), "corrected")
     assert b[abi.G_N_NEURONS] == 0 and not b[abi.G_GAMMA1:abi.G_GAMMA_B + 1].any()
     s = G.RBFNSOSMCGains(lipschitz_pos=400.0)
