@@ -45,7 +45,7 @@ def main() -> int:
         # warm the numba cache once so that neither timing includes first-time compilation
         _timed_cli(["paper", "--out", str(tmp / "warm"), "--duration-s", "0.05", "--no-figures", "--quiet"])
         t_paper = _timed_cli(["paper", "--out", str(tmp / "paper"), "--quiet"])
-        n_runs = len(json.loads((tmp / "paper" / "metrics.json").read_text()))
+        n_runs = len(json.loads((tmp / "paper" / "metrics.json").read_text())["records"])
         print(f"abhsmc paper ({n_runs} runs x 20 s + figures): {t_paper:6.2f} s   target <= 15 s   "
               f"{'OK' if t_paper <= 15 else 'MISSED'}")
         if not args.skip_mc:

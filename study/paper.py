@@ -88,10 +88,26 @@ class StudyRun:
     duration_s: float
     control_dt_s: float
     labels: dict[str, Any] = field(default_factory=dict)
+    seed_index: int = 0
 
 
-def study_grid(duration_s: float = 20.0, seed: int = 2023) -> list[StudyRun]:
-    """Every run of the study, in a fixed order (trajectory, case, mode, variant, controller)."""
+#: seed stride between the repetitions of ``--seeds N`` (larger than any offset within one grid)
+SEED_STRIDE = 1000
+
+
+def study_grid(duration_s: float = 20.0, seed: int = 2023, n_seeds: int = 1) -> list[StudyRun]:
+    """Every run of the study, in a fixed order (seed index, trajectory, case, mode, variant, controller).
+
+    Repetition ``k`` of ``n_seeds`` uses the seeds of repetition 0 shifted by ``k * SEED_STRIDE`` (the
+    disturbance realisation and the sensor noise change; everything else stays); repetition 0 is the
+    single-seed study.
+    """
+    if n_seeds < 1:
+        raise ValueError(f"n_seeds must be at least 1, got {n_seeds}")
+    return [r for k in range(n_seeds) for r in _grid_one_seed(duration_s, seed + SEED_STRIDE * k, k)]
+
+
+def _grid_one_seed(duration_s: float, seed: int, seed_index: int) -> list[StudyRun]:
     runs = []
     for ti, traj in enumerate(TRAJECTORIES):
         q0 = runspec.reference_pose0(traj)
@@ -109,7 +125,7 @@ def study_grid(duration_s: float = 20.0, seed: int = 2023) -> list[StudyRun]:
                             seed=run_seed, x0=x0_path if case == PATH_START_CASE else x0,
                             true_mass_kg=case_mass_kg(case),
                             disturbance=case_disturbed(case), duration_s=duration_s,
-                            control_dt_s=runspec.default_control_dt_s(mode),
+                            control_dt_s=runspec.default_control_dt_s(mode), seed_index=seed_index,
                         ))
     return runs
 
@@ -138,66 +154,166 @@ def record_of(run: StudyRun, result) -> dict[str, Any]:
     }
     rec.update(run_metrics(result.t_s, result.state, result.reference, result.torque, result.diverged))
     rec.update({"true_mass_kg": run.true_mass_kg, "disturbance": run.disturbance, "seed": run.seed,
-                "x0": list(run.x0), "duration_s": run.duration_s, "control_dt_s": run.control_dt_s})
+                "seed_index": run.seed_index, "x0": list(run.x0), "duration_s": run.duration_s, "control_dt_s": run.control_dt_s})
     return rec
 
 
-def run_study(out_dir: Path, duration_s: float = 20.0, seed: int = 2023, figures: bool = True,
-              progress: Callable | None = None, log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run the whole grid as one batch and write metrics.json, metrics.md and the figures.
+#: seed repetitions simulated per engine batch (bounds the recorded signals held at once: ~0.34 MB per run)
+SEEDS_PER_BATCH = 4
 
-    Returns a summary dict (paths, run count, wall times [s]).
+
+def study_provenance(grid: list[StudyRun], base_seed: int, n_seeds: int) -> dict[str, Any]:
+    """The provenance block (:mod:`study.provenance`) of a study over ``grid``."""
+    from study.provenance import gain_set, provenance
+
+    sets = [gain_set(c, None, v) for c in CONTROLLERS for v in VARIANTS]
+    return provenance(sets, [r.seed for r in grid], base_seed=base_seed, n_seeds=n_seeds)
+
+
+def run_study(out_dir: Path, duration_s: float = 20.0, seed: int = 2023, figures: bool = True,
+              progress: Callable | None = None, log: Callable[[str], None] | None = None,
+              n_seeds: int = 1) -> dict[str, Any]:
+    """Run the whole grid (``n_seeds`` repetitions of it) and write metrics.json, metrics.md,
+    comparison.md, study.json and the figures (of repetition 0).
+
+    With ``n_seeds > 1`` the tables report per cell the mean over the seeds with its 95 % interval and the
+    paired difference ABHSMC − BHSMC (:mod:`study.stats`); the repetitions go to the engine
+    :data:`SEEDS_PER_BATCH` at a time.  Returns a summary dict (paths, run count, wall times [s]).
     """
     from sim.engine import simulate
     from study import tables
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    grid = study_grid(duration_s=duration_s, seed=seed)
-    specs = [spec_of(r) for r in grid]
+    grid = study_grid(duration_s=duration_s, seed=seed, n_seeds=n_seeds)
+    per_seed = len(grid) // n_seeds
+    records: list[dict[str, Any]] = []
+    first_results: list = []
     t0 = time.perf_counter()
-    results = simulate(specs, progress=progress)
+    for a in range(0, n_seeds, SEEDS_PER_BATCH):
+        part = grid[a * per_seed:min(n_seeds, a + SEEDS_PER_BATCH) * per_seed]
+        results = simulate([spec_of(r) for r in part], progress=progress)
+        records.extend(record_of(r, res) for r, res in zip(part, results, strict=True))
+        if a == 0:
+            first_results = results[:per_seed]
+        del results
+        if log is not None:
+            log(f"seeds {a + 1}-{min(n_seeds, a + SEEDS_PER_BATCH)} of {n_seeds} done, "
+                f"{time.perf_counter() - t0:.1f} s")
     t_sim = time.perf_counter() - t0
-    records = [record_of(r, res) for r, res in zip(grid, results, strict=True)]
-    (out_dir / "metrics.json").write_text(json.dumps(records, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    prov = study_provenance(grid, seed, n_seeds)
+    (out_dir / "metrics.json").write_text(json.dumps({"provenance": prov, "records": records}, indent=1,
+                                                     allow_nan=False) + "\n", encoding="utf-8")
+    seeds_text = ("" if n_seeds == 1 else
+                  f" Each cell: mean over {n_seeds} seeds (disturbance and noise realisations); a metric that is "
+                  f"undefined for some seeds is averaged over the others.")
     header = (
         "# Paper study metrics\n\n"
-        f"{len(records)} runs of {duration_s:g} s (one batch, {t_sim:.1f} s wall). Start: reference start point "
+        f"{len(records)} runs of {duration_s:g} s ({t_sim:.1f} s wall). Start: reference start point "
         f"+ ({START_OFFSET['dx_m']}, {START_OFFSET['dy_m']}) m, θ0 = {START_OFFSET['theta0_rad']} rad, at rest "
         f"(case {PATH_START_CASE}: on the path {PATH_START_BEHIND_M} m behind, θ0 = θ_r(0), at rest). "
         "Settling band: max(2 % of the initial position error, 5 mm); '—' = never settled/undefined. "
-        "RBFN-SOSMC is our reconstruction of the paper's baseline [23].\n\n"
+        f"RBFN-SOSMC is our reconstruction of the paper's baseline [23].{seeds_text}\n\n"
     )
-    (out_dir / "metrics.md").write_text(header + tables.study_markdown(records), encoding="utf-8")
+    (out_dir / "metrics.md").write_text(header + tables.study_markdown(mean_records(records)), encoding="utf-8")
     (out_dir / "comparison.md").write_text(comparison_markdown(records), encoding="utf-8")
     t1 = time.perf_counter()
     written: list[str] = []
     if figures:
-        written = write_figures(out_dir / "figures", grid, results)
+        written = write_figures(out_dir / "figures", grid[:per_seed], first_results)
     t_fig = time.perf_counter() - t1
     if figures:
-        write_index(out_dir, written, records)
+        write_index(out_dir, written, [r for r in records if r["seed_index"] == 0])
     summary = {"runs": len(records), "simulate_wall_s": t_sim, "figures_wall_s": t_fig,
                "metrics_json": str(out_dir / "metrics.json"), "metrics_md": str(out_dir / "metrics.md"),
-               "figures": written, "seed": seed, "start_offset": START_OFFSET, "duration_s": duration_s}
+               "figures": written, "seed": seed, "n_seeds": n_seeds, "start_offset": START_OFFSET,
+               "duration_s": duration_s, "provenance": prov}
     (out_dir / "study.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
     return summary
 
 
-def _pick(records, **kw) -> dict[str, Any] | None:
-    hits = [r for r in records if all(r.get(k) == v for k, v in kw.items())]
-    return hits[0] if len(hits) == 1 else None
+def load_records(path: Path) -> list[dict[str, Any]]:
+    """The run records of a ``metrics.json`` written by :func:`run_study` (also the older bare list)."""
+    doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    return doc["records"] if isinstance(doc, dict) else doc
+
+
+_CELL = ("trajectory", "case", "mode", "variant", "controller")
+
+
+def _cells(records: list[dict[str, Any]]) -> dict[tuple, list[dict[str, Any]]]:
+    """Records per cell (trajectory, case, mode, variant, controller), in seed order."""
+    cells: dict[tuple, list[dict[str, Any]]] = {}
+    for r in records:
+        cells.setdefault(tuple(r[k] for k in _CELL), []).append(r)
+    for recs in cells.values():
+        recs.sort(key=lambda r: r.get("seed_index", 0))
+    return cells
+
+
+def mean_records(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One record per cell: numeric metrics averaged over the seeds that define them, ``diverged`` true if
+    any seed diverged (the records themselves for a single seed)."""
+    cells = _cells(records)
+    if all(len(v) == 1 for v in cells.values()):
+        return [v[0] for v in cells.values()]
+    out = []
+    for recs in cells.values():
+        m = dict(recs[0])
+        for key, val in recs[0].items():
+            if key in _CELL or key in ("seed", "seed_index", "x0") or isinstance(val, (str, list, dict)):
+                continue
+            if key == "diverged" or isinstance(val, bool):
+                m[key] = any(bool(r[key]) for r in recs)
+                continue
+            vals = [r.get(key) for r in recs if isinstance(r.get(key), (int, float))]
+            m[key] = sum(vals) / len(vals) if vals else None
+        m["n_seeds"] = len(recs)
+        out.append(m)
+    return out
 
 
 def comparison_markdown(records: list[dict[str, Any]]) -> str:
     """Compact tables for the paper's claims (pasted into docs/paper-reproduction.md).
 
-    1. settling time on the line, nominal robot: the paper reports 1.8 s (ABHSMC) and 4 s (RBFN-SOSMC);
-    2. tracking under mass change and disturbance: per case, whether each controller settles, its RMS
-       position error after settling and its final position error.
-    """
-    from study.tables import fmt, markdown_table
+    1. settling time, nominal robot: the paper reports 1.8 s (ABHSMC) and 4 s (RBFN-SOSMC) on the line;
+    2. per mode and law variant, per (trajectory, case): each controller's settling time, RMS position
+       error after settling and final position error, and the paired differences ABHSMC − BHSMC.
 
+    Over several seeds every cell is ``mean [95 % interval]`` (:mod:`study.stats`), with ``(k/N)`` when
+    only k of the N seeds define the metric (e.g. settled); a single seed gives the value alone.
+    """
+    from study.stats import fmt_ci, mean_ci, paired_difference
+    from study.tables import markdown_table
+
+    cells = _cells(records)
+    n_seeds = max((len(v) for v in cells.values()), default=1)
+
+    def col(traj, case, mode, variant, ctrl, key):
+        recs = cells.get((traj, case, mode, variant, ctrl), [])
+        return [None if r["diverged"] else r[key] for r in recs], recs
+
+    def stat(traj, case, mode, variant, ctrl, key, spec, unit=""):
+        vals, recs = col(traj, case, mode, variant, ctrl, key)
+        if not recs:
+            return "?"
+        n_div = sum(bool(r["diverged"]) for r in recs)
+        if n_div == len(recs):
+            return "diverged"
+        text = fmt_ci(mean_ci(vals), spec, total=len(recs) if len(recs) > 1 else None)
+        if unit and text != "—" and not text.startswith("—"):
+            text = text.replace(" [", f"{unit} [", 1) if "[" in text else text + unit
+        return text + (f", {n_div} diverged" if n_div else "")
+
+    def diff(traj, case, mode, variant, key, spec):
+        a, _ = col(traj, case, mode, variant, "abhsmc", key)
+        b, _ = col(traj, case, mode, variant, "bhsmc", key)
+        if not a or len(a) != len(b):
+            return "?"
+        return fmt_ci(paired_difference(a, b), spec, total=len(a) if len(a) > 1 else None)
+
+    seeds_note = ("" if n_seeds == 1 else
+                  f" — mean [95 % interval] over {n_seeds} seeds; (k/{n_seeds}): only k seeds settled")
     parts = []
     rows = []
     starts = {"nominal": "offset (−0.2, +0.2) m, θ0 = 0", PATH_START_CASE: f"on path, {PATH_START_BEHIND_M} m behind"}
@@ -205,14 +321,13 @@ def comparison_markdown(records: list[dict[str, Any]]) -> str:
         for case, start in starts.items():
             for mode in MODES:
                 for variant in VARIANTS:
-                    row = [traj, start, mode, variant]
-                    for c in CONTROLLERS:
-                        r = _pick(records, trajectory=traj, case=case, mode=mode, variant=variant, controller=c)
-                        row.append("diverged" if r and r["diverged"] else fmt(r and r["settling_time_s"], "{:.2f}"))
-                    rows.append(row)
-    parts.append("#### Settling time [s], nominal robot (the paper, line: ABHSMC 1.8 s, RBFN-SOSMC 4 s)\n\n"
+                    rows.append([traj, start, mode, variant]
+                                + [stat(traj, case, mode, variant, c, "settling_time_s", "{:.2f}") for c in CONTROLLERS]
+                                + [diff(traj, case, mode, variant, "settling_time_s", "{:+.2f}")])
+    parts.append("#### Settling time [s], nominal robot (the paper, line: ABHSMC 1.8 s, RBFN-SOSMC 4 s)"
+                 + seeds_note + "\n\n"
                  + markdown_table(rows, ["trajectory", "start", "mode", "variant", "ABHSMC", "BHSMC",
-                                         "RBFN-SOSMC (rec.)"]))
+                                         "RBFN-SOSMC (rec.)", "ABHSMC − BHSMC"]))
     for mode in MODES:
         for variant in VARIANTS:
             rows = []
@@ -220,19 +335,16 @@ def comparison_markdown(records: list[dict[str, Any]]) -> str:
                 for case in ALL_CASES:
                     row = [traj, case]
                     for c in CONTROLLERS:
-                        r = _pick(records, trajectory=traj, case=case, mode=mode, variant=variant, controller=c)
-                        if r is None:
-                            row.append("?")
-                        elif r["diverged"]:
-                            row.append("diverged")
-                        else:
-                            row.append(f"{fmt(r['settling_time_s'], '{:.2f} s')} / "
-                                       f"{fmt(r['rms_position_after_settling_m'], '{:.1e}')} / "
-                                       f"{fmt(r['final_position_error_m'], '{:.1e}')}")
+                        row.append(f"{stat(traj, case, mode, variant, c, 'settling_time_s', '{:.2f}', ' s')} / "
+                                   f"{stat(traj, case, mode, variant, c, 'rms_position_after_settling_m', '{:.1e}')} / "
+                                   f"{stat(traj, case, mode, variant, c, 'final_position_error_m', '{:.1e}')}")
+                    row.append(f"{diff(traj, case, mode, variant, 'settling_time_s', '{:+.2f}')} / "
+                               f"{diff(traj, case, mode, variant, 'final_position_error_m', '{:+.1e}')}")
                     rows.append(row)
             parts.append(f"#### {mode} mode, {variant} law: settling [s] / RMS position error after settling [m] / "
-                         "final position error [m]\n\n"
-                         + markdown_table(rows, ["trajectory", "case", "ABHSMC", "BHSMC", "RBFN-SOSMC (rec.)"]))
+                         "final position error [m]" + seeds_note + "\n\n"
+                         + markdown_table(rows, ["trajectory", "case", "ABHSMC", "BHSMC", "RBFN-SOSMC (rec.)",
+                                                 "ABHSMC − BHSMC: settling [s] / final error [m]"]))
     return "\n\n".join(parts) + "\n"
 
 

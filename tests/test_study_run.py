@@ -94,8 +94,14 @@ def test_relative_start_adds_reference_pose_and_speed():
 def test_paper_study_end_to_end(tmp_path, capsys):
     out = tmp_path / "paper"
     assert cli.main(["paper", "--out", str(out), "--duration-s", "8", "--quiet"]) == 0
-    recs = json.loads((out / "metrics.json").read_text())
+    doc = json.loads((out / "metrics.json").read_text())
+    recs = doc["records"]
     assert len(recs) == len(paper.study_grid())
+    prov = doc["provenance"]
+    assert len(prov["commit"]) == 40 and isinstance(prov["dirty"], bool) and prov["packages"]["numpy"]
+    assert {(g["controller"], g["variant"]) for g in prov["gain_sets"]} == {
+        (c, v) for c in paper.CONTROLLERS for v in paper.VARIANTS}
+    assert prov["seeds"] == sorted({r["seed"] for r in recs})
     assert all(EXPECTED_KEYS <= set(r) for r in recs)
     md = (out / "metrics.md").read_text()
     assert md.count("\n| nominal | abhsmc |") == 8
