@@ -187,6 +187,7 @@ def run_study(out_dir: Path, duration_s: float = 20.0, seed: int = 2023, figures
     out_dir.mkdir(parents=True, exist_ok=True)
     grid = study_grid(duration_s=duration_s, seed=seed, n_seeds=n_seeds)
     per_seed = len(grid) // n_seeds
+    prov = study_provenance(grid, seed, n_seeds)  # before the runs: the tree as it was when they started
     records: list[dict[str, Any]] = []
     first_results: list = []
     t0 = time.perf_counter()
@@ -201,7 +202,6 @@ def run_study(out_dir: Path, duration_s: float = 20.0, seed: int = 2023, figures
             log(f"seeds {a + 1}-{min(n_seeds, a + SEEDS_PER_BATCH)} of {n_seeds} done, "
                 f"{time.perf_counter() - t0:.1f} s")
     t_sim = time.perf_counter() - t0
-    prov = study_provenance(grid, seed, n_seeds)
     (out_dir / "metrics.json").write_text(json.dumps({"provenance": prov, "records": records}, indent=1,
                                                      allow_nan=False) + "\n", encoding="utf-8")
     seeds_text = ("" if n_seeds == 1 else
