@@ -51,7 +51,13 @@ def main(argv: list[str] | None = None) -> int:
         head = (f"`abhsmc montecarlo --runs {st['runs']} --seed {st['seed']} --trajectory {st['trajectory']} "
                 f"--mode {st['mode']} --variant {st['variant']}`: {st['runs']} samples × 3 controllers, "
                 f"{st['duration_s']:g} s each; {doc['wall_s']:.1f} s wall.\n\n")
-        text = replace_block(text, block or "montecarlo", head + summary_table(doc["summary"]))
+        body = head + summary_table(doc["summary"])
+        if doc.get("paired"):
+            from study.stats import paired_table
+
+            body += ("\n\npaired differences A − B on the same draws (mean [95 % interval]; Δ success is the "
+                     "difference of the success rates):\n\n" + paired_table(doc["paired"]))
+        text = replace_block(text, block or "montecarlo", body)
     args.doc.write_text(text, encoding="utf-8")
     print(f"updated {args.doc}")
     return 0

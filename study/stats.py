@@ -60,3 +60,51 @@ def fmt_ci(s: dict[str, Any], spec: str = "{:.2f}", total: int | None = None) ->
     if total is not None and s["n"] != total:
         text += f" ({s['n']}/{total})"
     return text
+
+
+#: metrics compared pairwise in the Monte Carlo (record key, label, format)
+PAIRED_METRICS: tuple[tuple[str, str, str], ...] = (
+    ("success", "success", "{:+.3f}"),
+    ("final_window_max_error_m", "final-window err [m]", "{:+.2e}"),
+    ("iae_position_m_s", "IAE [m·s]", "{:+.3f}"),
+    ("settling_time_s", "settling [s]", "{:+.2f}"),
+)
+
+
+def monte_carlo_paired(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Paired differences A − B between every two controllers of a Monte Carlo, per reference.
+
+    Runs are paired by their ``sample`` (the same draw of mass, disturbance, offsets and noise); for each
+    metric of :data:`PAIRED_METRICS` the result is :func:`paired_difference` over the samples where both
+    define it (``success`` as 0/1, so its mean is the difference of the success rates on the same draws).
+    Keys ``"A − B"`` (``"reference/A − B"`` with several references).
+    """
+    refs = list(dict.fromkeys(r.get("trajectory", "") for r in records))
+    names = list(dict.fromkeys(r["controller"] for r in records))
+    out: dict[str, Any] = {}
+    for ref in refs:
+        by = {c: {r["sample"]: r for r in records if r["controller"] == c and r.get("trajectory", "") == ref}
+              for c in names}
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                common = sorted(set(by[a]) & set(by[b]))
+                if not common:
+                    continue
+                entry: dict[str, Any] = {"pairs": len(common)}
+                for key, _, _ in PAIRED_METRICS:
+                    def val(r, key=key):
+                        v = r.get(key)
+                        return None if v is None else float(v)
+                    entry[key] = paired_difference([val(by[a][s]) for s in common], [val(by[b][s]) for s in common])
+                out[f"{a} − {b}" if len(refs) == 1 else f"{ref}/{a} − {b}"] = entry
+    return out
+
+
+def paired_table(paired: dict[str, Any]) -> str:
+    """The paired differences as a Markdown table (mean [95 % interval], pairs that define the metric)."""
+    from study.tables import markdown_table
+
+    header = ["pair (same draws)", "pairs"] + [f"Δ {label}" for _, label, _ in PAIRED_METRICS]
+    rows = [[name, str(e["pairs"])] + [fmt_ci(e[key], spec, total=e["pairs"]) for key, _, spec in PAIRED_METRICS]
+            for name, e in paired.items()]
+    return markdown_table(rows, header)

@@ -23,7 +23,7 @@ from typing import Any
 from study.scenario import ScenarioError, scenario_from_data, yaml12_numbers
 
 #: fields of a sweep record that are not written to the CSV (not scalars)
-_NOT_IN_CSV = ("params", "config", "source")
+_NOT_IN_CSV = ("params", "config", "source", "provenance")
 
 
 def parse_set_option(text: str) -> tuple[str, list[Any]]:

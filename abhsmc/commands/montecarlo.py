@@ -75,6 +75,12 @@ def run(args: argparse.Namespace) -> int:
         records = mc.run_montecarlo_spec(spec, progress=progress, scheduler=args.scheduler, workers=args.workers)
     t_sim = time.perf_counter() - t0
     summary = mc.summarize(records, mass_bins_kg=tuple(spec.mass_bins_kg))
+    from study.provenance import gain_set, provenance
+    from study.stats import monte_carlo_paired, paired_table
+
+    paired = monte_carlo_paired(records)
+    prov = provenance([gain_set(c.id, c.gains, spec.variant) for c in spec.controller_list()],
+                      [r["seed"] for r in records], base_seed=spec.seed)
     refs = [label for label, _ in spec.trajectory_list()]
     # results go to disk before anything is printed: a closed stdout (`| head`) must not lose them
     path = None
@@ -88,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
             settings.update({"mass_range_kg": d.mass_kg.uniform,
                              "disturbance_scale_range": d.disturbance_scale.uniform,
                              "offset_xy_m": d.dx_m.uniform[1], "offset_theta_rad": d.dtheta_rad.uniform[1]})
-        doc = {"settings": settings, "wall_s": t_sim, "summary": summary, "runs": records}
+        doc = {"settings": settings, "wall_s": t_sim, "summary": summary, "paired": paired, "provenance": prov,
+               "runs": records}
         path = args.out / "montecarlo.json"
         path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
     print(f"Monte Carlo: {spec.runs} samples x {n_c} controllers x {n_t} reference(s) ({', '.join(refs)}), "
@@ -98,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
                                    f"; m ~ U{mc.MASS_RANGE_KG} kg, disturbance scale ~ U{mc.DISTURBANCE_SCALE_RANGE}, "
                                    f"offsets ±{mc.OFFSET_XY_M} m, ±{math.degrees(mc.OFFSET_THETA_RAD):.0f}°"))
     print(mc.summary_table(summary))
+    if paired:
+        print("\npaired differences A − B on the same draws (mean [95 % interval]):\n")
+        print(paired_table(paired))
     if any(c.id == "rbfn_sosmc" for c in spec.controller_list()):
         print("rbfn_sosmc = RBFN-SOSMC, our reconstruction of the paper's baseline [23] (docs/controllers.md)")
     if path is not None:

@@ -58,7 +58,12 @@ def run(args: argparse.Namespace) -> int:
                                progress=progress, scheduler=args.scheduler, workers=args.workers)
     wall = time.perf_counter() - t0
     written = []
-    doc = {"scenario": str(args.scenario), "sets": sets, "runs": len(records), "wall_s": wall, "records": records}
+    from study.provenance import provenance
+
+    prov = provenance([g for r in records for g in r["provenance"]["gain_sets"]],
+                      [s for r in records for s in r["provenance"]["seeds"]])
+    doc = {"scenario": str(args.scenario), "sets": sets, "runs": len(records), "wall_s": wall, "provenance": prov,
+           "records": records}
     p = args.out / "sweep.json"
     p.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
     written.append(p)
