@@ -68,7 +68,9 @@ from controller.kernel_abi import (
     OUT_DEN,
     OUT_F1,
     OUT_F2,
+    OUT_S1,
     OUT_S2,
+    OUT_S2LAT,
     OUT_T1,
     OUT_T2,
     OUT_WNORM,
@@ -283,7 +285,7 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
         Super-twisting integrators [v_pos, v_head] (RBFN-SOSMC only).
     h, z : float64 buffers (2 M_MAX,), (D_MAX,) (hidden-layer output in h[:M]; the rest is unused)
     out : float64[N_OUT]
-        Written: T1, T2, f1_hat, f2_hat, |W|_F, S2, z1, denominator.
+        Written: T1, T2, f1_hat, f2_hat, |W|_F, S2, z1, denominator, S1, s2.
     """
     x, y, th, v, om = xm[0], xm[1], xm[2], xm[3], xm[4]
     xr, yr, thr, dxr, dyr, dthr, ddxr, ddyr, ddthr = (
@@ -480,5 +482,7 @@ def control_step(kind, variant, G, b1n, b2n, xm, ref, dt, W, C, B, st, h, z, out
     out[OUT_T2] = 0.5 * (u2 - u1)
     out[OUT_WNORM] = wn
     out[OUT_S2] = S2
+    out[OUT_S1] = s1
+    out[OUT_S2LAT] = s2
     out[OUT_Z1] = z1
     out[OUT_DEN] = den

@@ -81,8 +81,9 @@ NG = 32
 # -- output vector ----------------------------------------------------------------------------------
 
 #: length of the ``out`` vector written by :func:`control_step`
-N_OUT = 8
+N_OUT = 10
 OUT_T1, OUT_T2, OUT_F1, OUT_F2, OUT_WNORM, OUT_S2, OUT_Z1, OUT_DEN = 0, 1, 2, 3, 4, 5, 6, 7
+OUT_S1, OUT_S2LAT = 8, 9
 
 #: what each output slot holds (name -> (index, meaning with unit))
 OUT_SLOTS: Mapping[str, tuple[int, str]] = MappingProxyType({
@@ -94,6 +95,8 @@ OUT_SLOTS: Mapping[str, tuple[int, str]] = MappingProxyType({
     "s2": (OUT_S2, "position sliding surface S2 = lambda1 S1 + beta1 s2 [m/s] (eq. 20)"),
     "z1": (OUT_Z1, "heading-loop error z1 = theta - theta_c [rad] (eq. 11)"),
     "den": (OUT_DEN, "position-loop denominator b2 (lambda1 cos e + beta1 sin e)"),
+    "s1": (OUT_S1, "along-track sliding surface S1 = c1 e1 + e2 [m/s] (eq. 18)"),
+    "s2lat": (OUT_S2LAT, "lateral sliding surface s2 = c2 e3 + e4 [m/s] (eq. 19)"),
 })
 
 # -- sizes and compile flags ------------------------------------------------------------------------
@@ -335,7 +338,7 @@ def c_defines() -> list[tuple[str, int, str]]:
 
 __all__ = [
     "D_MAX", "FASTMATH", "GAIN_SLOTS", "INPUTS_HEADING_VELOCITY", "INPUTS_PAPER", "KIND_ABHSMC", "KIND_BHSMC",
-    "KIND_OF", "KIND_SOSMC", "M_MAX", "NG", "N_OUT", "OUT_SLOTS", "VARIANT_CORRECTED", "VARIANT_LITERAL",
+    "KIND_OF", "KIND_SOSMC", "M_MAX", "NG", "N_OUT", "OUT_S1", "OUT_S2LAT", "OUT_SLOTS", "VARIANT_CORRECTED", "VARIANT_LITERAL",
     "VARIANT_OF", "GainSlot", "c_defines", "compiled_law", "gain_vector", "gain_vector_layout", "kind_of",
     "levant", "resolved_inputs",
     "G_A1", "G_A2", "G_C1", "G_C2", "G_K2", "G_ETA2", "G_LAM1", "G_BETA1", "G_GAMMA1", "G_GAMMA2", "G_GAMMA_C",

@@ -38,13 +38,19 @@ from controller import kernel_abi
 from controller.kernel_abi import (
     D_MAX,
     FASTMATH,
+    G_N_INPUTS,
+    G_N_NEURONS,
     M_MAX,
     N_OUT,
     OUT_F1,
     OUT_F2,
+    OUT_S1,
+    OUT_S2,
+    OUT_S2LAT,
     OUT_T1,
     OUT_T2,
     OUT_WNORM,
+    OUT_Z1,
 )
 from sim import dynamics
 from sim.dynamics import COULOMB_SMOOTHING_RAD_S
@@ -61,6 +67,14 @@ SIMD_PAD = 8
 #: control-rate accumulators of a run (:func:`run_one`): sum of T1^2 + T2^2, saturated periods, peak |T|,
 #: held periods
 CTL_SQ_SUM, CTL_N_SAT, CTL_PEAK, CTL_N_HELD = 0, 1, 2, 3
+#: a wheel torque counts as at the actuator limit from |T| >= AT_LIMIT * limit: the controller's own
+#: allocation caps |T| at the limit to rounding (a few ulp below it), the plant's clip beyond it
+AT_LIMIT = 1.0 - 1e-9
+#: columns of the per-record controller signals (``rec_sig``): the sliding surfaces S1, s2, S2 [m/s]
+#: (eqs. 18-20) and the heading-loop error z1 [rad] (eq. 11) the law computed, and summaries of the RBF
+#: network after the period's adaptation: mean and max |c_ij| of the centres, min, mean and max width
+SIG_S1, SIG_S2LAT, SIG_S2, SIG_Z1, SIG_C_MEAN_ABS, SIG_C_MAX_ABS, SIG_B_MIN, SIG_B_MEAN, SIG_B_MAX = range(9)
+N_SIG = 9
 N_CTL = 4
 
 #: plant parameter row layout
@@ -231,15 +245,49 @@ def hold(x, T1, T2, P, t, plant_dt, n_sub, g, nd, D):
 
 
 @njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+def record_signals(out, C, B, m, nd, sig):
+    """Fill one row ``sig`` (:data:`N_SIG`) from the law's outputs and its RBF network (``m`` neurons,
+    ``nd`` inputs; ``nd = 0``: no network, the summaries are NaN)."""
+    sig[SIG_S1] = out[OUT_S1]
+    sig[SIG_S2LAT] = out[OUT_S2LAT]
+    sig[SIG_S2] = out[OUT_S2]
+    sig[SIG_Z1] = out[OUT_Z1]
+    if nd == 0:
+        for j in range(SIG_C_MEAN_ABS, N_SIG):
+            sig[j] = np.nan
+        return
+    csum = 0.0
+    cmax = 0.0
+    for i in range(nd):
+        for j in range(m):
+            a = abs(C[i, j])
+            csum += a
+            cmax = max(cmax, a)
+    bmin = np.inf
+    bmax = -np.inf
+    bsum = 0.0
+    for j in range(m):
+        bmin = min(bmin, B[j])
+        bmax = max(bmax, B[j])
+        bsum += B[j]
+    sig[SIG_C_MEAN_ABS] = csum / (nd * m)
+    sig[SIG_C_MAX_ABS] = cmax
+    sig[SIG_B_MIN] = bmin
+    sig[SIG_B_MEAN] = bsum / m
+    sig[SIG_B_MAX] = bmax
+
+
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq, phase, nd, C0, B0,
             n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
-            rec_state, rec_torque, rec_fhat, rec_wnorm, ctl):
+            rec_state, rec_torque, rec_fhat, rec_wnorm, rec_sig, ctl):
     """Simulate one run through the closed-loop core; fills the record rows and returns the number of
     valid records (negative if the run diverged: ``-(valid + 1)``).
 
     ``ctl`` (length :data:`N_CTL`) accumulates, over every control period that is held (at the control
     rate, whatever ``rec_every`` is): the sum of ``T1^2 + T2^2`` [N^2 m^2], the number of periods with a
-    commanded wheel torque beyond ``tlim`` [N m] (inf: none), the peak ``|T|`` commanded [N m] and the
+    commanded wheel torque at or beyond ``tlim`` [N m] (inf: none; capped by the law's allocation or
+    clipped by the plant), the peak ``|T|`` commanded [N m] and the
     number of held periods."""
     # RBF arrays padded to whole SIMD vectors (padding neurons: centre 0, width 1, h = 0)
     m = C0.shape[1]
@@ -261,6 +309,7 @@ def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq,
     r = 0
     rec_left = 0
     err_bound2 = err_bound * err_bound
+    m_rbf = int(G[G_N_NEURONS])
     for k in range(n_ctrl + 1):
         measure(x, noise, k, has_noise, xm)
         rk = ref[k]
@@ -276,6 +325,7 @@ def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq,
             rec_fhat[r, 0] = out[OUT_F1]
             rec_fhat[r, 1] = out[OUT_F2]
             rec_wnorm[r] = out[OUT_WNORM]
+            record_signals(out, C, B, m, int(G[G_N_INPUTS]) if m_rbf > 0 else 0, rec_sig[r])
             r += 1
         rec_left -= 1
         ok = math.isfinite(T1) and math.isfinite(T2)
@@ -292,7 +342,7 @@ def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq,
         a1 = abs(T1)
         a2 = abs(T2)
         ctl[CTL_SQ_SUM] += T1 * T1 + T2 * T2
-        if a1 > tlim or a2 > tlim:
+        if a1 >= tlim * AT_LIMIT or a2 >= tlim * AT_LIMIT:  # at the limit, whichever stage capped it
             ctl[CTL_N_SAT] += 1.0
         ctl[CTL_PEAK] = max(ctl[CTL_PEAK], a1, a2)
         ctl[CTL_N_HELD] += 1.0
@@ -303,7 +353,7 @@ def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq,
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
 def run_batch(kind, variant, G, b1n, b2n, P, traj_idx, refs, x0, noise_idx, noise, n_dist, amp, freq, phase,
               n_neur, C0, B0, n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
-              rec_state, rec_torque, rec_fhat, rec_wnorm, ctl, status):
+              rec_state, rec_torque, rec_fhat, rec_wnorm, rec_sig, ctl, status):
     """All runs of a batch, one per thread iteration (``prange``)."""
     n = kind.shape[0]
     for i in prange(n):
@@ -314,4 +364,4 @@ def run_batch(kind, variant, G, b1n, b2n, P, traj_idx, refs, x0, noise_idx, nois
         status[i] = run_one(kind[i], variant[i], G[i], b1n[i], b2n[i], P[i], refs[traj_idx[i]], x0[i], nz, has_noise,
                             amp[i], freq[i], phase[i], n_dist[i], C0[i, :, :m], B0[i, :m], n_sub, plant_dt,
                             control_dt, n_ctrl, rec_every, err_bound, tlim[i],
-                            rec_state[i], rec_torque[i], rec_fhat[i], rec_wnorm[i], ctl[i])
+                            rec_state[i], rec_torque[i], rec_fhat[i], rec_wnorm[i], rec_sig[i], ctl[i])

@@ -190,6 +190,35 @@ class SimResult:
     diverged: bool
     diverged_at_s: float | None = None
     control: dict | None = None
+    signals: np.ndarray | None = None
+
+    #: names of the columns of ``signals`` (``sim._kernels.SIG_*``)
+    SIGNAL_NAMES = ("S1_mps", "s2_mps", "S2_mps", "z1_rad", "rbf_centre_mean_abs", "rbf_centre_max_abs",
+                    "rbf_width_min", "rbf_width_mean", "rbf_width_max")
+
+    def torque_limit_nm(self) -> float | None:
+        """The per-wheel limit [N m] the plant clips to (realistic mode), None without one."""
+        return self.spec.true_params.torque_limit_nm if self.spec.mode == "realistic" else None
+
+    @property
+    def applied_torque(self) -> np.ndarray:
+        """Wheel torques the actuators apply [N m] (K, 2): the commanded ones clipped to the plant's limit
+        in realistic mode (friction and the disturbance act beside them), the commanded ones otherwise."""
+        lim = self.torque_limit_nm()
+        return self.torque.copy() if lim is None else np.clip(self.torque, -lim, lim)
+
+    @property
+    def disturbance_torque(self) -> np.ndarray:
+        """External disturbance torque on each wheel [N m] (K, 2) at the record times (zeros without one)."""
+        if self.spec.disturbance is None:
+            return np.zeros((self.t_s.shape[0], 2))
+        d = np.asarray(self.spec.disturbance.torque(self.t_s), dtype=float)
+        return np.where(np.isfinite(self.state[:, :1]), d, np.nan)
+
+    @property
+    def u(self) -> np.ndarray:
+        """The law's inputs ``[u1, u2] = [T1 − T2, T1 + T2]`` [N m] (K, 2) of the commanded torques."""
+        return np.column_stack([self.torque[:, 0] - self.torque[:, 1], self.torque[:, 0] + self.torque[:, 1]])
 
     @property
     def error(self) -> np.ndarray:
@@ -197,6 +226,15 @@ class SimResult:
         e = self.state[:, :3] - self.reference[:, :3]
         e[:, 2] = wrap_angle(e[:, 2])
         return e
+
+
+def record_times(n_rec: int, record_dt_s: float) -> np.ndarray:
+    """The record times ``k record_dt_s`` [s], k = 0..n_rec-1, each snapped to the nearest multiple of 1e-9 s
+    when that is within 1e-12 s (relative) of the product: ``481 * 0.01`` is 4.8100000000000005, the time
+    meant is 4.81, and the trace files write the shortest form that reads back to the same float."""
+    t = np.arange(n_rec) * record_dt_s
+    snapped = np.round(t, 9)
+    return np.where(np.abs(snapped - t) <= 1e-12 * np.maximum(1.0, np.abs(t)), snapped, t)
 
 
 def plant_row(p: RobotParams, realistic: bool) -> np.ndarray:
@@ -229,7 +267,8 @@ def control_rate_stats(torque_nm: np.ndarray, control_dt_s: float, torque_limit_
     -------
     dict
         ``control_effort = sum_k (T1_k^2 + T2_k^2) control_dt_s`` of the commanded torques,
-        ``torque_saturation_fraction`` (share of periods with a wheel beyond the limit),
+        ``torque_saturation_fraction`` (share of periods with a wheel at the limit or beyond it: capped by
+        the controller's allocation or to be clipped by the plant),
         ``peak_commanded_torque_nm`` and ``peak_applied_torque_nm`` (after clipping); None if no period.
     """
     T = np.asarray(torque_nm, dtype=float).reshape(-1, 2)
@@ -240,7 +279,7 @@ def control_rate_stats(torque_nm: np.ndarray, control_dt_s: float, torque_limit_
     if torque_limit_nm is None:
         sat, applied = 0.0, peak
     else:
-        sat = float(np.mean(np.any(np.abs(T) > torque_limit_nm, axis=1)))
+        sat = float(np.mean(np.any(np.abs(T) >= torque_limit_nm * SK.AT_LIMIT, axis=1)))
         applied = min(peak, float(torque_limit_nm))
     return {"control_effort": float(np.sum(T[:, 0] ** 2 + T[:, 1] ** 2) * control_dt_s),
             "torque_saturation_fraction": sat, "peak_commanded_torque_nm": peak,
@@ -334,6 +373,7 @@ def _run_group(specs: list[RunSpec], progress, done: list[int], total: int) -> l
     rec_torque = np.full((n, n_rec, 2), np.nan)
     rec_fhat = np.full((n, n_rec, 2), np.nan)
     rec_wnorm = np.full((n, n_rec), np.nan)
+    rec_sig = np.full((n, n_rec, SK.N_SIG), np.nan)
     status = np.zeros(n, dtype=np.int64)
     # control-rate figures accumulated by the kernel at every held control period, whatever record_every is
     limits = [sp.true_params.torque_limit_nm if sp.mode == "realistic" else None for sp in specs]
@@ -345,12 +385,12 @@ def _run_group(specs: list[RunSpec], progress, done: list[int], total: int) -> l
                      noise_idx[a:b], noise, n_dist[a:b], amp[a:b], freq[a:b], phase[a:b], n_neur[a:b], C0[a:b],
                      B0[a:b], n_sub, s0.plant_dt_s, s0.control_dt_s, n_ctrl, rec_every,
                      float(s0.divergence_error_m), tlim[a:b], rec_state[a:b], rec_torque[a:b], rec_fhat[a:b],
-                     rec_wnorm[a:b], ctl[a:b], status[a:b])
+                     rec_wnorm[a:b], rec_sig[a:b], ctl[a:b], status[a:b])
         steps = (b - a) * n_ctrl
         done[0] += steps
         _progress_update(progress, steps, total)
     control = [_control_figures(ctl[i], s0.control_dt_s, limits[i]) for i in range(n)]
-    t_rec = np.arange(n_rec) * rec_every * s0.control_dt_s
+    t_rec = record_times(n_rec, rec_every * s0.control_dt_s)
     out = []
     for i, sp in enumerate(specs):
         st = int(status[i])
@@ -361,7 +401,7 @@ def _run_group(specs: list[RunSpec], progress, done: list[int], total: int) -> l
             spec=sp, t_s=t_rec, state=rec_state[i], reference=ref, torque=rec_torque[i],
             f_true=unknown_terms(rec_state[i]), f_hat=rec_fhat[i], rbf_param_norm=rec_wnorm[i],
             diverged=diverged, diverged_at_s=float(t_rec[max(valid - 1, 0)]) if diverged else None,
-            control=control[i],
+            control=control[i], signals=rec_sig[i],
         ))
     return out
 
@@ -482,6 +522,7 @@ def simulate_reference(spec: RunSpec) -> SimResult:
     torques = np.full((n_rec, 2), np.nan)
     fhat = np.full((n_rec, 2), np.nan)
     wn = np.full(n_rec, np.nan)
+    sig = np.full((n_rec, SK.N_SIG), np.nan)
     diverged = False
     r = 0
     for k in range(n_ctrl + 1):
@@ -490,6 +531,8 @@ def simulate_reference(spec: RunSpec) -> SimResult:
         if k % rec == 0:
             states[r], torques[r], fhat[r] = x, u, ctrl.estimates()
             wn[r] = float(np.sqrt(np.sum(ctrl.state["rbf_weights"] ** 2)))
+            m = int(ctrl._G[CK.G_N_NEURONS])
+            SK.record_signals(ctrl._out, ctrl._C, ctrl._B, m, int(ctrl._G[CK.G_N_INPUTS]) if m > 0 else 0, sig[r])
             r += 1
         if (not np.all(np.isfinite(u)) or not np.all(np.isfinite(x))
                 or math.hypot(x[0] - ref[k, 0], x[1] - ref[k, 1]) > spec.divergence_error_m):
@@ -498,7 +541,7 @@ def simulate_reference(spec: RunSpec) -> SimResult:
         if k == n_ctrl:
             break
         loop.advance(x, u, k * spec.control_dt_s)
-    t_rec = np.arange(n_rec) * rec * spec.control_dt_s
+    t_rec = record_times(n_rec, rec * spec.control_dt_s)
     return SimResult(spec=spec, t_s=t_rec, state=states, reference=ref[::rec][:n_rec], torque=torques,
                      f_true=unknown_terms(states), f_hat=fhat, rbf_param_norm=wn, diverged=diverged,
-                     diverged_at_s=float(t_rec[max(r - 1, 0)]) if diverged else None)
+                     diverged_at_s=float(t_rec[max(r - 1, 0)]) if diverged else None, signals=sig)

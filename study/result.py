@@ -61,11 +61,9 @@ class RunResult:
 
     def trace(self) -> dict[str, np.ndarray]:
         """The trace as named columns (:data:`study.runspec.TRACE_COLUMNS`)."""
-        from study.runspec import TRACE_COLUMNS
+        from study.runspec import trace_columns
 
-        cols = np.column_stack([self.t_s, self.state, self.reference[:, :3], self.torque_nm, self.f_true,
-                                self.f_hat])
-        return {name: cols[:, i] for i, name in enumerate(TRACE_COLUMNS)}
+        return trace_columns(self.sim)
 
     def to_dataframe(self):
         """The trace as a :class:`pandas.DataFrame` (needs pandas), one row per record."""
@@ -132,10 +130,9 @@ def write_trace_mat(res, path) -> None:
     (:data:`study.runspec.TRACE_COLUMNS`) plus ``reference`` (K x 9)."""
     from scipy.io import savemat
 
-    from study.runspec import TRACE_COLUMNS
+    from study.runspec import trace_columns
 
-    cols = np.column_stack([res.t_s, res.state, res.reference[:, :3], res.torque, res.f_true, res.f_hat])
-    data = {name: cols[:, i] for i, name in enumerate(TRACE_COLUMNS)}
+    data = trace_columns(res)
     data["reference"] = res.reference
     savemat(str(Path(path)), data, do_compression=True, oned_as="column")
 

@@ -331,14 +331,43 @@ def scenario_record(cfg: ScenarioConfig, spec, res, source: str = "") -> dict[st
                            settling_fraction=cfg.metrics.settling_fraction,
                            settling_floor_m=cfg.metrics.settling_floor_m))
     rec["config"] = cfg.model_dump(mode="json")
+    from study.provenance import gain_set, provenance
+
+    rec["provenance"] = provenance([gain_set(spec.controller_id, spec.gains, spec.variant)], [spec.seed])
     return rec
 
 
 TRACE_COLUMNS = ("t_s", "x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "x_r_m", "y_r_m", "theta_r_rad",
-                 "torque_right_nm", "torque_left_nm", "f1_mps2", "f2_mps2", "f1_hat_mps2", "f2_hat_mps2")
+                 "torque_right_nm", "torque_left_nm", "f1_mps2", "f2_mps2", "f1_hat_mps2", "f2_hat_mps2",
+                 "S1_mps", "s2_mps", "S2_mps", "z1_rad", "u1_nm", "u2_nm",
+                 "applied_torque_right_nm", "applied_torque_left_nm",
+                 "disturbance_right_nm", "disturbance_left_nm",
+                 "rbf_weight_norm", "rbf_centre_mean_abs", "rbf_centre_max_abs",
+                 "rbf_width_min", "rbf_width_mean", "rbf_width_max")
+
+
+def trace_columns(res) -> dict[str, np.ndarray]:
+    """A run's recorded signals as named columns (:data:`TRACE_COLUMNS`, NaN after a divergence).
+
+    ``torque_*`` are the commanded torques (after the law's own allocation), ``applied_torque_*`` what the
+    actuators apply (clipped to the plant's limit in realistic mode), ``u1 = T1 − T2``, ``u2 = T1 + T2``;
+    ``S1, s2, S2, z1`` the sliding surfaces (eqs. 18–20) and heading error (eq. 11) the law computed from
+    the measured state; the RBF columns the network after the period's adaptation (NaN for BHSMC, whose
+    weight norm is 0).
+    """
+    sig = res.signals if res.signals is not None else np.full((res.t_s.shape[0], 9), np.nan)
+    cols = np.column_stack([res.t_s, res.state, res.reference[:, :3], res.torque, res.f_true, res.f_hat,
+                            sig[:, :4], res.u, res.applied_torque, res.disturbance_torque,
+                            res.rbf_param_norm, sig[:, 4:]])
+    return {name: cols[:, i] for i, name in enumerate(TRACE_COLUMNS)}
 
 
 def write_trace_csv(res, path) -> None:
-    """Write a run's recorded signals as CSV (columns :data:`TRACE_COLUMNS`; NaN after a divergence)."""
-    cols = np.column_stack([res.t_s, res.state, res.reference[:, :3], res.torque, res.f_true, res.f_hat])
-    np.savetxt(path, cols, delimiter=",", header=",".join(TRACE_COLUMNS), comments="", fmt="%.9g")
+    """Write a run's recorded signals as CSV (columns :data:`TRACE_COLUMNS`; NaN after a divergence), each
+    number in its shortest form that reads back to the same float (``repr``)."""
+    cols = trace_columns(res)
+    data = np.column_stack(list(cols.values()))
+    with open(path, "w", encoding="utf-8", newline="") as f:
+        f.write(",".join(cols) + "\n")
+        for row in data.tolist():
+            f.write(",".join(map(repr, row)) + "\n")

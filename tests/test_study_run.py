@@ -63,10 +63,25 @@ def test_trace_csv_round_trips(tmp_path, repo_root, capsys):
     f = repo_root / "examples" / "scenarios" / "line_nominal_abhsmc.yaml"
     trace = tmp_path / "t.csv"
     assert cli.main(["run", str(f), "--duration-s", "1", "--quiet", "--trace", str(trace)]) == 0
-    header = trace.read_text().splitlines()[0].split(",")
-    assert header[:4] == ["t_s", "x_m", "y_m", "theta_rad"] and len(header) == 15
+    from study.runspec import TRACE_COLUMNS
+
+    lines = trace.read_text().splitlines()
+    header = lines[0].split(",")
+    assert header == list(TRACE_COLUMNS) and header[:4] == ["t_s", "x_m", "y_m", "theta_rad"]
     data = np.loadtxt(trace, delimiter=",", skiprows=1)
-    assert data.shape == (101, 15)  # 1 s recorded at 100 Hz, both ends
+    assert data.shape == (101, len(TRACE_COLUMNS))  # 1 s recorded at 100 Hz, both ends
+    assert [ln.split(",")[0] for ln in lines[1:5]] == ["0.0", "0.01", "0.02", "0.03"]  # shortest round trip
+    assert lines[1 + 29].split(",")[0] == "0.29"  # 29 * 0.01 = 0.29000000000000004 before snapping
+    col = {n: data[:, i] for i, n in enumerate(header)}
+    np.testing.assert_array_equal(col["u1_nm"], col["torque_right_nm"] - col["torque_left_nm"])
+    np.testing.assert_array_equal(col["u2_nm"], col["torque_right_nm"] + col["torque_left_nm"])
+    lam1, beta1 = 5.5, 0.5  # Table 2 (eq. 20)
+    np.testing.assert_allclose(col["S2_mps"], lam1 * col["S1_mps"] + beta1 * col["s2_mps"], atol=1e-12)
+    # corrected law at t = 0: the offset (-0.2, 0.2) is purely cross-track (E1a = 0), the robot at rest while
+    # the reference moves at 0.25 sqrt(2) m/s along the path: S1 = c1 E1a + E2a = -0.25 sqrt(2), s2 = c2 E1l
+    assert abs(col["S1_mps"][0] + 0.25 * 2 ** 0.5) < 1e-12
+    assert abs(col["s2_mps"][0] - 25.0 * 0.2 * 2 ** 0.5) < 1e-12
+    assert np.all(col["rbf_width_min"] <= col["rbf_width_max"]) and np.all(np.isfinite(col["rbf_centre_max_abs"]))
     assert data[0, 1:4].tolist() == [-0.2, 0.2, 0.0]
     np.testing.assert_allclose(data[:, 6], 0.25 * data[:, 0], atol=1e-9)  # x_r of q_r1
 
