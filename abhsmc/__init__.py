@@ -6,6 +6,8 @@ For notebooks and scripts::
     r = abhsmc.simulate("examples/scenarios/line_nominal_abhsmc.yaml")   # or a dict of the same schema
     r.metrics["iae_position_m_s"], r.t_s, r.state, r.to_dataframe(), r.figure()
     records = abhsmc.sweep("examples/scenarios/line_nominal_abhsmc.yaml", {"controller.gains.k2": [10, 25, 50]})
+    runs = abhsmc.sweep("examples/scenarios/line_nominal_abhsmc.yaml", {"controller.gains.k2": [10, 50]}, traces=True)
+    abhsmc.compare(runs).show()
 
 (``docs/tutorial.md`` walks through it.)
 """
@@ -46,7 +48,7 @@ def simulate(scenario, progress: bool = False):
 
 
 def sweep(scenario, grid: dict[str, list[Any]], workers: int | None = None, scheduler: str | None = None,
-          progress: bool = False) -> list[dict[str, Any]]:
+          progress: bool = False, traces: bool = False) -> list:
     """Simulate every combination of ``grid`` (dotted scenario key -> values) in one engine batch.
 
     Parameters
@@ -59,11 +61,15 @@ def sweep(scenario, grid: dict[str, list[Any]], workers: int | None = None, sche
         Run on a local Dask cluster of ``workers`` processes, or on the scheduler at ``scheduler``.
     progress : bool
         Show a progress bar on stderr.
+    traces : bool
+        Return each combination as a :class:`study.result.RunResult` (its record under ``metrics``, the
+        full trace beside it) instead of the record alone; runs in process (not with ``workers`` /
+        ``scheduler``).
 
     Returns
     -------
-    list of dict
-        One record per combination, in grid order: ``params`` and every metric of ``abhsmc run``.
+    list of dict, or list of study.result.RunResult with ``traces=True``
+        One per combination, in grid order: ``params`` and every metric of ``abhsmc run``.
     """
     from pathlib import Path
 
@@ -75,6 +81,36 @@ def sweep(scenario, grid: dict[str, list[Any]], workers: int | None = None, sche
         data, source, base = scenario, "scenario", None
     else:
         data, source, base = load_scenario_data(scenario), str(scenario), Path(scenario).parent
+    if traces and (workers is not None or scheduler is not None):
+        raise ValueError("sweep(traces=True) runs in process and returns every trace; drop workers/scheduler, "
+                         "or sweep on the cluster without traces")
     with tqdm_progress("sweep", disable=not progress) as bar:
+        if traces:
+            from study.sweep import run_sweep_traces
+
+            return run_sweep_traces(data, grid, source=source, base_dir=base, progress=bar if progress else None)
         return run_sweep(data, grid, source=source, base_dir=base, progress=bar if progress else None,
                          scheduler=scheduler, workers=workers)
+
+
+def compare(results, labels: list[str] | None = None, title: str = "comparison"):
+    """Overlay runs in one figure: the paths, the position error, the heading error and the wheel torques.
+
+    Parameters
+    ----------
+    results : list of study.result.RunResult
+        From :func:`simulate` or :func:`sweep` with ``traces=True``.
+    labels : list of str, optional
+        One per result; default the swept ``params`` (or the scenario name and controller).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+    """
+    import plotly.graph_objects as go
+
+    from study.result import compare_figure
+
+    return go.Figure(compare_figure(results, labels, title))

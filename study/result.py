@@ -125,6 +125,48 @@ def run_figure(t_s, state, reference, torque_nm, title: str = "run") -> dict:
     return fig.to_plotly_json()
 
 
+def compare_figure(results, labels=None, title: str = "comparison") -> dict:
+    """A plotly figure dict overlaying runs (:class:`RunResult`): paths with the first run's reference,
+    position error ``|(x − x_r, y − y_r)|`` [m], heading error [rad] and the right-wheel torque [N m] over
+    time (at most :data:`FIGURE_MAX_POINTS` records per curve)."""
+    from plotly.subplots import make_subplots
+
+    results = list(results)
+    if not results:
+        raise ValueError("compare() needs at least one run")
+    if labels is None:
+        labels = []
+        for r in results:
+            p = r.metrics.get("params")
+            labels.append(", ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in p.items()) if p else
+                          f"{r.metrics.get('scenario', 'run')} {r.metrics.get('controller', '')}".strip())
+    if len(labels) != len(results):
+        raise ValueError(f"compare() got {len(results)} runs and {len(labels)} labels; give one label per run")
+    fig = make_subplots(rows=3, cols=2, specs=[[{"rowspan": 3}, {}], [None, {}], [None, {}]],
+                        subplot_titles=("path in the plane", "position error [m]", "heading error [rad]",
+                                        "right-wheel torque [N m]"), horizontal_spacing=0.08)
+    ref = results[0].reference
+    fig.add_scatter(x=ref[:, 0], y=ref[:, 1], name="reference", line={"dash": "dash", "color": "black"}, row=1, col=1)
+    for i, (r, lab) in enumerate(zip(results, labels, strict=True)):
+        keep = np.unique(np.linspace(0, len(r.t_s) - 1, min(len(r.t_s), FIGURE_MAX_POINTS)).round().astype(int))
+        e = r.error[keep]
+        t = r.t_s[keep]
+        grp = f"run{i}"
+        fig.add_scatter(x=r.state[keep, 0], y=r.state[keep, 1], name=lab, legendgroup=grp, row=1, col=1)
+        color = fig.data[-1].line.color
+        fig.add_scatter(x=t, y=np.hypot(e[:, 0], e[:, 1]), name=lab, legendgroup=grp, showlegend=False,
+                        line={"color": color}, row=1, col=2)
+        fig.add_scatter(x=t, y=e[:, 2], name=lab, legendgroup=grp, showlegend=False, line={"color": color},
+                        row=2, col=2)
+        fig.add_scatter(x=t, y=r.torque_nm[keep, 0], name=lab, legendgroup=grp, showlegend=False,
+                        line={"color": color}, row=3, col=2)
+    fig.update_yaxes(title_text="y [m]", scaleanchor="x", scaleratio=1, row=1, col=1)
+    fig.update_xaxes(title_text="x [m]", row=1, col=1)
+    fig.update_xaxes(title_text="t [s]", row=3, col=2)
+    fig.update_layout(title={"text": title}, height=800, template="plotly_white")
+    return fig.to_plotly_json()
+
+
 def write_trace_mat(res, path) -> None:
     """Write a run's trace as a MATLAB ``.mat`` file (scipy), one variable per column of the CSV trace
     (:data:`study.runspec.TRACE_COLUMNS`) plus ``reference`` (K x 9)."""

@@ -162,6 +162,18 @@ def run_sweep(data: dict, sets: Mapping[str, Sequence[Any]], source: str = "swee
     return _run_on_dask(data, [p for p, _, _ in runs], source, base_dir, progress, scheduler, workers, chunk_runs)
 
 
+def run_sweep_traces(data: dict, sets: Mapping[str, Sequence[Any]], source: str = "sweep", base_dir=None,
+                     progress: object | Callable | None = None) -> list:
+    """:func:`run_sweep` in process, returning each combination as a :class:`study.result.RunResult`
+    (its record, with ``params``, under ``metrics``; the full trace beside it)."""
+    from sim.engine import simulate
+    from study.result import RunResult
+
+    runs = build_runs(data, sets, source, base_dir)
+    results = simulate([sp for _, _, sp in runs], progress=progress)
+    return [RunResult.from_sim(rec, res) for rec, res in zip(_records(runs, results, source), results, strict=True)]
+
+
 def dask_client(scheduler: str | None, workers: int | None):
     """A Dask client of the cluster at ``scheduler``, or of a new local cluster of ``workers`` processes on
     loopback (closed with the client); the caller closes it."""
