@@ -98,6 +98,10 @@ def trajectory_from_config(tc, duration_s: float = 20.0):
         return T.ExpressionTrajectory(tc.x, tc.y, tc.theta, tc.params, check_until_s=duration_s)
     if k == "timed_waypoints":
         t, xy, th = read_timed_waypoints_csv(tc.csv)
+        if duration_s > t[-1] + 1e-9 and (tc.after_end or "refuse") == "refuse":
+            raise ScenarioError(f"trajectory.csv {tc.csv}: the run lasts {duration_s:g} s but the file's last point "
+                                f"is at t = {t[-1]:g} s; shorten simulation.duration_s to <= {t[-1]:g}, add rows "
+                                "up to the run's end, or set trajectory.after_end: hold to stay at the last point")
         return T.WaypointSplineTrajectory(xy, times_s=t, theta_rad=th)
     if k == "circle":
         cx, cy = tc.center if tc.center is not None else (0.0, 0.0)

@@ -68,7 +68,7 @@ KIND_FIELDS: dict[str, tuple[str, ...]] = {
     "sine": (),
     "waypoints": ("waypoints_m", "speed_mps"),
     "expression": ("x", "y", "theta", "params"),
-    "timed_waypoints": ("csv",),
+    "timed_waypoints": ("csv", "after_end"),
     "circle": ("center", "radius_m", "speed_m_s", "start_angle_rad"),
     "lemniscate": ("center", "size_m", "period_s"),
     "spin": ("start", "theta0_rad", "omega_rad_s"),
@@ -84,7 +84,9 @@ class TrajectoryConfig(StrictModel):
     * ``waypoints``: a smooth spline through ``waypoints_m`` ([[x, y], ...], at least 2 points) travelled
       at ``speed_mps``;
     * ``timed_waypoints``: a C2 cubic spline through the rows ``t,x,y[,theta]`` of the CSV file ``csv``
-      (a relative path is taken from the scenario file's directory), passing each point at its time;
+      (a relative path is taken from the scenario file's directory), passing each point at its time; a run
+      longer than the file's last time is refused unless ``after_end: hold`` (the reference then stays at
+      the last point, its speed stepping to 0);
     * ``expression``: ``x``, ``y`` (and optionally ``theta``) as expressions in ``t`` with the constants
       ``params``; without ``theta`` the heading is that of the velocity;
     * ``circle``: ``center``, ``radius_m``, signed ``speed_m_s``, ``start_angle_rad``;
@@ -103,6 +105,7 @@ class TrajectoryConfig(StrictModel):
     theta: str | Number | None = None
     params: dict[str, Number] | None = None
     csv: str | None = None
+    after_end: Literal["refuse", "hold"] | None = None
     center: tuple[Number, Number] | None = None
     radius_m: PositiveNumber | None = None
     start_angle_rad: Number | None = None

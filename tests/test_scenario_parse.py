@@ -164,9 +164,27 @@ def test_timed_waypoints_csv_rows(tmp_path):
     with pytest.raises(sc.ScenarioError, match=r"row 3 has t = 2 s, not after row 2"):
         scenario_spec(sc.load_scenario(tmp_path / "s.yaml"))
     (tmp_path / "pts.csv").write_text("t,x,y,theta\n0,0,0,0\n2,0,0,1.5\n4,1,0,1.5\n")
+    (tmp_path / "s.yaml").write_text("trajectory: {kind: timed_waypoints, csv: pts.csv}\nsimulation: {duration_s: 4}\n")
     spec = scenario_spec(sc.load_scenario(tmp_path / "s.yaml"))  # turn on the spot, then on: theta given
     q, _, _ = spec.trajectory.sample(np.array([0.0, 2.0, 4.0]))
     assert np.allclose(q, [[0, 0, 0], [0, 0, 1.5], [1, 0, 1.5]], atol=1e-12)
+
+
+def test_timed_waypoints_shorter_than_the_run_are_refused_unless_held(tmp_path):
+    from study.runspec import scenario_spec
+
+    (tmp_path / "pts.csv").write_text("t,x,y\n0,0,0\n2,0.5,0\n4,1,0\n")
+    (tmp_path / "s.yaml").write_text("trajectory: {kind: timed_waypoints, csv: pts.csv}\nsimulation: {duration_s: 6}\n")
+    with pytest.raises(sc.ScenarioError, match=r"the run lasts 6 s but the file's last point is at t = 4 s.*"
+                                               r"after_end: hold"):
+        scenario_spec(sc.load_scenario(tmp_path / "s.yaml"))
+    (tmp_path / "s.yaml").write_text("trajectory: {kind: timed_waypoints, csv: pts.csv, after_end: hold}\n"
+                                     "simulation: {duration_s: 6}\n")
+    spec = scenario_spec(sc.load_scenario(tmp_path / "s.yaml"))
+    q, dq, _ = spec.trajectory.sample(np.array([5.0, 6.0]))
+    assert np.allclose(q[:, :2], [[1, 0], [1, 0]]) and np.allclose(dq[:, :2], 0.0)
+    with pytest.raises(sc.ScenarioError, match="after_end"):
+        sc.parse_scenario({"trajectory": {"kind": "line", "after_end": "hold"}})
 
 
 def test_plant_step_longer_than_the_default_control_period_names_the_bound():

@@ -100,3 +100,20 @@ def test_a_gain_written_5e1_is_the_number_50(capsys, tmp_path):
     f.write_text("controller: {id: bhsmc, gains: {c1: 5e1, k2: 2.5e+1}}\nsimulation: {duration_s: 0.1}\n")
     assert cli.main(["run", str(f), "--quiet", "--out", str(tmp_path / "m.json")]) == 0
     assert json.loads((tmp_path / "m.json").read_text())["config"]["controller"]["gains"] == {"c1": 50.0, "k2": 25.0}
+
+
+def test_run_summary_names_the_divergence_time(tmp_path, capsys):
+    """A literal law started at its singular heading diverges: the summary line says when."""
+    import json
+    import math
+
+    f = tmp_path / "s.yaml"
+    heading = math.atan2(0.5, 5.5) + math.pi / 2  # lambda1 cos + beta1 sin = 0
+    f.write_text("controller: {id: bhsmc, variant: literal}\n"
+                 f"initial_state: {{x_m: 0.0, y_m: 0.0, theta_rad: {heading!r}}}\n"
+                 f"trajectory: {{kind: line, heading_rad: {heading!r}}}\nsimulation: {{duration_s: 2}}\n")
+    assert cli.main(["run", str(f), "--quiet", "--out", str(tmp_path / "m.json")]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    rec = json.loads((tmp_path / "m.json").read_text())
+    assert rec["diverged"] is True and rec["diverged_at_s"] is not None
+    assert f"diverged=True, diverged_at_s={rec['diverged_at_s']:.4g}" in line

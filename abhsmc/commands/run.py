@@ -81,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
         written.append(args.figure)
     shown = {k: record[k] for k in ("settling_time_s", "iae_position_m_s", "final_position_error_m",
                                     "peak_torque_nm", "diverged")}
+    if record["diverged"]:
+        shown["diverged_at_s"] = record.get("diverged_at_s")
     print(f"{cfg.name}: " + ", ".join(f"{k}={v if not isinstance(v, float) else f'{v:.4g}'}"
                                        for k, v in shown.items()))
     for p in written:
