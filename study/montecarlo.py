@@ -35,7 +35,18 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from common.config import ConfigError, Count, NonNegativeNumber, Number, PositiveNumber, StrictModel, parse
+from common.config import (
+    ConfigError,
+    Count,
+    NonNegativeNumber,
+    Number,
+    PositiveNumber,
+    StrictModel,
+    parse,
+    problems,
+    report,
+)
+from common.hints import did_you_mean
 from controller.registry import PAPER_CONTROLLER_IDS
 from sim.world import ControllerId
 from study import runspec
@@ -62,10 +73,12 @@ class MonteCarloSpecError(ConfigError):
 
 
 class Distribution(StrictModel):
-    """One drawn quantity: ``uniform: [lo, hi]``, ``normal: [mean, std]`` or a fixed ``value``."""
+    """One drawn quantity: ``uniform: [lo, hi]``, ``normal: [mean, std]`` (with ``truncated: [lo, hi]``:
+    drawn again until inside) or a fixed ``value``."""
 
     uniform: tuple[Number, Number] | None = None
     normal: tuple[Number, NonNegativeNumber] | None = None
+    truncated: tuple[Number, Number] | None = None
     value: Number | None = None
 
     @model_validator(mode="after")
@@ -75,7 +88,25 @@ class Distribution(StrictModel):
             raise ValueError("give exactly one of uniform: [lo, hi], normal: [mean, std] or value: v")
         if self.uniform is not None and self.uniform[0] > self.uniform[1]:
             raise ValueError(f"uniform: [lo, hi] needs lo <= hi, got {list(self.uniform)}")
+        if self.truncated is not None:
+            lo, hi = self.truncated
+            if self.normal is None:
+                raise ValueError("truncated: [lo, hi] applies to a normal distribution only")
+            if not lo < hi or not lo <= self.normal[0] <= hi:
+                raise ValueError(f"truncated: [lo, hi] needs lo < hi around the mean {self.normal[0]:g}, got [{lo:g}, {hi:g}]")
         return self
+
+    def support(self) -> tuple[float, float]:
+        """The smallest and largest value a draw can take."""
+        if self.value is not None:
+            return float(self.value), float(self.value)
+        if self.uniform is not None:
+            return float(self.uniform[0]), float(self.uniform[1])
+        if self.truncated is not None:
+            return float(self.truncated[0]), float(self.truncated[1])
+        if self.normal[1] == 0:
+            return float(self.normal[0]), float(self.normal[0])
+        return -math.inf, math.inf
 
     def draw(self, rng: np.random.Generator) -> float:
         """One value (a fixed value draws nothing from ``rng``)."""
@@ -83,7 +114,20 @@ class Distribution(StrictModel):
             return float(self.value)
         if self.uniform is not None:
             return float(rng.uniform(*self.uniform))
-        return float(rng.normal(*self.normal))
+        v = float(rng.normal(*self.normal))
+        if self.truncated is not None:
+            lo, hi = self.truncated
+            while not lo <= v <= hi:  # rejection: the mean lies inside, so this ends
+                v = float(rng.normal(*self.normal))
+        return v
+
+
+#: admissible range of each drawn quantity that has one: (lower bound, bound excluded, what it is)
+ADMISSIBLE: dict[str, tuple[float, bool, str]] = {
+    "mass_kg": (0.0, True, "a mass in kg"),
+    "disturbance_scale": (0.0, False, "a factor on the disturbance amplitudes"),
+    "noise_scale": (0.0, False, "a factor on the sensor-noise standard deviations"),
+}
 
 
 class Distributions(StrictModel):
@@ -95,6 +139,24 @@ class Distributions(StrictModel):
     dy_m: Distribution = Distribution(uniform=(-OFFSET_XY_M, OFFSET_XY_M))
     dtheta_rad: Distribution = Distribution(uniform=(-OFFSET_THETA_RAD, OFFSET_THETA_RAD))
     noise_scale: Distribution = Distribution(value=1.0)
+
+    @model_validator(mode="after")
+    def _support_admissible(self) -> Distributions:
+        bad = []
+        for key, (lo, lo_open, what) in ADMISSIBLE.items():
+            d: Distribution = getattr(self, key)
+            op = ">" if lo_open else ">="
+            low = d.support()[0]
+            if low == -math.inf:
+                bad.append(f"distributions.{key}: a normal distribution draws any value, but {key} must be {op} "
+                           f"{lo:g} ({what}); declare it truncated (truncated: [lo, hi] with lo {op} {lo:g}) or "
+                           "give uniform: [lo, hi]")
+            elif low < lo or (lo_open and low == lo):
+                bad.append(f"distributions.{key}: draws down to {low:g}, outside the admissible range {key} {op} "
+                           f"{lo:g} ({what})")
+        if bad:
+            raise ValueError("; ".join(bad))
+        return self
 
 
 class McController(StrictModel):
@@ -166,10 +228,57 @@ def parse_spec(data: Any, source: str = "spec") -> MonteCarloSpec:
     """Validate a loaded YAML mapping into a :class:`MonteCarloSpec` (MonteCarloSpecError listing problems)."""
     from study.scenario import yaml12_numbers
 
-    spec = parse(MonteCarloSpec, yaml12_numbers(data or {}), MonteCarloSpecError, source, "Monte Carlo spec")
+    data = yaml12_numbers(data or {})
+    if isinstance(data, dict):
+        found, data = _name_or_section_items(data)
+        value, more = problems(MonteCarloSpec, data)
+        if found or more:
+            raise MonteCarloSpecError(report(source, "Monte Carlo spec", found + more))
+    spec = parse(MonteCarloSpec, data, MonteCarloSpecError, source, "Monte Carlo spec")
     if spec.runs < 1:
         raise MonteCarloSpecError(f"{source}: runs must be at least 1, got {spec.runs}")
     return spec
+
+
+def _name_or_section_items(data: dict) -> tuple[list[str], dict]:
+    """Check the items of ``trajectories`` and ``controllers`` (each a name or a section) one by one, so a
+    problem is reported in the file's own keys (``trajectories[0].kind``) rather than as both branches of
+    the union; returns the problems and a copy of ``data`` with each bad item replaced by a valid one."""
+    from typing import get_args
+
+    from study.scenario import TrajectoryKind
+
+    names = {"trajectories": (("line", "sine"), TrajectoryConfig, "line"),
+             "controllers": (tuple(get_args(ControllerId)), McController, CONTROLLERS[0])}
+    found: list[str] = []
+    out = dict(data)
+    for key, (choices, model, fallback) in names.items():
+        items = data.get(key)
+        if not isinstance(items, list):
+            continue
+        fixed = []
+        for i, item in enumerate(items):
+            where = f"{key}[{i}]"
+            if isinstance(item, str):
+                if item not in choices:
+                    what = "reference" if key == "trajectories" else "controller id"
+                    hint = (f"; other kinds ({', '.join(k for k in get_args(TrajectoryKind) if k not in choices)}) "
+                            "are written as a section, e.g. {kind: circle}") if key == "trajectories" else ""
+                    found.append(f"{where}: unknown {what} {item!r}{did_you_mean(item, choices)} "
+                                 f"(choose one of {', '.join(choices)}){hint}")
+                    item = fallback
+            elif isinstance(item, dict):
+                _, more = problems(model, item, where)
+                if more:
+                    found.extend(more)
+                    item = fallback
+            else:
+                found.append(f"{where}: expected a name ({', '.join(choices)}) or a section (key: value lines), "
+                             f"got {item!r}")
+                item = fallback
+            fixed.append(item)
+        out[key] = fixed
+    return found, out
 
 
 def load_spec(path) -> MonteCarloSpec:

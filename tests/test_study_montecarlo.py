@@ -22,7 +22,7 @@ def test_default_draws_are_the_documented_ones():
 def test_spec_file_parsing_and_errors(tmp_path):
     p = tmp_path / "mc.yaml"
     p.write_text("runs: 5\ncontrollers: [abhsmc, {id: bhsmc, gains: {k2: 5e1}, label: b50}]\n"
-                 "distributions: {mass_kg: {normal: [12, 1]}, dx_m: {value: 0.1}}\n")
+                 "distributions: {mass_kg: {normal: [12, 1], truncated: [8, 16]}, dx_m: {value: 0.1}}\n")
     spec = mc.load_spec(p)
     assert [c.name for c in spec.controller_list()] == ["abhsmc", "b50"]
     assert spec.controller_list()[1].gains == {"k2": 50.0}
@@ -33,6 +33,24 @@ def test_spec_file_parsing_and_errors(tmp_path):
         mc.load_spec(p)
     msg = str(exc.value)
     assert "lo <= hi" in msg and "did you mean 'controllers'" in msg
+
+
+def test_spec_errors_speak_the_files_keys_and_refuse_an_inadmissible_support():
+    with pytest.raises(mc.MonteCarloSpecError) as exc:
+        mc.parse_spec({"trajectories": [{"kind": "lin"}, "sin"], "runs": -1,
+                       "distributions": {"mass_kg": {"normal": [10, 20]}}}, "mc.yaml")
+    msg = str(exc.value)
+    assert "literal[" not in msg and "function-after" not in msg
+    assert "trajectories[0].kind: unknown kind 'lin' — did you mean 'line'?" in msg
+    assert "trajectories[1]: unknown reference 'sin' — did you mean 'sine'?" in msg
+    assert "runs: must be >= 0" in msg
+    assert "distributions.mass_kg: a normal distribution draws any value, but mass_kg must be > 0" in msg
+    with pytest.raises(mc.MonteCarloSpecError, match=r"distributions.disturbance_scale: draws down to -0.5, "
+                                                     r"outside the admissible range disturbance_scale >= 0"):
+        mc.parse_spec({"distributions": {"disturbance_scale": {"uniform": [-0.5, 1]}}})
+    d = mc.parse_spec({"distributions": {"mass_kg": {"normal": [10, 20], "truncated": [5, 30]}}}).distributions
+    draws = [d.mass_kg.draw(np.random.default_rng(i)) for i in range(200)]
+    assert min(draws) >= 5 and max(draws) <= 30
 
 
 def test_success_window_covers_a_period_so_the_end_phase_does_not_matter():
