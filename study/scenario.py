@@ -46,7 +46,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from common.config import ConfigError, Number, PositiveNumber, StrictModel, parse, unknown_key_line
+from common.config import ConfigError, Number, PositiveNumber, StrictModel, parse, report, unknown_key_line
 from common.yamlio import read_yaml_file
 from sim.world import ControllerId, PlantMode
 
@@ -257,10 +257,40 @@ def parse_scenario(data: Any, source: str = "scenario") -> ScenarioConfig:
     ScenarioError
         Listing every problem, each with its location and a hint.
     """
+    data = yaml12_numbers(data)
+    extra = _expression_problems(data)
     try:
-        return parse(ScenarioConfig, yaml12_numbers(data), ScenarioError, source, "scenario")
+        cfg = parse(ScenarioConfig, data, ScenarioError, source, "scenario")
     except ScenarioError as exc:
-        raise ScenarioError(_ROBOT_PARAM_IN_PLANT.sub(_robot_param_hint, str(exc))) from None
+        text = _ROBOT_PARAM_IN_PLANT.sub(_robot_param_hint, str(exc))
+        raise ScenarioError(text + "".join(f"\n  {line}" for line in extra if line not in text)) from None
+    if extra:
+        raise ScenarioError(report(source, "scenario", extra))
+    return cfg
+
+
+def _expression_problems(data: Any) -> list[str]:
+    """The problems of an expression trajectory's ``x``, ``y``, ``theta`` texts (each checked on its own,
+    so one bad text does not hide another, nor a problem elsewhere in the file hide them)."""
+    tr = data.get("trajectory") if isinstance(data, dict) else None
+    if not isinstance(tr, dict) or tr.get("kind") != "expression":
+        return []
+    from sim.trajectories import ExpressionError, parse_expression
+
+    params = tr.get("params") if isinstance(tr.get("params"), dict) else {}
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in params.values()):
+        return []  # the params themselves are reported by the schema
+    out = []
+    for key in ("x", "y", "theta"):
+        text = tr.get(key)
+        if text is None or not isinstance(text, str | int | float) or isinstance(text, bool):
+            continue
+        try:
+            parse_expression(str(text), {k: float(v) for k, v in params.items()}, key)
+        except ExpressionError as exc:
+            msg = str(exc)
+            out.append(f"trajectory.{key}: {msg[len(key) + 2:] if msg.startswith(key + ': ') else msg}")
+    return out
 
 
 _ROBOT_PARAM_IN_PLANT = re.compile(r"^(\s*)plant\.(\w+): unknown key;.*$", re.M)

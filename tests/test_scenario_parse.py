@@ -206,3 +206,16 @@ def test_a_robot_parameter_directly_under_plant_says_where_it_goes():
     assert ("plant.mass_kg: unknown key; a parameter of the simulated robot goes under true_params "
             "(plant.true_params.mass_kg)") in msg
     assert "plant.mdoe: unknown key; did you mean 'mode'?" in msg  # other keys keep their hint
+
+
+def test_every_scenario_problem_is_reported_at_once():
+    """A bad controller id does not hide a bad expression, nor a bad x a bad y."""
+    with pytest.raises(sc.ScenarioError) as exc:
+        sc.parse_scenario({"controller": {"id": "abhsm"},
+                           "trajectory": {"kind": "expression", "x": "foo(t)", "y": "sin(("}})
+    lines = str(exc.value).splitlines()[1:]
+    assert [ln.strip().split(":")[0] for ln in lines] == ["controller.id", "trajectory.x", "trajectory.y"]
+    assert "did you mean 'abhsmc'" in lines[0] and "calling 'foo'" in lines[1] and "never closed" in lines[2]
+    with pytest.raises(sc.ScenarioError) as exc:
+        sc.parse_scenario({"trajectory": {"kind": "expression", "x": "0.1*t", "y": "sin(("}})
+    assert [ln.strip().split(":")[0] for ln in str(exc.value).splitlines()[1:]] == ["trajectory.y"]
