@@ -19,7 +19,7 @@ from typing import Any
 __version__ = "0.1.0"
 
 
-def simulate(scenario, progress: bool = False):
+def simulate(scenario, progress: bool = False, controller=None):
     """Simulate one scenario.
 
     Parameters
@@ -28,6 +28,11 @@ def simulate(scenario, progress: bool = False):
         A scenario YAML file, or a mapping of the same schema (see ``examples/scenarios/``).
     progress : bool
         Show a progress bar on stderr.
+    controller : TrackingController or callable, optional
+        A law written in Python: an object with ``step(state, reference, dt_s) -> [T1, T2]`` (the
+        :class:`controller.interface.TrackingController` protocol; ``reset()`` is called first) or a
+        function returning one.  It replaces the compiled law of ``controller.id`` on a per-step path
+        (slower, ``docs/tutorial.md``); plant, disturbance, noise, records and metrics are the same.
 
     Returns
     -------
@@ -44,11 +49,11 @@ def simulate(scenario, progress: bool = False):
     from study.result import simulate_scenario
 
     with tqdm_progress("simulate", disable=not progress) as bar:
-        return simulate_scenario(scenario, progress=bar if progress else None)
+        return simulate_scenario(scenario, progress=bar if progress else None, controller=controller)
 
 
 def sweep(scenario, grid: dict[str, list[Any]], workers: int | None = None, scheduler: str | None = None,
-          progress: bool = False, traces: bool = False) -> list:
+          progress: bool = False, traces: bool = False, controller=None) -> list:
     """Simulate every combination of ``grid`` (dotted scenario key -> values) in one engine batch.
 
     Parameters
@@ -65,6 +70,9 @@ def sweep(scenario, grid: dict[str, list[Any]], workers: int | None = None, sche
         Return each combination as a :class:`study.result.RunResult` (its record under ``metrics``, the
         full trace beside it) instead of the record alone; runs in process (not with ``workers`` /
         ``scheduler``).
+    controller : TrackingController or callable, optional
+        A Python law for every combination (as in :func:`simulate`; an object is ``reset()`` before each
+        run, a function called for a new one); in process.
 
     Returns
     -------
@@ -81,14 +89,15 @@ def sweep(scenario, grid: dict[str, list[Any]], workers: int | None = None, sche
         data, source, base = scenario, "scenario", None
     else:
         data, source, base = load_scenario_data(scenario), str(scenario), Path(scenario).parent
-    if traces and (workers is not None or scheduler is not None):
-        raise ValueError("sweep(traces=True) runs in process and returns every trace; drop workers/scheduler, "
-                         "or sweep on the cluster without traces")
+    if (traces or controller is not None) and (workers is not None or scheduler is not None):
+        raise ValueError("sweep(traces=True) and sweep(controller=...) run in process; drop workers/scheduler, "
+                         "or sweep on the cluster with the compiled laws and without traces")
     with tqdm_progress("sweep", disable=not progress) as bar:
-        if traces:
+        if traces or controller is not None:
             from study.sweep import run_sweep_traces
 
-            return run_sweep_traces(data, grid, source=source, base_dir=base, progress=bar if progress else None)
+            return run_sweep_traces(data, grid, source=source, base_dir=base, progress=bar if progress else None,
+                                    traces=traces, controller=controller)
         return run_sweep(data, grid, source=source, base_dir=base, progress=bar if progress else None,
                          scheduler=scheduler, workers=workers)
 

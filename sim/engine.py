@@ -510,6 +510,19 @@ def simulate_reference(spec: RunSpec) -> SimResult:
     """
     ctrl = make_controller(spec.controller_id, spec.gains, spec.variant, spec.nominal_params, spec.control_dt_s,
                            spec.controller_torque_limit_nm)
+    return simulate_controller(spec, ctrl)
+
+
+def simulate_controller(spec: RunSpec, ctrl) -> SimResult:
+    """Simulate one spec with the control step of ``ctrl``, any object with the
+    :class:`controller.interface.TrackingController` ``step(state, reference, dt_s)`` (a law written in
+    Python, say); the per-step path of :func:`simulate_reference`, so the run has the same plant,
+    disturbance, noise, records and metrics as a batch run of the spec.
+
+    ``ctrl`` is used as it is (call ``reset()`` first for a fresh run).  Recorded besides the torques when
+    ``ctrl`` offers them: ``estimates()`` (f1_hat, f2_hat) and, for the built-in laws, the sliding
+    surfaces and the RBF network (NaN otherwise).
+    """
     t_ctrl = spec.control_times_s()
     ref = reference_array(spec.trajectory, t_ctrl)
     noise = spec.measurement_noise()
@@ -523,16 +536,24 @@ def simulate_reference(spec: RunSpec) -> SimResult:
     fhat = np.full((n_rec, 2), np.nan)
     wn = np.full(n_rec, np.nan)
     sig = np.full((n_rec, SK.N_SIG), np.nan)
+    held = np.full((n_ctrl, 2), np.nan)
+    builtin = hasattr(ctrl, "_out") and hasattr(ctrl, "_G")
+    estimates = getattr(ctrl, "estimates", None)
     diverged = False
     r = 0
+    dt = float(spec.control_dt_s)
     for k in range(n_ctrl + 1):
         xm = loop.measure(x, noise[k] if noise is not None else None)
-        u = ctrl.step(xm, ref[k])
+        u = np.asarray(ctrl.step(xm, ref[k], dt), dtype=float).reshape(2)
         if k % rec == 0:
-            states[r], torques[r], fhat[r] = x, u, ctrl.estimates()
-            wn[r] = float(np.sqrt(np.sum(ctrl.state["rbf_weights"] ** 2)))
-            m = int(ctrl._G[CK.G_N_NEURONS])
-            SK.record_signals(ctrl._out, ctrl._C, ctrl._B, m, int(ctrl._G[CK.G_N_INPUTS]) if m > 0 else 0, sig[r])
+            states[r], torques[r] = x, u
+            if estimates is not None:
+                fhat[r] = estimates()
+            if builtin:
+                wn[r] = float(np.sqrt(np.sum(ctrl.state["rbf_weights"] ** 2)))
+                m = int(ctrl._G[CK.G_N_NEURONS])
+                SK.record_signals(ctrl._out, ctrl._C, ctrl._B, m, int(ctrl._G[CK.G_N_INPUTS]) if m > 0 else 0,
+                                  sig[r])
             r += 1
         if (not np.all(np.isfinite(u)) or not np.all(np.isfinite(x))
                 or math.hypot(x[0] - ref[k, 0], x[1] - ref[k, 1]) > spec.divergence_error_m):
@@ -540,8 +561,12 @@ def simulate_reference(spec: RunSpec) -> SimResult:
             break
         if k == n_ctrl:
             break
+        held[k] = u
         loop.advance(x, u, k * spec.control_dt_s)
     t_rec = record_times(n_rec, rec * spec.control_dt_s)
+    limit = spec.true_params.torque_limit_nm if spec.mode == "realistic" else None
+    control = control_rate_stats(held[np.all(np.isfinite(held), axis=1)], dt, limit)
     return SimResult(spec=spec, t_s=t_rec, state=states, reference=ref[::rec][:n_rec], torque=torques,
                      f_true=unknown_terms(states), f_hat=fhat, rbf_param_norm=wn, diverged=diverged,
-                     diverged_at_s=float(t_rec[max(r - 1, 0)]) if diverged else None, signals=sig)
+                     diverged_at_s=float(t_rec[max(r - 1, 0)]) if diverged else None, signals=sig,
+                     control=control)

@@ -179,8 +179,9 @@ def write_trace_mat(res, path) -> None:
     savemat(str(Path(path)), data, do_compression=True, oned_as="column")
 
 
-def simulate_scenario(scenario, progress=None) -> RunResult:
-    """Simulate a scenario given as a path or as a mapping of the scenario-file schema."""
+def simulate_scenario(scenario, progress=None, controller=None) -> RunResult:
+    """Simulate a scenario given as a path or as a mapping of the scenario-file schema (``controller``: a
+    Python law, :func:`study.runspec.run_scenario`)."""
     from study.runspec import run_scenario
     from study.scenario import ScenarioConfig, load_scenario, scenario_from_data
 
@@ -190,5 +191,5 @@ def simulate_scenario(scenario, progress=None) -> RunResult:
         cfg, source = scenario_from_data(scenario, source="scenario"), "scenario"
     else:
         cfg, source = load_scenario(scenario), str(scenario)
-    record, res = run_scenario(cfg, progress=progress, source=source, with_result=True)
+    record, res = run_scenario(cfg, progress=progress, source=source, with_result=True, controller=controller)
     return RunResult.from_sim(record, res)

@@ -308,18 +308,56 @@ def scenario_case(cfg: ScenarioConfig, spec=None) -> str:
     return "disturbance" if base == "nominal" else f"{base}_disturbance"
 
 
+def fresh_controller(controller):
+    """A controller ready for a new run from ``controller``: a zero-argument factory is called, an object
+    with ``step`` is ``reset()`` (when it has ``reset``) and returned."""
+    if controller is None:
+        return None
+    if not hasattr(controller, "step"):
+        if not callable(controller):
+            raise TypeError(f"controller must be an object with step(state, reference, dt_s) (the TrackingController "
+                            f"protocol) or a function returning one, got {type(controller).__name__}")
+        controller = controller()
+        if not hasattr(controller, "step"):
+            raise TypeError("the controller factory must return an object with step(state, reference, dt_s)")
+    elif hasattr(controller, "reset"):
+        controller.reset()
+    return controller
+
+
+def simulate_specs(specs: list, progress: Callable | None = None, controller=None) -> list:
+    """The engine's results of ``specs``: one compiled batch, or, with a Python ``controller`` (object or
+    factory, :func:`fresh_controller`), the per-step path :func:`sim.engine.simulate_controller` run by run."""
+    from sim.engine import simulate, simulate_controller
+
+    if controller is None:
+        return simulate(specs, progress=progress)
+    out = []
+    for sp in specs:
+        out.append(simulate_controller(sp, fresh_controller(controller)))
+        if progress is not None:
+            steps = sp.n_ctrl
+            if callable(progress) and not hasattr(progress, "update"):
+                progress(steps, steps)
+            else:
+                progress.update(steps)
+    return out
+
+
 def run_scenario(cfg: ScenarioConfig, progress: Callable | None = None, source: str = "",
-                 spec=None, with_result: bool = False):
+                 spec=None, with_result: bool = False, controller=None):
     """Run one scenario (``spec`` = its RunSpec if already built) and return its metrics record.
 
-    With ``with_result`` returns ``(record, SimResult)``.
+    With ``with_result`` returns ``(record, SimResult)``.  ``controller``: a Python law (an object with the
+    ``TrackingController`` ``step``, or a function returning one) run in place of the compiled one of
+    ``controller.id`` (whose gains and labels the scenario still gives), on the per-step path.
     """
-    from sim.engine import simulate
-
     if spec is None:
         spec = scenario_spec(cfg)
-    (res,) = simulate([spec], progress=progress)
+    (res,) = simulate_specs([spec], progress=progress, controller=controller)
     rec = scenario_record(cfg, spec, res, source)
+    if controller is not None:
+        rec["python_controller"] = python_controller_label(controller)
     return (rec, res) if with_result else rec
 
 
@@ -339,6 +377,14 @@ def scenario_record(cfg: ScenarioConfig, spec, res, source: str = "") -> dict[st
 
     rec["provenance"] = provenance([gain_set(spec.controller_id, spec.gains, spec.variant)], [spec.seed])
     return rec
+
+
+def python_controller_label(controller) -> str | None:
+    """``module.name`` of a Python controller (its class) or of its factory, for the records."""
+    if controller is None:
+        return None
+    name = getattr(controller, "__qualname__", None) or type(controller).__qualname__
+    return f"{getattr(controller, '__module__', None) or type(controller).__module__}.{name}"
 
 
 TRACE_COLUMNS = ("t_s", "x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "x_r_m", "y_r_m", "theta_r_rad",

@@ -163,15 +163,23 @@ def run_sweep(data: dict, sets: Mapping[str, Sequence[Any]], source: str = "swee
 
 
 def run_sweep_traces(data: dict, sets: Mapping[str, Sequence[Any]], source: str = "sweep", base_dir=None,
-                     progress: object | Callable | None = None) -> list:
+                     progress: object | Callable | None = None, traces: bool = True, controller=None) -> list:
     """:func:`run_sweep` in process, returning each combination as a :class:`study.result.RunResult`
-    (its record, with ``params``, under ``metrics``; the full trace beside it)."""
-    from sim.engine import simulate
+    (its record, with ``params``, under ``metrics``; the full trace beside it), or only the records with
+    ``traces=False``; ``controller``: a Python law run on the per-step path
+    (:func:`study.runspec.simulate_specs`)."""
     from study.result import RunResult
+    from study.runspec import python_controller_label, simulate_specs
 
     runs = build_runs(data, sets, source, base_dir)
-    results = simulate([sp for _, _, sp in runs], progress=progress)
-    return [RunResult.from_sim(rec, res) for rec, res in zip(_records(runs, results, source), results, strict=True)]
+    results = simulate_specs([sp for _, _, sp in runs], progress=progress, controller=controller)
+    records = _records(runs, results, source)
+    if controller is not None:
+        for rec in records:
+            rec["python_controller"] = python_controller_label(controller)
+    if not traces:
+        return records
+    return [RunResult.from_sim(rec, res) for rec, res in zip(records, results, strict=True)]
 
 
 def dask_client(scheduler: str | None, workers: int | None):
