@@ -123,3 +123,11 @@ def compare(results, labels: list[str] | None = None, title: str = "comparison")
     from study.result import compare_figure
 
     return go.Figure(compare_figure(results, labels, title))
+
+
+def to_nlsys(controller: str | None = None, **kwargs: Any):
+    """The plant, or the closed loop with the static BHSMC law, as a python-control ``NonlinearIOSystem``
+    (:func:`abhsmc.nlsys.to_nlsys`; needs ``pip install 'abhsmc[research]'``)."""
+    from abhsmc.nlsys import to_nlsys as _to_nlsys
+
+    return _to_nlsys(controller, **kwargs)
