@@ -20,10 +20,12 @@ SNAPSHOTS = (
     ("fig08_line_nominal.html", "paper mode, literal law", "fig08_line_nominal_literal.png"),
     ("fig08_line_nominal.html", "paper mode, corrected law", "fig08_line_nominal_corrected.png"),
     ("fig09_sine_nominal.html", "paper mode, corrected law", "fig09_sine_nominal_corrected.png"),
-    ("fig14_sine_mass25_disturbance.html", "paper mode, corrected law", "fig14_sine_mass25_disturbance_corrected.png"),
-    ("fig11_line_mass15_disturbance.html", "realistic mode, corrected law",
-     "fig11_line_mass15_disturbance_realistic_corrected.png"),
+    ("fig13-14_sine_mass25_disturbance.html", "paper mode, corrected law",
+     "fig13-14_sine_mass25_disturbance_corrected.png"),
+    ("fig11-12_line_mass15_disturbance.html", "realistic mode, corrected law",
+     "fig11-12_line_mass15_disturbance_realistic_corrected.png"),
     ("rbf_sine_mass25_disturbance.html", "paper mode, corrected law", "rbf_sine_mass25_disturbance_corrected.png"),
+    ("fig10_disturbance.html", None, "fig10_disturbance.png"),  # no drop-down: one signal
 )
 
 SELECT_JS = """(label) => {
@@ -50,7 +52,7 @@ def render(fig_dir: Path, out_dir: Path, chromium: str = "/usr/bin/chromium") ->
             for html, label, png in SNAPSHOTS:
                 page.goto((fig_dir / html).resolve().as_uri())
                 page.wait_for_selector(".plotly-graph-div .main-svg")
-                if not page.evaluate(SELECT_JS, label):
+                if label is not None and not page.evaluate(SELECT_JS, label):
                     raise RuntimeError(f"{html}: no drop-down entry {label!r}")
                 page.wait_for_timeout(300)
                 page.screenshot(path=str(out_dir / png))

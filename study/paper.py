@@ -47,14 +47,17 @@ VARIANTS = ("literal", "corrected")
 #: start = reference pose at t = 0 + (dx_m, dy_m), heading theta0_rad, at rest
 START_OFFSET = {"dx_m": -0.2, "dy_m": 0.2, "theta0_rad": 0.0}
 
-#: paper figure each (trajectory, case) figure mirrors (our reading of §6.1)
+#: paper figures each (trajectory, case) figure mirrors, per the paper's captions: Figs. 8 and 9 the
+#: nominal line and sinusoid; Fig. 11 the system responses and Fig. 12 the tracking errors of the line
+#: under mass change and disturbance, Figs. 13 and 14 the same for the sinusoid (each of our figures has
+#: both the responses and the errors, one figure per mass); Fig. 10 (the disturbance) is ``fig10_disturbance``
 PAPER_FIGURE = {
     ("line", "nominal"): "fig08",
     ("sine", "nominal"): "fig09",
-    ("line", "mass15_disturbance"): "fig11",
-    ("line", "mass25_disturbance"): "fig12",
-    ("sine", "mass15_disturbance"): "fig13",
-    ("sine", "mass25_disturbance"): "fig14",
+    ("line", "mass15_disturbance"): "fig11-12",
+    ("line", "mass25_disturbance"): "fig11-12",
+    ("sine", "mass15_disturbance"): "fig13-14",
+    ("sine", "mass25_disturbance"): "fig13-14",
 }
 
 
@@ -365,8 +368,10 @@ def write_figures(fig_dir: Path, grid: list[StudyRun], results: list) -> list[st
     for (traj, case), views in by_key.items():
         fig_id = PAPER_FIGURE.get((traj, case), "extra")
         name = f"{fig_id}_{traj}_{case}"
+        mirrors = {"fig08": "Fig. 8", "fig09": "Fig. 9", "fig11-12": "Figs. 11 (responses) and 12 (errors)",
+                   "fig13-14": "Figs. 13 (responses) and 14 (errors)"}.get(fig_id, fig_id)
         title = (f"{traj} trajectory, case {case} (true m = {case_mass_kg(case):g} kg"
-                 f"{', disturbed' if case_disturbed(case) else ''}); mirrors paper {fig_id}"
+                 f"{', disturbed' if case_disturbed(case) else ''}); mirrors the paper's {mirrors}"
                  if fig_id != "extra" else f"{traj} trajectory, case {case}")
         written.append(str(figures.write_html(figures.tracking_figure(views, title), fig_dir / f"{name}.html")))
         rbf_views = [v for v in views if v.f_hat is not None]
@@ -374,7 +379,30 @@ def write_figures(fig_dir: Path, grid: list[StudyRun], results: list) -> list[st
             written.append(str(figures.write_html(
                 figures.rbf_figure(rbf_views, f"RBF estimates vs true f — {traj}, {case}"),
                 fig_dir / f"rbf_{traj}_{case}.html")))
+    disturbed = [r for r in grid if r.disturbance]
+    if disturbed:
+        written.append(str(figures.write_html(disturbance_figure(disturbed[0]), fig_dir / "fig10_disturbance.html")))
     return written
+
+
+def disturbance_figure(run: StudyRun) -> dict:
+    """Fig. 10 analogue: the external disturbance torque on each wheel [N m] of ``run``'s seed over the run,
+    and its first second (our signal, :mod:`sim.disturbance`; the paper gives only its plot)."""
+    from plotly.subplots import make_subplots
+
+    dist = spec_of(run).disturbance
+    t = np.arange(int(round(run.duration_s * 1000)) + 1) / 1000.0
+    d = np.asarray(dist.torque(t))
+    fig = make_subplots(rows=2, cols=1, subplot_titles=(f"disturbance torque [N m], {run.duration_s:g} s",
+                                                        "first second"), vertical_spacing=0.12)
+    for row, keep in ((1, slice(None)), (2, t <= 1.0)):
+        for j, (name, color) in enumerate((("right wheel", "#d62728"), ("left wheel", "#1f77b4"))):
+            fig.add_scatter(x=t[keep], y=d[keep, j], name=name, line={"color": color, "width": 1},
+                            showlegend=row == 1, row=row, col=1)
+    fig.update_xaxes(title_text="t [s]", row=2, col=1)
+    fig.update_layout(title={"text": f"Fig. 10 analogue: the disturbance (seed {run.seed}; tones at 2, 5, 9 Hz "
+                                      "+ band-limited 5-30 Hz noise)"}, height=700, template="plotly_white")
+    return fig.to_plotly_json()
 
 
 def write_index(out_dir: Path, figure_paths: list[str], records: list[dict[str, Any]]) -> Path:

@@ -121,8 +121,9 @@ def test_paper_study_end_to_end(tmp_path, capsys):
     md = (out / "metrics.md").read_text()
     assert md.count("\n| nominal | abhsmc |") == 8
     figs = sorted(p.name for p in (out / "figures").glob("*.html"))
-    assert "fig08_line_nominal.html" in figs and "fig14_sine_mass25_disturbance.html" in figs
-    assert len(figs) == 2 * 7 * 2 and (out / "figures" / "plotly.min.js").is_file()
+    assert "fig08_line_nominal.html" in figs and "fig13-14_sine_mass25_disturbance.html" in figs
+    assert "fig11-12_line_mass15_disturbance.html" in figs and "fig10_disturbance.html" in figs
+    assert len(figs) == 2 * 7 * 2 + 1 and (out / "figures" / "plotly.min.js").is_file()
     index = (out / "index.html").read_text()
     assert index.count("<li><a href=") == len(figs) and 'href="figures/fig08_line_nominal.html"' in index
     assert index.count("<tr>") == len(recs) + 1
