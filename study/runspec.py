@@ -309,16 +309,16 @@ def scenario_case(cfg: ScenarioConfig, spec=None) -> str:
 
 
 def fresh_controller(controller):
-    """A controller ready for a new run from ``controller``: a zero-argument factory is called, an object
-    with ``step`` is ``reset()`` (when it has ``reset``) and returned."""
+    """A controller ready for a new run from ``controller``: a class or zero-argument factory is called, an
+    object with ``step`` is ``reset()`` (when it has ``reset``) and returned."""
     if controller is None:
         return None
-    if not hasattr(controller, "step"):
+    if isinstance(controller, type) or not hasattr(controller, "step"):
         if not callable(controller):
             raise TypeError(f"controller must be an object with step(state, reference, dt_s) (the TrackingController "
                             f"protocol) or a function returning one, got {type(controller).__name__}")
         controller = controller()
-        if not hasattr(controller, "step"):
+        if isinstance(controller, type) or not hasattr(controller, "step"):
             raise TypeError("the controller factory must return an object with step(state, reference, dt_s)")
     elif hasattr(controller, "reset"):
         controller.reset()

@@ -40,7 +40,11 @@ def run(args: argparse.Namespace) -> int:
         summary = run_study(out, duration_s=args.duration_s, seed=args.seed, figures=not args.no_figures,
                             progress=progress, n_seeds=args.seeds)
     wall = time.perf_counter() - t0
-    print(f"{summary['runs']} runs simulated in {summary['simulate_wall_s']:.1f} s (one batch); "
+    from study.paper import SEEDS_PER_BATCH
+
+    batches = -(-args.seeds // SEEDS_PER_BATCH)
+    print(f"{summary['runs']} runs simulated in {summary['simulate_wall_s']:.1f} s "
+          f"({'one batch' if batches == 1 else f'{batches} batches of up to {SEEDS_PER_BATCH} seeds'}); "
           f"figures {summary['figures_wall_s']:.1f} s; total {wall:.1f} s")
     print(f"wrote {summary['metrics_json']}, {summary['metrics_md']}"
           + (f", {len(summary['figures'])} figures in {out / 'figures'}; open {out / 'index.html'}"
