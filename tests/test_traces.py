@@ -54,6 +54,8 @@ def test_sweep_with_traces_and_compare(repo_root):
     for run, rec in zip(runs, records, strict=True):
         assert run.metrics["iae_position_m_s"] == rec["iae_position_m_s"]
         assert run.t_s.shape == (201,) and run.trace()["S2_mps"].shape == (201,)
+    prov = runs[0].metrics["provenance"]
+    assert prov["gain_sets"][0]["gains"]["k2"] == 10 and prov["seeds"] == [0] and len(prov["commit"]) == 40
     fig = abhsmc.compare(runs)
     names = [d.name for d in fig.data]
     assert names[0] == "reference" and "k2=10, duration_s=2.0" in names and "k2=50, duration_s=2.0" in names
