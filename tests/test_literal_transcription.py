@@ -107,3 +107,12 @@ def test_transcription_sees_the_hidden_layer_form():
     worst, _ = _run("abhsmc", {"projection": "on", "w_max": 0.05}, SineTrajectory(), (0.8, 1.2, 0.0, 0.0, 0.0),
                     duration_s=5.0)
     assert worst > 1e-6
+
+
+def test_projection_bounds_do_not_act_on_the_literal_law():
+    """The bounds are gains of the named deviation ``projection: on``: on the literal law (auto: off) a tight
+    w_max changes nothing, bit for bit."""
+    a, _ = _run("abhsmc", {}, SineTrajectory(), (0.8, 1.2, 0.0, 0.0, 0.0), duration_s=3.0)
+    b, _ = _run("abhsmc", {"w_max": 0.05, "c_max": 0.5, "b_min": 0.99, "b_max": 1.01}, SineTrajectory(),
+                (0.8, 1.2, 0.0, 0.0, 0.0), duration_s=3.0)
+    assert a <= 1e-12 and b <= 1e-12  # both equal the transcription, which has no bounds
