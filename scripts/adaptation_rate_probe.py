@@ -22,7 +22,7 @@ def main() -> None:
             late = r.t_s >= 10.0
             e = np.hypot(r.error[:, 0], r.error[:, 1])
 
-            def rms(name):
+            def rms(name, tr=tr, late=late):
                 return float(np.sqrt(np.mean(tr[name][late] ** 2)))
 
             print(f"{mode:9s} gamma x{k:<2d}: after 10 s RMS S2 {rms('S2_mps'):.2e} m/s, S1 {rms('S1_mps'):.2e}, "

@@ -117,3 +117,8 @@ def test_run_summary_names_the_divergence_time(tmp_path, capsys):
     rec = json.loads((tmp_path / "m.json").read_text())
     assert rec["diverged"] is True and rec["diverged_at_s"] is not None
     assert f"diverged=True, diverged_at_s={rec['diverged_at_s']:.4g}" in line
+
+
+def test_paper_refuses_a_seed_count_below_one(tmp_path, capsys):
+    assert cli.main(["paper", "--out", str(tmp_path / "p"), "--seeds", "0", "--quiet"]) != 0
+    assert "--seeds must be a whole number in [1, 1000], got 0" in capsys.readouterr().err
