@@ -142,21 +142,25 @@ class Distributions(StrictModel):
 
     @model_validator(mode="after")
     def _support_admissible(self) -> Distributions:
-        bad = []
-        for key, (lo, lo_open, what) in ADMISSIBLE.items():
-            d: Distribution = getattr(self, key)
-            op = ">" if lo_open else ">="
-            low = d.support()[0]
-            if low == -math.inf:
-                bad.append(f"distributions.{key}: a normal distribution draws any value, but {key} must be {op} "
-                           f"{lo:g} ({what}); declare it truncated (truncated: [lo, hi] with lo {op} {lo:g}) or "
-                           "give uniform: [lo, hi]")
-            elif low < lo or (lo_open and low == lo):
-                bad.append(f"distributions.{key}: draws down to {low:g}, outside the admissible range {key} {op} "
-                           f"{lo:g} ({what})")
+        bad = [p for key in ADMISSIBLE if (p := support_problem(key, getattr(self, key))) is not None]
         if bad:
             raise ValueError("; ".join(bad))
         return self
+
+
+def support_problem(key: str, d: Distribution) -> str | None:
+    """Why the draws of ``d`` for ``key`` can leave the key's admissible range (:data:`ADMISSIBLE`), or None."""
+    if key not in ADMISSIBLE:
+        return None
+    lo, lo_open, what = ADMISSIBLE[key]
+    op = ">" if lo_open else ">="
+    low = d.support()[0]
+    if low == -math.inf:
+        return (f"distributions.{key}: a normal distribution draws any value, but {key} must be {op} {lo:g} "
+                f"({what}); declare it truncated (truncated: [lo, hi] with lo {op} {lo:g}) or give uniform: [lo, hi]")
+    if low < lo or (lo_open and low == lo):
+        return f"distributions.{key}: draws down to {low:g}, outside the admissible range {key} {op} {lo:g} ({what})"
+    return None
 
 
 class McController(StrictModel):
@@ -252,6 +256,16 @@ def _name_or_section_items(data: dict) -> tuple[list[str], dict]:
              "controllers": (tuple(get_args(ControllerId)), McController, CONTROLLERS[0])}
     found: list[str] = []
     out = dict(data)
+    dists = data.get("distributions")
+    if isinstance(dists, dict):
+        dists = dict(dists)
+        for key, item in list(dists.items()):
+            d, more = problems(Distribution, item, f"distributions.{key}") if isinstance(item, dict) else (None, [])
+            why = support_problem(key, d) if d is not None else None
+            if why is not None:
+                found.append(why)
+                del dists[key]  # reported here; the default stands in for the rest of the check
+        out["distributions"] = dists
     for key, (choices, model, fallback) in names.items():
         items = data.get(key)
         if not isinstance(items, list):
