@@ -60,6 +60,10 @@ ADAPT_PAPER = 0
 ADAPT_LUMPED = 1
 #: the ``adaptation`` gain's values
 ADAPT_OF: Mapping[str, int] = MappingProxyType({"paper": ADAPT_PAPER, "lumped": ADAPT_LUMPED})
+#: hidden layer exp(-|z - c_j|^2 / (2 b_j^2)) / sum_k exp(-|z - c_k|^2 / (2 b_k^2)); the value of slot ``G_RBF_LAYER``
+RBF_LAYER_NORMALISED = 0
+#: hidden layer exp(-|z - c_j|^2 / b_j^2), eq. 31 as printed (not normalised); the value of slot ``G_RBF_LAYER``
+RBF_LAYER_PRINTED = 1
 
 #: kernel law (``KIND_*``) of each built-in controller id
 KIND_OF: Mapping[str, int] = MappingProxyType({"abhsmc": KIND_ABHSMC, "bhsmc": KIND_BHSMC, "rbfn_sosmc": KIND_SOSMC})
@@ -79,15 +83,20 @@ G_TLIM = 29
 #: the lumped adaptation (ABHSMC, ``adaptation: lumped``): mode, rates, predictor, sliding weight, leakage,
 #: input-gain adaptation rate and its lower projection bound
 G_ADAPT, G_GAMMA_DV, G_GAMMA_DW, G_PRED_RATE, G_SLIDE_W, G_SIGMA, G_GAMMA_B2, G_B2_MIN = 30, 31, 32, 33, 34, 35, 36, 37
-#: length of the gain vector (slots 38 and 39 are unused, zero)
+#: hidden-layer form of the RBF network: RBF_LAYER_NORMALISED or RBF_LAYER_PRINTED (eq. 31 as printed)
+G_RBF_LAYER = 38
+#: 1: project the adapted RBF parameters onto w_max, c_max, [b_min, b_max] after eq. 43; 0: eq. 43 as printed
+G_PROJECTION = 39
+#: length of the gain vector
 NG = 40
 
 # -- output vector ----------------------------------------------------------------------------------
 
 #: length of the ``out`` vector written by :func:`control_step`
-N_OUT = 11
+N_OUT = 13
 OUT_T1, OUT_T2, OUT_F1, OUT_F2, OUT_WNORM, OUT_S2, OUT_Z1, OUT_DEN = 0, 1, 2, 3, 4, 5, 6, 7
 OUT_DV, OUT_DW, OUT_B2 = 8, 9, 10
+OUT_S1, OUT_S2LAT = 11, 12
 
 #: what each output slot holds (name -> (index, meaning with unit))
 OUT_SLOTS: Mapping[str, tuple[int, str]] = MappingProxyType({
@@ -102,6 +111,8 @@ OUT_SLOTS: Mapping[str, tuple[int, str]] = MappingProxyType({
     "dv": (OUT_DV, "estimate of the lumped unknown dv of v' = b2n u2 + dv [m/s^2] (NaN unless lumped)"),
     "dw": (OUT_DW, "estimate of the lumped unknown dw of omega' = b1n u1 + dw [rad/s^2] (NaN unless lumped)"),
     "b2": (OUT_B2, "input gain b2 the position loop used [m/(s^2 N m)] (b2n unless it is adapted)"),
+    "s1": (OUT_S1, "along-track sliding surface S1 = c1 e1 + e2 [m/s] (eq. 18)"),
+    "s2lat": (OUT_S2LAT, "lateral sliding surface s2 = c2 e3 + e4 [m/s] (eq. 19)"),
 })
 
 #: length of the controller-state vector ``st`` of :func:`control_step`
@@ -208,6 +219,8 @@ GAIN_SLOTS: Mapping[str, tuple[int, str, str]] = MappingProxyType({
     "sigma": (G_SIGMA, "double", "sigma-modification leakage [1/s] of the lumped weights"),
     "gamma_b2": (G_GAMMA_B2, "double", "adaptation rate of the input gain b2 (0: b2 = b2n, not adapted)"),
     "b2_min": (G_B2_MIN, "double", "lower projection bound of the adapted b2, a fraction of b2n"),
+    "rbf_layer": (G_RBF_LAYER, "int32_t", "RBF hidden layer: RBF_LAYER_NORMALISED or RBF_LAYER_PRINTED (eq. 31)"),
+    "projection": (G_PROJECTION, "int32_t", "1: project W, c, b onto their bounds after eq. 43; 0: none"),
 })
 
 _COMMON = {"k_lat": "k_lat_per_m", "steer_max": "steer_max_rad", "den_floor": "den_floor", "tlim": "argument torque_limit_nm (inf if None)"}
@@ -216,7 +229,8 @@ _SMC = {"a1": "a1", "a2": "a2", "c1": "c1", "c2": "c2", "k2": "k2", "eta2": "eta
 _RBF = {"gamma1": "gamma1", "gamma2": "gamma2", "gamma_c": "gamma_c", "gamma_b": "gamma_b", "w_max": "w_max",
         "c_max": "c_max", "b_min": "b_min", "b_max": "b_max", "n_neurons": "n_neurons",
         "inputs": "rbf_inputs (resolved by the variant)", "n_inputs": "6 if inputs is INPUTS_PAPER else 4",
-        "v_scale": "v_scale_m_s", "w_scale": "omega_scale_rad_s"}
+        "v_scale": "v_scale_m_s", "w_scale": "omega_scale_rad_s",
+        "rbf_layer": "rbf_layer (resolved by the variant)", "projection": "projection (resolved by the variant)"}
 _LUMPED = {"adapt": "adaptation (ADAPT_OF)", "gamma_dv": "gamma_dv", "gamma_dw": "gamma_dw",
            "pred_rate": "predictor_rate_per_s", "slide_w": "sliding_weight", "sigma": "sigma_per_s",
            "gamma_b2": "gamma_b2", "b2_min": "b2_min_fraction"}
@@ -273,6 +287,22 @@ def resolved_inputs(rbf_inputs: str, variant: str) -> str:
     return "paper" if variant == "literal" else "heading_velocity"
 
 
+def resolved_rbf_layer(rbf_layer: str, variant: str) -> str:
+    """``"printed"`` or ``"normalised"``: what the setting ``rbf_layer`` means for ``variant``
+    (``"auto"``: eq. 31 as printed for the literal law, the normalised layer for the corrected one)."""
+    if rbf_layer != "auto":
+        return rbf_layer
+    return "printed" if variant == "literal" else "normalised"
+
+
+def resolved_projection(projection: str, variant: str) -> str:
+    """``"on"`` or ``"off"``: what the setting ``projection`` means for ``variant``
+    (``"auto"``: off for the literal law, which is eq. 43 as printed, on for the corrected one)."""
+    if projection != "auto":
+        return projection
+    return "off" if variant == "literal" else "on"
+
+
 def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
                 torque_limit_nm: float | None = None) -> np.ndarray:
     """The float64 gain vector (length :data:`NG`) the compiled law reads, filled from a gains model.
@@ -284,7 +314,8 @@ def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
     gains : gains model
         Its validated gains (:func:`controller.gains.gains_type`); read by attribute, one per slot source.
     variant : {"corrected", "literal"}
-        Decides the RBF inputs when ``gains.rbf_inputs`` is ``"auto"``.
+        Decides the RBF inputs, hidden layer and projection when ``gains.rbf_inputs``,
+        ``gains.rbf_layer``, ``gains.projection`` are ``"auto"``.
     torque_limit_nm : float, optional
         Known per-wheel actuator limit [N m] (slot ``G_TLIM``); None: inf (the paper's unlimited law).
 
@@ -306,6 +337,11 @@ def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
             value = INPUTS_PAPER if resolved_inputs(gains.rbf_inputs, variant) == "paper" else INPUTS_HEADING_VELOCITY
         elif slot.name == "adapt":
             value = ADAPT_OF[gains.adaptation]
+        elif slot.name == "rbf_layer":
+            value = RBF_LAYER_PRINTED if resolved_rbf_layer(gains.rbf_layer, variant) == "printed" \
+                else RBF_LAYER_NORMALISED
+        elif slot.name == "projection":
+            value = 1.0 if resolved_projection(gains.projection, variant) == "on" else 0.0
         elif slot.name == "n_inputs":
             value = 6 if resolved_inputs(gains.rbf_inputs, variant) == "paper" else 4
         else:
@@ -348,20 +384,24 @@ def c_defines() -> list[tuple[str, int, str]]:
             ("INPUTS_HEADING_VELOCITY", INPUTS_HEADING_VELOCITY, "RBF inputs [cos, sin theta, v, omega] scaled"),
             ("ADAPT_PAPER", ADAPT_PAPER, "ABHSMC adaptation of eq. 43"),
             ("ADAPT_LUMPED", ADAPT_LUMPED, "ABHSMC lumped composite adaptation"),
+            ("RBF_LAYER_NORMALISED", RBF_LAYER_NORMALISED, "RBF layer exp(-d^2/(2b^2)) / sum (softmax)"),
+            ("RBF_LAYER_PRINTED", RBF_LAYER_PRINTED, "RBF layer exp(-d^2/b^2), eq. 31 as printed"),
             ("M_MAX", M_MAX, "most RBF neurons"), ("D_MAX", D_MAX, "most RBF inputs")]
     return out
 
 
 __all__ = [
-    "ADAPT_LUMPED", "ADAPT_OF", "ADAPT_PAPER", "D_MAX", "FASTMATH", "GAIN_SLOTS", "INPUTS_HEADING_VELOCITY", "INPUTS_PAPER", "KIND_ABHSMC", "KIND_BHSMC",
-    "KIND_OF", "KIND_SOSMC", "M_MAX", "NG", "N_OUT", "OUT_SLOTS", "VARIANT_CORRECTED", "VARIANT_LITERAL",
+    "ADAPT_LUMPED", "ADAPT_OF", "ADAPT_PAPER", "D_MAX", "FASTMATH", "GAIN_SLOTS", "INPUTS_HEADING_VELOCITY",
+    "INPUTS_PAPER", "KIND_ABHSMC", "KIND_BHSMC",
+    "KIND_OF", "KIND_SOSMC", "M_MAX", "NG", "N_OUT", "OUT_S1", "OUT_S2LAT", "OUT_SLOTS", "VARIANT_CORRECTED", "VARIANT_LITERAL",
     "VARIANT_OF", "GainSlot", "c_defines", "compiled_law", "gain_vector", "gain_vector_layout", "kind_of",
     "levant", "resolved_inputs",
     "G_A1", "G_A2", "G_C1", "G_C2", "G_K2", "G_ETA2", "G_LAM1", "G_BETA1", "G_GAMMA1", "G_GAMMA2", "G_GAMMA_C",
     "G_GAMMA_B", "G_K_LAT", "G_STEER_MAX", "G_W_MAX", "G_C_MAX", "G_B_MIN", "G_B_MAX", "G_ST_K1_POS",
     "G_ST_K2_POS", "G_ST_K1_HEAD", "G_ST_K2_HEAD", "G_BOUNDARY", "G_INPUTS", "G_N_NEURONS", "G_N_INPUTS",
     "G_DEN_FLOOR", "G_V_SCALE", "G_W_SCALE", "G_TLIM", "G_ADAPT", "G_GAMMA_DV", "G_GAMMA_DW", "G_PRED_RATE",
-    "G_SLIDE_W", "G_SIGMA", "G_GAMMA_B2", "G_B2_MIN",
+    "G_SLIDE_W", "G_SIGMA", "G_GAMMA_B2", "G_B2_MIN", "G_RBF_LAYER", "G_PROJECTION",
+    "RBF_LAYER_NORMALISED", "RBF_LAYER_PRINTED", "resolved_projection", "resolved_rbf_layer",
     "OUT_T1", "OUT_T2", "OUT_F1", "OUT_F2", "OUT_WNORM", "OUT_S2", "OUT_Z1", "OUT_DEN", "OUT_DV", "OUT_DW", "OUT_B2",
     "N_ST", "ST_V_POS", "ST_V_HEAD", "ST_V_HAT", "ST_W_HAT", "ST_B2_HAT", "ST_STARTED",
 ]
