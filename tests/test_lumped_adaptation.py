@@ -214,6 +214,35 @@ def test_the_law_with_the_lumped_additions_is_the_paper_law_for_adaptation_paper
         for fn, (W, C, B, st, h, z, out) in zip((law.paper_step, law.lumped_step), arrays, strict=True):
             fn(K.kind_of(cid), K.VARIANT_OF[variant], G, model.b1, model.b2, xm, ref, 0.01, W, C, B, st, h, z, out)
         (Wp, Cp, Bp, sp, _, _, op), (Wl, Cl, Bl, sl, _, _, ol) = arrays
-        assert np.allclose(ol[:8], op[:8], rtol=1e-9, atol=1e-9, equal_nan=True)
+        shared = [*range(8), K.OUT_S1, K.OUT_S2LAT]  # every output paper_step writes
+        assert np.allclose(ol[shared], op[shared], rtol=1e-9, atol=1e-9, equal_nan=True)
         assert np.allclose(Wl, Wp, rtol=1e-9, atol=1e-12) and np.allclose(Cl, Cp) and np.allclose(Bl, Bp)
         assert np.allclose(sl[:2], sp[:2], rtol=1e-9, atol=1e-12)
+
+
+def _lumped_weights(**changes):
+    """The lumped network's weights after 100 periods of a start off the sine reference."""
+    gains = gains_from_dict("abhsmc").replace(adaptation="lumped", **changes)
+    ctrl = make_controller("abhsmc", gains, "corrected", RobotParams(), 0.01)
+    traj = SineTrajectory()
+    for k in range(100):
+        q, dq, ddq = traj.sample(0.01 * k)
+        ctrl.step(np.array([q[0] + 0.3, q[1] - 0.2, q[2] + 0.4, 0.6, 0.5]), (q, dq, ddq))
+    return np.array(ctrl.state["rbf_weights"])
+
+
+def test_the_projection_switch_bounds_the_lumped_weights():
+    """projection: on keeps each weight row within w_max; off leaves only the sigma-modification, and the
+    same run's weights then leave that bound (so the bound is the switch's doing)."""
+    bounded = _lumped_weights(w_max=0.05, projection="on")
+    assert np.linalg.norm(bounded, axis=1).max() <= 0.05 * (1 + 1e-12)
+    free = _lumped_weights(w_max=0.05, projection="off")
+    assert np.linalg.norm(free, axis=1).max() > 0.05
+
+
+def test_the_hidden_layer_switch_reaches_the_lumped_law():
+    """rbf_layer: printed (eq. 31's form) and normalised give the lumped network different activations,
+    hence different weights from the same run."""
+    printed = _lumped_weights(rbf_layer="printed")
+    normalised = _lumped_weights(rbf_layer="normalised")
+    assert np.abs(printed - normalised).max() > 1e-6
