@@ -219,12 +219,12 @@ class _RBF(_GainsModel):
     rbf_layer: Literal["auto", "printed", "normalised"] = _gain(
         "auto", "hidden layer: printed = h_j = exp(−‖z − c_j‖²/b_j²), eq. 31 as printed; normalised = "
         "exp(−‖z − c_j‖²/(2b_j²)) / Σ_k exp(−‖z − c_k‖²/(2b_k²)), a softmax that sums to 1 for any input; "
-        "auto = printed for the literal law, normalised for the corrected one")
+        "auto = printed for the literal law, normalised for the corrected one and for adaptation: lumped")
     projection: Literal["auto", "on", "off"] = _gain(
         "auto", "after each step of eq. 43, project the weights onto |W_i| <= w_max, the centres onto "
         "|c| <= c_max and the widths onto [b_min, b_max] (on), or not (off: eq. 43 as printed); with "
         "adaptation: lumped the weights' norm projection |W_i| <= w_max likewise; "
-        "auto = off for the literal law, on for the corrected one")
+        "auto = off for the literal law, on for the corrected one and for adaptation: lumped")
     width0: float = _gain(1.0, "initial width b of every neuron (within [b_min, b_max])", gt=0.0)
     w_max: float = _gain(20.0, "projection bound on the norm of each weight vector |W_i| <= w_max", unit="m/s^2",
                          gt=0.0)
@@ -246,12 +246,12 @@ class _RBF(_GainsModel):
         return K.resolved_inputs(self.rbf_inputs, variant)
 
     def resolved_rbf_layer(self, variant: str) -> str:
-        """``"printed"`` or ``"normalised"``: what ``rbf_layer`` means for ``variant``."""
-        return K.resolved_rbf_layer(self.rbf_layer, variant)
+        """``"printed"`` or ``"normalised"``: what ``rbf_layer`` means for ``variant`` (and the adaptation)."""
+        return K.resolved_rbf_layer(self.rbf_layer, variant, getattr(self, "adaptation", "paper"))
 
     def resolved_projection(self, variant: str) -> str:
-        """``"on"`` or ``"off"``: what ``projection`` means for ``variant``."""
-        return K.resolved_projection(self.projection, variant)
+        """``"on"`` or ``"off"``: what ``projection`` means for ``variant`` (and the adaptation)."""
+        return K.resolved_projection(self.projection, variant, getattr(self, "adaptation", "paper"))
 
     def initial_network(self, variant: str) -> tuple[np.ndarray, np.ndarray]:
         """Initial centres ``(M, D)`` and widths ``(M,)``.

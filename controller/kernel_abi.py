@@ -287,20 +287,22 @@ def resolved_inputs(rbf_inputs: str, variant: str) -> str:
     return "paper" if variant == "literal" else "heading_velocity"
 
 
-def resolved_rbf_layer(rbf_layer: str, variant: str) -> str:
+def resolved_rbf_layer(rbf_layer: str, variant: str, adaptation: str = "paper") -> str:
     """``"printed"`` or ``"normalised"``: what the setting ``rbf_layer`` means for ``variant``
-    (``"auto"``: eq. 31 as printed for the literal law, the normalised layer for the corrected one)."""
+    (``"auto"``: eq. 31 as printed for the literal law, the normalised layer for the corrected one and for
+    ``adaptation: "lumped"``, whose network is not the paper's in either variant)."""
     if rbf_layer != "auto":
         return rbf_layer
-    return "printed" if variant == "literal" else "normalised"
+    return "printed" if variant == "literal" and adaptation != "lumped" else "normalised"
 
 
-def resolved_projection(projection: str, variant: str) -> str:
+def resolved_projection(projection: str, variant: str, adaptation: str = "paper") -> str:
     """``"on"`` or ``"off"``: what the setting ``projection`` means for ``variant``
-    (``"auto"``: off for the literal law, which is eq. 43 as printed, on for the corrected one)."""
+    (``"auto"``: off for the literal law, which is eq. 43 as printed, on for the corrected one and for
+    ``adaptation: "lumped"``, whose stability argument bounds its weights by ``w_max``)."""
     if projection != "auto":
         return projection
-    return "off" if variant == "literal" else "on"
+    return "off" if variant == "literal" and adaptation != "lumped" else "on"
 
 
 def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
@@ -315,7 +317,8 @@ def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
         Its validated gains (:func:`controller.gains.gains_type`); read by attribute, one per slot source.
     variant : {"corrected", "literal"}
         Decides the RBF inputs, hidden layer and projection when ``gains.rbf_inputs``,
-        ``gains.rbf_layer``, ``gains.projection`` are ``"auto"``.
+        ``gains.rbf_layer``, ``gains.projection`` are ``"auto"`` (the latter two with ``gains.adaptation``,
+        :func:`resolved_rbf_layer`).
     torque_limit_nm : float, optional
         Known per-wheel actuator limit [N m] (slot ``G_TLIM``); None: inf (the paper's unlimited law).
 
@@ -338,10 +341,11 @@ def gain_vector(controller_id: str, gains: Any, variant: str = "corrected",
         elif slot.name == "adapt":
             value = ADAPT_OF[gains.adaptation]
         elif slot.name == "rbf_layer":
-            value = RBF_LAYER_PRINTED if resolved_rbf_layer(gains.rbf_layer, variant) == "printed" \
-                else RBF_LAYER_NORMALISED
+            layer = resolved_rbf_layer(gains.rbf_layer, variant, getattr(gains, "adaptation", "paper"))
+            value = RBF_LAYER_PRINTED if layer == "printed" else RBF_LAYER_NORMALISED
         elif slot.name == "projection":
-            value = 1.0 if resolved_projection(gains.projection, variant) == "on" else 0.0
+            on = resolved_projection(gains.projection, variant, getattr(gains, "adaptation", "paper")) == "on"
+            value = 1.0 if on else 0.0
         elif slot.name == "n_inputs":
             value = 6 if resolved_inputs(gains.rbf_inputs, variant) == "paper" else 4
         else:

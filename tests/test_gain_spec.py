@@ -252,6 +252,15 @@ def test_gain_vector_of_table2_by_hand():
     assert (lit[abi.G_RBF_LAYER], lit[abi.G_PROJECTION]) == (abi.RBF_LAYER_PRINTED, 0)
     named = abi.gain_vector("abhsmc", g.replace(rbf_layer="normalised", projection="on"), "literal")
     assert (named[abi.G_RBF_LAYER], named[abi.G_PROJECTION]) == (abi.RBF_LAYER_NORMALISED, 1)
+    # the lumped network is not the paper's: auto keeps its normalised layer and its weight bound in both
+    # variants; named choices still apply
+    lumped = g.replace(adaptation="lumped")
+    lit = abi.gain_vector("abhsmc", lumped, "literal")
+    assert (lit[abi.G_ADAPT], lit[abi.G_RBF_LAYER], lit[abi.G_PROJECTION]) == (abi.ADAPT_LUMPED,
+                                                                               abi.RBF_LAYER_NORMALISED, 1)
+    named = abi.gain_vector("abhsmc", lumped.replace(rbf_layer="printed", projection="off"), "literal")
+    assert (named[abi.G_RBF_LAYER], named[abi.G_PROJECTION]) == (abi.RBF_LAYER_PRINTED, 0)
+    assert (lumped.resolved_rbf_layer("literal"), lumped.resolved_projection("literal")) == ("normalised", "on")
     with pytest.raises(GainError, match=r"projection must be one of auto, on, off, got 'of'"):
         g.replace(projection="of")
     b = abi.gain_vector("bhsmc", G.BHSMCGains(), "corrected")
