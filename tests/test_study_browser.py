@@ -60,7 +60,9 @@ def test_figures_render_offline_and_switch(study_dir):
                               ".filter(d => d.visible === true).length")
         assert shown == 4 + 3 * 7
         page.goto((study_dir / "index.html").as_uri())
-        assert page.locator("li a").count() == 2 * 7 * 2
+        # per trajectory x case (2 x 7) a response figure and an RBF figure, and the disturbance (Fig. 10 analogue)
+        assert page.locator("li a").count() == 2 * 7 * 2 + 1
+        assert page.locator("li a[href$='fig10_disturbance.html']").count() == 1
 
 
 def test_run_and_sweep_figures_render_offline(tmp_path):
