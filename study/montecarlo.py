@@ -69,6 +69,8 @@ BATCH_SAMPLES = 200
 MASS_BINS_KG = (8.0, 12.0, 18.0, 24.0, 30.0)
 #: normal quantile of the two-sided 95 % intervals
 Z95 = 1.959963984540054
+#: the references a spec may name by a bare word (any other kind is written as a section)
+NamedReference = Literal["line", "sine", "lemniscate"]
 
 
 class MonteCarloSpecError(ConfigError):
@@ -197,7 +199,7 @@ class MonteCarloSpec(StrictModel):
     mode: Literal["paper", "realistic"] = "paper"
     variant: Literal["literal", "corrected"] = "corrected"
     controllers: list[ControllerId | McController] = Field(default_factory=lambda: list(CONTROLLERS))
-    trajectories: list[Literal["line", "sine", "lemniscate"] | TrajectoryConfig] = Field(
+    trajectories: list[NamedReference | TrajectoryConfig] = Field(
         default_factory=lambda: ["line"])
     distributions: Distributions = Field(default_factory=Distributions)
     success: SuccessConfig = Field(default_factory=SuccessConfig)
@@ -265,7 +267,7 @@ def _name_or_section_items(data: dict) -> tuple[list[str], dict]:
 
     from study.scenario import TrajectoryKind
 
-    names = {"trajectories": (("line", "sine"), TrajectoryConfig, "line"),
+    names = {"trajectories": (tuple(get_args(NamedReference)), TrajectoryConfig, "line"),
              "controllers": (tuple(get_args(ControllerId)), McController, CONTROLLERS[0])}
     found: list[str] = []
     out = dict(data)

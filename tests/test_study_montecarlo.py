@@ -43,6 +43,8 @@ def test_spec_errors_speak_the_files_keys_and_refuse_an_inadmissible_support():
     assert "literal[" not in msg and "function-after" not in msg
     assert "trajectories[0].kind: unknown kind 'lin' — did you mean 'line'?" in msg
     assert "trajectories[1]: unknown reference 'sin' — did you mean 'sine'?" in msg
+    assert "(choose one of line, sine, lemniscate)" in msg  # every bare name the spec accepts
+    assert [label for label, _ in mc.parse_spec({"trajectories": ["lemniscate"]}).trajectory_list()] == ["lemniscate"]
     assert "runs: must be >= 0" in msg
     assert "distributions.mass_kg: a normal distribution draws any value, but mass_kg must be > 0" in msg
     with pytest.raises(mc.MonteCarloSpecError, match=r"distributions.disturbance_scale: draws down to -0.5, "
