@@ -23,7 +23,7 @@ from typing import Any
 from study.scenario import ScenarioError, scenario_from_data, yaml12_numbers
 
 #: fields of a sweep record that are not written to the CSV (not scalars)
-_NOT_IN_CSV = ("params", "config", "source")
+_NOT_IN_CSV = ("params", "config", "source", "provenance")
 
 
 def parse_set_option(text: str) -> tuple[str, list[Any]]:
@@ -160,6 +160,26 @@ def run_sweep(data: dict, sets: Mapping[str, Sequence[Any]], source: str = "swee
 
         return _records(runs, simulate([sp for _, _, sp in runs], progress=progress), source)
     return _run_on_dask(data, [p for p, _, _ in runs], source, base_dir, progress, scheduler, workers, chunk_runs)
+
+
+def run_sweep_traces(data: dict, sets: Mapping[str, Sequence[Any]], source: str = "sweep", base_dir=None,
+                     progress: object | Callable | None = None, traces: bool = True, controller=None) -> list:
+    """:func:`run_sweep` in process, returning each combination as a :class:`study.result.RunResult`
+    (its record, with ``params``, under ``metrics``; the full trace beside it), or only the records with
+    ``traces=False``; ``controller``: a Python law run on the per-step path
+    (:func:`study.runspec.simulate_specs`)."""
+    from study.result import RunResult
+    from study.runspec import python_controller_label, simulate_specs
+
+    runs = build_runs(data, sets, source, base_dir)
+    results = simulate_specs([sp for _, _, sp in runs], progress=progress, controller=controller)
+    records = _records(runs, results, source)
+    if controller is not None:
+        for rec in records:
+            rec["python_controller"] = python_controller_label(controller)
+    if not traces:
+        return records
+    return [RunResult.from_sim(rec, res) for rec, res in zip(records, results, strict=True)]
 
 
 def dask_client(scheduler: str | None, workers: int | None):

@@ -75,6 +75,12 @@ def run(args: argparse.Namespace) -> int:
         records = mc.run_montecarlo_spec(spec, progress=progress, scheduler=args.scheduler, workers=args.workers)
     t_sim = time.perf_counter() - t0
     summary = mc.summarize(records, mass_bins_kg=tuple(spec.mass_bins_kg))
+    from study.provenance import gain_set, provenance
+    from study.stats import monte_carlo_paired, paired_table
+
+    differences = monte_carlo_paired(records)
+    prov = provenance([gain_set(c.id, c.gains, spec.variant) for c in spec.controller_list()],
+                      [r["seed"] for r in records], base_seed=spec.seed)
     refs = [label for label, _ in spec.trajectory_list()]
     names = [c.name for c in spec.controller_list()]
     paired = None if spec.paired_baseline is None else mc.paired_summary(records, spec.paired_baseline, names,
@@ -91,9 +97,10 @@ def run(args: argparse.Namespace) -> int:
             settings.update({"mass_range_kg": d.mass_kg.uniform,
                              "disturbance_scale_range": d.disturbance_scale.uniform,
                              "offset_xy_m": d.dx_m.uniform[1], "offset_theta_rad": d.dtheta_rad.uniform[1]})
-        doc = {"settings": settings, "wall_s": t_sim, "summary": summary, "runs": records}
+        doc = {"settings": settings, "wall_s": t_sim, "summary": summary, "paired": differences,
+               "provenance": prov, "runs": records}
         if paired is not None:
-            doc["paired"] = {"baseline": spec.paired_baseline, "by_reference": paired}
+            doc["paired_ratio"] = {"baseline": spec.paired_baseline, "by_reference": paired}
             (args.out / "paired.md").write_text(mc.paired_table(paired, spec.paired_baseline) + "\n", encoding="utf-8")
         path = args.out / "montecarlo.json"
         path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
@@ -104,6 +111,9 @@ def run(args: argparse.Namespace) -> int:
                                    f"; m ~ U{mc.MASS_RANGE_KG} kg, disturbance scale ~ U{mc.DISTURBANCE_SCALE_RANGE}, "
                                    f"offsets ±{mc.OFFSET_XY_M} m, ±{math.degrees(mc.OFFSET_THETA_RAD):.0f}°"))
     print(mc.summary_table(summary))
+    if differences:
+        print("\npaired differences A − B on the same draws (mean [95 % interval]):\n")
+        print(paired_table(differences))
     if paired is not None:
         print(f"\npaired on the same samples, ratios to {spec.paired_baseline}:\n")
         print(mc.paired_table(paired, spec.paired_baseline))
