@@ -178,7 +178,7 @@ static const float LAW_DEFAULT_ABHSMC_LITERAL[LAW_NG] LAW_ROM = {
     0.1,
     0.0,
     0.2,
-    0.0,
+    1.0,
     0.0,
 };
 
@@ -223,7 +223,7 @@ static const float LAW_DEFAULT_ABHSMC_CORRECTED[LAW_NG] LAW_ROM = {
     0.0,
     0.2,
     0.0,
-    0.0,
+    1.0,
 };
 
 /* abhsmc: ranges of the gains stored as themselves in the vector (30) */
@@ -301,7 +301,7 @@ static const float LAW_DEFAULT_RBFN_SOSMC_LITERAL[LAW_NG] LAW_ROM = {
     0.0,
     0.0,
     0.0,
-    0.0,
+    1.0,
     0.0,
 };
 
@@ -346,7 +346,7 @@ static const float LAW_DEFAULT_RBFN_SOSMC_CORRECTED[LAW_NG] LAW_ROM = {
     0.0,
     0.0,
     0.0,
-    0.0,
+    1.0,
 };
 
 /* rbfn_sosmc: ranges of the gains stored as themselves in the vector (19) */

@@ -21,6 +21,10 @@
 #define LAW_ADAPT_PAPER 0
 #define LAW_ADAPT_LUMPED 1
 
+/* RBF hidden-layer forms */
+#define LAW_RBF_LAYER_NORMALISED 0
+#define LAW_RBF_LAYER_PRINTED 1
+
 /* gain-vector indices */
 #define LAW_G_A1 0
 #define LAW_G_A2 1
@@ -60,6 +64,8 @@
 #define LAW_G_SIGMA 35
 #define LAW_G_GAMMA_B2 36
 #define LAW_G_B2_MIN 37
+#define LAW_G_RBF_LAYER 38
+#define LAW_G_PROJECTION 39
 
 /* output-vector indices */
 #define LAW_OUT_T1 0
@@ -73,6 +79,8 @@
 #define LAW_OUT_DV 8
 #define LAW_OUT_DW 9
 #define LAW_OUT_B2 10
+#define LAW_OUT_S1 11
+#define LAW_OUT_S2LAT 12
 
 /* controller-state indices */
 #define LAW_ST_V_POS 0
@@ -84,7 +92,7 @@
 
 /* sizes */
 #define LAW_NG 40  /* length of the gain vector */
-#define LAW_N_OUT 11  /* length of the output vector */
+#define LAW_N_OUT 13  /* length of the output vector */
 #define LAW_N_ST 6  /* length of the controller-state vector */
 #define LAW_M_MAX 64  /* most RBF neurons the law supports */
 #define LAW_D_MAX 6  /* most RBF inputs */
