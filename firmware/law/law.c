@@ -195,9 +195,11 @@ void law_flush(law_state *s, int m, int nd)
     law_sync(s, m);
 }
 
-/* Hidden layer (eq. 31, log-sum-exp) and the estimates f = W h (eq. 32), as the Python kernel writes them:
- * h normalised in s->h; returns 1 (the factor the adaptation multiplies h by). */
-static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int m, law_real *f1, law_real *f2)
+/* Hidden layer and the estimates f = W h (eq. 32), as the Python kernel writes them: printed (eq. 31 as
+ * printed, exp(-d^2 / b^2), not normalised) or the normalised layer (log-sum-exp); h in s->h; returns 1 (the
+ * factor the adaptation multiplies h by). */
+static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int m, int printed, law_real *f1,
+                          law_real *f2)
 {
     law_real *h = s->h;
     law_real mx, tot = R(0.0), inv, a1 = R(0.0), a2 = R(0.0);
@@ -208,7 +210,16 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
             law_real dz = z[i] - s->C[i][j];
             d2 += dz * dz;
         }
-        h[j] = -d2 / (R(2.0) * s->B[j] * s->B[j]);
+        h[j] = printed ? L_EXP(-d2 / (s->B[j] * s->B[j])) : -d2 / (R(2.0) * s->B[j] * s->B[j]); /* eq. 31 */
+    }
+    if (printed) {
+        for (j = 0; j < m; ++j) {
+            a1 += s->W[0][j] * h[j];
+            a2 += s->W[1][j] * h[j];
+        }
+        *f1 = a1;
+        *f2 = a2;
+        return R(1.0);
     }
     mx = h[0];
     for (j = 1; j < m; ++j)
@@ -229,12 +240,15 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
     return R(1.0);
 }
 
-/* Adaptation (eq. 43) with projection onto |W_i| <= w_max, |c| <= c_max, b in [b_min, b_max]; returns |W|_F. */
+/* Adaptation (eq. 43) with projection onto |W_i| <= w_max, |c| <= c_max, b in [b_min, b_max] if
+ * G[LAW_G_PROJECTION] (else no bounds: eq. 43 as printed); returns |W|_F. */
 static law_real rbf_adapt(law_state *s, const law_real *G, int nd, int m, law_real w1, law_real w2,
                           law_real gc, law_real gb)
 {
-    law_real n0 = R(0.0), n1 = R(0.0), wmax = G[LAW_G_W_MAX];
-    law_real cmax = G[LAW_G_C_MAX], bmin = G[LAW_G_B_MIN], bmax = G[LAW_G_B_MAX];
+    int project = G[LAW_G_PROJECTION] != R(0.0);
+    law_real n0 = R(0.0), n1 = R(0.0), wmax = project ? G[LAW_G_W_MAX] : (law_real)INFINITY;
+    law_real cmax = project ? G[LAW_G_C_MAX] : (law_real)INFINITY;
+    law_real bmin = project ? G[LAW_G_B_MIN] : -(law_real)INFINITY, bmax = project ? G[LAW_G_B_MAX] : (law_real)INFINITY;
     int i, j;
     for (j = 0; j < m; ++j) {
         s->W[0][j] += w1 * s->h[j];
@@ -371,9 +385,13 @@ void law_flush(law_state *s, int m, int nd)
     law_sync(s, m);
 }
 
-/* Hidden layer (eq. 31, log-sum-exp) and f = W h (eq. 32); leaves the unnormalised exponentials in s->h and
- * returns the factor 1/sum that normalises them (folded into f here and into the weight update). */
-static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int m, law_real *f1, law_real *f2)
+/* Hidden layer and f = W h (eq. 32). Normalised layer (log-sum-exp): leaves the unnormalised exponentials in
+ * s->h and returns the factor 1/sum that normalises them (folded into f here and into the weight update).
+ * printed (eq. 31 as printed): h_j = exp(-d_j^2 / b_j^2) = exp(2 q_j d_j^2) in s->h, not normalised, with the
+ * float distances (the unnormalised layer's relative error grows with the exponent, so the fixed-point
+ * distances, exact to a unit of the largest exponent, are kept for the normalised layer); returns 1. */
+static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int m, int printed, law_real *f1,
+                          law_real *f2)
 {
     law_real *h = s->h;
     law_real zs[LAW_D_MAX];
@@ -391,7 +409,7 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
     kk = s->sc / s->sb;
     kk *= kk;
 #ifdef LAW_FIXED_DIST
-    {
+    if (!printed) {
         law_key kz = key_abs(zs[0]), k;
         float zmax = zs[0];
         for (i = 1; i < nd; ++i) {
@@ -420,6 +438,18 @@ static law_real rbf_layer(law_state *s, const law_real z[LAW_D_MAX], int nd, int
             d2 += dz * dz;
         }
         h[j] = d2 * s->q[j];
+    }
+    if (printed) {
+        kk *= R(2.0); /* -d^2 / b^2 = 2 q d^2 (q = -1 / (2 b^2), times QS) */
+        for (j = 0; j < m; ++j) {
+            law_real e = EXPN(kk * h[j]); /* eq. 31 */
+            h[j] = e;
+            a1 += s->W[0][j] * e;
+            a2 += s->W[1][j] * e;
+        }
+        *f1 = a1;
+        *f2 = a2;
+        return R(1.0);
     }
 #ifdef LAW_FIXED_DIST
 exponents:
@@ -480,12 +510,16 @@ exponents:
     return inv;
 }
 
-/* Adaptation (eq. 43) with projection onto |W_i| <= w_max, |c| <= c_max, b in [b_min, b_max]; returns |W|_F. */
+/* Adaptation (eq. 43) with projection onto |W_i| <= w_max, |c| <= c_max, b in [b_min, b_max] if
+ * G[LAW_G_PROJECTION] (else none: eq. 43 as printed); returns |W|_F. */
 static law_real rbf_adapt(law_state *s, const law_real *G, int nd, int m, law_real w1, law_real w2,
                           law_real gc, law_real gb)
 {
-    law_real n0 = R(0.0), n1 = R(0.0), wmax = G[LAW_G_W_MAX];
-    law_real cmax = G[LAW_G_C_MAX], bmin = G[LAW_G_B_MIN], bmax = G[LAW_G_B_MAX];
+    /* projection off (eq. 43 as printed): bounds at infinity, so no clip is ever taken */
+    int project = G[LAW_G_PROJECTION] != R(0.0);
+    law_real n0 = R(0.0), n1 = R(0.0), wmax = project ? G[LAW_G_W_MAX] : (law_real)INFINITY;
+    law_real cmax = project ? G[LAW_G_C_MAX] : (law_real)INFINITY;
+    law_real bmin = project ? G[LAW_G_B_MIN] : -(law_real)INFINITY, bmax = project ? G[LAW_G_B_MAX] : (law_real)INFINITY;
     law_real sc = s->sc * gc, sb = s->sb * gb;
     int i, j;
     for (j = 0; j < m; ++j) {
@@ -597,10 +631,11 @@ static law_real rbf_adapt(law_state *s, const law_real *G, int nd, int m, law_re
 
 /* The lumped adaptation's weight update (docs/controllers.md, "The lumped adaptation"): W_0 = (1 - sigma dt) W_0
  * + av h, W_1 likewise with aw (h = hn s->h, the normalised hidden layer), then each row projected onto
- * |W_i| <= w_max; the centres and widths stay fixed. Returns |W|_F. */
+ * |W_i| <= w_max if G[LAW_G_PROJECTION] (else the leak alone bounds them); the centres and widths stay fixed.
+ * Returns |W|_F. */
 static law_real lumped_adapt(law_state *s, const law_real *G, int m, law_real av, law_real aw, law_real leak)
 {
-    law_real n0 = R(0.0), n1 = R(0.0), wmax = G[LAW_G_W_MAX];
+    law_real n0 = R(0.0), n1 = R(0.0), wmax = G[LAW_G_PROJECTION] != R(0.0) ? G[LAW_G_W_MAX] : (law_real)INFINITY;
     int j;
     for (j = 0; j < m; ++j) {
         law_real a = leak * s->W[0][j] + av * s->h[j];
@@ -729,7 +764,7 @@ int law_output(int kind, int variant, const law_real G[LAW_NG], law_real b1n, la
         f2 = om * v * cth;
     } else {
         nd = rbf_inputs((int)G[LAW_G_INPUTS], xm, G, cth, sth, z);
-        hn = rbf_layer(s, z, nd, m, &f1, &f2);
+        hn = rbf_layer(s, z, nd, m, G[LAW_G_RBF_LAYER] == R(LAW_RBF_LAYER_PRINTED), &f1, &f2);
         if (lumped) { /* the network's outputs are the lumped unknowns, added along the heading */
             if (s->st[LAW_ST_STARTED] == R(0.0)) { /* the predictor starts at the first measurement */
                 s->st[LAW_ST_V_HAT] = v;
@@ -913,6 +948,8 @@ int law_output(int kind, int variant, const law_real G[LAW_NG], law_real b1n, la
     out[LAW_OUT_T2] = R(0.5) * (u2 - u1);
     out[LAW_OUT_WNORM] = wn;
     out[LAW_OUT_S2] = S2;
+    out[LAW_OUT_S1] = s1; /* eq. 18 */
+    out[LAW_OUT_S2LAT] = s2; /* eq. 19 */
     out[LAW_OUT_Z1] = z1;
     out[LAW_OUT_DEN] = den;
     return LAW_OK;

@@ -86,7 +86,11 @@ typedef struct law_state {
  *   ref      [x_r, y_r, theta_r, x_r', y_r', theta_r', x_r'', y_r'', theta_r'']
  *   dt       control period [s]
  *   out      written [LAW_N_OUT]: T1, T2 [N m], f1_hat, f2_hat (NaN for BHSMC), |W|_F, S2, z1, denominator,
- *            dv_hat, dw_hat (NaN unless ABHSMC with G[LAW_G_ADAPT] = LAW_ADAPT_LUMPED), the b2 the position loop used
+ *            dv_hat, dw_hat (NaN unless ABHSMC with G[LAW_G_ADAPT] = LAW_ADAPT_LUMPED), the b2 the position loop used,
+ *            S1 (eq. 18), s2 (eq. 19)
+ * RBF laws: G[LAW_G_RBF_LAYER] = LAW_RBF_LAYER_PRINTED is eq. 31 as printed (exp(-d^2 / b^2), not normalised),
+ * LAW_RBF_LAYER_NORMALISED the normalised layer; G[LAW_G_PROJECTION] = 0 leaves the adapted W, c, b unbounded
+ * (eq. 43 as printed), otherwise they are projected onto w_max, c_max, [b_min, b_max].
  * ABHSMC with G[LAW_G_ADAPT] = LAW_ADAPT_LUMPED runs the lumped composite adaptation (docs/controllers.md,
  * "The lumped adaptation"; the Python kernel's lumped_step): fixed centres and widths, the weights driven by
  * the errors of a state predictor and by S2, z2, optionally an adapted b2; its state is st[LAW_ST_V_HAT ..].

@@ -2,9 +2,10 @@
 
 The C law is built with gcc into a temporary directory (float64 and float32, fast path and the
 straightforward port) and driven through ctypes with the same inputs and state as the Python kernel:
-1,000 random states per law, variant and (ABHSMC) adaptation, covering both RBF input modes, 1..64 neurons,
-the heading-first gate, the actuator allocation and the projection bounds, and for the lumped adaptation the
-predictor's start, the adapted b2 and its projection.
+1,000 random states per law, variant and (ABHSMC) adaptation, covering both RBF input modes, both hidden
+layers (eq. 31 as printed and the normalised one), projection on and off, 1..64 neurons, the heading-first
+gate, the actuator allocation and the projection bounds, and for the lumped adaptation the predictor's start,
+the adapted b2 and its projection.
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ def random_case(rng: np.random.Generator, cid: str, variant: str, operating: boo
     if cid != "bhsmc":
         values["n_neurons"] = int(rng.integers(1, 65))
         values["rbf_inputs"] = str(rng.choice(["paper", "heading_velocity"]))
+        values["rbf_layer"] = str(rng.choice(["auto", "printed", "normalised"]))
+        values["projection"] = str(rng.choice(["auto", "on", "off"]))
     if adaptation == "lumped":
         values.update(adaptation="lumped", gamma_dv=float(rng.uniform(0.0, 300.0)),
                       gamma_dw=float(rng.uniform(0.0, 3000.0)), predictor_rate_per_s=float(rng.uniform(0.0, 50.0)),
@@ -61,6 +64,11 @@ def random_case(rng: np.random.Generator, cid: str, variant: str, operating: boo
         if not operating:
             values["w_max"] = float(rng.choice([20.0, 2.0]))  # 2: the projection acts often
     G = gains_from_dict(cid, values).to_array(variant)
+    if cid != "bhsmc":  # the switches reach the vector the C law reads, "auto" resolved by variant and adaptation
+        layer = K.resolved_rbf_layer(values["rbf_layer"], variant, adaptation)
+        assert G[K.G_RBF_LAYER] == (K.RBF_LAYER_PRINTED if layer == "printed" else K.RBF_LAYER_NORMALISED)
+        assert G[K.G_PROJECTION] == (1.0 if K.resolved_projection(values["projection"], variant, adaptation) == "on"
+                                     else 0.0)
     if rng.random() < 0.5:
         G[K.G_TLIM] = rng.uniform(0.5, 10.0)
     m = max(int(G[K.G_N_NEURONS]), 1)
@@ -133,9 +141,14 @@ def test_float64_build_equals_python_kernel(libs, cid, adaptation, variant, buil
     lumped = adaptation == "lumped"
     worst = {"out": 0.0, "W": 0.0, "C": 0.0, "B": 0.0, "st": 0.0}
     gated = clipped = projected = started = rho_clipped = 0
+    layers = {K.RBF_LAYER_PRINTED: 0, K.RBF_LAYER_NORMALISED: 0}
+    projections = {0.0: 0, 1.0: 0}
     for _ in range(N_STATES):
         case = random_case(rng, cid, variant, adaptation=adaptation)
         started += case["st"][K.ST_STARTED] == 0.0
+        if cid != "bhsmc":
+            layers[int(case["G"][K.G_RBF_LAYER])] += 1
+            projections[float(case["G"][K.G_PROJECTION])] += 1
         po, ps = python_step(kind, var, case, NOMINAL.b1, NOMINAL.b2)
         co, cs = c_step(libs[build], kind, var, case, NOMINAL.b1, NOMINAL.b2)
         worst["out"] = max(worst["out"], rel_err(co, po))
@@ -150,7 +163,8 @@ def test_float64_build_equals_python_kernel(libs, cid, adaptation, variant, buil
             rho_clipped += bool(np.isclose(ps["st"][K.ST_B2_HAT], [rmin, 1.0 / rmin], rtol=1e-12).any())
             assert not np.isnan(po[[K.OUT_DV, K.OUT_DW]]).any()
         else:
-            projected += cid != "bhsmc" and abs(np.abs(ps["C"]).max() - 10.0) < 1e-12
+            projected += (cid != "bhsmc" and case["G"][K.G_PROJECTION] == 1.0
+                          and abs(np.abs(ps["C"]).max() - 10.0) < 1e-12)
             assert np.isnan(po[[K.OUT_DV, K.OUT_DW]]).all() and po[K.OUT_B2] == NOMINAL.b2
     assert max(worst.values()) <= 1e-9, worst
     # the random states reach the branches the comparison is meant to cover
@@ -158,6 +172,8 @@ def test_float64_build_equals_python_kernel(libs, cid, adaptation, variant, buil
         assert gated > 50
     if cid != "bhsmc":
         assert projected > 50
+        # both hidden layers and projection on and off, in either variant and adaptation
+        assert min(layers.values()) > 200 and min(projections.values()) > 200, (layers, projections)
     if lumped:
         assert started > 50 and rho_clipped > 20
     assert clipped > 50
