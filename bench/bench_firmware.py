@@ -3,7 +3,8 @@
 Run: ``PYTHONPATH=. .venv/bin/python bench/bench_firmware.py [--cases 12] [--neurons 10 20 30]``
 
 For each law (BHSMC; ABHSMC and RBFN-SOSMC with 10, 20, 30 neurons; corrected variant, Table 2 gains,
-heading_velocity RBF inputs, plus ABHSMC with 30 neurons in the literal variant, paper inputs, and ABHSMC with
+heading_velocity RBF inputs, plus ABHSMC with 30 neurons in the literal variant, paper inputs, with eq. 31 as
+printed and no projection (the variant's default) and with the normalised layer and projection, and ABHSMC with
 30 neurons and the lumped adaptation, b2 adapted, in the corrected variant) the law is
 built twice for the chip, the fast path (``firmware/law/law.c`` as shipped) and the peer: the
 straightforward float32 port of the Python kernel (``-DLAW_STRAIGHT``: avr-libc ``expf``, one division per
@@ -35,7 +36,7 @@ DT_S = 0.02  # the firmware's control period (50 Hz)
 
 
 def row(tmp: Path, runner: Path, cid: str, variant: str, m: int, n_cases: int, seed: int,
-        adaptation: str = "paper") -> dict:
+        adaptation: str = "paper", layer: str = "auto") -> dict:
     from controller.gains import gains_from_dict
     from controller.model import NominalModel
 
@@ -43,6 +44,8 @@ def row(tmp: Path, runner: Path, cid: str, variant: str, m: int, n_cases: int, s
     values = {} if cid == "bhsmc" else {"n_neurons": m}
     if adaptation == "lumped":
         values.update(adaptation="lumped", gamma_b2=5.0)
+    if layer != "auto":  # "normalised": the normalised layer with projection (the corrected variant's)
+        values.update(rbf_layer=layer, projection="on" if layer == "normalised" else "off")
     G = gains_from_dict(cid, values).to_array(variant)
     cases = A.make_cases(cid, variant, m, n_cases, seed, lumped=adaptation == "lumped")
     n_wide = round(0.25 * n_cases)
@@ -58,7 +61,11 @@ def row(tmp: Path, runner: Path, cid: str, variant: str, m: int, n_cases: int, s
                      "flash": r.flash_bytes,
                      "sram": r.sram_bytes, "stack": r.stack_bytes,
                      "err": float(np.max(np.abs(T - Tp) / np.maximum(1.0, np.abs(Tp)))), "f_cpu": r.f_cpu_hz}
+    from controller import kernel_abi as K
+
     law = cid if adaptation == "paper" else f"{cid} ({adaptation})"
+    if cid != "bhsmc" and variant == "literal":
+        law += " (eq. 31 printed, no projection)" if G[K.G_RBF_LAYER] == K.RBF_LAYER_PRINTED else " (normalised, projection)"
     return {"law": law, "variant": variant, "neurons": m if cid != "bhsmc" else 0, **res}
 
 
@@ -72,13 +79,15 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as d:
             tmp = Path(d)
             runner = A.build_runner(tmp)
-            plan = [("bhsmc", "corrected", 0, "paper")]
-            plan += [(c, "corrected", m, "paper") for c in ("abhsmc", "rbfn_sosmc") for m in args.neurons]
-            plan += [("abhsmc", "literal", max(args.neurons), "paper"), ("abhsmc", "corrected", max(args.neurons), "lumped")]
+            plan = [("bhsmc", "corrected", 0, "paper", "auto")]
+            plan += [(c, "corrected", m, "paper", "auto") for c in ("abhsmc", "rbfn_sosmc") for m in args.neurons]
+            plan += [("abhsmc", "literal", max(args.neurons), "paper", "auto"),
+                     ("abhsmc", "literal", max(args.neurons), "paper", "normalised"),
+                     ("abhsmc", "corrected", max(args.neurons), "lumped", "auto")]
             rows = []
-            for cid, variant, m, adaptation in plan:
-                print(f"  measuring {cid} {variant} {m or '-'} neurons {adaptation} ...", file=sys.stderr, flush=True)
-                rows.append(row(tmp, runner, cid, variant, m, args.cases, args.seed, adaptation))
+            for cid, variant, m, adaptation, layer in plan:
+                print(f"  measuring {cid} {variant} {m or '-'} neurons {adaptation} {layer} ...", file=sys.stderr, flush=True)
+                rows.append(row(tmp, runner, cid, variant, m, args.cases, args.seed, adaptation, layer))
     except A.ToolchainMissing as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
