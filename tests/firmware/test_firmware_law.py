@@ -311,10 +311,45 @@ def test_committed_headers_are_what_the_generator_writes():
     assert not stale, f"{stale} differ from the generator's output: run scripts/gen_firmware_headers.py"
 
 
+@pytest.mark.parametrize("build", ["f64", "f64_straight", "f32", "f32_straight"])
+@pytest.mark.parametrize("cid", ["abhsmc", "rbfn_sosmc"])
+def test_printed_layer_and_unprojected_update_are_the_printed_equations(libs, cid, build):
+    """Known answers of eq. 31 as printed and of eq. 43 without projection, by hand: f = W exp(-|z - c|^2 / b^2)
+    (not normalised) with the paper inputs z = [x, y, theta, x', y', theta'], S1, s2 of eqs. 18, 19, and a
+    centre and width left beyond c_max, b_max after the step (scaled by 1 + gamma S2 dt, not clipped)."""
+    lib = libs[build]
+    G = gains_from_dict(cid, {"n_neurons": 2, "rbf_inputs": "paper", "rbf_layer": "printed", "projection": "off",
+                              "gamma_c": 0.5, "gamma_b": 0.5}).to_array("literal")
+    xm = np.array([0.25, -0.5, 0.3, 0.4, 0.2])
+    ref = np.array([0.0, -0.25, 0.1, 0.3, 0.1, 0.0, 0.0, 0.0, 0.0])
+    W = np.array([[1.5, -0.75], [0.5, 2.0]])
+    C = np.zeros((K.D_MAX, 2))
+    C[:, 0] = [0.5, -0.25, 0.0, 0.5, 0.0, 0.25]
+    C[:, 1] = 12.0  # beyond c_max = 10
+    B = np.array([1.25, 12.0])  # the second beyond b_max = 10
+    s = lib.new_state(W, C, B, np.zeros(K.N_ST))
+    rc, out = lib.step(LAWS[cid], K.VARIANT_LITERAL, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.01, s)
+    assert rc == 0
+    z = np.array([xm[0], xm[1], xm[2], xm[3] * math.cos(xm[2]), xm[3] * math.sin(xm[2]), xm[4]])
+    h = np.exp(-((z[:, None] - C) ** 2).sum(axis=0) / B**2)  # eq. 31 as printed
+    tol = 2e-6 if lib.float32 else 1e-12
+    np.testing.assert_allclose(out[[K.OUT_F1, K.OUT_F2]], W @ h, rtol=tol, atol=tol)
+    c1, c2 = G[K.G_C1], G[K.G_C2]
+    s1 = c1 * (xm[0] - ref[0]) + (xm[3] * math.cos(xm[2]) - ref[3])  # eq. 18
+    s2 = c2 * (xm[1] - ref[1]) + (xm[3] * math.sin(xm[2]) - ref[4])  # eq. 19
+    np.testing.assert_allclose(out[[K.OUT_S1, K.OUT_S2LAT]], [s1, s2], rtol=tol, atol=tol)
+    S2 = out[K.OUT_S2]
+    after = lib.read_state(s, 2, 6)
+    np.testing.assert_allclose(after["C"][:, 1], 12.0 * (1.0 + 0.5 * S2 * 0.01), rtol=tol)
+    np.testing.assert_allclose(after["B"], B * (1.0 + 0.5 * S2 * 0.01), rtol=tol)
+    assert after["C"][0, 1] > 10.0 and after["B"][1] > 10.0  # the bounds of the projection were not applied
+
+
 def test_generated_layout_matches_the_kernel():
     text = (claw.LAW_DIR / "law_layout.h").read_text()
     for name in ("G_TLIM", "G_N_NEURONS", "OUT_DEN", "NG", "M_MAX", "KIND_SOSMC", "INPUTS_HEADING_VELOCITY",
-                 "G_ADAPT", "G_B2_MIN", "OUT_B2", "N_OUT", "N_ST", "ST_V_HAT", "ST_STARTED", "ADAPT_LUMPED"):
+                 "G_ADAPT", "G_B2_MIN", "OUT_B2", "N_OUT", "N_ST", "ST_V_HAT", "ST_STARTED", "ADAPT_LUMPED",
+                 "G_RBF_LAYER", "G_PROJECTION", "OUT_S1", "OUT_S2LAT", "RBF_LAYER_PRINTED", "RBF_LAYER_NORMALISED"):
         assert f"#define LAW_{name} {getattr(K, name)}" in text
 
 
