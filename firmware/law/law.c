@@ -669,6 +669,9 @@ int law_init(law_state *s, int kind, const law_real G[LAW_NG], law_real width0)
     if (kind != LAW_KIND_BHSMC && !paper && (int)G[LAW_G_INPUTS] != LAW_INPUTS_HEADING_VELOCITY) return LAW_E_INPUTS;
     if (kind == LAW_KIND_ABHSMC && G[LAW_G_ADAPT] != R(LAW_ADAPT_PAPER) && G[LAW_G_ADAPT] != R(LAW_ADAPT_LUMPED))
         return LAW_E_ADAPT;
+    if (kind != LAW_KIND_BHSMC && G[LAW_G_RBF_LAYER] != R(LAW_RBF_LAYER_NORMALISED)
+        && G[LAW_G_RBF_LAYER] != R(LAW_RBF_LAYER_PRINTED))
+        return LAW_E_LAYER;
     for (j = 0; j < LAW_M_CAP; ++j) {
         s->W[0][j] = s->W[1][j] = R(0.0);
         s->B[j] = width0;
@@ -750,6 +753,8 @@ int law_output(int kind, int variant, const law_real G[LAW_NG], law_real b1n, la
         m = (int)G[LAW_G_N_NEURONS];
         if (m < 1 || m > LAW_M_CAP) return LAW_E_NEURONS;
         if (in != LAW_INPUTS_PAPER && in != LAW_INPUTS_HEADING_VELOCITY) return LAW_E_INPUTS;
+        if (G[LAW_G_RBF_LAYER] != R(LAW_RBF_LAYER_NORMALISED) && G[LAW_G_RBF_LAYER] != R(LAW_RBF_LAYER_PRINTED))
+            return LAW_E_LAYER;
     }
     if (kind == LAW_KIND_ABHSMC && !lumped && G[LAW_G_ADAPT] != R(LAW_ADAPT_PAPER)) return LAW_E_ADAPT;
     if (s->up_m) law_update(s, G); /* an update law_update was not called for */

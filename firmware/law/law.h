@@ -49,6 +49,7 @@ typedef double law_real;
 #define LAW_E_NEURONS (-3)  /* G[LAW_G_N_NEURONS] not in [1, LAW_M_CAP] for an RBF law */
 #define LAW_E_INPUTS (-4)   /* G[LAW_G_INPUTS] not one of LAW_INPUTS_* */
 #define LAW_E_ADAPT (-5)    /* ABHSMC: G[LAW_G_ADAPT] not one of LAW_ADAPT_* */
+#define LAW_E_LAYER (-6)    /* RBF law: G[LAW_G_RBF_LAYER] not one of LAW_RBF_LAYER_* */
 
 /* The controller's state, owned by the caller (static or on its stack). C[i][j] = input i of the centre
  * of neuron j (input-major, as the Python kernel). The fast path holds the centres and widths as sc C and

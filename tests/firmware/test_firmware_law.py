@@ -288,7 +288,8 @@ def test_bad_arguments_are_refused_and_write_nothing(libs):
     xm, ref = np.zeros(5), np.zeros(9)
     for kind, variant, change, code in [(7, 1, {}, -1), (1, 5, {}, -2), (1, 1, {K.G_N_NEURONS: 0}, -3),
                                         (1, 1, {K.G_N_NEURONS: 65}, -3), (2, 1, {K.G_INPUTS: 3}, -4),
-                                        (1, 1, {K.G_ADAPT: 2}, -5), (1, 0, {K.G_ADAPT: 0.5}, -5)]:
+                                        (1, 1, {K.G_ADAPT: 2}, -5), (1, 0, {K.G_ADAPT: 0.5}, -5),
+                                        (1, 0, {K.G_RBF_LAYER: 2}, -6), (2, 1, {K.G_RBF_LAYER: 0.5}, -6)]:
         Gx = G.copy()
         for i, v in change.items():
             Gx[i] = v
@@ -407,6 +408,10 @@ def test_init_refuses_an_unknown_adaptation(libs):
     G[K.G_ADAPT] = K.ADAPT_LUMPED
     rc, s = libs["f64"].init(K.KIND_ABHSMC, G, 1.0)
     assert rc == 0 and not libs["f64"].read_state(s, 30)["st"].any()
+    G[K.G_RBF_LAYER] = 2.0  # neither hidden layer: refused, not run as the normalised one
+    assert libs["f64"].init(K.KIND_SOSMC, G, 1.0)[0] == -6
+    G[K.G_RBF_LAYER] = K.RBF_LAYER_PRINTED
+    assert libs["f64"].init(K.KIND_SOSMC, G, 1.0)[0] == 0
 
 
 @pytest.mark.parametrize("gamma_b2", [0.0, 5.0])
