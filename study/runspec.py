@@ -98,6 +98,10 @@ def trajectory_from_config(tc, duration_s: float = 20.0):
         return T.ExpressionTrajectory(tc.x, tc.y, tc.theta, tc.params, check_until_s=duration_s)
     if k == "timed_waypoints":
         t, xy, th = read_timed_waypoints_csv(tc.csv)
+        if duration_s > t[-1] + 1e-9 and (tc.after_end or "refuse") == "refuse":
+            raise ScenarioError(f"trajectory.csv {tc.csv}: the run lasts {duration_s:g} s but the file's last point "
+                                f"is at t = {t[-1]:g} s; shorten simulation.duration_s to <= {t[-1]:g}, add rows "
+                                "up to the run's end, or set trajectory.after_end: hold to stay at the last point")
         return T.WaypointSplineTrajectory(xy, times_s=t, theta_rad=th)
     if k == "circle":
         cx, cy = tc.center if tc.center is not None else (0.0, 0.0)
@@ -304,18 +308,56 @@ def scenario_case(cfg: ScenarioConfig, spec=None) -> str:
     return "disturbance" if base == "nominal" else f"{base}_disturbance"
 
 
+def fresh_controller(controller):
+    """A controller ready for a new run from ``controller``: a class or zero-argument factory is called, an
+    object with ``step`` is ``reset()`` (when it has ``reset``) and returned."""
+    if controller is None:
+        return None
+    if isinstance(controller, type) or not hasattr(controller, "step"):
+        if not callable(controller):
+            raise TypeError(f"controller must be an object with step(state, reference, dt_s) (the TrackingController "
+                            f"protocol) or a function returning one, got {type(controller).__name__}")
+        controller = controller()
+        if isinstance(controller, type) or not hasattr(controller, "step"):
+            raise TypeError("the controller factory must return an object with step(state, reference, dt_s)")
+    elif hasattr(controller, "reset"):
+        controller.reset()
+    return controller
+
+
+def simulate_specs(specs: list, progress: Callable | None = None, controller=None) -> list:
+    """The engine's results of ``specs``: one compiled batch, or, with a Python ``controller`` (object or
+    factory, :func:`fresh_controller`), the per-step path :func:`sim.engine.simulate_controller` run by run."""
+    from sim.engine import simulate, simulate_controller
+
+    if controller is None:
+        return simulate(specs, progress=progress)
+    out = []
+    for sp in specs:
+        out.append(simulate_controller(sp, fresh_controller(controller)))
+        if progress is not None:
+            steps = sp.n_ctrl
+            if callable(progress) and not hasattr(progress, "update"):
+                progress(steps, steps)
+            else:
+                progress.update(steps)
+    return out
+
+
 def run_scenario(cfg: ScenarioConfig, progress: Callable | None = None, source: str = "",
-                 spec=None, with_result: bool = False):
+                 spec=None, with_result: bool = False, controller=None):
     """Run one scenario (``spec`` = its RunSpec if already built) and return its metrics record.
 
-    With ``with_result`` returns ``(record, SimResult)``.
+    With ``with_result`` returns ``(record, SimResult)``.  ``controller``: a Python law (an object with the
+    ``TrackingController`` ``step``, or a function returning one) run in place of the compiled one of
+    ``controller.id`` (whose gains and labels the scenario still gives), on the per-step path.
     """
-    from sim.engine import simulate
-
     if spec is None:
         spec = scenario_spec(cfg)
-    (res,) = simulate([spec], progress=progress)
+    (res,) = simulate_specs([spec], progress=progress, controller=controller)
     rec = scenario_record(cfg, spec, res, source)
+    if controller is not None:
+        rec["python_controller"] = python_controller_label(controller)
     return (rec, res) if with_result else rec
 
 
@@ -332,14 +374,51 @@ def scenario_record(cfg: ScenarioConfig, spec, res, source: str = "") -> dict[st
                            settling_floor_m=cfg.metrics.settling_floor_m,
                            final_window_s=cfg.metrics.final_window_s))
     rec["config"] = cfg.model_dump(mode="json")
+    from study.provenance import gain_set, provenance
+
+    rec["provenance"] = provenance([gain_set(spec.controller_id, spec.gains, spec.variant)], [spec.seed])
     return rec
 
 
+def python_controller_label(controller) -> str | None:
+    """``module.name`` of a Python controller (its class) or of its factory, for the records."""
+    if controller is None:
+        return None
+    name = getattr(controller, "__qualname__", None) or type(controller).__qualname__
+    return f"{getattr(controller, '__module__', None) or type(controller).__module__}.{name}"
+
+
 TRACE_COLUMNS = ("t_s", "x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "x_r_m", "y_r_m", "theta_r_rad",
-                 "torque_right_nm", "torque_left_nm", "f1_mps2", "f2_mps2", "f1_hat_mps2", "f2_hat_mps2")
+                 "torque_right_nm", "torque_left_nm", "f1_mps2", "f2_mps2", "f1_hat_mps2", "f2_hat_mps2",
+                 "S1_mps", "s2_mps", "S2_mps", "z1_rad", "u1_nm", "u2_nm",
+                 "applied_torque_right_nm", "applied_torque_left_nm",
+                 "disturbance_right_nm", "disturbance_left_nm",
+                 "rbf_weight_norm", "rbf_centre_mean_abs", "rbf_centre_max_abs",
+                 "rbf_width_min", "rbf_width_mean", "rbf_width_max")
+
+
+def trace_columns(res) -> dict[str, np.ndarray]:
+    """A run's recorded signals as named columns (:data:`TRACE_COLUMNS`, NaN after a divergence).
+
+    ``torque_*`` are the commanded torques (after the law's own allocation), ``applied_torque_*`` what the
+    actuators apply (clipped to the plant's limit in realistic mode), ``u1 = T1 − T2``, ``u2 = T1 + T2``;
+    ``S1, s2, S2, z1`` the sliding surfaces (eqs. 18–20) and heading error (eq. 11) the law computed from
+    the measured state; the RBF columns the network after the period's adaptation (NaN for BHSMC, whose
+    weight norm is 0).
+    """
+    sig = res.signals if res.signals is not None else np.full((res.t_s.shape[0], 9), np.nan)
+    cols = np.column_stack([res.t_s, res.state, res.reference[:, :3], res.torque, res.f_true, res.f_hat,
+                            sig[:, :4], res.u, res.applied_torque, res.disturbance_torque,
+                            res.rbf_param_norm, sig[:, 4:]])
+    return {name: cols[:, i] for i, name in enumerate(TRACE_COLUMNS)}
 
 
 def write_trace_csv(res, path) -> None:
-    """Write a run's recorded signals as CSV (columns :data:`TRACE_COLUMNS`; NaN after a divergence)."""
-    cols = np.column_stack([res.t_s, res.state, res.reference[:, :3], res.torque, res.f_true, res.f_hat])
-    np.savetxt(path, cols, delimiter=",", header=",".join(TRACE_COLUMNS), comments="", fmt="%.9g")
+    """Write a run's recorded signals as CSV (columns :data:`TRACE_COLUMNS`; NaN after a divergence), each
+    number in its shortest form that reads back to the same float (``repr``)."""
+    cols = trace_columns(res)
+    data = np.column_stack(list(cols.values()))
+    with open(path, "w", encoding="utf-8", newline="") as f:
+        f.write(",".join(cols) + "\n")
+        for row in data.tolist():
+            f.write(",".join(map(repr, row)) + "\n")

@@ -244,9 +244,25 @@ def test_gain_vector_of_table2_by_hand():
     # the lumped adaptation's gains (read only when G_ADAPT is ADAPT_LUMPED; ADAPT_PAPER is 0)
     want[[abi.G_ADAPT, abi.G_GAMMA_DV, abi.G_GAMMA_DW, abi.G_PRED_RATE, abi.G_SLIDE_W, abi.G_SIGMA, abi.G_GAMMA_B2,
           abi.G_B2_MIN]] = (abi.ADAPT_PAPER, 100.0, 1000.0, 20.0, 0.3, 0.1, 0.0, 0.2)
+    want[[abi.G_RBF_LAYER, abi.G_PROJECTION]] = (abi.RBF_LAYER_NORMALISED, 1)
     assert np.array_equal(v, want)
     lit = abi.gain_vector("abhsmc", g, "literal", torque_limit_nm=5.0)
     assert (lit[abi.G_INPUTS], lit[abi.G_N_INPUTS], lit[abi.G_TLIM]) == (abi.INPUTS_PAPER, 6, 5.0)
+    # the literal law: eq. 31 as printed, eq. 43 without projection; today's choices by name
+    assert (lit[abi.G_RBF_LAYER], lit[abi.G_PROJECTION]) == (abi.RBF_LAYER_PRINTED, 0)
+    named = abi.gain_vector("abhsmc", g.replace(rbf_layer="normalised", projection="on"), "literal")
+    assert (named[abi.G_RBF_LAYER], named[abi.G_PROJECTION]) == (abi.RBF_LAYER_NORMALISED, 1)
+    # the lumped network is not the paper's: auto keeps its normalised layer and its weight bound in both
+    # variants; named choices still apply
+    lumped = g.replace(adaptation="lumped")
+    lit = abi.gain_vector("abhsmc", lumped, "literal")
+    assert (lit[abi.G_ADAPT], lit[abi.G_RBF_LAYER], lit[abi.G_PROJECTION]) == (abi.ADAPT_LUMPED,
+                                                                               abi.RBF_LAYER_NORMALISED, 1)
+    named = abi.gain_vector("abhsmc", lumped.replace(rbf_layer="printed", projection="off"), "literal")
+    assert (named[abi.G_RBF_LAYER], named[abi.G_PROJECTION]) == (abi.RBF_LAYER_PRINTED, 0)
+    assert (lumped.resolved_rbf_layer("literal"), lumped.resolved_projection("literal")) == ("normalised", "on")
+    with pytest.raises(GainError, match=r"projection must be one of auto, on, off, got 'of'"):
+        g.replace(projection="of")
     b = abi.gain_vector("bhsmc", G.BHSMCGains(), "corrected")
     assert b[abi.G_N_NEURONS] == 0 and not b[abi.G_GAMMA1:abi.G_GAMMA_B + 1].any()
     s = G.RBFNSOSMCGains(lipschitz_pos=400.0)

@@ -2,9 +2,10 @@
 
 The C law is built with gcc into a temporary directory (float64 and float32, fast path and the
 straightforward port) and driven through ctypes with the same inputs and state as the Python kernel:
-1,000 random states per law, variant and (ABHSMC) adaptation, covering both RBF input modes, 1..64 neurons,
-the heading-first gate, the actuator allocation and the projection bounds, and for the lumped adaptation the
-predictor's start, the adapted b2 and its projection.
+1,000 random states per law, variant and (ABHSMC) adaptation, covering both RBF input modes, both hidden
+layers (eq. 31 as printed and the normalised one), projection on and off, 1..64 neurons, the heading-first
+gate, the actuator allocation and the projection bounds, and for the lumped adaptation the predictor's start,
+the adapted b2 and its projection.
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ def random_case(rng: np.random.Generator, cid: str, variant: str, operating: boo
     if cid != "bhsmc":
         values["n_neurons"] = int(rng.integers(1, 65))
         values["rbf_inputs"] = str(rng.choice(["paper", "heading_velocity"]))
+        values["rbf_layer"] = str(rng.choice(["auto", "printed", "normalised"]))
+        values["projection"] = str(rng.choice(["auto", "on", "off"]))
     if adaptation == "lumped":
         values.update(adaptation="lumped", gamma_dv=float(rng.uniform(0.0, 300.0)),
                       gamma_dw=float(rng.uniform(0.0, 3000.0)), predictor_rate_per_s=float(rng.uniform(0.0, 50.0)),
@@ -61,6 +64,11 @@ def random_case(rng: np.random.Generator, cid: str, variant: str, operating: boo
         if not operating:
             values["w_max"] = float(rng.choice([20.0, 2.0]))  # 2: the projection acts often
     G = gains_from_dict(cid, values).to_array(variant)
+    if cid != "bhsmc":  # the switches reach the vector the C law reads, "auto" resolved by variant and adaptation
+        layer = K.resolved_rbf_layer(values["rbf_layer"], variant, adaptation)
+        assert G[K.G_RBF_LAYER] == (K.RBF_LAYER_PRINTED if layer == "printed" else K.RBF_LAYER_NORMALISED)
+        assert G[K.G_PROJECTION] == (1.0 if K.resolved_projection(values["projection"], variant, adaptation) == "on"
+                                     else 0.0)
     if rng.random() < 0.5:
         G[K.G_TLIM] = rng.uniform(0.5, 10.0)
     m = max(int(G[K.G_N_NEURONS]), 1)
@@ -133,9 +141,14 @@ def test_float64_build_equals_python_kernel(libs, cid, adaptation, variant, buil
     lumped = adaptation == "lumped"
     worst = {"out": 0.0, "W": 0.0, "C": 0.0, "B": 0.0, "st": 0.0}
     gated = clipped = projected = started = rho_clipped = 0
+    layers = {K.RBF_LAYER_PRINTED: 0, K.RBF_LAYER_NORMALISED: 0}
+    projections = {0.0: 0, 1.0: 0}
     for _ in range(N_STATES):
         case = random_case(rng, cid, variant, adaptation=adaptation)
         started += case["st"][K.ST_STARTED] == 0.0
+        if cid != "bhsmc":
+            layers[int(case["G"][K.G_RBF_LAYER])] += 1
+            projections[float(case["G"][K.G_PROJECTION])] += 1
         po, ps = python_step(kind, var, case, NOMINAL.b1, NOMINAL.b2)
         co, cs = c_step(libs[build], kind, var, case, NOMINAL.b1, NOMINAL.b2)
         worst["out"] = max(worst["out"], rel_err(co, po))
@@ -150,7 +163,8 @@ def test_float64_build_equals_python_kernel(libs, cid, adaptation, variant, buil
             rho_clipped += bool(np.isclose(ps["st"][K.ST_B2_HAT], [rmin, 1.0 / rmin], rtol=1e-12).any())
             assert not np.isnan(po[[K.OUT_DV, K.OUT_DW]]).any()
         else:
-            projected += cid != "bhsmc" and abs(np.abs(ps["C"]).max() - 10.0) < 1e-12
+            projected += (cid != "bhsmc" and case["G"][K.G_PROJECTION] == 1.0
+                          and abs(np.abs(ps["C"]).max() - 10.0) < 1e-12)
             assert np.isnan(po[[K.OUT_DV, K.OUT_DW]]).all() and po[K.OUT_B2] == NOMINAL.b2
     assert max(worst.values()) <= 1e-9, worst
     # the random states reach the branches the comparison is meant to cover
@@ -158,6 +172,8 @@ def test_float64_build_equals_python_kernel(libs, cid, adaptation, variant, buil
         assert gated > 50
     if cid != "bhsmc":
         assert projected > 50
+        # both hidden layers and projection on and off, in either variant and adaptation
+        assert min(layers.values()) > 200 and min(projections.values()) > 200, (layers, projections)
     if lumped:
         assert started > 50 and rho_clipped > 20
     assert clipped > 50
@@ -272,7 +288,8 @@ def test_bad_arguments_are_refused_and_write_nothing(libs):
     xm, ref = np.zeros(5), np.zeros(9)
     for kind, variant, change, code in [(7, 1, {}, -1), (1, 5, {}, -2), (1, 1, {K.G_N_NEURONS: 0}, -3),
                                         (1, 1, {K.G_N_NEURONS: 65}, -3), (2, 1, {K.G_INPUTS: 3}, -4),
-                                        (1, 1, {K.G_ADAPT: 2}, -5), (1, 0, {K.G_ADAPT: 0.5}, -5)]:
+                                        (1, 1, {K.G_ADAPT: 2}, -5), (1, 0, {K.G_ADAPT: 0.5}, -5),
+                                        (1, 0, {K.G_RBF_LAYER: 2}, -6), (2, 1, {K.G_RBF_LAYER: 0.5}, -6)]:
         Gx = G.copy()
         for i, v in change.items():
             Gx[i] = v
@@ -295,10 +312,45 @@ def test_committed_headers_are_what_the_generator_writes():
     assert not stale, f"{stale} differ from the generator's output: run scripts/gen_firmware_headers.py"
 
 
+@pytest.mark.parametrize("build", ["f64", "f64_straight", "f32", "f32_straight"])
+@pytest.mark.parametrize("cid", ["abhsmc", "rbfn_sosmc"])
+def test_printed_layer_and_unprojected_update_are_the_printed_equations(libs, cid, build):
+    """Known answers of eq. 31 as printed and of eq. 43 without projection, by hand: f = W exp(-|z - c|^2 / b^2)
+    (not normalised) with the paper inputs z = [x, y, theta, x', y', theta'], S1, s2 of eqs. 18, 19, and a
+    centre and width left beyond c_max, b_max after the step (scaled by 1 + gamma S2 dt, not clipped)."""
+    lib = libs[build]
+    G = gains_from_dict(cid, {"n_neurons": 2, "rbf_inputs": "paper", "rbf_layer": "printed", "projection": "off",
+                              "gamma_c": 0.5, "gamma_b": 0.5}).to_array("literal")
+    xm = np.array([0.25, -0.5, 0.3, 0.4, 0.2])
+    ref = np.array([0.0, -0.25, 0.1, 0.3, 0.1, 0.0, 0.0, 0.0, 0.0])
+    W = np.array([[1.5, -0.75], [0.5, 2.0]])
+    C = np.zeros((K.D_MAX, 2))
+    C[:, 0] = [0.5, -0.25, 0.0, 0.5, 0.0, 0.25]
+    C[:, 1] = 12.0  # beyond c_max = 10
+    B = np.array([1.25, 12.0])  # the second beyond b_max = 10
+    s = lib.new_state(W, C, B, np.zeros(K.N_ST))
+    rc, out = lib.step(LAWS[cid], K.VARIANT_LITERAL, G, NOMINAL.b1, NOMINAL.b2, xm, ref, 0.01, s)
+    assert rc == 0
+    z = np.array([xm[0], xm[1], xm[2], xm[3] * math.cos(xm[2]), xm[3] * math.sin(xm[2]), xm[4]])
+    h = np.exp(-((z[:, None] - C) ** 2).sum(axis=0) / B**2)  # eq. 31 as printed
+    tol = 2e-6 if lib.float32 else 1e-12
+    np.testing.assert_allclose(out[[K.OUT_F1, K.OUT_F2]], W @ h, rtol=tol, atol=tol)
+    c1, c2 = G[K.G_C1], G[K.G_C2]
+    s1 = c1 * (xm[0] - ref[0]) + (xm[3] * math.cos(xm[2]) - ref[3])  # eq. 18
+    s2 = c2 * (xm[1] - ref[1]) + (xm[3] * math.sin(xm[2]) - ref[4])  # eq. 19
+    np.testing.assert_allclose(out[[K.OUT_S1, K.OUT_S2LAT]], [s1, s2], rtol=tol, atol=tol)
+    S2 = out[K.OUT_S2]
+    after = lib.read_state(s, 2, 6)
+    np.testing.assert_allclose(after["C"][:, 1], 12.0 * (1.0 + 0.5 * S2 * 0.01), rtol=tol)
+    np.testing.assert_allclose(after["B"], B * (1.0 + 0.5 * S2 * 0.01), rtol=tol)
+    assert after["C"][0, 1] > 10.0 and after["B"][1] > 10.0  # the bounds of the projection were not applied
+
+
 def test_generated_layout_matches_the_kernel():
     text = (claw.LAW_DIR / "law_layout.h").read_text()
     for name in ("G_TLIM", "G_N_NEURONS", "OUT_DEN", "NG", "M_MAX", "KIND_SOSMC", "INPUTS_HEADING_VELOCITY",
-                 "G_ADAPT", "G_B2_MIN", "OUT_B2", "N_OUT", "N_ST", "ST_V_HAT", "ST_STARTED", "ADAPT_LUMPED"):
+                 "G_ADAPT", "G_B2_MIN", "OUT_B2", "N_OUT", "N_ST", "ST_V_HAT", "ST_STARTED", "ADAPT_LUMPED",
+                 "G_RBF_LAYER", "G_PROJECTION", "OUT_S1", "OUT_S2LAT", "RBF_LAYER_PRINTED", "RBF_LAYER_NORMALISED"):
         assert f"#define LAW_{name} {getattr(K, name)}" in text
 
 
@@ -356,6 +408,10 @@ def test_init_refuses_an_unknown_adaptation(libs):
     G[K.G_ADAPT] = K.ADAPT_LUMPED
     rc, s = libs["f64"].init(K.KIND_ABHSMC, G, 1.0)
     assert rc == 0 and not libs["f64"].read_state(s, 30)["st"].any()
+    G[K.G_RBF_LAYER] = 2.0  # neither hidden layer: refused, not run as the normalised one
+    assert libs["f64"].init(K.KIND_SOSMC, G, 1.0)[0] == -6
+    G[K.G_RBF_LAYER] = K.RBF_LAYER_PRINTED
+    assert libs["f64"].init(K.KIND_SOSMC, G, 1.0)[0] == 0
 
 
 @pytest.mark.parametrize("gamma_b2", [0.0, 5.0])
