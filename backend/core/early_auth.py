@@ -12,6 +12,7 @@ Firebase-compatible tree) are not touched.
 from __future__ import annotations
 
 from starlette.datastructures import Headers, QueryParams
+from starlette.requests import Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend.core.auth import check_token, require_control, require_ingest, require_viewer
@@ -65,8 +66,9 @@ class TokenBeforeBody:
                 checked = True
                 role = self._role(scope)
                 if role is not None:
+                    # HTTPException(401); a wrong token counts against the client's address (429 past it)
                     check_token(role, scope["app"].state.settings, Headers(scope=scope),
-                                QueryParams(scope.get("query_string", b"")))  # HTTPException(401)
+                                QueryParams(scope.get("query_string", b"")), Request(scope))
             return await receive()
 
         return await self.app(scope, receive_after_token, send)
