@@ -23,6 +23,7 @@ EXTRA_OF_MODULE: dict[str, tuple[str, ...]] = {
     "zenoh": ("robot", "service"),
     **{m: ("ros",) for m in ("rosbags", "mcap", "foxglove")},
     **{m: ("cluster",) for m in ("dask", "distributed", "pandas")},
+    "control": ("research",),
 }
 
 

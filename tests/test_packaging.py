@@ -44,8 +44,9 @@ def test_each_optional_module_comes_with_the_extra_the_error_names():
 
 def test_all_is_every_product_extra_and_dev_and_bench_build_on_it():
     product = set(EXTRAS) - {"all", "dev", "bench"}
-    assert product == {"service", "robot", "ros", "cluster"}
-    assert EXTRAS["all"] == [f"abhsmc[{','.join(sorted(product, key=['service', 'robot', 'ros', 'cluster'].index))}]"]
+    order = ["service", "robot", "ros", "cluster", "research"]
+    assert product == set(order)
+    assert EXTRAS["all"] == [f"abhsmc[{','.join(sorted(product, key=order.index))}]"]
     assert "abhsmc[all]" in EXTRAS["dev"] and "abhsmc[all]" in EXTRAS["bench"]
 
 
@@ -56,6 +57,8 @@ def test_a_missing_extra_is_an_error_that_says_what_to_install():
                         "('abhsmc[all]' installs every part)")
     assert "pip install 'abhsmc[robot]' or pip install 'abhsmc[service]'" in str(
         user_error(ModuleNotFoundError("No module named 'zenoh.ext'", name="zenoh.ext")))
+    assert "pip install 'abhsmc[research]'" in str(user_error(ModuleNotFoundError("No module named 'control'",
+                                                                                  name="control")))
     # one of our own modules missing is a broken install, not a missing extra: shown as it is
     assert user_error(ModuleNotFoundError("No module named 'controller'", name="controller")) is None
 
