@@ -738,15 +738,19 @@ def test_two_axis_panels_share_zero_and_readouts_are_rounded(dashboard):
 
 
 def test_one_absurd_value_is_clipped_and_marked_live_and_in_history(dashboard, demo):
-    """A robot posting one v = 1e108 (what a diverging law once sent) among normal samples: the panels
-    keep the scale of the normal data, say how many values are outside the view and mark them; the
-    history does the same."""
+    """A robot posting one position error e_x = 1e6 m (the largest the service accepts, 10^8 times the
+    normal data) among normal samples: the panels keep the scale of the normal data, say how many values
+    are outside the view and mark them; the history does the same. What a diverging law once sent
+    (v = 1e108) is no measurement and is refused at ingest, naming the field and its range."""
+    import urllib.error
     import urllib.request
+
+    from protocol.messages import MAX_POSITION_M
 
     page, _ = dashboard
     t0 = time.time() - 6.0
-    samples = [{"t": 0.02 * i, "v": 1e108 if i == 120 else 0.2 + 0.0005 * i, "vr": 0.25, "w": 0.1, "wr": 0.1,
-                "ex": 0.01, "ey": -0.01, "etheta": 0.001, "dist": 2.0 - 0.004 * i, "x": 0.004 * i, "y": 0.0,
+    samples = [{"t": 0.02 * i, "v": 0.2 + 0.0005 * i, "vr": 0.25, "w": 0.1, "wr": 0.1,
+                "ex": MAX_POSITION_M if i == 120 else 0.01 + 0.0001 * i, "ey": -0.01, "etheta": 0.001, "dist": 2.0 - 0.004 * i, "x": 0.004 * i, "y": 0.0,
                 "theta": 0.0, "t_wall_s": t0 + 0.02 * i} for i in range(250)]
 
     def post(batch):
@@ -758,6 +762,9 @@ def test_one_absurd_value_is_clipped_and_marked_live_and_in_history(dashboard, d
     def newest():
         return ((robot_state(page, "spiky") or {}).get("last") or {}).get("t_robot_s")
 
+    with pytest.raises(urllib.error.HTTPError) as refused:
+        post([{**samples[0], "v": 1e108}])
+    assert refused.value.code == 422 and "v" in refused.value.read().decode()
     # a burst is coalesced to its newest sample on the websocket: the absurd one is posted on its own
     post(samples[:120])
     wait_until(page, lambda: js(page, "() => window.__abhsmc.app.robots.has('spiky')"), 15, "spiky in the selector")
@@ -772,16 +779,15 @@ def test_one_absurd_value_is_clipped_and_marked_live_and_in_history(dashboard, d
 
     def clipped():
         c = js(page, "() => window.__abhsmc.charts.charts.map(c => [c.panel.id, c.clip.count, c.clip.yr])")
-        return c if dict((i, n) for i, n, _ in c).get("v", 0) >= 1 else None
+        return c if dict((i, n) for i, n, _ in c).get("exy", 0) >= 1 else None
 
-    panels = wait_until(page, clipped, 10, "the 1e108 sample clipped in the v panel")
+    panels = wait_until(page, clipped, 10, "the 1e6 m sample clipped in the tracking-error panel")
     yr = {pid: r for pid, _, r in panels}
-    assert yr["v"][0][1] < 1.0, f"the v panel kept the normal scale: {yr['v']}"
-    assert yr["ev"][0][1] < 1.0, f"e_v (derived) too: {yr['ev']}"
+    assert yr["exy"][0][1] < 1.0, f"the tracking-error panel kept the normal scale: {yr['exy']}"
     # the caption is redrawn with the legend, at most 4 times a second: it follows within that
-    mark = wait_until(page, lambda: (t := page.inner_text('#charts figure[data-panel="v"] .chart-clip'))
-                      and "outside the view" in t and t, 5, "the clip caption of the v panel")
-    assert "1.00e108" in mark, mark
+    mark = wait_until(page, lambda: (t := page.inner_text('#charts figure[data-panel="exy"] .chart-clip'))
+                      and "outside the view" in t and t, 5, "the clip caption of the tracking-error panel")
+    assert "1 value outside the view" in mark and "1.00e6" in mark, mark
     # history of the same data: marked, not scaled into the panel
     page.fill("#hist-from", js(page, "(t) => { const d = new Date(t * 1000); const p = n => String(n).padStart(2, '0');"
                                      " return `${d.getFullYear()}-${p(d.getMonth()+1)}-${p(d.getDate())}T${p(d.getHours())}:"
@@ -789,9 +795,10 @@ def test_one_absurd_value_is_clipped_and_marked_live_and_in_history(dashboard, d
     page.click("#history-form button[type=submit]")
     wait_until(page, lambda: page.inner_text("#hist-info").startswith("history:"), 20, "the history answer")
     marks = js(page, "() => window.__abhsmc.history.marks")
-    assert marks["clipped"] >= 1 and "Linear velocity" in marks["panels"], marks
+    assert marks["clipped"] >= 1 and "Tracking errors" in marks["panels"], marks
     assert "outlier" in page.inner_text("#hist-marks")
-    y_range = js(page, "() => document.getElementById('plots').layout.yaxis.range")
+    y_range = js(page, "() => Object.entries(document.getElementById('plots').layout).find(([k, a]) =>"
+                       " k.startsWith('yaxis') && a.title && a.title.text === 'e_x, e_y [m]')[1].range")
     assert y_range[1] < 1.0, y_range
     height = js(page, "() => document.getElementById('plots').getBoundingClientRect().height")
     assert height / 3 >= 240, f"history panels too low: {height} px for 3 rows"
