@@ -197,10 +197,13 @@ class TitleCaseH11Protocol(H11Protocol):
         # then the connection is closed rather than kept for the rest of a body nobody will read
         if self.conn.their_state is h11.SEND_BODY and not self.transport.is_closing():
             self._cancel_body_timer()
-            self.loop.call_later(EARLY_ANSWER_CLOSE_S, self._close_unless_done)
+            self.loop.call_later(EARLY_ANSWER_CLOSE_S, self._close_unless_done, getattr(self, "cycle", None))
 
-    def _close_unless_done(self) -> None:
-        if not self.transport.is_closing() and self.conn.their_state is h11.SEND_BODY:
+    def _close_unless_done(self, cycle) -> None:
+        # only if that request's body is still coming: once it is in, the connection has moved on to the
+        # client's next request, which must not lose its answer
+        if (not self.transport.is_closing() and getattr(self, "cycle", None) is cycle
+                and self.conn.their_state is h11.SEND_BODY):
             self.transport.close()
 
     # ------------------------------------------------------------------ request-body time-out
