@@ -83,3 +83,46 @@ def test_protocol_class_is_used():
     assert issubclass(cfg.http_protocol_class, TitleCaseH11Protocol)
     assert cfg.http_protocol_class.header_timeout_s == 5.0  # the defaults, one class per server
     assert cfg.http_protocol_class._open_by_address is not TitleCaseH11Protocol._open_by_address
+
+
+def _read_response(sock: socket.socket, timeout_s: float = 5.0) -> bytes:
+    """One HTTP response (headers and a Content-Length body) from ``sock``; b'' if the server closed."""
+    sock.settimeout(timeout_s)
+    data = b""
+    while b"\r\n\r\n" not in data:
+        chunk = sock.recv(65536)
+        if not chunk:
+            return data
+        data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    length = next(int(line.split(b":")[1]) for line in head.split(b"\r\n") if line.lower().startswith(b"content-length:"))
+    while len(body) < length:
+        chunk = sock.recv(65536)
+        if not chunk:
+            break
+        body += chunk
+    return head + b"\r\n\r\n" + body
+
+
+def test_an_answer_given_before_its_body_does_not_close_the_next_request():
+    """A request answered before its body was in (GET /hello with a body) schedules a close in case the
+    body never comes; once it has come, the same connection serves the next request, whose answer must not
+    be lost when that close comes due (here: its body is still on its way after the first one's second)."""
+    import time
+
+    from backend.http11 import EARLY_ANSWER_CLOSE_S
+
+    with AppServer(_mini_app(), lifespan="off") as srv:
+        sock = socket.create_connection(("127.0.0.1", srv.port), timeout=5)
+        try:
+            sock.sendall(b"GET /hello HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 5\r\n\r\n")
+            first = _read_response(sock)
+            assert first.startswith(b"HTTP/1.1 200") and b'"hello"' in first, first
+            # the first body, then the next request's headers; its body only after the close would be due
+            sock.sendall(b"12345PUT /echo.json HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 4\r\n\r\n")
+            time.sleep(EARLY_ANSWER_CLOSE_S + 0.5)
+            sock.sendall(b'"ok"')
+            second = _read_response(sock)
+            assert second.startswith(b"HTTP/1.1 200") and second.endswith(b'"ok"'), second
+        finally:
+            sock.close()
