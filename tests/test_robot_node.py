@@ -307,7 +307,12 @@ def test_goal_commands(robot):
     assert not reply.accepted and reply.reason
     reply = rec.command(keys.CMD_GOAL, {"x_m": 1.0})
     assert not reply.accepted and "y_m" in reply.reason
-    gx, gy = sim.world.goal[:2]
+    # the robot has been driving since the module started and may already stand on the world's goal,
+    # where a new goal there is reached at once: send it to whichever of start and goal is farther away
+    x_now, y_now = sim.state_vector[:2]
+    candidates = [tuple(sim.world.goal[:2]), tuple(sim.world.robot.start[:2])]
+    gx, gy = max(candidates, key=lambda g: math.hypot(g[0] - x_now, g[1] - y_now))
+    assert math.hypot(gx - x_now, gy - y_now) > 1.0, "one of start and goal is more than 1 m from the robot"
     t0 = time.monotonic()
     reply = rec.command(keys.CMD_GOAL, {"x_m": gx, "y_m": gy, "theta_rad": 0.0})
     assert reply.accepted, reply.reason

@@ -121,8 +121,20 @@ def test_the_estimated_and_the_true_pose_are_both_drawn(mapping_page):
     assert last["x_true_m"] is not None and last["y_true_m"] is not None and last["theta_true_rad"] is not None
     p = panel_when(page, lambda p: p["drawn"]["estimate"] and p["drawn"]["truth"], 10, "both pose markers drawn")
     assert p["truthLegend"], "the legend explains the true-pose marker"
-    pix = wait_until(page, lambda: _pose_pixels(page), 10, "pose pixels")
-    assert pix["blue"] >= 6, pix  # the dashed ring of the true pose
+    # the markers' layers move with every sample while the canvas is redrawn on the next frame, so a read can
+    # fall between the two and find the ring where the robot was: read until one frame matches its layers
+    seen = []
+
+    def ring_found():
+        pix = _pose_pixels(page)
+        if pix is not None:
+            seen.append(pix)
+        return pix if pix is not None and pix["blue"] >= 6 else None
+
+    try:
+        pix = wait_until(page, ring_found, 10, "the dashed ring of the true pose")
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}; last reads: {seen[-5:]}") from None
     r, g, b, a = pix["estimate"]
     assert r > 200 and g > 190 and b < 120 and a > 200, pix  # the estimate's yellow disc
     assert pix["gap"] < 0.3, pix  # scan matching keeps the estimate near the truth
