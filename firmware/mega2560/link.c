@@ -223,9 +223,14 @@ int link_block_length_ok(size_t n)
     return 0;
 }
 
+/* link_encode and link_decode_inplace rely on every packet fitting one COBS run */
+typedef char link_packet_fits_one_block[LINK_MAX_PACKET < 254 ? 1 : -1];
+
 size_t link_encode(uint8_t type, uint8_t seq, const link_body_t *body, uint8_t *out)
 {
-    uint8_t pkt[LINK_MAX_PACKET];
+    /* the packet is built where its COBS block goes, one byte on: a packet shorter than 254 bytes has no
+     * code byte inside its block, so each byte is encoded where it lies (no packet copy on the stack) */
+    uint8_t *pkt = out + 2;
     pkt[0] = LINK_VERSION;
     pkt[1] = type;
     pkt[2] = seq;
@@ -258,19 +263,27 @@ enum link_error link_parse(const uint8_t *pkt, size_t n, uint8_t *type, uint8_t 
     return unpack(pkt[1], pkt + LINK_HEADER, body);
 }
 
-enum link_error link_decode(const uint8_t *block, size_t n, uint8_t *type, uint8_t *seq, link_body_t *body)
+enum link_error link_decode_inplace(uint8_t *block, size_t n, uint8_t *type, uint8_t *seq, link_body_t *body)
 {
-    uint8_t pkt[LINK_MAX_WIRE];
     if (n > LINK_MAX_WIRE)
         return LINK_E_OVERFLOW;
     /* every packet is shorter than 254 bytes, so its COBS block is exactly one byte longer: a block of
      * any other length is refused before decoding (noise costs the board almost nothing) */
     if (!link_block_length_ok(n))
         return LINK_E_LENGTH;
-    size_t m = link_cobs_decode(block, n, pkt);
+    size_t m = link_cobs_decode(block, n, block);
     if (m == 0)
         return LINK_E_COBS;
-    return link_parse(pkt, m, type, seq, body);
+    return link_parse(block, m, type, seq, body);
+}
+
+enum link_error link_decode(const uint8_t *block, size_t n, uint8_t *type, uint8_t *seq, link_body_t *body)
+{
+    uint8_t pkt[LINK_MAX_WIRE];
+    if (n > LINK_MAX_WIRE)
+        return LINK_E_OVERFLOW;
+    memcpy(pkt, block, n);
+    return link_decode_inplace(pkt, n, type, seq, body);
 }
 
 /* the generated range table of a controller kind (law_gains.h, from the Python gain specification) */

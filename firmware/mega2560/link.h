@@ -38,6 +38,9 @@
 #define LINK_MAX_PACKET (LINK_HEADER + LINK_MAX_PAYLOAD + LINK_CRC)
 /* COBS adds one byte per 254 and one in front; plus the delimiter */
 #define LINK_MAX_WIRE (LINK_MAX_PACKET + LINK_MAX_PACKET / 254 + 2)
+/* what link_encode writes for the longest frame: the leading delimiter, COBS's code byte (one more per
+ * 254 started), the packet and the trailing delimiter */
+#define LINK_MAX_ENCODED (LINK_MAX_PACKET + LINK_MAX_PACKET / 254 + 3)
 
 /* payload lengths [bytes] */
 #define LINK_LEN_CONFIG (40 + 4 * LINK_NG) /* 40 bytes of settings, then the gain vector */
@@ -154,7 +157,7 @@ int link_payload_length(uint8_t type);
 int link_block_length_ok(size_t n);
 
 /* Build the wire bytes of one frame (leading 0x00, COBS block, trailing 0x00) into out
- * (LINK_MAX_WIRE bytes); return their number. */
+ * (LINK_MAX_ENCODED bytes); return their number. */
 size_t link_encode(uint8_t type, uint8_t seq, const link_body_t *body, uint8_t *out);
 /* Check and unpack a decoded packet (between two delimiters, COBS already undone).  Checks length,
  * CRC, version, type and that every real is finite (G_TLIM of a CONFIG may be +inf); does NOT check
@@ -162,6 +165,9 @@ size_t link_encode(uint8_t type, uint8_t seq, const link_body_t *body, uint8_t *
 enum link_error link_parse(const uint8_t *pkt, size_t n, uint8_t *type, uint8_t *seq, link_body_t *body);
 /* Same from wire bytes of one COBS block (no delimiters). */
 enum link_error link_decode(const uint8_t *block, size_t n, uint8_t *type, uint8_t *seq, link_body_t *body);
+/* Same, decoding the block in place (COBS never writes ahead of where it reads): no packet copy on the
+ * stack; the block's bytes are overwritten. */
+enum link_error link_decode_inplace(uint8_t *block, size_t n, uint8_t *type, uint8_t *seq, link_body_t *body);
 
 /* Safe ranges (from the generated gain tables): LINK_OK or LINK_E_RANGE. max_neurons: the build's limit */
 enum link_error link_check_config(const link_config_t *c, uint8_t max_neurons);

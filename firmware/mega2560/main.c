@@ -74,11 +74,10 @@ static uint16_t stack_peak_bytes(void)
 typedef char rx_block_fits_u8[LINK_MAX_WIRE <= 255 ? 1 : -1];
 #define BLOCK(len) ((len) + LINK_HEADER + LINK_CRC + 1)
 static uint8_t slot_buf[RX_SLOTS][LINK_MAX_WIRE];
-static uint8_t rx_scratch[LINK_MAX_WIRE]; /* where a block goes while both slots wait */
 static volatile uint8_t slot_len[RX_SLOTS]; /* 0: free */
 static volatile uint8_t slot_seq[RX_SLOTS]; /* order of arrival */
 static uint8_t rx_cur, rx_n, rx_over, rx_seq;
-static uint8_t *rx_dst = slot_buf[0];
+static uint8_t *rx_dst = slot_buf[0]; /* 0: both slots wait, the block is counted and dropped */
 static volatile uint16_t rx_bad_length, rx_overflow;
 
 ISR(USART0_RX_vect)
@@ -90,7 +89,8 @@ ISR(USART0_RX_vect)
         rx_over = 1; /* a byte is lost or broken: the block is counted and dropped at its delimiter */
     if (b) {
         if (n < LINK_MAX_WIRE) {
-            rx_dst[n] = b;
+            if (rx_dst)
+                rx_dst[n] = b;
             rx_n = (uint8_t)(n + 1u);
         } else {
             rx_over = 1;
@@ -99,7 +99,7 @@ ISR(USART0_RX_vect)
     }
     rx_n = 0;
     if (n == 0) {
-        rx_dst = slot_len[rx_cur] ? rx_scratch : slot_buf[rx_cur]; /* a slot may have come free */
+        rx_dst = slot_len[rx_cur] ? 0 : slot_buf[rx_cur]; /* a slot may have come free */
         return;
     }
     if (rx_over) {
@@ -108,14 +108,14 @@ ISR(USART0_RX_vect)
     } else if (n != BLOCK(LINK_LEN_STATE) && n != BLOCK(LINK_LEN_QUERY) && n != BLOCK(LINK_LEN_GAIN)
                && n != BLOCK(LINK_LEN_CONFIG) && n != BLOCK(LINK_LEN_OUTPUT) && n != BLOCK(LINK_LEN_STATUS)) {
         rx_bad_length++;
-    } else if (rx_dst == rx_scratch) {
+    } else if (!rx_dst) {
         rx_overflow++; /* both slots were taken when this block came: dropped and counted */
     } else {
         slot_len[rx_cur] = n;
         slot_seq[rx_cur] = rx_seq++;
         rx_cur = (uint8_t)(rx_cur ^ 1u);
     }
-    rx_dst = slot_len[rx_cur] ? rx_scratch : slot_buf[rx_cur];
+    rx_dst = slot_len[rx_cur] ? 0 : slot_buf[rx_cur];
 }
 
 #define TX_SIZE 256u
@@ -134,7 +134,7 @@ ISR(USART0_UDRE_vect)
 
 static void send_frame(uint8_t type, uint8_t seq, const link_body_t *body)
 {
-    uint8_t wire[LINK_MAX_WIRE];
+    uint8_t wire[LINK_MAX_ENCODED];
     size_t n = link_encode(type, seq, body, wire);
     uint8_t used = (uint8_t)(tx_head - tx_tail);
     if ((size_t)(TX_SIZE - 1u - used) < n) {
@@ -245,7 +245,16 @@ ISR(TIMER1_COMPA_vect)
         overruns++;
 }
 
-static link_config_t cfg;
+/* the settings of the last CONFIG (its gain vector is kept in gains, not twice) */
+static struct {
+    uint8_t kind, variant, flags, n_neurons;
+    uint32_t period_us;
+    uint16_t timeout_periods, telemetry_every, counts_per_rev;
+    float b1, b2, width0, torque_full_scale_nm, wheel_radius_m, half_track_m;
+} cfg;
+/* one frame body for the main loop: the frame being decoded, then the answers it and the step send (never
+ * two at once, and off the stack, whose peak is the step's) */
+static link_body_t io_body;
 static uint8_t configured;
 static law_state law;
 static float gains[LINK_NG];
@@ -288,9 +297,8 @@ static uint32_t frames_bad_total(void)
 
 static void send_status(uint8_t seq)
 {
-    link_body_t b;
-    memset(&b, 0, sizeof(b));
-    link_status_t *s = &b.status;
+    memset(&io_body, 0, sizeof(io_body));
+    link_status_t *s = &io_body.status;
     s->frames_ok = frames_ok;
     memcpy(s->bad, bad, sizeof(bad));
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { s->overruns = overruns; s->i2c_frames = i2c_sent; s->i2c_errors = i2c_failed; }
@@ -304,27 +312,43 @@ static void send_status(uint8_t seq)
     s->step_cycles_max = step_cycles_max;
     s->f_cpu_hz = F_CPU;
     s->period_us = cfg.period_us;
-    send_frame(LINK_T_STATUS, seq, &b);
+    send_frame(LINK_T_STATUS, seq, &io_body);
 }
 
-static void handle_block(const uint8_t *block, uint16_t n)
+static void keep_config(const link_config_t *c)
 {
-    static link_body_t body; /* static: kept off the stack */
+    cfg.kind = c->kind;
+    cfg.variant = c->variant;
+    cfg.flags = c->flags;
+    cfg.n_neurons = c->n_neurons;
+    cfg.period_us = c->period_us;
+    cfg.timeout_periods = c->timeout_periods;
+    cfg.telemetry_every = c->telemetry_every;
+    cfg.counts_per_rev = c->counts_per_rev;
+    cfg.b1 = c->b1;
+    cfg.b2 = c->b2;
+    cfg.width0 = c->width0;
+    cfg.torque_full_scale_nm = c->torque_full_scale_nm;
+    cfg.wheel_radius_m = c->wheel_radius_m;
+    cfg.half_track_m = c->half_track_m;
+}
+
+static void handle_block(uint8_t *block, uint16_t n)
+{
+    link_body_t *body = &io_body;
     uint8_t type, seq;
-    enum link_error e = link_decode(block, n, &type, &seq, &body);
+    enum link_error e = link_decode_inplace(block, n, &type, &seq, body); /* the slot is free after this */
     if (e == LINK_OK) {
         switch (type) {
         case LINK_T_CONFIG:
-            e = link_check_config(&body.config, LAW_M_CAP);
+            e = link_check_config(&body->config, LAW_M_CAP);
             if (e == LINK_OK) {
-                float g[LINK_NG];
-                memcpy(g, body.config.gains, sizeof(g));
-                if (law_init(&law, body.config.kind, g, body.config.width0) != LAW_OK) {
+                if (law_init(&law, body->config.kind, body->config.gains, body->config.width0) != LAW_OK) {
                     e = LINK_E_RANGE;
                     break;
                 }
-                cfg = body.config;
-                memcpy(gains, g, sizeof(gains));
+                keep_config(&body->config);
+                memcpy(gains, body->config.gains, sizeof(gains));
                 configured = 1;
                 have_state = 0;
                 timed_out = 0;
@@ -332,14 +356,14 @@ static void handle_block(const uint8_t *block, uint16_t n)
             }
             break;
         case LINK_T_GAIN:
-            e = configured ? link_check_gain(cfg.kind, gains, &body.gain) : LINK_E_RANGE;
+            e = configured ? link_check_gain(cfg.kind, gains, &body->gain) : LINK_E_RANGE;
             if (e == LINK_OK) {
-                gains[body.gain.index] = body.gain.value;
+                gains[body->gain.index] = body->gain.value;
                 gains_applied++;
             }
             break;
         case LINK_T_STATE:
-            last_state = body.state;
+            last_state = body->state;
             last_seq = seq;
             have_state = 1;
             state_tick = loop_tick;
@@ -460,8 +484,7 @@ static void control_step(void)
     t_frac_us += cfg.period_us;
     t_ms += t_frac_us / 1000u;
     t_frac_us %= 1000u;
-    link_body_t b;
-    link_output_t *o = &b.output;
+    link_output_t *o = &io_body.output;
     o->step = steps;
     o->state_seq = last_seq;
     o->status = status;
@@ -484,7 +507,7 @@ static void control_step(void)
         step_cycles_max = o->step_cycles;
     if (o->step_cycles > load_cycles_max_interval)
         load_cycles_max_interval = o->step_cycles;
-    send_frame(LINK_T_OUTPUT, last_seq, &b);
+    send_frame(LINK_T_OUTPUT, last_seq, &io_body);
     /* the telemetry after the answer: the navigation computer gets the torques first */
     if (configured && cfg.telemetry_every && ++telemetry_count >= cfg.telemetry_every) {
         telemetry_count = 0;

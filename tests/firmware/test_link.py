@@ -115,6 +115,19 @@ def test_every_message_goes_through_the_c_codec_unchanged(clink):
             assert got_seq == seq and L.encode(back, seq) == wire
 
 
+def test_the_c_encoder_writes_the_frame_and_nothing_past_it(clink):
+    """The encoder builds each packet where its COBS block goes; the longest frame (a CONFIG) fills its
+    LINK_MAX_ENCODED bytes exactly, one more than the board's receive buffer, and not a byte past them."""
+    rng = random.Random(8)
+    for seq, msg in enumerate(messages(rng)):
+        wire = L.encode(msg, seq)
+        _, _, body = c_decode(clink, wire[1:-1])
+        out = ctypes.create_string_buffer(b"\xa5" * 300, 300)
+        n = clink.link_encode(L.packet(msg, seq)[1], seq, body, out)
+        assert out.raw[:n] == wire and out.raw[n:] == b"\xa5" * (300 - n)
+    assert len(L.encode(messages(rng)[0])) == L.MAX_BLOCK + 1
+
+
 def _corrupted(rng: random.Random) -> list[tuple[int, bytes]]:
     """(expected error, block) pairs."""
     state = L.State(1, (0.1,) * 5, (0.2,) * 9)
