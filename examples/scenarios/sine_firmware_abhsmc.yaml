@@ -2,7 +2,7 @@
 # firmware's control period for it, 16 ms (62.5 Hz): the run of `abhsmc firmware pil`, whose law runs on the
 # simulated ATmega2560 (docs/firmware.md); `abhsmc run` gives the same scenario with the Python law. The
 # board writes the torques after the law's forward pass (about 9-10 ms after the tick) and adapts the
-# network after; a whole step takes up to 15 ms. At 20 ms (50 Hz) the same delay leaves the path 2.3 mm
+# network after; a whole step takes up to 15 ms. At 20 ms (50 Hz) the same delay leaves the path 2.4 mm
 # off (the Python law in the same loop too): the sampled law keeps a delay of about 8 ms at 50 Hz.
 name: sine_firmware_abhsmc
 trajectory:
