@@ -626,13 +626,21 @@ def sampled_range(gains, name: str, control_period_s: float, **envelope) -> tupl
 
     Found by bisection (each condition is monotone in each gain); rounded inwards to 4 significant
     digits, so a value inside the printed range always passes. ``gains`` itself must meet the
-    conditions.
+    conditions; where its own value of ``name`` does not (e.g. a default too high for a long period), the
+    range is searched from the nearest power-of-two multiple of it that does, and ``(None, None)`` means
+    that no value meets them with the other gains as they are.
     """
     kwargs = {"control_period_s": control_period_s, **envelope}
     base = float(getattr(gains, name))
     involved = any(name in c.gains for c in sampled_conditions(gains, **kwargs))
-    if not involved or not _feasible(gains, name, base, kwargs):
+    if not involved:
         return None, None
+    if not _feasible(gains, name, base, kwargs):
+        start = next((base * f for k in range(1, 200) for f in (2.0 ** -k, 2.0 ** k)
+                      if _feasible(gains, name, base * f, kwargs)), None)
+        if start is None:
+            return None, None
+        base = start
     def edge(ok: float, bad: float) -> float:
         """The last feasible value between a feasible ``ok`` and an infeasible ``bad`` (bisection)."""
         for _ in range(100):
@@ -671,6 +679,12 @@ def check_sampled(gains, control_period_s: float, **envelope) -> None:
         name = next((n for n in cond.gains if getattr(gains, n) != getattr(defaults, n)), cond.gains[0])
         others = gains.replace(**{name: getattr(defaults, name)})
         lo, hi = sampled_range(others, name, control_period_s, **envelope)
+        if lo is None and hi is None:
+            raise GainError(
+                f"gain {name} = {getattr(gains, name)!r}: no value of it meets {cond.formula} at the control "
+                f"period {control_period_s:g} s with the other gains as given ({cond.reason}); change "
+                f"{' or '.join(n for n in cond.gains if n != name) or 'the control period'}; see docs/controllers.md, "
+                f"'Safe ranges'", name)
         span = f"({'0' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'})"
         raise GainError(
             f"gain {name} = {getattr(gains, name)!r} is outside its safe range {span} at the control period "

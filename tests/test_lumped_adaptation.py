@@ -246,3 +246,20 @@ def test_the_hidden_layer_switch_reaches_the_lumped_law():
     printed = _lumped_weights(rbf_layer="printed")
     normalised = _lumped_weights(rbf_layer="normalised")
     assert np.abs(printed - normalised).max() > 1e-6
+
+
+def test_a_default_too_high_for_the_period_gets_the_range_that_holds_there():
+    """At 20 ms the lumped default gamma_dw sits on its bound gamma_dw dt < predictor_rate_per_s: the refusal
+    gives the interval that holds at that period (searched from a value that meets it), not (0, inf)."""
+    from controller.gains import check_sampled
+
+    g = gains_from_dict("abhsmc", {"adaptation": "lumped"})
+    dt = 0.02
+    bound = g.predictor_rate_per_s / dt
+    assert g.gamma_dw * dt >= g.predictor_rate_per_s, "the default is at or past the bound at 20 ms"
+    lo, hi = sampled_range(g, "gamma_dw", dt)
+    assert lo is None and 0.999 * bound <= hi < bound
+    with pytest.raises(GainError) as exc:
+        check_sampled(g, dt)
+    assert f"(0, {hi:g})" in str(exc.value) and "gamma_dw" in str(exc.value)
+    check_sampled(g.replace(gamma_dw=hi, gamma_dv=min(g.gamma_dv, hi)), dt)  # the printed edge holds
