@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +23,8 @@ from controller.gains import gains_from_dict, sampled_conditions, sampled_range
 from sim.dynamics import RobotParams
 from sim.engine import RunSpec, simulate
 from sim.trajectories import LineTrajectory, SineTrajectory
+
+REPO = Path(__file__).resolve().parents[1]
 
 LUMPED = {"adaptation": "lumped"}
 
@@ -263,3 +266,24 @@ def test_a_default_too_high_for_the_period_gets_the_range_that_holds_there():
         check_sampled(g, dt)
     assert f"(0, {hi:g})" in str(exc.value) and "gamma_dw" in str(exc.value)
     check_sampled(g.replace(gamma_dw=hi, gamma_dv=min(g.gamma_dv, hi)), dt)  # the printed edge holds
+
+
+def test_run_refuses_the_gains_the_robot_and_the_firmware_refuse(tmp_path, capsys):
+    """`abhsmc run` applies the sampled-law check at the scenario's period, as the robot and `firmware pil`
+    do: the lumped defaults at 20 ms are refused with the gain's range before anything runs."""
+    from abhsmc import cli
+
+    text = (REPO / "examples/scenarios/line_firmware_abhsmc.yaml").read_text(encoding="utf-8")
+    text = text.replace("    n_neurons: 30", "    n_neurons: 30\n    adaptation: lumped").replace(
+        "control_dt_s: 0.016", "control_dt_s: 0.02")
+    assert "adaptation: lumped" in text and "control_dt_s: 0.02" in text
+    path = tmp_path / "lumped_20ms.yaml"
+    path.write_text(text, encoding="utf-8")
+    out = tmp_path / "metrics.json"
+    assert cli.main(["run", str(path), "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "gamma_dw" in err and "(0, 999" in err and "0.02 s" in err and "Traceback" not in err
+    assert not out.exists()
+    path.write_text(text.replace("control_dt_s: 0.02", "control_dt_s: 0.016"), encoding="utf-8")
+    assert cli.main(["run", str(path), "--quiet", "--duration-s", "0.5", "--out", str(out)]) == 0
+    assert out.exists()

@@ -50,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _pil(args: argparse.Namespace, build_dir: Path) -> int:
-    from controller import GainError, make_controller
+    from abhsmc.commands.run import check_scenario_gains
+    from controller import GainError
     from pil.build import BuildError
     from pil.chip import ChipError
     from pil.loop import PilError
@@ -63,11 +64,7 @@ def _pil(args: argparse.Namespace, build_dir: Path) -> int:
         return _pil_world(args, build_dir)
     cfg = load_scenario(args.scenario)
     spec = scenario_spec(cfg)
-    try:  # the gains at the scenario's control period, with the Python law's rules, before the firmware is built
-        make_controller(spec.controller_id, spec.gains, spec.variant, spec.nominal_params, spec.control_dt_s,
-                        spec.controller_torque_limit_nm)
-    except GainError as exc:
-        raise UserError(f"{args.scenario}: {exc}") from None
+    check_scenario_gains(spec, args.scenario)  # the gains at the scenario's period, before the firmware is built
     out = args.out
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} is a file; give a directory (pil.json and pil.html are written into it)")

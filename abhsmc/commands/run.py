@@ -27,6 +27,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def check_scenario_gains(spec, source) -> None:
+    """The scenario's gains at its control period, with the rules the robot and the firmware apply (the
+    sampled-law conditions, :func:`controller.gains.check_sampled`): a :class:`UserError` naming the gain
+    and its range at that period, before anything runs."""
+    from controller import GainError, make_controller
+
+    try:
+        make_controller(spec.controller_id, spec.gains, spec.variant, spec.nominal_params, spec.control_dt_s,
+                        spec.controller_torque_limit_nm)
+    except GainError as exc:
+        raise UserError(f"{source}: {exc}") from None
+
+
 def run(args: argparse.Namespace) -> int:
     from abhsmc.commands._output import ensure_output_file
     from study.scenario import load_scenario
@@ -52,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from study.runspec import run_scenario, scenario_spec, write_trace_csv
 
     spec = scenario_spec(cfg)  # every field checked before any simulation starts
+    check_scenario_gains(spec, args.scenario)
     with tqdm_progress(cfg.name, disable=args.quiet) as progress:
         record, result = run_scenario(cfg, progress=progress, source=str(args.scenario), spec=spec,
                                       with_result=True)
