@@ -60,8 +60,9 @@ class NavigatorConfig:
     """Back-up speed during recovery [m/s]: the paper's robot backs up at 0.13 m/s."""
     max_recoveries: int = 3
     progress_timeout_s: float = 4.0
-    """No-progress watchdog [s]: if the remaining global-path length has not shrunk by 0.1 m for this
-    long, the navigator follows the global path itself (the fallback planner) for ``fallback_hold_s``."""
+    """No-progress watchdog [s]: if the remaining global-path length has not shrunk by 0.1 m
+    (``progress_min_gain_m``) and the robot has not turned 0.5 rad (``progress_min_turn_rad``) closer to
+    the path ahead for this long, the navigator follows the global path itself (the fallback planner) for ``fallback_hold_s``."""
     fallback_hold_s: float = 3.0
     """How long the fallback planner keeps control once the local planner failed or stalled [s]."""
     robot_radius_m: float = 0.22
@@ -108,7 +109,10 @@ class NavigatorConfig:
     """On cancel the robot brakes at this multiple of ``approach_decel_mps2`` (dimensionless)."""
     progress_min_gain_m: float = 0.1
     """No-progress watchdog: the remaining global-path length must shrink by this much within
-    ``progress_timeout_s`` [m]."""
+    ``progress_timeout_s`` [m] ..."""
+    progress_min_turn_rad: float = 0.5
+    """... or the robot's heading error to the path ahead (``lookahead_m`` on) by this much [rad] (a robot
+    turning in place towards a path behind it makes progress)."""
     fallback_check_distance_m: float = 1.0
     """Before the fallback planner takes over, its first metres (this many) are checked against fresh
     lidar hits [m] ..."""

@@ -50,7 +50,8 @@ class Fallback:
         self._event = event
         self.count = 0
         self._until = -math.inf
-        self._progress_ref: tuple[float, float] | None = None
+        #: (t_s, remaining path length [m], heading error to the path ahead [rad]) when progress was last made
+        self._progress_ref: tuple[float, float, float] | None = None
 
     def reset(self) -> None:
         """A new goal: no hold, no watchdog reference."""
@@ -61,11 +62,26 @@ class Fallback:
         """Whether the fallback holds the robot at ``t_s`` (``fallback_hold_s`` after it took over)."""
         return t_s < self._until
 
-    def path_replaced(self, path: Path, x) -> None:
-        """The global path changed: measure the watchdog's remaining length on the new one."""
-        if self._progress_ref is not None:
-            s_proj, cum = project_on_polyline(path.poses[:, :2], x[:2])
-            self._progress_ref = (self._progress_ref[0], float(cum[-1] - s_proj))
+    def path_replaced(self, path: Path, x, previous: Path | None = None) -> None:
+        """The global path changed (``previous`` was in force until now): carry the watchdog's reference
+        over to the new path.
+
+        The progress made since the reference is kept: the reference length moves by the difference of
+        the two paths' remaining lengths at ``x``. (Setting it to the new path's remaining length at ``x``
+        erased that progress at every periodic replan, so a robot moving less than
+        ``progress_min_gain_m`` per replan period, e.g. while it accelerates, counted as stalled.)
+        Without ``previous`` the reference is measured again at ``x``.
+        """
+        if self._progress_ref is None:
+            return
+        t_ref, ref_remaining, ref_heading = self._progress_ref
+        new_remaining = remaining_length_m(path, x)
+        if previous is not None and len(previous.poses) > 1:
+            ref_remaining += new_remaining - remaining_length_m(previous, x)
+        else:
+            ref_remaining = new_remaining
+        self._progress_ref = (t_ref, ref_remaining, min(ref_heading, heading_error_to_path(path, x,
+                                                                                           self.cfg.lookahead_m)))
 
     def plan(self, t_s: float, x, global_path: Path, exc: Exception) -> TimedReference | None:
         """When the local planner finds no feasible plan (``exc``), follow the (collision-free) global
@@ -93,20 +109,51 @@ class Fallback:
         return ref
 
     def watch_progress(self, t_s: float, x, global_path: Path | None) -> None:
-        """No-progress watchdog: if the remaining path length has not shrunk by ``progress_min_gain_m`` within
-        ``progress_timeout_s`` while following, hand the next ``fallback_hold_s`` to the fallback planner."""
+        """No-progress watchdog: if within ``progress_timeout_s`` while following neither the remaining path
+        length has shrunk by ``progress_min_gain_m`` nor the robot has turned ``progress_min_turn_rad``
+        closer to the path ahead, report ``no_progress`` and hand the next ``fallback_hold_s`` to the
+        fallback planner.
+
+        Turning towards the path counts as progress (as Nav2's ``PoseProgressChecker`` counts rotation):
+        a robot sent to a goal behind it turns in place first, at most ``max_vel_theta`` — a half turn
+        takes longer than ``progress_timeout_s``, and the length alone called that a stall after almost
+        every new goal. Turning back and forth does not count: the heading error must fall below its
+        value at the last progress.
+        """
         if self.planner is None or global_path is None:
             return
         cfg = self.cfg
-        s_proj, cum = project_on_polyline(global_path.poses[:, :2], x[:2])
-        remaining = float(cum[-1] - s_proj)
-        if self._progress_ref is None or remaining < self._progress_ref[1] - cfg.progress_min_gain_m:
-            self._progress_ref = (t_s, remaining)
-        elif t_s - self._progress_ref[0] > cfg.progress_timeout_s and t_s >= self._until:
+        remaining = remaining_length_m(global_path, x)
+        heading = heading_error_to_path(global_path, x, cfg.lookahead_m)
+        ref = self._progress_ref
+        if (ref is None or remaining < ref[1] - cfg.progress_min_gain_m
+                or heading < ref[2] - cfg.progress_min_turn_rad):
+            self._progress_ref = (t_s, min(remaining, ref[1]) if ref is not None else remaining, heading)
+        elif t_s - ref[0] > cfg.progress_timeout_s and t_s >= self._until:
             self._event(t_s, "no_progress", remaining_m=remaining)
             self.count += 1
             self._until = t_s + cfg.fallback_hold_s
-            self._progress_ref = (t_s, remaining)
+            self._progress_ref = (t_s, remaining, heading)
 
 
-__all__ = ["Fallback"]
+def remaining_length_m(path: Path, x) -> float:
+    """Length [m] of ``path`` from the point nearest to the robot position ``x[:2]`` to its end."""
+    s_proj, cum = project_on_polyline(path.poses[:, :2], x[:2])
+    return float(cum[-1] - s_proj)
+
+
+def heading_error_to_path(path: Path, x, lookahead_m: float) -> float:
+    """Angle [rad] in [0, pi] between the robot's heading ``x[2]`` and the direction from ``x[:2]`` to the
+    point of ``path`` ``lookahead_m`` ahead of the point nearest to the robot (its end if nearer); 0 when
+    that point is where the robot stands."""
+    xy = path.poses[:, :2]
+    s_proj, cum = project_on_polyline(xy, x[:2])
+    s = min(s_proj + lookahead_m, float(cum[-1]))
+    px, py = np.interp(s, cum, xy[:, 0]), np.interp(s, cum, xy[:, 1])
+    dx, dy = px - float(x[0]), py - float(x[1])
+    if math.hypot(dx, dy) < 1e-9:
+        return 0.0
+    return abs(math.remainder(math.atan2(dy, dx) - float(x[2]), math.tau))
+
+
+__all__ = ["Fallback", "heading_error_to_path", "remaining_length_m"]

@@ -296,9 +296,9 @@ class Navigator:
             old_remaining = float(cum_old[-1] - s_old)
             if path.length_m > (1.0 - self.cfg.replan_min_gain) * old_remaining and not self.path_blocked(x):
                 return False
-        self.global_path = path
+        previous, self.global_path = self.global_path, path
         self.replans += 1
-        self.fallback.path_replaced(path, x)
+        self.fallback.path_replaced(path, x, previous)
         self._event(t_s, "global_plan", reason=reason, length_m=path.length_m)
         return True
 
