@@ -59,8 +59,6 @@ def _m(v: float) -> str:
     return f"{v:.3f}" if abs(v) < 1e9 else f"{v:.6g}"
 
 
-_COST_NAMES = {254: "lethal obstacle", 253: "inscribed (robot footprint would touch an obstacle)", 255: "unknown"}
-
 
 class GridSearchResult:
     """Result of :func:`grid_search` (cells, cost in cells, effort)."""
@@ -286,15 +284,24 @@ class AStarPlanner:
 
     # --------------------------------------------------------------- helpers
     def _describe(self, which: str, pose: Pose2D, cost: int) -> str:
-        name = _COST_NAMES.get(cost, f"cost {cost}")
-        article = "an" if name[0] in "aeiou" else "a"
-        map_value = self.costmap.map.value_at(pose.x, pose.y)
-        source = {-1: "unknown", 0: "free", 100: "occupied"}.get(map_value, f"value {map_value}")
-        return (
-            f"{which} ({pose.x:.3f} m, {pose.y:.3f} m) is in {article} {name} cell (cost {cost} >= "
-            f"{INSCRIBED_INFLATED_OBSTACLE}; the map cell is {source}, unknown cells count as "
-            f"{self.costmap.unknown_as}; robot radius {self.costmap.robot_radius_m:.3f} m)"
-        )
+        """Why ``pose`` cannot be planned from or to, in the robot's terms: on a wall or an obstacle, too
+        close to one for the footprint (the distance and the footprint radius, [m]), or in unknown space.
+        The exception's ``reason`` stays the machine-readable code."""
+        cm = self.costmap
+        where = f"{which} ({pose.x:.3f} m, {pose.y:.3f} m)"
+        map_value = cm.map.value_at(pose.x, pose.y)
+        dist_m = cm.distance_to_obstacle(pose.x, pose.y)
+        static_m = cm.wall_distance(pose.x, pose.y)
+        # the nearest lethal cell is the map's (a wall) unless a lidar obstacle is nearer
+        thing = "a wall" if static_m <= dist_m + 1e-9 else "an obstacle the lidar sees"
+        if cost == NO_INFORMATION or (map_value == -1 and dist_m <= 0.0):
+            return (f"{where} is in an unmapped part of the map: unknown cells are impassable here "
+                    f"(unknown cells count as {cm.unknown_as}); choose a goal in mapped free space")
+        if cost == LETHAL_OBSTACLE or dist_m <= 0.0:
+            return f"{where} is on {thing}; choose a point in free space at least " \
+                   f"{cm.robot_radius_m:.2f} m from walls and obstacles"
+        return (f"{where} is too close to {thing} ({dist_m:.2f} m from it; the robot needs more than "
+                f"{cm.robot_radius_m:.2f} m, its footprint radius)")
 
     def _check_inside(self, pose: Pose2D, which: str) -> tuple[int, int]:
         for v in (pose.x, pose.y, pose.theta):

@@ -239,6 +239,14 @@ class Costmap2D:
         out[inside] = self._dist_m[iy[inside], ix[inside]]
         return float(out) if out.ndim == 0 else out
 
+    def wall_distance(self, x_m, y_m) -> float:
+        """Distance [m] from the cell containing the point to the nearest lethal cell centre of the static
+        map alone (walls; lidar obstacles left out); 0 outside the map."""
+        ix, iy = self.map.world_to_cell_scalar(x_m, y_m)
+        if not (0 <= ix < self.map.width and 0 <= iy < self.map.height):
+            return 0.0
+        return float(self._static_dist_m[int(iy), int(ix)])
+
     # -------------------------------------------------------- obstacle layer
     def _cells_in_map(self, x_m, y_m):
         ix, iy = self.map.world_to_cell(np.atleast_1d(x_m), np.atleast_1d(y_m))

@@ -136,15 +136,43 @@ def test_typed_failures_say_which_and_where():
         planner.create_plan(Pose2D(-1.0, 0.5), Pose2D(0.5, 0.5))
     with pytest.raises(GoalOutsideMap, match=r"goal \(0\.500 m, 9\.000 m\)"):
         planner.create_plan(Pose2D(0.5, 0.5), Pose2D(0.5, 9.0))
-    with pytest.raises(StartOccupied, match=r"start \(1\.050 m, 0\.500 m\) is in a lethal"):
+    with pytest.raises(StartOccupied, match=r"start \(1\.050 m, 0\.500 m\) is on a wall; choose a point in "
+                                             r"free space at least 0\.10 m from walls") as exc:
         planner.create_plan(Pose2D(1.05, 0.5), Pose2D(0.5, 0.5))
-    with pytest.raises(GoalOccupied, match=r"goal \(0\.950 m, 0\.500 m\) is in an inscribed"):
+    assert exc.value.reason == "start_occupied"
+    # the goal cell's centre is one cell (0.1 m) from the wall's: inside the 0.1 m footprint radius
+    with pytest.raises(GoalOccupied, match=r"^goal \(0\.950 m, 0\.500 m\) is too close to a wall \(0\.10 m from it; "
+                                           r"the robot needs more than 0\.10 m, its footprint radius\)$") as exc:
         planner.create_plan(Pose2D(0.5, 0.5), Pose2D(0.95, 0.5))
+    assert exc.value.reason == "goal_occupied"
+    assert "cost" not in str(exc.value) and "inscribed" not in str(exc.value)
     with pytest.raises(NoPathFound, match=r"no path from start \(0\.500 m, 0\.500 m\) to goal \(1\.500 m"):
         planner.create_plan(Pose2D(0.5, 0.5), Pose2D(1.5, 0.5))
     with pytest.raises(ValueError, match="finite"):
         planner.create_plan(Pose2D(float("nan"), 0.5), Pose2D(1.5, 0.5))
     assert issubclass(NoPathFound, PlannerError)
+
+
+def test_refusals_name_the_obstacle_and_the_distance_in_metres():
+    grid = np.zeros((40, 40), dtype=np.int8)
+    grid[:, 0] = 100  # a wall along x = 0.05 m
+    grid[30:, 30:] = -1  # an unmapped corner
+    cm = Costmap2D.from_map(_map(grid, 0.1), robot_radius_m=0.22, inflation_radius_m=0.5, unknown_as="lethal")
+    cm.mark_points(np.array([[2.05, 1.05]]))  # a lidar hit in the middle of the room
+    planner = AStarPlanner(cm)
+    start = Pose2D(1.05, 2.05)
+    # 2 cells (0.2 m, cell centres) from the wall, less than the 0.22 m footprint radius
+    with pytest.raises(GoalOccupied, match=r"goal \(0\.250 m, 2\.050 m\) is too close to a wall \(0\.20 m from it; "
+                                           r"the robot needs more than 0\.22 m"):
+        planner.create_plan(start, Pose2D(0.25, 2.05))
+    with pytest.raises(GoalOccupied, match=r"is too close to an obstacle the lidar sees \(0\.10 m from it; "
+                                           r"the robot needs more than 0\.22 m"):
+        planner.create_plan(start, Pose2D(2.15, 1.05))
+    with pytest.raises(GoalOccupied, match=r"is on an obstacle the lidar sees"):
+        planner.create_plan(start, Pose2D(2.05, 1.05))
+    with pytest.raises(GoalOccupied, match=r"is in an unmapped part of the map") as exc:
+        planner.create_plan(start, Pose2D(3.55, 3.55))
+    assert exc.value.reason == "goal_occupied"
 
 
 def test_goal_tolerance():
