@@ -78,6 +78,47 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="on exit, wait this long for the children before killing them (default 10 s)")
 
 
+FOXGLOVE_HINT = "Foxglove app: Open connection > Foxglove WebSocket; layout examples/foxglove/abhsmc-layout.json"
+
+
+def foxglove_line(info: dict | None, why_unknown: str = "") -> str:
+    """The demo's ``foxglove:`` line from the service's ``GET /api/foxglove`` answer (``info``): the address
+    the server really listens on, or why there is none (disabled, refused to start, not asked).
+
+    The service knows the bound port (with ``ABHSMC_FOXGLOVE_PORT=0`` the system picks one) and why a start
+    failed (port in use, a viewer token without ``ABHSMC_FOXGLOVE_ALLOW_UNAUTHENTICATED``); the demo only
+    repeats it. ``info`` None: the service could not be asked (``why_unknown`` says why).
+    """
+    if info is None:
+        return f"unknown ({why_unknown or 'the service did not say'}; GET /api/foxglove tells)"
+    if info.get("running") and info.get("url"):
+        return f"{info['url']}  ({FOXGLOVE_HINT})"
+    error = info.get("error")
+    if error:
+        return f"not running: {error}"
+    return "disabled (ABHSMC_FOXGLOVE_ENABLED=false; set it to true to serve live data to the Foxglove app)"
+
+
+def foxglove_status(base_url: str, token: str, timeout_s: float = 5.0) -> str:
+    """:func:`foxglove_line` of the service at ``base_url`` (asked with ``token``, which may read)."""
+    import json
+    import urllib.error
+    import urllib.request
+
+    req = urllib.request.Request(base_url.rstrip("/") + "/api/foxglove",
+                                 headers={"Authorization": f"Bearer {token}"})
+    try:
+        with urllib.request.urlopen(req, timeout=timeout_s) as resp:
+            info = json.loads(resp.read())
+    except urllib.error.HTTPError as exc:
+        if exc.code == 404:  # the service runs without its Foxglove adapter
+            return foxglove_line({"running": False, "error": None})
+        return foxglove_line(None, f"GET /api/foxglove answered {exc.code}")
+    except (urllib.error.URLError, OSError, ValueError) as exc:
+        return foxglove_line(None, f"GET /api/foxglove failed: {exc}")
+    return foxglove_line(info if isinstance(info, dict) else None, "GET /api/foxglove answered no object")
+
+
 def _wait_http(url: str, launcher, service, timeout_s: float) -> None:
     import time
     import urllib.error
@@ -245,13 +286,14 @@ def run(args: argparse.Namespace) -> int:
                                          final_codes=(2,), restart_args=_restart_args))
         url = f"http://{probe_host}:{http_port}/"
         _wait_http(url, launcher, service, timeout_s=90.0)
+        foxglove = foxglove_status(url, control_token)
         print(
             "\nABHSMC demo is running\n"
             f"  dashboard:      {url}\n"
             f"  (token set):    {url}#token={control_token}\n"
             f"  control token:  {control_token}   (goal, gains, controller, obstacles: paste it under 'Control token')\n"
             f"  ingest token:   {ingest_token}   (robots/ESP32 posting telemetry over HTTP)\n"
-            f"  foxglove:       ws://{env.get('ABHSMC_FOXGLOVE_HOST') or '127.0.0.1'}:{env.get('ABHSMC_FOXGLOVE_PORT') or 8765}  (Foxglove app: Open connection > Foxglove WebSocket; layout examples/foxglove/abhsmc-layout.json)\n"
+            f"  foxglove:       {foxglove}\n"
             f"  data directory: {data_dir}\n"
             f"  world:          {world} x{n} ({', '.join(r.name for r in robots)}), speed x{args.speed:g}\n"
             f"  zenoh (peer):   service {svc_ep}; "
