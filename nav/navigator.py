@@ -440,6 +440,13 @@ class Navigator:
         self._set_reference(t_s, ref)
 
     # ------------------------------------------------------------------ control
+    @property
+    def holding(self) -> bool:
+        """Whether the robot is to stay at rest: goal reached, idle or failed, with the reference a hold
+        (a stop profile has ended). :meth:`control` then applies the brake law (v and omega to 0)."""
+        return (self.state in (NavState.GOAL_REACHED, NavState.IDLE, NavState.FAILED)
+                and isinstance(self.reference, HoldReference))
+
     def control(self, t_s: float, x: np.ndarray):
         """One control period: maybe a planning cycle, then the controller. Returns ``(torques, ref)``.
 
@@ -447,6 +454,12 @@ class Navigator:
         envelope (:func:`check_state`, :func:`check_reference`, :func:`check_torque`); the first one out
         of it puts the navigator into ``fault``. In ``fault`` the torques are the brake law's
         (:class:`Brake`, within the robot's limit) and the reference holds the pose.
+
+        At rest (:attr:`holding`: goal reached, idle or failed, the reference a hold) the torques are the
+        brake law's too, so the robot stays at rest: a sliding-mode law held at a fixed pose chatters
+        about it (RBFN-SOSMC's discrete super-twisting: v alternating by about 0.013 m/s). The
+        controller is still stepped (its adaptive state and a board running it stay in step) and its
+        torques checked; only the applied ones are the brake's.
         """
         x = np.asarray(x, dtype=float)
         if self.state is not NavState.FAULT:
@@ -465,7 +478,7 @@ class Navigator:
                     torques = np.asarray(self.controller.step(x, ref), dtype=float)
                     bad = check_torque(self.cfg, torques)
                     if bad is None:
-                        return torques, ref
+                        return (self.brake(x) if self.holding else torques), ref
             self.fault(t_s, x, bad)
         ref = self.reference.sample(t_s - self.ref_t0)
         return self.brake(x), ref
