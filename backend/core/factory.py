@@ -37,6 +37,7 @@ from backend.core.components import Components
 from backend.core.early_auth import TokenBeforeBody
 from backend.core.errors import RateLimited, ServiceError, StorageUnavailable
 from backend.core.hosts import HostCheck, HostPolicy
+from backend.core.openapi import install_openapi
 from backend.core.routers import commands, export, ingest, robots, ws
 from backend.core.settings import Settings
 from backend.core.storage import SqliteStorage, Storage
@@ -360,6 +361,7 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
         return FileResponse(plotly_js, media_type="application/javascript")
 
     install_docs(app)
+    install_openapi(app)  # the token schemes and refusals, read when the document is first asked for
 
     # after every route of the core: an adapter's catch-all (Firebase's /{path}.json) must not shadow them
     for adapter in adapters:

@@ -278,6 +278,7 @@ for _method, _summary in _DOC.items():
     router.add_api_route(
         "/{path:path}.json", firebase_rest, methods=[_method], name=f"firebase_{_method.lower()}",
         operation_id=f"firebase_{_method.lower()}", summary=f"Firebase RTDB REST: {_summary}",
+        openapi_extra={"x-token-role": "viewer" if _method == "GET" else "ingest"},  # checked inline
         responses={400: {"description": "invalid path or data"}, 401: {"description": "bad auth"},
                    413: {"description": "body over 1 MiB"}, 422: {"description": "bad telemetry"},
                    429: {"description": "ingest rate exceeded"}},

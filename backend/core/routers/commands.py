@@ -20,6 +20,7 @@ from fastapi import APIRouter, HTTPException
 
 from backend.core.auth import ControlAuth
 from backend.core.deps import GatewayDep, LatestDep, RegistryDep, RobotId
+from backend.core.schemas import CommandReplyBody, RefusedCommandBody
 from common.hints import did_you_mean
 from protocol.messages import (
     CONTROLLER_IDS,
@@ -34,8 +35,9 @@ from protocol.messages import (
 router = APIRouter(prefix="/api/robots", tags=["commands"])
 
 _RESPONSES = {
+    200: {"model": CommandReplyBody, "description": "the robot's answer"},
     404: {"description": "unknown robot"},
-    409: {"description": "the robot refused the command (body: detail, reason)"},
+    409: {"model": RefusedCommandBody, "description": "the robot refused the command (body: detail, reason)"},
     503: {"description": "the zenoh bridge is not running"},
     504: {"description": "the robot did not answer within the command timeout"},
 }

@@ -41,6 +41,7 @@ from backend.core.samples import (
     parse_samples,
     read_limited_body,
 )
+from backend.core.schemas import IngestStored
 from protocol.messages import Telemetry
 
 # ---------------------------------------------------------------------------- the route
@@ -50,6 +51,7 @@ router = APIRouter(tags=["ingest"])
 _SAMPLE_SCHEMA = {k: v for k, v in Telemetry.model_json_schema().items() if k != "$defs"}
 
 _INGEST_RESPONSES = {
+    200: {"model": IngestStored, "description": "the samples are committed"},
     401: {"description": "missing or wrong ingest token"},
     413: {"description": "body over the size limit (1 MiB), or more samples than the ingest burst (2000)"},
     422: {"description": "invalid sample(s), each error names the field; nothing stored"},
@@ -75,7 +77,8 @@ router.add_route("/api/robots/{robot_id}/telemetry", _ingest_lean, methods=["POS
     status_code=200,
     summary="ESP32 ingest: store one telemetry sample or an array of samples",
     responses=_INGEST_RESPONSES,
-    openapi_extra={"requestBody": {"required": True, "content": {"application/json": {"schema": {
+    # the token is checked inline (no dependency to read the role from): declared here
+    openapi_extra={"x-token-role": "ingest", "requestBody": {"required": True, "content": {"application/json": {"schema": {
         "oneOf": [_SAMPLE_SCHEMA, {"type": "array", "minItems": 1, "items": _SAMPLE_SCHEMA}]}}}}},
 )
 async def ingest_telemetry(robot_id: RobotId, request: Request) -> JSONResponse:

@@ -26,6 +26,19 @@ from backend.core.deps import (
     TimeSpanDep,
 )
 from backend.core.downsample import minmax_downsample
+from backend.core.schemas import (
+    Events,
+    Health,
+    MapBody,
+    RobotGains,
+    RobotList,
+    RobotPlans,
+    RobotState,
+    Runs,
+    Scan,
+    TelemetryHistory,
+    ok,
+)
 from backend.core.storage import NUMERIC_COLUMNS, TELEMETRY_COLUMNS, TelemetryCursor
 from common.angles import wrap_angle
 from common.hints import closest
@@ -136,7 +149,7 @@ RunIdQuery = Annotated[str | None, Query(min_length=1, max_length=64, pattern=r"
                                          description="only the samples of this run (see /runs)")]
 
 
-@router.get("/health", tags=["meta"])
+@router.get("/health", tags=["meta"], responses=ok(Health))
 def health(gateway: GatewayDep, storage: StorageDep) -> dict[str, Any]:
     """Liveness (no token needed): ``status`` (``ok``, or ``degraded`` while the database cannot store or
     serve: ``storage`` says why, e.g. a full disk), and whether the zenoh bridge runs."""
@@ -151,7 +164,7 @@ def stats(parts: ComponentsDep, _: ViewerAuth) -> dict[str, Any]:
     return parts.stats()
 
 
-@router.get("/robots")
+@router.get("/robots", responses=ok(RobotList))
 def list_robots(registry: RegistryDep, _: ViewerAuth) -> dict[str, Any]:
     """Every robot seen: id, kind (sim|real), source (zenoh|http|firebase|ros2), first/last seen, online."""
     return {"robots": registry.list()}
@@ -163,7 +176,7 @@ def _latest_json(latest, robot_id: str, topic: str, exclude: set[str] | None = N
     return None if m is None else m.model_dump(mode="json", exclude_none=True, exclude=exclude)
 
 
-@router.get("/robots/{robot_id}", responses=_NUM_404)
+@router.get("/robots/{robot_id}", responses={**_NUM_404, **ok(RobotState)})
 def robot_state(robot_id: RobotId, registry: RegistryDep, latest: LatestDep, _: ViewerAuth) -> dict[str, Any]:
     """Latest state: robot info, newest telemetry sample, status, gains, plans, whether a map is known.
 
@@ -181,7 +194,8 @@ def robot_state(robot_id: RobotId, registry: RegistryDep, latest: LatestDep, _: 
     }
 
 
-@router.get("/robots/{robot_id}/gains", responses={404: {"description": "unknown robot or no gains yet"}})
+@router.get("/robots/{robot_id}/gains", responses={404: {"description": "unknown robot or no gains yet"},
+                                                   **ok(RobotGains)})
 def gains(robot_id: RobotId, registry: RegistryDep, latest: LatestDep, _: ViewerAuth) -> dict[str, Any]:
     """The robot's current gains and, when the robot announced it, its controller's gain specification:
     ``specs[name]`` = type, unit, description, default, ``minimum``/``maximum`` with
@@ -195,7 +209,7 @@ def gains(robot_id: RobotId, registry: RegistryDep, latest: LatestDep, _: Viewer
             "specs": None if m.specs is None else {k: v.model_dump(mode="json") for k, v in m.specs.items()}}
 
 
-@router.get("/robots/{robot_id}/telemetry", responses=_NUM_404)
+@router.get("/robots/{robot_id}/telemetry", responses={**_NUM_404, **ok(TelemetryHistory)})
 def telemetry(
     robot_id: RobotId,
     registry: RegistryDep,
@@ -330,7 +344,7 @@ def telemetry_csv(
     return StreamingResponse(lease.stream(gen()), media_type="text/csv; charset=utf-8", headers=headers)
 
 
-@router.get("/robots/{robot_id}/runs", responses=_NUM_404)
+@router.get("/robots/{robot_id}/runs", responses={**_NUM_404, **ok(Runs)})
 def runs(
     robot_id: RobotId,
     registry: RegistryDep,
@@ -346,7 +360,7 @@ def runs(
     return {"robot_id": robot_id, "runs": storage.runs(robot_id, limit)}
 
 
-@router.get("/robots/{robot_id}/events", responses=_NUM_404)
+@router.get("/robots/{robot_id}/events", responses={**_NUM_404, **ok(Events)})
 def events(
     robot_id: RobotId,
     registry: RegistryDep,
@@ -363,7 +377,7 @@ def events(
     return {"robot_id": robot_id, "events": storage.events(robot_id, start, end, limit, kind)}
 
 
-@router.get("/robots/{robot_id}/map", responses={404: {"description": "unknown robot or no map"}})
+@router.get("/robots/{robot_id}/map", responses={404: {"description": "unknown robot or no map"}, **ok(MapBody)})
 def robot_map(
     robot_id: RobotId,
     registry: RegistryDep,
@@ -382,7 +396,7 @@ def robot_map(
     return Response(text, media_type="application/json")
 
 
-@router.get("/robots/{robot_id}/plans", responses=_NUM_404)
+@router.get("/robots/{robot_id}/plans", responses={**_NUM_404, **ok(RobotPlans)})
 def plans(robot_id: RobotId, registry: RegistryDep, latest: LatestDep, _: ViewerAuth) -> dict[str, Any]:
     """Latest global and local plans (``null`` if none yet)."""
     registry.require(robot_id)
@@ -390,7 +404,7 @@ def plans(robot_id: RobotId, registry: RegistryDep, latest: LatestDep, _: Viewer
             "local": _latest_json(latest, robot_id, "plan/local")}
 
 
-@router.get("/robots/{robot_id}/scan", responses={404: {"description": "unknown robot or no scan"}})
+@router.get("/robots/{robot_id}/scan", responses={404: {"description": "unknown robot or no scan"}, **ok(Scan)})
 def scan(robot_id: RobotId, registry: RegistryDep, latest: LatestDep, _: ViewerAuth) -> dict[str, Any]:
     """Latest laser scan (kept in memory only)."""
     registry.require(robot_id)
