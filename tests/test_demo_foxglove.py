@@ -82,3 +82,22 @@ def test_a_service_that_cannot_be_asked_gives_no_address():
     line = foxglove_status(f"http://127.0.0.1:{port}/", CONTROL, timeout_s=2.0)
     assert line.startswith("unknown (GET /api/foxglove failed:") and "ws://" not in line
     assert foxglove_line({"running": False, "url": None, "error": "not started: x"}) == "not running: not started: x"
+
+
+@pytest.mark.slow
+def test_the_demo_banner_shows_the_bound_foxglove_address(repo_root, tmp_path):
+    """``abhsmc demo`` under the tests runs its Foxglove server on port 0 (tests/conftest.py): the banner gives
+    the port the system chose, the one the service reports, never ``:0``."""
+    import re
+
+    from test_demo import get_json, start_demo, stop_demo
+
+    proc, info = start_demo(repo_root, tmp_path / "data", robots=1)
+    try:
+        line = re.search(r"foxglove:\s+(.*)", info["text"]).group(1)
+        served = get_json(info["url"] + "api/foxglove", info["control_token"])
+        assert served["running"] is True
+        assert line.split()[0] == served["url"] and not served["url"].endswith(":0")
+        assert _listening(int(served["url"].rsplit(":", 1)[1]))
+    finally:
+        stop_demo(proc, info)
