@@ -41,6 +41,7 @@ def test_the_token_schemes_are_declared(doc):
     for name in ("ingestToken", "controlToken", "viewerToken"):
         assert schemes[name] == {**schemes[name], "type": "http", "scheme": "bearer"}
     assert schemes["ingestAuthQuery"]["in"] == "query" and schemes["ingestAuthQuery"]["name"] == "auth"
+    assert "x-token-role" not in str(doc)  # the routes' own marker is replaced by the requirement
 
 
 def test_every_write_route_names_its_token_and_its_refusals(doc):
