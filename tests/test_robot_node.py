@@ -176,6 +176,8 @@ def test_scan_plans_status_and_gains_are_published(robot):
     with rec.lock:
         # from the first control step on: a status sent at start may precede a long first compilation
         first_step = min(t for t, k, _ in rec.msgs if k == keys.telemetry(RID))
+    rec.wait_count(keys.STATUS, 3, since=first_step)  # a loaded machine may not have sent them all yet
+    with rec.lock:
         times = [t for t, k, _ in rec.msgs if k == keys.status(RID) and t >= first_step]
     assert len(times) >= 2 and max(np.diff(times)) < 1.5, "a status at least every second (a change or the heartbeat)"
     gains = Gains.from_bytes(rec.wait_for(keys.GAINS))
