@@ -442,8 +442,8 @@ class Navigator:
     # ------------------------------------------------------------------ control
     @property
     def holding(self) -> bool:
-        """Whether the robot is to stay at rest: goal reached, idle or failed, with the reference a hold
-        (a stop profile has ended). :meth:`control` then applies the brake law (v and omega to 0)."""
+        """At rest: goal reached, idle or failed, the reference a hold. :meth:`control` then applies the
+        brake law, since a sliding-mode law held at a pose chatters (RBFN-SOSMC: v ±0.013 m/s)."""
         return (self.state in (NavState.GOAL_REACHED, NavState.IDLE, NavState.FAILED)
                 and isinstance(self.reference, HoldReference))
 
@@ -455,11 +455,8 @@ class Navigator:
         of it puts the navigator into ``fault``. In ``fault`` the torques are the brake law's
         (:class:`Brake`, within the robot's limit) and the reference holds the pose.
 
-        At rest (:attr:`holding`: goal reached, idle or failed, the reference a hold) the torques are the
-        brake law's too, so the robot stays at rest: a sliding-mode law held at a fixed pose chatters
-        about it (RBFN-SOSMC's discrete super-twisting: v alternating by about 0.013 m/s). The
-        controller is still stepped (its adaptive state and a board running it stay in step) and its
-        torques checked; only the applied ones are the brake's.
+        At rest (:attr:`holding`) the applied torques are the brake law's too; the controller is still
+        stepped and its torques checked, so its state and a board running it stay in step.
         """
         x = np.asarray(x, dtype=float)
         if self.state is not NavState.FAULT:
