@@ -129,6 +129,10 @@ class BatchWriter:
         """Queue one scan (LaserScan JSON) for the scans table; False if dropped (queue full)."""
         return self._offer("s", (robot_id, t_s, text), ITEM_BYTES + len(text))
 
+    def put_change(self, robot_id: str, topic: str, t_s: float, text: str) -> bool:
+        """Queue one changed message (JSON) for the changes table; False if dropped (queue full)."""
+        return self._offer("c", (robot_id, topic, t_s, text), ITEM_BYTES + len(text))
+
     def put_event(self, robot_id: str, t_wall_s: float, t_robot_s: float | None, kind: str,
                   detail: dict[str, Any], source: str = "robot") -> bool:
         return self._offer("e", (robot_id, t_wall_s, t_robot_s, kind, detail, source),
@@ -200,12 +204,15 @@ class BatchWriter:
                     batch.events.append(payload)
                 elif tag == "s":
                     batch.scans.append(payload)
+                elif tag == "c":
+                    batch.changes.append(payload)
                 elif tag == "b":
                     b, fut = payload
                     batch.telemetry.extend(b.telemetry)
                     batch.latest.extend(b.latest)
                     batch.events.extend(b.events)
                     batch.scans.extend(b.scans)
+                    batch.changes.extend(b.changes)
                     for r in b.robots.values():
                         batch.touch(r.robot_id, r.kind, r.source, r.t_s)
                     n += len(b.telemetry)

@@ -69,6 +69,8 @@ def test_events_latest_and_prune(storage):
     b.latest.append(("r1", "status", 100.0, '{"nav_state":"idle"}'))
     b.latest.append(("r1", "status", 101.0, '{"nav_state":"following"}'))
     b.scans += [("r1", 100.0 + i, f'{{"i":{i}}}') for i in range(4)]
+    b.changes += [("r1", "plan/global", 100.0 + i, f'{{"p":{i}}}') for i in range(4)]
+    b.changes.append(("r1", "plan/local", 101.5, '{"l":0}'))
     storage.write_batch(b)
     ev = storage.events("r1", None, None, 3)
     assert [e["detail"]["i"] for e in ev] == [3, 4, 5]  # newest 3, oldest first
@@ -78,9 +80,16 @@ def test_events_latest_and_prune(storage):
     storage.insert_telemetry("r1", [{"t_robot_s": 0.0, "t_wall_s": 50.0}, {"t_robot_s": 1.0, "t_wall_s": 150.0}], "http")
     page = storage.scans_after("r1", 100.5, 200.0, (100.5, -1), 2)
     assert [(t, p) for _i, t, p in page] == [(101.0, '{"i":1}'), (102.0, '{"i":2}')]
-    assert storage.prune(102.5) == {"telemetry": 1, "events": 3, "scans": 3}
+    # the plan in force at 102.5 is the newest received before it; the changes of one topic after it
+    assert storage.change_before("r1", "plan/global", 102.5)[1:] == (102.0, '{"p":2}')
+    assert storage.change_before("r1", "plan/global", 100.0) is None
+    assert [(t, p) for _i, t, p in storage.changes_after("r1", "plan/global", 101.0, 200.0, (101.0, -1), 2)] == [
+        (101.0, '{"p":1}'), (102.0, '{"p":2}')]
+    assert [t for _i, t, _p in storage.changes_after("r1", "plan/local", 0.0, 1e9, (0.0, -1), 10)] == [101.5]
+    assert storage.prune(102.5) == {"telemetry": 1, "events": 3, "scans": 3, "changes": 4}
     assert storage.count_telemetry("r1") == 1
     assert [t for _i, t, _p in storage.scans_after("r1", 0.0, 1e9, (0.0, -1), 10)] == [103.0]
+    assert [t for _i, t, _p in storage.changes_after("r1", "plan/global", 0.0, 1e9, (0.0, -1), 10)] == [103.0]
 
 
 def test_transaction_rolls_back_and_replaces_json_subtrees(storage):

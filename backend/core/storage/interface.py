@@ -34,7 +34,8 @@ class WriteBatch:
 
     ``telemetry`` rows are ``(source, t_recv_s, sample_dict)`` with contract keys; ``latest`` entries are
     ``(robot_id, topic, t_s, json_text)``; ``events`` are ``(robot_id, t_wall_s, t_robot_s, kind,
-    detail_dict, source)``.
+    detail_dict, source)``; ``changes`` are ``(robot_id, topic, t_s, json_text)``: one row each time a message
+    kept with its history (the plans, the frames of a ROS 2 robot) changed.
     """
 
     telemetry: list[tuple[str, float, dict[str, Any]]] = field(default_factory=list)
@@ -42,6 +43,7 @@ class WriteBatch:
     events: list[tuple[str, float, float | None, str, dict[str, Any], str]] = field(default_factory=list)
     robots: dict[str, RobotSeen] = field(default_factory=dict)
     scans: list[tuple[str, float, str]] = field(default_factory=list)
+    changes: list[tuple[str, str, float, str]] = field(default_factory=list)
 
     def touch(self, robot_id: str, kind: str | None, source: str, t_s: float) -> None:
         prev = self.robots.get(robot_id)
@@ -54,7 +56,8 @@ class WriteBatch:
                 prev.kind = kind
 
     def __len__(self) -> int:
-        return len(self.telemetry) + len(self.latest) + len(self.events) + len(self.robots) + len(self.scans)
+        return (len(self.telemetry) + len(self.latest) + len(self.events) + len(self.robots) + len(self.scans)
+                + len(self.changes))
 
 
 @dataclass(frozen=True, order=True)
@@ -143,6 +146,9 @@ class Storage(Protocol):
 
     def scans_after(self, robot_id: str, first_s: float, last_s: float, after: tuple[float, int],
                     limit: int) -> list[tuple[int, float, str]]: ...
+    def changes_after(self, robot_id: str, topic: str, first_s: float, last_s: float, after: tuple[float, int],
+                      limit: int) -> list[tuple[int, float, str]]: ...
+    def change_before(self, robot_id: str, topic: str, t_s: float) -> tuple[int, float, str] | None: ...
     def prune(self, before_s: float) -> dict[str, int]: ...
     def transaction(self) -> contextlib.AbstractContextManager[Transaction]: ...
     def telemetry_span(

@@ -74,6 +74,14 @@ CREATE TABLE IF NOT EXISTS scans (
     payload TEXT NOT NULL
 );
 CREATE INDEX IF NOT EXISTS scans_robot_time ON scans (robot_id, t_s);
+CREATE TABLE IF NOT EXISTS changes (
+    id INTEGER PRIMARY KEY,
+    robot_id TEXT NOT NULL,
+    topic TEXT NOT NULL,
+    t_s REAL NOT NULL,
+    payload TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS changes_robot_topic_time ON changes (robot_id, topic, t_s);
 """
 
 #: run after the migration (an older file gets its run_id column first)
@@ -188,6 +196,8 @@ class _SqliteTransaction:
             c.executemany(_UPSERT_LATEST, batch.latest)
         if batch.scans:
             c.executemany("INSERT INTO scans (robot_id, t_s, payload) VALUES (?, ?, ?)", batch.scans)
+        if batch.changes:
+            c.executemany("INSERT INTO changes (robot_id, topic, t_s, payload) VALUES (?, ?, ?, ?)", batch.changes)
         if batch.events:
             c.executemany(
                 _INSERT_EVENT,
@@ -388,12 +398,13 @@ class SqliteStorage:
         return len(b.telemetry)
 
     def prune(self, before_s: float) -> dict[str, int]:
-        """Delete telemetry and events with ``t_wall_s < before_s``, and scans received before it."""
+        """Delete telemetry and events with ``t_wall_s < before_s``, and scans and changes received before it."""
         with self.transaction() as tx:
             n_t = tx._execute("DELETE FROM telemetry WHERE t_wall_s < ?", (before_s,))
             n_e = tx._execute("DELETE FROM events WHERE t_wall_s < ?", (before_s,))
             n_s = tx._execute("DELETE FROM scans WHERE t_s < ?", (before_s,))
-        return {"telemetry": n_t, "events": n_e, "scans": n_s}
+            n_c = tx._execute("DELETE FROM changes WHERE t_s < ?", (before_s,))
+        return {"telemetry": n_t, "events": n_e, "scans": n_s, "changes": n_c}
 
     # ------------------------------------------------------------------ reads
     def list_robots(self) -> list[dict[str, Any]]:
@@ -594,6 +605,23 @@ class SqliteStorage:
                "(t_s > ? OR (t_s = ? AND id > ?)) ORDER BY t_s, id LIMIT ?")
         last_t, last_id = after
         return self.query(sql, (robot_id, first_s, last_s, last_t, last_t, last_id, int(limit)))
+
+    def changes_after(self, robot_id: str, topic: str, first_s: float, last_s: float, after: tuple[float, int],
+                      limit: int) -> list[tuple[int, float, str]]:
+        """One page of the robot's stored changes of ``topic`` (``plan/global``, ``plan/local``, ``frames``)
+        in ``[first_s, last_s]`` ordered by ``(t_s, id)``, after ``after`` = ``(t_s, id)``: rows
+        ``(id, t_s, JSON)``, at most ``limit``."""
+        sql = ("SELECT id, t_s, payload FROM changes WHERE robot_id = ? AND topic = ? AND t_s >= ? AND t_s <= ? "
+               "AND (t_s > ? OR (t_s = ? AND id > ?)) ORDER BY t_s, id LIMIT ?")
+        last_t, last_id = after
+        return self.query(sql, (robot_id, topic, first_s, last_s, last_t, last_t, last_id, int(limit)))
+
+    def change_before(self, robot_id: str, topic: str, t_s: float) -> tuple[int, float, str] | None:
+        """The robot's newest stored change of ``topic`` received before ``t_s`` (the one in force at
+        ``t_s``): ``(id, t_s, JSON)``, or None."""
+        rows = self.query("SELECT id, t_s, payload FROM changes WHERE robot_id = ? AND topic = ? AND t_s < ? "
+                          "ORDER BY t_s DESC, id DESC LIMIT 1", (robot_id, topic, t_s))
+        return (int(rows[0][0]), float(rows[0][1]), rows[0][2]) if rows else None
 
     def tree_leaves(self) -> list[tuple[str, str]]:
         """Every leaf of the JSON tree as ``(path, JSON text)``."""
