@@ -17,6 +17,7 @@ from typing import Any
 
 from pydantic import TypeAdapter, ValidationError
 
+from backend.core.changes import ChangeGate, path_identity
 from backend.core.errors import BatchTooLarge, NotFound, RateLimited, SourceConflict, TooManyRobots
 from backend.core.events import EventLog
 from backend.core.hub import Hub
@@ -72,6 +73,8 @@ class Ingest:
         self._invalid_noted: dict[tuple[str, str], float] = {}
         self._key_cache: dict[str, tuple[str, str]] = {}
         self._scan_stored: dict[str, float] = {}  # robot id -> receive time of its last stored scan
+        #: plans (and frames) stored each time they change, at most plan_store_hz per robot and topic
+        self.changes = ChangeGate(settings.plan_store_hz)
 
     # ------------------------------------------------------------------ zenoh messages
     def _parse_key(self, key_expr: str) -> tuple[str, str] | None:
@@ -161,7 +164,10 @@ class Ingest:
         prev = self.hub.get_latest(robot_id, topic)
         self.hub.set_latest(robot_id, topic, m)
         if topic != "scan":
-            self.writer.put_latest(robot_id, topic, now, m.to_json(), source, kind)
+            text = m.to_json()
+            self.writer.put_latest(robot_id, topic, now, text, source, kind)
+            if isinstance(m, Path) and self.changes.offer(robot_id, topic, path_identity(m), now):
+                self.writer.put_change(robot_id, topic, now, text)
         elif self._scan_due(robot_id, now):  # scans come 5-10 times a second: a few of them are stored
             self.writer.put_scan(robot_id, now, m.to_json())
         if isinstance(m, Path):
@@ -183,6 +189,14 @@ class Ingest:
                 self.events.add(robot_id, "nav_state", {"from": prev.nav_state, "to": m.nav_state},
                                 m.t_robot_s, "service")
             self.maps.notice(robot_id, m.map_revision, source)
+
+    def record_change(self, robot_id: str, topic: str, identity: object, text: str, now: float) -> bool:
+        """Store ``text`` (JSON) as a change of ``topic`` of the robot received at ``now`` [s] if it is one
+        (:class:`~backend.core.changes.ChangeGate`: differs from the last stored, not too soon after it);
+        True if queued. The ROS 2 adapter keeps a robot's frames this way."""
+        if not self.changes.offer(robot_id, topic, identity, now):
+            return False
+        return self.writer.put_change(robot_id, topic, now, text)
 
     def _scan_due(self, robot_id: str, now: float) -> bool:
         """True if a scan of ``robot_id`` received at ``now`` is to be stored (``scan_store_hz``)."""

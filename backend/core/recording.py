@@ -6,9 +6,16 @@ What the storage keeps (:mod:`backend.core.storage`) and what a recording gets o
   by ``(t_wall_s, rowid)`` with a keyset condition, so a long range is never held in memory and no row
   is read twice or skipped when several samples share a time;
 * events: every event in the time span of those samples, paged the same way;
-* map, plans (global, local), status, gains: the storage keeps only the newest message of each, so a
-  recording carries that one message if it was received before the end of the span, logged at its
-  receive time or at the start of the span, whichever is later;
+* plans (global, local): each change stored (``ABHSMC_PLAN_STORE_HZ``, deduplicated when unchanged),
+  so a recording carries the plan in force at the start of the span (logged there), then each change in
+  the span at its receive time, then the newest plan if it differs from the last change (a change that
+  came sooner than the store rate allows); a database without stored changes gives the newest plan as
+  below;
+* a ROS 2 robot's frames (``frames``: its odometry frames and the transforms received on ``tf`` and
+  ``tf_static``), stored the same way: the record in force at the start, then each change;
+* map, status, gains: the storage keeps only the newest message of each, so a recording carries that
+  one message if it was received before the end of the span, logged at its receive time or at the start
+  of the span, whichever is later;
 * scans: those stored (``ABHSMC_SCAN_STORE_HZ``, a few per second) in the span, at their receive
   times, paged the same way, merged in time order with the newest messages above.
 
@@ -31,6 +38,10 @@ from protocol.messages import Message
 PAGE_ROWS = 2000
 #: newest messages a recording carries, in this order when they share a time
 LATEST_IN_RECORDING = ("map", "plan/global", "plan/local", "status", "gains")
+#: of those, the ones whose every change is stored (:mod:`backend.core.changes`)
+CHANGING_IN_RECORDING = ("plan/global", "plan/local")
+#: the changes topic of a ROS 2 robot's frames (a JSON object, :mod:`interop.mcap_export`)
+FRAMES_TOPIC = "frames"
 _EVENT_COLUMNS = ("id", "t_wall_s", "t_robot_s", "kind", "detail", "source")
 
 
@@ -80,12 +91,61 @@ class StoredRecording:
                 return
             last_t, last_id = rows[-1][1], rows[-1][0]
 
-    def messages(self) -> Iterator[tuple[float, str, Message]]:
-        """The newest map, plans, status and gains received before :attr:`last_s`, each at
-        ``max(receive time, first_s)``, and the stored scans of the span, in time order."""
+    def messages(self) -> Iterator[tuple[float, str, Message | dict[str, Any]]]:
+        """The newest map, status and gains received before :attr:`last_s`, each at ``max(receive time,
+        first_s)``, each stored change of the plans and frames (the one in force at :attr:`first_s`
+        first), and the stored scans of the span, in time order."""
         import heapq
 
-        return heapq.merge(self._latest_messages(), self._scans(), key=lambda x: x[0])
+        return heapq.merge(self._latest_messages(), *(self._plans(t) for t in CHANGING_IN_RECORDING),
+                           self._frames(), self._scans(), key=lambda x: x[0])
+
+    def _changes(self, topic: str) -> Iterator[tuple[float, str]]:
+        """``(t_s, JSON)`` of the change of ``topic`` in force at :attr:`first_s` (at ``first_s``), then
+        of each change in the span."""
+        before = self.storage.change_before(self.robot_id, topic, self.first_s)
+        if before is not None:
+            yield self.first_s, before[2]
+        after = (float("-inf"), -1)
+        while True:
+            rows = self.storage.changes_after(self.robot_id, topic, self.first_s, self.last_s, after, PAGE_ROWS)
+            for _cid, t_s, payload in rows:
+                yield float(t_s), payload
+            if len(rows) < PAGE_ROWS:
+                return
+            after = (rows[-1][1], rows[-1][0])
+
+    def _plans(self, topic: str) -> Iterator[tuple[float, str, Message]]:
+        from backend.core.changes import path_identity
+
+        model = LATEST_MODELS[topic]
+        last: tuple[float, object] | None = None
+        for t_s, payload in self._changes(topic):
+            try:
+                m = model.model_validate_json(payload)
+            except ValueError:  # a row edited by hand: leave it out rather than fail the export
+                continue
+            last = (t_s, path_identity(m))
+            yield t_s, topic, m
+        row = self.storage.get_latest(self.robot_id, topic)
+        if row is None or row[0] > self.last_s:
+            return
+        try:
+            m = model.model_validate_json(row[1])
+        except ValueError:
+            return
+        t_s = max(float(row[0]), self.first_s)
+        if last is None or (t_s >= last[0] and path_identity(m) != last[1]):
+            yield t_s, topic, m
+
+    def _frames(self) -> Iterator[tuple[float, str, dict[str, Any]]]:
+        for t_s, payload in self._changes(FRAMES_TOPIC):
+            try:
+                d = json.loads(payload)
+            except ValueError:
+                continue
+            if isinstance(d, dict):
+                yield t_s, FRAMES_TOPIC, d
 
     def _scans(self) -> Iterator[tuple[float, str, Message]]:
         from protocol.messages import LaserScan
@@ -106,6 +166,8 @@ class StoredRecording:
     def _latest_messages(self) -> list[tuple[float, str, Message]]:
         out = []
         for i, topic in enumerate(LATEST_IN_RECORDING):
+            if topic in CHANGING_IN_RECORDING:
+                continue  # :meth:`_plans`
             row = self.storage.get_latest(self.robot_id, topic)
             if row is None or row[0] > self.last_s:
                 continue

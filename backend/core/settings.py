@@ -101,6 +101,9 @@ variable                        default                    meaning
 ``ABHSMC_MAX_ROBOTS_PER_TOKEN`` ``64``                     robot ids the ingest token may create; more: 409
 ``ABHSMC_SCAN_STORE_HZ``        ``2``                      laser scans stored per robot [1/s] (recordings
                                                            get them as ``/scan``); 0 = none
+``ABHSMC_PLAN_STORE_HZ``        ``4``                      changed plans (and a ROS 2 robot's frames) stored
+                                                           per robot and topic [1/s] (recordings replay each
+                                                           at its time); unchanged ones are not stored
 ``ABHSMC_WRITER_QUEUE_BYTES``   ``33554432``               zenoh samples waiting for a commit [bytes]; past
                                                            it they are dropped and counted in ``/api/stats``
 ``ABHSMC_WRITER_QUEUE_DELAY_S`` ``0.5``                    and while the queued ones waited longer than this
@@ -242,6 +245,9 @@ class Settings(BaseSettings):
     scan_store_hz: float = Field(2.0, ge=0.0, le=50.0,
                                  description="scans stored per robot [1/s] (for recordings; kept for "
                                  "retention_days like telemetry), 0 = none")
+    plan_store_hz: float = Field(4.0, gt=0.0, le=50.0,
+                                 description="changed plans (and a ROS 2 robot's frames) stored per robot and "
+                                 "topic [1/s]; an unchanged one is never stored again")
     writer_max_batch: int = Field(5000, ge=1, description="largest zenoh telemetry batch per commit")
     writer_queue_bytes: int = Field(32 * 1024 * 1024, ge=1024 * 1024, le=1024 ** 3,
                                     description="memory the queue of zenoh samples waiting for a commit may "
