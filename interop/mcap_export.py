@@ -13,8 +13,11 @@ Topics
 topic               schema (encoding)                from
 ==================  ===============================  ==========================================================
 ``/odom``           ``nav_msgs/msg/Odometry`` (cdr)  each sample with x, y, theta, v, omega: pose in ``map``,
-                                                     twist (v, omega) in ``base_link``
-``/tf``             ``tf2_msgs/msg/TFMessage`` (cdr) each sample with x, y, theta: map -> base_link
+                                                     twist (v, omega) in ``base_link`` (a ROS 2 robot: its
+                                                     own frames, see below)
+``/tf``             ``tf2_msgs/msg/TFMessage`` (cdr) each sample with x, y, theta: map -> base_link (a ROS
+                                                     2 robot: the transforms it sent)
+``/tf_static``      ``tf2_msgs/msg/TFMessage`` (cdr) a ROS 2 robot's static transforms
 ``/cmd_vel``        ``geometry_msgs/msg/Twist``      each sample with v_r, omega_r: the reference velocity
 ``/reference``      ``geometry_msgs/msg/PoseStamped`` each sample with x_r, y_r, theta_r: the reference pose
 ``/map``            ``nav_msgs/msg/OccupancyGrid``   each map message
@@ -41,6 +44,18 @@ Our own records go one of two ways (``records``):
   ``foxglove.Log`` with ``kind``, ``detail``, ``source``, ``t_wall_s`` and ``t_robot_s`` alongside,
   ``/status`` and ``/gains`` JSON with the models' JSON Schemas: the easiest to read anywhere, but such a
   file does not play with ``ros2 bag play``; its profile is empty (no well-known profile), not ``ros2``.
+
+Frames. A simulated or HTTP robot has none of its own: its pose is ``map -> base_link``. A ROS 2 robot's
+are kept as it sent them: the ``frames`` records among the messages (what the service stored each time
+they changed: :data:`FRAMES_KEYS`) name its odometry frames (``odom_frame``, ``base_frame``), the frame
+of the stored pose (``pose_frame``, ``map`` when the service had the robot's ``map -> odom``) with the
+transform back to the odometry frame (``pose_to_odom``: ``[x_m, y_m, theta_rad]`` of ``pose_frame`` in
+``odom_frame``, or null), whether the robot sent ``odom_frame -> base_frame`` on ``tf`` (``odom_tf``),
+and the other transforms received on ``tf`` and ``tf_static`` (``tf``, ``tf_static``: ``[parent, child,
+x_m, y_m, theta_rad]`` each). From the first such record on, ``/odom`` is in ``odom_frame`` with child
+``base_frame`` (the pose as the robot sent it), ``/tf`` holds the received transforms at each record
+and ``odom_frame -> base_frame`` at each sample only when ``odom_tf``, and ``/tf_static`` the static
+ones; no transform is made up.
 
 A topic without a message is left out. Every message is logged (and published) at its time [s] ``t``
 (the sample's ``t_wall_s``, else ``time_origin_s + t_robot_s``); ROS header stamps are that time too. The
@@ -70,8 +85,10 @@ PROGRESS_EVERY = 1000
 ROS_TOPICS: dict[str, str] = {
     "/odom": ros2msg.ODOMETRY, "/tf": ros2msg.TF_MESSAGE, "/cmd_vel": ros2msg.TWIST,
     "/reference": ros2msg.POSE_STAMPED, "/map": ros2msg.OCCUPANCY_GRID, "/plan": ros2msg.PATH,
-    "/local_plan": ros2msg.PATH, "/scan": ros2msg.LASER_SCAN,
+    "/local_plan": ros2msg.PATH, "/scan": ros2msg.LASER_SCAN, "/tf_static": ros2msg.TF_MESSAGE,
 }
+#: the keys of a ``frames`` record (module docstring)
+FRAMES_KEYS = ("odom_frame", "base_frame", "pose_frame", "pose_to_odom", "odom_tf", "tf", "tf_static")
 #: the same topics' types when ``records="cdr"``
 TELEMETRY_TYPE = "abhsmc_msgs/msg/Telemetry"
 RECORD_TOPICS_CDR: dict[str, str] = {"/telemetry": TELEMETRY_TYPE, "/events": "rcl_interfaces/msg/Log",
@@ -220,6 +237,8 @@ class _Recorder:
         self.channels: dict[str, int] = {}
         self.stats = RecordingStats()
         self._json = json_schemas()
+        self.frames: dict[str, Any] | None = None  # a ROS 2 robot's newest frames record
+        self._static: list | None = None  # the static transforms last written
         meta = {"robot_id": robot_id, "records": records, **(metadata or {})}
         self.w.add_metadata("abhsmc", {k: str(v) for k, v in meta.items()})
 
@@ -282,7 +301,9 @@ class _Recorder:
     # ---------------------------------------------------------------- records
     def telemetry(self, t: float, d: dict[str, Any]) -> None:
         sample = {k: v for k, v in d.items() if v is not None and k != "schema_version"}
-        if _has(d, "x_m", "y_m", "theta_rad"):
+        if self.frames is not None and _has(d, "x_m", "y_m", "theta_rad"):
+            self._own_frames_pose(t, d)
+        elif _has(d, "x_m", "y_m", "theta_rad"):
             x, y, th = d["x_m"], d["y_m"], d["theta_rad"]
             if _has(d, "v_mps", "omega_radps"):
                 self.ros("/odom", t, ros2msg.odometry(x, y, th, d["v_mps"], d["omega_radps"], t, frame_id="map",
@@ -309,6 +330,37 @@ class _Recorder:
             self.cdr("/telemetry", t, TELEMETRY_TYPE, **fields)
         self.stats.telemetry += 1
 
+    def _own_frames_pose(self, t: float, d: dict[str, Any]) -> None:
+        """``/odom`` (and ``odom -> base`` on ``/tf`` if the robot sent it) in a ROS 2 robot's frames."""
+        f = self.frames or {}
+        odom, base = str(f.get("odom_frame") or "odom"), str(f.get("base_frame") or "base_link")
+        x, y, th = d["x_m"], d["y_m"], d["theta_rad"]
+        back = f.get("pose_to_odom")
+        if back is not None:
+            x, y, th = ros2msg.Transform2D(odom, str(f.get("pose_frame")), *map(float, back), t).apply(x, y, th)
+        if _has(d, "v_mps", "omega_radps"):
+            self.ros("/odom", t, ros2msg.odometry(x, y, th, d["v_mps"], d["omega_radps"], t, frame_id=odom,
+                                                  child_frame_id=base))
+        if f.get("odom_tf"):
+            self.ros("/tf", t, ros2msg.tf_message([ros2msg.Transform2D(odom, base, x, y, th, t)]))
+
+    def frames_record(self, t: float, f: dict[str, Any]) -> None:
+        """A ROS 2 robot's frames changed: note them, write the received transforms (module docstring)."""
+        bad = [k for k in f if k not in FRAMES_KEYS]
+        if bad:
+            raise ValueError(f"unknown key(s) {bad} in a frames record; known: {', '.join(FRAMES_KEYS)}")
+        self.frames = f
+        odom, base = f.get("odom_frame"), f.get("base_frame")
+        moving = [ros2msg.Transform2D(str(p), str(c), float(x), float(y), float(th), t)
+                  for p, c, x, y, th in f.get("tf") or () if (p, c) != (odom, base)]
+        if moving:
+            self.ros("/tf", t, ros2msg.tf_message(moving))
+        static = [list(s) for s in f.get("tf_static") or ()]
+        if static and static != self._static:
+            self.ros("/tf_static", t, ros2msg.tf_message(
+                [ros2msg.Transform2D(str(p), str(c), float(x), float(y), float(th), t) for p, c, x, y, th in static]))
+            self._static = static
+
     def event(self, t: float, e: dict[str, Any]) -> None:
         detail = e.get("detail") or {}
         if self.records == "cdr":
@@ -324,7 +376,10 @@ class _Recorder:
             msg["t_robot_s"] = e["t_robot_s"]
         self.js("/events", t, msg)
 
-    def message(self, t: float, topic: str, m: Message) -> None:
+    def message(self, t: float, topic: str, m: Message | dict[str, Any]) -> None:
+        if topic == "frames" and isinstance(m, dict):
+            self.frames_record(t, m)
+            return
         where = MESSAGE_TOPICS.get(topic)
         if where is None:
             raise ValueError(f"no recording topic for wire topic {topic!r}; known: {', '.join(MESSAGE_TOPICS)}")
@@ -341,7 +396,7 @@ class _Recorder:
 
 
 def iter_recording(robot_id: str, telemetry: Iterable[dict[str, Any]], events: Iterable[dict[str, Any]] = (),
-                   messages: Iterable[tuple[float, str, Message]] = (), *, time_origin_s: float = 0.0,
+                   messages: Iterable[tuple[float, str, Message | dict[str, Any]]] = (), *, time_origin_s: float = 0.0,
                    metadata: dict[str, str] | None = None, progress: Callable[[int], None] | None = None,
                    stats: RecordingStats | None = None, records: Literal["cdr", "json"] = "cdr") -> Iterator[bytes]:
     """Yield the bytes of one robot's MCAP recording, a chunk at a time, as it is written.
@@ -355,8 +410,8 @@ def iter_recording(robot_id: str, telemetry: Iterable[dict[str, Any]], events: I
     events : iterable of dict
         ``{"t_wall_s", "t_robot_s", "kind", "detail", "source"}`` in time order.
     messages : iterable of (t_s, topic, message)
-        Wire messages (``map``, ``plan/global``, ``plan/local``, ``scan``, ``status``, ``gains``) with
-        their time [s], in time order.
+        Wire messages (``map``, ``plan/global``, ``plan/local``, ``scan``, ``status``, ``gains``) and a
+        ROS 2 robot's ``frames`` records (dicts, module docstring) with their time [s], in time order.
     time_origin_s : float
         Added to ``t_robot_s`` [s] for samples and events without ``t_wall_s`` (a simulated run).
     metadata : dict, optional
@@ -377,7 +432,8 @@ def iter_recording(robot_id: str, telemetry: Iterable[dict[str, Any]], events: I
         ((sample_time(d, time_origin_s), 0, "t", d) for d in telemetry),
         ((float(e["t_wall_s"]) if e.get("t_wall_s") is not None else time_origin_s + float(e["t_robot_s"]), 1, "e", e)
          for e in events),
-        ((float(t), 2, "m", (topic, m)) for t, topic, m in messages),
+        # a frames record applies to the sample of its own time (written before it)
+        ((float(t), -1 if topic == "frames" else 2, "m", (topic, m)) for t, topic, m in messages),
     )
     reported = 0
     for t, _order, kind, item in heapq.merge(*streams, key=lambda x: (x[0], x[1])):
@@ -412,7 +468,7 @@ def iter_recording(robot_id: str, telemetry: Iterable[dict[str, Any]], events: I
 
 
 def write_recording(out: BinaryIO, robot_id: str, telemetry: Iterable[dict[str, Any]],
-                    events: Iterable[dict[str, Any]] = (), messages: Iterable[tuple[float, str, Message]] = (),
+                    events: Iterable[dict[str, Any]] = (), messages: Iterable[tuple[float, str, Message | dict[str, Any]]] = (),
                     **kwargs) -> RecordingStats:
     """Write :func:`iter_recording` to the binary stream ``out``; returns what was written."""
     stats = RecordingStats()

@@ -106,6 +106,9 @@ class RobotState:
     map_key: bytes | None = None
     plan_key: bytes | None = None
     base_frame: str | None = None  # odometry's child frame (base_link / base_footprint)
+    odom_frame: str | None = None  # odometry's frame (odom), as received
+    pose_tf: rm.Transform2D | None = None  # map -> odom_frame applied to the newest odometry (None: none)
+    static_frames: set[tuple[str, str]] = field(default_factory=set)  # (parent, child) seen on tf_static
     t_robot_s: float | None = None  # newest odometry stamp
     nav_state: NavState | None = None  # None until Nav2's status is seen
     goal_id: bytes | None = None  # the goal that decided nav_state
@@ -227,6 +230,7 @@ def _odometry(r: RobotState, msg, mono: float, now: float, telemetry_hz: float) 
         x, y, th = tf.apply(x, y, th)
     r.map_pose = Pose2D(x=x, y=y, theta=th)
     r.base_frame = od.child_frame_id.lstrip("/") or None
+    r.odom_frame, r.pose_tf = frame or None, tf
     r.t_robot_s = max(0.0, od.stamp_s)
     if not keep(r, "odom", telemetry_hz, mono):
         return Decoded(False, skipped="rate_skipped")
@@ -244,6 +248,26 @@ def _odometry(r: RobotState, msg, mono: float, now: float, telemetry_hz: float) 
             and mono - fb[2] <= FEEDBACK_FRESH_S):
         d["distance_to_goal_m"] = fb[1]
     return Decoded(True, telemetry=Telemetry(**d).__dict__)
+
+
+def frames_record(r: RobotState) -> dict[str, Any] | None:
+    """The robot's frames as received, for its recordings (the ``frames`` record of
+    :mod:`interop.mcap_export`): its odometry frames, the frame of its stored pose with the transform back
+    to the odometry frame, and the transforms received on ``tf`` / ``tf_static`` (the per-sample
+    ``odom -> base`` one only as a flag: a recording writes it from each sample). None before odometry."""
+    if r.odom_frame is None:
+        return None
+    odom, base = r.odom_frame, r.base_frame or "base_link"
+    back = r.pose_tf.inverse() if r.pose_tf is not None else None
+    moving, static, odom_tf = [], [], False
+    for (p, c), t in sorted(r.transforms.items()):
+        if (p, c) == (odom, base) and (p, c) not in r.static_frames:
+            odom_tf = True
+            continue
+        (static if (p, c) in r.static_frames else moving).append([p, c, t.x_m, t.y_m, t.theta_rad])
+    return {"odom_frame": odom, "base_frame": base, "pose_frame": r.pose_tf.parent if back else odom,
+            "pose_to_odom": [back.x_m, back.y_m, back.theta_rad] if back else None, "odom_tf": odom_tf,
+            "tf": moving, "tf_static": static}
 
 
 def apply(r: RobotState, base: str, msg, mono: float, now: float, telemetry_hz: float) -> Decoded:
@@ -276,6 +300,10 @@ def apply(r: RobotState, base: str, msg, mono: float, now: float, telemetry_hz: 
         for t in rm.transforms_from_msg(msg):
             if len(r.transforms) < MAX_TRANSFORMS or (t.parent, t.child) in r.transforms:
                 r.transforms[(t.parent, t.child)] = t
+                if base == "tf_static":
+                    r.static_frames.add((t.parent, t.child))
+                else:
+                    r.static_frames.discard((t.parent, t.child))
         return Decoded(True)
     if base == "odom":
         return _odometry(r, msg, mono, now, telemetry_hz)

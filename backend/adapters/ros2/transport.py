@@ -54,6 +54,7 @@ once per topic; the bridge carries on.
 from __future__ import annotations
 
 import itertools
+import json
 import logging
 import queue
 import threading
@@ -487,7 +488,16 @@ class Ros2Bridge:
             tel.append((r.robot_id, out.telemetry))
         for topic, m in out.latest:
             self._latest(r, topic, m, now)
+        if base in ("odom", "tf", "tf_static") and out.kept:
+            self._frames(r, now)
         return out.kept
+
+    def _frames(self, r: _Robot, now: float) -> None:
+        """Store the robot's frames as received when they changed (its recordings keep them)."""
+        rec = D.frames_record(r)
+        if rec is not None:
+            text = json.dumps(rec, sort_keys=True, allow_nan=False)
+            self.ingest.record_change(r.robot_id, "frames", text, text, now)
 
     def _latest(self, r: _Robot, topic: str, m: Message, now: float) -> None:
         self._seen(r, now)
