@@ -663,3 +663,55 @@ def test_the_service_is_listed_as_a_subscriber_of_the_robots_topics(served):
     assert fb.ros_type == rm.NAV_TO_POSE_FEEDBACK and fb.type_hash == rz.NO_TYPE_HASH
     assert ms["/tb3_0/scan"].qos.reliability == 2 and ms["/tb3_0/tf_static"].qos.durability == 1
     assert len({e.entity_id for e in ms.values()}) == len(TOPICS)  # one entity each
+
+
+def test_exports_keep_the_ros2_robots_frames_and_transforms_as_received(served, tmp_path):
+    """A robot that sends odometry in ``odom`` with child ``base_footprint``, ``map -> odom`` on tf and
+    ``base_footprint -> base_link`` on tf_static: its MCAP export, read by rosbags with the Jazzy and
+    Humble type stores, holds /odom in odom -> base_footprint with the poses as sent, those two
+    transforms as sent, and no ``map -> base_link`` the robot never sent."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    server, node = served
+    node.publish("tf_static", rm.tf_message([rm.Transform2D("base_footprint", "base_link", 0.0, 0.0, 0.0, 0.0)]))
+
+    def drive(n, t0):
+        node.publish("tf", rm.tf_message([rm.Transform2D("map", "odom", 1.0, 0.5, math.pi / 2, t0)]))
+        time.sleep(0.05)
+        for i in range(n):
+            node.publish("odom", rm.odometry(0.1 * i, 0.0, 0.0, 0.2, 0.05, t0 + 0.1 * i,
+                                             child_frame_id="base_footprint"))
+            time.sleep(0.01)
+
+    wait_for(lambda: (drive(2, 50.0) or True) and server.http.get("/api/robots/tb3_0").status_code == 200,
+             20, "the ROS 2 robot to appear")
+    time.sleep(0.3)  # past the frames' store interval: the drive below finds them stored
+    t_start = time.time()
+    drive(10, 100.0)
+    s = wait_for(lambda: (d := _get(server, "/api/robots/tb3_0/telemetry", start_s=t_start, fields="x_m"))
+                 ["series"]["x_m"]["n"] >= 10 and d, 10, "telemetry rows")
+    assert np.allclose(s["series"]["x_m"]["v"], 1.0)  # the live view and history stay in the map frame
+    r = server.http.get("/api/robots/tb3_0/export.mcap", params={"start_s": t_start})
+    assert r.status_code == 200, r.text
+    path = tmp_path / "tb3_0.mcap"
+    path.write_bytes(r.content)
+    for store in (Stores.ROS2_JAZZY, Stores.ROS2_HUMBLE):
+        with AnyReader([path], default_typestore=get_typestore(store)) as reader:
+            got: dict[str, list] = {}
+            for c, _t, raw in reader.messages(connections=[c for c in reader.connections
+                                                           if c.topic in ("/odom", "/tf", "/tf_static")]):
+                got.setdefault(c.topic, []).append(reader.deserialize(raw, c.msgtype))
+        odom = got["/odom"]
+        assert len(odom) == 10
+        assert {(m.header.frame_id, m.child_frame_id) for m in odom} == {("odom", "base_footprint")}
+        assert np.allclose([m.pose.pose.position.x for m in odom], [0.1 * i for i in range(10)], atol=1e-9)
+        assert np.allclose([m.pose.pose.position.y for m in odom], 0.0, atol=1e-9)
+        assert np.allclose([m.pose.pose.orientation.z for m in odom], 0.0, atol=1e-9)  # yaw 0 in odom
+        tf = [t for m in got["/tf"] for t in m.transforms]
+        assert {(t.header.frame_id, t.child_frame_id) for t in tf} == {("map", "odom")}
+        t = tf[0].transform
+        assert (t.translation.x, t.translation.y) == pytest.approx((1.0, 0.5))
+        assert 2 * math.atan2(t.rotation.z, t.rotation.w) == pytest.approx(math.pi / 2)
+        static = [(t.header.frame_id, t.child_frame_id) for m in got["/tf_static"] for t in m.transforms]
+        assert static == [("base_footprint", "base_link")]
