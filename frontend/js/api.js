@@ -43,6 +43,8 @@ export const routes = {
   // the node an ESP32 link writes its board's status to (Firebase-compatible tree, docs/esp32.md)
   firmware: (/** @type {string} */ id) => `/robots/${enc(id)}/firmware.json`,
   csv: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/telemetry.csv?${new URLSearchParams(q)}`,
+  mcap: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/export.mcap?${new URLSearchParams(q)}`,
+  replay: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/replay?${new URLSearchParams(q)}`,
   ws: () => `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`,
 };
 
@@ -191,6 +193,10 @@ export const api = {
   firmware: (id) => request("GET", routes.firmware(id)),
   /** @param {string} id @param {Query} q @param {string} filename */
   csv: (id, q, filename) => downloadCsv(routes.csv(id, q), filename),
+  /** the recording as MCAP, saved from a Blob like the CSV @param {string} id @param {Query} q @param {string} filename */
+  mcap: (id, q, filename) => downloadCsv(routes.mcap(id, q), filename),
+  /** the stored plan changes and scans of a range or run, for the replay @param {string} id @param {Query} q */
+  replay: (id, q) => request("GET", routes.replay(id, q)),
   /** a control call that can change nothing (no coordinates): 401 = token refused, 422 = token good @param {string} id */
   probeControl: (id) => request("POST", routes.goal(id), {}, { auth: true }),
 };

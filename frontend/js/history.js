@@ -1,9 +1,16 @@
 // @ts-check
 // The history view: a stored run or wall-clock range of the selected robot drawn in the plots panel
-// (Plotly, at most 1000 points per series), the run picker, and the CSV export.
+// (Plotly, at most 1000 points per series), the run picker, the CSV and MCAP exports, and the replay of
+// what is shown on the map (replay.js).
 import { ApiError, api, routes } from "./api.js";
 import { $, feedback } from "./dom.js";
 import { PLOT_FIELDS } from "./plots.js";
+import { Replay } from "./replay.js";
+
+/** unix s as a compact UTC time for file names: 20261224T170405Z @param {number} tS */
+export function fileTime(tS) {
+  return new Date(tS * 1000).toISOString().replace(/\.\d+Z$/, "Z").replace(/[-:]/g, "");
+}
 
 /**
  * A date as the value of a datetime-local input (local time, to the second).
@@ -26,11 +33,14 @@ export class HistoryView {
    * @param {import("./state.js").Store} store
    * @param {import("./plotsview.js").PlotsView} plots
    * @param {import("./tokens.js").TokenView} tokens
+   * @param {import("./mapview.js").MapView} [map] the map the replay moves the robot on
    */
-  constructor(store, plots, tokens) {
+  constructor(store, plots, tokens, map) {
     this.store = store;
     this.plots = plots;
     this.tokens = tokens;
+    this.replay = map ? new Replay(store, map, plots.history) : null;
+    $("mcap-link").addEventListener("click", (/** @type {Event} */ ev) => this.exportMcap(ev));
     $("history-form").addEventListener("submit", (/** @type {Event} */ ev) => this.show(ev));
     $("live-btn").addEventListener("click", () => store.setMode("live"));
     $("hist-from").addEventListener("change", () => this.updateCsvLink());
@@ -114,11 +124,39 @@ export class HistoryView {
 
   updateCsvLink() {
     const a = $("csv-link");
+    const m = $("mcap-link");
     if (!this.store.selected) {
       a.removeAttribute("href");
+      m.removeAttribute("href");
       return;
     }
     a.href = routes.csv(this.store.selected, this.query());
+    m.href = routes.mcap(this.store.selected, this.query());
+    m.setAttribute("download", this.mcapName());
+  }
+
+  /** The MCAP file's name: robot, run (or "range") and time range (UTC), e.g.
+   *  robot1-20261224T170000Z-ab12cd-20261224T170001Z-20261224T170130Z.mcap */
+  mcapName() {
+    const run = this.run();
+    const { start, end } = run ? { start: run.first_s, end: run.last_s } : this.range();
+    const safe = (/** @type {string} */ s) => s.replace(/[^A-Za-z0-9_.-]/g, "_");
+    return `${safe(this.store.selected || "robot")}-${run ? safe(run.run_id) : "range"}-${fileTime(start)}-${fileTime(end)}.mcap`;
+  }
+
+  /** The recording of what the history shows as MCAP, fetched with the token in a header. @param {Event} ev */
+  async exportMcap(ev) {
+    ev.preventDefault();
+    const id = this.store.selected;
+    if (!id) return;
+    const name = this.mcapName();
+    try {
+      const res = await api.mcap(id, this.query(), name);
+      $("hist-info").textContent = `MCAP export: ${res.rows} samples, ${(res.bytes / 1024).toFixed(0)} KiB, saved as ${name}`;
+    } catch (err) {
+      $("hist-info").textContent = `MCAP export: ${err.message}`;
+      if (err instanceof ApiError && err.status === 401) this.tokens.refusedNow();
+    }
   }
 
   /** @param {Event} ev the form's submit */
@@ -159,6 +197,7 @@ export class HistoryView {
         (run ? `of the run ${run.run_id}, ` : "") +
         `from ${new Date(start * 1000).toLocaleString()} to ${new Date(end * 1000).toLocaleString()}. "Back to live" resumes.`;
       this.updateCsvLink();
+      if (this.replay) await this.replay.load(id, this.query(), axis);
     } catch (err) {
       $("hist-info").textContent = `history: ${err.message}`;
     }

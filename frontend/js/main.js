@@ -29,7 +29,7 @@ const tokens = new TokenView(store);
 const commands = new Commands(store, tokens);
 const mapPanel = new MapPanel(store, commands);
 const gains = new GainsView(store, commands, tokens);
-new HistoryView(store, plots, tokens);
+new HistoryView(store, plots, tokens, mapPanel.view);
 new EventsView(store);
 new FirmwareView(store);
 

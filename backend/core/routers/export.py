@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import StreamingResponse
@@ -17,6 +17,46 @@ from backend.core.routers.robots import RunIdQuery
 router = APIRouter(prefix="/api", tags=["interop"])
 
 MCAP_MEDIA_TYPE = "application/x-mcap"
+#: plan changes and scans a replay answer holds at most (past it: ``truncated``, the earliest kept)
+MAX_REPLAY_ITEMS = 4000
+#: the memory a replay answer is counted for in the heavy-read budget [bytes]
+REPLAY_BYTES = 32 * 1024 * 1024
+
+
+@router.get("/robots/{robot_id}/replay", responses={404: {"description": "unknown robot, or no telemetry in the range"}})
+def replay(
+    robot_id: RobotId,
+    registry: RegistryDep,
+    storage: StorageDep,
+    reads: ReadsDep,
+    _: ViewerAuth,
+    span: TimeSpanDep,
+    run_id: RunIdQuery = None,
+) -> dict[str, Any]:
+    """What the page replays on the map besides the telemetry: every stored change of the global and local
+    plans (the one in force at the start first, at the start) and every stored scan of a range
+    (``t_wall_s``, unix s) or run, each with its receive time ``t_s``; the same messages the MCAP export
+    holds. At most :data:`MAX_REPLAY_ITEMS` of them (``truncated`` says when more were stored)."""
+    registry.require(robot_id)
+    start, end = span.bounds()
+    try:
+        rec = stored_recording(storage, robot_id, start, end, run_id)
+    except NothingToRecord as exc:
+        raise HTTPException(404, str(exc)) from None
+    out: dict[str, list[dict[str, Any]]] = {"plan/global": [], "plan/local": [], "scan": []}
+    n, truncated = 0, False
+    with reads.take(REPLAY_BYTES, "replay"):  # 503 with Retry-After past the heavy-read budget
+        for t_s, topic, m in rec.messages():
+            if topic not in out or isinstance(m, dict):
+                continue
+            if n >= MAX_REPLAY_ITEMS:
+                truncated = True
+                break
+            out[topic].append({"t_s": t_s, **m.model_dump(mode="json", exclude_none=True)})
+            n += 1
+    return {"robot_id": robot_id, "run_id": run_id, "first_s": rec.first_s, "last_s": rec.last_s,
+            "samples": rec.samples, "global": out["plan/global"], "local": out["plan/local"],
+            "scans": out["scan"], "truncated": truncated}
 
 
 @router.get("/robots/{robot_id}/export.mcap",
