@@ -14,6 +14,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from backend.core.storage.changes import ChangeReads
 from backend.core.storage.health import (
     Health,
     StorageUnusable,
@@ -214,7 +215,7 @@ _ROBOT_COLUMNS = ("robot_id", "kind", "source", "first_seen_s", "last_seen_s")
 _EVENT_COLUMNS = ("id", "robot_id", "t_wall_s", "t_robot_s", "kind", "detail", "source")
 
 
-class SqliteStorage:
+class SqliteStorage(ChangeReads):
     """SQLite (WAL) implementation of :class:`Storage`.
 
     Parameters
@@ -605,23 +606,6 @@ class SqliteStorage:
                "(t_s > ? OR (t_s = ? AND id > ?)) ORDER BY t_s, id LIMIT ?")
         last_t, last_id = after
         return self.query(sql, (robot_id, first_s, last_s, last_t, last_t, last_id, int(limit)))
-
-    def changes_after(self, robot_id: str, topic: str, first_s: float, last_s: float, after: tuple[float, int],
-                      limit: int) -> list[tuple[int, float, str]]:
-        """One page of the robot's stored changes of ``topic`` (``plan/global``, ``plan/local``, ``frames``)
-        in ``[first_s, last_s]`` ordered by ``(t_s, id)``, after ``after`` = ``(t_s, id)``: rows
-        ``(id, t_s, JSON)``, at most ``limit``."""
-        sql = ("SELECT id, t_s, payload FROM changes WHERE robot_id = ? AND topic = ? AND t_s >= ? AND t_s <= ? "
-               "AND (t_s > ? OR (t_s = ? AND id > ?)) ORDER BY t_s, id LIMIT ?")
-        last_t, last_id = after
-        return self.query(sql, (robot_id, topic, first_s, last_s, last_t, last_t, last_id, int(limit)))
-
-    def change_before(self, robot_id: str, topic: str, t_s: float) -> tuple[int, float, str] | None:
-        """The robot's newest stored change of ``topic`` received before ``t_s`` (the one in force at
-        ``t_s``): ``(id, t_s, JSON)``, or None."""
-        rows = self.query("SELECT id, t_s, payload FROM changes WHERE robot_id = ? AND topic = ? AND t_s < ? "
-                          "ORDER BY t_s DESC, id DESC LIMIT 1", (robot_id, topic, t_s))
-        return (int(rows[0][0]), float(rows[0][1]), rows[0][2]) if rows else None
 
     def tree_leaves(self) -> list[tuple[str, str]]:
         """Every leaf of the JSON tree as ``(path, JSON text)``."""
