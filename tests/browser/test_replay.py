@@ -9,6 +9,7 @@ import csv
 import io
 from datetime import UTC, datetime
 
+from .conftest import ARTIFACTS
 from .test_dashboard import ROBOT, js, wait_until
 
 
@@ -59,6 +60,7 @@ def test_replay_slider_moves_the_robot_to_the_stored_poses_and_mcap_is_named(das
         assert s["trail"] == s["index"] + 1  # the trail holds the samples up to the time shown
         assert len(s["cursors"]) == 5 and all(abs(c - t_robot) < 1e-9 for c in s["cursors"])  # run: robot time
     a, b = shown
+    page.screenshot(path=str(ARTIFACTS / "replay.png"), full_page=True)
     assert b["t"] > a["t"] and (a["robot"]["x"], a["robot"]["y"]) != (b["robot"]["x"], b["robot"]["y"])
 
     # play at 4x runs the replay forward at about 4 s per second
