@@ -668,7 +668,7 @@ def test_the_service_is_listed_as_a_subscriber_of_the_robots_topics(served):
 def test_exports_keep_the_ros2_robots_frames_and_transforms_as_received(served, tmp_path):
     """A robot that sends odometry in ``odom`` with child ``base_footprint``, ``map -> odom`` on tf and
     ``base_footprint -> base_link`` on tf_static: its MCAP export, read by rosbags with the Jazzy and
-    Humble type stores, holds /odom in odom -> base_footprint with the poses as sent, those two
+    Humble type stores and by mcap-ros2-support, holds /odom in odom -> base_footprint with the poses as sent, those two
     transforms as sent, and no ``map -> base_link`` the robot never sent."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
@@ -696,12 +696,24 @@ def test_exports_keep_the_ros2_robots_frames_and_transforms_as_received(served, 
     assert r.status_code == 200, r.text
     path = tmp_path / "tb3_0.mcap"
     path.write_bytes(r.content)
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    readers = []
     for store in (Stores.ROS2_JAZZY, Stores.ROS2_HUMBLE):
         with AnyReader([path], default_typestore=get_typestore(store)) as reader:
             got: dict[str, list] = {}
             for c, _t, raw in reader.messages(connections=[c for c in reader.connections
                                                            if c.topic in ("/odom", "/tf", "/tf_static")]):
                 got.setdefault(c.topic, []).append(reader.deserialize(raw, c.msgtype))
+        readers.append(got)
+    with path.open("rb") as f:  # mcap-ros2-support: decodes from the definitions in the file alone
+        got = {}
+        for _s, c, _m, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/odom", "/tf", "/tf_static"]):
+            got.setdefault(c.topic, []).append(msg)
+        readers.append(got)
+    for got in readers:
         odom = got["/odom"]
         assert len(odom) == 10
         assert {(m.header.frame_id, m.child_frame_id) for m in odom} == {("odom", "base_footprint")}
