@@ -6,7 +6,7 @@ change, at the change's receive time, with that change's poses; changes faster t
 from __future__ import annotations
 
 import pytest
-from test_mcap_export import INGEST, T0, Service, _get, read_mcap, sample
+from test_mcap_export import INGEST, T0, VIEWER, Service, _get, read_mcap, sample
 
 from backend.core.changes import ChangeGate
 from interop import ros2msg
@@ -65,6 +65,13 @@ def test_export_holds_each_plan_change_at_its_time(tmp_path):
         assert [t for t, *_ in loc] == [round((T0 + STEP_S * k) * 1e9) for k in want_k]
         assert [ros2msg.path_from_msg(m).poses[0].x for *_, m in loc] == pytest.approx([0.01 * k for k in want_k])
 
+        # the page's replay reads the same changes, each with its receive time
+        rep = s.http.get("/api/robots/r1/replay", headers={"Authorization": f"Bearer {VIEWER}"}).json()
+        assert [p["t_s"] for p in rep["global"]] == [T0, T0 + 1.0, T0 + 2.0]
+        assert [p["poses"][0]["x"] for p in rep["global"]] == [0.0, 1.0, 2.0]
+        assert [p["t_s"] for p in rep["local"]] == [T0 + STEP_S * k for k in want_k]
+        assert rep["scans"] == [] and rep["truncated"] is False and rep["samples"] == 200
+
         # a span that starts between two changes begins with the plan in force then, at its start
         r = _get(s, f"?start_s={T0 + 1.5!r}&end_s={T0 + 3.0!r}")
         _, topics, _ = read_mcap(r.content)
@@ -72,5 +79,11 @@ def test_export_holds_each_plan_change_at_its_time(tmp_path):
         first = min(d["t_wall_s"] for d in samples if d["t_wall_s"] >= T0 + 1.5)
         assert [t for t, *_ in glob] == [round(first * 1e9), round((T0 + 2.0) * 1e9)]
         assert [ros2msg.path_from_msg(m).poses[0].x for *_, m in glob] == [1.0, 2.0]
+        rep = s.http.get("/api/robots/r1/replay", params={"start_s": T0 + 1.5, "end_s": T0 + 3.0},
+                         headers={"Authorization": f"Bearer {VIEWER}"}).json()
+        assert [p["t_s"] for p in rep["global"]] == [first, T0 + 2.0]
+        r = s.http.get("/api/robots/r1/replay", params={"start_s": T0 + 100.0},
+                       headers={"Authorization": f"Bearer {VIEWER}"})
+        assert r.status_code == 404 and "no telemetry" in r.json()["detail"]
     finally:
         s.stop()
