@@ -686,8 +686,7 @@ def test_exports_keep_the_ros2_robots_frames_and_transforms_as_received(served, 
 
     wait_for(lambda: (drive(2, 50.0) or True) and server.http.get("/api/robots/tb3_0").status_code == 200,
              20, "the ROS 2 robot to appear")
-    time.sleep(0.3)  # past the frames' store interval: the drive below finds them stored
-    t_start = time.time()
+    t_start = time.time()  # the frames of the drive below may be stored after its first samples
     drive(10, 100.0)
     s = wait_for(lambda: (d := _get(server, "/api/robots/tb3_0/telemetry", start_s=t_start, fields="x_m"))
                  ["series"]["x_m"]["n"] >= 10 and d, 10, "telemetry rows")

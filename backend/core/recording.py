@@ -12,7 +12,8 @@ What the storage keeps (:mod:`backend.core.storage`) and what a recording gets o
   came sooner than the store rate allows); a database without stored changes gives the newest plan as
   below;
 * a ROS 2 robot's frames (``frames``: its odometry frames and the transforms received on ``tf`` and
-  ``tf_static``), stored the same way: the record in force at the start, then each change;
+  ``tf_static``), stored the same way: the record in force at the start (else the span's first one,
+  moved to the start), then each change;
 * map, status, gains: the storage keeps only the newest message of each, so a recording carries that
   one message if it was received before the end of the span, logged at its receive time or at the start
   of the span, whichever is later;
@@ -139,13 +140,18 @@ class StoredRecording:
             yield t_s, topic, m
 
     def _frames(self) -> Iterator[tuple[float, str, dict[str, Any]]]:
+        """The frames record in force at :attr:`first_s`, else the first one of the span, at ``first_s``
+        (its samples before that record are in the same frames: none may be written as ``map ->
+        base_link``), then each change."""
+        first = True
         for t_s, payload in self._changes(FRAMES_TOPIC):
             try:
                 d = json.loads(payload)
             except ValueError:
                 continue
             if isinstance(d, dict):
-                yield t_s, FRAMES_TOPIC, d
+                yield (self.first_s if first else t_s), FRAMES_TOPIC, d
+                first = False
 
     def _scans(self) -> Iterator[tuple[float, str, Message]]:
         from protocol.messages import LaserScan
