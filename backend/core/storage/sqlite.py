@@ -14,6 +14,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from backend.core.storage.changes import ChangeReads
 from backend.core.storage.health import (
     Health,
     StorageUnusable,
@@ -74,6 +75,14 @@ CREATE TABLE IF NOT EXISTS scans (
     payload TEXT NOT NULL
 );
 CREATE INDEX IF NOT EXISTS scans_robot_time ON scans (robot_id, t_s);
+CREATE TABLE IF NOT EXISTS changes (
+    id INTEGER PRIMARY KEY,
+    robot_id TEXT NOT NULL,
+    topic TEXT NOT NULL,
+    t_s REAL NOT NULL,
+    payload TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS changes_robot_topic_time ON changes (robot_id, topic, t_s);
 """
 
 #: run after the migration (an older file gets its run_id column first)
@@ -188,6 +197,8 @@ class _SqliteTransaction:
             c.executemany(_UPSERT_LATEST, batch.latest)
         if batch.scans:
             c.executemany("INSERT INTO scans (robot_id, t_s, payload) VALUES (?, ?, ?)", batch.scans)
+        if batch.changes:
+            c.executemany("INSERT INTO changes (robot_id, topic, t_s, payload) VALUES (?, ?, ?, ?)", batch.changes)
         if batch.events:
             c.executemany(
                 _INSERT_EVENT,
@@ -204,7 +215,7 @@ _ROBOT_COLUMNS = ("robot_id", "kind", "source", "first_seen_s", "last_seen_s")
 _EVENT_COLUMNS = ("id", "robot_id", "t_wall_s", "t_robot_s", "kind", "detail", "source")
 
 
-class SqliteStorage:
+class SqliteStorage(ChangeReads):
     """SQLite (WAL) implementation of :class:`Storage`.
 
     Parameters
@@ -388,12 +399,13 @@ class SqliteStorage:
         return len(b.telemetry)
 
     def prune(self, before_s: float) -> dict[str, int]:
-        """Delete telemetry and events with ``t_wall_s < before_s``, and scans received before it."""
+        """Delete telemetry and events with ``t_wall_s < before_s``, and scans and changes received before it."""
         with self.transaction() as tx:
             n_t = tx._execute("DELETE FROM telemetry WHERE t_wall_s < ?", (before_s,))
             n_e = tx._execute("DELETE FROM events WHERE t_wall_s < ?", (before_s,))
             n_s = tx._execute("DELETE FROM scans WHERE t_s < ?", (before_s,))
-        return {"telemetry": n_t, "events": n_e, "scans": n_s}
+            n_c = tx._execute("DELETE FROM changes WHERE t_s < ?", (before_s,))
+        return {"telemetry": n_t, "events": n_e, "scans": n_s, "changes": n_c}
 
     # ------------------------------------------------------------------ reads
     def list_robots(self) -> list[dict[str, Any]]:
