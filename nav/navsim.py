@@ -44,6 +44,7 @@ from nav.config import NavigatorConfig
 from nav.faults import Brake, Fault, check_state
 from nav.localization import PoseEstimator
 from nav.metrics import compute_metrics
+from nav.mission import MissionRunner
 from nav.navigator import Navigator, NavState
 from nav.profiles import HoldReference
 from nav.simworld import SimulatedWorld
@@ -291,6 +292,8 @@ class NavSimulation:
         self._record_on = record
         self.rec = NavRecord()
         self.navigator.reference = None
+        #: the mission above the navigator (:mod:`nav.mission`); its events join this simulation's
+        self.mission = MissionRunner(self.set_goal, self._event)
         if world.goal is not None:
             self.set_goal(*world.goal)
 
@@ -361,7 +364,14 @@ class NavSimulation:
         # the controller keeps its adaptive state (RBF weights) across goals: that is what it learned
 
     def cancel(self) -> None:
+        """Drop the goal (and end a running mission as cancelled) and brake."""
+        self.mission.cancel()
         self.navigator.cancel(self.t_s, self._xm)
+
+    def set_mission(self, waypoints, loop: bool = False, mission_id: str | None = None) -> str:
+        """Drive ``waypoints`` (:class:`nav.mission.MissionWaypoint` or their dicts) in order, once or in a
+        loop; raises (state unchanged) if the first cannot be planned. Returns the mission id."""
+        return self.mission.start(waypoints, loop, mission_id)
 
     def set_gains(self, gains: dict) -> None:
         """Apply new controller gains atomically between control steps.
@@ -459,7 +469,8 @@ class NavSimulation:
     def status(self) -> dict:
         nav = self.navigator
         return {"nav_state": nav.state.value, "goal": None if nav.goal is None else list(nav.goal),
-                "failure_reason": nav.failure_reason, "controller_id": self.controller_id}
+                "failure_reason": nav.failure_reason, "controller_id": self.controller_id,
+                "mission": self.mission.state()}
 
     def telemetry(self) -> dict:
         """One telemetry sample of now (:func:`telemetry_sample`)."""
@@ -579,6 +590,7 @@ class NavSimulation:
         self._ref = ref_obj.sample(self.t_s - nav.ref_t0) if ref_obj is not None else ref
         if self._record_on:
             self.rec.add(self, self._ref, torque)
+        self.mission.tick(self.t_s, nav.state.value, nav.failure_reason)
 
     def run_until_done(self, max_time_s: float, progress=None) -> None:
         """Step until the goal is reached, navigation failed, or ``max_time_s`` of simulated time."""

@@ -6,7 +6,7 @@
 * :mod:`protocol.messages` — pydantic v2 models, JSON on the wire, ``schema_version`` =
   :data:`SCHEMA_VERSION`: ``Telemetry``, ``Pose2D``, ``Twist``, ``Path``, ``OccupancyGrid``,
   ``LaserScan``, ``Status`` (+ ``Event``, ``Goal``, ``ObstacleState``), ``Gains`` (+ ``GainSpec``), commands ``GoalCommand``,
-  ``GainsCommand``, ``ControllerCommand``, ``CancelCommand``, ``ObstacleCommand`` and the
+  ``GainsCommand``, ``ControllerCommand``, ``CancelCommand``, ``ObstacleCommand``, ``MissionCommand`` (+ ``Waypoint``; the robot reports it as ``MissionState``) and the
   ``CommandReply`` answering each. ``msg.to_bytes()`` / ``Model.from_bytes(payload)``;
   ``messages.decode(topic, payload)``; ``messages.TOPIC_MODELS``.
 * :mod:`protocol.examples` — one valid example of each message (docs/protocol.md shows them).
@@ -34,6 +34,8 @@ from protocol.messages import (
     LaserScan,
     MapMetaData,
     Message,
+    MissionCommand,
+    MissionState,
     ObstacleCommand,
     ObstacleState,
     OccupancyGrid,
@@ -43,12 +45,13 @@ from protocol.messages import (
     Telemetry,
     Twist,
     Vector3,
+    Waypoint,
     decode,
 )
 
 __all__ = [
     "keys", "NAV_STATES", "SCHEMA_VERSION", "TELEMETRY_ALIASES", "TELEMETRY_FIELDS", "TOPIC_MODELS",
     "CancelCommand", "CommandReply", "ControllerCommand", "Event", "Gains", "GainsCommand", "GainSpec", "Goal",
-    "GoalCommand", "LaserScan", "MapMetaData", "Message", "ObstacleCommand", "ObstacleState", "OccupancyGrid", "Path",
-    "Pose2D", "Status", "Telemetry", "Twist", "Vector3", "decode",
+    "GoalCommand", "LaserScan", "MapMetaData", "Message", "MissionCommand", "MissionState", "ObstacleCommand", "ObstacleState", "OccupancyGrid", "Path",
+    "Pose2D", "Status", "Telemetry", "Twist", "Vector3", "Waypoint", "decode",
 ]

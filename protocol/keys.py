@@ -17,6 +17,7 @@ key (after the prefix)    kind                 payload model (:mod:`protocol.mes
 ``cmd/controller``        queryable            :class:`~protocol.messages.ControllerCommand`
 ``cmd/cancel``            queryable            :class:`~protocol.messages.CancelCommand`
 ``cmd/obstacle``          queryable (sim)      :class:`~protocol.messages.ObstacleCommand`
+``cmd/mission``           queryable            :class:`~protocol.messages.MissionCommand`
 ========================  ===================  =============================================
 
 Commands are zenoh *queries* whose payload is the command JSON; the robot answers each with exactly
@@ -46,11 +47,12 @@ CMD_GAINS = "cmd/gains"
 CMD_CONTROLLER = "cmd/controller"
 CMD_CANCEL = "cmd/cancel"
 CMD_OBSTACLE = "cmd/obstacle"
+CMD_MISSION = "cmd/mission"
 
 #: topics a robot publishes (puts)
 PUBLISHED_TOPICS: tuple[str, ...] = (TELEMETRY, PLAN_GLOBAL, PLAN_LOCAL, SCAN, STATUS, GAINS)
 #: command topics a robot answers as a queryable
-COMMAND_TOPICS: tuple[str, ...] = (CMD_GOAL, CMD_GAINS, CMD_CONTROLLER, CMD_CANCEL, CMD_OBSTACLE)
+COMMAND_TOPICS: tuple[str, ...] = (CMD_GOAL, CMD_GAINS, CMD_CONTROLLER, CMD_CANCEL, CMD_OBSTACLE, CMD_MISSION)
 #: every topic of the contract
 ALL_TOPICS: tuple[str, ...] = PUBLISHED_TOPICS + (MAP,) + COMMAND_TOPICS
 
@@ -140,6 +142,10 @@ def cmd_cancel(robot_id: str) -> str:
 
 def cmd_obstacle(robot_id: str) -> str:
     return key(robot_id, CMD_OBSTACLE)
+
+
+def cmd_mission(robot_id: str) -> str:
+    return key(robot_id, CMD_MISSION)
 
 
 def robot_prefix(robot_id: str) -> str:

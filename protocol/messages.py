@@ -72,6 +72,10 @@ MAX_EVENTS = 1_000
 MAX_OBSTACLES = 256
 MAX_DETAIL_BYTES = 16_384
 MAX_GAINS = 64
+#: most waypoints one mission may hold
+MAX_WAYPOINTS = 100
+#: longest wait at one waypoint [s]
+MAX_WAIT_S = 3600.0
 #: largest integer a receiver stores (SQL INTEGER is a signed 64-bit value)
 MAX_INT64 = 2**63 - 1
 
@@ -592,6 +596,50 @@ class ObstacleState(BaseModel):
         return self
 
 
+class Waypoint(BaseModel):
+    """One waypoint of a mission, in the map frame: reach ``(x_m, y_m)`` [m], face ``theta_rad`` [rad]
+    there (None: any heading), then wait ``wait_s`` [s] before the next one."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    x_m: float = Field(ge=-1e6, le=1e6, description="x in the map frame [m]")
+    y_m: float = Field(ge=-1e6, le=1e6, description="y in the map frame [m]")
+    theta_rad: float | None = Field(None, ge=-2 * math.pi, le=2 * math.pi,
+                                    description="final heading [rad] (None: any)")
+    wait_s: float = Field(0.0, ge=0.0, le=MAX_WAIT_S, description="wait at the waypoint before the next [s]")
+
+
+#: what a mission is doing: driving to a waypoint, waiting at one, or ended (how)
+MissionPhase = Literal["driving", "waiting", "completed", "cancelled", "failed"]
+
+
+class MissionState(BaseModel):
+    """The mission a robot runs, in its :class:`Status`: which waypoint it is on and what it does there.
+
+    ``index`` is the waypoint the robot drives to or waits at (0-based); ``lap`` counts the passes over
+    the list (0 on the first; a looping mission starts lap 1 after the last waypoint).
+    """
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    mission_id: SafeName
+    index: int = Field(ge=0, lt=MAX_WAYPOINTS, description="the current waypoint (0-based)")
+    count: int = Field(ge=1, le=MAX_WAYPOINTS, description="how many waypoints the mission has")
+    loop: bool = Field(False, description="True: after the last waypoint it starts again at the first (patrol)")
+    lap: int = Field(0, ge=0, le=MAX_INT64, description="completed passes over the waypoints")
+    phase: MissionPhase
+    waypoints: list[Waypoint] = Field(default_factory=list, max_length=MAX_WAYPOINTS)
+    reason: str | None = Field(None, max_length=1000, description="why the mission failed or was cancelled")
+
+    @model_validator(mode="after")
+    def _index_in_range(self) -> MissionState:
+        if self.index >= self.count:
+            raise ValueError(f"mission index {self.index} is past its {self.count} waypoints")
+        if self.waypoints and len(self.waypoints) != self.count:
+            raise ValueError(f"mission count {self.count} but {len(self.waypoints)} waypoints")
+        return self
+
+
 class Status(Message):
     """Navigator status, ``robots/<id>/status`` (on every change and as a 1 Hz heartbeat).
 
@@ -622,6 +670,8 @@ class Status(Message):
         None, ge=0, le=MAX_INT64,
         description="revision of the map the robot's map queryable serves now (a map built while driving); "
                     "a receiver holding another revision fetches it again (None: a static map)")
+    mission: MissionState | None = Field(
+        None, description="the mission the robot runs or last ran (None: no mission since its start)")
 
 
 class GainSpec(BaseModel):
@@ -728,6 +778,37 @@ class GoalCommand(Message):
     x_m: float
     y_m: float
     theta_rad: float | None = None
+
+
+class MissionCommand(Message):
+    """``robots/<id>/cmd/mission``: drive through ``waypoints`` in order (Nav2's NavigateThroughPoses,
+    with a heading and a wait per waypoint), and with ``loop`` start again at the first after the last
+    (a patrol) until cancelled. It replaces any goal or mission; ``cmd/cancel`` stops it.
+    """
+
+    TOPIC: ClassVar[str | None] = "cmd/mission"
+
+    mission_id: SafeName | None = Field(None, description="the sender's name for the mission (default: the robot "
+                                                          "makes one)")
+    waypoints: list[Waypoint] = Field(min_length=1, max_length=MAX_WAYPOINTS)
+    loop: bool = Field(False, description="True: repeat the waypoints until cancelled (patrol)")
+
+    @field_validator("waypoints", mode="before")
+    @classmethod
+    def _count(cls, v: Any) -> Any:
+        if isinstance(v, list) and not v:
+            raise ValueError("a mission needs at least one waypoint: give waypoints=[{x_m, y_m}, ...]")
+        if isinstance(v, list) and len(v) > MAX_WAYPOINTS:
+            raise ValueError(f"a mission holds at most {MAX_WAYPOINTS} waypoints, got {len(v)}: split it into "
+                             "several missions")
+        return v
+
+    @model_validator(mode="after")
+    def _loop_moves(self) -> MissionCommand:
+        if self.loop and len(self.waypoints) < 2:
+            raise ValueError("a looping mission needs at least 2 waypoints (one waypoint would be reached once "
+                             "and then stood on)")
+        return self
 
 
 class GainsCommand(Message):
@@ -847,6 +928,7 @@ TOPIC_MODELS: dict[str, type[Message]] = {
     "cmd/controller": ControllerCommand,
     "cmd/cancel": CancelCommand,
     "cmd/obstacle": ObstacleCommand,
+    "cmd/mission": MissionCommand,
 }
 
 

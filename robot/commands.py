@@ -1,7 +1,7 @@
 """The robot's commands: one handler per command key, applied to the simulation between two steps.
 
 :data:`COMMANDS` maps a command key of :mod:`protocol.keys` (``cmd/goal``, ``cmd/gains``,
-``cmd/controller``, ``cmd/cancel``, ``cmd/obstacle``) to its handler ``handler(sim, payload) ->
+``cmd/controller``, ``cmd/cancel``, ``cmd/obstacle``, ``cmd/mission``) to its handler ``handler(sim, payload) ->
 Outcome``. A handler parses the JSON payload, applies it to the :class:`robot.simulation.RobotSimulation`
 atomically (all or nothing) and says what happened: the :class:`protocol.messages.CommandReply`, the
 events to report, and which topics to publish again. A handler refuses bad input with a reply, never
@@ -23,6 +23,7 @@ from protocol.messages import (
     ControllerCommand,
     GainsCommand,
     GoalCommand,
+    MissionCommand,
     ObstacleCommand,
 )
 from robot.messages import error_text, gain_values, obstacle_list
@@ -65,14 +66,28 @@ def _refused(exc: BaseException, error: str | None = None) -> Outcome:
 
 
 def goal_command(sim: RobotSimulation, data: bytes) -> Outcome:
-    """``cmd/goal``: plan to a new goal (a planner failure refuses it and keeps the old one)."""
+    """``cmd/goal``: plan to a new goal (a planner failure refuses it and keeps the old one); a running
+    mission ends as cancelled, replaced by the goal."""
     try:
         cmd = _parse(GoalCommand, data)
         sim.set_goal(cmd.x_m, cmd.y_m, cmd.theta_rad)
     except Exception as exc:  # noqa: BLE001 - planner errors, ValueError, validation
         return _refused(exc)
+    sim.mission.cancel("a new goal replaced it")
     return Outcome(CommandReply.ok(goal=[cmd.x_m, cmd.y_m, cmd.theta_rad]),
                    events=[("goal", {"x_m": cmd.x_m, "y_m": cmd.y_m, "theta_rad": cmd.theta_rad, "source": "command"})],
+                   publish=(keys.PLAN_GLOBAL, keys.STATUS), user_command=True)
+
+
+def mission_command(sim: RobotSimulation, data: bytes) -> Outcome:
+    """``cmd/mission``: drive the waypoints in order (once, or in a loop); the first waypoint is planned at
+    once, and a planner failure refuses the mission and keeps what the robot was doing."""
+    try:
+        cmd = _parse(MissionCommand, data)
+        mission_id = sim.set_mission([w.model_dump() for w in cmd.waypoints], cmd.loop, cmd.mission_id)
+    except Exception as exc:  # noqa: BLE001 - planner errors, ValueError, validation
+        return _refused(exc)
+    return Outcome(CommandReply.ok(mission_id=mission_id, count=len(cmd.waypoints), loop=cmd.loop),
                    publish=(keys.PLAN_GLOBAL, keys.STATUS), user_command=True)
 
 
@@ -156,8 +171,9 @@ COMMANDS: Mapping[str, Callable[[RobotSimulation, bytes], Outcome]] = MappingPro
     keys.CMD_CONTROLLER: controller_command,
     keys.CMD_CANCEL: cancel_command,
     keys.CMD_OBSTACLE: obstacle_command,
+    keys.CMD_MISSION: mission_command,
 })
 
 
 __all__ = ["COMMANDS", "Outcome", "cancel_command", "controller_command", "gains_command",
-           "goal_command", "obstacle_command"]
+           "goal_command", "mission_command", "obstacle_command"]

@@ -23,6 +23,7 @@ from protocol.messages import (
     Gains,
     GainSpec,
     LaserScan,
+    MissionState,
     ObstacleState,
     OccupancyGrid,
     Path,
@@ -231,9 +232,12 @@ def obstacle_states(sim: RobotSimulation, log: Callable[[str], None]) -> list[Ob
 
 
 def status_key(status: dict[str, Any]) -> tuple:
-    """What makes a status a change worth publishing: state, goal, failure, controller."""
+    """What makes a status a change worth publishing: state, goal, failure, controller, the mission's
+    waypoint and phase."""
+    mission = status.get("mission") or {}
     return (status.get("nav_state"), tuple(status.get("goal") or ()), status.get("failure_reason"),
-            status.get("controller_id"))
+            status.get("controller_id"),
+            (mission.get("mission_id"), mission.get("index"), mission.get("lap"), mission.get("phase")))
 
 
 def valid_events(records: Iterable[dict], log: Callable[[str], None]) -> list[Event]:
@@ -267,7 +271,15 @@ def status_message(sim: RobotSimulation, robot_id: str, seq: int, t_wall_s: floa
         heartbeat=heartbeat,
         obstacles=obstacle_states(sim, log),
         map_revision=map_revision(sim),
+        mission=mission_state(st.get("mission")),
     )
+
+
+def mission_state(mission: dict[str, Any] | None) -> MissionState | None:
+    """The simulation's mission (:meth:`nav.mission.MissionRunner.state`) as the status carries it."""
+    if not mission:
+        return None
+    return MissionState.model_validate(json_safe(mission))
 
 
 # ---------------------------------------------------------------------------------------- map
