@@ -292,8 +292,7 @@ class NavSimulation:
         self._record_on = record
         self.rec = NavRecord()
         self.navigator.reference = None
-        #: the mission above the navigator (:mod:`nav.mission`); its events join this simulation's
-        self.mission = MissionRunner(self.set_goal, self._event)
+        self.mission = MissionRunner(self.set_goal, self._event)  # the waypoints above the navigator
         if world.goal is not None:
             self.set_goal(*world.goal)
 
@@ -312,8 +311,7 @@ class NavSimulation:
 
     @property
     def measured_state(self) -> np.ndarray:
-        """The state the navigator and controller receive (a copy): the true state plus measurement
-        noise in realistic mode, the true state in paper mode."""
+        """The state the navigator and controller receive (a copy): the truth (+ noise in realistic mode)."""
         return self._xm.copy()
 
     @property
@@ -335,8 +333,7 @@ class NavSimulation:
 
     @property
     def map_revision(self) -> int:
-        """How many times the built map has been handed to the planning costmap (at most once per
-        ``mapping.costmap_period_s``): a publisher of the map sends it again when this changes."""
+        """How often the built map went to the costmap (a publisher of the map resends it when it changes)."""
         return self._map_revision
 
     @property
@@ -364,14 +361,8 @@ class NavSimulation:
         # the controller keeps its adaptive state (RBF weights) across goals: that is what it learned
 
     def cancel(self) -> None:
-        """Drop the goal (and end a running mission as cancelled) and brake."""
-        self.mission.cancel()
+        self.mission.cancel()  # a running mission ends as cancelled
         self.navigator.cancel(self.t_s, self._xm)
-
-    def set_mission(self, waypoints, loop: bool = False, mission_id: str | None = None) -> str:
-        """Drive ``waypoints`` (:class:`nav.mission.MissionWaypoint` or their dicts) in order, once or in a
-        loop; raises (state unchanged) if the first cannot be planned. Returns the mission id."""
-        return self.mission.start(waypoints, loop, mission_id)
 
     def set_gains(self, gains: dict) -> None:
         """Apply new controller gains atomically between control steps.
@@ -469,8 +460,7 @@ class NavSimulation:
     def status(self) -> dict:
         nav = self.navigator
         return {"nav_state": nav.state.value, "goal": None if nav.goal is None else list(nav.goal),
-                "failure_reason": nav.failure_reason, "controller_id": self.controller_id,
-                "mission": self.mission.state()}
+                "failure_reason": nav.failure_reason, "controller_id": self.controller_id}
 
     def telemetry(self) -> dict:
         """One telemetry sample of now (:func:`telemetry_sample`)."""

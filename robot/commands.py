@@ -84,7 +84,7 @@ def mission_command(sim: RobotSimulation, data: bytes) -> Outcome:
     once, and a planner failure refuses the mission and keeps what the robot was doing."""
     try:
         cmd = _parse(MissionCommand, data)
-        mission_id = sim.set_mission([w.model_dump() for w in cmd.waypoints], cmd.loop, cmd.mission_id)
+        mission_id = sim.mission.start([w.model_dump() for w in cmd.waypoints], cmd.loop, cmd.mission_id)
     except Exception as exc:  # noqa: BLE001 - planner errors, ValueError, validation
         return _refused(exc)
     return Outcome(CommandReply.ok(mission_id=mission_id, count=len(cmd.waypoints), loop=cmd.loop),

@@ -231,10 +231,10 @@ def obstacle_states(sim: RobotSimulation, log: Callable[[str], None]) -> list[Ob
     return out
 
 
-def status_key(status: dict[str, Any]) -> tuple:
-    """What makes a status a change worth publishing: state, goal, failure, controller, the mission's
-    waypoint and phase."""
-    mission = status.get("mission") or {}
+def status_key(status: dict[str, Any], mission: dict[str, Any] | None = None) -> tuple:
+    """What makes a status a change worth publishing: state, goal, failure, controller, and the mission's
+    (:meth:`nav.mission.MissionRunner.state`) waypoint and phase."""
+    mission = mission or {}
     return (status.get("nav_state"), tuple(status.get("goal") or ()), status.get("failure_reason"),
             status.get("controller_id"),
             (mission.get("mission_id"), mission.get("index"), mission.get("lap"), mission.get("phase")))
@@ -271,7 +271,7 @@ def status_message(sim: RobotSimulation, robot_id: str, seq: int, t_wall_s: floa
         heartbeat=heartbeat,
         obstacles=obstacle_states(sim, log),
         map_revision=map_revision(sim),
-        mission=mission_state(st.get("mission")),
+        mission=mission_state(sim.mission.state()),
     )
 
 

@@ -345,7 +345,7 @@ class RobotNode:
 
     def _publish_status(self, force: bool = False) -> None:
         self._release_announced()
-        key = wire.status_key(self.sim.status())
+        key = wire.status_key(self.sim.status(), self.sim.mission.state())
         now = time.monotonic()
         changed = key != self._last_status_key or bool(self._pending_events)
         heartbeat = now >= self._next_heartbeat_wall

@@ -39,7 +39,8 @@ class RobotSimulation(Protocol):
     last_scan : sim.lidar.LaserScan or dict or None
         The newest lidar scan (a new object per scan).
     mission : nav.mission.MissionRunner
-        The mission above the navigator (``cancel(reason)``, ``state()``, ``active``).
+        The mission above the navigator: ``start(waypoints, loop, mission_id)`` (raises, state unchanged,
+        when the first waypoint cannot be planned), ``cancel(reason)``, ``state()``, ``active``.
     """
 
     t_s: float
@@ -90,8 +91,7 @@ class RobotSimulation(Protocol):
         ...
 
     def status(self) -> dict[str, Any]:
-        """``nav_state``, ``goal``, ``failure_reason``, ``controller_id``, ``mission`` (a dict of
-        :class:`protocol.messages.MissionState`'s fields, or None)."""
+        """``nav_state``, ``goal``, ``failure_reason``, ``controller_id``."""
         ...
 
     def obstacles(self) -> list[dict[str, Any]]:
@@ -122,11 +122,6 @@ class RobotSimulation(Protocol):
 
     def cancel(self) -> None:
         """Drop the goal (a running mission ends as cancelled) and brake."""
-        ...
-
-    def set_mission(self, waypoints: list[dict[str, Any]], loop: bool = False, mission_id: str | None = None) -> str:
-        """Drive the waypoints (``x_m, y_m, theta_rad, wait_s``) in order; raises (state unchanged) if the first
-        cannot be planned. Returns the mission id."""
         ...
 
     def set_gains(self, gains: dict[str, Any]) -> None:

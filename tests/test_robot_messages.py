@@ -137,7 +137,9 @@ def test_status_message_and_events(sim):
     assert isinstance(msg, Status)
     assert (msg.nav_state, msg.seq, msg.map_revision) == ("planning", 3, None)
     assert (msg.goal.x_m, msg.goal.y_m, msg.goal.theta_rad) == (2.0, 3.0, None)
-    assert wire.status_key(sim.status()) == ("planning", (2.0, 3.0, None), None, "abhsmc")
+    assert wire.status_key(sim.status()) == ("planning", (2.0, 3.0, None), None, "abhsmc", (None, None, None, None))
+    mission = {"mission_id": "m", "index": 1, "lap": 0, "phase": "waiting"}
+    assert wire.status_key(sim.status(), mission)[4] == ("m", 1, 0, "waiting")
     # a fault that rolled the gains back is told apart
     _, rolled = wire.simulation_events([{"t_s": 1.0, "kind": "fault", "detail": {"gains_rolled_back": True}}], 0.0)
     assert rolled
@@ -168,7 +170,8 @@ def test_error_text_lists_pydantic_errors_field_by_field():
 # ---------------------------------------------------------------------------------------- commands
 
 def test_the_command_table_has_one_handler_per_command_key():
-    assert set(COMMANDS) == {keys.CMD_GOAL, keys.CMD_GAINS, keys.CMD_CONTROLLER, keys.CMD_CANCEL, keys.CMD_OBSTACLE}
+    assert set(COMMANDS) == {keys.CMD_GOAL, keys.CMD_GAINS, keys.CMD_CONTROLLER, keys.CMD_CANCEL, keys.CMD_OBSTACLE,
+                             keys.CMD_MISSION}
 
 
 def test_goal_command_plans_and_says_what_to_publish(sim):
