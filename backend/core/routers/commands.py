@@ -1,7 +1,10 @@
-"""Command API: goal, gains, controller, cancel, obstacles — forwarded to the robot as zenoh queries.
+"""Command API: goal, mission, gains, controller, cancel, obstacles — forwarded to the robot as zenoh queries.
 
-A ROS 2 robot (``source: ros2``) takes goals (published to Nav2's ``goal_pose``) and cancel (Nav2's
-``navigate_to_pose`` cancel service); gains, controller and obstacles answer 409 with the reason.
+A ROS 2 robot (``source: ros2``) takes goals (published to Nav2's ``goal_pose``), missions (a goal of
+Nav2's ``navigate_through_poses`` action) and cancel (Nav2's ``navigate_to_pose`` cancel service); gains,
+controller and obstacles answer 409 with the reason.
+
+Every route hands its command to :func:`dispatch`, the one place that chooses how a command reaches a robot.
 
 Every command answers 200 with the robot's reply when accepted; 409 with the robot's reason when it
 refuses; 504 when it does not answer within ``ABHSMC_COMMAND_TIMEOUT_S``; 503 when the zenoh bridge is
@@ -28,6 +31,7 @@ from protocol.messages import (
     Gains,
     GainsCommand,
     GoalCommand,
+    MissionCommand,
     ObstacleCommand,
 )
 
@@ -43,6 +47,12 @@ _RESPONSES = {
 
 def _reply(reply) -> dict[str, Any]:
     return {"accepted": reply.accepted, "reason": reply.reason, "detail": reply.detail}
+
+
+def dispatch(gateway, robot_id: str, topic: str, cmd) -> dict[str, Any]:
+    """Send ``cmd`` (``topic`` as in :mod:`protocol.keys`) to ``robot_id`` and answer with its reply: through
+    the command gateway (a zenoh query, or the adapter that owns the robot, e.g. ROS 2)."""
+    return _reply(gateway.command(robot_id, topic, cmd))
 
 
 def _invalid(loc: list[str], msg: str, type_: str = "value_error") -> HTTPException:
@@ -75,7 +85,17 @@ def set_goal(robot_id: RobotId, body: GoalCommand, registry: RegistryDep, gatewa
              _: ControlAuth) -> dict[str, Any]:
     """Navigate to ``(x_m, y_m)`` [m] with final heading ``theta_rad`` [rad] (omit for any heading)."""
     registry.require(robot_id)
-    return _reply(gateway.command(robot_id, "cmd/goal", body))
+    return dispatch(gateway, robot_id, "cmd/goal", body)
+
+
+@router.post("/{robot_id}/mission", responses=_RESPONSES)
+def set_mission(robot_id: RobotId, body: MissionCommand, registry: RegistryDep, gateway: GatewayDep,
+                _: ControlAuth) -> dict[str, Any]:
+    """Drive through ``waypoints`` in order (each ``x_m, y_m`` [m], optional ``theta_rad`` [rad] and
+    ``wait_s`` [s]), once or with ``loop`` until cancelled; replaces the goal or mission. Stop it with
+    ``POST .../cancel``; the status reports the waypoint the robot is on."""
+    registry.require(robot_id)
+    return dispatch(gateway, robot_id, "cmd/mission", body)
 
 
 @router.post("/{robot_id}/gains", responses=_RESPONSES)
@@ -86,7 +106,7 @@ def set_gains(robot_id: RobotId, body: GainsCommand, registry: RegistryDep, late
     registry.require(robot_id)
     if gateway.target_of(robot_id) is not None:  # the target answers (a ROS 2 robot refuses with the reason,
         # 409) before checks that need announced gains
-        return _reply(gateway.command(robot_id, "cmd/gains", body))
+        return dispatch(gateway, robot_id, "cmd/gains", body)
     announced = latest.get(robot_id, "gains")
     status = latest.get(robot_id, "status")
     active = (announced.controller_id if announced is not None else None) or (
@@ -104,7 +124,7 @@ def set_gains(robot_id: RobotId, body: GainsCommand, registry: RegistryDep, late
         if errors:
             raise HTTPException(422, errors)
     cmd = body if body.controller_id else body.model_copy(update={"controller_id": cid})
-    return _reply(gateway.command(robot_id, "cmd/gains", cmd))
+    return dispatch(gateway, robot_id, "cmd/gains", cmd)
 
 
 @router.post("/{robot_id}/controller", responses=_RESPONSES)
@@ -115,7 +135,7 @@ def set_controller(robot_id: RobotId, body: ControllerCommand, registry: Registr
     if body.controller_id not in CONTROLLER_IDS:
         raise _invalid(["controller_id"], f"unknown controller {body.controller_id!r}"
                        f"{did_you_mean(body.controller_id, CONTROLLER_IDS)}; choose one of {', '.join(CONTROLLER_IDS)}")
-    return _reply(gateway.command(robot_id, "cmd/controller", body))
+    return dispatch(gateway, robot_id, "cmd/controller", body)
 
 
 @router.post("/{robot_id}/cancel", responses=_RESPONSES)
@@ -123,7 +143,7 @@ def cancel(robot_id: RobotId, registry: RegistryDep, gateway: GatewayDep, _: Con
            body: CancelCommand | None = None) -> dict[str, Any]:
     """Drop the current goal and stop (body optional)."""
     registry.require(robot_id)
-    return _reply(gateway.command(robot_id, "cmd/cancel", body or CancelCommand()))
+    return dispatch(gateway, robot_id, "cmd/cancel", body or CancelCommand())
 
 
 @router.post("/{robot_id}/obstacles", responses=_RESPONSES)
@@ -133,4 +153,4 @@ def obstacle(robot_id: RobotId, body: ObstacleCommand, registry: RegistryDep, ga
     registry.require(robot_id)
     if registry.info(robot_id).get("kind") == "real":
         raise HTTPException(409, f"robot {robot_id!r} is a real robot; obstacles can only be placed in a simulation")
-    return _reply(gateway.command(robot_id, "cmd/obstacle", body))
+    return dispatch(gateway, robot_id, "cmd/obstacle", body)
