@@ -79,8 +79,14 @@ ACTION_TYPES: tuple[str, ...] = (NAV_TO_POSE_FEEDBACK,)
 CANCEL_GOAL = "action_msgs/srv/CancelGoal"
 CANCEL_GOAL_REQUEST = "action_msgs/srv/CancelGoal_Request"
 CANCEL_GOAL_RESPONSE = "action_msgs/srv/CancelGoal_Response"
+#: the goal service of Nav2's navigate_through_poses action (``<action>/_action/send_goal``)
+NAV_THROUGH_POSES_SEND_GOAL = "nav2_msgs/action/NavigateThroughPoses_SendGoal"
+NAV_THROUGH_POSES_SEND_GOAL_REQUEST = "nav2_msgs/action/NavigateThroughPoses_SendGoal_Request"
+NAV_THROUGH_POSES_SEND_GOAL_RESPONSE = "nav2_msgs/action/NavigateThroughPoses_SendGoal_Response"
+_NAV_THROUGH_POSES_GOAL = "nav2_msgs/action/NavigateThroughPoses_Goal"
 #: service request and response types (encoded and decoded like messages; no type hash here)
-SERVICE_TYPES: tuple[str, ...] = (CANCEL_GOAL_REQUEST, CANCEL_GOAL_RESPONSE)
+SERVICE_TYPES: tuple[str, ...] = (CANCEL_GOAL_REQUEST, CANCEL_GOAL_RESPONSE, NAV_THROUGH_POSES_SEND_GOAL_REQUEST,
+                                  NAV_THROUGH_POSES_SEND_GOAL_RESPONSE)
 #: ``CancelGoal_Response.return_code`` values and what they mean
 CANCEL_RETURN_CODES = {0: "none (the goals are being canceled)", 1: "rejected", 2: "unknown goal id",
                        3: "goal already terminated"}
@@ -100,6 +106,15 @@ _NAV_TO_POSE_DEFS = {
     NAV_TO_POSE_FEEDBACK: f"unique_identifier_msgs/UUID goal_id\n{_NAV_TO_POSE_FEEDBACK_BODY} feedback\n",
 }
 
+# nav2_msgs/action/NavigateThroughPoses of Nav2 as Humble and Jazzy define it (Kilted's goal is a
+# nav_msgs/Goals): the goal, and the request and response of the action's send_goal service as rosidl
+# generates them (the goal id, then the goal; accepted and the server's stamp)
+_NAV_THROUGH_POSES_DEFS = {
+    _NAV_THROUGH_POSES_GOAL: "geometry_msgs/PoseStamped[] poses\nstring behavior_tree\n",
+    NAV_THROUGH_POSES_SEND_GOAL_REQUEST: f"unique_identifier_msgs/UUID goal_id\n{_NAV_THROUGH_POSES_GOAL} goal\n",
+    NAV_THROUGH_POSES_SEND_GOAL_RESPONSE: "bool accepted\nbuiltin_interfaces/Time stamp\n",
+}
+
 #: largest CDR payload :func:`decode` accepts [bytes] (a 4000 x 4000 grid is 16 MB)
 MAX_PAYLOAD_BYTES = 17_000_000
 
@@ -116,7 +131,7 @@ def typestore():
 
     ts = get_typestore(STORE)
     types = {}
-    for name, text in (_CANCEL_GOAL_DEFS | _NAV_TO_POSE_DEFS).items():
+    for name, text in (_CANCEL_GOAL_DEFS | _NAV_TO_POSE_DEFS | _NAV_THROUGH_POSES_DEFS).items():
         (fields,) = get_types_from_msg(text, name).values()  # keyed by a normalized name: keep ours
         types[name] = fields
     ts.register(types)
@@ -624,6 +639,32 @@ def cancel_goal_response(return_code: int, goal_ids: list[bytes]):
 def cancel_goal_response_from_msg(msg) -> tuple[int, list[bytes]]:
     """``(return_code, ids of the goals being canceled)`` of a ``CancelGoal_Response``."""
     return int(msg.return_code), [bytes(np.asarray(g.goal_id.uuid, dtype=np.uint8)) for g in msg.goals_canceling]
+
+
+# --------------------------------------------------------------------------- navigate_through_poses goal service
+
+
+def navigate_through_poses_request(goal_id: bytes, poses: list[tuple[float, float, float]], t_s: float,
+                                   frame_id: str = "map", behavior_tree: str = ""):
+    """``NavigateThroughPoses_SendGoal_Request``: the goal ``goal_id`` (16 bytes) through ``poses``, each
+    ``(x_m, y_m, theta_rad)`` in ``frame_id``, stamped ``t_s`` [s]; an empty ``behavior_tree`` takes Nav2's
+    default tree."""
+    if not poses:
+        raise ValueError("NavigateThroughPoses needs at least one pose")
+    goal = _cls(_NAV_THROUGH_POSES_GOAL)(poses=[pose_stamped(x, y, th, t_s, frame_id) for x, y, th in poses],
+                                        behavior_tree=behavior_tree)
+    return _cls(NAV_THROUGH_POSES_SEND_GOAL_REQUEST)(goal_id=_uuid(goal_id), goal=goal)
+
+
+def navigate_through_poses_response(accepted: bool, t_s: float = 0.0):
+    """``NavigateThroughPoses_SendGoal_Response`` (as Nav2's action server answers)."""
+    return _cls(NAV_THROUGH_POSES_SEND_GOAL_RESPONSE)(accepted=bool(accepted), stamp=stamp(t_s))
+
+
+def navigate_through_poses_from_request(msg) -> tuple[bytes, list[tuple[Pose2D, str]]]:
+    """``(goal_id, [(pose, frame_id), ...])`` of a decoded ``NavigateThroughPoses_SendGoal_Request``."""
+    poses = [pose2d_from_pose_stamped(p)[:2] for p in msg.goal.poses]
+    return bytes(np.asarray(msg.goal_id.uuid, dtype=np.uint8)), poses
 
 
 # --------------------------------------------------------------------------- action status and feedback

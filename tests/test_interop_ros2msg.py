@@ -169,6 +169,26 @@ def test_cancel_goal_request_layout():
     assert bytes(zero.goal_info.goal_id.uuid) == bytes(16) and zero.goal_info.stamp.sec == 0
 
 
+def test_navigate_through_poses_send_goal_layout_and_round_trip():
+    # CDR header, 16 uuid bytes, uint32 pose count, then each PoseStamped: Time, frame_id (uint32 length with
+    # the NUL), the float64 pose aligned to 8 from the body's start; the behavior_tree string last
+    data = rm.encode(rm.navigate_through_poses_request(bytes(range(16)), [(1.5, -2.0, 0.0), (3.0, 4.0, math.pi)],
+                                                       10.25), rm.NAV_THROUGH_POSES_SEND_GOAL_REQUEST)
+    assert data[4:20] == bytes(range(16)) and struct.unpack("<I", data[20:24]) == (2,)
+    assert struct.unpack("<iII", data[24:36]) == (10, 250_000_000, 4) and data[36:40] == b"map\0"
+    assert struct.unpack("<3d", data[44:68]) == (1.5, -2.0, 0.0)
+    assert struct.unpack("<4d", data[68:100]) == (0.0, 0.0, 0.0, 1.0)  # yaw 0: the unit quaternion
+    assert data[-5:] == b"\x01\0\0\0\0"  # the empty behavior_tree
+    goal_id, poses = rm.navigate_through_poses_from_request(rm.decode(data, rm.NAV_THROUGH_POSES_SEND_GOAL_REQUEST))
+    assert goal_id == bytes(range(16)) and [(p.x, p.y, f) for p, f in poses] == [(1.5, -2.0, "map"), (3.0, 4.0, "map")]
+    assert math.isclose(abs(poses[1][0].theta), math.pi)
+    answer = rm.encode(rm.navigate_through_poses_response(True, 7.5), rm.NAV_THROUGH_POSES_SEND_GOAL_RESPONSE)
+    assert answer[4] == 1 and struct.unpack("<iI", answer[8:16]) == (7, 500_000_000)
+    assert rm.decode(answer, rm.NAV_THROUGH_POSES_SEND_GOAL_RESPONSE).accepted
+    with pytest.raises(ValueError, match="at least one pose"):
+        rm.navigate_through_poses_request(bytes(16), [], 0.0)
+
+
 def test_cancel_goal_response_round_trip():
     data = rm.encode(rm.cancel_goal_response(0, [b"\x01" * 16, b"\x02" * 16]), rm.CANCEL_GOAL_RESPONSE)
     assert data[4] == 0  # int8 return_code right after the header

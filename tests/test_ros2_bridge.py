@@ -114,7 +114,26 @@ class FakeRmwNode:
         self.queryable = self.session.declare_queryable(key, on_query)
         return requests
 
+    def serve_action_service(self, action: str, service: str, ros_type: str, answer, type_hash: str) -> list:
+        """Answer ``<ns>/<action>/_action/<service>`` with ``answer(request_bytes) -> reply_bytes`` on a key with
+        ``type_hash`` (Jazzy's ``RIHS01_...``, Humble's ``TypeHashNotSupported``); returns the requests."""
+        name = rz.join_name(self.ns, f"{action}/_action/{service}")
+        key = f"{DOMAIN}/{name[1:]}/{rz.dds_type_name(ros_type)}/{type_hash}"
+        requests: list = []
+
+        def on_query(query):
+            att = query.attachment
+            body = query.payload.to_bytes()
+            requests.append((body, None if att is None else att.to_bytes()))
+            query.reply(query.key_expr, answer(body), attachment=self.attachment())
+
+        self.queryables = getattr(self, "queryables", [])
+        self.queryables.append(self.session.declare_queryable(key, on_query))
+        return requests
+
     def close(self) -> None:
+        for q in getattr(self, "queryables", []):
+            q.undeclare()
         for t in self.tokens:
             t.undeclare()
         for pub, _, _ in self.pubs.values():
@@ -259,6 +278,68 @@ def test_a_ros2_robot_is_shown_stored_and_takes_goals(served):
     r = server.http.post("/api/robots/tb3_0/controller", json={"controller_id": "bhsmc"}, headers=server.control())
     assert r.status_code == 409 and "Nav2" in r.text
     assert len(node.goals) == n_goals
+
+
+@pytest.mark.parametrize("type_hash", [f"RIHS01_{'4' * 64}", rz.NO_TYPE_HASH], ids=["jazzy", "humble"])
+def test_a_mission_reaches_nav2_as_one_navigate_through_poses_goal(served, type_hash):
+    server, node = served
+    wait_for(lambda: (_drive(node, 2) or True) and server.http.get("/api/robots/tb3_0").status_code == 200,
+             20, "the ROS 2 robot to appear")
+    _drive(node, 10)  # the robot's map pose is (1, 1.4)
+    wait_for(lambda: next(a for a in server.app.state.adapters if a.name == "ros2").bridge._by_id["tb3_0"].map_pose
+             is not None, 10, "the robot's map pose")
+    accept = [True]
+    sent = node.serve_action_service(
+        "navigate_through_poses", "send_goal", rm.NAV_THROUGH_POSES_SEND_GOAL,
+        lambda body: rm.encode(rm.navigate_through_poses_response(accept[0], 5.0), rm.NAV_THROUGH_POSES_SEND_GOAL_RESPONSE),
+        type_hash)
+    mission = {"waypoints": [{"x_m": 2.0, "y_m": 1.0}, {"x_m": 3.0, "y_m": 1.0, "theta_rad": 0.5},
+                             {"x_m": 3.0, "y_m": 2.0}]}
+    r = wait_for(lambda: (x := server.http.post("/api/robots/tb3_0/mission", json=mission, headers=server.control()))
+                 .status_code == 200 and x, 10, "the mission to be answered")
+    detail = r.json()["detail"]
+    assert detail["action"] == "/tb3_0/navigate_through_poses" and detail["count"] == 3
+    body, att = sent[-1]
+    req = rm.decode(body, rm.NAV_THROUGH_POSES_SEND_GOAL_REQUEST)
+    goal_id, poses = rm.navigate_through_poses_from_request(req)
+    assert goal_id.hex() == detail["goal_id"] and req.goal.behavior_tree == ""
+    assert [(p.x, p.y, frame) for p, frame in poses] == [(2.0, 1.0, "map"), (3.0, 1.0, "map"), (3.0, 2.0, "map")]
+    # no heading: along the leg that reaches the waypoint (the first from the robot at (1, 1.4))
+    assert np.allclose([p.theta for p, _ in poses], [math.atan2(1.0 - 1.4, 2.0 - 1.0), 0.5, math.pi / 2])
+    assert len(rz.decode_attachment(att).source_gid) == 16
+    # the service's client is in the ROS graph
+    replies = node.session.liveliness().get(rz.liveliness_selector(DOMAIN), timeout=5)
+    ents = [rz.parse_token(str(rep.ok.key_expr)) for rep in replies if rep.ok is not None]
+    assert any(e.kind == "SC" and e.topic == "/tb3_0/navigate_through_poses/_action/send_goal" for e in ents)
+
+    # what the action cannot honour is refused with the reason, and nothing is sent
+    n = len(sent)
+    looped = {**mission, "loop": True}
+    r = server.http.post("/api/robots/tb3_0/mission", json=looped, headers=server.control())
+    assert r.status_code == 409 and "loop" in r.json()["reason"]
+    waiting = {"waypoints": [{"x_m": 2.0, "y_m": 1.0, "wait_s": 2.0}, {"x_m": 3.0, "y_m": 1.0}]}
+    r = server.http.post("/api/robots/tb3_0/mission", json=waiting, headers=server.control())
+    assert r.status_code == 409 and "waypoint(s) 1" in r.json()["reason"]
+    assert len(sent) == n
+
+    # cancel stops the mission's action (navigate_to_pose, with nothing to cancel, is no refusal then)
+    through = node.serve_action_service(
+        "navigate_through_poses", "cancel_goal", rm.CANCEL_GOAL,
+        lambda body: rm.encode(rm.cancel_goal_response(0, [goal_id]), rm.CANCEL_GOAL_RESPONSE), type_hash)
+    single = node.serve_cancel(3, [])
+    r = server.http.post("/api/robots/tb3_0/cancel", headers=server.control())
+    assert r.status_code == 200, r.text
+    assert r.json()["detail"]["goals_canceling"] == 1 and len(through) == 1 and len(single) == 1
+    assert bytes(rm.decode(through[0][0], rm.CANCEL_GOAL_REQUEST).goal_info.goal_id.uuid) == bytes(16)
+    # without a mission in force, a cancel with nothing to cancel is refused as before
+    r = server.http.post("/api/robots/tb3_0/cancel", headers=server.control())
+    assert r.status_code == 409 and "return code 3" in r.text
+    node.queryable.undeclare()
+
+    # Nav2 rejecting the goal is a refusal
+    accept[0] = False
+    r = server.http.post("/api/robots/tb3_0/mission", json=mission, headers=server.control())
+    assert r.status_code == 409 and "rejected the mission" in r.json()["reason"]
 
 
 def test_bad_samples_are_counted_and_the_bridge_carries_on(served):

@@ -1,5 +1,6 @@
-"""Commands to a ROS 2 robot's Nav2 over rmw_zenoh: a goal on ``goal_pose``, a cancel through the
-``navigate_to_pose`` action's ``cancel_goal`` service (:class:`Nav2Client`)."""
+"""Commands to a ROS 2 robot's Nav2 over rmw_zenoh: a goal on ``goal_pose``, a mission as a goal of the
+``navigate_through_poses`` action (its ``send_goal`` service), a cancel through the actions'
+``cancel_goal`` services (:class:`Nav2Client`)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,37 @@ from collections.abc import Iterator
 from backend.core.errors import RobotTimeout
 from interop import rmw_zenoh as rz
 from interop import ros2msg as rm
-from protocol.messages import CommandReply, Goal, GoalCommand
+from protocol.messages import CommandReply, Goal, GoalCommand, MissionCommand
+
+#: Nav2's action that drives through several poses in order (Humble and Jazzy: ``PoseStamped[] poses``)
+THROUGH_POSES = "navigate_through_poses"
+
+
+def mission_poses(mission: MissionCommand, start: tuple[float, float] | None) -> list[tuple[float, float, float]]:
+    """The waypoints of ``mission`` as ``(x_m, y_m, theta_rad)``: a waypoint without a heading faces along
+    the leg that reaches it (from ``start``, the robot's position, for the first; along x when unknown)."""
+    out = []
+    prev = start
+    for w in mission.waypoints:
+        theta = w.theta_rad
+        if theta is None:
+            theta = math.atan2(w.y_m - prev[1], w.x_m - prev[0]) if prev is not None and (
+                w.x_m, w.y_m) != tuple(prev) else 0.0
+        out.append((w.x_m, w.y_m, theta))
+        prev = (w.x_m, w.y_m)
+    return out
+
+
+def mission_refusal(mission: MissionCommand) -> str | None:
+    """Why Nav2's ``navigate_through_poses`` cannot carry ``mission`` out as given, or None."""
+    if mission.loop:
+        return ("Nav2's navigate_through_poses drives its poses once; a looping mission (patrol) is not "
+                "supported for ROS 2 robots: send it with loop false")
+    waits = [i + 1 for i, w in enumerate(mission.waypoints) if w.wait_s > 0]
+    if waits:
+        return (f"Nav2's navigate_through_poses does not stop at its poses, so the wait at waypoint(s) "
+                f"{', '.join(map(str, waits))} cannot be honoured: set wait_s to 0")
+    return None
 
 
 class Nav2Client:
@@ -82,8 +113,65 @@ class Nav2Client:
         return CommandReply(accepted=True, detail={"topic": topic, "frame_id": "map", "theta_rad": theta,
                                                    "type": rm.POSE_STAMPED, "type_hash": thash})
 
+    def _service_client(self, r, service: str, ros_type: str) -> tuple[bytes, bytes]:
+        """The attachment of the next request from the service client of ``service`` (its ``SC`` token
+        declared on first use) and the client's gid; call with the lock held."""
+        clients = r.clients
+        if service not in clients:
+            eid = next(self._entity_ids)
+            token = self.session.liveliness().declare_token(rz.endpoint_token(
+                self.domain_id, self._zid, 0, eid, "SC", "/", self.node_name, service, ros_type, rz.NO_TYPE_HASH))
+            clients[service] = [token, os.urandom(rz.GID_LEN), 0]
+        entry = clients[service]
+        entry[2] += 1
+        return rz.encode_attachment(rz.Attachment(entry[2], time.time_ns(), entry[1])), entry[1]
+
+    def send_mission(self, r, mission: MissionCommand, timeout_s: float) -> CommandReply:
+        """Send ``mission`` as a goal of the namespace's ``navigate_through_poses`` action: a
+        ``NavigateThroughPoses_SendGoal_Request`` (a new goal id, the waypoints as ``PoseStamped`` in
+        ``map``) queried on ``<namespace>/navigate_through_poses/_action/send_goal``, which Humble's and
+        Jazzy's action servers answer alike (the selector takes any type hash). A loop or a wait, which the
+        action cannot honour, is refused with the reason.
+
+        Raises
+        ------
+        RobotTimeout
+            No action server answered within ``timeout_s`` [s].
+        """
+        refusal = mission_refusal(mission)
+        if refusal is not None:
+            return CommandReply(accepted=False, reason=refusal)
+        p = r.map_pose
+        poses = mission_poses(mission, None if p is None else (p.x, p.y))
+        service = rz.join_name(r.namespace, f"{THROUGH_POSES}/_action/send_goal")
+        goal_id = os.urandom(16)
+        with self._lock:
+            att, _ = self._service_client(r, service, rm.NAV_THROUGH_POSES_SEND_GOAL)
+        payload = rm.encode(rm.navigate_through_poses_request(goal_id, poses, time.time()),
+                            rm.NAV_THROUGH_POSES_SEND_GOAL_REQUEST)
+        replies = self.session.get(rz.service_selector(self.domain_id, service, rm.NAV_THROUGH_POSES_SEND_GOAL),
+                                   payload=payload, attachment=att, timeout=timeout_s)
+        for reply in replies:
+            if reply.ok is None:
+                continue
+            try:
+                answer = rm.decode(reply.ok.payload.to_bytes(), rm.NAV_THROUGH_POSES_SEND_GOAL_RESPONSE)
+            except rm.CdrError as exc:
+                return CommandReply(accepted=False, reason=f"{service} answered with a bad SendGoal response: {exc}")
+            if not answer.accepted:
+                return CommandReply(accepted=False, reason=f"Nav2 rejected the mission: {service} did not accept "
+                                    f"the goal through {len(poses)} poses")
+            with self._lock:
+                r.through_poses_goal = goal_id
+            return CommandReply(accepted=True, detail={
+                "action": rz.join_name(r.namespace, THROUGH_POSES), "goal_id": goal_id.hex(), "count": len(poses),
+                "frame_id": "map", "theta_rad": [th for _, _, th in poses]})
+        raise RobotTimeout(f"no {THROUGH_POSES} action server of robot {r.robot_id} answered {service} within "
+                           f"{timeout_s:g} s (is Nav2's bt_navigator running in namespace {r.namespace}?)")
+
     def cancel(self, r, timeout_s: float) -> CommandReply:
-        """Cancel every goal of the namespace's ``navigate_to_pose`` action (its ``cancel_goal`` service).
+        """Cancel every goal of the namespace's ``navigate_to_pose`` action (its ``cancel_goal`` service),
+        and, after a mission was sent, of its ``navigate_through_poses`` action too.
 
         The request is an ``action_msgs/srv/CancelGoal_Request`` with the zero goal id and stamp 0 (every
         goal), sent as a zenoh query with the rmw_zenoh attachment from a client whose ``SC`` liveliness
@@ -94,6 +182,28 @@ class Nav2Client:
         RobotTimeout
             No action server answered within ``timeout_s`` [s].
         """
+        if getattr(r, "through_poses_goal", None) is None:
+            return self._cancel_to_pose(r, timeout_s)
+        # after a mission: its action first; an action with nothing left to cancel is no refusal then
+        service = rz.join_name(r.namespace, f"{THROUGH_POSES}/_action/cancel_goal")
+        with self._lock:
+            att, _ = self._service_client(r, service, rm.CANCEL_GOAL)
+        mission = self._cancel_query(r, service, att, timeout_s, nothing_left_ok=True)
+        if not mission.accepted:
+            return mission
+        with self._lock:
+            r.through_poses_goal = None
+        try:
+            single = self._cancel_to_pose(r, timeout_s, nothing_left_ok=True)
+        except RobotTimeout:  # a robot may serve navigate_through_poses alone
+            return mission
+        if not single.accepted:
+            return single
+        return CommandReply(accepted=True, detail={"services": [mission.detail["service"], single.detail["service"]],
+                                                   "goals_canceling": mission.detail["goals_canceling"]
+                                                   + single.detail["goals_canceling"]})
+
+    def _cancel_to_pose(self, r, timeout_s: float, nothing_left_ok: bool = False) -> CommandReply:
         service = rz.join_name(r.namespace, "navigate_to_pose/_action/cancel_goal")
         with self._lock:
             if r.cancel_token is None:
@@ -105,6 +215,12 @@ class Nav2Client:
                     rz.NO_TYPE_HASH))
             r.cancel_seq += 1
             att = rz.encode_attachment(rz.Attachment(r.cancel_seq, time.time_ns(), r.cancel_gid))
+        return self._cancel_query(r, service, att, timeout_s, nothing_left_ok)
+
+    def _cancel_query(self, r, service: str, att: bytes, timeout_s: float,
+                      nothing_left_ok: bool = False) -> CommandReply:
+        """Ask ``service`` to cancel every goal; with ``nothing_left_ok`` a server with no goal to cancel
+        (return codes 1 to 3) answers an accepted reply with no goals canceling."""
         payload = rm.encode(rm.cancel_goal_request(), rm.CANCEL_GOAL_REQUEST)
         replies = self.session.get(rz.service_selector(self.domain_id, service, rm.CANCEL_GOAL), payload=payload,
                                    attachment=att, timeout=timeout_s)
@@ -117,9 +233,12 @@ class Nav2Client:
             except rm.CdrError as exc:
                 return CommandReply(accepted=False, reason=f"{service} answered with a bad CancelGoal response: {exc}")
             meaning = rm.CANCEL_RETURN_CODES.get(code, "unknown return code")
+            if code != 0 and nothing_left_ok and code in (1, 2, 3) and not ids:
+                return CommandReply(accepted=True, detail={"service": service, "goals_canceling": 0})
             if code != 0:
                 return CommandReply(accepted=False, reason=f"Nav2 did not cancel: {service} answered return code "
                                     f"{code} ({meaning})")
             return CommandReply(accepted=True, detail={"service": service, "goals_canceling": len(ids)})
-        raise RobotTimeout(f"no navigate_to_pose action server of robot {r.robot_id} answered {service} within "
+        action = service.rsplit("/_action/", 1)[0].rsplit("/", 1)[-1]
+        raise RobotTimeout(f"no {action} action server of robot {r.robot_id} answered {service} within "
                            f"{timeout_s:g} s (is Nav2's bt_navigator running in namespace {r.namespace}?)")

@@ -72,7 +72,7 @@ from backend.core.storage import WriteBatch
 from interop import rmw_zenoh as rz
 from interop import ros2msg as rm
 from protocol import keys
-from protocol.messages import CommandReply, GoalCommand, Message
+from protocol.messages import CommandReply, GoalCommand, Message, MissionCommand
 
 log = logging.getLogger("abhsmc.ros2")
 
@@ -121,6 +121,10 @@ class _Robot(RobotState):
     cancel_seq: int = 0
     cancel_gid: bytes = b""
     sub_tokens: list = field(default_factory=list)
+    #: service clients other than navigate_to_pose's cancel: service -> [liveliness token, gid, sequence]
+    clients: dict = field(default_factory=dict)
+    #: the goal id of the last mission sent to navigate_through_poses (None: none, or cancelled)
+    through_poses_goal: bytes | None = None
 
 
 class Inbox:
@@ -280,7 +284,8 @@ class Ros2Bridge:
         with self._lock:
             robots = list(self._robots.values())
         for obj in [*self._subs, *self._tokens, *[r.goal_pub for r in robots], *[r.goal_token for r in robots],
-                    *[r.cancel_token for r in robots], *[t for r in robots for t in r.sub_tokens]]:
+                    *[r.cancel_token for r in robots], *[t for r in robots for t in r.sub_tokens],
+                    *[c[0] for r in robots for c in r.clients.values()]]:
             if obj is None:
                 continue
             try:
@@ -527,6 +532,8 @@ class Ros2Bridge:
         """
         if topic == keys.CMD_CANCEL:
             return self.cancel(robot_id)
+        if topic == keys.CMD_MISSION and isinstance(cmd, MissionCommand):
+            return self.send_mission(robot_id, cmd)
         if topic != keys.CMD_GOAL or not isinstance(cmd, GoalCommand):
             return CommandReply(accepted=False, reason=f"robot {robot_id} is a ROS 2 robot: "
                                 + D.REFUSED.get(topic, f"{topic} is not supported for ROS 2 robots"))
@@ -563,6 +570,20 @@ class Ros2Bridge:
         for thash in hashes:  # one, unless Jazzy and Humble nodes share the namespace
             reply = self._nav2.send_goal(r, goal, thash)
         return reply
+
+    def send_mission(self, robot_id: str, mission: MissionCommand) -> CommandReply:
+        """Send ``mission`` to Nav2's ``navigate_through_poses`` action
+        (:meth:`backend.adapters.ros2.nav2.Nav2Client.send_mission`).
+
+        Raises
+        ------
+        RobotTimeout
+            No action server answered within ``ABHSMC_COMMAND_TIMEOUT_S``.
+        """
+        r = self._commandable(robot_id)
+        if r is None:
+            return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
+        return self._nav2.send_mission(r, mission, self.settings.command_timeout_s)
 
     def cancel(self, robot_id: str) -> CommandReply:
         """Cancel every goal of the robot's Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.cancel`).
