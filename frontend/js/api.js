@@ -36,6 +36,7 @@ export const routes = {
   gains: (/** @type {string} */ id) => `/api/robots/${enc(id)}/gains`,
   controller: (/** @type {string} */ id) => `/api/robots/${enc(id)}/controller`,
   cancel: (/** @type {string} */ id) => `/api/robots/${enc(id)}/cancel`,
+  mission: (/** @type {string} */ id) => `/api/robots/${enc(id)}/mission`,
   obstacle: (/** @type {string} */ id) => `/api/robots/${enc(id)}/obstacles`,
   telemetry: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/telemetry?${new URLSearchParams(q)}`,
   events: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/events?${new URLSearchParams(q)}`,
@@ -177,6 +178,8 @@ export const api = {
   setGains: (id, gains) => request("POST", routes.gains(id), gains, { auth: true }),
   /** @param {string} id @param {string} controller_id */
   setController: (id, controller_id) => request("POST", routes.controller(id), { controller_id }, { auth: true }),
+  /** several goals as one command @param {string} id @param {{waypoints: import("./mission.js").Waypoint[], loop: boolean}} mission */
+  setMission: (id, mission) => request("POST", routes.mission(id), mission, { auth: true }),
   /** @param {string} id */
   cancel: (id) => request("POST", routes.cancel(id), {}, { auth: true }),
   /** @param {string} id @param {Record<string, any>} body an obstacle command (action add | move | remove) */

@@ -21,6 +21,8 @@ export const KIND_LABEL = {
   cancel: "goal", command: "command", command_refused: "command", command_failed: "command",
   invalid_message: "invalid message", fault: "fault", run_started: "run", restarted: "restart",
   localization_lost: "localisation", localization_recovered: "localisation",
+  mission_started: "mission", waypoint_reached: "mission", mission_lap: "mission", mission_completed: "mission",
+  mission_cancelled: "mission", mission_failed: "mission",
 };
 
 /**
@@ -103,6 +105,19 @@ export function eventText(ev) {
       return `localisation lost${d.reason ? `: ${fmtDetail(d.reason)}` : ""}${d.scans != null ? ` (${str(d.scans)} scans in a row)` : ""}`;
     case "localization_recovered":
       return `localisation recovered${Array.isArray(d.pose) && d.pose.length >= 2 ? ` at ${xy(d.pose[0], d.pose[1])}` : ""}`;
+    case "mission_started":
+      return `mission ${str(d.mission_id)} started: ${str(d.count)} waypoint${d.count === 1 ? "" : "s"}${d.loop ? ", looping" : ""}`;
+    case "waypoint_reached":
+      return `waypoint ${Number(d.index) + 1} reached at ${xy(d.x_m, d.y_m)}${d.lap ? ` (lap ${Number(d.lap) + 1})` : ""}` +
+        `${d.wait_s ? `, waiting ${fmtNum(Number(d.wait_s), 3)} s` : ""}`;
+    case "mission_lap":
+      return `mission ${str(d.mission_id)}: lap ${Number(d.lap) + 1} starts at waypoint 1`;
+    case "mission_completed":
+      return `mission ${str(d.mission_id)} completed`;
+    case "mission_cancelled":
+      return `mission ${str(d.mission_id)} cancelled at waypoint ${Number(d.index) + 1}${d.reason && d.reason !== "cancelled" ? ` (${fmtDetail(d.reason)})` : ""}`;
+    case "mission_failed":
+      return `mission ${str(d.mission_id)} failed${d.reason ? `: ${fmtDetail(d.reason)}` : ""}`;
     default: {
       const text = fmtDetail(d);
       return text || "(no details)";

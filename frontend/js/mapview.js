@@ -3,6 +3,7 @@
 // canvas; each animation frame only the overlays (paths, trajectories, scan, robot, goal,
 // obstacles) are redrawn on a second canvas stacked above it.
 import { gridImage, knownBounds, normaliseGrid } from "./mapgrid.js";
+import { drawWaypoints } from "./mission.js";
 import { STYLE } from "./palette.js";
 import { firstAtOrAfter } from "./ring.js";
 
@@ -20,13 +21,15 @@ const MARGIN = { l: 48, r: 10, t: 10, b: 34 };
  * What the overlay draws (each part replaced by `update`).
  * @typedef {{globalPath?: XY | null, localPlan?: XY | null, scan?: XY | null, robot?: Pose | null,
  *   truePose?: Pose | null, goal?: {x: number, y: number, theta?: number | null} | null,
- *   obstacles?: Obstacle[], ring?: RingBuffer, trailFrom?: number, others?: OtherRobot[]}} Layers
+ *   obstacles?: Obstacle[], ring?: RingBuffer, trailFrom?: number, others?: OtherRobot[],
+ *   waypoints?: import("./mission.js").MapWaypoint[], waypointIndex?: number | null}} Layers
  */
 /**
  * What a click or drag on the map does, and what the panel around the map hears of it.
  * @typedef {{getMode: () => string, onGoal: (x: number, y: number, theta: number | null) => any,
  *   onAddObstacle: (x: number, y: number) => any, onMoveObstacle: (id: string, x: number, y: number) => any,
- *   onRemoveObstacle: (id: string) => any, onInfo: (text: string) => void, onFollowOff?: () => void}} Handlers
+ *   onRemoveObstacle: (id: string) => any, onInfo: (text: string) => void, onFollowOff?: () => void,
+ *   onWaypoint?: (x: number, y: number, theta: number | null) => any}} Handlers
  */
 /** @typedef {import("./mapgrid.js").Grid} Grid */
 /** @typedef {import("./mapgrid.js").Bounds} Bounds */
@@ -53,7 +56,7 @@ export class MapView {
   /**
    * @param {HTMLCanvasElement} base grid + axes layer
    * @param {HTMLCanvasElement} overlay dynamic layer, receives the pointer events
-   * @param {Handlers} handlers what a click or drag does (getMode: "goal" | "add" | "remove" | "pan")
+   * @param {Handlers} handlers what a click or drag does (getMode: "goal" | "mission" | "add" | "remove" | "pan")
    */
   constructor(base, overlay, handlers) {
     this.base = base;
@@ -390,11 +393,12 @@ export class MapView {
         ctx.fillRect(px - 1.25, py - 1.25, 2.5, 2.5);
       }
     }
+    if (L.waypoints) drawWaypoints(ctx, (x, y) => this.worldToCanvas(x, y), L.waypoints, L.waypointIndex ?? null);
     if (L.goal) this._goal(ctx, L.goal.x, L.goal.y, L.goal.theta);
     if (L.truePose) this._truePose(ctx, L.truePose.x, L.truePose.y, L.truePose.theta);
     if (L.robot) this._robot(ctx, L.robot.x, L.robot.y, L.robot.theta);
     this.drawnPoses = { estimate: !!L.robot, truth: !!L.truePose };
-    if (this.drag && this.drag.kind === "goal") {
+    if (this.drag && (this.drag.kind === "goal" || this.drag.kind === "mission")) {
       const d = this.drag;
       const th = d.moved ? Math.atan2(d.y1 - d.y, d.x1 - d.x) : null;
       this._goal(ctx, d.x, d.y, th, true);
@@ -638,7 +642,7 @@ export class MapView {
         return;
       }
       el.setPointerCapture(ev.pointerId);
-      const hit = mode !== "goal" ? this._obstacleAt(x, y) : null;
+      const hit = mode !== "goal" && mode !== "mission" ? this._obstacleAt(x, y) : null;
       this.drag = { kind: mode, x, y, x1: x, y1: y, moved: false, px: ev.clientX, py: ev.clientY, hit };
       this.requestDraw();
     });
@@ -674,6 +678,8 @@ export class MapView {
       }
       if (d.kind === "goal") {
         this.h.onGoal(d.x, d.y, d.moved ? Math.atan2(d.y1 - d.y, d.x1 - d.x) : null);
+      } else if (d.kind === "mission") {
+        if (this.h.onWaypoint) this.h.onWaypoint(d.x, d.y, d.moved ? Math.atan2(d.y1 - d.y, d.x1 - d.x) : null);
       } else if (d.kind === "add") {
         if (d.hit && d.moved) this.h.onMoveObstacle(d.hit.id, d.x1, d.y1);
         else if (!d.hit) this.h.onAddObstacle(d.x, d.y);
