@@ -17,6 +17,8 @@ from protocol.messages import (
     GoalCommand,
     LaserScan,
     Message,
+    MissionCommand,
+    MissionState,
     ObstacleCommand,
     ObstacleState,
     OccupancyGrid,
@@ -25,6 +27,7 @@ from protocol.messages import (
     Status,
     Telemetry,
     Twist,
+    Waypoint,
 )
 
 
@@ -79,6 +82,9 @@ def examples() -> dict[str, Message]:
             obstacles=[ObstacleState(id="sudden_box", shape="box", x_m=2.5, y_m=1.0, width_m=0.4, height_m=0.3,
                                      yaw_rad=0.0, moving=False),
                        ObstacleState(id="obs1", shape="circle", x_m=1.2, y_m=3.0, radius_m=0.25, moving=True)],
+            mission=MissionState(mission_id="patrol-a", index=1, count=2, loop=True, lap=0, phase="driving",
+                                 waypoints=[Waypoint(x_m=2.0, y_m=1.5, wait_s=2.0),
+                                            Waypoint(x_m=4.0, y_m=3.5, theta_rad=1.5708)]),
         ),
         "Gains": Gains(robot_id="robot1", controller_id="abhsmc",
                        values={"c1": 50.0, "steer_max_rad": 1.0472, "n_neurons": 30, "rbf_inputs": "auto"},
@@ -98,6 +104,8 @@ def examples() -> dict[str, Message]:
                                                   choices=["auto", "paper", "heading_velocity"]),
                        }),
         "GoalCommand": GoalCommand(x_m=4.0, y_m=3.5, theta_rad=1.5708),
+        "MissionCommand": MissionCommand(mission_id="patrol-a", loop=True, waypoints=[
+            Waypoint(x_m=2.0, y_m=1.5, wait_s=2.0), Waypoint(x_m=4.0, y_m=3.5, theta_rad=1.5708)]),
         "GainsCommand": GainsCommand(controller_id="abhsmc", values={"c1": 40.0, "k2": 20.0}),
         "ControllerCommand": ControllerCommand(controller_id="bhsmc"),
         "CancelCommand": CancelCommand(),
@@ -125,6 +133,7 @@ _WHERE = {
     "Status": "robots/<id>/status (put, on change + 1 Hz heartbeat)",
     "Gains": "robots/<id>/gains (put, on change)",
     "GoalCommand": "query payload on robots/<id>/cmd/goal",
+    "MissionCommand": "query payload on robots/<id>/cmd/mission",
     "GainsCommand": "query payload on robots/<id>/cmd/gains",
     "ControllerCommand": "query payload on robots/<id>/cmd/controller",
     "CancelCommand": "query payload on robots/<id>/cmd/cancel",
