@@ -523,21 +523,27 @@ class Ros2Bridge:
 
     # ------------------------------------------------------------------ commands
     def command(self, robot_id: str, topic: str, cmd: Message) -> CommandReply:
-        """Carry out a command for a ROS 2 robot: a goal is published, a cancel sent to Nav2, the rest refused.
+        """Carry out a command for a ROS 2 robot: a goal is published, a mission and a cancel sent to Nav2's
+        actions (:meth:`backend.adapters.ros2.nav2.Nav2Client.send_mission`), the rest refused.
 
         Raises
         ------
         RobotTimeout
-            No ``navigate_to_pose`` action server answered the cancel in time.
+            No ``navigate_to_pose`` (or ``navigate_through_poses``) action server answered in time.
         """
         if topic == keys.CMD_CANCEL:
             return self.cancel(robot_id)
-        if topic == keys.CMD_MISSION and isinstance(cmd, MissionCommand):
-            return self.send_mission(robot_id, cmd)
+        if topic == keys.CMD_MISSION and isinstance(cmd, MissionCommand):  # one navigate_through_poses goal
+            r = self._commandable(robot_id)
+            return self._nav2.send_mission(r, cmd, self.settings.command_timeout_s) if r else self._not_ros2(robot_id)
         if topic != keys.CMD_GOAL or not isinstance(cmd, GoalCommand):
             return CommandReply(accepted=False, reason=f"robot {robot_id} is a ROS 2 robot: "
                                 + D.REFUSED.get(topic, f"{topic} is not supported for ROS 2 robots"))
         return self.send_goal(robot_id, cmd)
+
+    @staticmethod
+    def _not_ros2(robot_id: str) -> CommandReply:
+        return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
 
     def _commandable(self, robot_id: str) -> _Robot | None:
         with self._lock:
@@ -570,20 +576,6 @@ class Ros2Bridge:
         for thash in hashes:  # one, unless Jazzy and Humble nodes share the namespace
             reply = self._nav2.send_goal(r, goal, thash)
         return reply
-
-    def send_mission(self, robot_id: str, mission: MissionCommand) -> CommandReply:
-        """Send ``mission`` to Nav2's ``navigate_through_poses`` action
-        (:meth:`backend.adapters.ros2.nav2.Nav2Client.send_mission`).
-
-        Raises
-        ------
-        RobotTimeout
-            No action server answered within ``ABHSMC_COMMAND_TIMEOUT_S``.
-        """
-        r = self._commandable(robot_id)
-        if r is None:
-            return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
-        return self._nav2.send_mission(r, mission, self.settings.command_timeout_s)
 
     def cancel(self, robot_id: str) -> CommandReply:
         """Cancel every goal of the robot's Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.cancel`).
