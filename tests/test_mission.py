@@ -8,6 +8,7 @@ import math
 
 import pytest
 from pydantic import ValidationError
+from support import wait_for
 
 from nav.mission import MissionRunner, MissionWaypoint
 from nav.navsim import NavSimulation
@@ -178,3 +179,39 @@ def test_a_new_goal_replaces_the_mission_and_a_refused_mission_keeps_it(repo_roo
     ended = [e for e in sim.drain_events() if e["kind"] == "mission_cancelled"]
     assert ended and ended[0]["detail"]["reason"] == "a new goal replaced it"
     assert sim.mission.state()["phase"] == "cancelled"
+
+
+# --------------------------------------------------------------------------- the robot process over zenoh
+
+
+def test_the_robot_process_runs_a_mission_sent_over_zenoh(repo_root):
+    from protocol.messages import CommandReply
+    from tests.test_robot_node import running_node
+
+    with running_node(repo_root / WORLD, "missionbot") as (rec, node, sim):
+        def command(topic, body):
+            return CommandReply.from_bytes(rec.query(keys.key("missionbot", topic), body))
+
+        assert command(keys.CMD_CANCEL, {}).accepted  # from rest, off the world's goal
+        rec.wait_for(keys.STATUS, lambda p: Status.from_bytes(p).nav_state == "idle", robot_id="missionbot")
+        wait_for(lambda: abs(sim.state_vector[3]) < 0.01, 20, "the robot at rest")
+        x, y = (float(v) for v in sim.state_vector[:2])
+        body = {"mission_id": "zenoh-1", "waypoints": [{"x_m": x + 0.6, "y_m": y}, {"x_m": x + 1.1, "y_m": y + 0.3}]}
+        bad = command(keys.CMD_MISSION, {"waypoints": []})
+        assert not bad.accepted and "at least one waypoint" in bad.reason
+        reply = command(keys.CMD_MISSION, body)
+        assert reply.accepted, reply.reason
+        assert reply.detail == {"mission_id": "zenoh-1", "count": 2, "loop": False}
+        done = Status.from_bytes(rec.wait_for(
+            keys.STATUS, lambda p: (m := Status.from_bytes(p).mission) is not None and m.phase != "driving"
+            and m.phase != "waiting", timeout=60, robot_id="missionbot"))
+        assert done.mission.phase == "completed", done.mission.reason
+        assert done.mission.mission_id == "zenoh-1" and done.mission.index == 1 and done.mission.count == 2
+        events = [e for p in rec.of(keys.STATUS, "missionbot") for e in Status.from_bytes(p).events
+                  if e.kind in MISSION_KINDS]
+        assert [(e.kind, e.detail.get("index")) for e in events] == [
+            ("mission_started", None), ("waypoint_reached", 0), ("waypoint_reached", 1), ("mission_completed", 1)]
+        # the status said which waypoint the robot was on while it drove
+        indices = {Status.from_bytes(p).mission.index for p in rec.of(keys.STATUS, "missionbot")
+                   if Status.from_bytes(p).mission is not None}
+        assert indices == {0, 1}
