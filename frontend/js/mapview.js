@@ -393,8 +393,9 @@ export class MapView {
         ctx.fillRect(px - 1.25, py - 1.25, 2.5, 2.5);
       }
     }
-    if (L.waypoints) drawWaypoints(ctx, (x, y) => this.worldToCanvas(x, y), L.waypoints, L.waypointIndex ?? null);
     if (L.goal) this._goal(ctx, L.goal.x, L.goal.y, L.goal.theta);
+    // over the goal: the waypoint the robot is on is the goal, and its number stays readable
+    if (L.waypoints) drawWaypoints(ctx, (x, y) => this.worldToCanvas(x, y), L.waypoints, L.waypointIndex ?? null);
     if (L.truePose) this._truePose(ctx, L.truePose.x, L.truePose.y, L.truePose.theta);
     if (L.robot) this._robot(ctx, L.robot.x, L.robot.y, L.robot.theta);
     this.drawnPoses = { estimate: !!L.robot, truth: !!L.truePose };

@@ -8,6 +8,7 @@ import json
 import math
 import urllib.request
 
+from .conftest import ARTIFACTS
 from .test_dashboard import js, map_point, robot_state, select_robot, set_mode, wait_until
 
 ROBOT = "robot2"
@@ -89,6 +90,8 @@ def test_a_mission_of_three_waypoints_set_on_the_map_is_completed_in_order(dashb
     def completed():
         m = (robot_state(page, ROBOT)["status"] or {}).get("mission") or {}
         if m.get("phase") in ("driving", "waiting"):
+            if m["index"] == 1 and 1 not in seen_index:
+                page.locator(".map-panel").screenshot(path=str(ARTIFACTS / "mission.png"))
             seen_index.add(m["index"])
             # the map draws the robot's mission, the current waypoint highlighted
             assert js(page, "() => window.__abhsmc.map.layers.waypoints.length") == 3
