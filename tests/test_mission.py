@@ -52,6 +52,15 @@ def test_a_bad_mission_is_refused_naming_what_is_wrong(body, words):
     assert words in str(err.value)
 
 
+def test_the_runner_and_the_wire_contract_bound_a_mission_alike():
+    import nav.mission
+
+    assert nav.mission.MAX_WAYPOINTS == MAX_WAYPOINTS
+    assert set(MissionState.model_fields["phase"].annotation.__args__) == {
+        "driving", "waiting", "completed", "cancelled", "failed"}
+    assert {f"mission_{p}" for p in ("completed", "cancelled", "failed")} <= set(MISSION_KINDS)
+
+
 def test_mission_state_index_must_be_within_count():
     MissionState(mission_id="m", index=2, count=3, phase="driving")
     with pytest.raises(ValidationError, match="past its 3 waypoints"):
