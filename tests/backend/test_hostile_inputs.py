@@ -41,6 +41,8 @@ ROBOT = "robot1"
 #: a valid body of every operation that takes one, by (method, path template)
 BASE_BODIES: dict[tuple[str, str], object] = {
     ("POST", "/api/robots/{robot_id}/goal"): {"x_m": 1.0, "y_m": 2.0, "theta_rad": 0.5},
+    ("POST", "/api/robots/{robot_id}/mission"): {"waypoints": [{"x_m": 1.0, "y_m": 2.0, "theta_rad": 0.5, "wait_s": 1.0},
+                                                                {"x_m": 2.0, "y_m": 2.0}], "loop": True},
     ("POST", "/api/robots/{robot_id}/gains"): {"controller_id": "abhsmc", "values": {"c1": 40.0}},
     ("POST", "/api/robots/{robot_id}/controller"): {"controller_id": "bhsmc"},
     ("POST", "/api/robots/{robot_id}/cancel"): {},
