@@ -109,7 +109,7 @@ export function eventText(ev) {
       return `mission ${str(d.mission_id)} started: ${str(d.count)} waypoint${d.count === 1 ? "" : "s"}${d.loop ? ", looping" : ""}`;
     case "waypoint_reached":
       return `waypoint ${Number(d.index) + 1} reached at ${xy(d.x_m, d.y_m)}${d.lap ? ` (lap ${Number(d.lap) + 1})` : ""}` +
-        `${d.wait_s ? `, waiting ${fmtNum(Number(d.wait_s), 3)} s` : ""}`;
+        `${d.wait_s ? `, waiting ${Number(d.wait_s)} s` : ""}`;
     case "mission_lap":
       return `mission ${str(d.mission_id)}: lap ${Number(d.lap) + 1} starts at waypoint 1`;
     case "mission_completed":

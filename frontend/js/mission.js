@@ -5,7 +5,6 @@
 // mission once it runs, numbered, with the waypoint the robot is on highlighted.
 import { api } from "./api.js";
 import { $, feedback } from "./dom.js";
-import { fmtNum } from "./format.js";
 
 /** One waypoint as the service takes it. @typedef {{x_m: number, y_m: number, theta_rad?: number | null, wait_s?: number}} Waypoint */
 /** A waypoint as the map draws it. @typedef {{x: number, y: number, theta?: number | null}} MapWaypoint */
@@ -111,7 +110,7 @@ export function missionText(m) {
       return `mission ${m.mission_id}: driving to ${at}`;
     case "waiting": {
       const w = m.waypoints && m.waypoints[m.index];
-      return `mission ${m.mission_id}: waiting at ${at}${w && w.wait_s ? ` (${fmtNum(w.wait_s, 3)} s)` : ""}`;
+      return `mission ${m.mission_id}: waiting at ${at}${w && w.wait_s ? ` (${w.wait_s} s)` : ""}`;
     }
     case "completed":
       return `mission ${m.mission_id} completed (${m.count} waypoints)`;
