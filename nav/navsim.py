@@ -44,6 +44,7 @@ from nav.config import NavigatorConfig
 from nav.faults import Brake, Fault, check_state
 from nav.localization import PoseEstimator
 from nav.metrics import compute_metrics
+from nav.mission import MissionRunner
 from nav.navigator import Navigator, NavState
 from nav.profiles import HoldReference
 from nav.simworld import SimulatedWorld
@@ -291,6 +292,7 @@ class NavSimulation:
         self._record_on = record
         self.rec = NavRecord()
         self.navigator.reference = None
+        self.mission = MissionRunner(self.set_goal, self._event)  # the waypoints above the navigator
         if world.goal is not None:
             self.set_goal(*world.goal)
 
@@ -309,8 +311,7 @@ class NavSimulation:
 
     @property
     def measured_state(self) -> np.ndarray:
-        """The state the navigator and controller receive (a copy): the true state plus measurement
-        noise in realistic mode, the true state in paper mode."""
+        """The state the navigator and controller receive (a copy): the truth (+ noise in realistic mode)."""
         return self._xm.copy()
 
     @property
@@ -332,8 +333,7 @@ class NavSimulation:
 
     @property
     def map_revision(self) -> int:
-        """How many times the built map has been handed to the planning costmap (at most once per
-        ``mapping.costmap_period_s``): a publisher of the map sends it again when this changes."""
+        """How often the built map went to the costmap (a publisher of the map resends it when it changes)."""
         return self._map_revision
 
     @property
@@ -361,6 +361,7 @@ class NavSimulation:
         # the controller keeps its adaptive state (RBF weights) across goals: that is what it learned
 
     def cancel(self) -> None:
+        self.mission.cancel()  # a running mission ends as cancelled
         self.navigator.cancel(self.t_s, self._xm)
 
     def set_gains(self, gains: dict) -> None:
@@ -579,6 +580,7 @@ class NavSimulation:
         self._ref = ref_obj.sample(self.t_s - nav.ref_t0) if ref_obj is not None else ref
         if self._record_on:
             self.rec.add(self, self._ref, torque)
+        self.mission.tick(self.t_s, nav.state.value, nav.failure_reason)
 
     def run_until_done(self, max_time_s: float, progress=None) -> None:
         """Step until the goal is reached, navigation failed, or ``max_time_s`` of simulated time."""

@@ -38,6 +38,9 @@ class RobotSimulation(Protocol):
         The planning costmap (its radii go with the served map).
     last_scan : sim.lidar.LaserScan or dict or None
         The newest lidar scan (a new object per scan).
+    mission : nav.mission.MissionRunner
+        The mission above the navigator: ``start(waypoints, loop, mission_id)`` (raises, state unchanged,
+        when the first waypoint cannot be planned), ``cancel(reason)``, ``state()``, ``active``.
     """
 
     t_s: float
@@ -50,6 +53,7 @@ class RobotSimulation(Protocol):
     occupancy_map: Any
     costmap: Any
     last_scan: Any
+    mission: Any
 
     # -------------------------------------------------------------- state
     @property
@@ -117,7 +121,7 @@ class RobotSimulation(Protocol):
         ...
 
     def cancel(self) -> None:
-        """Drop the goal and brake."""
+        """Drop the goal (a running mission ends as cancelled) and brake."""
         ...
 
     def set_gains(self, gains: dict[str, Any]) -> None:

@@ -73,7 +73,7 @@ from backend.core.storage import WriteBatch
 from interop import rmw_zenoh as rz
 from interop import ros2msg as rm
 from protocol import keys
-from protocol.messages import CommandReply, GoalCommand, Message
+from protocol.messages import CommandReply, GoalCommand, Message, MissionCommand
 
 log = logging.getLogger("abhsmc.ros2")
 
@@ -122,6 +122,10 @@ class _Robot(RobotState):
     cancel_seq: int = 0
     cancel_gid: bytes = b""
     sub_tokens: list = field(default_factory=list)
+    #: service clients other than navigate_to_pose's cancel: service -> [liveliness token, gid, sequence]
+    clients: dict = field(default_factory=dict)
+    #: the goal id of the last mission sent to navigate_through_poses (None: none, or cancelled)
+    through_poses_goal: bytes | None = None
 
 
 class Inbox:
@@ -281,7 +285,8 @@ class Ros2Bridge:
         with self._lock:
             robots = list(self._robots.values())
         for obj in [*self._subs, *self._tokens, *[r.goal_pub for r in robots], *[r.goal_token for r in robots],
-                    *[r.cancel_token for r in robots], *[t for r in robots for t in r.sub_tokens]]:
+                    *[r.cancel_token for r in robots], *[t for r in robots for t in r.sub_tokens],
+                    *[c[0] for r in robots for c in r.clients.values()]]:
             if obj is None:
                 continue
             try:
@@ -528,19 +533,27 @@ class Ros2Bridge:
 
     # ------------------------------------------------------------------ commands
     def command(self, robot_id: str, topic: str, cmd: Message) -> CommandReply:
-        """Carry out a command for a ROS 2 robot: a goal is published, a cancel sent to Nav2, the rest refused.
+        """Carry out a command for a ROS 2 robot: a goal is published, a mission and a cancel sent to Nav2's
+        actions (:meth:`backend.adapters.ros2.nav2.Nav2Client.send_mission`), the rest refused.
 
         Raises
         ------
         RobotTimeout
-            No ``navigate_to_pose`` action server answered the cancel in time.
+            No ``navigate_to_pose`` (or ``navigate_through_poses``) action server answered in time.
         """
         if topic == keys.CMD_CANCEL:
             return self.cancel(robot_id)
+        if topic == keys.CMD_MISSION and isinstance(cmd, MissionCommand):  # one navigate_through_poses goal
+            r = self._commandable(robot_id)
+            return self._nav2.send_mission(r, cmd, self.settings.command_timeout_s) if r else self._not_ros2(robot_id)
         if topic != keys.CMD_GOAL or not isinstance(cmd, GoalCommand):
             return CommandReply(accepted=False, reason=f"robot {robot_id} is a ROS 2 robot: "
                                 + D.REFUSED.get(topic, f"{topic} is not supported for ROS 2 robots"))
         return self.send_goal(robot_id, cmd)
+
+    @staticmethod
+    def _not_ros2(robot_id: str) -> CommandReply:
+        return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
 
     def _commandable(self, robot_id: str) -> _Robot | None:
         with self._lock:
