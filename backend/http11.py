@@ -73,8 +73,31 @@ def _retitle(headers: Any) -> Any:
         return [(_title_cached(name), value) for name, value in headers.raw_items()]
 
 
+def _has_content_length(headers: Any) -> bool:
+    return any(name == b"content-length" for name, _ in headers)
+
+
 class TitleCaseConnection(h11.Connection):
-    """An ``h11.Connection`` that writes response header names in Title-Case."""
+    """An ``h11.Connection`` that writes response header names in Title-Case.
+
+    The head of a response with a ``Content-Length`` is held back and sent together with the first part of
+    its body (uvicorn writes them separately: two ``send`` system calls, and two TCP segments, per answer
+    instead of one). A response without one (a stream) is sent at once, so a stream's head never waits.
+    """
+
+    _held: bytes | None = None
+
+    def send(self, event: h11.Event) -> bytes | None:  # type: ignore[override]
+        if type(event) is h11.Response and _has_content_length(event.headers):
+            data = super().send(event)
+            self._held = (self._held or b"") + (data or b"")
+            return b""
+        data = super().send(event)
+        held = self._held
+        if held is not None:
+            self._held = None
+            return held + (data or b"")
+        return data
 
     def send_with_data_passthrough(self, event: h11.Event):  # type: ignore[override]
         if type(event) is h11.Response:

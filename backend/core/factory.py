@@ -23,7 +23,7 @@ from fastapi.responses import FileResponse, JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.staticfiles import StaticFiles
 
-from backend.core import strictjson
+from backend.core import fastlane, strictjson
 from backend.core.adapter import Adapter, check_adapters
 from backend.core.auth import (
     AuthFailures,
@@ -369,4 +369,7 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
     frontend = settings.frontend_dir or FRONTEND_DIR
     if Path(frontend).is_dir():
         app.mount("/", StaticFiles(directory=str(frontend), html=True), name="frontend")
+    # last: the ingest and Firebase routes found before the table is walked, each only where no earlier
+    # route could answer (backend/core/fastlane.py)
+    app.state.fast_lane = fastlane.install(app)
     return app

@@ -52,7 +52,7 @@ from backend.adapters.firebase.service import (
     etag,
     sse_event,
 )
-from backend.core import strictjson
+from backend.core import fastlane, strictjson
 from backend.core.errors import RateLimited
 from backend.core.hosts import refused_origin
 from backend.core.samples import body_limit, json_constant, read_limited_body
@@ -268,8 +268,11 @@ async def _firebase_lean(request: Request) -> Response:
 
 
 # registered before the documented routes below, so it serves the requests; the APIRoutes document them
+# and marked for the fast lane (backend.core.fastlane), which leaves every path a core route may match to
+# the table
 router.add_route("/{path:path}.json", _firebase_lean, methods=["GET", "PUT", "PATCH", "POST", "DELETE"],
                  include_in_schema=False)
+fastlane.mark(router.routes[-1])
 
 _DOC = {"GET": "read the subtree at <path> (JSON, shallow=true, or Accept: text/event-stream for streaming)",
         "PUT": "replace the node at <path>", "PATCH": "update the named children of <path> (multi-path keys)",

@@ -31,6 +31,7 @@ import time
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import JSONResponse
 
+from backend.core import fastlane
 from backend.core.auth import check_token
 from backend.core.deps import RobotId, get_ingest, get_settings
 from backend.core.errors import BatchTooLarge, RateLimited
@@ -67,7 +68,9 @@ async def _ingest_lean(request: Request) -> JSONResponse:
 
 
 # registered before the documented route below, so it serves the requests; the APIRoute documents them
+# and marked for the fast lane (backend.core.fastlane): found before the rest of the route table is walked
 router.add_route("/api/robots/{robot_id}/telemetry", _ingest_lean, methods=["POST"], include_in_schema=False)
+fastlane.mark(router.routes[-1])
 
 
 @router.post(
