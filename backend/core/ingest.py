@@ -11,6 +11,7 @@ and handed to live clients.
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import logging
 import time
 from typing import Any
@@ -72,6 +73,8 @@ class Ingest:
         self._invalid_noted: dict[tuple[str, str], float] = {}
         self._key_cache: dict[str, tuple[str, str]] = {}
         self._scan_stored: dict[str, float] = {}  # robot id -> receive time of its last stored scan
+        #: the batches of this turn of the event loop, their callers' futures, the loop (see commit_soon)
+        self._pending: tuple[WriteBatch, list[asyncio.Future], asyncio.AbstractEventLoop] | None = None
 
     # ------------------------------------------------------------------ zenoh messages
     def _parse_key(self, key_expr: str) -> tuple[str, str] | None:
@@ -314,11 +317,58 @@ class Ingest:
             dicts.append(d)
             batch.telemetry.append((source, now, d))
         batch.touch(robot_id, kind, source, now)
-        await asyncio.wrap_future(self.writer.submit(batch))
+        await self.commit_soon(batch)
         self.registry.seen(robot_id, source, kind, now)
         for d in dicts:
             self.hub.publish_telemetry(robot_id, d, source)
         return len(dicts)
+
+    def commit_soon(self, batch: WriteBatch) -> asyncio.Future:
+        """A future (of the running loop) that resolves once ``batch`` is committed.
+
+        The batches handed in during one turn of the event loop go to the writer as one (the writer joins
+        queued batches into one transaction anyway): one queue item, one thread wake-up and one
+        cross-thread callback per turn instead of one per request. A failed commit fails every request of
+        that turn, as it would have failed all the batches of the transaction. Each caller gets its own
+        future, so one request given up (a client gone) cancels nothing of the others.
+        """
+        loop = asyncio.get_running_loop()
+        pending = self._pending
+        if pending is None or pending[2] is not loop:
+            pending = self._pending = (WriteBatch(), [], loop)
+            loop.call_soon(self._submit_pending, pending)
+        merged, waiters, _ = pending
+        merged.telemetry.extend(batch.telemetry)
+        merged.latest.extend(batch.latest)
+        merged.events.extend(batch.events)
+        merged.scans.extend(batch.scans)
+        for r in batch.robots.values():
+            merged.touch(r.robot_id, r.kind, r.source, r.t_s)
+        fut = loop.create_future()
+        waiters.append(fut)
+        return fut
+
+    def _submit_pending(self, pending: tuple[WriteBatch, list[asyncio.Future], asyncio.AbstractEventLoop]) -> None:
+        if self._pending is pending:
+            self._pending = None
+        merged, waiters, loop = pending
+
+        def settle(done: concurrent.futures.Future) -> None:
+            exc = done.exception()
+            for w in waiters:
+                if not w.done():
+                    if exc is None:
+                        w.set_result(None)
+                    else:
+                        w.set_exception(exc)
+
+        def on_commit(done: concurrent.futures.Future) -> None:
+            try:
+                loop.call_soon_threadsafe(settle, done)
+            except RuntimeError:  # the loop is closed (shutdown): nobody waits any more
+                pass
+
+        self.writer.submit(merged).add_done_callback(on_commit)
 
     def committed_elsewhere(self, samples: list[tuple[str, Telemetry]], source: str, kind: str = "real") -> None:
         """Telemetry committed by another part (the Firebase tree): note the robots, publish the samples."""

@@ -178,22 +178,29 @@ class _Committer:
         self.groups = 0
 
     def submit(self, item: _Item, loop: asyncio.AbstractEventLoop) -> None:
+        self.submit_many([item], loop)
+
+    def submit_many(self, items: list[_Item], loop: asyncio.AbstractEventLoop) -> None:
+        """Queue writes (in order) for one group; one queue item and one wake-up of the thread for all."""
         with self._lock:
             if self._thread is None:
                 self._thread = threading.Thread(target=self._run, name="abhsmc-firebase-commit", daemon=True)
                 self._thread.start()
-        self.queue.put((item, loop))
+        self.queue.put((items, loop))
 
     def _run(self) -> None:
         while True:
             group = [self.queue.get()]
-            while len(group) < self.max_group:
+            count = len(group[0][0])
+            while count < self.max_group:
                 try:
-                    group.append(self.queue.get_nowait())
+                    entry = self.queue.get_nowait()
                 except queue.Empty:
                     break
+                group.append(entry)
+                count += len(entry[0])
             loop = group[0][1]
-            items = [it for it, _ in group]
+            items = [it for its, _ in group for it in its]
             stale = [it for it in items if it.seq < self.fail_before]
             live = [it for it in items if it.seq >= self.fail_before]
             if stale:
@@ -275,6 +282,8 @@ class FirebaseService:
         self._pending_updates: list[T.Update] = []
         self._next_seq = 0
         self._committer = _Committer(backend, self)
+        #: writes planned in this turn of the event loop, not yet handed to the committer
+        self._turn: tuple[asyncio.AbstractEventLoop, list[_Item]] | None = None
 
     # ------------------------------------------------------------------ reads
     def get(self, path: T.Path) -> T.Node | None:
@@ -399,10 +408,20 @@ class FirebaseService:
         item = _Item(self._next_seq, method, path, body, updates, samples, loop.create_future())
         self._next_seq += 1
         self._pending_updates.extend(updates)
-        self._committer.submit(item, loop)
+        # the writes of one turn of the event loop go to the committer together (one wake-up of its thread)
+        turn = self._turn
+        if turn is None or turn[0] is not loop:
+            turn = self._turn = (loop, [])
+            loop.call_soon(self._submit_turn, turn)
+        turn[1].append(item)
         # shielded: a client going away must not stop the memory copy from following the database
         await asyncio.shield(item.done)
         return response
+
+    def _submit_turn(self, turn: tuple[asyncio.AbstractEventLoop, list[_Item]]) -> None:
+        if self._turn is turn:
+            self._turn = None
+        self._committer.submit_many(turn[1], turn[0])
 
     def _committed(self, items: list[_Item], error: BaseException | None) -> None:
         """On the loop, in commit order: apply to memory, notify streams, publish, answer."""
