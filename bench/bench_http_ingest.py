@@ -39,11 +39,13 @@ TOKEN = "bench-token"
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def start_server(data_dir: str, port: int) -> subprocess.Popen:
+def start_server(data_dir: str, port: int, extra_env: dict[str, str] | None = None) -> subprocess.Popen:
+    """The service (``python -m backend.http11``) in its own process, once it accepts connections;
+    ``extra_env`` overrides the ``ABHSMC_*`` settings below."""
     env = {**os.environ, "ABHSMC_INGEST_TOKEN": TOKEN, "ABHSMC_CONTROL_TOKEN": "bench-control",
-           "ABHSMC_ZENOH_ENABLED": "false", "ABHSMC_INGEST_RATE_HZ": "0", "ABHSMC_RETENTION_DAYS": "0",
+           "ABHSMC_ZENOH_ENABLED": "false", "ABHSMC_FOXGLOVE_ENABLED": "false", "ABHSMC_INGEST_RATE_HZ": "0", "ABHSMC_RETENTION_DAYS": "0",
            # every scenario sends under its own robot ids (warm-up ones included): more than the default cap
-           "ABHSMC_MAX_ROBOTS_PER_TOKEN": "10000"}
+           "ABHSMC_MAX_ROBOTS_PER_TOKEN": "10000", **(extra_env or {})}
     proc = subprocess.Popen(
         [sys.executable, "-m", "backend.http11", "--host", "127.0.0.1", "--port", str(port), "--data-dir", data_dir],
         cwd=ROOT, env=env,
