@@ -166,6 +166,8 @@ def token_in_url(query_string: bytes) -> bool:
     """True if the raw query string has a ``token`` or ``access_token`` parameter (any value)."""
     from urllib.parse import parse_qsl
 
+    if b"token" not in query_string.lower() and b"%" not in query_string:
+        return False  # no key can read "token" or "access_token" (a %-escape could spell one)
     try:
         pairs = parse_qsl(query_string.decode("latin-1"), keep_blank_values=True)
     except ValueError:

@@ -34,7 +34,7 @@ import ipaddress
 import json
 import re
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from urllib.parse import urlsplit
 
 from starlette.requests import HTTPConnection
@@ -155,6 +155,8 @@ class HostPolicy:
     any_host: bool = False
     any_ip: bool = False
     cors_origins: frozenset[str] = frozenset()
+    #: ``Host`` header values already found served (at most 256; the check then costs one set look-up)
+    _served: set[str] = field(default_factory=set, compare=False, repr=False)
 
     @classmethod
     def build(cls, allowed_hosts: Iterable[str], bind_host: str, cors_origins: Iterable[str] = ()) -> HostPolicy:
@@ -197,6 +199,16 @@ class HostPolicy:
         """None if a request with this ``Host`` header value is served, else the reason (for a 400)."""
         if self.any_host:
             return None
+        if header is not None and header in self._served:  # the service's own names, seen before
+            return None
+        reason = self._refused_host(header)
+        if reason is None and header is not None:
+            if len(self._served) >= 256:
+                self._served.clear()
+            self._served.add(header)
+        return reason
+
+    def _refused_host(self, header: str | None) -> str | None:
         if header is None:
             return f"the request has no Host header; send 'Host: <one of {self.describe()}>[:port]'"
         host = host_of(header)

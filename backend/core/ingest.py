@@ -319,8 +319,8 @@ class Ingest:
         batch.touch(robot_id, kind, source, now)
         await self.commit_soon(batch)
         self.registry.seen(robot_id, source, kind, now)
-        for d in dicts:
-            self.hub.publish_telemetry(robot_id, d, source)
+        # the batch at once: one lock and one hand-off to the clients' loop, not one per sample
+        self.hub.publish_telemetry_many([(robot_id, d) for d in dicts], source)
         return len(dicts)
 
     def commit_soon(self, batch: WriteBatch) -> asyncio.Future:
