@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -268,6 +269,13 @@ def _required_role(request: Request) -> str | None:
     return None
 
 
+def otel_wanted(environ: dict[str, str] | None = None) -> bool:
+    """True if the environment configures OpenTelemetry (an ``OTEL_*`` or ``FASTAPI_OTEL_*`` variable):
+    then FastAPI's native request telemetry stays on."""
+    env = os.environ if environ is None else environ
+    return any(k.startswith(("OTEL_", "FASTAPI_OTEL_")) for k in env)
+
+
 def build_app(settings: Settings | None = None, storage: Storage | None = None,
               adapters: Sequence[Adapter] = ()) -> FastAPI:
     """Build the service app: the core and the given adapters (:class:`~backend.core.adapter.Adapter`).
@@ -317,6 +325,9 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
                 storage.close()
 
     app = FastAPI(
+        # FastAPI's native OpenTelemetry looks up three global providers on every request; without any
+        # OTEL_* / FASTAPI_OTEL_* variable nothing is configured to receive it, so it is off
+        telemetry=None if otel_wanted() else {"tracing": False, "metrics": False, "logs": False},
         title="ABHSMC telemetry service",
         version="1.0",
         description="Robots publish over zenoh or HTTP; the service stores, streams (websocket /ws) and "

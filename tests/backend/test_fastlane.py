@@ -203,3 +203,14 @@ def test_the_writes_of_one_turn_are_one_batch_and_each_caller_keeps_its_future(t
     finally:
         conn.close()
     assert stored == {f"t{i}" for i in range(20)}  # the cancelled caller's sample was committed too
+
+
+def test_fastapi_telemetry_is_off_unless_the_environment_configures_opentelemetry(tmp_path):
+    from backend.core.factory import otel_wanted
+
+    assert otel_wanted({}) is False
+    assert otel_wanted({"PATH": "/bin", "OTELLO": "1"}) is False
+    assert otel_wanted({"OTEL_SERVICE_NAME": "abhsmc"}) is True
+    assert otel_wanted({"FASTAPI_OTEL_AUTO_CONFIGURE": "true"}) is True
+    app = _app(tmp_path, "otel", True)
+    assert (app._telemetry["tracing"], app._telemetry["metrics"], app._telemetry["logs"]) == (False, False, False)
