@@ -188,7 +188,7 @@ def test_the_writes_of_one_turn_are_one_batch_and_each_caller_keeps_its_future(t
             before = writer.batches
             tasks = [asyncio.ensure_future(ingest.ingest_telemetry(f"t{i}", [Telemetry(t_robot_s=float(i))]))
                      for i in range(20)]
-            await asyncio.sleep(0)  # every task has handed its batch in, in this one turn
+            await asyncio.sleep(0)  # every coroutine has handed its batch in, in this one turn
             tasks[3].cancel()  # a caller given up: the commit, and the others' answers, stand
             results = await asyncio.gather(*tasks, return_exceptions=True)
             return writer.batches - before, results
