@@ -352,12 +352,7 @@ class Ingest:
             pending = self._pending = (WriteBatch(), [], loop)
             loop.call_soon(self._submit_pending, pending)
         merged, waiters, _ = pending
-        merged.telemetry.extend(batch.telemetry)
-        merged.latest.extend(batch.latest)
-        merged.events.extend(batch.events)
-        merged.scans.extend(batch.scans)
-        for r in batch.robots.values():
-            merged.touch(r.robot_id, r.kind, r.source, r.t_s)
+        merged.absorb(batch)
         fut = loop.create_future()
         waiters.append(fut)
         return fut

@@ -214,3 +214,29 @@ def test_fastapi_telemetry_is_off_unless_the_environment_configures_opentelemetr
     assert otel_wanted({"FASTAPI_OTEL_AUTO_CONFIGURE": "true"}) is True
     app = _app(tmp_path, "otel", True)
     assert (app._telemetry["tracing"], app._telemetry["metrics"], app._telemetry["logs"]) == (False, False, False)
+
+
+def test_a_merged_batch_holds_every_field_of_each_batch_it_took():
+    """The writes of one turn are merged into one batch: every field of each (plans' changes and scans
+    included), so no kind of write is dropped on the way to the commit."""
+    from dataclasses import fields
+
+    from backend.core.storage import WriteBatch
+
+    a, b = WriteBatch(), WriteBatch()
+    for i, batch in enumerate((a, b)):
+        for f in fields(WriteBatch):
+            if f.name == "robots":
+                batch.touch(f"r{i}", "http", f"src{i}", float(i))
+            else:
+                getattr(batch, f.name).append((f.name, i))
+    merged = WriteBatch()
+    merged.absorb(a)
+    merged.absorb(b)
+    for f in fields(WriteBatch):
+        if f.name == "robots":
+            assert sorted(merged.robots) == ["r0", "r1"]
+        else:
+            assert getattr(merged, f.name) == [(f.name, 0), (f.name, 1)], f.name
+    merged.absorb(b)  # the same robot again: the newer time kept, listed once
+    assert merged.robots["r1"].t_s == 1.0 and len(merged.robots) == 2

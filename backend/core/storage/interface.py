@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Protocol, runtime_checkable
 
 from protocol.messages import TELEMETRY_FIELDS
@@ -44,6 +44,17 @@ class WriteBatch:
     robots: dict[str, RobotSeen] = field(default_factory=dict)
     scans: list[tuple[str, float, str]] = field(default_factory=list)
     changes: list[tuple[str, str, float, str]] = field(default_factory=list)
+
+    def absorb(self, other: WriteBatch) -> None:
+        """Add everything of ``other`` to this batch (one commit for both): every list field, and the robots
+        seen (the later time, the newest source and kind). Field by field from the dataclass, so a field
+        added to the batch is never left out of a merge."""
+        for f in fields(self):
+            if f.name == "robots":
+                for r in other.robots.values():
+                    self.touch(r.robot_id, r.kind, r.source, r.t_s)
+            else:
+                getattr(self, f.name).extend(getattr(other, f.name))
 
     def touch(self, robot_id: str, kind: str | None, source: str, t_s: float) -> None:
         prev = self.robots.get(robot_id)
