@@ -4,16 +4,22 @@ Each heavy read takes a lease before it touches the database: at most ``max_read
 together they may hold at most ``max_bytes`` of estimated memory. Past either, the request is answered
 ``503`` with ``Retry-After`` and the reason, before any row is read. Streamed exports (CSV, MCAP) hold
 their lease until their last byte has been sent or the client has gone, so stalled downloads count
-too. Ingest never takes a lease: robots are served whatever the readers do, and the few reads allowed
+too, until the client has read nothing for ``export_send_timeout_s``: then :class:`LeasedStreamingResponse`
+gives the slot back and closes the connection. Ingest never takes a lease: robots are served whatever the readers do, and the few reads allowed
 at once leave the server's worker threads and the database to them.
 """
 
 from __future__ import annotations
 
+import asyncio
+import logging
 import threading
 from collections.abc import AsyncIterator, Iterable
 
 from fastapi import HTTPException
+from fastapi.responses import StreamingResponse
+
+log = logging.getLogger("abhsmc.reads")
 
 #: estimated memory of one value of a history read [bytes]: the float array (8), the database
 #: cursor's chunk of Python floats and tuples while it is copied, the served lists
@@ -115,3 +121,47 @@ class ReadBudget:
         with self._lock:
             return {"running": self.reads, "bytes": self.bytes, "max_reads": self.max_reads,
                     "max_bytes": self.max_bytes, "admitted": self.admitted, "refused": self.refused}
+
+
+class _Stalled(Exception):
+    """The client took no bytes of a streamed download for the send time-out."""
+
+
+class LeasedStreamingResponse(StreamingResponse):
+    """A streamed download (CSV, MCAP) that gives its read slot back when the client stops reading.
+
+    Each chunk must be taken by the connection within ``send_timeout_s``; a client that has read nothing
+    for that long (its socket buffers full) stalls the download: the body (:meth:`Lease.stream`) is closed,
+    which releases its :class:`Lease` and the database cursor, and the connection is closed without the
+    rest of the file. A client that reads slowly but steadily is never cut.
+
+    Parameters
+    ----------
+    content : async iterator
+        The body, normally ``lease.stream(chunks)``.
+    send_timeout_s : float
+        Longest wait for the client to take one chunk [s] (``ABHSMC_EXPORT_SEND_TIMEOUT_S``).
+    """
+
+    def __init__(self, content, *, send_timeout_s: float, **kwargs):
+        super().__init__(content, **kwargs)
+        self.send_timeout_s = float(send_timeout_s)
+        #: True once the download was cut because the client stopped reading
+        self.stalled = False
+
+    async def stream_response(self, send) -> None:
+        async def timed_send(message) -> None:
+            try:
+                await asyncio.wait_for(send(message), self.send_timeout_s)
+            except TimeoutError:
+                raise _Stalled from None
+
+        try:
+            await super().stream_response(timed_send)
+        except _Stalled:
+            self.stalled = True
+            log.warning("download stalled: the client read nothing for %g s; its read slot is released and "
+                        "the connection closed (ABHSMC_EXPORT_SEND_TIMEOUT_S)", self.send_timeout_s)
+            close = getattr(self.body_iterator, "aclose", None)
+            if close is not None:
+                await close()  # Lease.stream's finally: release the lease, close the cursor

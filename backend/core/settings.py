@@ -301,6 +301,9 @@ class Settings(BaseSettings):
                                  description="history reads and CSV/MCAP exports running at once")
     heavy_read_bytes: int = Field(256 * 1024 * 1024, ge=16 * 1024 * 1024, le=64 * 1024 ** 3,
                                   description="estimated memory of the heavy reads running together [bytes]")
+    export_send_timeout_s: float = Field(20.0, gt=0.0, le=3600.0,
+                                         description="a CSV/MCAP download whose client takes no bytes for "
+                                         "this long [s] is cut and its heavy-read slot released")
     max_robots_per_token: int = Field(64, ge=1, le=1_000_000,
                                       description="robot ids one ingest token may create (HTTP and Firebase "
                                       "ingest); a new one past it gets 409")

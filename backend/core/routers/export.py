@@ -9,8 +9,8 @@ from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import StreamingResponse
 
 from backend.core.auth import ViewerAuth
-from backend.core.budget import STREAM_BYTES
-from backend.core.deps import ReadsDep, RegistryDep, RobotId, StorageDep, TimeSpanDep
+from backend.core.budget import STREAM_BYTES, LeasedStreamingResponse
+from backend.core.deps import ReadsDep, RegistryDep, RobotId, SettingsDep, StorageDep, TimeSpanDep
 from backend.core.recording import NothingToRecord, stored_recording
 from backend.core.routers.robots import RunIdQuery
 
@@ -27,6 +27,7 @@ def export_mcap(
     registry: RegistryDep,
     storage: StorageDep,
     reads: ReadsDep,
+    settings: SettingsDep,
     _: ViewerAuth,
     span: TimeSpanDep,
     run_id: RunIdQuery = None,
@@ -55,4 +56,5 @@ def export_mcap(
     body = iter_recording(robot_id, rec.telemetry(), rec.events(), rec.messages(), metadata=meta, records=records)
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", f"{robot_id}-{run_id}" if run_id else robot_id)
     headers = {"Content-Disposition": f'attachment; filename="{name}.mcap"', "X-Rows": str(rec.samples)}
-    return StreamingResponse(lease.stream(body), media_type=MCAP_MEDIA_TYPE, headers=headers)
+    return LeasedStreamingResponse(lease.stream(body), media_type=MCAP_MEDIA_TYPE, headers=headers,
+                                   send_timeout_s=settings.export_send_timeout_s)

@@ -8,19 +8,19 @@ import time
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from fastapi import APIRouter, HTTPException, Query, Response
+from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.responses import StreamingResponse
 
 from backend.core.auth import ViewerAuth
-from backend.core.budget import HISTORY_VALUE_BYTES, STREAM_BYTES, ReadBudget
+from backend.core.budget import HISTORY_VALUE_BYTES, STREAM_BYTES, LeasedStreamingResponse, ReadBudget
 from backend.core.deps import (
     ComponentsDep,
-    GatewayDep,
     LatestDep,
     MapsDep,
     ReadsDep,
     RegistryDep,
     RobotId,
+    SettingsDep,
     StorageDep,
     TimeRangeDep,
     TimeSpanDep,
@@ -137,9 +137,15 @@ RunIdQuery = Annotated[str | None, Query(min_length=1, max_length=64, pattern=r"
 
 
 @router.get("/health", tags=["meta"])
-def health(gateway: GatewayDep, storage: StorageDep) -> dict[str, Any]:
+async def health(request: Request) -> dict[str, Any]:
     """Liveness (no token needed): ``status`` (``ok``, or ``degraded`` while the database cannot store or
-    serve: ``storage`` says why, e.g. a full disk), and whether the zenoh bridge runs."""
+    serve: ``storage`` says why, e.g. a full disk), and whether the zenoh bridge runs.
+
+    Answered on the event loop from what the service holds in memory (the storage's last condition, the
+    bridge's state): it neither reads the database nor waits for a worker thread, so it answers at once
+    while history reads and exports fill the thread pool or hold the database."""
+    state = request.app.state  # not through the (synchronous, thread-pool) dependencies: no thread needed
+    gateway, storage = state.gateway, state.storage
     condition = storage.condition()
     return {"status": "ok" if condition is None else "degraded", "storage": condition, "zenoh": gateway.running,
             "zenoh_error": gateway.error, "time_s": time.time()}
@@ -262,6 +268,7 @@ def telemetry_csv(
     registry: RegistryDep,
     storage: StorageDep,
     reads: ReadsDep,
+    settings: SettingsDep,
     _: ViewerAuth,
     span: TimeRangeDep,
     fields: Annotated[str | None, Query(max_length=2000, description="comma-separated; default all")] = None,
@@ -327,7 +334,8 @@ def telemetry_csv(
                "X-Rows": str(page.rows), "X-Truncated": "true" if page.through is not None else "false"}
     if page.through is not None:
         headers["X-Next-Cursor"] = page.through.text()
-    return StreamingResponse(lease.stream(gen()), media_type="text/csv; charset=utf-8", headers=headers)
+    return LeasedStreamingResponse(lease.stream(gen()), media_type="text/csv; charset=utf-8", headers=headers,
+                                   send_timeout_s=settings.export_send_timeout_s)
 
 
 @router.get("/robots/{robot_id}/runs", responses=_NUM_404)
