@@ -66,7 +66,7 @@ class Components:
     @classmethod
     def build(cls, settings: Settings, storage: Storage) -> Components:
         writer = BatchWriter(storage, settings.writer_max_batch, settings.writer_queue_bytes,
-                             settings.writer_queue_delay_s)
+                             settings.writer_queue_delay_s, settings.writer_gather_s)
         hub = Hub(settings)
         registry = RobotRegistry(hub, settings.online_timeout_s)
         events = EventLog(writer, hub)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import operator
 import time
 from typing import Any
 
@@ -24,7 +25,7 @@ from backend.core.maps import MapCache
 from backend.core.ratelimit import TokenBucket
 from backend.core.registry import RobotRegistry
 from backend.core.settings import Settings
-from backend.core.storage import WriteBatch
+from backend.core.storage import TELEMETRY_COLUMNS, WriteBatch
 from backend.core.writer import BatchWriter
 from protocol import keys
 from protocol.live import GainsUpdate, PlanUpdate, ScanUpdate, StatusUpdate
@@ -38,6 +39,11 @@ LATEST_MODELS: dict[str, type[Message]] = {
 }
 
 _TELEMETRY_LIST = TypeAdapter(list[Telemetry])
+#: a sample's stored values in column order (a validated model's field dict holds every column)
+_STORED_VALUES = operator.itemgetter(*TELEMETRY_COLUMNS)
+#: most telemetry payloads validated in one pydantic call: a call holds the interpreter lock throughout,
+#: so the storage writer never waits longer than one such call (about a millisecond) to go on
+VALIDATE_CHUNK = 250
 #: an invalid message of a robot and topic is logged and noted as an event at most this often [s]
 INVALID_NOTE_S = 10.0
 
@@ -116,24 +122,36 @@ class Ingest:
         if tel_payloads:
             self._handle_telemetry(tel_rids, tel_payloads, source, now)
 
-    def _handle_telemetry(self, rids: list[str], payloads: list[bytes], source: str, now: float) -> None:
-        models: list[Telemetry | None] | None = None
-        if len(payloads) > 1 and all(single_flat_object(p) for p in payloads):
-            try:
-                models = _TELEMETRY_LIST.validate_json(b"[" + b",".join(payloads) + b"]")
-            except ValidationError:
-                models = None  # at least one is invalid: validate one by one to name it
-            if models is not None and len(models) != len(payloads):
-                models = None
-        if models is None:
-            models = []
-            for rid, p in zip(rids, payloads, strict=True):
+    def _validate_telemetry(self, rids: list[str], payloads: list[bytes], now: float) -> list[Telemetry | None]:
+        """The models of ``payloads`` (None for an invalid one, which is noted), in chunks of
+        :data:`VALIDATE_CHUNK` validated in one call each."""
+        models: list[Telemetry | None] = []
+        for i in range(0, len(payloads), VALIDATE_CHUNK):
+            part = payloads[i:i + VALIDATE_CHUNK]
+            got = None
+            if len(part) > 1 and all(single_flat_object(p) for p in part):
                 try:
-                    models.append(Telemetry.model_validate_json(p))
-                except ValidationError as exc:
-                    self._invalid(rid, keys.TELEMETRY, exc, now)
-                    models.append(None)
+                    got = _TELEMETRY_LIST.validate_json(b"[" + b",".join(part) + b"]")
+                except ValidationError:
+                    got = None  # at least one is invalid: validate one by one to name it
+                if got is not None and len(got) != len(part):
+                    got = None
+            if got is None:
+                got = []
+                for rid, p in zip(rids[i:i + VALIDATE_CHUNK], part, strict=True):
+                    try:
+                        got.append(Telemetry.model_validate_json(p))
+                    except ValidationError as exc:
+                        self._invalid(rid, keys.TELEMETRY, exc, now)
+                        got.append(None)
+            models.extend(got)
+        return models
+
+    def _handle_telemetry(self, rids: list[str], payloads: list[bytes], source: str, now: float) -> None:
+        models = self._validate_telemetry(rids, payloads, now)
         out: list[tuple[str, dict[str, Any]]] = []
+        rows: list[tuple] = []
+        head = (source, now)
         for rid, m in zip(rids, models, strict=True):
             if m is None:
                 continue
@@ -142,11 +160,13 @@ class Ingest:
             if d["t_wall_s"] is None:
                 d["t_wall_s"] = now
             out.append((rid, d))
+            rows.append(head + _STORED_VALUES(d))  # decoded once, here: the writer only inserts
         if not out:
             return
-        for rid in set(rids):
+        robots = set(rids)
+        for rid in robots:
             self.registry.seen(rid, source, None, now)
-        self.writer.put_telemetry_many(out, source, now)
+        self.writer.put_telemetry_rows(rows, robots, source, now)
         self.hub.publish_telemetry_many(out, source)
 
     def record_latest(self, robot_id: str, topic: str, m: Message, source: str, now: float) -> None:

@@ -249,6 +249,9 @@ class Settings(BaseSettings):
     writer_queue_delay_s: float = Field(0.5, gt=0.0, le=60.0,
                                         description="while the queued zenoh samples waited longer than this "
                                         "[s], new ones are dropped and counted: commits stay this fresh")
+    writer_gather_s: float = Field(0.02, ge=0.0, le=1.0,
+                                   description="zenoh samples arriving within this time [s] share one commit "
+                                   "(fewer, larger commits; adds at most this to the commit delay)")
     online_timeout_s: float = Field(3.0, gt=0.0, description="robot counts as online this long after a message")
 
     firebase_keepalive_s: float = Field(30.0, gt=0.0, le=3600.0,

@@ -1,10 +1,13 @@
 """Batched storage writer: one thread, one transaction per batch.
 
-Zenoh samples are enqueued without waiting (:meth:`BatchWriter.put_telemetry` etc.) and committed by
-the writer thread as soon as it is free, in batches of whatever accumulated (at most ``max_batch``
-rows). Under load batches grow, so throughput rises without delaying commits; the time from enqueue to
-commit is measured (``stats()["max_commit_delay_s"]``) and stays well under the 100 ms bound unless the
-disk cannot keep up.
+Zenoh samples are enqueued without waiting (:meth:`BatchWriter.put_telemetry_rows` etc.) and committed
+by the writer thread in batches by time: a commit holds what arrived within ``gather_s`` of its first
+item (at most ``max_batch`` rows), so at any rate there are at most about ``1 / gather_s`` commits a
+second and each costs its fixed part (transaction, robots table, write-ahead log append) once for many
+samples, while the thread sleeps in between instead of competing for the interpreter lock. When the
+writer is behind (its next item already waited longer than ``gather_s``) it commits at once, and an HTTP
+batch waiting for its commit (:meth:`submit`) is never held back. The time from enqueue to commit is
+measured (``stats()["commit_delay_p99_s"]``, ``["max_commit_delay_s"]``).
 
 The queue of those best-effort puts is bounded twice: in bytes (``max_queue_bytes``, an estimate of the
 memory each queued item holds) and in time (``max_queue_delay_s``: while the item the writer takes next
@@ -45,14 +48,17 @@ MAX_QUEUE_DELAY_S = 0.5
 #: the time bound applies once the queue holds this much [bytes] (about 700 samples): a robot at a few
 #: hundred samples/s never loses one to a disk that stalls for a moment
 DELAY_BOUND_FROM_BYTES = 1024 * 1024
+#: default time over which best-effort items are gathered into one commit [s]
+GATHER_S = 0.02
 
 
 class BatchWriter:
     """Single writer thread in front of a :class:`~backend.core.storage.Storage`."""
 
     def __init__(self, storage: Storage, max_batch: int = 5000, max_queue_bytes: int = MAX_QUEUE_BYTES,
-                 max_queue_delay_s: float = MAX_QUEUE_DELAY_S):
+                 max_queue_delay_s: float = MAX_QUEUE_DELAY_S, gather_s: float = GATHER_S):
         self.storage = storage
+        self.gather_s = float(gather_s)
         self.max_batch = int(max_batch)
         self.max_queue_bytes = int(max_queue_bytes)
         self.max_queue_delay_s = float(max_queue_delay_s)
@@ -121,6 +127,13 @@ class BatchWriter:
         """Enqueue ``(robot_id, sample)`` pairs as one queue item; False if it was dropped (queue full)."""
         return self._offer("m", (items, source, kind, t_recv_s), ITEM_BYTES + SAMPLE_BYTES * len(items), len(items))
 
+    def put_telemetry_rows(self, rows: list[tuple], robot_ids: set[str], source: str, t_recv_s: float,
+                           kind: str | None = None) -> bool:
+        """Enqueue samples already in their stored form (:attr:`WriteBatch.rows`) of the robots
+        ``robot_ids`` as one queue item; False if it was dropped (queue full)."""
+        return self._offer("r", (rows, robot_ids, source, kind, t_recv_s), ITEM_BYTES + SAMPLE_BYTES * len(rows),
+                           len(rows))
+
     def put_latest(self, robot_id: str, topic: str, t_s: float, text: str, source: str = "zenoh",
                    kind: str | None = None) -> bool:
         return self._offer("l", (robot_id, topic, t_s, text, source, kind), ITEM_BYTES + len(text))
@@ -140,11 +153,11 @@ class BatchWriter:
         if not self._started or not self._thread.is_alive():
             fut.set_exception(RuntimeError("the storage writer is not running"))
             return fut
-        nbytes = ITEM_BYTES + SAMPLE_BYTES * len(batch.telemetry) + sum(len(x[3]) for x in batch.latest)
+        nbytes = ITEM_BYTES + SAMPLE_BYTES * batch.samples + sum(len(x[3]) for x in batch.latest)
         with self._lock:  # never dropped: the caller waits for the commit (back-pressure on HTTP clients)
             if self.queued_bytes == 0:
                 self._taken_t = time.monotonic()
-            self.enqueued += len(batch.telemetry)
+            self.enqueued += batch.samples
             self.queued_bytes += nbytes
         self._q.put(("b", (batch, fut), time.monotonic(), nbytes))
         return fut
@@ -177,6 +190,12 @@ class BatchWriter:
                 taken += nbytes
                 if tag is _STOP:
                     stop = True
+                elif tag == "r":
+                    rows, robot_ids, source, kind, t_recv = payload
+                    batch.rows.extend(rows)
+                    for robot_id in robot_ids:
+                        batch.touch(robot_id, kind, source, t_recv)
+                    n += len(rows)
                 elif tag == "t":
                     robot_id, sample, source, kind, t_recv = payload
                     batch.telemetry.append((source, t_recv, sample))
@@ -203,19 +222,27 @@ class BatchWriter:
                 elif tag == "b":
                     b, fut = payload
                     batch.telemetry.extend(b.telemetry)
+                    batch.rows.extend(b.rows)
                     batch.latest.extend(b.latest)
                     batch.events.extend(b.events)
                     batch.scans.extend(b.scans)
                     for r in b.robots.values():
                         batch.touch(r.robot_id, r.kind, r.source, r.t_s)
-                    n += len(b.telemetry)
+                    n += b.samples
                     futures.append(fut)
                 if n >= self.max_batch:
                     break
                 try:
                     item = self._q.get_nowait()
                 except queue.Empty:
-                    break
+                    # gather until the first item is gather_s old, unless someone waits for this commit
+                    wait = first_t + self.gather_s - time.monotonic()
+                    if stop or futures or wait <= 0:
+                        break
+                    try:
+                        item = self._q.get(timeout=wait)
+                    except queue.Empty:
+                        break
             with self._lock:
                 self.queued_bytes -= taken
             self._commit(batch, futures, first_t)
@@ -239,14 +266,15 @@ class BatchWriter:
             self.write_s += self._last_write_s
             self.write_cpu_s += time.thread_time() - c_write
             self.batches += 1
-            self.max_batch_seen = max(self.max_batch_seen, len(batch.telemetry))
+            samples = batch.samples
+            self.max_batch_seen = max(self.max_batch_seen, samples)
             if err is None:
-                self.committed_telemetry += len(batch.telemetry)
+                self.committed_telemetry += samples
                 self.max_commit_delay_s = max(self.max_commit_delay_s, delay)
-                if batch.telemetry:
-                    self._delays.append((delay, len(batch.telemetry)))
+                if samples:
+                    self._delays.append((delay, samples))
             else:
-                self.failed_telemetry += len(batch.telemetry)
+                self.failed_telemetry += samples
                 self.last_error = str(err)
         for f in futures:
             if err is None:
@@ -292,6 +320,7 @@ class BatchWriter:
                 "queued_bytes": self.queued_bytes,
                 "max_queue_bytes": self.max_queue_bytes,
                 "max_queue_delay_s": self.max_queue_delay_s,
+                "gather_s": self.gather_s,
                 "dropped_telemetry": self.dropped_telemetry,
                 "dropped_items": self.dropped_items,
                 "last_error": self.last_error,

@@ -34,7 +34,9 @@ class WriteBatch:
 
     ``telemetry`` rows are ``(source, t_recv_s, sample_dict)`` with contract keys; ``latest`` entries are
     ``(robot_id, topic, t_s, json_text)``; ``events`` are ``(robot_id, t_wall_s, t_robot_s, kind,
-    detail_dict, source)``.
+    detail_dict, source)``. ``rows`` is telemetry already decoded into its stored form, one tuple
+    ``(source, t_recv_s, *values of TELEMETRY_COLUMNS)`` per sample with ``t_wall_s`` set (the zenoh
+    path builds them once, on its receive thread, so the writer only inserts them).
     """
 
     telemetry: list[tuple[str, float, dict[str, Any]]] = field(default_factory=list)
@@ -42,6 +44,7 @@ class WriteBatch:
     events: list[tuple[str, float, float | None, str, dict[str, Any], str]] = field(default_factory=list)
     robots: dict[str, RobotSeen] = field(default_factory=dict)
     scans: list[tuple[str, float, str]] = field(default_factory=list)
+    rows: list[tuple] = field(default_factory=list)
 
     def touch(self, robot_id: str, kind: str | None, source: str, t_s: float) -> None:
         prev = self.robots.get(robot_id)
@@ -54,7 +57,13 @@ class WriteBatch:
                 prev.kind = kind
 
     def __len__(self) -> int:
-        return len(self.telemetry) + len(self.latest) + len(self.events) + len(self.robots) + len(self.scans)
+        return (len(self.telemetry) + len(self.rows) + len(self.latest) + len(self.events) + len(self.robots)
+                + len(self.scans))
+
+    @property
+    def samples(self) -> int:
+        """Telemetry samples in the batch (``telemetry`` and ``rows``)."""
+        return len(self.telemetry) + len(self.rows)
 
 
 @dataclass(frozen=True, order=True)

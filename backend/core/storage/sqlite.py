@@ -182,6 +182,8 @@ class _SqliteTransaction:
 
     def write_batch(self, batch: WriteBatch) -> None:
         c = self._conn
+        if batch.rows:
+            c.executemany(_INSERT_TELEMETRY, batch.rows)
         if batch.telemetry:
             c.executemany(_INSERT_TELEMETRY, telemetry_rows(batch.telemetry))
         if batch.latest:
