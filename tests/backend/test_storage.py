@@ -111,7 +111,7 @@ def test_committed_rows_visible_to_a_new_connection(storage):
 
 
 def test_writer_batches_concurrent_producers_without_loss(storage):
-    w = BatchWriter(storage, max_batch=500)
+    w = BatchWriter(storage, max_batch=500, max_queue_delay_s=60.0)  # no loss: the time bound is tested in test_floods
     w.start()
     n_threads, per = 4, 2500
 
@@ -268,3 +268,50 @@ def test_older_file_without_run_id_is_migrated(tmp_path):
     finally:
         s.close()
     SqliteStorage(path).close()  # opening a migrated file again changes nothing
+
+
+@pytest.mark.parametrize("n", [1, 3, 255, 256, 257, 777])
+def test_multi_row_inserts_store_the_rows_in_order_as_one_statement_per_row_does(tmp_path, n):
+    from backend.core.storage.sqlite import _INSERT_TELEMETRY, insert_telemetry_rows
+
+    rng = np.random.default_rng(n)
+    rows = []
+    for i in range(n):
+        d = {c: None for c in TELEMETRY_COLUMNS}
+        d.update(robot_id=f"m{i % 3}", t_robot_s=float(i), t_wall_s=float(rng.random()), seq=i,
+                 x_m=float(rng.normal()), controller_id="abhsmc" if i % 2 else None)
+        rows.append(("zenoh", 1.5 + i, *(d[c] for c in TELEMETRY_COLUMNS)))
+    got = []
+    for name, write in (("multi", lambda c: insert_telemetry_rows(c, rows)),
+                        ("each", lambda c: c.executemany(_INSERT_TELEMETRY, rows))):
+        s = SqliteStorage(tmp_path / f"{name}.sqlite3")
+        with s.transaction() as tx:
+            write(tx._conn)
+        got.append(s.query("SELECT rowid, * FROM telemetry ORDER BY rowid"))
+        s.close()
+    assert len(got[0]) == n and got[0] == got[1]
+    assert [r[1:] for r in got[0]] == rows
+
+
+def test_rows_decoded_before_the_writer_read_back_as_sample_dicts_do(tmp_path):
+    from backend.core.storage.sqlite import telemetry_row
+
+    s = SqliteStorage(tmp_path / "rows.sqlite3")
+    w = BatchWriter(s, gather_s=0.05)
+    w.start()
+    try:
+        samples = [{"robot_id": f"g{i % 2}", "t_robot_s": i * 0.02, "t_wall_s": 1e9 + i, "seq": i, "v_mps": 0.5}
+                   for i in range(600)]
+        assert w.put_telemetry_rows([telemetry_row("zenoh", 2e9, d) for d in samples[:300]], {"g0", "g1"},
+                                    "zenoh", 2e9)
+        assert w.put_telemetry_many([(d["robot_id"], d) for d in samples[300:]], "zenoh", 2e9)
+        assert w.flush()
+        assert w.stats()["committed_telemetry"] == 600
+        for rid in ("g0", "g1"):
+            rows = s.telemetry(rid, None, None, ["seq", "v_mps"])
+            assert [r[1] for r in rows] == list(range(0 if rid == "g0" else 1, 600, 2))
+            assert {r[2] for r in rows} == {0.5}
+        assert {r["robot_id"] for r in s.list_robots()} == {"g0", "g1"}
+    finally:
+        w.stop()
+        s.close()

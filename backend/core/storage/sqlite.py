@@ -4,6 +4,7 @@ connection, a reader per thread): :class:`SqliteStorage`; see :mod:`backend.core
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import logging
 import operator
@@ -83,6 +84,31 @@ _INSERT_TELEMETRY = (
     f"INSERT INTO telemetry (source, t_recv_s, {', '.join(TELEMETRY_COLUMNS)}) "
     f"VALUES ({', '.join('?' for _ in range(len(TELEMETRY_COLUMNS) + 2))})"
 )
+#: rows per multi-row INSERT (x 31 parameters, under SQLite's limit of 32,766)
+INSERT_ROWS_PER_STATEMENT = 256
+#: ``INSERT ... VALUES (...), (...)`` of k rows, for k = 256 and every power of two below it
+_INSERT_TELEMETRY_ROWS = {
+    k: _INSERT_TELEMETRY + "".join(f", ({', '.join('?' for _ in range(len(TELEMETRY_COLUMNS) + 2))})"
+                                   for _ in range(k - 1))
+    for k in {INSERT_ROWS_PER_STATEMENT, *(1 << j for j in range(INSERT_ROWS_PER_STATEMENT.bit_length()))}
+}
+
+
+def insert_telemetry_rows(conn: sqlite3.Connection, rows: Sequence[tuple]) -> None:
+    """INSERT ``rows`` (parameters of :data:`_INSERT_TELEMETRY`) in this order, up to
+    :data:`INSERT_ROWS_PER_STATEMENT` per statement.
+
+    One statement per row (``executemany``) gives the interpreter lock away and takes it back once per
+    row; under concurrent reads each take-back waits for the readers' threads, and a commit of thousands
+    of rows waited seconds. A multi-row statement does so once per few hundred rows.
+    """
+    i, n = 0, len(rows)
+    while i < n:
+        k = INSERT_ROWS_PER_STATEMENT if n - i >= INSERT_ROWS_PER_STATEMENT else 1 << ((n - i).bit_length() - 1)
+        conn.execute(_INSERT_TELEMETRY_ROWS[k], list(itertools.chain.from_iterable(rows[i:i + k])))
+        i += k
+
+
 _UPSERT_ROBOT = (
     "INSERT INTO robots (robot_id, kind, source, first_seen_s, last_seen_s) VALUES (?, ?, ?, ?, ?) "
     "ON CONFLICT (robot_id) DO UPDATE SET last_seen_s = MAX(robots.last_seen_s, excluded.last_seen_s), "
@@ -183,9 +209,9 @@ class _SqliteTransaction:
     def write_batch(self, batch: WriteBatch) -> None:
         c = self._conn
         if batch.rows:
-            c.executemany(_INSERT_TELEMETRY, batch.rows)
+            insert_telemetry_rows(c, batch.rows)
         if batch.telemetry:
-            c.executemany(_INSERT_TELEMETRY, telemetry_rows(batch.telemetry))
+            insert_telemetry_rows(c, telemetry_rows(batch.telemetry))
         if batch.latest:
             c.executemany(_UPSERT_LATEST, batch.latest)
         if batch.scans:
@@ -475,6 +501,7 @@ class SqliteStorage:
                 conn.execute("BEGIN")  # one read snapshot for the whole iteration
                 cur = conn.execute(sql, params)
             while True:
+                time.sleep(0)  # between chunks: let a thread waiting for the interpreter lock (the writer) go on
                 with self._reading():
                     rows = cur.fetchmany(chunk_rows)
                 if not rows:
