@@ -315,3 +315,23 @@ def test_rows_decoded_before_the_writer_read_back_as_sample_dicts_do(tmp_path):
     finally:
         w.stop()
         s.close()
+
+
+def test_the_writer_gathers_best_effort_items_into_one_commit_but_never_holds_back_a_waiting_batch(tmp_path):
+    s = SqliteStorage(tmp_path / "gather.sqlite3")
+    w = BatchWriter(s, gather_s=30.0)  # a window far longer than the test
+    w.start()
+    try:
+        for i in range(10):
+            assert w.put_telemetry("g", {"robot_id": "g", "t_robot_s": i * 0.1, "t_wall_s": 1e9 + i, "seq": i},
+                                   "zenoh")
+        assert w.stats()["batches"] == 0  # gathered, not yet committed
+        b = WriteBatch()
+        b.telemetry.append(("http", 2e9, {"robot_id": "h", "t_robot_s": 0.0, "t_wall_s": 2e9}))
+        w.submit(b).result(10)  # the waiting HTTP batch ends the window at once, far before 30 s ...
+        st = w.stats()
+        assert st["batches"] == 1 and st["committed_telemetry"] == 11  # ... in one commit with the gathered
+        assert [r[1] for r in s.telemetry("g", None, None, ["seq"])] == list(range(10))
+    finally:
+        w.stop()
+        s.close()
