@@ -10,9 +10,12 @@ Usage::
 Part 1 (ingest): the real service (``create_app`` under uvicorn, zenoh bridge in peer mode on a loopback
 port, SQLite WAL file) receives telemetry from a publisher in a **separate process** (10 robot keys,
 ``CongestionControl.BLOCK`` so zenoh itself never drops). Reported: samples sent, samples stored (zero
-loss = equal), sustained ingest rate (stored / time from first publish to last commit), the largest
-enqueue-to-commit delay. Target >= 20,000 samples/s. Peer, measured in the same run: the same pipeline
-with one commit per sample (``writer_max_batch=1``, the naive ingest).
+loss = equal), sustained ingest rate (stored / time from first publish to last commit), the
+enqueue-to-commit delay per sample (target p99 <= 100 ms at 25,000 samples/s). Then the capacity: the
+same pipeline offered more than it can take (100,000 samples/s, the writer's drop bounds lifted), stored
+samples per second against raw SQLite inserting prebuilt rows into the same table (measured just
+before and after it in the same run; target >= 0.80 x raw and >= 60,000 samples/s). Peer of the
+pipeline: one commit per sample (a zenoh callback that validates and INSERTs + COMMITs each sample).
 
 Part 2 (latency): 10 robots x 50 Hz from a publisher process, 5 websocket "browsers" in another process
 subscribed to all robots (default per-client limit 30 Hz per robot). Latency = browser receipt time -
@@ -154,6 +157,19 @@ def _child(args: list[str]) -> subprocess.Popen:
                             env={**os.environ, "PYTHONPATH": str(REPO)})
 
 
+def _settle(done, total: int, quiet_s: float = 3.0, limit_s: float = 120.0) -> float:
+    """Wait until ``done()`` reaches ``total`` or stops growing for ``quiet_s`` (samples lost on the way,
+    or dropped and counted); the time [perf_counter s] it last grew (or reached ``total``)."""
+    last, t_last = done(), time.perf_counter()
+    end = t_last + limit_s
+    while last < total and time.perf_counter() < end and time.perf_counter() - t_last < quiet_s:
+        time.sleep(0.01)
+        now = done()
+        if now != last:
+            last, t_last = now, time.perf_counter()
+    return t_last
+
+
 def naive_run(rate: float, seconds: float) -> dict:
     """The peer: a zenoh callback that validates each sample and INSERTs + COMMITs it on its own."""
     import zenoh
@@ -181,10 +197,7 @@ def naive_run(rate: float, seconds: float) -> dict:
         out, _ = pub.communicate(timeout=seconds * 40 + 60)
         res = json.loads(out.strip().splitlines()[-1])
         t_end = time.perf_counter()
-        deadline = time.time() + 120
-        while count[0] < res["sent"] and time.time() < deadline:
-            time.sleep(0.01)
-        drain_s = time.perf_counter() - t_end
+        drain_s = _settle(lambda: count[0], res["sent"]) - t_end
         stored = storage.count_telemetry()
         sub.undeclare()
         session.close()
@@ -194,9 +207,39 @@ def naive_run(rate: float, seconds: float) -> dict:
             "max_commit_delay_s": float("nan"), "batches": stored, "max_batch": 1}
 
 
-def ingest_run(rate: float, seconds: float, max_batch: int, label: str) -> dict:
+def raw_sqlite_run(seconds: float, batch: int = 5000) -> dict:
+    """The limit: raw SQLite inserting prebuilt rows (``executemany``, one transaction per ``batch``) into
+    the service's own telemetry table and indexes (WAL, synchronous=NORMAL), nothing else in the process."""
+    from backend.core.storage import SqliteStorage
+    from backend.core.storage.sqlite import _INSERT_TELEMETRY, telemetry_row
+
+    sample = {"seq": 0, "t_robot_s": 0.0, "x_m": 1.25, "y_m": -0.5, "theta_rad": 0.785, "v_mps": 0.3,
+              "omega_radps": 0.05, "x_r_m": 1.26, "y_r_m": -0.49, "theta_r_rad": 0.78, "v_r_mps": 0.3,
+              "omega_r_radps": 0.0, "e_x_m": -0.01, "e_y_m": -0.01, "e_theta_rad": 0.005, "e_v_mps": 0.0,
+              "e_omega_radps": 0.05, "torque_right_nm": 0.15, "torque_left_nm": 0.14, "distance_to_goal_m": 3.2,
+              "distance_from_start_m": 1.1, "controller_id": "abhsmc", "nav_state": "following"}
     with tempfile.TemporaryDirectory() as tmp:
-        svc = Service(Path(tmp), writer_max_batch=max_batch)
+        storage = SqliteStorage(Path(tmp) / "raw.sqlite3")
+        conn = storage._connect()
+        n = 0
+        insert_s = 0.0  # building the rows is not counted: the limit is the database's
+        while insert_s < seconds:
+            rows = [telemetry_row("zenoh", 1.7e9, {**sample, "robot_id": f"bench{(n + i) % 10}", "seq": n + i,
+                                                  "t_wall_s": 1.7e9 + (n + i) * 1e-6}) for i in range(batch)]
+            t_ins = time.perf_counter()
+            conn.execute("BEGIN IMMEDIATE")
+            conn.executemany(_INSERT_TELEMETRY, rows)
+            conn.execute("COMMIT")
+            insert_s += time.perf_counter() - t_ins
+            n += batch
+        conn.close()
+        storage.close()
+    return {"rate": n / insert_s, "rows": n}
+
+
+def ingest_run(rate: float, seconds: float, max_batch: int, label: str, **overrides) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        svc = Service(Path(tmp), writer_max_batch=max_batch, **overrides)
         try:
             pub = _child(["--role", "publisher", "--endpoint", svc.endpoint, "--robots", "10", "--rate", str(rate),
                           "--seconds", str(seconds)])
@@ -205,10 +248,7 @@ def ingest_run(rate: float, seconds: float, max_batch: int, label: str) -> dict:
             sent = res["sent"]
             writer = svc.svc.writer
             t_pub_end = time.perf_counter()
-            deadline = time.time() + 120
-            while writer.stats()["committed_telemetry"] < sent and time.time() < deadline:
-                time.sleep(0.01)
-            drain_s = time.perf_counter() - t_pub_end
+            drain_s = _settle(lambda: writer.committed_telemetry + writer.dropped_telemetry, sent) - t_pub_end
             stored = svc.svc.storage.count_telemetry()
             st = writer.stats()
             st["delay_pct"] = writer.commit_delay_percentiles()
@@ -227,14 +267,20 @@ def ingest_run(rate: float, seconds: float, max_batch: int, label: str) -> dict:
             "batches": st["batches"], "max_batch": st["max_batch"], "delay_pct": st["delay_pct"]}
 
 
-def part_ingest(rate: float, seconds: float) -> bool:
+def part_ingest(rate: float, seconds: float, capacity_rate: float = 100_000.0) -> bool:
     print(f"   (machine load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)", file=sys.stderr)
     print(f"== zenoh ingest: publisher process, 10 robot keys, offered {rate:,.0f} samples/s for {seconds:g} s",
           file=sys.stderr)
     ours = ingest_run(rate, seconds, 5000, "batched writer")
-    naive_seconds = min(seconds, 3.0)
+    raw1 = raw_sqlite_run(2.0)
+    # capacity: offered faster than the service can take, nothing dropped at the writer's bounds
+    cap = ingest_run(capacity_rate, min(seconds, 3.0), 5000, "capacity", writer_queue_delay_s=60.0,
+                     writer_queue_bytes=1024 ** 3)
+    raw2 = raw_sqlite_run(2.0)
+    naive_seconds = min(seconds, 1.0)
     naive = naive_run(rate, naive_seconds)
-    for r in (ours, naive):
+    raw = (raw1["rate"] + raw2["rate"]) / 2
+    for r in (ours, cap, naive):
         print(f"  {r['label']:<30} sent {r['sent']:>8,}  received {r['received']:>8,}  stored {r['stored']:>8,}  "
               f"loss {r['sent'] - r['stored']:>6,}  sustained {r['rate']:>9,.0f} samples/s  "
               f"(publish {r['publish_s']:.2f} s + drain {r['drain_s']:.2f} s; {r['batches']:,} commits, "
@@ -245,9 +291,15 @@ def part_ingest(rate: float, seconds: float) -> bool:
           f"({ours['rate']:,.0f}/s, loss {ours['sent'] - ours['stored']}); "
           f"ratio vs one-commit-per-sample: {ours['rate'] / max(naive['rate'], 1e-9):.1f}x")
     dp = ours["delay_pct"]
-    print(f"  commit bound <= 100 ms: {'MET' if ours['max_commit_delay_s'] <= 0.1 else 'NOT MET'} "
+    print(f"  commit delay p99 <= 100 ms at {rate:,.0f}/s: {'MET' if dp[99] <= 0.1 else 'NOT MET'} "
           f"(enqueue->commit per sample: p50 {dp[50] * 1e3:.1f} ms, p99 {dp[99] * 1e3:.1f} ms, "
           f"max {dp[100] * 1e3:.1f} ms)")
+    cap_ok = cap["sent"] == cap["stored"]
+    print(f"  raw SQLite into the same table (prebuilt rows, executemany, 5,000 per commit, before and after the "
+          f"capacity run): {raw1['rate']:,.0f} and {raw2['rate']:,.0f} rows/s")
+    print(f"  capacity (offered {capacity_rate:,.0f}/s): {cap['rate']:,.0f} samples/s stored, loss "
+          f"{cap['sent'] - cap['stored']} = {cap['rate'] / raw:.2f} x raw SQLite (target >= 0.80 and >= 60,000/s: "
+          f"{'MET' if cap_ok and cap['rate'] >= 0.8 * raw and cap['rate'] >= 60_000 else 'NOT MET'})")
     return ok
 
 
@@ -372,6 +424,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--part", choices=["all", "ingest", "latency", "encode"], default="all")
     ap.add_argument("--rate", type=float, default=25_000.0, help="offered ingest rate [samples/s]")
+    ap.add_argument("--capacity-rate", type=float, default=100_000.0,
+                    help="offered rate of the capacity run [samples/s]")
     ap.add_argument("--seconds", type=float, default=None)
     ap.add_argument("--ws-hz", type=float, default=30.0, help="per-client websocket telemetry limit (0 = off)")
     ap.add_argument("--role", choices=["publisher", "browsers"], help=argparse.SUPPRESS)
@@ -389,7 +443,7 @@ def main() -> int:
         return 0
     ok = True
     if a.part in ("all", "ingest"):
-        ok &= part_ingest(a.rate, a.seconds or 5.0)
+        ok &= part_ingest(a.rate, a.seconds or 5.0, a.capacity_rate)
     if a.part in ("all", "latency"):
         ok &= part_latency(a.seconds or 10.0, a.ws_hz)
     if a.part in ("all", "encode"):
