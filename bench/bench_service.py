@@ -237,6 +237,36 @@ def raw_sqlite_run(seconds: float, batch: int = 5000) -> dict:
     return {"rate": n / insert_s, "rows": n}
 
 
+def pipeline_run(n: int = 100_000, rx_batch: int = 2000) -> dict:
+    """The service's ingest pipeline without zenoh's transport: the payloads a publisher sends (made
+    before the clock starts) handed to ``Ingest.handle_batch`` in receive batches as fast as it takes
+    them (validation, live rings, stored rows), until the writer has committed them all."""
+    from backend.core.components import Components
+    from backend.core.settings import Settings
+    from backend.core.storage import SqliteStorage
+
+    tmpl = ('{{"schema_version":1,"seq":{seq},"t_robot_s":{t:.3f},"t_wall_s":{w:.6f},"x_m":1.25,"y_m":-0.5,'
+            '"theta_rad":0.785,"v_mps":0.3,"omega_radps":0.05,"x_r_m":1.26,"y_r_m":-0.49,"theta_r_rad":0.78,'
+            '"v_r_mps":0.3,"omega_r_radps":0.0,"e_x_m":-0.01,"e_y_m":-0.01,"e_theta_rad":0.005,"e_v_mps":0.0,'
+            '"e_omega_radps":0.05,"torque_right_nm":0.15,"torque_left_nm":0.14,"distance_to_goal_m":3.2,'
+            '"distance_from_start_m":1.1,"controller_id":"abhsmc","nav_state":"following"}}')
+    items = [(f"robots/bench{k % 10}/telemetry", tmpl.format(seq=k, t=k * 0.02, w=1.7e9 + k * 1e-6).encode())
+             for k in range(n)]
+    with tempfile.TemporaryDirectory() as tmp:
+        settings = Settings(data_dir=Path(tmp), retention_days=0, zenoh_enabled=False,
+                            writer_queue_delay_s=60.0, writer_queue_bytes=1024 ** 3)
+        parts = Components.build(settings, SqliteStorage(Path(tmp) / "pipeline.sqlite3"))
+        parts.writer.start()
+        t0 = time.perf_counter()
+        for i in range(0, n, rx_batch):
+            parts.ingest.handle_batch(items[i:i + rx_batch], "zenoh")
+        t_end = _settle(lambda: parts.writer.committed_telemetry, n)
+        stored = parts.storage.count_telemetry()
+        parts.writer.stop()
+        parts.storage.close()
+    return {"rate": stored / (t_end - t0), "stored": stored, "sent": n}
+
+
 def ingest_run(rate: float, seconds: float, max_batch: int, label: str, **overrides) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         svc = Service(Path(tmp), writer_max_batch=max_batch, **overrides)
@@ -277,6 +307,8 @@ def part_ingest(rate: float, seconds: float, capacity_rate: float = 100_000.0) -
     cap = ingest_run(capacity_rate, min(seconds, 3.0), 5000, "capacity", writer_queue_delay_s=60.0,
                      writer_queue_bytes=1024 ** 3)
     raw2 = raw_sqlite_run(2.0)
+    pipe = pipeline_run()
+    raw3 = raw_sqlite_run(2.0)
     naive_seconds = min(seconds, 1.0)
     naive = naive_run(rate, naive_seconds)
     raw = (raw1["rate"] + raw2["rate"]) / 2
@@ -300,6 +332,10 @@ def part_ingest(rate: float, seconds: float, capacity_rate: float = 100_000.0) -
     print(f"  capacity (offered {capacity_rate:,.0f}/s): {cap['rate']:,.0f} samples/s stored, loss "
           f"{cap['sent'] - cap['stored']} = {cap['rate'] / raw:.2f} x raw SQLite (target >= 0.80 and >= 60,000/s: "
           f"{'MET' if cap_ok and cap['rate'] >= 0.8 * raw and cap['rate'] >= 60_000 else 'NOT MET'})")
+    raw_p = (raw2["rate"] + raw3["rate"]) / 2
+    print(f"  pipeline without zenoh's transport (100,000 payloads into Ingest.handle_batch, validated, stored): "
+          f"{pipe['rate']:,.0f} samples/s, loss {pipe['sent'] - pipe['stored']} = {pipe['rate'] / raw_p:.2f} x raw "
+          f"SQLite measured around it ({raw2['rate']:,.0f} and {raw3['rate']:,.0f} rows/s)")
     return ok
 
 
