@@ -157,12 +157,13 @@ def _child(args: list[str]) -> subprocess.Popen:
                             env={**os.environ, "PYTHONPATH": str(REPO)})
 
 
-def _settle(done, total: int, quiet_s: float = 3.0, limit_s: float = 120.0) -> float:
-    """Wait until ``done()`` reaches ``total`` or stops growing for ``quiet_s`` (samples lost on the way,
-    or dropped and counted); the time [perf_counter s] it last grew (or reached ``total``)."""
+def _settle(done, total: int, quiet_s: float = 3.0, limit_s: float = 120.0, busy=lambda: False) -> float:
+    """Wait until ``done()`` reaches ``total`` or stops growing for ``quiet_s`` while ``busy()`` is false
+    (samples lost on the way, or dropped and counted); the time [perf_counter s] it last grew (or reached
+    ``total``)."""
     last, t_last = done(), time.perf_counter()
     end = t_last + limit_s
-    while last < total and time.perf_counter() < end and time.perf_counter() - t_last < quiet_s:
+    while last < total and time.perf_counter() < end and (busy() or time.perf_counter() - t_last < quiet_s):
         time.sleep(0.01)
         now = done()
         if now != last:
@@ -260,7 +261,7 @@ def pipeline_run(n: int = 100_000, rx_batch: int = 2000) -> dict:
         t0 = time.perf_counter()
         for i in range(0, n, rx_batch):
             parts.ingest.handle_batch(items[i:i + rx_batch], "zenoh")
-        t_end = _settle(lambda: parts.writer.committed_telemetry, n)
+        t_end = _settle(lambda: parts.writer.committed_telemetry, n, busy=lambda: parts.writer.queued_bytes > 0)
         stored = parts.storage.count_telemetry()
         parts.writer.stop()
         parts.storage.close()
@@ -278,7 +279,8 @@ def ingest_run(rate: float, seconds: float, max_batch: int, label: str, **overri
             sent = res["sent"]
             writer = svc.svc.writer
             t_pub_end = time.perf_counter()
-            drain_s = _settle(lambda: writer.committed_telemetry + writer.dropped_telemetry, sent) - t_pub_end
+            drain_s = _settle(lambda: writer.committed_telemetry + writer.dropped_telemetry, sent,
+                              busy=lambda: writer.queued_bytes > 0) - t_pub_end  # a commit may take seconds
             stored = svc.svc.storage.count_telemetry()
             st = writer.stats()
             st["delay_pct"] = writer.commit_delay_percentiles()
