@@ -36,6 +36,9 @@ class WriteBatch:
     ``(robot_id, topic, t_s, json_text)``; ``events`` are ``(robot_id, t_wall_s, t_robot_s, kind,
     detail_dict, source)``; ``changes`` are ``(robot_id, topic, t_s, json_text)``: one row each time a message
     kept with its history (the plans, the frames of a ROS 2 robot) changed.
+    ``rows`` is telemetry already decoded into its stored form, one tuple
+    ``(source, t_recv_s, *values of TELEMETRY_COLUMNS)`` per sample with ``t_wall_s`` set (the zenoh
+    path builds them once, on its receive thread, so the writer only inserts them).
     """
 
     telemetry: list[tuple[str, float, dict[str, Any]]] = field(default_factory=list)
@@ -44,6 +47,7 @@ class WriteBatch:
     robots: dict[str, RobotSeen] = field(default_factory=dict)
     scans: list[tuple[str, float, str]] = field(default_factory=list)
     changes: list[tuple[str, str, float, str]] = field(default_factory=list)
+    rows: list[tuple] = field(default_factory=list)
 
     def absorb(self, other: WriteBatch) -> None:
         """Add everything of ``other`` to this batch (one commit for both): every list field, and the robots
@@ -67,8 +71,13 @@ class WriteBatch:
                 prev.kind = kind
 
     def __len__(self) -> int:
-        return (len(self.telemetry) + len(self.latest) + len(self.events) + len(self.robots) + len(self.scans)
-                + len(self.changes))
+        return (len(self.telemetry) + len(self.rows) + len(self.latest) + len(self.events) + len(self.robots)
+                + len(self.scans) + len(self.changes))
+
+    @property
+    def samples(self) -> int:
+        """Telemetry samples in the batch (``telemetry`` and ``rows``)."""
+        return len(self.telemetry) + len(self.rows)
 
 
 @dataclass(frozen=True, order=True)
