@@ -204,6 +204,10 @@ class Inbox:
                 self.counts["replayed"] += 1
 
 
+def _not_ros2(robot_id: str) -> CommandReply:
+    return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
+
+
 class Ros2Bridge:
     """Subscribes to the ROS 2 topics of every watched namespace and publishes goals.
 
@@ -545,15 +549,11 @@ class Ros2Bridge:
             return self.cancel(robot_id)
         if topic == keys.CMD_MISSION and isinstance(cmd, MissionCommand):  # one navigate_through_poses goal
             r = self._commandable(robot_id)
-            return self._nav2.send_mission(r, cmd, self.settings.command_timeout_s) if r else self._not_ros2(robot_id)
+            return self._nav2.send_mission(r, cmd, self.settings.command_timeout_s) if r else _not_ros2(robot_id)
         if topic != keys.CMD_GOAL or not isinstance(cmd, GoalCommand):
             return CommandReply(accepted=False, reason=f"robot {robot_id} is a ROS 2 robot: "
                                 + D.REFUSED.get(topic, f"{topic} is not supported for ROS 2 robots"))
         return self.send_goal(robot_id, cmd)
-
-    @staticmethod
-    def _not_ros2(robot_id: str) -> CommandReply:
-        return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
 
     def _commandable(self, robot_id: str) -> _Robot | None:
         with self._lock:
@@ -575,7 +575,7 @@ class Ros2Bridge:
         goal on a key nobody listens to is lost."""
         r = self._commandable(robot_id)
         if r is None:
-            return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
+            return _not_ros2(robot_id)
         hashes = self.goal_type_hashes(r.namespace)
         if not hashes:
             topic = rz.join_name(r.namespace, "goal_pose")
@@ -588,16 +588,11 @@ class Ros2Bridge:
         return reply
 
     def cancel(self, robot_id: str) -> CommandReply:
-        """Cancel every goal of the robot's Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.cancel`).
-
-        Raises
-        ------
-        RobotTimeout
-            No action server answered within ``ABHSMC_COMMAND_TIMEOUT_S``.
-        """
+        """Cancel every goal of the robot's Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.cancel`);
+        :class:`RobotTimeout` when no action server answers within ``ABHSMC_COMMAND_TIMEOUT_S``."""
         r = self._commandable(robot_id)
         if r is None:
-            return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
+            return _not_ros2(robot_id)
         return self._nav2.cancel(r, self.settings.command_timeout_s)
 
     # ------------------------------------------------------------------ diagnostics
