@@ -9,6 +9,8 @@ no I/O.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from sim.world import DynamicObstacles
@@ -111,4 +113,150 @@ class SimulatedWorld:
         self.dynamic.move(obstacle_id, x_m, y_m)
 
 
-__all__ = ["SimulatedWorld"]
+
+
+
+#: columns of a :class:`FleetTable` row: write sequence, pose, footprint radius, present flag
+FLEET_COLUMNS = ("seq", "x_m", "y_m", "theta_rad", "radius_m", "present")
+
+
+class FleetTable:
+    """Where the robots of one simulated world truly are: one row per robot, shared by all of them.
+
+    Each robot writes its own row (its true pose and footprint radius) after every control step and
+    reads the others' rows before each lidar scan; the simulator then draws every other robot as a
+    moving circular obstacle of its footprint (:meth:`circles`). The rows may live in any float64
+    array of shape (N, 6): a plain one (robots stepped in one process) or a memory-mapped file
+    (one process per robot, as ``abhsmc demo`` runs them; :func:`robot.fleet.open_fleet_file`).
+
+    A row is written under a sequence lock (the ``seq`` column is odd while the row is being
+    written), so a reader in another process never takes half of an old pose and half of a new one.
+    A robot whose process ended keeps its last row: the robot still stands where it stopped.
+
+    Parameters
+    ----------
+    rows : numpy.ndarray
+        (N, 6) float64 array, columns :data:`FLEET_COLUMNS`; all zeros = no robot has written yet.
+    """
+
+    def __init__(self, rows: np.ndarray) -> None:
+        if rows.ndim != 2 or rows.shape[1] != len(FLEET_COLUMNS) or rows.dtype != np.float64:
+            raise ValueError(f"a fleet table is an (N, {len(FLEET_COLUMNS)}) float64 array, got "
+                             f"{rows.shape} {rows.dtype}")
+        self.rows = rows
+
+    @classmethod
+    def in_memory(cls, n: int) -> FleetTable:
+        """A table of ``n`` robots in this process's memory."""
+        if n < 1:
+            raise ValueError(f"a fleet has at least one robot, got {n}")
+        return cls(np.zeros((int(n), len(FLEET_COLUMNS)), dtype=np.float64))
+
+    def __len__(self) -> int:
+        return int(self.rows.shape[0])
+
+    def _check(self, slot: int) -> int:
+        if not 0 <= int(slot) < len(self):
+            raise ValueError(f"fleet slot {slot} does not exist: the table has slots 0..{len(self) - 1}")
+        return int(slot)
+
+    def put(self, slot: int, x_m: float, y_m: float, theta_rad: float, radius_m: float) -> None:
+        """Write robot ``slot``'s true pose [m, m, rad] and footprint radius [m]."""
+        row = self.rows[self._check(slot)]
+        row[0] += 1.0  # odd: being written
+        row[1:6] = (x_m, y_m, theta_rad, radius_m, 1.0)
+        row[0] += 1.0  # even: consistent again
+
+    def read(self, slot: int) -> tuple[float, float, float, float] | None:
+        """Robot ``slot``'s last written ``(x_m, y_m, theta_rad, radius_m)``, or None if it never wrote."""
+        row = self.rows[self._check(slot)]
+        for _ in range(1000):
+            seq = float(row[0])
+            if seq % 2.0 == 0.0:
+                vals = row[1:6].copy()
+                if float(row[0]) == seq:
+                    break
+        else:  # a writer that died mid-row: take the row as it is
+            vals = row[1:6].copy()
+        if vals[4] != 1.0:
+            return None
+        return float(vals[0]), float(vals[1]), float(vals[2]), float(vals[3])
+
+    def circles(self, exclude: int | None = None) -> np.ndarray:
+        """The footprints (K, 3) ``[x_m, y_m, radius_m]`` of every robot that has written, but ``exclude``."""
+        out = [(p[0], p[1], p[3]) for s in range(len(self)) if s != exclude
+               for p in (self.read(s),) if p is not None]
+        return np.array(out, dtype=float).reshape(-1, 3)
+
+
+def spread_poses(clearance_m, pose, n: int, gap_m: float, min_clearance_m: float = 0.1,
+                 max_search_m: float = 5.0) -> list[tuple[float, float, float]]:
+    """``n`` poses near ``pose`` at least ``gap_m`` apart, each with a free footprint.
+
+    The first is ``pose`` itself; the others are the nearest points of a square grid of pitch ``gap_m``
+    around it, side by side with it first (the smallest offset along its heading), with the same
+    heading, where ``clearance_m(x_m, y_m) >= min_clearance_m`` (:meth:`SimulatedWorld.clearance_m`: the
+    footprint keeps that much [m] from the map and the obstacles).
+
+    Raises
+    ------
+    ValueError
+        Fewer than ``n`` such points within ``max_search_m`` of ``pose``.
+    """
+    x0, y0, th = (float(v) for v in pose)
+    poses = [(x0, y0, th)]
+    if n <= 1:
+        return poses
+    k = int(math.ceil(max_search_m / gap_m))
+    ii, jj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1))
+    along, side = ii.ravel() * gap_m, jj.ravel() * gap_m  # in the pose's frame
+    dist = np.hypot(along, side)
+    order = np.lexsort((np.abs(along), np.round(dist, 9)))
+    c, s = math.cos(th), math.sin(th)
+    for idx in order:
+        if dist[idx] == 0 or dist[idx] > max_search_m:
+            continue
+        x = x0 + c * along[idx] - s * side[idx]
+        y = y0 + s * along[idx] + c * side[idx]
+        if clearance_m(x, y) < min_clearance_m:
+            continue
+        if all(math.hypot(x - px, y - py) >= gap_m - 1e-9 for px, py, _ in poses):
+            poses.append((float(x), float(y), th))
+            if len(poses) == n:
+                return poses
+    raise ValueError(f"only {len(poses)} free poses {gap_m:.2f} m apart within {max_search_m:g} m of "
+                     f"({x0:.2f}, {y0:.2f}) m, {n} robots asked for: use fewer robots or a roomier start")
+
+def fleet_world(world, occupancy_map, slot: int, n: int, resume=None):
+    """The world of robot ``slot`` (0-based) of ``n`` robots sharing ``world``: its own start and goal.
+
+    Robot 0 keeps the world's start and goal; robot ``k`` starts at the ``k``-th of :func:`spread_poses`
+    around the world's start and drives to the ``k``-th around its goal (side by side, two footprints and
+    a margin apart, on free cells of the true map). ``resume`` ``(x_m, y_m, theta_rad)``, the pose a
+    robot whose process ended was last at (:meth:`FleetTable.read`), replaces the start, at rest: a
+    restarted robot carries on from where it stood instead of appearing on top of another one.
+    Returns a :class:`nav.world.WorldConfig`.
+    """
+    from dataclasses import replace
+
+    if not 0 <= slot < n:
+        raise ValueError(f"robot slot {slot} is not one of 0..{n - 1}")
+    cfg = world.navigator
+    truth = SimulatedWorld(occupancy_map, world.obstacles, cfg.robot_radius_m, world.lidar.unknown_is_obstacle)
+    gap = 2.0 * cfg.robot_radius_m + FLEET_MARGIN_M
+    starts = spread_poses(truth.clearance_m, world.robot.start, n, gap, cfg.min_obstacle_dist_m)
+    robot = replace(world.robot, start=starts[slot])
+    if resume is not None:
+        robot = replace(world.robot, start=tuple(float(v) for v in resume[:3]), initial_velocity=(0.0, 0.0))
+    goal = world.goal
+    if goal is not None and slot > 0:
+        x, y, th = spread_poses(truth.clearance_m, (goal[0], goal[1], goal[2] or 0.0), n, gap,
+                                cfg.min_obstacle_dist_m)[slot]
+        goal = (x, y, goal[2] if goal[2] is None else th)
+    return replace(world, robot=robot, goal=goal)
+
+
+#: free space kept between two robots' footprints at their starts and goals [m]
+FLEET_MARGIN_M = 0.3
+
+__all__ = ["FLEET_COLUMNS", "FLEET_MARGIN_M", "FleetTable", "SimulatedWorld", "fleet_world", "spread_poses"]

@@ -92,6 +92,9 @@ class RobotNode:
     run_id : str, optional
         This start of the robot process, sent in every telemetry sample (default: a new one from
         :func:`protocol.messages.new_run_id`, the UTC start time plus a random suffix).
+    journal : robot.restore.CommandJournal, optional
+        Where the accepted user commands are kept, so a restarted process gets them back
+        (:meth:`restore`).
     """
 
     def __init__(
@@ -105,6 +108,7 @@ class RobotNode:
         latch_period_s: float = 5.0,
         log: Callable[[str], None] | None = None,
         run_id: str | None = None,
+        journal=None,
     ):
         import zenoh
 
@@ -132,6 +136,7 @@ class RobotNode:
         self._auto_next_t: float | None = 0.0 if self.auto_goals else None
         self._user_took_over = False
         self._specs = wire.GainSpecCache()
+        self.journal = journal
 
         rid = self.robot_id
         congestion = {**dict.fromkeys(_DROPPING, zenoh.CongestionControl.DROP),
@@ -387,8 +392,11 @@ class RobotNode:
                 payload = self._answer_map()
             else:
                 raw = query.payload
-                outcome = COMMANDS[topic](self.sim, bytes(raw.to_bytes()) if raw is not None else b"")
+                data = bytes(raw.to_bytes()) if raw is not None else b""
+                outcome = COMMANDS[topic](self.sim, data)
                 self._carry_out(topic, outcome)
+                if outcome.reply.accepted and self.journal is not None:
+                    self._keep(topic, data, outcome)
                 payload = outcome.reply.to_bytes()
         except Exception as exc:  # noqa: BLE001 - a command must never kill the robot
             self.log(f"{topic}: unexpected error: {exc!r}")
@@ -418,6 +426,39 @@ class RobotNode:
             self._event(kind, **detail)
         for latched in outcome.publish:
             self._publish(latched)
+
+    def _keep(self, topic: str, data: bytes, outcome: Outcome) -> None:
+        try:
+            self.journal.record(topic, data, outcome.user_command)
+        except OSError as exc:  # a full disk must not refuse the command that was applied
+            self.log(f"could not keep {topic} for a restart: {exc}")
+
+    def restore(self, journal) -> dict[str, Any]:
+        """Apply the commands a previous process of this robot had accepted (a
+        :class:`robot.restore.CommandJournal`) again, as if they had just arrived, and report one
+        ``restored`` event: which commands came back and which were refused now (each also reported as
+        ``command_refused`` with its reason, and left out). Returns the event's detail."""
+        restored: list[str] = []
+        refused: list[dict[str, str]] = []
+        kept: list[tuple[str, bytes, bool]] = []
+        for topic, data in journal.commands():
+            try:
+                outcome = COMMANDS[topic](self.sim, data)
+            except Exception as exc:  # noqa: BLE001 - a kept command must never stop the restart
+                outcome = Outcome(CommandReply.refuse(f"internal error while applying {topic}: {exc}"))
+            self._carry_out(topic, outcome)
+            if outcome.reply.accepted:
+                restored.append(topic)
+                kept.append((topic, data, outcome.user_command))
+            else:
+                refused.append({"command": topic, "reason": str(outcome.reply.reason)})
+        if self.journal is not None:  # what is kept from now on is what was applied again
+            self.journal.clear()
+            for topic, data, user in kept:
+                self._keep(topic, data, Outcome(CommandReply.ok(), user_command=user))
+        detail = {"restored": restored, "refused": refused}
+        self._event("restored", **detail)
+        return detail
 
     def _answer_map(self) -> bytes:
         revision = wire.map_revision(self.sim)
@@ -468,6 +509,7 @@ def run_robot_process(
     install_signal_handlers: bool = True,
     ready: Callable[[RobotNode], None] | None = None,
     log: Callable[[str], None] | None = None,
+    journal=None,
 ) -> RobotNode:
     """Open a zenoh session, run a :class:`RobotNode` until SIGINT/SIGTERM, close everything."""
     import signal
@@ -475,7 +517,7 @@ def run_robot_process(
     import zenoh
 
     session = zenoh.open(zenoh_config)
-    node = RobotNode(sim, robot_id, session, speed=speed, auto_goals=auto_goals, log=log)
+    node = RobotNode(sim, robot_id, session, speed=speed, auto_goals=auto_goals, log=log, journal=journal)
     previous = {}
     if install_signal_handlers:
         for sig in (signal.SIGINT, signal.SIGTERM):

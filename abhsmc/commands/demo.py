@@ -4,10 +4,16 @@ Everything runs as child processes of this command (``abhsmc serve`` and ``abhsm
 explicit loopback endpoints chosen free at start; Ctrl-C (or SIGTERM) stops them all and waits for
 them (SIGKILL after a timeout), and each child is also told to stop if this process dies.
 
+The robots share one simulated world (``--fleet``, :mod:`robot.fleet`): each is a moving obstacle of
+its footprint in the others' lidar and costmap; robot ``k`` starts beside the world's start and drives
+to a goal beside the world's goal (:func:`nav.simworld.fleet_world`).
+
 A child that exits on its own is started again after 1, 2, 4, ... s (at most 30 s; back to 1 s after
 a run of 30 s), with one console line naming it, its exit code and the next attempt. A restarted robot
 is told so (``--restart-count``, ``--last-exit-code``) and reports a ``restarted`` event, stored and
-streamed like every robot event. The database is checked before anything starts: an unusable one ends
+streamed like every robot event; it starts from where it stood and applies again the user's commands
+its previous process had accepted (``--journal``, :mod:`robot.restore`: controller, gains, obstacles,
+the last goal), reported in one ``restored`` event. The database is checked before anything starts: an unusable one ends
 the demo with one line and exit status 3, as ``abhsmc serve`` does; so does a service that exits with 3.
 """
 
@@ -219,6 +225,7 @@ def run(args: argparse.Namespace) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     launcher = Launcher(log=lambda m: print(f"demo: {m}", file=sys.stderr, flush=True))
+    state_dir = None
     try:
         service = launcher.start(
             "service",
@@ -231,11 +238,18 @@ def run(args: argparse.Namespace) -> int:
         else:
             robot_env[ENV_LOCAL_DIR] = str(secrets_dir)
         robots = []
+        # one simulated world for all robots (each an obstacle in the others' lidar), and each robot's
+        # accepted commands, which a restarted robot gets back
+        from robot.fleet import create_fleet_file
+
+        state_dir = Path(tempfile.mkdtemp(prefix="abhsmc-demo-world-"))
+        fleet_file = create_fleet_file(state_dir / "fleet.bin", n)
         for i, rid in enumerate(rids):
             # a robot with credentials listens nowhere: it dials the service (and dials again after a restart)
             listen = ["--zenoh-listen", robot_eps[i]] if open_loopback else []
             argv = [*py, "robot", "--world", str(world), "--id", rid, "--speed", f"{args.speed:g}",
-                    "--seed", str(i), *listen, "--zenoh-connect", svc_ep]
+                    "--seed", str(i), *listen, "--zenoh-connect", svc_ep,
+                    "--fleet", str(fleet_file), "--fleet-slot", str(i), "--journal", str(state_dir / f"{rid}.json")]
             if not args.no_auto_goals:
                 argv.append("--auto-goals")
             if args.firmware:
@@ -285,3 +299,5 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(s, h)
         if secrets_dir is not None:
             shutil.rmtree(secrets_dir, ignore_errors=True)
+        if state_dir is not None:
+            shutil.rmtree(state_dir, ignore_errors=True)

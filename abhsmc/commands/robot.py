@@ -42,6 +42,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the robot reports a 'restarted' event with N and --last-exit-code")
     parser.add_argument("--last-exit-code", type=int, default=None, metavar="CODE",
                         help="exit code of the previous robot process (negative: killed by that signal)")
+    parser.add_argument("--journal", default=None, metavar="FILE",
+                        help="keep the user's accepted commands (controller, gains, obstacles, last goal) in FILE "
+                             "and, when started with --restart-count > 0, apply them again (abhsmc demo uses this)")
+    parser.add_argument("--fleet", default=None, metavar="FILE",
+                        help="share one simulated world with the other robots mapping FILE (made by abhsmc demo): "
+                             "each sees the others in its lidar and costmap; with --fleet-slot")
+    parser.add_argument("--fleet-slot", type=int, default=0, metavar="I",
+                        help="this robot's row of --fleet, 0-based: robot I starts and drives beside robot 0 "
+                             "(default 0: the world's own start and goal)")
     board = parser.add_argument_group(
         "the paper's robot boards (docs/firmware.md)",
         "--firmware mega2560 runs the tracking law in the Mega 2560 firmware on a simulated ATmega2560 "
@@ -175,11 +184,25 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f"zenoh settings: {exc}") from None
 
-    from nav.navsim import NavSimulation
     from robot.node import run_robot_process
 
+    fleet = journal = None
     try:
-        nav = NavSimulation.from_file(world_path, record=False)
+        if args.fleet:
+            from robot.fleet import open_fleet_file
+
+            fleet = open_fleet_file(args.fleet)
+            fleet._check(args.fleet_slot)
+        if args.journal:
+            from robot.restore import CommandJournal
+
+            journal = CommandJournal.load(args.journal) if args.restart_count > 0 else CommandJournal(args.journal)
+            if args.restart_count == 0:
+                journal.clear()  # a first start begins afresh
+    except (ValueError, OSError) as exc:
+        raise UserError(f"--fleet/--journal: {exc}") from None
+    try:
+        nav, home = _simulation(world_path, fleet, args.fleet_slot)
         if args.controller:
             nav.set_controller(args.controller)
     except (ValueError, OSError) as exc:
@@ -187,10 +210,13 @@ def run(args: argparse.Namespace) -> int:
     board = _start_board(args, nav) if args.firmware else None
     auto = None
     if args.auto_goals:
-        world = nav.world
+        world = home
         if world.goal is None and world.mapping is not None and world.mapping.route:
             # a mapping world: its route, waypoint after waypoint, round and round (the map keeps growing)
             auto = [(float(x), float(y), None) for x, y in world.mapping.route]
+            if fleet is not None:  # robots of one world start their rounds at different waypoints
+                k = (args.fleet_slot * len(auto)) // len(fleet)
+                auto = auto[k:] + auto[:k]
         elif world.goal is None:
             raise UserError(f"--auto-goals: {world_path} has no 'goal:' to drive to (nor a mapping.route); "
                             "add one or drop --auto-goals")
@@ -205,6 +231,11 @@ def run(args: argparse.Namespace) -> int:
             board.node = node
         if args.restart_count > 0:
             node.announce("restarted", restart=args.restart_count, exit_code=args.last_exit_code)
+            if journal:
+                detail = node.restore(journal)
+                print(f"robot {node.robot_id}: restored {', '.join(detail['restored']) or 'nothing'}"
+                      + "".join(f"; not restored {r['command']}: {r['reason']}" for r in detail["refused"]),
+                      file=sys.stderr, flush=True)
         print(f"robot {node.robot_id}: world {world_path}, speed x{node.speed:g}, zenoh {args.zenoh_mode} "
               f"listen={settings.get('listen/endpoints', [])} connect={connect}; {describe(settings)}",
               file=sys.stderr, flush=True)
@@ -213,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         node = run_robot_process(nav, args.robot_id, config, speed=args.speed, auto_goals=auto,
-                                          ready=ready)
+                                 ready=ready, journal=journal)
     except zenoh.ZError as exc:
         if board is not None:
             board.close()
@@ -228,6 +259,28 @@ def run(args: argparse.Namespace) -> int:
         if board.lost_reason is not None:
             return 1
     return 0
+
+
+def _simulation(world_path, fleet, slot: int):
+    """The robot's simulation of ``world_path`` and the world its automatic goals come from; in a shared
+    world (``fleet``, a :class:`nav.simworld.FleetTable`) robot ``slot`` with its own start and goal
+    (:func:`nav.simworld.fleet_world`), starting from where it last stood if it wrote its row before."""
+    from nav.navsim import NavSimulation
+
+    if fleet is None:
+        nav = NavSimulation.from_file(world_path, record=False)
+        return nav, nav.world
+    from nav.simworld import fleet_world
+    from nav.world import load_world, load_world_map
+
+    world = load_world(world_path)
+    occ = load_world_map(world)
+    home = fleet_world(world, occ, slot, len(fleet))
+    last = fleet.read(slot)
+    here = home if last is None else fleet_world(world, occ, slot, len(fleet), resume=last[:3])
+    nav = NavSimulation(here, controller_id=here.controller, record=False)
+    nav.join_fleet(fleet, slot)
+    return nav, home
 
 
 class _Board:

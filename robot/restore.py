@@ -1,0 +1,124 @@
+"""The user's commands kept on disk, so a robot process started again gets them back.
+
+A :class:`CommandJournal` keeps, in one small JSON file, the accepted commands a restarted robot needs
+to be the robot the user left: the last controller switch, the gain edits since it, every obstacle
+edit in order, and the last navigation command (a goal, a cancel, or any other command that takes
+the robot over from its automatic goals). The file is replaced atomically after each accepted
+command. On a restart the robot process applies them again through the same handlers
+(:data:`robot.commands.COMMANDS`), in the order controller, gains, obstacles, navigation, so each is
+checked again where the robot now stands; one that is refused now (a goal that has become
+unreachable, an obstacle that would land on the robot) is reported with its reason and left out.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from protocol import keys
+
+#: the file's layout version
+JOURNAL_VERSION = 1
+
+
+class CommandJournal:
+    """The user's commands of one robot that survive its process (see the module doc).
+
+    Parameters
+    ----------
+    path : str or Path
+        The JSON file (created on the first accepted command; its directory must exist).
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.controller: str | None = None
+        self.gains: list[str] = []
+        self.obstacles: list[str] = []
+        self.navigation: tuple[str, str] | None = None
+
+    # ------------------------------------------------------------------ recording
+    def record(self, topic: str, payload: bytes, user_command: bool) -> bool:
+        """Keep the accepted command ``topic`` with its JSON ``payload``; ``user_command``: it took the robot
+        over (:attr:`robot.commands.Outcome.user_command`). Returns whether it was kept (and saved)."""
+        text = payload.decode("utf-8") if payload else ""
+        if topic == keys.CMD_CONTROLLER:
+            self.controller, self.gains = text, []  # gains of the previous controller no longer apply
+        elif topic == keys.CMD_GAINS:
+            self.gains.append(text)
+        elif topic == keys.CMD_OBSTACLE:
+            self.obstacles.append(text)
+        elif user_command:
+            self.navigation = (topic, text)
+        else:
+            return False
+        self.save()
+        return True
+
+    def commands(self) -> list[tuple[str, bytes]]:
+        """The kept commands in the order they are applied again: controller, gains, obstacles, navigation."""
+        out: list[tuple[str, bytes]] = []
+        if self.controller is not None:
+            out.append((keys.CMD_CONTROLLER, self.controller.encode()))
+        out += [(keys.CMD_GAINS, g.encode()) for g in self.gains]
+        out += [(keys.CMD_OBSTACLE, o.encode()) for o in self.obstacles]
+        if self.navigation is not None:
+            out.append((self.navigation[0], self.navigation[1].encode()))
+        return out
+
+    def __bool__(self) -> bool:
+        return bool(self.commands())
+
+    # ------------------------------------------------------------------ the file
+    def to_dict(self) -> dict[str, Any]:
+        return {"version": JOURNAL_VERSION, "controller": self.controller, "gains": list(self.gains),
+                "obstacles": list(self.obstacles),
+                "navigation": None if self.navigation is None else list(self.navigation)}
+
+    def save(self) -> None:
+        """Replace the file atomically (write a sibling, then rename it over)."""
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_text(json.dumps(self.to_dict()), encoding="utf-8")
+        os.replace(tmp, self.path)
+
+    def clear(self) -> None:
+        """Forget every command and remove the file (a robot's first start)."""
+        self.controller, self.gains, self.obstacles, self.navigation = None, [], [], None
+        self.path.unlink(missing_ok=True)
+
+    @classmethod
+    def load(cls, path: str | Path) -> CommandJournal:
+        """The journal in ``path`` (an empty one if there is no file).
+
+        Raises
+        ------
+        ValueError
+            The file is not a journal of this layout (says which part is wrong).
+        """
+        journal = cls(path)
+        if not journal.path.is_file():
+            return journal
+        try:
+            data = json.loads(journal.path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"command journal {journal.path}: not readable JSON ({exc}); delete it to start afresh") from None
+        if not isinstance(data, dict) or data.get("version") != JOURNAL_VERSION:
+            raise ValueError(f"command journal {journal.path}: not a version-{JOURNAL_VERSION} journal; "
+                             "delete it to start afresh")
+        nav = data.get("navigation")
+        ok = (isinstance(data.get("controller"), str | None) and isinstance(data.get("gains"), list)
+              and isinstance(data.get("obstacles"), list)
+              and all(isinstance(v, str) for v in [*data["gains"], *data["obstacles"]])
+              and (nav is None or (isinstance(nav, list) and len(nav) == 2 and all(isinstance(v, str) for v in nav))))
+        if not ok:
+            raise ValueError(f"command journal {journal.path}: fields of the wrong type; delete it to start afresh")
+        journal.controller = data["controller"]
+        journal.gains = list(data["gains"])
+        journal.obstacles = list(data["obstacles"])
+        journal.navigation = None if nav is None else (nav[0], nav[1])
+        return journal
+
+
+__all__ = ["CommandJournal", "JOURNAL_VERSION"]
