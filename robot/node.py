@@ -437,7 +437,8 @@ class RobotNode:
         """Apply the commands a previous process of this robot had accepted (a
         :class:`robot.restore.CommandJournal`) again, as if they had just arrived, and report one
         ``restored`` event: which commands came back and which were refused now (each also reported as
-        ``command_refused`` with its reason, and left out). Returns the event's detail."""
+        ``command_refused`` with its reason, and left out), held until the service links, as
+        :meth:`announce` does. Returns the event's detail."""
         restored: list[str] = []
         refused: list[dict[str, str]] = []
         kept: list[tuple[str, bytes, bool]] = []
@@ -457,7 +458,7 @@ class RobotNode:
             for topic, data, user in kept:
                 self._keep(topic, data, Outcome(CommandReply.ok(), user_command=user))
         detail = {"restored": restored, "refused": refused}
-        self._event("restored", **detail)
+        self.announce("restored", **detail)  # held, like ``restarted``, until the service has linked
         return detail
 
     def _answer_map(self) -> bytes:

@@ -1,0 +1,126 @@
+"""A restarted robot gets the user's commands back: the accepted controller, gains, obstacle edits and the
+last goal are kept in a journal file and applied again, in that order, through the same command handlers;
+one that is refused now is reported with its reason and left out."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+zenoh = pytest.importorskip("zenoh")
+
+from support import free_ports  # noqa: E402
+from test_robot_node import WORLD, running_node  # noqa: E402
+
+from protocol import keys  # noqa: E402
+from robot.restore import CommandJournal  # noqa: E402
+from zenohsec.config import make_config  # noqa: E402
+
+
+def _b(obj) -> bytes:
+    return json.dumps(obj).encode()
+
+
+def test_the_journal_keeps_what_a_restart_needs_in_order(tmp_path):
+    j = CommandJournal(tmp_path / "r.json")
+    assert not j and not (tmp_path / "r.json").exists()
+    assert j.record(keys.CMD_GAINS, _b({"values": {"k2": 30.0}}), False)
+    assert j.record(keys.CMD_CONTROLLER, _b({"controller_id": "bhsmc"}), False)  # drops the gains before it
+    assert j.record(keys.CMD_GAINS, _b({"values": {"k2": 3.0}}), False)
+    assert j.record(keys.CMD_GOAL, _b({"x_m": 1.0, "y_m": 2.0}), True)
+    assert j.record(keys.CMD_OBSTACLE, _b({"action": "remove", "obstacle_id": "a"}), False)
+    assert j.record(keys.CMD_CANCEL, b"", True)  # the last navigation command wins
+    assert not j.record("cmd/unknown", b"{}", False)
+    expected = [(keys.CMD_CONTROLLER, _b({"controller_id": "bhsmc"})), (keys.CMD_GAINS, _b({"values": {"k2": 3.0}})),
+                (keys.CMD_OBSTACLE, _b({"action": "remove", "obstacle_id": "a"})), (keys.CMD_CANCEL, b"")]
+    assert j.commands() == expected
+    assert CommandJournal.load(j.path).commands() == expected, "the file round-trips"
+    j.clear()
+    assert not j.path.exists() and CommandJournal.load(j.path).commands() == []
+
+
+def test_a_broken_journal_is_named(tmp_path):
+    p = tmp_path / "r.json"
+    p.write_text("{nope")
+    with pytest.raises(ValueError, match="not readable JSON.*delete it"):
+        CommandJournal.load(p)
+    p.write_text(json.dumps({"version": 1, "controller": None, "gains": [3], "obstacles": [], "navigation": None}))
+    with pytest.raises(ValueError, match="wrong type"):
+        CommandJournal.load(p)
+
+
+def test_a_new_process_gets_goal_gains_controller_and_obstacles_back(repo_root, tmp_path):
+    from nav.navsim import NavSimulation
+    from robot.node import RobotNode
+
+    journal = CommandJournal(tmp_path / "robot.json")
+    with running_node(repo_root / WORLD, "restoretest", journal=journal) as (rec, node, sim):
+        def cmd(topic, body):
+            from protocol.messages import CommandReply
+
+            reply = CommandReply.from_bytes(rec.query(keys.key("restoretest", topic), body))
+            assert reply.accepted, reply.reason
+            return reply
+
+        cmd(keys.CMD_CONTROLLER, {"controller_id": "bhsmc"})
+        cmd(keys.CMD_GAINS, {"values": {"k2": 3.5}})
+        oid = cmd(keys.CMD_OBSTACLE, {"action": "add", "shape": "circle", "x_m": 0.0, "y_m": 3.0,
+                                      "radius_m": 0.2}).detail["obstacle_id"]
+        cmd(keys.CMD_OBSTACLE, {"action": "move", "obstacle_id": oid, "x_m": 0.4, "y_m": 3.1})
+        cmd(keys.CMD_GOAL, {"x_m": -1.0, "y_m": 3.5, "theta_rad": 0.5})
+        before = {"gains": sim.current_gains(), "obstacles": sim.obstacles(), "status": sim.status()}
+    assert before["status"]["controller_id"] == "bhsmc" and before["gains"]["k2"] == 3.5
+
+    fresh = NavSimulation.from_file(repo_root / WORLD, record=False)
+    assert fresh.status()["controller_id"] == "abhsmc" and fresh.status()["goal"] != [-1.0, 3.5, 0.5]
+    port = free_ports(1)[0]
+    session = zenoh.open(make_config("peer", listen=[f"tcp/127.0.0.1:{port}"]))
+    again = CommandJournal(journal.path)
+    node2 = RobotNode(fresh, "restoretest", session, auto_goals=[(0.0, 0.0, None)], log=lambda m: None,
+                      journal=again)
+    try:
+        detail = node2.restore(CommandJournal.load(journal.path))
+        assert detail == {"restored": [keys.CMD_CONTROLLER, keys.CMD_GAINS, keys.CMD_OBSTACLE, keys.CMD_OBSTACLE,
+                                       keys.CMD_GOAL], "refused": []}
+        assert fresh.status()["controller_id"] == "bhsmc"
+        assert fresh.current_gains() == before["gains"]
+        assert fresh.obstacles() == before["obstacles"], "same ids, same places"
+        assert fresh.status()["goal"] == [-1.0, 3.5, 0.5]
+        assert node2._user_took_over, "a restored goal stops the automatic goals"
+        # the summary is held until the service links (nothing subscribes here), after run_started
+        assert [e["kind"] for e in node2._announced] == ["run_started", "restored"]
+        assert node2._announced[1]["detail"] == detail
+        assert again.commands() == CommandJournal.load(journal.path).commands(), "kept again for the next restart"
+    finally:
+        node2.close()
+        session.close()
+
+
+def test_a_command_refused_now_is_reported_and_dropped(repo_root, tmp_path):
+    from nav.navsim import NavSimulation
+    from robot.node import RobotNode
+
+    sim = NavSimulation.from_file(repo_root / WORLD, record=False)
+    occ = sim.occupancy_map
+    import numpy as np
+
+    iy, ix = np.argwhere(occ.grid >= 65)[0]
+    wx, wy = occ.cell_to_world(ix, iy)
+    j = CommandJournal(tmp_path / "r.json")
+    j.record(keys.CMD_GAINS, _b({"values": {"k2": 31.5}}), False)
+    j.record(keys.CMD_GOAL, _b({"x_m": float(wx), "y_m": float(wy)}), True)  # a goal in a wall
+    session = zenoh.open(make_config("peer", listen=[f"tcp/127.0.0.1:{free_ports(1)[0]}"]))
+    kept = CommandJournal(tmp_path / "kept.json")
+    node = RobotNode(sim, "restoretest", session, log=lambda m: None, journal=kept)
+    try:
+        detail = node.restore(j)
+        assert detail["restored"] == [keys.CMD_GAINS]
+        (refused,) = detail["refused"]
+        assert refused["command"] == keys.CMD_GOAL and refused["reason"]
+        assert sim.current_gains()["k2"] == 31.5
+        assert [e["kind"] for e in node._announced][-1:] == ["restored"]
+        assert kept.commands() == [(keys.CMD_GAINS, _b({"values": {"k2": 31.5}}))], "the refused goal is not kept"
+    finally:
+        node.close()
+        session.close()
