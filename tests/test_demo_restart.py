@@ -125,3 +125,62 @@ def test_demo_restarts_a_killed_robot_and_the_event_is_stored_and_streamed(repo_
     finally:
         code = stop_demo(proc, info)
     assert code == 0, "".join(info.get("more", []))
+
+
+def _post(url: str, body: dict, token: str) -> dict:
+    import urllib.request
+
+    req = urllib.request.Request(url, data=json.dumps(body).encode(), method="POST",
+                                 headers={"Authorization": f"Bearer {token}", "Content-Type": "application/json"})
+    with urllib.request.urlopen(req, timeout=15) as resp:
+        return json.loads(resp.read())
+
+
+@pytest.mark.slow
+def test_a_robot_restarted_by_the_demo_gets_the_users_goal_gains_and_obstacles_back(repo_root, tmp_path):
+    proc, info = start_demo(repo_root, tmp_path / "data", robots=2, speed=4.0)
+    try:
+        base, token = info["url"], info["control_token"]
+        old_pid = info["robot_pids"][0]
+        wait_for(lambda: {r["robot_id"] for r in get_json(base + "api/robots")["robots"]} == {"robot1", "robot2"},
+                 90, "both robots to reach the service", interval_s=0.5)
+        api = base + "api/robots/robot1/"
+        def gains():
+            try:
+                return get_json(api + "gains").get("values")
+            except OSError:  # 404 until the robot's gains arrived
+                return None
+
+        wait_for(gains, 30, "robot1's gains", interval_s=0.5)
+        assert _post(api + "gains", {"values": {"k2": 31.5}}, token)["accepted"]
+        added = _post(api + "obstacles", {"action": "add", "shape": "circle", "x_m": 0.0, "y_m": 3.0,
+                                          "radius_m": 0.2}, token)
+        oid = added["detail"]["obstacle_id"]
+        assert _post(api + "goal", {"x_m": -1.0, "y_m": 3.5, "theta_rad": 0.5}, token)["accepted"]
+        os.kill(old_pid, signal.SIGKILL)
+        killed_wall_s = time.time()
+
+        def restored():
+            ev = get_json(api + "events?kind=restored")["events"]
+            return ev[0] if ev else None
+
+        event = wait_for(restored, 90, "the restarted robot1 to report what it restored", interval_s=0.5)
+        assert event["detail"] == {"restored": ["cmd/gains", "cmd/obstacle", "cmd/goal"], "refused": []}
+        goal = {"x_m": -1.0, "y_m": 3.5, "theta_rad": 0.5}
+        # the restarted process's status (the new run's) carries the user's goal, not the automatic one
+        def new_status():
+            st = get_json(api.rstrip("/"))["status"]
+            return st if st["t_wall_s"] > killed_wall_s + 0.5 else None
+
+        status = wait_for(new_status, 20, "a status of the restarted robot1", interval_s=0.5)
+        assert status["goal"] == goal
+        assert [o["id"] for o in status["obstacles"] if o["id"] == oid] == [oid]
+        assert get_json(api + "gains")["values"]["k2"] == 31.5
+        # it came back where it stood, not at its start (where it started 0.74 m beside robot2)
+        out = "".join(info.get("more", []))
+        assert re.search(r"robot robot1: restored cmd/gains, cmd/obstacle, cmd/goal", out), out
+        new_pid = int(re.search(r"demo: robot1 restarted \(pid (\d+)\)", out).group(1))
+        assert new_pid != old_pid and _alive(new_pid)
+    finally:
+        code = stop_demo(proc, info)
+    assert code == 0, "".join(info.get("more", []))
