@@ -291,9 +291,6 @@ class NavSimulation:
         self._record_on = record
         self.rec = NavRecord()
         self.navigator.reference = None
-        #: the other robots of a shared world (:meth:`join_fleet`): None = this robot is alone
-        self.fleet = None
-        self.fleet_slot: int | None = None
         if world.goal is not None:
             self.set_goal(*world.goal)
 
@@ -303,26 +300,6 @@ class NavSimulation:
         world = load_world(path)
         kwargs.setdefault("controller_id", world.controller)
         return cls(world, **kwargs)
-
-    def join_fleet(self, fleet, slot: int) -> None:
-        """Share this world with other robots: write the true pose to row ``slot`` of ``fleet`` (a
-        :class:`nav.simworld.FleetTable`) after every step, and see every other robot of the table as a
-        moving circular obstacle of its footprint, in the lidar (hence the costmap's obstacle layer) and
-        in the clearance (the collision check)."""
-        fleet._check(slot)
-        self.fleet, self.fleet_slot = fleet, int(slot)
-        self._publish_pose()
-
-    def peer_circles(self) -> np.ndarray:
-        """The other robots' footprints (K, 3) ``[x_m, y_m, radius_m]`` (empty when alone)."""
-        if self.fleet is None:
-            return np.zeros((0, 3))
-        return self.fleet.circles(exclude=self.fleet_slot)
-
-    def _publish_pose(self) -> None:
-        if self.fleet is not None:
-            self.fleet.put(self.fleet_slot, float(self._x[0]), float(self._x[1]), float(self._x[2]),
-                           self.cfg.robot_radius_m)
 
     # ------------------------------------------------------------------ properties of the contract
     @property
@@ -496,12 +473,7 @@ class NavSimulation:
         map's occupied cells and the active dynamic obstacles; negative = overlap (a collision)."""
         if x_m is None:
             x_m, y_m = float(self._x[0]), float(self._x[1])
-        c = self.truth.clearance_m(x_m, y_m)
-        peers = self.peer_circles()
-        if len(peers):  # the other robots of a shared world: footprint to footprint
-            c = min(c, float(np.min(np.hypot(peers[:, 0] - x_m, peers[:, 1] - y_m) - peers[:, 2]))
-                    - self.cfg.robot_radius_m)
-        return c
+        return self.truth.clearance_m(x_m, y_m)
 
     def _plant_advance(self, x: np.ndarray, torque: np.ndarray) -> np.ndarray:
         """The state one control period after ``x`` under the applied ``torque``: the closed-loop core's hold
@@ -555,14 +527,11 @@ class NavSimulation:
         """Advance one control period (plant at 1 kHz inside)."""
         nav = self.navigator
         goal_xy = None if nav.goal is None else (nav.goal[0], nav.goal[1])
-        appeared = self._dynamic.update(self.t_s, (float(self._x[0]), float(self._x[1])), goal_xy)
+        appeared = self.truth.update(self.t_s, self._x, goal_xy)  # obstacles move; a shared world learns the pose
         for oid in appeared:
             self._event("obstacle_appeared", id=oid)
         if self._k % self._scan_every == 0:
             circles, boxes = self.truth.obstacle_arrays()
-            peers = self.peer_circles()
-            if len(peers):
-                circles = np.vstack([circles, peers])
             scan_obj = self.lidar.scan(self._x[:3], circles, boxes, rng=self.rng, stamp_s=self.t_s)
             scan = scan_obj.to_dict()
             if self.estimator is not None:
@@ -602,7 +571,6 @@ class NavSimulation:
             if self._gains_driven_s >= self.cfg.fault_gains_trust_s:
                 self._good_gains = self.current_gains()
         self._xm = self._estimated(self._measure(self._x))  # what the next control step will see
-        self._publish_pose()
         self._k += 1
         self.t_s = self._k * self.control_dt_s
         # the reference at the new time, so that state, reference and t_s always belong together

@@ -43,10 +43,29 @@ class SimulatedWorld:
             occ = occ | occupancy_map.unknown_mask
         self._static_dist_m = ndimage.distance_transform_edt(~occ, sampling=occupancy_map.resolution_m) \
             if occ.any() else np.full(occ.shape, np.inf)
+        #: this robot's place among the others of a shared world (:meth:`join_fleet`); None = alone
+        self.fleet: FleetMember | None = None
+
+    def join_fleet(self, table: FleetTable, slot: int, x) -> None:
+        """Share this world with the robots of ``table`` as its robot ``slot``, now at the true state ``x``
+        ``[x_m, y_m, theta_rad, ...]``: every other robot of the table is then a moving circular obstacle
+        of its footprint for the lidar (:meth:`obstacle_arrays`, hence the costmap's obstacle layer) and the
+        collision check (:meth:`clearance_m`), and :meth:`update` writes this robot's pose."""
+        self.fleet = FleetMember(table, slot, self.robot_radius_m)
+        self.fleet.put(x)
+
+    def update(self, t_s: float, x, goal_xy) -> list[str]:
+        """Once per control step at robot time ``t_s`` [s], the robot at the true state ``x``: the dynamic
+        obstacles move and fire their triggers (:meth:`sim.world.DynamicObstacles.update`; returns the ids
+        that appeared) and, in a shared world, the robot's pose is written for the others."""
+        if self.fleet is not None:
+            self.fleet.put(x)
+        return self.dynamic.update(t_s, (float(x[0]), float(x[1])), goal_xy)
 
     def clearance_m(self, x_m: float, y_m: float) -> float:
         """Closest approach [m] of the footprint circle at ``(x_m, y_m)`` to the static map's occupied cells
-        (cell squares) and to the active dynamic obstacles; negative = overlap (a collision)."""
+        (cell squares), to the active dynamic obstacles and to the other robots of a shared world; negative
+        = overlap (a collision)."""
         m = self.occupancy_map
         ix, iy = m.world_to_cell(x_m, y_m)
         if m.in_bounds(ix, iy):
@@ -55,18 +74,22 @@ class SimulatedWorld:
         else:
             d_static = 0.0
         d_dyn = float(self.dynamic.signed_distance(np.array([x_m]), np.array([y_m]))[0])
-        return min(d_static, d_dyn) - self.robot_radius_m
+        c = min(d_static, d_dyn) - self.robot_radius_m
+        return c if self.fleet is None else min(c, self.fleet.clearance_m(x_m, y_m))
 
     def obstacle_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """The active obstacles for the lidar: circles (K, 3) ``[x_m, y_m, radius_m]`` and boxes (J, 5)
-        ``[x_m, y_m, width_m, height_m, yaw_rad]``."""
+        """The active obstacles for the lidar: circles (K, 3) ``[x_m, y_m, radius_m]`` (the other robots of a
+        shared world among them) and boxes (J, 5) ``[x_m, y_m, width_m, height_m, yaw_rad]``."""
         circles, boxes = [], []
         for o in self.dynamic.as_dicts():
             if o["shape"] == "circle":
                 circles.append((o["x_m"], o["y_m"], o["radius_m"]))
             else:
                 boxes.append((o["x_m"], o["y_m"], o["width_m"], o["height_m"], o["yaw_rad"]))
-        return np.array(circles, dtype=float).reshape(-1, 3), np.array(boxes, dtype=float).reshape(-1, 5)
+        circles = np.array(circles, dtype=float).reshape(-1, 3)
+        if self.fleet is not None:  # the other robots of a shared world, where they are now
+            circles = np.vstack([circles, self.fleet.circles()])
+        return circles, np.array(boxes, dtype=float).reshape(-1, 5)
 
     def _refuse_on_robot(self, obstacle_id: str, verb: str, robot_xy, at: tuple[float, float] | None = None) -> None:
         """Raise ValueError if the obstacle (at ``at`` if given) would overlap the robot's footprint: a
@@ -189,6 +212,38 @@ class FleetTable:
         return np.array(out, dtype=float).reshape(-1, 3)
 
 
+class FleetMember:
+    """One robot's place in a :class:`FleetTable`: it writes its row, and sees the other rows.
+
+    Parameters
+    ----------
+    table : FleetTable
+    slot : int
+        This robot's row.
+    radius_m : float
+        Its footprint radius [m].
+    """
+
+    def __init__(self, table: FleetTable, slot: int, radius_m: float) -> None:
+        self.table, self.slot, self.radius_m = table, table._check(slot), float(radius_m)
+
+    def put(self, x) -> None:
+        """Write the true state ``x`` ``[x_m, y_m, theta_rad, ...]`` as this robot's pose."""
+        self.table.put(self.slot, float(x[0]), float(x[1]), float(x[2]), self.radius_m)
+
+    def circles(self) -> np.ndarray:
+        """The other robots' footprints (K, 3) ``[x_m, y_m, radius_m]``, for the lidar."""
+        return self.table.circles(exclude=self.slot)
+
+    def clearance_m(self, x_m: float, y_m: float) -> float:
+        """Footprint-to-footprint gap [m] from this robot at ``(x_m, y_m)`` to the nearest other one (inf
+        when alone); negative = overlap."""
+        peers = self.circles()
+        if not len(peers):
+            return math.inf
+        return float(np.min(np.hypot(peers[:, 0] - x_m, peers[:, 1] - y_m) - peers[:, 2])) - self.radius_m
+
+
 def spread_poses(clearance_m, pose, n: int, gap_m: float, min_clearance_m: float = 0.1,
                  max_search_m: float = 5.0) -> list[tuple[float, float, float]]:
     """``n`` poses near ``pose`` at least ``gap_m`` apart, each with a free footprint.
@@ -259,4 +314,4 @@ def fleet_world(world, occupancy_map, slot: int, n: int, resume=None):
 #: free space kept between two robots' footprints at their starts and goals [m]
 FLEET_MARGIN_M = 0.3
 
-__all__ = ["FLEET_COLUMNS", "FLEET_MARGIN_M", "FleetTable", "SimulatedWorld", "fleet_world", "spread_poses"]
+__all__ = ["FLEET_COLUMNS", "FLEET_MARGIN_M", "FleetMember", "FleetTable", "SimulatedWorld", "fleet_world", "spread_poses"]

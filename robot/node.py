@@ -93,8 +93,7 @@ class RobotNode:
         This start of the robot process, sent in every telemetry sample (default: a new one from
         :func:`protocol.messages.new_run_id`, the UTC start time plus a random suffix).
     journal : robot.restore.CommandJournal, optional
-        Where the accepted user commands are kept, so a restarted process gets them back
-        (:meth:`restore`).
+        Keeps the accepted commands, which a restarted process applies again (:mod:`robot.restore`).
     """
 
     def __init__(
@@ -396,7 +395,7 @@ class RobotNode:
                 outcome = COMMANDS[topic](self.sim, data)
                 self._carry_out(topic, outcome)
                 if outcome.reply.accepted and self.journal is not None:
-                    self._keep(topic, data, outcome)
+                    self.journal.keep(topic, data, outcome.user_command, self.log)
                 payload = outcome.reply.to_bytes()
         except Exception as exc:  # noqa: BLE001 - a command must never kill the robot
             self.log(f"{topic}: unexpected error: {exc!r}")
@@ -426,40 +425,6 @@ class RobotNode:
             self._event(kind, **detail)
         for latched in outcome.publish:
             self._publish(latched)
-
-    def _keep(self, topic: str, data: bytes, outcome: Outcome) -> None:
-        try:
-            self.journal.record(topic, data, outcome.user_command)
-        except OSError as exc:  # a full disk must not refuse the command that was applied
-            self.log(f"could not keep {topic} for a restart: {exc}")
-
-    def restore(self, journal) -> dict[str, Any]:
-        """Apply the commands a previous process of this robot had accepted (a
-        :class:`robot.restore.CommandJournal`) again, as if they had just arrived, and report one
-        ``restored`` event: which commands came back and which were refused now (each also reported as
-        ``command_refused`` with its reason, and left out), held until the service links, as
-        :meth:`announce` does. Returns the event's detail."""
-        restored: list[str] = []
-        refused: list[dict[str, str]] = []
-        kept: list[tuple[str, bytes, bool]] = []
-        for topic, data in journal.commands():
-            try:
-                outcome = COMMANDS[topic](self.sim, data)
-            except Exception as exc:  # noqa: BLE001 - a kept command must never stop the restart
-                outcome = Outcome(CommandReply.refuse(f"internal error while applying {topic}: {exc}"))
-            self._carry_out(topic, outcome)
-            if outcome.reply.accepted:
-                restored.append(topic)
-                kept.append((topic, data, outcome.user_command))
-            else:
-                refused.append({"command": topic, "reason": str(outcome.reply.reason)})
-        if self.journal is not None:  # what is kept from now on is what was applied again
-            self.journal.clear()
-            for topic, data, user in kept:
-                self._keep(topic, data, Outcome(CommandReply.ok(), user_command=user))
-        detail = {"restored": restored, "refused": refused}
-        self.announce("restored", **detail)  # held, like ``restarted``, until the service has linked
-        return detail
 
     def _answer_map(self) -> bytes:
         revision = wire.map_revision(self.sim)

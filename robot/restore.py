@@ -57,6 +57,14 @@ class CommandJournal:
         self.save()
         return True
 
+    def keep(self, topic: str, payload: bytes, user_command: bool, log) -> None:
+        """:meth:`record`, but a file that cannot be written is logged with ``log(str)``, not raised: the
+        command was applied, and refusing it now would tell the user the opposite."""
+        try:
+            self.record(topic, payload, user_command)
+        except OSError as exc:
+            log(f"could not keep {topic} for a restart: {exc}")
+
     def commands(self) -> list[tuple[str, bytes]]:
         """The kept commands in the order they are applied again: controller, gains, obstacles, navigation."""
         out: list[tuple[str, bytes]] = []
@@ -121,4 +129,37 @@ class CommandJournal:
         return journal
 
 
-__all__ = ["CommandJournal", "JOURNAL_VERSION"]
+def restore_commands(node, journal: CommandJournal) -> dict[str, Any]:
+    """Apply the commands a previous process of the robot had accepted (``journal``) again on
+    ``node`` (a :class:`robot.node.RobotNode`), as if they had just arrived, and report one
+    ``restored`` event: which commands came back and which were refused now (each also reported as
+    ``command_refused`` with its reason, and left out), held until the service links, as
+    :meth:`robot.node.RobotNode.announce` does. What the node's own journal keeps from now on is what
+    was applied again. Returns the event's detail."""
+    from protocol.messages import CommandReply
+    from robot.commands import COMMANDS, Outcome
+
+    restored: list[str] = []
+    refused: list[dict[str, str]] = []
+    kept: list[tuple[str, bytes, bool]] = []
+    for topic, data in journal.commands():
+        try:
+            outcome = COMMANDS[topic](node.sim, data)
+        except Exception as exc:  # noqa: BLE001 - a kept command must never stop the restart
+            outcome = Outcome(CommandReply.refuse(f"internal error while applying {topic}: {exc}"))
+        node._carry_out(topic, outcome)
+        if outcome.reply.accepted:
+            restored.append(topic)
+            kept.append((topic, data, outcome.user_command))
+        else:
+            refused.append({"command": topic, "reason": str(outcome.reply.reason)})
+    if node.journal is not None:
+        node.journal.clear()
+        for topic, data, user in kept:
+            node.journal.keep(topic, data, user, node.log)
+    detail = {"restored": restored, "refused": refused}
+    node.announce("restored", **detail)
+    return detail
+
+
+__all__ = ["CommandJournal", "JOURNAL_VERSION", "restore_commands"]

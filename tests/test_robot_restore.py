@@ -14,7 +14,7 @@ from support import free_ports  # noqa: E402
 from test_robot_node import WORLD, running_node  # noqa: E402
 
 from protocol import keys  # noqa: E402
-from robot.restore import CommandJournal  # noqa: E402
+from robot.restore import CommandJournal, restore_commands  # noqa: E402
 from zenohsec.config import make_config  # noqa: E402
 
 
@@ -80,7 +80,7 @@ def test_a_new_process_gets_goal_gains_controller_and_obstacles_back(repo_root, 
     node2 = RobotNode(fresh, "restoretest", session, auto_goals=[(0.0, 0.0, None)], log=lambda m: None,
                       journal=again)
     try:
-        detail = node2.restore(CommandJournal.load(journal.path))
+        detail = restore_commands(node2, CommandJournal.load(journal.path))
         assert detail == {"restored": [keys.CMD_CONTROLLER, keys.CMD_GAINS, keys.CMD_OBSTACLE, keys.CMD_OBSTACLE,
                                        keys.CMD_GOAL], "refused": []}
         assert fresh.status()["controller_id"] == "bhsmc"
@@ -114,7 +114,7 @@ def test_a_command_refused_now_is_reported_and_dropped(repo_root, tmp_path):
     kept = CommandJournal(tmp_path / "kept.json")
     node = RobotNode(sim, "restoretest", session, log=lambda m: None, journal=kept)
     try:
-        detail = node.restore(j)
+        detail = restore_commands(node, j)
         assert detail["restored"] == [keys.CMD_GAINS]
         (refused,) = detail["refused"]
         assert refused["command"] == keys.CMD_GOAL and refused["reason"]

@@ -34,7 +34,7 @@ def _pair(n=2):
     for k in range(n):
         w = fleet_world(world, occ, k, n)
         sim = NavSimulation(w, controller_id=w.controller, record=False)
-        sim.join_fleet(fleet, k)
+        sim.truth.join_fleet(fleet, k, sim.state_vector)
         sims.append(sim)
     return world, fleet, sims
 
@@ -101,7 +101,9 @@ def test_each_robot_is_in_the_others_lidar_costmap_and_clearance():
     # clearance footprint to footprint: centre distance minus both radii
     ax, ay = a.state_vector[:2]
     gap = math.hypot(ax - bx, ay - by) - 2 * r
-    assert a.clearance_m() == pytest.approx(min(a.truth.clearance_m(ax, ay), gap))
+    assert a.clearance_m() == pytest.approx(gap), "B is nearer than any wall"
+    alone = SimulatedWorld(a.occupancy_map, world.obstacles, r, world.lidar.unknown_is_obstacle)
+    assert alone.clearance_m(ax, ay) > gap
 
 
 def test_a_robot_alone_does_not_see_the_other():
@@ -138,7 +140,7 @@ def _writer(path: str, slot: int, n: int) -> None:
 
 def test_the_table_is_shared_between_processes(tmp_path):
     path = create_fleet_file(tmp_path / "fleet.bin", 3)
-    ctx = multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("fork")  # a process of its own, mapping the file itself
     p = ctx.Process(target=_writer, args=(str(path), 2, 2000))
     p.start()
     table = open_fleet_file(path)

@@ -232,7 +232,9 @@ def run(args: argparse.Namespace) -> int:
         if args.restart_count > 0:
             node.announce("restarted", restart=args.restart_count, exit_code=args.last_exit_code)
             if journal:
-                detail = node.restore(journal)
+                from robot.restore import restore_commands
+
+                detail = restore_commands(node, journal)
                 print(f"robot {node.robot_id}: restored {', '.join(detail['restored']) or 'nothing'}"
                       + "".join(f"; not restored {r['command']}: {r['reason']}" for r in detail["refused"]),
                       file=sys.stderr, flush=True)
@@ -279,7 +281,7 @@ def _simulation(world_path, fleet, slot: int):
     last = fleet.read(slot)
     here = home if last is None else fleet_world(world, occ, slot, len(fleet), resume=last[:3])
     nav = NavSimulation(here, controller_id=here.controller, record=False)
-    nav.join_fleet(fleet, slot)
+    nav.truth.join_fleet(fleet, slot, nav.state_vector)
     return nav, home
 
 
