@@ -335,6 +335,7 @@ class RobotNode:
         if self._announced and self._pub[keys.STATUS].matching_status.matching:
             self._pending_events.extend(self._announced)
             self._announced = []
+            self._next_latch_wall = -math.inf  # just linked: the plan and gains follow this status at once
 
     def _collect_events(self) -> None:
         records, rolled_back = wire.simulation_events(self.sim.drain_events(), self.sim.t_s)

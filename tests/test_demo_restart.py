@@ -157,6 +157,8 @@ def test_a_robot_restarted_by_the_demo_gets_the_users_goal_gains_and_obstacles_b
                                           "radius_m": 0.2}, token)
         oid = added["detail"]["obstacle_id"]
         assert _post(api + "goal", {"x_m": -1.0, "y_m": 3.5, "theta_rad": 0.5}, token)["accepted"]
+        old_plan = wait_for(lambda: (lambda p: p if p and p["poses"] else None)(get_json(api + "plans")["global"]),
+                            20, "the plan to the user's goal", interval_s=0.2)
         os.kill(old_pid, signal.SIGKILL)
         killed_wall_s = time.time()
 
@@ -164,7 +166,12 @@ def test_a_robot_restarted_by_the_demo_gets_the_users_goal_gains_and_obstacles_b
             ev = get_json(api + "events?kind=restored")["events"]
             return ev[0] if ev else None
 
-        event = wait_for(restored, 90, "the restarted robot1 to report what it restored", interval_s=0.5)
+        event = wait_for(restored, 90, "the restarted robot1 to report what it restored", interval_s=0.2)
+        # the new process's plan (its robot time starts again at 0) follows its first status at once, so the
+        # page does not draw the dead process's plan beside the restored goal for a latch period
+        plan = get_json(api + "plans")["global"]
+        assert plan["stamp_s"] < old_plan["stamp_s"], (plan["stamp_s"], old_plan["stamp_s"])
+        assert (plan["poses"][-1]["x"], plan["poses"][-1]["y"]) == pytest.approx((-1.0, 3.5), abs=0.05)
         assert event["detail"] == {"restored": ["cmd/gains", "cmd/obstacle", "cmd/goal"], "refused": []}
         goal = {"x_m": -1.0, "y_m": 3.5, "theta_rad": 0.5}
         # the restarted process's status (the new run's) carries the user's goal, not the automatic one
