@@ -77,6 +77,26 @@ class SimulatedWorld:
         c = min(d_static, d_dyn) - self.robot_radius_m
         return c if self.fleet is None else min(c, self.fleet.clearance_m(x_m, y_m))
 
+    def reachable_clearance(self, xy, min_clearance_m: float):
+        """:meth:`clearance_m`, but ``-inf`` at points the footprint cannot reach from ``xy`` [m] keeping
+        ``min_clearance_m`` [m] from the static map (another room, behind a wall): the connected free
+        region of the map's distance field that holds ``xy``."""
+        from scipy import ndimage
+
+        m = self.occupancy_map
+        free = self._static_dist_m - 0.5 * m.resolution_m - self.robot_radius_m >= min_clearance_m
+        labels, _ = ndimage.label(free)
+        ix, iy = (int(v) for v in m.world_to_cell(float(xy[0]), float(xy[1])))
+        home = labels[iy, ix] if m.in_bounds(ix, iy) else 0
+
+        def clearance(x_m: float, y_m: float) -> float:
+            cx, cy = (int(v) for v in m.world_to_cell(x_m, y_m))
+            if home == 0 or not m.in_bounds(cx, cy) or labels[cy, cx] != home:
+                return -math.inf
+            return self.clearance_m(x_m, y_m)
+
+        return clearance
+
     def obstacle_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """The active obstacles for the lidar: circles (K, 3) ``[x_m, y_m, radius_m]`` (the other robots of a
         shared world among them) and boxes (J, 5) ``[x_m, y_m, width_m, height_m, yaw_rad]``."""
@@ -299,14 +319,15 @@ def fleet_world(world, occupancy_map, slot: int, n: int, resume=None):
     cfg = world.navigator
     truth = SimulatedWorld(occupancy_map, world.obstacles, cfg.robot_radius_m, world.lidar.unknown_is_obstacle)
     gap = 2.0 * cfg.robot_radius_m + FLEET_MARGIN_M
-    starts = spread_poses(truth.clearance_m, world.robot.start, n, gap, cfg.min_obstacle_dist_m)
+    starts = spread_poses(truth.reachable_clearance(world.robot.start, cfg.min_obstacle_dist_m), world.robot.start,
+                          n, gap, cfg.min_obstacle_dist_m)
     robot = replace(world.robot, start=starts[slot])
     if resume is not None:
         robot = replace(world.robot, start=tuple(float(v) for v in resume[:3]), initial_velocity=(0.0, 0.0))
     goal = world.goal
     if goal is not None and slot > 0:
-        x, y, th = spread_poses(truth.clearance_m, (goal[0], goal[1], goal[2] or 0.0), n, gap,
-                                cfg.min_obstacle_dist_m)[slot]
+        x, y, th = spread_poses(truth.reachable_clearance(goal, cfg.min_obstacle_dist_m),
+                                (goal[0], goal[1], goal[2] or 0.0), n, gap, cfg.min_obstacle_dist_m)[slot]
         goal = (x, y, goal[2] if goal[2] is None else th)
     return replace(world, robot=robot, goal=goal)
 

@@ -174,3 +174,21 @@ def test_a_restarted_robot_resumes_where_it_stood():
     w = fleet_world(world, occ, 1, 2, resume=(-2.0, 4.3, 0.4))
     assert w.robot.start == (-2.0, 4.3, 0.4) and w.robot.initial_velocity == (0.0, 0.0)
     assert w.goal == fleet_world(world, occ, 1, 2).goal
+
+
+def test_a_robot_is_never_placed_behind_a_wall():
+    from planner.maps import OccupancyMap
+
+    # a 6 m x 3 m room split by a wall at x = 3 m: the free point 1.2 m across it is refused, the one
+    # beside the start on its own side taken
+    grid = np.zeros((60, 120), dtype=np.int8)
+    grid[:, 59:61] = 100
+    grid[[0, -1], :] = 100
+    grid[:, [0, -1]] = 100
+    occ = OccupancyMap(grid, resolution_m=0.05)
+    truth = SimulatedWorld(occ, [], 0.22, True)
+    near = truth.reachable_clearance((2.4, 1.5), 0.1)
+    assert near(2.4, 1.5) == pytest.approx(truth.clearance_m(2.4, 1.5))
+    assert truth.clearance_m(3.6, 1.5) > 0.1 and near(3.6, 1.5) == -math.inf, "free, but across the wall"
+    poses = spread_poses(near, (2.4, 1.5, 0.0), 3, 0.74)
+    assert all(x < 3.0 for x, _, _ in poses)
