@@ -113,6 +113,15 @@ def test_missing_world_is_a_user_error(tmp_path, capsys):
     assert "not found" in capsys.readouterr().err
 
 
+def test_a_world_without_room_for_the_robots_is_refused_before_anything_starts(repo_root, tmp_path, capsys):
+    world = repo_root / "examples" / "worlds" / "narrow_corridor.yaml"
+    code = cli.main(["demo", "--robots", "20", "--world", str(world), "--data-dir", str(tmp_path)])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "--robots 20" in err and "only 9 free poses 0.74 m apart" in err and "use fewer robots" in err
+    assert not (tmp_path / "abhsmc.sqlite3").exists(), "refused before the data store was opened"
+
+
 def start_demo(repo_root: Path, data_dir: Path, robots: int = 1, speed: float = 4.0, extra=()):
     """Start ``abhsmc demo`` on free ports; return (proc, info) once it printed its banner."""
     proc = subprocess.Popen(

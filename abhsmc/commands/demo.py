@@ -140,6 +140,20 @@ def _build_boards() -> None:
         raise UserError(f"--firmware: {exc}") from None
 
 
+def _check_room(world, n: int) -> None:
+    """Refuse, before anything starts, a world without room for ``n`` robots side by side
+    (:func:`nav.simworld.fleet_world`), which every robot process would otherwise refuse on its own."""
+    from abhsmc.errors import UserError
+    from nav.simworld import fleet_world
+    from nav.world import load_world, load_world_map
+
+    try:
+        w = load_world(world)
+        fleet_world(w, load_world_map(w), n - 1, n)
+    except (ValueError, OSError) as exc:
+        raise UserError(f"--robots {n} in {world}: {exc}") from None
+
+
 def _restart_args(info) -> list[str]:
     """What a restarted robot is told, so it reports the ``restarted`` event."""
     return ["--restart-count", str(info.restart), "--last-exit-code", str(info.exit_code)]
@@ -163,6 +177,8 @@ def run(args: argparse.Namespace) -> int:
     if not world.is_file():
         raise UserError(f"--world: file {world} not found (e.g. {DEFAULT_WORLD})")
     world = world.resolve()
+    if args.robots > 1:
+        _check_room(world, args.robots)
     data_dir = Path(args.data_dir).expanduser().resolve()
     _check_data_store(data_dir)
     if args.firmware:
