@@ -2,7 +2,8 @@
 
 A :class:`CommandJournal` keeps, in one small JSON file, the accepted commands a restarted robot needs
 to be the robot the user left: the last controller switch, the gain edits since it, every obstacle
-edit in order, and the last navigation command (a goal, a cancel, or any other command that takes
+edit in order (the moves of one obstacle as its last one, the gain edits merged into one set), and
+the last navigation command (a goal, a cancel, or any other command that takes
 the robot over from its automatic goals). The file is replaced atomically after each accepted
 command. On a restart the robot process applies them again through the same handlers
 (:data:`robot.commands.COMMANDS`), in the order controller, gains, obstacles, navigation, so each is
@@ -47,9 +48,9 @@ class CommandJournal:
         if topic == keys.CMD_CONTROLLER:
             self.controller, self.gains = text, []  # gains of the previous controller no longer apply
         elif topic == keys.CMD_GAINS:
-            self.gains.append(text)
+            self.gains = [_merged_gains(self.gains, text)]
         elif topic == keys.CMD_OBSTACLE:
-            self.obstacles.append(text)
+            self.obstacles = _superseded_moves_dropped(self.obstacles, text) + [text]
         elif user_command:
             self.navigation = (topic, text)
         else:
@@ -127,6 +128,26 @@ class CommandJournal:
         journal.obstacles = list(data["obstacles"])
         journal.navigation = None if nav is None else (nav[0], nav[1])
         return journal
+
+
+def _merged_gains(kept: list[str], text: str) -> str:
+    """One gains payload that sets what ``kept`` and then ``text`` set (each was accepted as a whole on top
+    of the gains in force, so the merged set is the set in force after both)."""
+    values: dict[str, Any] = {}
+    for t in [*kept, text]:
+        values.update(json.loads(t).get("values") or {})
+    return json.dumps({"values": values})
+
+
+def _superseded_moves_dropped(kept: list[str], text: str) -> list[str]:
+    """``kept`` without the moves of the obstacle that ``text`` moves or removes (a later move puts it
+    elsewhere anyway; ids are never given twice in a run), so dragging an obstacle keeps one entry. Adds
+    stay, in order: the ids a replay gives are those of the first run."""
+    new = json.loads(text)
+    if new.get("action") not in ("move", "remove"):
+        return kept
+    oid = new.get("obstacle_id")
+    return [t for t in kept if not ((o := json.loads(t)).get("action") == "move" and o.get("obstacle_id") == oid)]
 
 
 def restore_commands(node, journal: CommandJournal) -> dict[str, Any]:

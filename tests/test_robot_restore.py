@@ -36,6 +36,17 @@ def test_the_journal_keeps_what_a_restart_needs_in_order(tmp_path):
                 (keys.CMD_OBSTACLE, _b({"action": "remove", "obstacle_id": "a"})), (keys.CMD_CANCEL, b"")]
     assert j.commands() == expected
     assert CommandJournal.load(j.path).commands() == expected, "the file round-trips"
+    # dragging an obstacle keeps its last move; gain edits merge into the set in force
+    for x in (1.0, 2.0, 3.0):
+        j.record(keys.CMD_OBSTACLE, _b({"action": "move", "obstacle_id": "b", "x_m": x, "y_m": 0.0}), False)
+    j.record(keys.CMD_OBSTACLE, _b({"action": "move", "obstacle_id": "c", "x_m": 9.0, "y_m": 0.0}), False)
+    j.record(keys.CMD_GAINS, _b({"values": {"k1": 2.0}}), False)
+    j.record(keys.CMD_GAINS, _b({"controller_id": "bhsmc", "values": {"k2": 4.0}}), False)
+    kept = j.commands()
+    assert [json.loads(d) for t, d in kept if t == keys.CMD_OBSTACLE] == [
+        {"action": "remove", "obstacle_id": "a"}, {"action": "move", "obstacle_id": "b", "x_m": 3.0, "y_m": 0.0},
+        {"action": "move", "obstacle_id": "c", "x_m": 9.0, "y_m": 0.0}]
+    assert [json.loads(d) for t, d in kept if t == keys.CMD_GAINS] == [{"values": {"k2": 4.0, "k1": 2.0}}]
     j.clear()
     assert not j.path.exists() and CommandJournal.load(j.path).commands() == []
 
