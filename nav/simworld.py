@@ -198,21 +198,22 @@ class FleetTable:
     def __len__(self) -> int:
         return int(self.rows.shape[0])
 
-    def _check(self, slot: int) -> int:
+    def check_slot(self, slot: int) -> int:
+        """``slot`` if the table has that row, else ValueError naming the rows there are."""
         if not 0 <= int(slot) < len(self):
             raise ValueError(f"fleet slot {slot} does not exist: the table has slots 0..{len(self) - 1}")
         return int(slot)
 
     def put(self, slot: int, x_m: float, y_m: float, theta_rad: float, radius_m: float) -> None:
         """Write robot ``slot``'s true pose [m, m, rad] and footprint radius [m]."""
-        row = self.rows[self._check(slot)]
+        row = self.rows[self.check_slot(slot)]
         row[0] += 1.0  # odd: being written
         row[1:6] = (x_m, y_m, theta_rad, radius_m, 1.0)
         row[0] += 1.0  # even: consistent again
 
     def read(self, slot: int) -> tuple[float, float, float, float] | None:
         """Robot ``slot``'s last written ``(x_m, y_m, theta_rad, radius_m)``, or None if it never wrote."""
-        row = self.rows[self._check(slot)]
+        row = self.rows[self.check_slot(slot)]
         for _ in range(1000):
             seq = float(row[0])
             if seq % 2.0 == 0.0:
@@ -245,7 +246,7 @@ class FleetMember:
     """
 
     def __init__(self, table: FleetTable, slot: int, radius_m: float) -> None:
-        self.table, self.slot, self.radius_m = table, table._check(slot), float(radius_m)
+        self.table, self.slot, self.radius_m = table, table.check_slot(slot), float(radius_m)
 
     def put(self, x) -> None:
         """Write the true state ``x`` ``[x_m, y_m, theta_rad, ...]`` as this robot's pose."""

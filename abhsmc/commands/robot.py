@@ -192,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
             from robot.fleet import open_fleet_file
 
             fleet = open_fleet_file(args.fleet)
-            fleet._check(args.fleet_slot)
+            fleet.check_slot(args.fleet_slot)
         if args.journal:
             from robot.restore import CommandJournal
 
