@@ -3,8 +3,12 @@
 :class:`SimulatedWorld` holds the world's occupancy map with its exact distance field and the dynamic
 obstacles (:class:`sim.world.DynamicObstacles`); it measures the footprint's clearance (the collision
 check of the metrics) and adds, moves and removes obstacles, refusing one dropped onto the robot or
-off the map. The robot's own view of space is its costmap (:mod:`nav.surroundings`). Pure numpy/scipy,
-no I/O.
+off the map. The robot's own view of space is its costmap (:mod:`nav.surroundings`).
+
+Several robots may share one world: :class:`FleetTable` holds every robot's true pose (in memory, or in
+a file each robot process maps), :class:`FleetMember` is one robot's place in it, and the world then
+treats the other robots as moving circular obstacles of their footprint; :func:`fleet_world` gives
+robot ``k`` its own free start and goal beside the world's. Pure numpy/scipy, no I/O.
 """
 
 from __future__ import annotations
