@@ -528,7 +528,7 @@ class NavSimulation:
         """Advance one control period (plant at 1 kHz inside)."""
         nav = self.navigator
         goal_xy = None if nav.goal is None else (nav.goal[0], nav.goal[1])
-        appeared = self._dynamic.update(self.t_s, (float(self._x[0]), float(self._x[1])), goal_xy)
+        appeared = self.truth.update(self.t_s, self._x, goal_xy)  # obstacles move; a shared world learns the pose
         for oid in appeared:
             self._event("obstacle_appeared", id=oid)
         if self._k % self._scan_every == 0:

@@ -92,6 +92,8 @@ class RobotNode:
     run_id : str, optional
         This start of the robot process, sent in every telemetry sample (default: a new one from
         :func:`protocol.messages.new_run_id`, the UTC start time plus a random suffix).
+    journal : robot.restore.CommandJournal, optional
+        Keeps the accepted commands, which a restarted process applies again (:mod:`robot.restore`).
     """
 
     def __init__(
@@ -105,6 +107,7 @@ class RobotNode:
         latch_period_s: float = 5.0,
         log: Callable[[str], None] | None = None,
         run_id: str | None = None,
+        journal=None,
     ):
         import zenoh
 
@@ -132,6 +135,7 @@ class RobotNode:
         self._auto_next_t: float | None = 0.0 if self.auto_goals else None
         self._user_took_over = False
         self._specs = wire.GainSpecCache()
+        self.journal = journal
 
         rid = self.robot_id
         congestion = {**dict.fromkeys(_DROPPING, zenoh.CongestionControl.DROP),
@@ -331,6 +335,7 @@ class RobotNode:
         if self._announced and self._pub[keys.STATUS].matching_status.matching:
             self._pending_events.extend(self._announced)
             self._announced = []
+            self._next_latch_wall = -math.inf  # just linked: the plan and gains follow this status at once
 
     def _collect_events(self) -> None:
         records, rolled_back = wire.simulation_events(self.sim.drain_events(), self.sim.t_s)
@@ -387,8 +392,11 @@ class RobotNode:
                 payload = self._answer_map()
             else:
                 raw = query.payload
-                outcome = COMMANDS[topic](self.sim, bytes(raw.to_bytes()) if raw is not None else b"")
+                data = bytes(raw.to_bytes()) if raw is not None else b""
+                outcome = COMMANDS[topic](self.sim, data)
                 self._carry_out(topic, outcome)
+                if outcome.reply.accepted and self.journal is not None:
+                    self.journal.keep(topic, data, outcome.user_command, self.log)
                 payload = outcome.reply.to_bytes()
         except Exception as exc:  # noqa: BLE001 - a command must never kill the robot
             self.log(f"{topic}: unexpected error: {exc!r}")
@@ -468,6 +476,7 @@ def run_robot_process(
     install_signal_handlers: bool = True,
     ready: Callable[[RobotNode], None] | None = None,
     log: Callable[[str], None] | None = None,
+    journal=None,
 ) -> RobotNode:
     """Open a zenoh session, run a :class:`RobotNode` until SIGINT/SIGTERM, close everything."""
     import signal
@@ -475,7 +484,7 @@ def run_robot_process(
     import zenoh
 
     session = zenoh.open(zenoh_config)
-    node = RobotNode(sim, robot_id, session, speed=speed, auto_goals=auto_goals, log=log)
+    node = RobotNode(sim, robot_id, session, speed=speed, auto_goals=auto_goals, log=log, journal=journal)
     previous = {}
     if install_signal_handlers:
         for sig in (signal.SIGINT, signal.SIGTERM):
