@@ -6,6 +6,7 @@
 // sends only those. Errors from the service (422 names the field, 409 carries the robot's reason)
 // are shown next to the field they concern.
 import { fmtGain } from "./format.js";
+import { calibrate, rangeWith } from "./gaincond.js";
 
 /** The gains of the paper's Table 2, in the paper's order (shown first, open). */
 export const TABLE2 = ["c1", "c2", "k2", "eta2", "lam1", "beta1", "gamma1", "gamma2"];
@@ -76,6 +77,32 @@ export function specInfo(spec) {
  */
 function infoOf(name, specs) {
   return specInfo(specs && typeof specs === "object" ? specs[name] : null);
+}
+
+/**
+ * The gain a refusal is about: the one it names as "gain NAME" (the robot's and the service's wording,
+ * "gain c1 = 90 is outside its safe range … (c1 + k2 + eta2/boundary_layer) dt < 2"), else the gain
+ * named first in the text; null when it names none of `names`.
+ * @param {string} message
+ * @param {string[]} names
+ * @returns {string | null}
+ */
+export function blamedGain(message, names) {
+  const m = /\bgains?\s+[`'"]?([A-Za-z_][A-Za-z0-9_]*)/.exec(message);
+  if (m && names.includes(m[1])) return m[1];
+  let best = null;
+  let at = Infinity;
+  for (const n of names) {
+    const hit = new RegExp(`(^|[^A-Za-z0-9_])${escapeRe(n)}([^A-Za-z0-9_]|$)`).exec(message);
+    if (hit) {
+      const pos = hit.index + hit[1].length;
+      if (pos < at || (pos === at && best !== null && n.length > best.length)) {
+        best = n;
+        at = pos;
+      }
+    }
+  }
+  return best;
 }
 
 /** "(0, 300]", "> 0", "1 … 64" @param {GainInfo} info */
@@ -172,11 +199,64 @@ export class GainsEditor {
       }
       f.shown = text;
       f.input.title = `current value on the robot: ${String(v)}`;
-      this._help(name);
       this._markDirty(name);
     }
     if (force) this.clearErrors();
+    this._calibrate();
     this._updateDirty();
+  }
+
+  /** The sampled-law conditions with their constants, from the announced ranges at the robot's values. */
+  _calibrate() {
+    const current = (this.gains && this.gains.values) || {};
+    /** @type {Record<string, {min?: number, max?: number}>} */
+    const ranges = {};
+    for (const [name, f] of this.inputs) {
+      if (f.info.fromRobot) ranges[name] = { min: f.info.min, max: f.info.max };
+    }
+    this.calibrated = calibrate(current, ranges);
+    this._updateRanges();
+  }
+
+  /** The gains as edited: a field's parsed text, else the robot's value. */
+  edited() {
+    /** @type {Record<string, any>} */
+    const out = { ...((this.gains && this.gains.values) || {}) };
+    for (const name of this.dirtyNames()) {
+      const v = this._parse(name, this.inputs.get(name).input.value);
+      if (v !== undefined) out[name] = v;
+    }
+    return out;
+  }
+
+  /**
+   * A gain's safe range with the other gains as edited: the announced range narrowed by the sampled-law
+   * conditions at the edited values (two values each shown inside their range are safe together).
+   * @param {string} name
+   * @param {Record<string, any>} [values] the gains as edited
+   * @returns {GainInfo}
+   */
+  effectiveInfo(name, values = this.edited()) {
+    const f = this.inputs.get(name);
+    const info = f.info;
+    if (!this.calibrated || !this.calibrated.length || typeof values[name] !== "number") return info;
+    const r = rangeWith(this.calibrated, values, name);
+    const out = { ...info };
+    if (typeof r.max === "number" && (typeof out.max !== "number" || r.max < out.max)) {
+      out.max = r.max;
+      out.max_inclusive = true;
+    }
+    if (typeof r.min === "number" && (typeof out.min !== "number" || r.min > out.min)) {
+      out.min = r.min;
+      out.min_inclusive = true;
+    }
+    return out;
+  }
+
+  /** Every field's line shows its range with the others as now edited. */
+  _updateRanges() {
+    const values = this.edited();
+    for (const name of this.inputs.keys()) this._help(name, values);
   }
 
   /**
@@ -291,6 +371,7 @@ export class GainsEditor {
     const onEdit = () => {
       this._markDirty(name);
       this._updateDirty();
+      this._updateRanges();
     };
     input.addEventListener("input", onEdit);
     input.addEventListener("change", onEdit);
@@ -299,10 +380,14 @@ export class GainsEditor {
     return wrap;
   }
 
-  /** The line under a field: description, unit, safe range, the paper's value. @param {string} name */
-  _help(name) {
+  /**
+   * The line under a field: description, unit, safe range (with the other gains as edited), the paper's value.
+   * @param {string} name
+   * @param {Record<string, any>} [values] the gains as edited
+   */
+  _help(name, values) {
     const f = this.inputs.get(name);
-    const info = f.info;
+    const info = values ? this.effectiveInfo(name, values) : f.info;
     const labelText = info.symbol ? `${info.symbol} (${name}) ` : `${name} `;
     if (f.labelText.textContent !== labelText) f.labelText.textContent = labelText;
     f.unit.textContent = info.unit ? `[${info.unit}]` : "";
@@ -374,19 +459,31 @@ export class GainsEditor {
     const out = {};
     let ok = true;
     const current = (this.gains && this.gains.values) || {};
+    const edited = this.edited();
     for (const name of this.dirtyNames()) {
-      const { input, err, info } = this.inputs.get(name);
+      const { input, err } = this.inputs.get(name);
+      const info = this.effectiveInfo(name, edited);
       const v = this._parse(name, input.value);
       let problem = null;
       if (v === undefined) problem = typeof current[name] === "boolean" ? "enter true or false" : "enter a finite number";
       else if (typeof v === "number" && info.integer && !Number.isInteger(v)) problem = "enter a whole number";
       else if (typeof v === "number" && outOfRange(v, info)) problem = `${name} = ${input.value.trim()} is outside the safe range ${rangeText(info)}`;
       if (problem) {
-        input.setAttribute("aria-invalid", "true");
-        err.textContent = problem;
+        this._mark(name, problem);
         ok = false;
       } else {
         out[name] = v;
+      }
+    }
+    // a gain left as it is may leave its safe range because of the others edited
+    if (ok && Object.keys(out).length) {
+      for (const name of this.inputs.keys()) {
+        if (name in out || typeof current[name] !== "number") continue;
+        const info = this.effectiveInfo(name, edited);
+        if (outOfRange(current[name], info)) {
+          this._mark(name, `with the gains as edited, ${name} = ${fmtGain(current[name])} is outside its safe range ${rangeText(info)}: change it too, or the others less`);
+          ok = false;
+        }
       }
     }
     // each marked field says what is wrong under it; the form's feedback line says nothing was sent
@@ -406,21 +503,30 @@ export class GainsEditor {
   }
 
   /**
+   * Mark a field as wrong with `message` under it; a field folded under "advanced" opens it.
+   * @param {string} name
+   * @param {string} message
+   */
+  _mark(name, message) {
+    const { input, err, wrap } = this.inputs.get(name);
+    input.setAttribute("aria-invalid", "true");
+    err.textContent = message;
+    const adv = wrap.closest("details.gains-adv");
+    if (adv && !(/** @type {HTMLDetailsElement} */ (adv)).open) /** @type {HTMLDetailsElement} */ (adv).open = true;
+  }
+
+  /**
    * errs: [{field, message}] — field may be null, then the message is searched for a gain name.
    * @param {import("./api.js").FieldError[]} errs
    */
   showErrors(errs) {
     const general = [];
-    const names = [...this.inputs.keys()].sort((a, b) => b.length - a.length);
+    const names = [...this.inputs.keys()];
     for (const e of errs) {
       let field = e.field && this.inputs.has(e.field) ? e.field : null;
-      if (!field && e.message) {
-        field = names.find((n) => new RegExp(`(^|[^A-Za-z0-9_])${escapeRe(n)}([^A-Za-z0-9_]|$)`).test(e.message)) || null;
-      }
+      if (!field && e.message) field = blamedGain(e.message, names);
       if (field) {
-        const { input, err } = this.inputs.get(field);
-        input.setAttribute("aria-invalid", "true");
-        err.textContent = e.message;
+        this._mark(field, e.message);
       } else {
         general.push(e.field ? `${e.field}: ${e.message}` : e.message);
       }
