@@ -34,7 +34,26 @@ export function fmtWithUnit(v, unit, sig = 3, floor = 0) {
 }
 
 /**
- * A tick label for a tick step `step` (decimals from the step; exponent form for huge/tiny ticks).
+ * The exponent of the last significant digit of a tick step: -4 for 0.0025, -1 for 0.5, 1 for 20
+ * (a step is a 1, 2, 2.5 or 5 times a power of ten; up to 6 significant digits are looked for).
+ * @param {number} step
+ * @returns {number}
+ */
+export function stepDigitExp(step) {
+  const a = Math.abs(step);
+  if (!(a > 0) || !Number.isFinite(a)) return 0;
+  let e = Math.floor(Math.log10(a) + 1e-9);
+  for (let i = 0; i < 6; i++) {
+    const m = a / 10 ** e;
+    if (Math.abs(m - Math.round(m)) < 1e-6 * Math.max(1, m)) break;
+    e -= 1;
+  }
+  return e;
+}
+
+/**
+ * A tick label for a tick step `step`: as many decimals as the step has (0.0025 -> 4, 0.25 -> 2);
+ * exponent form for huge/tiny ticks, with the step's significant digits.
  * @param {number} v
  * @param {number} step
  * @returns {string}
@@ -42,12 +61,12 @@ export function fmtWithUnit(v, unit, sig = 3, floor = 0) {
 export function fmtTick(v, step) {
   if (Math.abs(v) < step * 1e-6) return "0";
   const a = Math.max(Math.abs(v), step);
+  const e = stepDigitExp(step);
   if (a >= 1e5 || step < 1e-5) {
-    const digits = Math.max(0, Math.min(4, Math.ceil(Math.log10(Math.abs(v) / step) - 1e-9)));
+    const digits = Math.max(0, Math.min(6, Math.floor(Math.log10(Math.abs(v)) + 1e-9) - e));
     return v.toExponential(digits).replace("e+", "e");
   }
-  const d = Math.max(0, -Math.floor(Math.log10(step) + 1e-9));
-  return v.toFixed(Math.min(6, d));
+  return v.toFixed(Math.min(6, Math.max(0, -e)));
 }
 
 /**

@@ -32,6 +32,9 @@ const out = {
   gain: [fmt.fmtGain(1.0471975511965976), fmt.fmtGain(50), fmt.fmtGain(3.15), fmt.fmtGain(25.000000000000004),
          fmt.fmtGain(1e-7), fmt.fmtGain("auto")],
   tick: [fmt.fmtTick(-0.01, 0.01), fmt.fmtTick(0.025, 0.005), fmt.fmtTick(1e108, 5e107), fmt.fmtTick(1e-17, 0.01)],
+  tick25: [fmt.fmtTick(0.0025, 0.0025), fmt.fmtTick(0.25, 0.25), fmt.fmtTick(0.2075, 0.0025), fmt.fmtTick(12.5, 2.5),
+           fmt.fmtTick(7.5e-6, 2.5e-6), fmt.fmtTick(0.30000000000000004, 0.1), fmt.fmtTick(-0.005, 0.0025)],
+  ticks25: (() => { const t = scale.niceTicks(0.2, 0.21, 4); return t.ticks.map((v) => fmt.fmtTick(v, t.step)); })(),
   detail: [fmt.fmtDetail({ distance_m: 0.5815497386311914 }), fmt.fmtDetail([1, 2, 3, 4, 5, 6])],
 };
 console.log(JSON.stringify(out));
@@ -81,4 +84,10 @@ def test_numbers_are_printed_rounded_with_units(out):
     assert out["unit"] == ["0.123 m/s", "2.00", "–"]
     assert out["gain"] == ["1.0472", "50", "3.15", "25", "1e-7", "auto"]
     assert out["tick"] == ["-0.01", "0.025", "1.0e108", "0"]
+
+
+def test_ticks_of_a_quarter_step_keep_their_last_digit(out):
+    assert out["tick25"] == ["0.0025", "0.25", "0.2075", "12.5", "7.5e-6", "0.3", "-0.0050"]
+    # every label of a 2.5-step axis is the tick's exact value (no two read the same)
+    assert out["ticks25"] == ["0.2000", "0.2025", "0.2050", "0.2075", "0.2100"]
     assert out["detail"] == ["distance_m 0.582", "[1, 2, 3, 4, … 2 more]"]
