@@ -115,6 +115,67 @@ function isPeriodic(ev) {
   return ev.kind === "global_plan" && ev.detail && ev.detail.reason === "periodic";
 }
 
+/** the robot's own event that reports an accepted command (the service's record of it is then left out)
+ * @type {Record<string, string[]>} */
+const COMMAND_ECHO = {
+  "cmd/goal": ["goal", "mission"], "cmd/cancel": ["cancel"], "cmd/gains": ["gains_changed", "gains"],
+  "cmd/controller": ["controller_switched", "controller"],
+  "cmd/obstacle": ["obstacle_added", "obstacle_moved", "obstacle_removed", "obstacles"],
+};
+/** @param {any} d @param {string} a @param {string} b */
+const transition = (d, a, b) => `${(d && (d[a] ?? d.previous)) || ""}>${(d && (d[b] ?? d.state)) || ""}`;
+
+/**
+ * One entry per event, on one time base. The same happening can reach the page twice: a navigator
+ * transition the robot reports and the service also infers from its status (`from`/`to`), and a
+ * command the service records on the wall clock while the robot reports what it did in robot time.
+ * The service's copy is left out where the robot's own event says it; a service event without robot
+ * time gets one from the wall-clock offset of the robot's events around it (`t_est_s`).
+ * @param {RobotEvent[]} events oldest first
+ * @returns {RobotEvent[]} oldest first
+ */
+export function mergeEvents(events) {
+  const robotNav = [];
+  const robotByWall = [];
+  for (const ev of events) {
+    if (ev.source === "service") continue;
+    if (ev.kind === "nav_state") robotNav.push(ev);
+    if (typeof ev.t_wall_s === "number") robotByWall.push(ev);
+  }
+  /** @type {RobotEvent[]} */
+  const out = [];
+  for (let i = 0; i < events.length; i++) {
+    const ev = events[i];
+    if (ev.source === "service" && ev.kind === "nav_state") {
+      const key = transition(ev.detail, "from", "to");
+      const t = ev.t_s ?? ev.t_robot_s;
+      const echo = robotNav.some((r) => transition(r.detail, "previous", "state") === key &&
+        (t == null || Math.abs(Number(r.t_s ?? r.t_robot_s) - Number(t)) <= 1.0));
+      if (echo) continue;
+    }
+    if (ev.source === "service" && ev.kind === "command" && ev.detail && typeof ev.t_wall_s === "number") {
+      const kinds = COMMAND_ECHO[String(ev.detail.command)] || [];
+      const tw = ev.t_wall_s;
+      if (robotByWall.some((r) => kinds.includes(r.kind) && Math.abs(Number(r.t_wall_s) - tw) <= 3.0)) continue;
+    }
+    if ((ev.t_s ?? ev.t_robot_s) == null && typeof ev.t_wall_s === "number" && robotByWall.length) {
+      // the robot's event nearest in wall-clock time gives the offset between the two clocks
+      let best = null;
+      for (const r of robotByWall) {
+        if ((r.t_s ?? r.t_robot_s) == null) continue;
+        if (!best || Math.abs(r.t_wall_s - ev.t_wall_s) < Math.abs(best.t_wall_s - ev.t_wall_s)) best = r;
+      }
+      if (best && Math.abs(best.t_wall_s - ev.t_wall_s) < 600) {
+        const est = Number(best.t_s ?? best.t_robot_s) + (ev.t_wall_s - best.t_wall_s);
+        out.push(/** @type {RobotEvent} */ ({ ...ev, t_est_s: Math.max(0, est) }));
+        continue;
+      }
+    }
+    out.push(ev);
+  }
+  return out;
+}
+
 /**
  * The lines to show: newest first, periodic replans collapsed, filtered by kind; at most `max`.
  * @param {RobotEvent[]} events oldest first
@@ -125,6 +186,7 @@ function isPeriodic(ev) {
 export function eventLines(events, filter, max = 40) {
   /** @type {{ev: RobotEvent, count: number, first: RobotEvent}[]} */
   const lines = [];
+  events = mergeEvents(events);
   for (let i = events.length - 1; i >= 0 && lines.length < max; i--) {
     const ev = events[i];
     if (filter && (KIND_LABEL[ev.kind] || ev.kind) !== filter) continue;
@@ -189,8 +251,12 @@ export class EventsView {
         const sum = document.createElement("summary");
         const t = document.createElement("span");
         t.className = "t";
+        // robot time throughout; a service event is placed on it from the wall clock (≈), the clock time in its tooltip
         const tr = ev.t_s ?? ev.t_robot_s;
-        t.textContent = tr == null ? (ev.t_wall_s ? new Date(ev.t_wall_s * 1000).toLocaleTimeString() : "service") : `${fmtNum(Number(tr), 4)} s`;
+        const est = /** @type {any} */ (ev).t_est_s;
+        t.textContent = tr != null ? `${fmtNum(Number(tr), 4)} s` : est != null ? `≈${fmtNum(Number(est), 4)} s` :
+          ev.t_wall_s ? new Date(ev.t_wall_s * 1000).toLocaleTimeString() : "service";
+        if (ev.t_wall_s) t.title = `received ${new Date(ev.t_wall_s * 1000).toLocaleString()}`;
         const k = document.createElement("span");
         k.className = "k";
         k.textContent = KIND_LABEL[ev.kind] || ev.kind;

@@ -376,7 +376,7 @@ export class Store {
       r.obstacles = st.obstacles;
       r.obstaclesFromStatus = true;
     }
-    this.applyEvents(r, st.events);
+    this.applyEvents(r, st.events, typeof st.t_wall_s === "number" ? st.t_wall_s : null);
     for (const ev of st.events || []) {
       if (ev.kind === "nav_state" && ev.detail) r.noteState(ev.detail.to ?? ev.detail.state);
     }
@@ -447,11 +447,14 @@ export class Store {
    * Live events (a status message's or an event message's), de-duplicated within a run.
    * @param {RobotState} r
    * @param {RobotEvent[] | undefined} events
+   * @param {number | null} [wallS] the wall clock of the status message that carried them [s] (its events
+   *   have none of their own; the event list places the service's records beside them by it)
    */
-  applyEvents(r, events) {
+  applyEvents(r, events, wallS = null) {
     let added = 0;
-    for (const ev of events || []) {
+    for (let ev of events || []) {
       if (!ev || typeof ev !== "object") continue;
+      if (wallS !== null && ev.t_wall_s == null) ev = { ...ev, t_wall_s: wallS, source: ev.source ?? "robot" };
       // the same robot event can arrive inside a status message and as a separate event message
       const key = eventKey(ev);
       if (r.eventKeys.has(key)) continue;

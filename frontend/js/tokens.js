@@ -4,13 +4,16 @@
 import { ApiError, api, getToken, setToken } from "./api.js";
 import { $, feedback } from "./dom.js";
 
-/** "ok" (the service accepted it for control), "refused", "unchecked", "recheck", "checking", "none"
- * @typedef {"ok" | "refused" | "unchecked" | "recheck" | "checking" | "none"} TokenState */
+/** "ok" (the service accepted it for control), "refused", "needed" (a control call without a token),
+ * "saved" (kept from an earlier visit, checked by the next control call), "unchecked", "recheck", "checking", "none"
+ * @typedef {"ok" | "refused" | "needed" | "saved" | "unchecked" | "recheck" | "checking" | "none"} TokenState */
 
 /** @type {Record<TokenState, string>} */
 const TEXT = {
   ok: "accepted by the service for control",
   refused: "refused by the service: this token is wrong (a new demo prints new tokens)",
+  needed: "control needs a token: paste the control token that abhsmc demo / abhsmc serve printed",
+  saved: "saved in this browser; the next control action checks it",
   unchecked: "saved in this browser; not checked yet (the service is not reachable)",
   recheck: "saved in this browser; the service reconnected, so the next control action checks it again",
   checking: "checking…",
@@ -31,7 +34,9 @@ export class TokenView {
     // a token passed in the URL fragment (#token=...) is stored and removed from the address bar; also
     // when the link is pasted into a tab that is already open (hashchange)
     window.addEventListener("hashchange", () => this.fromHash());
-    if (!this.fromHash()) this.check();
+    // a token kept from an earlier visit is not probed at every page load (the probe's answer for a good
+    // token is a 422, a red line in the console each time): the next control call checks it
+    if (!this.fromHash()) this.set(getToken() ? "saved" : "none");
   }
 
   /**
@@ -44,8 +49,9 @@ export class TokenView {
     $("token-state").textContent = note ? `${text} ${note}` : text;
     $("token-state").dataset.state = state;
     const chip = $("token-chip");
-    chip.textContent = state === "refused" ? "wrong" : state === "ok" ? "ok" : state === "none" ? "not set" : "";
-    chip.className = `chip ${state === "refused" ? "error" : state === "ok" ? "ok" : ""}`;
+    chip.textContent = state === "refused" ? "wrong" : state === "needed" ? "needed" : state === "ok" ? "ok" :
+      state === "none" ? "not set" : "";
+    chip.className = `chip ${state === "refused" || state === "needed" ? "error" : state === "ok" ? "ok" : ""}`;
   }
 
   /** A control call went through: the token is good. */
@@ -53,9 +59,10 @@ export class TokenView {
     if (this.state !== "ok") this.set("ok");
   }
 
-  /** The token was refused (401) somewhere: say so and open the token box. @param {string} [note] */
+  /** The token was refused (401) somewhere: say so and open the token box (with no token entered: that
+   *  one is needed, not that it is wrong). @param {string} [note] */
   refusedNow(note = "") {
-    this.set("refused", note);
+    this.set(getToken() ? "refused" : "needed", note);
     $("token-box").open = true;
   }
 
@@ -65,7 +72,8 @@ export class TokenView {
    * @param {string} where id of the feedback element next to the control
    */
   refused(label, where) {
-    feedback(where, `${label}: refused, the control token is wrong or missing: enter it under "Control token"`, "error");
+    const why = getToken() ? "the control token is wrong" : "a control token is needed";
+    feedback(where, `${label}: refused, ${why}: enter it under "Control token"`, "error");
     this.refusedNow();
     $("token-input").focus({ preventScroll: true });
   }
