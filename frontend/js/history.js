@@ -34,7 +34,10 @@ export class HistoryView {
     $("history-form").addEventListener("submit", (/** @type {Event} */ ev) => this.show(ev));
     $("live-btn").addEventListener("click", () => store.setMode("live"));
     $("hist-from").addEventListener("change", () => this.updateCsvLink());
-    $("hist-to").addEventListener("change", () => this.updateCsvLink());
+    $("hist-to").addEventListener("change", () => {
+      delete $("hist-to").dataset.auto; // a 'to' the user set stays; an untouched one means "now"
+      this.updateCsvLink();
+    });
     $("csv-link").addEventListener("click", (/** @type {Event} */ ev) => this.exportCsv(ev));
     $("hist-run").addEventListener("change", () => {
       this.updateRangeInputs();
@@ -42,7 +45,8 @@ export class HistoryView {
     });
     $("hist-run").addEventListener("focus", () => this.loadRuns()); // the list grows while a run goes on
     $("hist-from").value = toLocalInput(new Date(Date.now() - 5 * 60_000));
-    $("hist-to").value = toLocalInput(new Date(Date.now() + 60 * 60_000));
+    $("hist-to").value = toLocalInput(new Date());
+    $("hist-to").dataset.auto = "1";
     store.subscribe((c) => {
       if (c.kind === "selected") {
         if ($("hist-run").dataset.robot !== c.robot.id) $("hist-run").value = ""; // a run of another robot does not carry over
@@ -56,6 +60,7 @@ export class HistoryView {
   }
 
   range() {
+    if ($("hist-to").dataset.auto) $("hist-to").value = toLocalInput(new Date());
     const from = $("hist-from").value ? new Date($("hist-from").value) : new Date(Date.now() - 5 * 60_000);
     const to = $("hist-to").value ? new Date($("hist-to").value) : new Date();
     return { start: from.getTime() / 1000, end: to.getTime() / 1000 };
@@ -110,6 +115,11 @@ export class HistoryView {
     const byRun = Boolean($("hist-run").value);
     $("hist-from").disabled = byRun;
     $("hist-to").disabled = byRun;
+    const run = this.run();
+    if (run) { // the inputs show the run's span
+      $("hist-from").value = toLocalInput(new Date(run.first_s * 1000));
+      $("hist-to").value = toLocalInput(new Date(Math.ceil(run.last_s) * 1000));
+    }
   }
 
   updateCsvLink() {

@@ -18,7 +18,8 @@ export const STYLE = {
   reference: { color: OI.green, dash: "dash", width: 2 },
   globalPath: { color: OI.blue, dash: "solid", width: 2.5 },
   localPlan: { color: OI.orange, dash: "dashdot", width: 2.5 },
-  lidar: { color: OI.vermillion },
+  // lidar hits apart from the trail (actual, vermillion): sky-blue dots
+  lidar: { color: OI.sky },
   goal: { color: OI.purple },
   robot: { color: OI.black, fill: "rgba(240, 228, 66, 0.85)" },
   // a simulated robot's true pose beside its estimate: hollow, dashed, in another hue

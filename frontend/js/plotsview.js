@@ -65,6 +65,9 @@ export class PlotsView {
     $("charts").hidden = hist;
     $("plots").hidden = !hist;
     $("live-btn").hidden = !hist;
+    // the live window and pause act on the live panels only: not offered over a stored range
+    for (const b of document.querySelectorAll("button.win, #pause-btn")) /** @type {HTMLElement} */ (b).hidden = hist;
+    for (const b of document.querySelectorAll(".plots-head .win-label")) /** @type {HTMLElement} */ (b).hidden = hist;
     $("layout").classList.toggle("hist", hist);
     if (!hist) {
       $("hist-marks").hidden = true;
