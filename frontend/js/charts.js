@@ -10,6 +10,8 @@ import { PANELS } from "./plots.js";
 import { fmtTick, fmtWithUnit } from "./format.js";
 import { firstAtOrAfter } from "./ring.js";
 import { alignZeros, niceTicks, robustRange } from "./scale.js";
+import { SvgContext } from "./svgctx.js";
+import { chartColours, onThemeChange } from "./theme.js";
 
 /** @typedef {import("./ring.js").RingBuffer} RingBuffer */
 /** @typedef {(typeof PANELS)[number]} Panel */
@@ -51,7 +53,19 @@ class Chart {
       legend.append(li);
       this.values.push(val);
     }
-    cap.append(title, this.clipMark, legend);
+    // the panel as PNG or SVG (the SVG is drawn by the same code, in vector form)
+    this.tools = document.createElement("span");
+    this.tools.className = "chart-tools";
+    for (const fmt of ["PNG", "SVG"]) {
+      const b = document.createElement("button");
+      b.type = "button";
+      b.textContent = fmt;
+      b.dataset.download = fmt.toLowerCase();
+      b.title = `download this panel as ${fmt}`;
+      b.setAttribute("aria-label", `download ${panel.title} as ${fmt}`);
+      this.tools.append(b);
+    }
+    cap.append(title, this.clipMark, legend, this.tools);
     this.box = document.createElement("div");
     this.box.className = "chart-box";
     this.canvas = document.createElement("canvas");
@@ -73,6 +87,8 @@ class Chart {
     this.sizeDirty = true;
     this.readoutOwed = false;
     this.readoutAt = 0;
+    /** colours of text, grid and frame (theme.js), set by LiveCharts */
+    this.colours = { text: "#222", grid: "#e3e6ea", zero: "#9aa0a6", frame: "#444", cursor: "rgba(0,0,0,0.45)", bg: "#fff", ink: "#1b1f24" };
   }
 
   /** Re-measure the box (only after a ResizeObserver notice: measuring forces a layout). */
@@ -120,10 +136,12 @@ class Chart {
    * @param {number} t0
    * @param {number} t1
    * @param {number | null} hoverT
+   * @param {CanvasRenderingContext2D | SvgContext | null} [into] another context to draw into (an SVG export)
    */
-  draw(ring, t0, t1, hoverT) {
+  draw(ring, t0, t1, hoverT, into = null) {
     this.resize();
-    const ctx = this.canvas.getContext("2d");
+    const ctx = /** @type {CanvasRenderingContext2D} */ (into || this.canvas.getContext("2d"));
+    const col = this.colours;
     const W = this.cssW;
     const H = this.cssH;
     const hasY2 = this.panel.traces.some((t) => t.y2);
@@ -169,12 +187,12 @@ class Chart {
     const Y = (/** @type {number} */ v, /** @type {number} */ k) => M.t + (1 - (v - yr[k][0]) / (yr[k][1] - yr[k][0])) * ph;
     // grid + axes
     ctx.lineWidth = 1;
-    ctx.fillStyle = "#222";
+    ctx.fillStyle = col.text;
     ctx.textAlign = "right";
     ctx.textBaseline = "middle";
     for (const [v, text] of labels[0]) {
       const y = Y(v, 0);
-      ctx.strokeStyle = Math.abs(v) < axes[0].step * 1e-6 ? "#9aa0a6" : "#e3e6ea";
+      ctx.strokeStyle = Math.abs(v) < axes[0].step * 1e-6 ? col.zero : col.grid;
       ctx.beginPath();
       ctx.moveTo(ml, y);
       ctx.lineTo(ml + pw, y);
@@ -188,7 +206,7 @@ class Chart {
     const xt = niceTicks(t0, t1, Math.max(3, Math.floor(pw / 90)));
     ctx.textAlign = "center";
     ctx.textBaseline = "top";
-    ctx.strokeStyle = "#e3e6ea";
+    ctx.strokeStyle = col.grid;
     for (const v of xt.ticks) {
       if (v < t0 || v > t1) continue;
       const x = X(v);
@@ -198,7 +216,7 @@ class Chart {
       ctx.stroke();
       ctx.fillText(fmtTick(v, xt.step), x, M.t + ph + 4);
     }
-    ctx.strokeStyle = "#444";
+    ctx.strokeStyle = col.frame;
     ctx.strokeRect(ml, M.t, pw, ph);
     ctx.fillText("robot time t [s]", ml + pw / 2, H - 14);
     ctx.save();
@@ -227,7 +245,7 @@ class Chart {
     let nonFinite = 0;
     for (const tr of this.panel.traces) {
       const k = tr.y2 ? 1 : 0;
-      ctx.strokeStyle = tr.color;
+      ctx.strokeStyle = tr.color === "#000000" ? col.ink : tr.color; // black reads on a dark page as its ink
       ctx.lineWidth = tr.width || 2;
       ctx.setLineDash(DASH[tr.dash] || []);
       ctx.beginPath();
@@ -273,14 +291,30 @@ class Chart {
         ctx.fill();
       }
     }
-    if (hoverT != null && hoverT >= t0 && hoverT <= t1) {
-      ctx.strokeStyle = "rgba(0,0,0,0.45)";
+    const hovered = hoverT != null && hoverT >= t0 && hoverT <= t1;
+    if (hovered) {
+      ctx.strokeStyle = col.cursor;
       ctx.beginPath();
       ctx.moveTo(X(hoverT), M.t);
       ctx.lineTo(X(hoverT), M.t + ph);
       ctx.stroke();
     }
     ctx.restore();
+    if (hovered) {
+      // the time under the cursor, on the time axis
+      const label = `t = ${fmtTick(hoverT, xt.step / 10)} s`;
+      const w = ctx.measureText(label).width + 8;
+      const x = Math.min(Math.max(X(hoverT) - w / 2, ml), ml + pw - w);
+      ctx.fillStyle = col.bg;
+      ctx.fillRect(x, M.t + ph + 2, w, 15);
+      ctx.strokeStyle = col.frame;
+      ctx.strokeRect(x, M.t + ph + 2, w, 15);
+      ctx.fillStyle = col.text;
+      ctx.textAlign = "center";
+      ctx.textBaseline = "top";
+      ctx.fillText(label, x + w / 2, M.t + ph + 4);
+    }
+    this.hoverLabel = hovered ? `t = ${fmtTick(hoverT, xt.step / 10)} s` : "";
     this.points = pts;
     const clipped = rr[0].clipped + rr[1].clipped;
     const extreme = Math.abs(rr[0].extreme || 0) >= Math.abs(rr[1].extreme || 0) ? rr[0].extreme : rr[1].extreme;
@@ -334,18 +368,68 @@ export class LiveCharts {
     this.hoverT = null;
     this.lastFrameAt = -Infinity;
     this.minFrameGapMs = 50;
+    /** @type {{t0: number, t1: number} | null} a zoomed or panned time range [s] shown instead of the live window */
+    this.view = null;
+    /** @type {{x: number, t0: number, t1: number, moved: boolean, id: number, chart: Chart} | null} */
+    this.drag = null;
+    /** @type {((v: {t0: number, t1: number} | null) => void) | null} told when the view leaves or rejoins the live window */
+    this.onView = null;
+    const colours = () => {
+      const col = chartColours();
+      for (const c of this.charts) c.colours = col;
+      this.request(true);
+    };
+    colours();
+    onThemeChange(colours);
     for (const c of this.charts) {
-      c.canvas.addEventListener("pointermove", (ev) => {
+      /** the robot time [s] under a pointer, or null outside the plot @param {MouseEvent} ev */
+      const timeAt = (ev) => {
         const g = c.geom;
-        if (!g) return;
+        if (!g) return null;
         const r = c.canvas.getBoundingClientRect();
         const f = (ev.clientX - r.left - g.ml) / g.pw;
-        this.hoverT = f >= 0 && f <= 1 ? g.t0 + f * (g.t1 - g.t0) : null;
+        return f >= 0 && f <= 1 ? g.t0 + f * (g.t1 - g.t0) : null;
+      };
+      c.canvas.addEventListener("pointermove", (ev) => {
+        const d = this.drag;
+        if (d && d.chart === c && c.geom) {
+          // drag: pan the time axis of every panel with the pointer
+          const dt = ((ev.clientX - d.x) / c.geom.pw) * (d.t1 - d.t0);
+          if (Math.abs(ev.clientX - d.x) > 3) d.moved = true;
+          if (d.moved) this.setView(d.t0 - dt, d.t1 - dt);
+        }
+        this.hoverT = timeAt(ev);
         this.request();
       });
+      c.canvas.addEventListener("pointerdown", (ev) => {
+        if (ev.button !== 0 || !c.geom) return;
+        this.drag = { x: ev.clientX, t0: c.geom.t0, t1: c.geom.t1, moved: false, id: ev.pointerId, chart: c };
+        c.canvas.setPointerCapture(ev.pointerId);
+        c.canvas.classList.add("dragging");
+      });
+      const endDrag = () => {
+        this.drag = null;
+        c.canvas.classList.remove("dragging");
+      };
+      c.canvas.addEventListener("pointerup", endDrag);
+      c.canvas.addEventListener("pointercancel", endDrag);
       c.canvas.addEventListener("pointerleave", () => {
         this.hoverT = null;
         this.request();
+      });
+      // wheel: zoom the time axis about the time under the pointer
+      c.canvas.addEventListener("wheel", (ev) => {
+        const t = timeAt(ev);
+        const g = c.geom;
+        if (t == null || !g) return;
+        ev.preventDefault();
+        const k = Math.exp(Math.max(-1, Math.min(1, ev.deltaY / 300)));
+        this.setView(t - (t - g.t0) * k, t + (g.t1 - t) * k);
+      }, { passive: false });
+      c.canvas.addEventListener("dblclick", () => this.setView(null));
+      c.tools.addEventListener("click", (ev) => {
+        const b = /** @type {HTMLElement} */ (ev.target).closest("button[data-download]");
+        if (b) this.download(c, /** @type {"png" | "svg"} */ (/** @type {HTMLElement} */ (b).dataset.download));
       });
     }
     new ResizeObserver(() => {
@@ -387,14 +471,66 @@ export class LiveCharts {
     return this.charts.map((c) => c.points);
   }
 
+  /**
+   * Show the time range [t0, t1] [s] on every panel (zoom, pan), or the live window again (null).
+   * @param {number | null} t0
+   * @param {number} [t1]
+   */
+  setView(t0, t1 = 0) {
+    if (t0 === null) this.view = null;
+    else {
+      // at least 0.05 s, at most a day; the samples kept decide what is drawn
+      const mid = (t0 + t1) / 2;
+      const half = Math.min(43200, Math.max(0.025, (t1 - t0) / 2));
+      this.view = { t0: mid - half, t1: mid + half };
+    }
+    if (this.onView) this.onView(this.view);
+    this.request(true);
+  }
+
+  /**
+   * Save one panel as PNG (the canvas) or SVG (drawn again into an SVG context).
+   * @param {Chart} c
+   * @param {"png" | "svg"} format
+   */
+  download(c, format) {
+    const name = `${c.panel.id}-${new Date().toISOString().replace(/[:.]/g, "-").slice(0, 19)}.${format}`;
+    const save = (/** @type {Blob} */ blob) => {
+      const a = document.createElement("a");
+      a.href = URL.createObjectURL(blob);
+      a.download = name;
+      document.body.append(a);
+      a.click();
+      a.remove();
+      setTimeout(() => URL.revokeObjectURL(a.href), 10_000);
+    };
+    this.lastDownload = name;
+    if (format === "svg") {
+      save(new Blob([this.svgOf(c)], { type: "image/svg+xml" }));
+    } else {
+      c.canvas.toBlob((blob) => blob && save(blob), "image/png");
+    }
+  }
+
+  /** The SVG text of a panel as now shown. @param {Chart} c */
+  svgOf(c) {
+    const svg = new SvgContext(c.cssW, c.cssH);
+    const g = c.geom;
+    const t0 = g ? g.t0 : 0;
+    const t1 = g ? g.t1 : this.windowS;
+    c.draw(this.ring, t0, t1, null, svg);
+    return svg.toString(c.colours.bg, c.panel.title);
+  }
+
   _frame() {
     this.frameRequested = false;
     const t0 = performance.now();
     this.lastFrameAt = t0;
     const ring = this.ring;
     if (!this.paused && ring && ring.length) this.tEnd = ring.last(T);
-    const end = Math.max(this.windowS, this.tEnd);
-    const start = end - this.windowS;
+    let end = Math.max(this.windowS, this.tEnd);
+    let start = end - this.windowS;
+    if (this.view) ({ t0: start, t1: end } = this.view);
     for (const c of this.charts) c.draw(ring, start, end, this.hoverT);
     if (this.charts.some((c) => c.readoutOwed) && !this.owedTimer) {
       this.owedTimer = setTimeout(() => {

@@ -158,6 +158,13 @@ export function mergeEvents(events) {
       const tw = ev.t_wall_s;
       if (robotByWall.some((r) => kinds.includes(r.kind) && Math.abs(Number(r.t_wall_s) - tw) <= 3.0)) continue;
     }
+    // a refusal the robot reports itself (same command, same reason) is listed once, in robot time
+    if (ev.source === "service" && ev.kind === "command_refused" && ev.detail && typeof ev.t_wall_s === "number") {
+      const tw = ev.t_wall_s;
+      const d = ev.detail;
+      if (robotByWall.some((r) => r.kind === "command_refused" && r.detail && r.detail.command === d.command &&
+        r.detail.reason === d.reason && Math.abs(Number(r.t_wall_s) - tw) <= 3.0)) continue;
+    }
     if ((ev.t_s ?? ev.t_robot_s) == null && typeof ev.t_wall_s === "number" && robotByWall.length) {
       // the robot's event nearest in wall-clock time gives the offset between the two clocks
       let best = null;

@@ -75,17 +75,18 @@ export class Stats {
  * Measure the page and expose it as `window.__abhsmc`.
  * @param {{store: import("./state.js").Store, charts: import("./charts.js").LiveCharts,
  *   map: import("./mapview.js").MapView, history: import("./plots.js").TimePlots,
- *   gains: import("./gains.js").GainsEditor, receive: (msg: Record<string, any>) => void}} parts
+ *   gains: import("./gains.js").GainsEditor, receive: (msg: Record<string, any>) => void,
+ *   notices?: import("./notices.js").NoticesView | null}} parts
  * @returns {Stats}
  */
-export function installHooks({ store, charts, map, history, gains, receive }) {
+export function installHooks({ store, charts, map, history, gains, receive, notices = null }) {
   const stats = new Stats();
   stats.observeLongTasks();
   charts.stats = stats;
   store.subscribe((c) => {
     if (c.kind === "telemetry") stats.messages += 1;
   });
-  /** @type {any} */ (window).__abhsmc = { app: store, stats, charts, map, history, gains, receive };
+  /** @type {any} */ (window).__abhsmc = { app: store, stats, charts, map, history, gains, receive, notices };
   setInterval(() => {
     const s = stats.summary();
     if (s.count) {

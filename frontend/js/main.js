@@ -9,6 +9,7 @@ import { FirmwareView } from "./firmware.js";
 import { GainsView } from "./gainsview.js";
 import { HistoryView } from "./history.js";
 import { MapPanel } from "./mappanel.js";
+import { NoticesView } from "./notices.js";
 import { PlotsView } from "./plotsview.js";
 import { Store } from "./state.js";
 import { TokenView } from "./tokens.js";
@@ -32,13 +33,14 @@ const gains = new GainsView(store, commands, tokens);
 new HistoryView(store, plots, tokens);
 new EventsView(store);
 new FirmwareView(store);
+const notices = new NoticesView(store);
 
 /** @param {Record<string, any>} msg @param {number} receivedAt */
 const receive = (msg, receivedAt) => store.apply(msg, receivedAt);
 
 if (new URLSearchParams(location.search).has("hooks")) {
   const { installHooks } = await import("./hooks.js");
-  installHooks({ store, charts: plots.charts, map: mapPanel.view, history: plots.history, gains: gains.editor,
+  installHooks({ store, charts: plots.charts, map: mapPanel.view, history: plots.history, gains: gains.editor, notices,
     receive: (msg) => receive(msg, performance.now()) });
 }
 

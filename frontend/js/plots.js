@@ -1,6 +1,7 @@
 // @ts-check
 // The history view: the paper's monitor panels as ONE Plotly figure with five subplots (one Plotly
 // call draws them all), filled from the REST history. The live view is charts.js.
+import { chartColours, isDark, onThemeChange } from "./theme.js";
 import { fmtNum } from "./format.js";
 import { OI, STYLE } from "./palette.js";
 import { alignZeros, robustRange } from "./scale.js";
@@ -74,6 +75,26 @@ export const TRACES = PANELS.flatMap((p, pi) => p.traces.map((tr) => ({ pi, ...t
 /** A Plotly layout or trace (a plain object Plotly reads). @typedef {Record<string, any>} PlotlyObject */
 
 const CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["toImage", "sendDataToCloud"] };
+
+/**
+ * A history layout in the page's colour scheme (dark when the system asks for it): text, grid and
+ * backgrounds from the style sheet's variables.
+ * @param {PlotlyObject} layout
+ */
+function themed(layout) {
+  const col = chartColours();
+  layout.font = { ...(layout.font || {}), color: col.text };
+  layout.plot_bgcolor = col.bg;
+  for (const [k, ax] of Object.entries(layout)) {
+    if (/^[xy]axis\d*$/.test(k) && ax && typeof ax === "object") {
+      ax.gridcolor = col.grid;
+      ax.zerolinecolor = col.zero;
+      ax.linecolor = col.frame;
+    }
+    if (/^legend\d*$/.test(k) && ax && typeof ax === "object") ax.bgcolor = isDark() ? "rgba(28,32,38,0.7)" : "rgba(255,255,255,0.7)";
+  }
+  return layout;
+}
 
 /** Axis names of panel i: primary x/y and the secondary y (overlaying) if the panel has one. @param {number} i */
 function axesOf(i) {
@@ -269,11 +290,23 @@ export class TimePlots {
     /** @type {{text: string, nonFinite?: number, clipped?: number, panels?: string[]}} what the panels leave out */
     this.marks = { text: "" };
     this.axis = "robot";
+    onThemeChange(() => {
+      if (this.layout) this._draw();
+    });
   }
 
   async _draw() {
     this.layout.datarevision += 1;
+    themed(this.layout);
     await Plotly.react(this.el, this.data, this.layout, CONFIG);
+  }
+
+  /** Save the figure as PNG or SVG (Plotly's own export, at the size shown). @param {"png" | "svg"} format */
+  download(format) {
+    if (!this.layout) return Promise.resolve();
+    const name = `history-${new Date().toISOString().replace(/[:.]/g, "-").slice(0, 19)}`;
+    this.lastDownload = `${name}.${format}`;
+    return Plotly.downloadImage(this.el, { format, filename: name });
   }
 
   /**

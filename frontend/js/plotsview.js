@@ -22,6 +22,17 @@ export class PlotsView {
         charts.request(true);
       });
     }
+    // wheel / drag / double-click on a live plot: the zoomed or panned range is said, and how to leave it
+    const hint = "wheel zooms, drag pans, double-click returns to the live window";
+    $("charts").title = hint;
+    charts.onView = (v) => {
+      $("chart-zoom").textContent = v ? `zoomed to ${v.t0.toFixed(2)}–${v.t1.toFixed(2)} s (double-click a plot: live window)` : "";
+    };
+    // the history plots as PNG or SVG (Plotly draws them)
+    $("hist-dl").addEventListener("click", (/** @type {Event} */ ev) => {
+      const b = /** @type {HTMLElement} */ (ev.target).closest("button[data-download]");
+      if (b) this.history.download(/** @type {"png" | "svg"} */ (/** @type {HTMLElement} */ (b).dataset.download));
+    });
     $("pause-btn").addEventListener("click", () => {
       const paused = !charts.paused;
       // resuming from the history view is going back to live
@@ -65,6 +76,8 @@ export class PlotsView {
     $("charts").hidden = hist;
     $("plots").hidden = !hist;
     $("live-btn").hidden = !hist;
+    $("hist-dl").hidden = !hist;
+    if (hist) $("chart-zoom").textContent = "";
     // the live window and pause act on the live panels only: not offered over a stored range
     for (const b of document.querySelectorAll("button.win, #pause-btn")) /** @type {HTMLElement} */ (b).hidden = hist;
     for (const b of document.querySelectorAll(".plots-head .win-label")) /** @type {HTMLElement} */ (b).hidden = hist;
