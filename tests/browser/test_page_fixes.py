@@ -4,12 +4,37 @@ hover time and downloads of the live plots, dark mode, notices and the distance 
 
 from __future__ import annotations
 
+import re
 import time
 
 import pytest
 
-from .conftest import ARTIFACTS
-from .test_dashboard import ROBOT, js, open_gains, open_page, robot_state, select_robot, wait_until
+from .conftest import ARTIFACTS, HOOKS
+from .test_dashboard import ROBOT, js, open_gains, robot_state, select_robot, wait_until
+
+
+def open_page(demo, browser, width: int, height: int, token: str | None = None, mobile: bool = False,
+              scheme: str = "light"):
+    """A fresh context and page (nothing outside the machine), connected, robot1 selected; patient with
+    the load of a busy machine (the page's scripts are a few MB)."""
+    context = browser.new_context(viewport={"width": width, "height": height}, has_touch=mobile, is_mobile=mobile,
+                                  color_scheme=scheme)
+    context.route(re.compile(r"^(?!https?://(127\.0\.0\.1|localhost)[:/]).*"), lambda route: route.abort())
+    page = context.new_page()
+    page.goto(demo.url + HOOKS + (f"#token={token}" if token else ""), wait_until="domcontentloaded", timeout=90_000)
+    page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=90_000)
+    wait_until(page, lambda: js(page, "() => Boolean(window.__abhsmc) && window.__abhsmc.app.robots.has('robot1')"),
+               60, "robot1")
+    select_robot(page, ROBOT)
+    return context, page
+
+@pytest.fixture(scope="module")
+def dashboard(demo, browser):
+    """One page for this module's tests on the shared demo (control token stored)."""
+    context, page = open_page(demo, browser, 1440, 1000, token=demo.control_token)
+    yield page, None
+    context.close()
+
 
 POST_GAINS = """async ([rid, values]) => {
     const token = localStorage.getItem('abhsmc.controlToken');
@@ -149,8 +174,8 @@ def test_a_stored_token_is_not_probed_at_every_load(demo, browser):
         wait_until(page, lambda: page.get_attribute("#token-state", "data-state") == "ok", 10, "the link's token")
         errors: list[str] = []
         page.on("console", lambda m: m.type == "error" and errors.append(m.text))
-        page.reload()
-        page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
+        page.reload(wait_until="domcontentloaded", timeout=90_000)
+        page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=90_000)
         page.wait_for_timeout(1500)
         assert page.get_attribute("#token-state", "data-state") == "saved"
         assert errors == [], errors
@@ -240,12 +265,9 @@ def test_a_panel_downloads_as_png_and_svg(dashboard):
 @pytest.mark.parametrize("scheme", ["light", "dark"])
 def test_the_page_follows_the_system_colour_scheme(demo, browser, scheme):
     for w, h in ((1366, 768), (390, 844)):
-        context = browser.new_context(viewport={"width": w, "height": h}, color_scheme=scheme)
+        context, page = open_page(demo, browser, w, h, scheme=scheme)
         try:
-            page = context.new_page()
-            page.goto(demo.url + "?hooks")
-            page.wait_for_function("document.getElementById('conn-status').dataset.state === 'open'", timeout=30_000)
-            wait_until(page, lambda: js(page, "() => window.__abhsmc.map.gridDraws") >= 1, 30, "the map drawn")
+            wait_until(page, lambda p=page: js(p, "() => window.__abhsmc.map.gridDraws") >= 1, 30, "the map drawn")
             page.wait_for_timeout(800)
             bg = js(page, "() => getComputedStyle(document.querySelector('.panel')).backgroundColor")
             text = js(page, "() => window.__abhsmc.charts.charts[0].colours.text")
