@@ -46,21 +46,24 @@ def _run(repo_root, tmp_path, cases):
     return json.loads(run.stdout)
 
 
-def _case(cid: str, edits: dict, name: str) -> tuple[dict, dict]:
-    current = G.gains_from_dict(cid).model_dump()
+def _case(cid: str, edits: dict, name: str, base: dict | None = None) -> tuple[dict, dict]:
+    current = G.gains_from_dict(cid, base).model_dump()
     edited = {**current, **edits}
     return {"current": current, "ranges": _announced(cid, current), "edited": edited, "name": name}, edited
 
 
-@pytest.mark.parametrize(("cid", "edits", "name"), [
-    ("bhsmc", {"k2": 60.0}, "c1"),
-    ("abhsmc", {"k2": 60.0}, "c1"),
-    ("abhsmc", {"c1": 80.0}, "k2"),
-    ("abhsmc", {"lam1": 4.0}, "gamma1"),
-    ("abhsmc", {"boundary_layer": 0.5}, "c2"),
+@pytest.mark.parametrize(("cid", "edits", "name", "base"), [
+    ("bhsmc", {"k2": 60.0}, "c1", None),
+    ("abhsmc", {"k2": 60.0}, "c1", None),
+    ("abhsmc", {"c1": 80.0}, "k2", None),
+    ("abhsmc", {"lam1": 4.0}, "gamma1", None),
+    ("abhsmc", {"boundary_layer": 0.5}, "c2", None),
+    ("abhsmc", {"a2": 20.0}, "a1", None),
+    ("rbfn_sosmc", {"lam1": 0.5}, "lipschitz_pos", None),
+    ("abhsmc", {"predictor_rate_per_s": 40.0}, "gamma_dv", {"adaptation": "lumped"}),
 ])
-def test_the_range_with_the_others_as_edited_is_the_laws(repo_root, tmp_path, cid, edits, name):
-    case, edited = _case(cid, edits, name)
+def test_the_range_with_the_others_as_edited_is_the_laws(repo_root, tmp_path, cid, edits, name, base):
+    case, edited = _case(cid, edits, name, base)
     (got,) = _run(repo_root, tmp_path, [case])
     trial = G.gains_from_dict(cid, edited)
     assert all(c.holds for c in G.sampled_conditions(trial, DT_S, **ENVELOPE)), "the edit itself must be safe"

@@ -244,11 +244,11 @@ export class GainsEditor {
     const out = { ...info };
     // the announced bound stands unless the edit moves it (not by the last digit of a rounding)
     const tol = (/** @type {number} */ b) => Math.abs(b) * 1e-9;
-    if (typeof r.max === "number" && (typeof out.max !== "number" || r.max < out.max - tol(out.max))) {
+    if (typeof r.max === "number" && (typeof out.max !== "number" || r.rawMax < out.max - tol(out.max))) {
       out.max = r.max;
       out.max_inclusive = true;
     }
-    if (typeof r.min === "number" && (typeof out.min !== "number" || r.min > out.min + tol(out.min))) {
+    if (typeof r.min === "number" && (typeof out.min !== "number" || r.rawMin > out.min + tol(out.min))) {
       out.min = r.min;
       out.min_inclusive = true;
     }
