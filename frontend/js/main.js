@@ -10,6 +10,7 @@ import { GainsView } from "./gainsview.js";
 import { HistoryView } from "./history.js";
 import { MapPanel } from "./mappanel.js";
 import { MissionPanel } from "./mission.js";
+import { NoticesView } from "./notices.js";
 import { PlotsView } from "./plotsview.js";
 import { Store } from "./state.js";
 import { TokenView } from "./tokens.js";
@@ -34,13 +35,14 @@ const gains = new GainsView(store, commands, tokens);
 new HistoryView(store, plots, tokens, mapPanel.view);
 new EventsView(store);
 new FirmwareView(store);
+const notices = new NoticesView(store);
 
 /** @param {Record<string, any>} msg @param {number} receivedAt */
 const receive = (msg, receivedAt) => store.apply(msg, receivedAt);
 
 if (new URLSearchParams(location.search).has("hooks")) {
   const { installHooks } = await import("./hooks.js");
-  installHooks({ store, charts: plots.charts, map: mapPanel.view, history: plots.history, gains: gains.editor,
+  installHooks({ store, charts: plots.charts, map: mapPanel.view, history: plots.history, gains: gains.editor, notices,
     receive: (msg) => receive(msg, performance.now()) });
 }
 
