@@ -203,6 +203,12 @@ class TitleCaseH11Protocol(H11Protocol):
             if self._header_timer is None:
                 self._arm_header_timer()  # first bytes of a further request on a kept-alive connection
         super().data_received(data)
+        if self.transport.get_protocol() is not self:
+            # upgraded to a websocket: its protocol owns the connection now, and this request's h11 state
+            # stays in SEND_BODY for good, so no time-out of this protocol may fire on it any more
+            self._cancel_header_timer()
+            self._cancel_body_timer()
+            return
         state = self.conn.their_state
         if state is not h11.IDLE:  # request line and headers parsed (or an error)
             self._cancel_header_timer()

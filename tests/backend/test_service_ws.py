@@ -418,3 +418,21 @@ def test_full_queue_drops_oldest_telemetry_never_status_or_events():
     assert not c.closed
     c.offer_telemetry("r1", 20, "t20", now=1.6)
     assert c.closed and c.close_code == 1013 and "overflowed" in c.close_reason
+
+
+def test_a_websocket_outlives_the_request_body_time_out(tmp_path):
+    """The upgrade request's h11 state stays in "body" after the switch to the websocket protocol; the HTTP
+    protocol's body time-out once fired on it anyway and wrote a 408 into the open websocket, which the
+    client read as a broken frame. A socket stays open (and usable) well past that time-out."""
+    srv = LiveServer(tmp_path, body_timeout_s=0.5)
+    try:
+        with connect(srv.ws_url, additional_headers={"Origin": srv.url}) as ws:
+            assert json.loads(ws.recv(5))["type"] == "hello"
+            ws.send(json.dumps({"type": "subscribe", "robots": ["r1"]}))
+            assert json.loads(ws.recv(5))["type"] == "subscribed"
+            time.sleep(2.0)  # four body time-outs
+            ws.send(json.dumps({"type": "subscribe", "robots": ["r2"]}))
+            reply = json.loads(ws.recv(5))
+            assert reply["type"] == "subscribed" and "r2" in reply["robots"], reply
+    finally:
+        srv.stop()
