@@ -70,6 +70,8 @@ class RobotInfo(BaseModel):
     online: bool
     nav_state: str | None = None
     controller_id: str | None = None
+    capabilities: dict[str, Any] | None = Field(
+        None, description="what the robot can do: can (names), declared, commands_via, why_not (name -> reason)")
 
 
 class Hello(LiveMessage):

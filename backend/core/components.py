@@ -11,6 +11,8 @@ part                job
 ``maps``            :class:`~backend.core.maps.MapCache`: maps in both encodings, fetched when missing
 ``ingest``          :class:`~backend.core.ingest.Ingest`: validate, store and fan out robot messages
 ``latest``          :class:`~backend.core.latest.LatestState`: newest state for REST and snapshots
+``capabilities``    :class:`~backend.core.capabilities.Capabilities`: what each robot can do
+``mailbox``         :class:`~backend.core.mailbox.Mailbox`: commands for HTTP and Firebase robots
 ==================  ==========================================================================
 
 The app keeps each part on ``app.state`` under that name; routes get them through the ``Annotated``
@@ -28,11 +30,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from backend.core.budget import ReadBudget
+from backend.core.capabilities import Capabilities
 from backend.core.events import EventLog
 from backend.core.gateway import CommandGateway
 from backend.core.hub import Hub
 from backend.core.ingest import Ingest
 from backend.core.latest import LatestState
+from backend.core.mailbox import Mailbox, MailboxTarget
 from backend.core.maps import MapCache
 from backend.core.ratelimit import TokenBucket
 from backend.core.registry import RobotRegistry
@@ -56,28 +60,37 @@ class Components:
     maps: MapCache
     ingest: Ingest
     latest: LatestState
+    #: what each robot can do (declared by HTTP and Firebase robots, else inferred from the source)
+    capabilities: Capabilities = field(default_factory=Capabilities)
+    #: the commands queued for robots that post over HTTP or the Firebase API
+    mailbox: Mailbox = field(default_factory=lambda: Mailbox(None))
     #: the budget of heavy reads (history, CSV, MCAP) shared by every reader
     reads: ReadBudget = field(default_factory=lambda: ReadBudget(4, 256 * 2**20))
     #: adapter name -> its counters for :meth:`stats` (None: nothing to report)
     adapter_stats: dict[str, Callable[[], dict[str, Any] | None]] = field(default_factory=dict)
     _retention: asyncio.Task | None = None
     _pruner: asyncio.Task | None = None
+    _sweeper: asyncio.Task | None = None
 
     @classmethod
     def build(cls, settings: Settings, storage: Storage) -> Components:
         writer = BatchWriter(storage, settings.writer_max_batch, settings.writer_queue_bytes,
                              settings.writer_queue_delay_s)
         hub = Hub(settings)
-        registry = RobotRegistry(hub, settings.online_timeout_s)
+        capabilities = Capabilities()
+        registry = RobotRegistry(hub, settings.online_timeout_s, capabilities)
         events = EventLog(writer, hub)
         gateway = CommandGateway(settings, events)
+        mailbox = Mailbox(events, settings.command_ttl_s, settings.mailbox_max_commands, settings.mailbox_max_bytes)
+        gateway.add_target(MailboxTarget(mailbox, registry, capabilities))
         maps = MapCache(storage, writer, hub, registry, gateway)
         registry.on_new.append(maps.request)
         ingest = Ingest(settings, writer, hub, registry, maps, events,
                         TokenBucket(settings.ingest_rate_hz, settings.ingest_burst))
         latest = LatestState(storage, hub, registry, maps)
         reads = ReadBudget(settings.max_heavy_reads, settings.heavy_read_bytes)
-        return cls(settings, storage, writer, hub, registry, events, gateway, maps, ingest, latest, reads)
+        return cls(settings, storage, writer, hub, registry, events, gateway, maps, ingest, latest, capabilities,
+                   mailbox, reads)
 
     async def start(self) -> None:
         """Writer thread, zenoh bridge (its batches go to :meth:`Ingest.handle_batch`), retention."""
@@ -88,6 +101,8 @@ class Components:
         if self.settings.retention_days > 0:
             self._retention = asyncio.create_task(retention_loop(self.storage, self.settings.retention_days))
         self._pruner = asyncio.create_task(self._prune_rings())
+        self.mailbox.loop = self.hub.loop
+        self._sweeper = asyncio.create_task(self._sweep_mailboxes())
 
     async def _prune_rings(self, period_s: float = 5.0) -> None:
         """The telemetry rings of robots that stopped sending are emptied even when nothing else is sent."""
@@ -95,8 +110,17 @@ class Components:
             await asyncio.sleep(period_s)
             self.hub.prune_rings()
 
+    async def _sweep_mailboxes(self, period_s: float = 1.0) -> None:
+        """Commands nobody acknowledged expire on time (and the page hears of it) even when no robot reads."""
+        while True:
+            await asyncio.sleep(period_s)
+            try:
+                await asyncio.to_thread(self.mailbox.sweep)
+            except Exception:  # the sweep must go on
+                log.exception("mailbox sweep failed")
+
     async def stop(self) -> None:
-        for loop_job in (self._retention, self._pruner):
+        for loop_job in (self._retention, self._pruner, self._sweeper):
             if loop_job is not None:
                 loop_job.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
@@ -109,6 +133,7 @@ class Components:
     def stats(self) -> dict[str, Any]:
         out: dict[str, Any] = {"writer": self.writer.stats(), "hub": self.hub.stats(), "zenoh": self.gateway.stats(),
                                "invalid_messages": self.ingest.invalid_messages, "heavy_reads": self.reads.stats(),
+                               "mailbox": self.mailbox.stats(),
                                "storage": self.storage.condition()}
         for name, stats in self.adapter_stats.items():
             got = stats()

@@ -15,11 +15,14 @@ from fastapi import Depends, HTTPException, Path, Query
 from starlette.requests import HTTPConnection
 
 from backend.core.budget import ReadBudget
+from backend.core.capabilities import Capabilities
 from backend.core.components import Components
+from backend.core.events import EventLog
 from backend.core.gateway import CommandGateway
 from backend.core.hub import Hub
 from backend.core.ingest import Ingest
 from backend.core.latest import LatestState
+from backend.core.mailbox import Mailbox
 from backend.core.maps import MapCache
 from backend.core.registry import RobotRegistry
 from backend.core.settings import Settings
@@ -47,6 +50,9 @@ get_maps = _part("maps")
 get_gateway = _part("gateway")
 get_latest = _part("latest")
 get_reads = _part("reads")
+get_mailbox = _part("mailbox")
+get_events = _part("events")
+get_capabilities = _part("capabilities")
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StorageDep = Annotated[Storage, Depends(get_storage)]
@@ -58,6 +64,9 @@ MapsDep = Annotated[MapCache, Depends(get_maps)]
 GatewayDep = Annotated[CommandGateway, Depends(get_gateway)]
 LatestDep = Annotated[LatestState, Depends(get_latest)]
 ReadsDep = Annotated[ReadBudget, Depends(get_reads)]
+MailboxDep = Annotated[Mailbox, Depends(get_mailbox)]
+EventsDep = Annotated[EventLog, Depends(get_events)]
+CapabilitiesDep = Annotated[Capabilities, Depends(get_capabilities)]
 
 RobotId = Annotated[
     str,

@@ -37,7 +37,7 @@ from backend.core.components import Components
 from backend.core.early_auth import TokenBeforeBody
 from backend.core.errors import RateLimited, ServiceError, StorageUnavailable
 from backend.core.hosts import HostCheck, HostPolicy
-from backend.core.routers import commands, export, ingest, robots, ws
+from backend.core.routers import commands, export, ingest, mailbox, robots, ws
 from backend.core.settings import Settings
 from backend.core.storage import SqliteStorage, Storage
 from protocol.keys import InvalidRobotId
@@ -330,7 +330,7 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
     parts.adapter_stats["auth"] = app.state.auth_failures.stats
     app.state.adapters = adapters
     for name in ("settings", "storage", "writer", "hub", "registry", "events", "gateway", "maps", "ingest",
-                 "latest", "reads"):
+                 "latest", "reads", "capabilities", "mailbox"):
         setattr(app.state, name, getattr(parts, name))
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
@@ -347,6 +347,7 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
 
     app.include_router(robots.router)
     app.include_router(commands.router)
+    app.include_router(mailbox.router)
     app.include_router(ingest.router)
     app.include_router(ws.router)
     app.include_router(export.router)

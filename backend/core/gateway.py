@@ -117,6 +117,8 @@ class CommandGateway:
             self.events.add(robot_id, "command_failed", {"command": topic, "request": body, "error": str(exc)},
                             None, "service")
             raise
+        if reply.accepted and target is not None and getattr(target, "records_events", False):
+            return reply  # the target records the command's events itself (the mailbox: queued, delivered, ...)
         detail: dict[str, Any] = {"command": topic, "request": body, "accepted": reply.accepted}
         if reply.reason:
             detail["reason"] = reply.reason

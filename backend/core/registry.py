@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from backend.core.capabilities import Capabilities
 from backend.core.errors import NotFound
 from backend.core.hub import Hub
 from protocol.live import RobotAdded, RobotInfo
@@ -23,8 +24,10 @@ class RobotRegistry:
         A robot counts as online this long after its last message [s].
     """
 
-    def __init__(self, hub: Hub, online_timeout_s: float):
+    def __init__(self, hub: Hub, online_timeout_s: float, capabilities: Capabilities | None = None):
         self.hub = hub
+        #: what each robot can do (declared, or inferred from its source): in :meth:`info` as ``capabilities``
+        self.capabilities = capabilities if capabilities is not None else Capabilities()
         self.online_timeout_s = float(online_timeout_s)
         self._robots: dict[str, dict[str, Any]] = {}
         self._lock = threading.Lock()
@@ -58,7 +61,8 @@ class RobotRegistry:
                 fn(robot_id, source)
 
     def info(self, robot_id: str) -> dict[str, Any]:
-        """Robot row + ``online`` + newest ``nav_state`` / ``controller_id`` (REST and snapshots).
+        """Robot row + ``online`` + newest ``nav_state`` / ``controller_id`` + ``capabilities``
+        (:meth:`backend.core.capabilities.Capabilities.of`; REST and snapshots).
 
         Raises
         ------
@@ -73,6 +77,7 @@ class RobotRegistry:
         st = self.hub.get_latest(robot_id, "status")
         r["nav_state"] = st.nav_state if st is not None else None
         r["controller_id"] = st.controller_id if st is not None else None
+        r["capabilities"] = self.capabilities.of(robot_id, r["source"], r.get("kind"))
         return r
 
     def list(self) -> list[dict[str, Any]]:
@@ -85,6 +90,12 @@ class RobotRegistry:
         """How many robots were last heard from over one of ``sources``, at ``since_s`` (unix s) or later."""
         with self._lock:
             return sum(1 for r in self._robots.values() if r["source"] in sources and r["last_seen_s"] >= since_s)
+
+    def source_of(self, robot_id: str) -> str | None:
+        """The source a robot was last heard from over (``zenoh``, ``http``, ``firebase``, ``ros2``), or None."""
+        with self._lock:
+            r = self._robots.get(robot_id)
+            return r["source"] if r is not None else None
 
     def known(self, robot_id: str) -> bool:
         with self._lock:

@@ -232,6 +232,14 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(1024 * 1024, ge=1024, description="request bodies larger than this get 413")
     max_json_depth: int = Field(32, ge=2, le=200, description="deeper JSON nesting in an ingest body gets 422")
     command_timeout_s: float = Field(5.0, gt=0.0, le=120.0, description="robot must answer commands within [s]")
+    command_ttl_s: float = Field(60.0, gt=0.0, le=86_400.0, description="a command queued for an HTTP or "
+                                 "Firebase robot expires unless acknowledged within this time [s]")
+    mailbox_max_commands: int = Field(32, ge=1, le=10_000, description="commands kept per robot in its mailbox "
+                                      "(unfinished ones beyond that are refused with 429)")
+    mailbox_max_bytes: int = Field(64 * 1024, ge=1024, le=64 * 2**20, description="JSON bytes of the commands "
+                                   "kept per robot in its mailbox [bytes]")
+    commands_max_wait_s: float = Field(30.0, gt=0.0, le=600.0, description="longest long-poll wait a robot may "
+                                       "ask for on GET /api/robots/{id}/commands [s]")
 
     ws_telemetry_hz: float = Field(30.0, ge=0.0, description="per client and robot; 0 = unlimited")
     ws_queue: int = Field(256, ge=4, description="per-client telemetry queue length")

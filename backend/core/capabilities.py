@@ -1,0 +1,131 @@
+"""What each robot can do: telemetry only, or also goals, cancel, gains, controller switches, obstacles, a map
+and missions.
+
+A robot's capabilities are inferred from the way it reaches the service (its ``source``) unless it declared
+them: a simulated robot over zenoh takes every command of the page; a ROS 2 robot takes goals and cancel
+(Nav2) and publishes its map; a robot that posts over HTTP or the Firebase API sends telemetry only until it
+says what else it accepts (``PUT /api/robots/{id}/capabilities`` with the ingest token, or a write of
+``robots/<id>/capabilities`` through the Firebase API). The commands it accepts then reach it through its
+mailbox (:mod:`backend.core.mailbox`).
+
+Every absent capability comes with the reason the page shows where the control would be, e.g. "this robot
+posts telemetry over HTTP and has not said it accepts goals".
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+from common.hints import did_you_mean
+
+#: every capability, in the order the API lists them
+CAPABILITIES: tuple[str, ...] = ("telemetry", "goal", "cancel", "gains", "controller", "obstacles", "map", "mission")
+
+#: what a robot that posts over HTTP or the Firebase API may declare (obstacles exist in a simulation only)
+DECLARABLE: tuple[str, ...] = ("goal", "cancel", "gains", "controller", "map", "mission")
+
+#: the capabilities of a robot that did not declare them, by source
+INFERRED: dict[str, tuple[str, ...]] = {
+    "zenoh": ("telemetry", "goal", "cancel", "gains", "controller", "obstacles", "map"),
+    "ros2": ("telemetry", "goal", "cancel", "map"),
+    "http": ("telemetry",),
+    "firebase": ("telemetry",),
+}
+
+#: sources whose robots are commanded through the mailbox
+MAILBOX_SOURCES: tuple[str, ...] = ("http", "firebase")
+
+#: how each capability reads in a sentence ("has not said it accepts goals")
+NOUNS: dict[str, str] = {
+    "goal": "goals", "cancel": "cancel", "gains": "gains", "controller": "controller switches",
+    "obstacles": "obstacles", "map": "a map", "mission": "missions", "telemetry": "telemetry",
+}
+
+_TRANSPORT = {"http": "HTTP", "firebase": "the Firebase API", "zenoh": "zenoh", "ros2": "ROS 2"}
+
+
+def _reason(name: str, source: str, kind: str | None, declared: bool) -> str:
+    """Why a robot of ``source`` lacks the capability ``name``."""
+    if name == "obstacles" and (kind == "real" or source != "zenoh"):
+        return "obstacles can only be placed in a simulation; this is a real robot"
+    if source in MAILBOX_SOURCES:
+        how = _TRANSPORT[source]
+        if name == "map":
+            return f"this robot posts telemetry over {how} and serves no map"
+        if declared:
+            return f"this robot posts telemetry over {how} and said it does not accept {NOUNS[name]}"
+        return f"this robot posts telemetry over {how} and has not said it accepts {NOUNS[name]}"
+    if source == "ros2":
+        return f"a ROS 2 robot takes goals and cancel through Nav2; {NOUNS[name]} are not part of its interface"
+    return f"this robot does not offer {NOUNS[name]}"
+
+
+class CapabilityError(ValueError):
+    """A declaration names an unknown capability (its message says which and what is known)."""
+
+
+def parse_declaration(accepts: Any) -> tuple[str, ...]:
+    """The capabilities of a declaration: a list of names, or an object ``{name: true|false}``.
+
+    Raises
+    ------
+    CapabilityError
+        Not a list or object, a name that is not declarable, or more names than there are capabilities.
+    """
+    if isinstance(accepts, dict):
+        if not all(isinstance(v, bool) for v in accepts.values()):
+            raise CapabilityError("each capability's value must be true or false")
+        names = [k for k, v in accepts.items() if v]
+        checked = list(accepts)
+    elif isinstance(accepts, list):
+        names = checked = accepts
+    else:
+        raise CapabilityError("give the capabilities as a list of names, e.g. [\"goal\", \"cancel\"], "
+                              "or an object {\"goal\": true}")
+    if len(checked) > 4 * len(CAPABILITIES):
+        raise CapabilityError(f"at most {4 * len(CAPABILITIES)} names")
+    for name in checked:
+        if not isinstance(name, str):
+            raise CapabilityError("each capability is a name (a string)")
+        if name == "telemetry":
+            continue
+        if name not in DECLARABLE:
+            raise CapabilityError(f"unknown capability {name[:64]!r}{did_you_mean(name, DECLARABLE)}; a robot "
+                                  f"posting over HTTP or Firebase may declare {', '.join(DECLARABLE)}")
+    return tuple(c for c in CAPABILITIES if c == "telemetry" or c in names)
+
+
+class Capabilities:
+    """Declared capabilities by robot (thread-safe); :meth:`of` adds the inferred ones and the reasons."""
+
+    def __init__(self) -> None:
+        self._declared: dict[str, tuple[str, ...]] = {}
+        self._lock = threading.Lock()
+
+    def declare(self, robot_id: str, names: tuple[str, ...]) -> bool:
+        """Record what ``robot_id`` says it accepts; True if that changed anything."""
+        with self._lock:
+            before = self._declared.get(robot_id)
+            self._declared[robot_id] = names
+        return before != names
+
+    def declared(self, robot_id: str) -> tuple[str, ...] | None:
+        with self._lock:
+            return self._declared.get(robot_id)
+
+    def of(self, robot_id: str, source: str, kind: str | None = None) -> dict[str, Any]:
+        """``{"can": [...], "declared": bool, "commands_via": "zenoh"|"ros2"|"mailbox", "why_not": {name: reason}}``."""
+        declared = self.declared(robot_id) if source in MAILBOX_SOURCES else None
+        can = declared if declared is not None else INFERRED.get(source, ("telemetry",))
+        return {
+            "can": list(can),
+            "declared": declared is not None,
+            "commands_via": "mailbox" if source in MAILBOX_SOURCES else source,
+            "why_not": {c: _reason(c, source, kind, declared is not None) for c in CAPABILITIES if c not in can},
+        }
+
+    def allows(self, robot_id: str, source: str, name: str, kind: str | None = None) -> str | None:
+        """None if ``robot_id`` accepts ``name``, else the reason it does not."""
+        got = self.of(robot_id, source, kind)
+        return None if name in got["can"] else got["why_not"][name]

@@ -1,0 +1,233 @@
+"""Commands for robots that post over HTTP: capabilities, the mailbox's long-poll, acknowledgements, expiry,
+bounds and hostile input, on the real service (uvicorn, SQLite file; zenoh off: such a robot needs none)."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import pytest
+from service_support import CONTROL, INGEST, LiveServer
+from support import wait_for
+
+ING = {"Authorization": f"Bearer {INGEST}"}
+CTL = {"Authorization": f"Bearer {CONTROL}"}
+
+
+@pytest.fixture(scope="module")
+def svc(tmp_path_factory):
+    s = LiveServer(tmp_path_factory.mktemp("mbox"), zenoh_enabled=False, mailbox_max_commands=8)
+    yield s
+    s.stop()
+
+
+def _robot(svc, rid: str, accepts=("goal", "cancel", "gains", "mission")) -> None:
+    r = svc.http.post(f"/api/robots/{rid}/telemetry", content=b'{"t": 1.0, "x": 0.5, "y": 0.25}', headers=ING)
+    assert r.status_code == 200, r.text
+    if accepts is not None:
+        r = svc.http.put(f"/api/robots/{rid}/capabilities", json={"accepts": list(accepts)}, headers=ING)
+        assert r.status_code == 200, r.text
+
+
+def _events(svc, rid: str) -> list[dict]:
+    return svc.http.get(f"/api/robots/{rid}/events").json()["events"]
+
+
+def test_an_http_robot_announces_telemetry_only_until_it_declares_more(svc):
+    _robot(svc, "cap1", accepts=None)
+    row = next(r for r in svc.http.get("/api/robots").json()["robots"] if r["robot_id"] == "cap1")
+    assert row["capabilities"]["can"] == ["telemetry"]
+    assert row["capabilities"]["commands_via"] == "mailbox"
+    assert row["capabilities"]["why_not"]["goal"] == "this robot posts telemetry over HTTP and has not said it accepts goals"
+    # the page's goal is refused with that reason, nothing queued
+    r = svc.http.post("/api/robots/cap1/goal", json={"x_m": 1.0, "y_m": 2.0}, headers=CTL)
+    assert r.status_code == 409
+    assert "has not said it accepts goals" in r.json()["detail"]
+    assert svc.http.get("/api/robots/cap1/mailbox").json()["commands"] == []
+    # declared: goal and cancel, in the listing and per robot
+    r = svc.http.put("/api/robots/cap1/capabilities", json={"accepts": {"goal": True, "cancel": True, "gains": False}},
+                     headers=ING)
+    assert r.status_code == 200, r.text
+    assert r.json()["can"] == ["telemetry", "goal", "cancel"]
+    got = svc.http.get("/api/robots/cap1").json()["robot"]["capabilities"]
+    assert got["declared"] is True and got["can"] == ["telemetry", "goal", "cancel"]
+    assert got["why_not"]["gains"] == "this robot posts telemetry over HTTP and said it does not accept gains"
+    assert "simulation" in got["why_not"]["obstacles"]
+    assert svc.http.get("/api/robots/cap1/capabilities").json()["can"] == ["telemetry", "goal", "cancel"]
+    assert any(e["kind"] == "capabilities" for e in _events(svc, "cap1"))
+
+
+def test_a_declaration_with_a_wrong_name_or_token_is_refused(svc):
+    _robot(svc, "cap2", accepts=None)
+    r = svc.http.put("/api/robots/cap2/capabilities", json={"accepts": ["goals"]}, headers=ING)
+    assert r.status_code == 422
+    assert "did you mean 'goal'" in r.text
+    r = svc.http.put("/api/robots/cap2/capabilities", json={"accepts": ["obstacles"]}, headers=ING)
+    assert r.status_code == 422
+    assert svc.http.put("/api/robots/cap2/capabilities", json={"accepts": ["goal"]}, headers=CTL).status_code == 401
+    assert svc.http.put("/api/robots/cap2/capabilities", json={"accepts": ["goal"]}).status_code == 401
+    assert svc.http.put("/api/robots/nobody/capabilities", json={"accepts": ["goal"]}, headers=ING).status_code == 404
+    assert svc.http.get("/api/robots/cap2/capabilities").json()["can"] == ["telemetry"]
+
+
+def test_a_goal_reaches_the_robot_by_long_poll_and_its_ack_is_recorded(svc):
+    _robot(svc, "esp1")
+    got: dict = {}
+
+    def poll():
+        t0 = time.monotonic()
+        got["r"] = svc.http.get("/api/robots/esp1/commands", params={"wait_s": 5, "after": 0}, headers=ING)
+        got["dt"] = time.monotonic() - t0
+
+    th = threading.Thread(target=poll)
+    th.start()
+    time.sleep(0.3)  # the long-poll is waiting
+    r = svc.http.post("/api/robots/esp1/goal", json={"x_m": 1.5, "y_m": -2.0, "theta_rad": 0.5}, headers=CTL)
+    assert r.status_code == 200, r.text
+    queued = r.json()
+    assert queued["accepted"] is True and queued["detail"]["queued"] is True and queued["detail"]["state"] == "pending"
+    cid = queued["detail"]["command_id"]
+    th.join(10)
+    assert got["r"].status_code == 200, got["r"].text
+    assert got["dt"] < 2.0  # answered when the goal came, not at the end of the wait
+    body = got["r"].json()
+    [cmd] = body["commands"]
+    assert cmd["command_id"] == cid and cmd["kind"] == "goal"
+    assert cmd["payload"] == {"x_m": 1.5, "y_m": -2.0, "theta_rad": 0.5}
+    assert body["after"] == cmd["seq"]
+    # delivered; a poll after its seq does not return it again
+    [row] = svc.http.get("/api/robots/esp1/mailbox").json()["commands"]
+    assert row["state"] == "delivered"
+    again = svc.http.get("/api/robots/esp1/commands", params={"wait_s": 0, "after": body["after"]}, headers=ING)
+    assert again.json()["commands"] == []
+    # after a restart of the robot (after=0) the unacknowledged command comes again
+    assert [c["command_id"] for c in svc.http.get("/api/robots/esp1/commands", headers=ING).json()["commands"]] == [cid]
+    r = svc.http.post(f"/api/robots/esp1/commands/{cid}/ack", headers=ING)
+    assert r.status_code == 200, r.text
+    assert r.json()["state"] == "acknowledged" and r.json()["accepted"] is True
+    assert svc.http.get("/api/robots/esp1/commands", headers=ING).json()["commands"] == []
+    kinds = [e["kind"] for e in _events(svc, "esp1") if (e.get("detail") or {}).get("command_id") == cid]
+    assert kinds == ["command_queued", "command_delivered", "command_acknowledged"]
+
+
+def test_cancel_and_gains_are_queued_and_a_refusal_carries_the_robots_reason(svc):
+    _robot(svc, "esp2")
+    r = svc.http.post("/api/robots/esp2/gains", json={"values": {"k1": 2.5}}, headers=CTL)
+    assert r.status_code == 200, r.text
+    gid = r.json()["detail"]["command_id"]
+    r = svc.http.post("/api/robots/esp2/cancel", headers=CTL)
+    assert r.status_code == 200, r.text
+    cmds = svc.http.get("/api/robots/esp2/commands", headers=ING).json()["commands"]
+    assert [(c["kind"], c["payload"]) for c in cmds] == [("gains", {"values": {"k1": 2.5}}), ("cancel", {})]
+    r = svc.http.post(f"/api/robots/esp2/commands/{gid}/ack", json={"accepted": False, "reason": "k1 above 2"},
+                      headers=ING)
+    assert r.status_code == 200
+    assert (r.json()["state"], r.json()["accepted"], r.json()["reason"]) == ("acknowledged", False, "k1 above 2")
+    # the same answer again is harmless; the other answer is a conflict
+    assert svc.http.post(f"/api/robots/esp2/commands/{gid}/ack", json={"accepted": False}, headers=ING).status_code == 200
+    r = svc.http.post(f"/api/robots/esp2/commands/{gid}/ack", json={"accepted": True}, headers=ING)
+    assert r.status_code == 409
+    ev = next(e for e in _events(svc, "esp2") if e["kind"] == "command_acknowledged")
+    assert ev["detail"]["accepted"] is False and ev["detail"]["reason"] == "k1 above 2"
+
+
+def test_a_mission_is_queued_with_its_payload_checked_for_size_and_shape(svc):
+    _robot(svc, "esp3")
+    mission = {"waypoints": [{"x_m": 1.0, "y_m": 0.0}, {"x_m": 2.0, "y_m": 1.0, "wait_s": 3.0}], "loop": True}
+    r = svc.http.post("/api/robots/esp3/commands", json={"kind": "mission", "payload": mission}, headers=CTL)
+    assert r.status_code == 200, r.text
+    assert r.json()["state"] == "pending" and r.json()["payload"] == mission
+    [cmd] = svc.http.get("/api/robots/esp3/commands", headers=ING).json()["commands"]
+    assert cmd["kind"] == "mission" and cmd["payload"] == mission
+    deep: dict = {}
+    node = deep
+    for _ in range(12):
+        node["a"] = {}
+        node = node["a"]
+    for payload, status in ((deep, 422), ({"w": "x" * 20_000}, 422), ([1, 2], 422)):
+        r = svc.http.post("/api/robots/esp3/commands", json={"kind": "mission", "payload": payload}, headers=CTL)
+        assert r.status_code == status, r.text
+    r = svc.http.post("/api/robots/esp3/commands", json={"kind": "dance", "payload": {}}, headers=CTL)
+    assert r.status_code == 422 and "mission" in r.text
+    assert svc.http.post("/api/robots/esp3/commands", json={"kind": "mission", "payload": {}},
+                         headers=ING).status_code == 401
+
+
+@pytest.mark.parametrize("query", ["wait_s=-1", "wait_s=31", "wait_s=1e9", "wait_s=nan", "wait_s=inf", "wait_s=abc",
+                                   "after=-1", "after=1.5", "after=99999999999999999999999"])
+def test_a_bad_long_poll_query_is_refused_with_the_reason(svc, query):
+    _robot(svc, "esp4")
+    r = svc.http.get(f"/api/robots/esp4/commands?{query}", headers=ING)
+    assert r.status_code == 422, r.text
+    assert ("wait_s" if "wait_s" in query else "after") in r.text
+
+
+def test_hostile_tokens_ids_and_robots(svc):
+    _robot(svc, "esp5")
+    assert svc.http.get("/api/robots/esp5/commands").status_code == 401
+    assert svc.http.get("/api/robots/esp5/commands", headers=CTL).status_code == 401
+    assert svc.http.get("/api/robots/esp5/commands", headers={"Authorization": "Bearer nope"}).status_code == 401
+    assert svc.http.post("/api/robots/esp5/commands/c1/ack", headers=CTL).status_code == 401
+    r = svc.http.post("/api/robots/esp5/commands/c12345/ack", headers=ING)
+    assert r.status_code == 404 and "no command" in r.json()["detail"]
+    for bad in ("x1", "c", "c1;drop", "c" + "9" * 30):
+        assert svc.http.post(f"/api/robots/esp5/commands/{bad}/ack", headers=ING).status_code == 422, bad
+    r = svc.http.post("/api/robots/esp5/commands/c1/ack", json={"accepted": "yes"}, headers=ING)
+    assert r.status_code == 422
+    r = svc.http.post("/api/robots/esp5/commands/c1/ack", json={"accepted": False, "reason": "x" * 501}, headers=ING)
+    assert r.status_code == 422
+    assert svc.http.get("/api/robots/ghost/commands", headers=ING).status_code == 404
+
+
+def test_a_flood_of_commands_is_bounded_and_the_mailbox_makes_room_once_acknowledged(svc):
+    _robot(svc, "esp6")
+    codes = [svc.http.post("/api/robots/esp6/goal", json={"x_m": float(i), "y_m": 0.0}, headers=CTL)
+             for i in range(12)]
+    assert [c.status_code for c in codes] == [200] * 8 + [429] * 4
+    refused = codes[-1]
+    assert refused.json()["limit"] == "mailbox" and int(refused.headers["Retry-After"]) >= 1
+    assert "full" in refused.json()["detail"]
+    assert len(svc.http.get("/api/robots/esp6/mailbox").json()["commands"]) == 8
+    # acknowledging them makes room: the finished ones are dropped oldest first
+    for c in svc.http.get("/api/robots/esp6/commands", headers=ING).json()["commands"][:3]:
+        assert svc.http.post(f"/api/robots/esp6/commands/{c['command_id']}/ack", headers=ING).status_code == 200
+    ok = [svc.http.post("/api/robots/esp6/goal", json={"x_m": 9.0, "y_m": 9.0}, headers=CTL).status_code
+          for _ in range(4)]
+    assert ok == [200, 200, 200, 429]
+    rows = svc.http.get("/api/robots/esp6/mailbox").json()["commands"]
+    assert len(rows) == 8 and all(r["state"] != "acknowledged" for r in rows)
+
+
+def test_long_polls_per_robot_are_bounded(svc):
+    _robot(svc, "esp7")
+    codes: list[int] = []
+
+    def poll():
+        codes.append(svc.http.get("/api/robots/esp7/commands", params={"wait_s": 1.5}, headers=ING).status_code)
+
+    threads = [threading.Thread(target=poll) for _ in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(10)
+    assert sorted(codes) == [200] * 4 + [429] * 2
+
+
+def test_a_command_nobody_acknowledges_expires(tmp_path):
+    s = LiveServer(tmp_path, zenoh_enabled=False, command_ttl_s=0.5)
+    try:
+        _robot(s, "esp8")
+        r = s.http.post("/api/robots/esp8/goal", json={"x_m": 1.0, "y_m": 1.0}, headers=CTL)
+        cid = r.json()["detail"]["command_id"]
+        expires = r.json()["detail"]["expires_s"]
+        assert math.isclose(expires - time.time(), 0.5, abs_tol=0.3)
+        # the sweep expires it without any poll; the page hears of it through the events
+        wait_for(lambda: any(e["kind"] == "command_expired" for e in _events(s, "esp8")), 5.0, "command_expired")
+        [row] = s.http.get("/api/robots/esp8/mailbox").json()["commands"]
+        assert row["state"] == "expired"
+        assert s.http.get("/api/robots/esp8/commands", headers=ING).json()["commands"] == []
+        r = s.http.post(f"/api/robots/esp8/commands/{cid}/ack", headers=ING)
+        assert r.status_code == 409 and "expired" in r.json()["detail"]
+    finally:
+        s.stop()
