@@ -349,11 +349,16 @@ def test_viewer_token_and_disabled_bridge(tmp_path):
             assert r.headers["www-authenticate"] == "Bearer"
         assert srv.http.get("/api/robots", headers={"Authorization": "Bearer view-secret"}).status_code == 200
         assert srv.http.get("/api/robots", headers=srv.control()).status_code == 200  # control implies read
-        fut = asyncio.run_coroutine_threadsafe(
-            srv.parts.ingest.ingest_telemetry("esp2", [{"t_robot_s": 0.5}], "http"), srv.parts.hub.loop)
-        fut.result(5)
-        r = srv.http.post("/api/robots/esp2/goal", json={"x_m": 1, "y_m": 1}, headers=srv.control())
+        for rid, source in (("esp2", "http"), ("sim2", "zenoh")):
+            fut = asyncio.run_coroutine_threadsafe(
+                srv.parts.ingest.ingest_telemetry(rid, [{"t_robot_s": 0.5}], source), srv.parts.hub.loop)
+            fut.result(5)
+        # a robot commanded over zenoh: the bridge is off
+        r = srv.http.post("/api/robots/sim2/goal", json={"x_m": 1, "y_m": 1}, headers=srv.control())
         assert r.status_code == 503 and "disabled" in r.json()["detail"]
+        # a robot posting over HTTP needs no zenoh: it has not said it takes goals (its mailbox would carry them)
+        r = srv.http.post("/api/robots/esp2/goal", json={"x_m": 1, "y_m": 1}, headers=srv.control())
+        assert r.status_code == 409 and "has not said it accepts goals" in r.json()["detail"]
     finally:
         srv.stop()
 
