@@ -118,6 +118,8 @@ class Capabilities:
         """``{"can": [...], "declared": bool, "commands_via": "zenoh"|"ros2"|"mailbox", "why_not": {name: reason}}``."""
         declared = self.declared(robot_id) if source in MAILBOX_SOURCES else None
         can = declared if declared is not None else INFERRED.get(source, ("telemetry",))
+        if kind == "real":  # a real robot over zenoh has no simulated world to place obstacles in
+            can = tuple(c for c in can if c != "obstacles")
         return {
             "can": list(can),
             "declared": declared is not None,

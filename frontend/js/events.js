@@ -19,6 +19,8 @@ export const KIND_LABEL = {
   controller_switched: "controller", obstacle_added: "obstacle", obstacle_moved: "obstacle",
   obstacle_removed: "obstacle", obstacle_appeared: "obstacle", obstacles: "obstacles", goal: "goal",
   cancel: "goal", command: "command", command_refused: "command", command_failed: "command",
+  command_queued: "command", command_delivered: "command", command_acknowledged: "command",
+  command_expired: "command", capabilities: "capabilities",
   invalid_message: "invalid message", fault: "fault", run_started: "run", restarted: "restart",
   localization_lost: "localisation", localization_recovered: "localisation",
 };
@@ -86,6 +88,18 @@ export function eventText(ev) {
       return `${str(d.command) || "command"} refused: ${fmtDetail(d.reason ?? "")}`;
     case "command_failed":
       return `${str(d.command) || "command"} failed: ${fmtDetail(d.error ?? "")}`;
+    case "command_queued":
+      return `${str(d.kind) || "command"} ${str(d.command_id)} queued for the robot`;
+    case "command_delivered":
+      return `${str(d.kind) || "command"} ${str(d.command_id)} delivered to the robot`;
+    case "command_acknowledged":
+      return d.accepted === false
+        ? `${str(d.kind) || "command"} ${str(d.command_id)} refused by the robot${d.reason ? `: ${fmtDetail(d.reason)}` : ""}`
+        : `${str(d.kind) || "command"} ${str(d.command_id)} acknowledged by the robot`;
+    case "command_expired":
+      return `${str(d.kind) || "command"} ${str(d.command_id)} expired: the robot did not acknowledge it in time`;
+    case "capabilities":
+      return `the robot says it takes: ${Array.isArray(d.can) ? d.can.join(", ") : "?"}`;
     case "invalid_message":
       return `invalid ${str(d.topic)} message from the robot`;
     case "fault":

@@ -119,8 +119,11 @@ export class GainsView {
     const body = editor.payload(values);
     const shown = editor.gains;
     try {
-      await api.setGains(id, body);
-      feedback("gains-feedback", `gains accepted by ${id}: ${Object.keys(values).join(", ")}`, "ok");
+      const res = await api.setGains(id, body);
+      // a robot reading its mailbox answers later: the state of the queued command is shown as it moves on
+      if (!this.commands.track(res, `gains ${Object.keys(values).join(", ")}`, "gains-feedback")) {
+        feedback("gains-feedback", `gains accepted by ${id}: ${Object.keys(values).join(", ")}`, "ok");
+      }
       // clean again: the robot's values, with what it just accepted (its gains message confirms them)
       const r = this.store.robots.get(id);
       const base = (r && r.gains) || shown;
