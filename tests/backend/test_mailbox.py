@@ -231,3 +231,50 @@ def test_a_command_nobody_acknowledges_expires(tmp_path):
         assert r.status_code == 409 and "expired" in r.json()["detail"]
     finally:
         s.stop()
+
+
+def test_a_firebase_robot_gets_its_commands_in_its_tree_and_acks_there(svc):
+    """The Firebase-ESP-Client way: a stream on robots/<id>/commands receives the goal set by the page; the
+    robot's write of .../ack answers it; its capabilities are a write of robots/<id>/capabilities."""
+    auth = {"auth": INGEST}
+    assert svc.http.put("/robots/fb1/state.json", params=auth, content=b'{"t": 1.0, "v": 0.1}').status_code == 200
+    r = svc.http.post("/api/robots/fb1/goal", json={"x_m": 2.0, "y_m": 3.0}, headers=CTL)
+    assert r.status_code == 409 and "over the Firebase API and has not said it accepts goals" in r.json()["detail"]
+    assert svc.http.put("/robots/fb1/capabilities.json", params=auth, content=b'["goal", "cancel"]').status_code == 200
+    wait_for(lambda: "goal" in svc.http.get("/api/robots/fb1/capabilities").json()["can"], 5.0, "declared goal")
+
+    seen: list[str] = []
+    opened = threading.Event()
+
+    def stream():
+        with svc.http.stream("GET", "/robots/fb1/commands.json", params=auth,
+                             headers={"Accept": "text/event-stream"}, timeout=10.0) as resp:
+            opened.set()
+            for line in resp.iter_lines():
+                if line.startswith("data:") and "goal" in line:
+                    seen.append(line)
+                    return
+
+    th = threading.Thread(target=stream, daemon=True)
+    th.start()
+    assert opened.wait(5)
+    time.sleep(0.2)
+    r = svc.http.post("/api/robots/fb1/goal", json={"x_m": 2.0, "y_m": 3.0}, headers=CTL)
+    assert r.status_code == 200, r.text
+    cid = r.json()["detail"]["command_id"]
+    th.join(10)
+    assert seen and cid in seen[0] and '"x_m":2.0' in seen[0].replace(" ", "")
+    node = svc.http.get(f"/robots/fb1/commands/{cid}.json", params=auth).json()
+    assert (node["kind"], node["state"], node["payload"]) == ("goal", "pending", {"x_m": 2.0, "y_m": 3.0})
+    r = svc.http.put(f"/robots/fb1/commands/{cid}/ack.json", params=auth,
+                     content=b'{"accepted": false, "reason": "battery low"}')
+    assert r.status_code == 200, r.text
+    wait_for(lambda: svc.http.get(f"/robots/fb1/commands/{cid}/state.json", params=auth).json() == "acknowledged",
+             5.0, "state acknowledged in the tree")
+    [row] = svc.http.get("/api/robots/fb1/mailbox").json()["commands"]
+    assert (row["state"], row["accepted"], row["reason"]) == ("acknowledged", False, "battery low")
+    node = svc.http.get(f"/robots/fb1/commands/{cid}.json", params=auth).json()
+    assert node["ack"] == {"accepted": False, "reason": "battery low"} and node["accepted"] is False
+    # an ack of a command the mailbox does not hold changes nothing
+    assert svc.http.put("/robots/fb1/commands/c42/ack.json", params=auth, content=b"true").status_code == 200
+    assert len(svc.http.get("/api/robots/fb1/mailbox").json()["commands"]) == 1

@@ -275,6 +275,9 @@ class FirebaseService:
         self._pending_updates: list[T.Update] = []
         self._next_seq = 0
         self._committer = _Committer(backend, self)
+        #: called on the loop with ``(path, updates)`` of every committed write, after the streams and the
+        #: live hub saw it (the command mailbox reads the robots' acknowledgements here)
+        self.committed_hooks: list[Callable[[T.Path, list[T.Update]], None]] = []
 
     # ------------------------------------------------------------------ reads
     def get(self, path: T.Path) -> T.Node | None:
@@ -426,6 +429,11 @@ class FirebaseService:
                         self.publish(item.samples)
                 except Exception:
                     log.exception("firebase: publishing committed samples failed")
+                for hook in list(self.committed_hooks):
+                    try:
+                        hook(item.path, item.updates)
+                    except Exception:
+                        log.exception("firebase: a commit hook failed")
                 if not item.done.done():
                     item.done.set_result(None)
             elif not item.done.done():
