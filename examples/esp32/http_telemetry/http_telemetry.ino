@@ -13,9 +13,20 @@
 //
 // The service answers 200 {"stored": n, ...} only after the rows are committed, so a sample is
 // safe once you see 200; on 422 the body names the field that was refused (nothing stored).
+//
+// Receiving commands (goal, cancel, gains set on the page): after its first sample the robot says what it
+// accepts (PUT /api/robots/<ROBOT_ID>/capabilities {"accepts": ["goal", "cancel", "gains"]}); a task on the
+// other core then long-polls
+//     GET /api/robots/<ROBOT_ID>/commands?wait_s=25&after=<largest seq handled>
+// which answers as soon as a command is queued (or after 25 s with none), and acknowledges each one with
+//     POST /api/robots/<ROBOT_ID>/commands/<command_id>/ack   {"accepted": true}  or  {"accepted": false, "reason": "..."}
+// The page shows each command as pending, delivered, then acknowledged (or refused with the reason); one
+// not acknowledged within ABHSMC_COMMAND_TTL_S (60 s) expires and must not be carried out.
+// Needs the ArduinoJson library (v6 or v7) to read the commands.
 
 #include <WiFi.h>
 #include <HTTPClient.h>
+#include <ArduinoJson.h>
 
 const char *WIFI_SSID = "your-ssid";
 const char *WIFI_PASSWORD = "your-password";
@@ -26,6 +37,21 @@ const char *INGEST_TOKEN = "paste-ABHSMC_INGEST_TOKEN-here";
 
 HTTPClient http;
 String url;
+String base;           // http://host:port/api/robots/<id>
+volatile bool declared = false;
+
+// What the robot does with a command; return false (and set reason) to refuse it.
+bool setGoal(float x_m, float y_m, bool hasTheta, float theta_rad, String &reason) {
+  Serial.printf("goal (%.3f, %.3f)%s\n", x_m, y_m, hasTheta ? " with heading" : "");
+  return true;  // hand it to the navigator here
+}
+bool cancelGoal(String &reason) { Serial.println("cancel"); return true; }
+bool setGains(JsonObjectConst values, String &reason) {
+  for (JsonPairConst kv : values) {
+    Serial.printf("gain %s = %f\n", kv.key().c_str(), kv.value().as<float>());
+  }
+  return true;
+}
 String pending = "";   // samples not yet acknowledged, as comma-separated JSON objects
 int pendingCount = 0;
 
@@ -65,20 +91,95 @@ bool post(const String &body) {
   return true;
 }
 
+// Say once what this robot accepts besides telemetry (after its first sample: the robot must be known).
+bool declareCapabilities() {
+  HTTPClient h;
+  h.begin(base + "/capabilities");
+  h.addHeader("Authorization", String("Bearer ") + INGEST_TOKEN);
+  int code = h.PUT("{\"accepts\":[\"goal\",\"cancel\",\"gains\"]}");
+  h.end();
+  return code == 200;
+}
+
+void ack(const char *commandId, bool accepted, const String &reason) {
+  HTTPClient h;
+  h.begin(base + "/commands/" + commandId + "/ack");
+  h.addHeader("Authorization", String("Bearer ") + INGEST_TOKEN);
+  String body = accepted ? String("{\"accepted\":true}")
+                         : String("{\"accepted\":false,\"reason\":\"") + reason + "\"}";
+  int code = h.POST(body);
+  if (code != 200) {  // 409: it expired meanwhile (do not carry it out), 404: unknown id
+    Serial.printf("ack %s: %d %s\n", commandId, code, h.getString().c_str());
+  }
+  h.end();
+}
+
+// The receiving side: long-poll, carry out, acknowledge. Runs as its own task so telemetry keeps flowing.
+void commandTask(void *) {
+  uint64_t after = 0;  // 0 after a restart: every unfinished command comes again
+  HTTPClient h;
+  for (;;) {
+    if (!declared || WiFi.status() != WL_CONNECTED) {
+      vTaskDelay(pdMS_TO_TICKS(500));
+      continue;
+    }
+    h.setTimeout(30000);  // longer than wait_s
+    h.begin(base + "/commands?wait_s=25&after=" + String((unsigned long long)after));
+    h.addHeader("Authorization", String("Bearer ") + INGEST_TOKEN);
+    int code = h.GET();
+    if (code != 200) {  // 401 wrong token, 404 robot not known yet, 429 too many polls
+      Serial.printf("commands: %d\n", code);
+      h.end();
+      vTaskDelay(pdMS_TO_TICKS(2000));
+      continue;
+    }
+    JsonDocument doc;  // ArduinoJson 7 (v6: DynamicJsonDocument doc(8192);)
+    DeserializationError err = deserializeJson(doc, h.getString());
+    h.end();
+    if (err) {
+      continue;
+    }
+    after = doc["after"].as<uint64_t>();
+    for (JsonObjectConst cmd : doc["commands"].as<JsonArrayConst>()) {
+      const char *id = cmd["command_id"];
+      const char *kind = cmd["kind"];
+      JsonObjectConst p = cmd["payload"];
+      String reason;
+      bool ok;
+      if (strcmp(kind, "goal") == 0) {
+        ok = setGoal(p["x_m"], p["y_m"], !p["theta_rad"].isNull(), p["theta_rad"] | 0.0f, reason);
+      } else if (strcmp(kind, "cancel") == 0) {
+        ok = cancelGoal(reason);
+      } else if (strcmp(kind, "gains") == 0) {
+        ok = setGains(p["values"], reason);
+      } else {
+        ok = false;
+        reason = String("this robot does not take ") + kind;
+      }
+      ack(id, ok, reason);
+    }
+  }
+}
+
 void setup() {
   Serial.begin(115200);
   WiFi.begin(WIFI_SSID, WIFI_PASSWORD);
   while (WiFi.status() != WL_CONNECTED) {
     delay(250);
   }
-  url = String("http://") + SERVICE_HOST + ":" + SERVICE_PORT + "/api/robots/" + ROBOT_ID + "/telemetry";
+  base = String("http://") + SERVICE_HOST + ":" + SERVICE_PORT + "/api/robots/" + ROBOT_ID;
+  url = base + "/telemetry";
   Serial.printf("posting to %s\n", url.c_str());
+  xTaskCreatePinnedToCore(commandTask, "commands", 8192, nullptr, 1, nullptr, 0);
 }
 
 void loop() {
   static uint32_t cycle = 0;
   String s = sampleJson();
   if (WiFi.status() == WL_CONNECTED && post(s)) {
+    if (!declared) {
+      declared = declareCapabilities();
+    }
     if (pendingCount > 0 && ++cycle % 10 == 0) {
       // resend what failed earlier as one batch (all or nothing on the server)
       if (post("[" + pending + "]")) {
