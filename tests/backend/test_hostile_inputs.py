@@ -47,6 +47,9 @@ BASE_BODIES: dict[tuple[str, str], object] = {
     ("POST", "/api/robots/{robot_id}/obstacles"): {"action": "add", "shape": "circle", "x_m": 1.0, "y_m": 1.0,
                                                    "radius_m": 0.2},
     ("POST", "/api/robots/{robot_id}/telemetry"): {"t_robot_s": 1.0, "v_mps": 0.1, "seq": 3},
+    ("PUT", "/api/robots/{robot_id}/capabilities"): {"accepts": ["goal", "cancel"]},
+    ("POST", "/api/robots/{robot_id}/commands"): {"kind": "mission", "payload": {"waypoints": [{"x_m": 1.0}]}},
+    ("POST", "/api/robots/{robot_id}/commands/{command_id}/ack"): {"accepted": False, "reason": "busy"},
     ("PUT", "/{path}.json"): {"a": 1, "b": {"c": "d"}},
     ("PATCH", "/{path}.json"): {"a": 2, "b/c": "e"},
     ("POST", "/{path}.json"): {"t_robot_s": 2.0, "v_mps": 0.2},
@@ -177,7 +180,7 @@ def _operations(srv: LiveServer) -> list[tuple[str, str, list[dict], bool]]:
 
 
 def _fill(path: str, robot_id: str = ROBOT, fb_path: str = "hostile/node") -> str:
-    return path.replace("{robot_id}", robot_id).replace("{path}", fb_path)
+    return path.replace("{robot_id}", robot_id).replace("{path}", fb_path).replace("{command_id}", "c1")
 
 
 def _auth_for(method: str, path: str) -> dict[str, str]:
