@@ -55,7 +55,8 @@ export class Commands {
       this.run(`goal (${x}, ${y})`, (id) => api.setGoal(id, x, y, theta), "goal-feedback");
     });
     store.subscribe((c) => {
-      if (c.kind === "selected" || c.kind === "infos" || (c.kind === "info" && c.robot.id === store.selected)) {
+      if (c.kind === "selected" || c.kind === "infos" ||
+          ((c.kind === "info" || c.kind === "gains") && c.robot.id === store.selected)) {
         this.showCapabilities();
       } else if (c.kind === "events" && c.robot.id === store.selected) this.followStates(c.robot);
     });
@@ -103,8 +104,14 @@ export class Commands {
     ctlNote.hidden = !controller;
     $("controller-form").hidden = controller !== null;
     const gainsNote = $("gains-absent");
-    gainsNote.textContent = gains ? `Gains: ${gains}.` : "";
-    gainsNote.hidden = !gains;
+    const r = this.store.current();
+    const viaMailbox = !!(r && r.info && r.info.capabilities && r.info.capabilities.commands_via === "mailbox");
+    // a robot that takes gains through its mailbox but never reported them leaves nothing to edit here
+    const unreported = !gains && viaMailbox && r && !r.gains
+      ? `Gains: this robot takes gains through its mailbox but has not reported their values, so there is nothing to edit here; POST /api/robots/${r.id}/gains sets them.`
+      : "";
+    gainsNote.textContent = gains ? `Gains: ${gains}.` : unreported;
+    gainsNote.hidden = !gainsNote.textContent;
     $("gains-box").hidden = gains !== null;
   }
 
