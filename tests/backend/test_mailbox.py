@@ -278,3 +278,21 @@ def test_a_firebase_robot_gets_its_commands_in_its_tree_and_acks_there(svc):
     # an ack of a command the mailbox does not hold changes nothing
     assert svc.http.put("/robots/fb1/commands/c42/ack.json", params=auth, content=b"true").status_code == 200
     assert len(svc.http.get("/api/robots/fb1/mailbox").json()["commands"]) == 1
+
+
+def test_a_zenoh_robots_capabilities_are_inferred_and_it_has_no_mailbox(svc):
+    import asyncio
+
+    fut = asyncio.run_coroutine_threadsafe(
+        svc.parts.ingest.ingest_telemetry("simz", [{"t_robot_s": 0.5}], "zenoh", "sim"), svc.parts.hub.loop)
+    fut.result(5)
+    caps = svc.http.get("/api/robots/simz/capabilities").json()
+    assert caps["can"] == ["telemetry", "goal", "cancel", "gains", "controller", "obstacles", "map"]
+    assert caps["commands_via"] == "zenoh" and caps["declared"] is False and list(caps["why_not"]) == ["mission"]
+    r = svc.http.get("/api/robots/simz/commands", headers=ING)
+    assert r.status_code == 409 and "zenoh" in r.json()["detail"]
+    r = svc.http.put("/api/robots/simz/capabilities", json={"accepts": ["goal"]}, headers=ING)
+    assert r.status_code == 409
+    # its commands still go over zenoh (the bridge is off here: 503), never into a mailbox
+    assert svc.http.post("/api/robots/simz/goal", json={"x_m": 1, "y_m": 1}, headers=CTL).status_code == 503
+    assert svc.http.get("/api/robots/simz/mailbox").json()["commands"] == []
