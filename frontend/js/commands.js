@@ -137,6 +137,11 @@ export class Commands {
   async run(label, fn, where = "map-feedback") {
     const id = this.currentRobot(where);
     if (!id) return null;
+    const el = $(where);
+    if (el) { // the state shown belongs to the previous command sent from here
+      delete el.dataset.commandState;
+      delete el.dataset.commandId;
+    }
     const need = NEEDS[label.split(/[ (]/)[0].toLowerCase()];
     const why = need ? this.absent(need) : null;
     if (why) {
