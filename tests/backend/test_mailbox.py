@@ -296,3 +296,31 @@ def test_a_zenoh_robots_capabilities_are_inferred_and_it_has_no_mailbox(svc):
     # its commands still go over zenoh (the bridge is off here: 503), never into a mailbox
     assert svc.http.post("/api/robots/simz/goal", json={"x_m": 1, "y_m": 1}, headers=CTL).status_code == 503
     assert svc.http.get("/api/robots/simz/mailbox").json()["commands"] == []
+
+
+def test_the_mailbox_bounds_bytes_and_expires_on_its_clock():
+    from backend.core.capabilities import Capabilities
+    from backend.core.errors import RateLimited
+    from backend.core.mailbox import CommandConflict, Mailbox
+
+    now = [1000.0]
+    box = Mailbox(None, ttl_s=10.0, max_commands=100, max_bytes=1024, clock=lambda: now[0])
+    payload = {"w": "x" * 292}  # {"w":"<292 x>"} is 8 + 292 = 300 bytes of JSON
+    made = [box.post("r", "mission", payload) for _ in range(3)]
+    assert [c.size for c in made] == [300, 300, 300]
+    with pytest.raises(RateLimited) as full:  # 1200 > 1024 bytes
+        box.post("r", "mission", payload)
+    assert full.value.retry_after_s == pytest.approx(10.0)
+    assert [c.seq for c in made] == [made[0].seq, made[0].seq + 1, made[0].seq + 2]
+    now[0] += 4.0
+    box.ack("r", made[0].command_id, True)
+    assert box.post("r", "mission", payload).state == "pending"  # the acknowledged one made room
+    now[0] += 6.0  # made[1] and made[2] reach their expiry (queued at 1000 s, ttl 10 s)
+    assert box.sweep() == 2
+    assert [c.state for c in box.commands("r")] == ["expired", "expired", "pending"]
+    with pytest.raises(CommandConflict):
+        box.ack("r", made[1].command_id, True)
+
+    ros = Capabilities().of("nav", "ros2")
+    assert ros["can"] == ["telemetry", "goal", "cancel", "map"]
+    assert "Nav2" in ros["why_not"]["gains"]
