@@ -284,6 +284,9 @@ class FirebaseService:
         self._committer = _Committer(backend, self)
         #: writes planned in this turn of the event loop, not yet handed to the committer
         self._turn: tuple[asyncio.AbstractEventLoop, list[_Item]] | None = None
+        #: called on the loop with ``(path, updates)`` of every committed write, after the streams and the
+        #: live hub saw it (the command mailbox reads the robots' acknowledgements here)
+        self.committed_hooks: list[Callable[[T.Path, list[T.Update]], None]] = []
 
     # ------------------------------------------------------------------ reads
     def get(self, path: T.Path) -> T.Node | None:
@@ -445,6 +448,11 @@ class FirebaseService:
                         self.publish(item.samples)
                 except Exception:
                     log.exception("firebase: publishing committed samples failed")
+                for hook in list(self.committed_hooks):
+                    try:
+                        hook(item.path, item.updates)
+                    except Exception:
+                        log.exception("firebase: a commit hook failed")
                 if not item.done.done():
                     item.done.set_result(None)
             elif not item.done.done():
