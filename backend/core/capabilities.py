@@ -27,8 +27,8 @@ DECLARABLE: tuple[str, ...] = ("goal", "cancel", "gains", "controller", "map", "
 
 #: the capabilities of a robot that did not declare them, by source
 INFERRED: dict[str, tuple[str, ...]] = {
-    "zenoh": ("telemetry", "goal", "cancel", "gains", "controller", "obstacles", "map"),
-    "ros2": ("telemetry", "goal", "cancel", "map"),
+    "zenoh": ("telemetry", "goal", "cancel", "gains", "controller", "obstacles", "map", "mission"),
+    "ros2": ("telemetry", "goal", "cancel", "map", "mission"),
     "http": ("telemetry",),
     "firebase": ("telemetry",),
 }

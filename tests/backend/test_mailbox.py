@@ -30,8 +30,15 @@ def _robot(svc, rid: str, accepts=("goal", "cancel", "gains", "mission")) -> Non
         assert r.status_code == 200, r.text
 
 
-def _events(svc, rid: str) -> list[dict]:
-    return svc.http.get(f"/api/robots/{rid}/events").json()["events"]
+def _events(svc, rid: str, need=lambda events: bool(events), timeout_s: float = 5.0) -> list[dict]:
+    """The robot's stored events once ``need`` holds for them (events are committed a moment after they
+    happen), or the last read after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        events = svc.http.get(f"/api/robots/{rid}/events").json()["events"]
+        if need(events) or time.monotonic() > deadline:
+            return events
+        time.sleep(0.05)
 
 
 def test_an_http_robot_announces_telemetry_only_until_it_declares_more(svc):
@@ -55,7 +62,8 @@ def test_an_http_robot_announces_telemetry_only_until_it_declares_more(svc):
     assert got["why_not"]["gains"] == "this robot posts telemetry over HTTP and said it does not accept gains"
     assert "simulation" in got["why_not"]["obstacles"]
     assert svc.http.get("/api/robots/cap1/capabilities").json()["can"] == ["telemetry", "goal", "cancel"]
-    assert any(e["kind"] == "capabilities" for e in _events(svc, "cap1"))
+    assert any(e["kind"] == "capabilities"
+               for e in _events(svc, "cap1", lambda evs: any(e["kind"] == "capabilities" for e in evs)))
 
 
 def test_a_declaration_with_a_wrong_name_or_token_is_refused(svc):
@@ -107,7 +115,10 @@ def test_a_goal_reaches_the_robot_by_long_poll_and_its_ack_is_recorded(svc):
     assert r.status_code == 200, r.text
     assert r.json()["state"] == "acknowledged" and r.json()["accepted"] is True
     assert svc.http.get("/api/robots/esp1/commands", headers=ING).json()["commands"] == []
-    kinds = [e["kind"] for e in _events(svc, "esp1") if (e.get("detail") or {}).get("command_id") == cid]
+    def mine(events):
+        return [e["kind"] for e in events if (e.get("detail") or {}).get("command_id") == cid]
+
+    kinds = mine(_events(svc, "esp1", lambda evs: len(mine(evs)) >= 3))
     assert kinds == ["command_queued", "command_delivered", "command_acknowledged"]
 
 
@@ -128,11 +139,12 @@ def test_cancel_and_gains_are_queued_and_a_refusal_carries_the_robots_reason(svc
     assert svc.http.post(f"/api/robots/esp2/commands/{gid}/ack", json={"accepted": False}, headers=ING).status_code == 200
     r = svc.http.post(f"/api/robots/esp2/commands/{gid}/ack", json={"accepted": True}, headers=ING)
     assert r.status_code == 409
-    ev = next(e for e in _events(svc, "esp2") if e["kind"] == "command_acknowledged")
+    ev = next(e for e in _events(svc, "esp2", lambda evs: any(e["kind"] == "command_acknowledged" for e in evs))
+              if e["kind"] == "command_acknowledged")
     assert ev["detail"]["accepted"] is False and ev["detail"]["reason"] == "k1 above 2"
 
 
-def test_a_mission_is_queued_with_its_payload_checked_for_size_and_shape(svc):
+def test_a_mission_is_queued_with_its_payload_checked_by_the_mission_model_and_for_size(svc):
     _robot(svc, "esp3")
     mission = {"waypoints": [{"x_m": 1.0, "y_m": 0.0}, {"x_m": 2.0, "y_m": 1.0, "wait_s": 3.0}], "loop": True}
     r = svc.http.post("/api/robots/esp3/commands", json={"kind": "mission", "payload": mission}, headers=CTL)
@@ -145,9 +157,15 @@ def test_a_mission_is_queued_with_its_payload_checked_for_size_and_shape(svc):
     for _ in range(12):
         node["a"] = {}
         node = node["a"]
-    for payload, status in ((deep, 422), ({"w": "x" * 20_000}, 422), ([1, 2], 422)):
+    for payload, status in ((deep, 422), ({"w": "x" * 20_000}, 422), ([1, 2], 422),
+                            ({"waypoints": []}, 422), ({"waypoints": [{"x_m": 1.0}]}, 422)):
         r = svc.http.post("/api/robots/esp3/commands", json={"kind": "mission", "payload": payload}, headers=CTL)
         assert r.status_code == status, r.text
+    r = svc.http.post("/api/robots/esp3/commands", json={"kind": "mission", "payload": {"waypoints": [{"x_m": 1.0}]}},
+                      headers=CTL)
+    assert r.json()["detail"][0]["loc"][:4] == ["body", "payload", "waypoints", "0"], r.text  # names the field
+    r = svc.http.post("/api/robots/esp3/commands", json={"kind": "goal", "payload": {"x_m": "far"}}, headers=CTL)
+    assert r.status_code == 422 and {tuple(e["loc"][2:]) for e in r.json()["detail"]} >= {("x_m",), ("y_m",)}
     r = svc.http.post("/api/robots/esp3/commands", json={"kind": "dance", "payload": {}}, headers=CTL)
     assert r.status_code == 422 and "mission" in r.text
     assert svc.http.post("/api/robots/esp3/commands", json={"kind": "mission", "payload": {}},
@@ -287,8 +305,8 @@ def test_a_zenoh_robots_capabilities_are_inferred_and_it_has_no_mailbox(svc):
         svc.parts.ingest.ingest_telemetry("simz", [{"t_robot_s": 0.5}], "zenoh", "sim"), svc.parts.hub.loop)
     fut.result(5)
     caps = svc.http.get("/api/robots/simz/capabilities").json()
-    assert caps["can"] == ["telemetry", "goal", "cancel", "gains", "controller", "obstacles", "map"]
-    assert caps["commands_via"] == "zenoh" and caps["declared"] is False and list(caps["why_not"]) == ["mission"]
+    assert caps["can"] == ["telemetry", "goal", "cancel", "gains", "controller", "obstacles", "map", "mission"]
+    assert caps["commands_via"] == "zenoh" and caps["declared"] is False and caps["why_not"] == {}
     r = svc.http.get("/api/robots/simz/commands", headers=ING)
     assert r.status_code == 409 and "zenoh" in r.json()["detail"]
     r = svc.http.put("/api/robots/simz/capabilities", json={"accepts": ["goal"]}, headers=ING)
@@ -322,5 +340,5 @@ def test_the_mailbox_bounds_bytes_and_expires_on_its_clock():
         box.ack("r", made[1].command_id, True)
 
     ros = Capabilities().of("nav", "ros2")
-    assert ros["can"] == ["telemetry", "goal", "cancel", "map"]
+    assert ros["can"] == ["telemetry", "goal", "cancel", "map", "mission"]
     assert "Nav2" in ros["why_not"]["gains"]

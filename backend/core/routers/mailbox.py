@@ -18,7 +18,7 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Path, Query
-from pydantic import BaseModel, ConfigDict, Field, StrictBool
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, ValidationError
 
 from backend.core.auth import ControlAuth, IngestAuth, ViewerAuth
 from backend.core.capabilities import MAILBOX_SOURCES, CapabilityError, parse_declaration
@@ -34,6 +34,11 @@ from backend.core.deps import (
 from backend.core.events import EventLog
 from backend.core.mailbox import COMMAND_ID_PATTERN, KIND_CAPABILITY, KINDS
 from protocol.live import RobotAdded, RobotInfo
+from protocol.messages import CancelCommand, ControllerCommand, GainsCommand, GoalCommand, MissionCommand
+
+#: the protocol's model of each kind's payload (what the robot receives is what its zenoh peer would)
+KIND_MODELS = {"goal": GoalCommand, "cancel": CancelCommand, "gains": GainsCommand,
+               "controller": ControllerCommand, "mission": MissionCommand}
 
 router = APIRouter(prefix="/api/robots", tags=["mailbox"])
 
@@ -176,12 +181,19 @@ def ack_command(robot_id: RobotId, command_id: CommandId, registry: RegistryDep,
                         429: {"description": "the robot's mailbox is full of unacknowledged commands"}})
 def queue_command(robot_id: RobotId, body: QueuedCommand, registry: RegistryDep, mailbox: MailboxDep,
                   capabilities: CapabilitiesDep, _: ControlAuth) -> dict[str, Any]:
-    """Queue a command of any kind for an HTTP or Firebase robot (a ``mission``'s payload is checked for
-    size and depth only). Answers the queued command (state ``pending``)."""
+    """Queue a command of any kind for an HTTP or Firebase robot, its payload checked as the command's own
+    route checks it (:data:`KIND_MODELS`: a mission's waypoints, a goal's coordinates, ...) and for size
+    and depth. Answers the queued command (state ``pending``)."""
     source = _mailbox_robot(registry, robot_id)
     if body.kind not in KINDS:
         raise HTTPException(422, [{"loc": ["body", "kind"], "type": "value_error",
                                    "msg": f"unknown command kind {body.kind[:64]!r}; choose one of {', '.join(KINDS)}"}])
+    if isinstance(body.payload, dict):  # its size and depth are the mailbox's check; its fields the model's
+        try:
+            KIND_MODELS[body.kind].model_validate(body.payload)
+        except ValidationError as exc:
+            raise HTTPException(422, [{"loc": ["body", "payload", *map(str, e["loc"])], "type": e["type"],
+                                       "msg": e["msg"]} for e in exc.errors()[:20]]) from None
     why = capabilities.allows(robot_id, source, KIND_CAPABILITY[body.kind], "real")
     if why is not None:
         raise HTTPException(409, why)
