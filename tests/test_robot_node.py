@@ -138,11 +138,15 @@ def test_telemetry_at_50_hz_robot_time_with_contract_fields(robot):
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "no sample lost or reordered on loopback"
     dt = np.diff([s.t_robot_s for s in samples])
     assert np.allclose(dt, 0.02, atol=1e-6), "one sample every 0.02 s of robot time (50 Hz)"
-    # wall-clock pacing: never faster than 50 Hz * SPEED; slower only if the machine cannot keep up
-    # (the loop then re-anchors instead of racing), so the lower bound is a loose sanity check
+    # wall-clock pacing: never faster than 50 Hz * SPEED but for catching up a lag of at most MAX_LAG_S
+    # (beyond it the loop re-anchors instead of racing), so the window takes at least its robot time over
+    # SPEED less that lag; slower only if the machine cannot keep up, so the lower bound is a loose check
+    from robot.node import MAX_LAG_S
+
     wall = samples[-1].t_wall_s - samples[0].t_wall_s
     rate = (len(samples) - 1) / wall
-    assert 0.2 * 50 * SPEED < rate < 1.15 * 50 * SPEED, rate
+    fastest_wall = (len(samples) - 1) * 0.02 / SPEED - MAX_LAG_S
+    assert 0.2 * 50 * SPEED < rate and wall >= fastest_wall - 0.02, (rate, wall, fastest_wall)
     # one run id for this start of the process: the UTC start time and a random suffix
     assert {s.run_id for s in samples} == {node.run_id}
     assert re.fullmatch(r"\d{8}T\d{6}Z-[0-9a-f]{6}", node.run_id), node.run_id

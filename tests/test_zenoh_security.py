@@ -244,10 +244,16 @@ def test_strangers_cannot_command_forge_telemetry_or_answer_commands(deployment)
         wait_for(lambda: (d.robot_status() or {}).get("t_wall_s", 0) > since + 0.5, 10, "a fresh status")
         assert d.robot_status()["controller_id"] == "abhsmc"
 
-        # robot3 (configured, not running): the service's command gets no fake reply but a timeout
-        ingest = d.http.post("/api/robots/robot3/telemetry", json={"t_robot_s": 0.0, "x_m": 0.0},
-                             headers={"Authorization": f"Bearer {INGEST}"})
-        assert ingest.status_code == 200, ingest.text
+        # robot3 (configured, not running): known from one sample it sent over zenoh with its own credentials
+        # (a robot known from HTTP is commanded through its mailbox, not over zenoh), then gone: the
+        # service's command gets no fake reply but a timeout
+        robot3 = _stranger(d.endpoint, d.creds, "robot3", _password(d.creds, "robot3"))
+        try:
+            wait_for(lambda: len(robot3.info.peers_zid()) == 1, 10, "robot3 to be connected to the service")
+            robot3.put(keys.telemetry("robot3"), _telemetry(OWN_X_M, 1))
+            wait_for(lambda: d.rows("robot_id = 'robot3' AND source = 'zenoh'") == 1, 10, "robot3's sample")
+        finally:
+            robot3.close()
         r = d.command("robot3", "bhsmc")
         assert r.status_code == 504, r.text
 

@@ -30,8 +30,12 @@ class LiveServer(AppServer):
         from backend.core.settings import Settings
 
         self.zenoh_endpoint = f"tcp/127.0.0.1:{free_port()}"
+        # writer_queue_delay_s: the tests count every sample they publish, and on a loaded machine a commit
+        # can wait longer than the default freshness bound, past which new zenoh samples are dropped (that
+        # bound has its own test, in test_floods); a test that wants it passes it
         values = dict(data_dir=tmp, ingest_token=INGEST, control_token=CONTROL,
-                      zenoh_listen=[self.zenoh_endpoint], command_timeout_s=2.0, retention_days=0)
+                      zenoh_listen=[self.zenoh_endpoint], command_timeout_s=2.0, retention_days=0,
+                      writer_queue_delay_s=30.0)
         values.update(overrides)
         self.settings = Settings(**values)
         super().__init__(create_app(self.settings))
