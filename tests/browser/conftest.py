@@ -93,6 +93,50 @@ class Demo:
             self.stop()
             raise RuntimeError(f"robots {ids} did not start moving within {timeout_s} s:\n" + self.output()) from None
 
+    def drive(self, robot_id: str, away_from=(), distance_m: float = 3.0) -> tuple[float, float]:
+        """Send ``robot_id`` a goal about ``distance_m`` from where it is, on a free cell of its map with room
+        around it and at least 1.5 m from each point of ``away_from``, and return it. The robots stop their
+        automatic goals once a user (an earlier test) commands them, so a test that needs them moving says so.
+        """
+        import json
+        import urllib.error
+        import urllib.request
+
+        import numpy as np
+        from scipy import ndimage
+
+        def get(path: str) -> dict:
+            with urllib.request.urlopen(f"{self.url}api/robots/{robot_id}{path}", timeout=10) as resp:
+                return json.loads(resp.read())
+
+        def pose():
+            tel = get("").get("telemetry") or {}
+            return (tel["x_m"], tel["y_m"]) if tel.get("x_m") is not None and tel.get("y_m") is not None else None
+
+        x0, y0 = wait_for(pose, 30, f"a position of {robot_id} in its newest telemetry", interval_s=0.2)
+        grid = get("/map?encoding=list")
+        info = grid["info"]
+        cells = np.asarray(grid["data"], dtype=float).reshape(info["height"], info["width"])
+        res, ox, oy = info["resolution"], info["origin"]["x"], info["origin"]["y"]
+        clearance_m = ndimage.distance_transform_edt(cells == 0) * res
+        rows, cols = np.nonzero(clearance_m >= 0.6)
+        xs, ys = ox + (cols + 0.5) * res, oy + (rows + 0.5) * res
+        score = np.abs(np.hypot(xs - x0, ys - y0) - distance_m)
+        for ax, ay in away_from:
+            score[np.hypot(xs - ax, ys - ay) < 1.5] = np.inf
+        for k in np.argsort(score)[:400:20]:  # nearest to the wanted distance first, spread over the map
+            body = json.dumps({"x_m": float(xs[k]), "y_m": float(ys[k])}).encode()
+            req = urllib.request.Request(f"{self.url}api/robots/{robot_id}/goal", data=body, method="POST",
+                                         headers={"Content-Type": "application/json",
+                                                  "Authorization": f"Bearer {self.control_token}"})
+            try:
+                with urllib.request.urlopen(req, timeout=15):
+                    return float(xs[k]), float(ys[k])
+            except urllib.error.HTTPError as exc:
+                if exc.code != 409:  # the planner refused that one: try the next
+                    raise
+        raise AssertionError(f"no goal about {distance_m} m from ({x0:.2f}, {y0:.2f}) was accepted by {robot_id}")
+
     def _read(self) -> None:
         for line in self.proc.stdout:
             self.lines.append(line)

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from .conftest import ARTIFACTS, HOOKS
+from .conftest import ARTIFACTS, HOOKS, SPEED
 from .test_dashboard import ROBOT, js, open_gains, robot_state, select_robot, wait_until
 
 
@@ -161,7 +161,9 @@ def test_the_token_box_lies_over_the_page_and_asks_for_a_missing_token(demo, bro
         assert js(page, "() => document.getElementById('token-box').open") is True
         assert page.get_attribute("#token-state", "data-state") == "needed"
         assert "wrong" not in page.inner_text("#token-state") and page.inner_text("#token-chip") == "needed"
-        assert js(page, "() => document.getElementById('layout').getBoundingClientRect().top") == top, \
+        # (the top bar's live text may change its height by a few pixels meanwhile; the box itself pushed
+        # the page down by about 80 px)
+        assert js(page, "() => document.getElementById('layout').getBoundingClientRect().top") <= top + 4, \
             "the open box does not push the page down"
         page.screenshot(path=str(ARTIFACTS / "page-fixes-token-box.png"))
     finally:
@@ -226,10 +228,13 @@ def test_live_plots_zoom_pan_reset_and_say_the_time_under_the_cursor(dashboard):
     g = js(page, "() => window.__abhsmc.charts.charts[0].geom")
     x = b["x"] + g["ml"] + g["pw"] / 2
     y = b["y"] + b["height"] / 2
+    moved_at = time.monotonic()
     page.mouse.move(x, y)
     label = wait_until(page, lambda: js(page, "() => window.__abhsmc.charts.charts[0].hoverLabel"), 5, "the hover time")
     t_mid = js(page, "() => { const g = window.__abhsmc.charts.charts[0].geom; return (g.t0 + g.t1) / 2; }")
-    assert label.startswith("t = ") and float(label[4:-2]) == pytest.approx(t_mid, abs=0.5), (label, t_mid)
+    # the live window scrolls on (robot time, SPEED times the wall clock) between the hover and this read
+    slack = 0.5 + SPEED * (time.monotonic() - moved_at)
+    assert label.startswith("t = ") and float(label[4:-2]) == pytest.approx(t_mid, abs=slack), (label, t_mid, slack)
     page.mouse.wheel(0, -300)  # zoom in about the cursor
     v = wait_until(page, lambda: js(page, "() => window.__abhsmc.charts.view"), 5, "a zoomed view")
     assert v["t1"] - v["t0"] == pytest.approx(30 / 2.718281828, rel=0.02), v
@@ -255,7 +260,12 @@ def test_a_panel_downloads_as_png_and_svg(dashboard):
         fig.locator('button[data-download="svg"]').click()
     svg = open(d.value.path(), encoding="utf-8").read()
     assert svg.startswith("<svg") and "<title>Linear velocity</title>" in svg and "robot time t [s]" in svg
-    assert svg.count("<path") > 10 and "clipPath" in svg
+    # both series are vector paths of many points, clipped to the plot area (v vermillion, v_r green)
+    strokes = {}
+    for d, colour in re.findall(r'<path d="([^"]+)" fill="none" stroke="([^"]+)"', svg):
+        strokes[colour.upper()] = max(strokes.get(colour.upper(), 0), d.count("L"))
+    assert strokes.get("#D55E00", 0) > 20 and strokes.get("#009E73", 0) > 20, strokes
+    assert "clipPath" in svg
     with page.expect_download() as d:
         fig.locator('button[data-download="png"]').click()
     assert open(d.value.path(), "rb").read(8) == b"\x89PNG\r\n\x1a\n"
@@ -282,6 +292,8 @@ def test_the_page_follows_the_system_colour_scheme(demo, browser, scheme):
 
 
 def test_notices_and_the_distance_to_the_goal_on_the_first_screen(demo, browser):
+    # earlier tests may have left the robots idle (no goal, nothing to show): give both one
+    demo.drive("robot2", away_from=[demo.drive("robot1")])
     context, page = open_page(demo, browser, 1366, 768)
     try:
         # the distance to the goal (or the arrival) is in the top bar, inside the first screen

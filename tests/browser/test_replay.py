@@ -10,7 +10,7 @@ import io
 from datetime import UTC, datetime
 
 from .conftest import ARTIFACTS
-from .test_dashboard import ROBOT, js, wait_until
+from .test_dashboard import ROBOT, js, select_robot, wait_until
 
 
 def utc_name(t_s: float) -> str:
@@ -34,6 +34,7 @@ def slide_to(page, fraction: float) -> dict:
 def test_replay_slider_moves_the_robot_to_the_stored_poses_and_mcap_is_named(dashboard, demo):
     page, _ = dashboard
     demo.wait_robots_moving([ROBOT], 60)
+    select_robot(page, ROBOT)  # the shared page may show another robot after the tests before
     page.focus("#hist-run")
     wait_until(page, lambda: js(page, "() => document.getElementById('hist-run').options.length") >= 2, 15,
                "the robot's runs in the picker")

@@ -25,9 +25,12 @@ _TRACK = """(args) => {
 }"""
 
 
-def test_the_two_demo_robots_never_overlap(dashboard):
+def test_the_two_demo_robots_never_overlap(dashboard, demo):
     page, _ = dashboard
     page.wait_for_function("window.__abhsmc.app.robots.size >= 2", timeout=30_000)
+    # earlier tests may have left both robots at rest: send each somewhere, not to the same place
+    goal1 = demo.drive("robot1")
+    demo.drive("robot2", away_from=[goal1])
     since = page.evaluate("() => window.__abhsmc.app.robots.get('robot1').ring.last('t_wall_s')")
     page.wait_for_timeout(10_000)
     a = page.evaluate(_TRACK, ["robot1", since])
