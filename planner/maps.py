@@ -276,6 +276,22 @@ def read_pgm(path: str | FsPath) -> np.ndarray:
         data = FsPath(path).read_bytes()
     except OSError as exc:
         raise MapFormatError(f"cannot read map image {path}: {exc.strerror}") from exc
+    return parse_pgm(data, path)
+
+
+def parse_pgm(data: bytes, path: str = "<map image>", max_pixels: int | None = None) -> np.ndarray:
+    """:func:`read_pgm` of the file's bytes (``path`` names it in errors).
+
+    Parameters
+    ----------
+    max_pixels : int, optional
+        Refuse an image of more pixels than this (checked on the header, before any pixel is read).
+
+    Raises
+    ------
+    MapFormatError
+        Not a P5/P2 PGM, a bad header, too many pixels, truncated or out-of-range pixel data.
+    """
     (magic, w_tok, h_tok, max_tok), off = _pgm_tokens(data, 4, path)
     if magic not in (b"P5", b"P2"):
         raise MapFormatError(
@@ -288,6 +304,8 @@ def read_pgm(path: str | FsPath) -> np.ndarray:
         raise MapFormatError(f"{path}: PGM header has a non-integer width/height/maxval") from exc
     if width <= 0 or height <= 0:
         raise MapFormatError(f"{path}: PGM size {width}x{height} is empty")
+    if max_pixels is not None and width * height > max_pixels:
+        raise MapFormatError(f"{path}: PGM size {width}x{height} is {width * height} pixels; at most {max_pixels}")
     if not 0 < maxval <= 255:
         raise MapFormatError(f"{path}: PGM maxval {maxval} unsupported (1..255; 16-bit PGM is not a ROS map)")
     if magic == b"P5":
@@ -437,7 +455,12 @@ def load_map(yaml_path: str | FsPath) -> OccupancyMap:
         )
     if not image_path.is_file():
         raise _yaml_error(str(yaml_path), "image", f"file {image_path} does not exist")
-    img = read_pgm(image_path)
+    return map_from_image(meta, read_pgm(image_path))
+
+
+def map_from_image(meta: dict, img: np.ndarray) -> OccupancyMap:
+    """The map of validated map YAML values (:func:`parse_map_yaml`) and its PGM image (:func:`parse_pgm`),
+    as :func:`load_map` builds it from files; ``meta["image"]`` is not read."""
     lut = pixel_lut(meta["negate"], meta["occupied_thresh"], meta["free_thresh"], meta["mode"])
     grid = lut[img[::-1]]  # image row 0 is the top (max y); grid row 0 is the bottom
     return OccupancyMap(

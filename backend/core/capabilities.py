@@ -6,7 +6,8 @@ them: a simulated robot over zenoh takes every command of the page; a ROS 2 robo
 (Nav2) and publishes its map; a robot that posts over HTTP or the Firebase API sends telemetry only until it
 says what else it accepts (``PUT /api/robots/{id}/capabilities`` with the ingest token, or a write of
 ``robots/<id>/capabilities`` through the Firebase API). The commands it accepts then reach it through its
-mailbox (:mod:`backend.core.mailbox`).
+mailbox (:mod:`backend.core.mailbox`). Such a robot has a map once it posted one (``PUT /api/robots/{id}/map``)
+or the page attached one (:meth:`Capabilities.mark_map`).
 
 Every absent capability comes with the reason the page shows where the control would be, e.g. "this robot
 posts telemetry over HTTP and has not said it accepts goals".
@@ -52,7 +53,8 @@ def _reason(name: str, source: str, kind: str | None, declared: bool) -> str:
     if source in MAILBOX_SOURCES:
         how = _TRANSPORT[source]
         if name == "map":
-            return f"this robot posts telemetry over {how} and serves no map"
+            return (f"this robot posts telemetry over {how} and has sent no map; it may PUT one to "
+                    "/api/robots/{id}/map, or attach a map file in the map panel")
         if declared:
             return f"this robot posts telemetry over {how} and said it does not accept {NOUNS[name]}"
         return f"this robot posts telemetry over {how} and has not said it accepts {NOUNS[name]}"
@@ -101,6 +103,8 @@ class Capabilities:
 
     def __init__(self) -> None:
         self._declared: dict[str, tuple[str, ...]] = {}
+        #: robots posting over HTTP or Firebase whose map the service holds (posted or attached)
+        self._mapped: set[str] = set()
         self._lock = threading.Lock()
 
     def declare(self, robot_id: str, names: tuple[str, ...]) -> bool:
@@ -110,6 +114,13 @@ class Capabilities:
             self._declared[robot_id] = names
         return before != names
 
+    def mark_map(self, robot_id: str) -> bool:
+        """The service holds a map of ``robot_id`` now (posted or attached); True if that is news."""
+        with self._lock:
+            new = robot_id not in self._mapped
+            self._mapped.add(robot_id)
+        return new
+
     def declared(self, robot_id: str) -> tuple[str, ...] | None:
         with self._lock:
             return self._declared.get(robot_id)
@@ -118,6 +129,11 @@ class Capabilities:
         """``{"can": [...], "declared": bool, "commands_via": "zenoh"|"ros2"|"mailbox", "why_not": {name: reason}}``."""
         declared = self.declared(robot_id) if source in MAILBOX_SOURCES else None
         can = declared if declared is not None else INFERRED.get(source, ("telemetry",))
+        if source in MAILBOX_SOURCES and "map" not in can:
+            with self._lock:
+                mapped = robot_id in self._mapped
+            if mapped:  # the service holds the map it posted (or the page attached)
+                can = tuple(c for c in CAPABILITIES if c in can or c == "map")
         if kind == "real":  # a real robot over zenoh has no simulated world to place obstacles in
             can = tuple(c for c in can if c != "obstacles")
         return {

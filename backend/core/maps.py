@@ -79,9 +79,14 @@ class MapCache:
                     self.hub.publish(MapUpdate(robot_id=robot_id, encoding=enc, map=form), key="map",
                                      map_encoding=enc)
 
-    def offer(self, robot_id: str, grid: OccupancyGrid, source: str, now: float) -> None:
+    def offer(self, robot_id: str, grid: OccupancyGrid, source: str, now: float) -> bool:
         """A map the robot published: stored now if the robot's last published map was stored at least
-        :data:`REFRESH_S` ago, else kept as its pending map and stored when the interval ends."""
+        :data:`REFRESH_S` ago, else kept as its pending map and stored when the interval ends.
+
+        Returns
+        -------
+        bool
+            True if stored now, False if pending."""
         mono = time.monotonic()
         with self._lock:
             due = self._offered_at.get(robot_id, -math.inf) + REFRESH_S
@@ -92,9 +97,10 @@ class MapCache:
                     timer = threading.Timer(due - mono, self._flush, args=(robot_id,))
                     timer.daemon = True
                     timer.start()
-                return
+                return False
             self._offered_at[robot_id] = mono
         self.store(robot_id, grid, source, now)
+        return True
 
     def _flush(self, robot_id: str) -> None:
         with self._lock:
