@@ -41,6 +41,8 @@ export const routes = {
   telemetry: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/telemetry?${new URLSearchParams(q)}`,
   events: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/events?${new URLSearchParams(q)}`,
   runs: (/** @type {string} */ id) => `/api/robots/${enc(id)}/runs`,
+  // a map file attached to a robot that serves none (control token; docs/service.md)
+  attachMap: (/** @type {string} */ id) => `/api/robots/${enc(id)}/map/attach`,
   // the node an ESP32 link writes its board's status to (Firebase-compatible tree, docs/esp32.md)
   firmware: (/** @type {string} */ id) => `/robots/${enc(id)}/firmware.json`,
   csv: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/telemetry.csv?${new URLSearchParams(q)}`,
@@ -106,7 +108,7 @@ function errorText(status, body) {
 
 /**
  * One call to the service; the parsed JSON reply, or an ApiError.
- * @param {"GET" | "POST"} method
+ * @param {"GET" | "POST" | "PUT"} method
  * @param {string} url
  * @param {any} [body] sent as JSON
  * @param {{auth?: boolean}} [opts] `auth`: a control call (the token goes with it)
@@ -200,6 +202,8 @@ export const api = {
   mcap: (id, q, filename) => downloadCsv(routes.mcap(id, q), filename),
   /** the stored plan changes and scans of a range or run, for the replay @param {string} id @param {Query} q */
   replay: (id, q) => request("GET", routes.replay(id, q)),
+  /** attach a map (an OccupancyGrid, or {yaml, pgm_base64}) to a robot that serves none @param {string} id @param {Record<string, any>} body */
+  attachMap: (id, body) => request("PUT", routes.attachMap(id), body, { auth: true }),
   /** a control call that can change nothing (no coordinates): 401 = token refused, 422 = token good @param {string} id */
   probeControl: (id) => request("POST", routes.goal(id), {}, { auth: true }),
 };

@@ -3,8 +3,13 @@
 // robots on the same map; the panel's modes, zoom, follow and clear-trail controls; goals and obstacles
 // set on the map go out as commands.
 import { api } from "./api.js";
+import { capabilitiesOf } from "./commands.js";
 import { $, feedback } from "./dom.js";
+import { MapAttach } from "./mapattach.js";
 import { MapView } from "./mapview.js";
+
+/** What the map area says while the robot has none and (per its capabilities) serves none. @param {string} id */
+export const noMapText = (id) => `this robot has no map: attach one below ("attach map") or PUT it to /api/robots/${id}/map`;
 
 /** @type {WeakMap<object, any>} derived drawing data, computed once per plan/scan message (not per sample) */
 const derived = new WeakMap();
@@ -80,6 +85,7 @@ export class MapPanel {
       onFollowOff: () => this.setFollow(false),
     });
     const view = this.view;
+    this.attach = new MapAttach(store);
     $("follow-btn").addEventListener("click", () => this.setFollow(!view.follow));
     // the map from the keyboard: arrows pan by a tenth of the view, + / − zoom, F toggles follow
     $("map-overlay").addEventListener("keydown", (/** @type {KeyboardEvent} */ ev) => {
@@ -113,6 +119,7 @@ export class MapPanel {
         case "selected":
           if (c.robot.map) view.setMap(c.robot.map);
           else view.clear();
+          this.showMapAbsent(c.robot);
           this.showMapInfo();
           this.overlays(c.robot);
           break;
@@ -121,6 +128,9 @@ export class MapPanel {
           view.setMap(c.robot.map);
           this.showMapInfo();
           this.overlays(c.robot);
+          break;
+        case "info":
+          if (c.robot.id === store.selected) this.showMapAbsent(c.robot);
           break;
         case "telemetry":
         case "snapshot":
@@ -157,6 +167,17 @@ export class MapPanel {
     const v = this.view.view;
     if (!v) return;
     this.view.zoom(f, v.x0 + v.wM / 2, v.y1 - v.hM / 2);
+  }
+
+  /**
+   * Without a map, the map area says whether one is on its way (the robot serves one) or this robot has
+   * none (and how to attach one); the attach control shows for robots that post over HTTP or Firebase.
+   * @param {import("./state.js").RobotState} r
+   */
+  showMapAbsent(r) {
+    const { can } = capabilitiesOf(r.info);
+    this.view.setNoMapText(can && !can.has("map") ? noMapText(r.id) : "waiting for the robot's map…");
+    this.attach.show(r);
   }
 
   /** What the map panel shows of the map itself: its revision and occupied cells (also as data attributes). */

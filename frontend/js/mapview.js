@@ -8,6 +8,61 @@ import { STYLE } from "./palette.js";
 import { firstAtOrAfter } from "./ring.js";
 
 const MARGIN = { l: 48, r: 10, t: 10, b: 34 };
+/** Without a map, the frame is the trail's extent widened by this fraction of its size on each side, */
+const TRAIL_MARGIN = 0.15;
+/** and at least this much [m] on each side (a robot at rest still gets a readable frame). */
+const TRAIL_MIN_MARGIN_M = 1.0;
+
+/**
+ * The extent of a robot's trail: the ring's (x_m, y_m) from robot time `t0`, and the pose; null if nothing
+ * is known of where the robot is.
+ * @param {RingBuffer | undefined} ring
+ * @param {number} t0 robot time the trail is drawn from [s]
+ * @param {Pose | null | undefined} pose
+ * @returns {Bounds | null}
+ */
+export function trailExtent(ring, t0, pose) {
+  let x0 = Infinity;
+  let x1 = -Infinity;
+  let y0 = Infinity;
+  let y1 = -Infinity;
+  if (ring && ring.cols.x_m && ring.cols.y_m) {
+    const i0 = Number.isFinite(t0) ? firstAtOrAfter(ring, t0) : 0;
+    for (let i = i0; i < ring.length; i++) {
+      const x = ring.at("x_m", i);
+      const y = ring.at("y_m", i);
+      if (!Number.isFinite(x) || !Number.isFinite(y)) continue;
+      if (x < x0) x0 = x;
+      if (x > x1) x1 = x;
+      if (y < y0) y0 = y;
+      if (y > y1) y1 = y;
+    }
+  }
+  if (pose && Number.isFinite(pose.x) && Number.isFinite(pose.y)) {
+    x0 = Math.min(x0, pose.x);
+    x1 = Math.max(x1, pose.x);
+    y0 = Math.min(y0, pose.y);
+    y1 = Math.max(y1, pose.y);
+  }
+  return x1 >= x0 && y1 >= y0 ? { x0, x1, y0, y1 } : null;
+}
+
+/**
+ * The frame that shows a trail of extent `b`: widened by TRAIL_MARGIN of its size on each side, at least
+ * TRAIL_MIN_MARGIN_M.
+ * @param {Bounds} b
+ * @returns {Bounds}
+ */
+export function trailFrame(b) {
+  const mx = Math.max(TRAIL_MIN_MARGIN_M, TRAIL_MARGIN * (b.x1 - b.x0));
+  const my = Math.max(TRAIL_MIN_MARGIN_M, TRAIL_MARGIN * (b.y1 - b.y0));
+  return { x0: b.x0 - mx, x1: b.x1 + mx, y0: b.y0 - my, y1: b.y1 + my };
+}
+
+/** @param {Bounds} inner @param {Bounds} outer */
+function inside(inner, outer) {
+  return inner.x0 >= outer.x0 && inner.x1 <= outer.x1 && inner.y0 >= outer.y0 && inner.y1 <= outer.y1;
+}
 
 /** @typedef {import("./ring.js").RingBuffer} RingBuffer */
 /** A pose in the map frame [m, m, rad]. @typedef {{x: number, y: number, theta: number}} Pose */
@@ -70,8 +125,11 @@ export class MapView {
     this.view = null;
     /** @type {Layers} */
     this.layers = {};
-    /** @type {Bounds | null} the known part of the map (not unknown cells) */
+    /** @type {Bounds | null} the known part of the map (not unknown cells); without a map, the trail's frame */
     this.known = null;
+    /** what the view shows where a map would be while it has none (the panel says why) */
+    this.noMapText = "waiting for the robot's map…";
+    this.trailFits = 0; // how many times the frame was widened to the trail (no map)
     /** @type {Bounds | null} what zoom and pan ask to show (null: the known part) */
     this.zoomBounds = null;
     /** @type {number | undefined} performance.now() of the last overlay draw [ms] */
@@ -122,6 +180,7 @@ export class MapView {
 
   clear() {
     this.known = null;
+    this.zoomBounds = null;
     this.grid = null;
     this.occupiedCells = 0;
     this.revision = null;
@@ -130,10 +189,31 @@ export class MapView {
     this._resize();
   }
 
+  /** What the map area says while there is no map. @param {string} text */
+  setNoMapText(text) {
+    if (text === this.noMapText) return;
+    this.noMapText = text;
+    if (!this.grid && this.view) this._drawBase();
+  }
+
   /** Replace overlay data (the parts given). @param {Layers} partial */
   update(partial) {
     Object.assign(this.layers, partial);
+    if (!this.grid) this._fitTrail();
     this.requestDraw();
+  }
+
+  /**
+   * Without a map, the frame follows the trail: once the trail (or the pose) leaves the frame, the frame
+   * becomes the trail's extent with a margin (so it is re-laid only as the trail grows, not every sample).
+   */
+  _fitTrail() {
+    const L = this.layers;
+    const extent = trailExtent(L.ring, L.trailFrom ?? -Infinity, L.robot);
+    if (!extent || (this.known && inside(extent, this.known))) return;
+    this.known = trailFrame(extent);
+    this.trailFits += 1;
+    this._resize();
   }
 
   requestDraw() {
@@ -243,7 +323,7 @@ export class MapView {
     } else {
       ctx.fillStyle = "#555";
       ctx.font = "14px system-ui, sans-serif";
-      ctx.fillText("waiting for the robot's map…", v.ox + 12, v.oy + 24);
+      ctx.fillText(this.noMapText, v.ox + 12, v.oy + 24);
     }
     // axes with ticks and units
     ctx.strokeStyle = "#333";
@@ -591,17 +671,25 @@ export class MapView {
     return best;
   }
 
-  /** Zoom by `factor` (< 1 = in) around the world point (x, y); null factor = fit the known area. */
   /**
-   * Zoom by `factor` (the view's new size over its old) about (x, y) [m]; null: fit the known map.
+   * Zoom by `factor` (the view's new size over its old) about (x, y) [m]; null: fit the known map (without a
+   * map: the trail).
    * @param {number | null} factor
    * @param {number} [x]
    * @param {number} [y]
    */
   zoom(factor, x, y) {
-    if (!this.grid) return;
+    if (!this.known) return;
     if (factor == null) {
       this.zoomBounds = null;
+      if (!this.grid) {
+        // no map: fit the trail as it is now (it may have been cleared, or the frame grown past it)
+        const L = this.layers;
+        const extent = trailExtent(L.ring, L.trailFrom ?? -Infinity, L.robot);
+        if (extent) this.known = trailFrame(extent);
+        this._resize();
+        return;
+      }
     } else {
       const b = this.zoomBounds || this.known;
       if (this.follow && this.layers.robot) {
@@ -620,13 +708,13 @@ export class MapView {
   _bindPointer() {
     const el = this.overlay;
     el.addEventListener("wheel", (ev) => {
-      if (!this.grid) return;
+      if (!this.known) return;
       ev.preventDefault();
       const [x, y] = this._eventWorld(ev);
       this.zoom(ev.deltaY > 0 ? 1.2 : 1 / 1.2, x, y);
     }, { passive: false });
     el.addEventListener("pointerdown", (ev) => {
-      if (!this.grid || (ev.button !== 0 && ev.button !== 1)) return;
+      if (!this.known || (ev.button !== 0 && ev.button !== 1)) return;
       const [x, y] = this._eventWorld(ev);
       const mode = ev.button === 1 || ev.shiftKey ? "pan" : this.h.getMode();
       if (mode === "pan") {
