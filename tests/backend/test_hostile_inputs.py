@@ -50,6 +50,11 @@ BASE_BODIES: dict[tuple[str, str], object] = {
                                                    "radius_m": 0.2},
     ("POST", "/api/robots/{robot_id}/telemetry"): {"t_robot_s": 1.0, "v_mps": 0.1, "seq": 3},
     ("PUT", "/api/robots/{robot_id}/capabilities"): {"accepts": ["goal", "cancel"]},
+    ("PUT", "/api/robots/{robot_id}/map"): {"info": {"resolution": 0.1, "width": 2, "height": 2,
+                                                      "origin": {"x": 0.0, "y": 0.0, "theta": 0.0}},
+                                             "data": [0, 100, -1, 0]},
+    ("PUT", "/api/robots/{robot_id}/map/attach"): {"yaml": "image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n",
+                                                    "pgm_base64": "UDUKMiAxCjI1NQr+AA=="},
     ("POST", "/api/robots/{robot_id}/commands"): {"kind": "mission", "payload": {"waypoints": [{"x_m": 1.0}]}},
     ("POST", "/api/robots/{robot_id}/commands/{command_id}/ack"): {"accepted": False, "reason": "busy"},
     ("PUT", "/{path}.json"): {"a": 1, "b": {"c": "d"}},
@@ -186,7 +191,8 @@ def _fill(path: str, robot_id: str = ROBOT, fb_path: str = "hostile/node") -> st
 
 
 def _auth_for(method: str, path: str) -> dict[str, str]:
-    if path.endswith(".json") and method != "GET" or path.endswith("/telemetry") and method == "POST":
+    if (path.endswith(".json") and method != "GET" or path.endswith("/telemetry") and method == "POST"
+            or path.endswith("/map") and method == "PUT"):
         return {"Authorization": f"Bearer {INGEST}"}
     return {"Authorization": f"Bearer {CONTROL}"}  # commands; reads accept it too
 
