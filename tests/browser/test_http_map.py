@@ -1,6 +1,6 @@
 """A robot that posts over HTTP and serves no map: the page frames its whole trail (here 12..20 m, outside the
 frame a map-less view used to show), says it has no map and offers to attach one; once the robot PUTs its map
-the page draws it."""
+the page draws it, and a ROS map (.yaml + .pgm) attached from the page replaces it."""
 
 from __future__ import annotations
 
@@ -57,3 +57,17 @@ def test_an_http_robots_trail_is_framed_and_its_posted_map_is_drawn(demo, esp_pa
             return { wall: at(15.25, 4.0), floor: at(20.5, 7.0) }; }""")
         assert sum(shade["wall"][:3]) < 3 * 100, shade
         assert sum(shade["floor"][:3]) > 3 * 200, shade
+
+        # the page attaches a ROS map (.yaml + .pgm): 4 x 3 cells of 0.5 m from (11, 1)
+        page.click("#map-attach summary")
+        pgm = b"P5\n4 3\n255\n" + bytes([254, 254, 0, 254] * 3)
+        page.set_input_files("#map-attach-files", files=[
+            {"name": "room.yaml", "mimeType": "text/yaml",
+             "buffer": b"image: room.pgm\nresolution: 0.5\norigin: [11.0, 1.0, 0.0]\n"},
+            {"name": "room.pgm", "mimeType": "image/x-portable-graymap", "buffer": pgm}])
+        page.click("#map-attach-form button[type=submit]")
+        page.wait_for_function("() => { const g = window.__abhsmc.map.grid; return g && g.x0 === 11 && "
+                               "g.width === 4 && g.height === 3; }", timeout=10_000)
+        assert "map attached: 4×3 cells of 0.5 m" in page.inner_text("#map-attach-feedback")
+        got = esp.get(f"/api/robots/{RID}/map").json()
+        assert got["data"] == [0, 0, 100, 0] * 3 and got["info"]["resolution"] == 0.5

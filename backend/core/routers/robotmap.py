@@ -71,10 +71,25 @@ class MapStored(BaseModel):
                                       "stored when that second ends (a newer one replaces it)")
 
 
-_BODY_SCHEMA = {"oneOf": [
-    {k: v for k, v in OccupancyGrid.model_json_schema().items() if k != "$defs"},
-    {k: v for k, v in RosMapBody.model_json_schema().items() if k != "$defs"},
-]}
+def _inline(model: type[BaseModel]) -> dict[str, Any]:
+    """The model's JSON schema with its ``$defs`` written in place (the request body's schema stands alone)."""
+    schema = model.model_json_schema()
+    defs = schema.pop("$defs", {})
+
+    def walk(node: Any) -> Any:
+        if isinstance(node, dict):
+            ref = node.get("$ref", "")
+            if ref.startswith("#/$defs/"):
+                return walk(defs[ref.removeprefix("#/$defs/")])
+            return {k: walk(v) for k, v in node.items()}
+        if isinstance(node, list):
+            return [walk(v) for v in node]
+        return node
+
+    return walk(schema)
+
+
+_BODY_SCHEMA = {"oneOf": [_inline(OccupancyGrid), _inline(RosMapBody)]}
 _RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {"model": MapStored, "description": "the map is stored (or waits its turn: `pending`)"},
     404: {"description": "unknown robot (attach only: the robot must have been heard from)"},
