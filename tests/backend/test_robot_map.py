@@ -152,3 +152,18 @@ def test_a_zenoh_robot_keeps_the_map_it_serves(svc):
     grid = OccupancyGrid.from_cells(_cells(2, 2), 0.5, Pose2D(x=0.0, y=0.0))
     assert svc.http.put("/api/robots/zen1/map", content=grid.to_json(), headers=ING).status_code == 409
     assert svc.http.put("/api/robots/zen1/map/attach", content=grid.to_json(), headers=CTL).status_code == 409
+
+
+def test_the_routes_are_documented_with_their_tokens_and_a_body_schema_that_resolves(svc):
+    import json
+
+    spec = svc.http.get("/openapi.json").json()
+    text = json.dumps(spec)
+    assert "#/$defs/" not in text  # every reference resolves inside the document
+    put = spec["paths"]["/api/robots/{robot_id}/map"]["put"]
+    attach = spec["paths"]["/api/robots/{robot_id}/map/attach"]["put"]
+    assert put["security"] == [{"ingestToken": []}, {"ingestAuthQuery": []}]
+    assert attach["security"] == [{"controlToken": []}]
+    forms = put["requestBody"]["content"]["application/json"]["schema"]["oneOf"]
+    assert {"info"} <= set(forms[0]["properties"]) and set(forms[1]["required"]) == {"yaml", "pgm_base64"}
+    assert forms[0]["properties"]["info"]["properties"]["origin"]["properties"]["x"]["type"] == "number"
