@@ -94,7 +94,9 @@ def test_a_goal_reaches_the_robot_by_long_poll_and_its_ack_is_recorded(svc):
     r = svc.http.post("/api/robots/esp1/goal", json={"x_m": 1.5, "y_m": -2.0, "theta_rad": 0.5}, headers=CTL)
     assert r.status_code == 200, r.text
     queued = r.json()
-    assert queued["accepted"] is True and queued["detail"]["queued"] is True and queued["detail"]["state"] == "pending"
+    # the waiting long-poll may take it before this answer is written: delivered already, or still pending
+    assert queued["accepted"] is True and queued["detail"]["queued"] is True
+    assert queued["detail"]["state"] in ("pending", "delivered")
     cid = queued["detail"]["command_id"]
     th.join(10)
     assert got["r"].status_code == 200, got["r"].text
