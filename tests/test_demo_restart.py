@@ -120,7 +120,9 @@ def test_demo_restarts_a_killed_robot_and_the_event_is_stored_and_streamed(repo_
                          r"next attempt in 1 s \(restart 1\)", out), out
         new_pid = int(re.search(r"demo: robot1 restarted \(pid (\d+)\)", out).group(1))
         assert new_pid != old_pid and _alive(new_pid)
-        stored = get_json(base + "api/robots/robot1/events?kind=restarted")["events"]
+        # stored a moment after it was streamed (events are committed in the writer's next batch)
+        stored = wait_for(lambda: get_json(base + "api/robots/robot1/events?kind=restarted")["events"], 10,
+                          "the restarted event in the history", interval_s=0.2)
         assert [e["detail"] for e in stored] == [{"restart": 1, "exit_code": -9}]
     finally:
         code = stop_demo(proc, info)

@@ -96,7 +96,9 @@ def test_a_new_process_gets_goal_gains_controller_and_obstacles_back(repo_root, 
                                        keys.CMD_GOAL], "refused": []}
         assert fresh.status()["controller_id"] == "bhsmc"
         assert fresh.current_gains() == before["gains"]
-        assert fresh.obstacles() == before["obstacles"], "same ids, same places"
+        # the user's obstacle (the world's own, such as one that appears near the goal, follow the drive)
+        mine = [o for o in before["obstacles"] if o["id"] == oid]
+        assert len(mine) == 1 and [o for o in fresh.obstacles() if o["id"] == oid] == mine, "same id, same place"
         assert fresh.status()["goal"] == [-1.0, 3.5, 0.5]
         assert node2._user_took_over, "a restored goal stops the automatic goals"
         # the summary is held until the service links (nothing subscribes here), after run_started
