@@ -137,3 +137,29 @@ def test_a_command_refused_now_is_reported_and_dropped(repo_root, tmp_path):
     finally:
         node.close()
         session.close()
+
+
+def test_a_restarted_robot_gets_its_mission_back_from_the_first_waypoint(repo_root, tmp_path):
+    """A mission is the user's last navigation command like a goal: kept, and driven again from its first
+    waypoint by the restarted process (a later goal would replace it in the journal)."""
+    from nav.navsim import NavSimulation
+    from robot.node import RobotNode
+
+    mission = {"waypoints": [{"x_m": -1.0, "y_m": 3.5}, {"x_m": 0.5, "y_m": 3.0, "wait_s": 1.0}], "loop": True,
+               "mission_id": "patrol"}
+    j = CommandJournal(tmp_path / "r.json")
+    j.record(keys.CMD_GOAL, _b({"x_m": 0.0, "y_m": 1.0}), True)
+    j.record(keys.CMD_MISSION, _b(mission), True)  # replaces the goal as the last navigation command
+    assert [t for t, _ in CommandJournal.load(j.path).commands()] == [keys.CMD_MISSION]
+    sim = NavSimulation.from_file(repo_root / WORLD, record=False)
+    session = zenoh.open(make_config("peer", listen=[f"tcp/127.0.0.1:{free_ports(1)[0]}"]))
+    node = RobotNode(sim, "restoretest", session, log=lambda m: None, journal=CommandJournal(tmp_path / "k.json"))
+    try:
+        detail = restore_commands(node, CommandJournal.load(j.path))
+        assert detail == {"restored": [keys.CMD_MISSION], "refused": []}
+        state = sim.mission.state()
+        assert state["mission_id"] == "patrol" and state["index"] == 0 and state["count"] == 2 and state["loop"]
+        assert sim.status()["goal"][:2] == [-1.0, 3.5], "driving to the first waypoint again"
+    finally:
+        node.close()
+        session.close()
