@@ -129,9 +129,19 @@ def test_a_robot_announcing_revisions_fast_is_fetched_at_most_once_a_second(live
             _announce(robot, revision)
             time.sleep(0.05)
         maps = [m for m in _recv_all(ws, 1.5) if m["type"] == "map"]
-        # then the 1 Hz heartbeat of the robot announces the newest revision again: the page gets it
-        _announce(robot, revision)
-        last = _recv_until(ws, lambda m: m["type"] == "map" and m["map"]["revision"] == revision, 5)[-1]
+        # then the 1 Hz heartbeat of the robot announces the newest revision again: the page gets it (at
+        # once if the last fetch of the burst already got it; an announcement inside the second after a
+        # fetch that started late waits for the next heartbeat, as on a real robot)
+        last = maps[-1] if maps and maps[-1]["map"]["revision"] == revision else None
+        for _ in range(5):
+            if last is not None:
+                break
+            _announce(robot, revision)
+            try:
+                last = _recv_until(ws, lambda m: m["type"] == "map" and m["map"]["revision"] == revision, 1.2)[-1]
+            except AssertionError:
+                continue
+        assert last is not None, "the newest revision reached the page within five heartbeats"
         assert _occupied(last["map"]) == min(revision, 30)
     assert revision >= 40
     # the rule holds between the requests; a fetch thread that starts late on a loaded machine shortens
