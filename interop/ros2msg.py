@@ -20,9 +20,11 @@ type                           used for
 ``action_msgs/msg/GoalStatusArray``  the goals of an action and their states (Nav2's navigate_to_pose)
 =============================  =====================================================================
 
-Nav2's ``navigate_to_pose`` feedback, ``nav2_msgs/action/NavigateToPose_FeedbackMessage``
-(:data:`NAV_TO_POSE_FEEDBACK`), is decoded from its definition written here (rosbags ships no
-``nav2_msgs``), like the ``action_msgs/srv/CancelGoal`` service; neither has a type hash here.
+Nav2's ``navigate_to_pose`` and ``navigate_through_poses`` feedback,
+``nav2_msgs/action/NavigateToPose_FeedbackMessage`` (:data:`NAV_TO_POSE_FEEDBACK`) and
+``nav2_msgs/action/NavigateThroughPoses_FeedbackMessage`` (:data:`NAV_THROUGH_POSES_FEEDBACK`), are decoded
+from their definitions written here (rosbags ships no ``nav2_msgs``), like the ``action_msgs/srv/CancelGoal``
+service; none has a type hash here.
 
 Every function here is pure: encoders take our shapes (:mod:`protocol.messages` or plain floats) and
 return CDR bytes; decoders take bytes and return our shapes. A payload that is not a valid CDR
@@ -72,8 +74,11 @@ GOAL_TERMINAL = (4, 5, 6)
 #: the feedback message of Nav2's navigate_to_pose action (``<action>/_action/feedback``)
 NAV_TO_POSE_FEEDBACK = "nav2_msgs/action/NavigateToPose_FeedbackMessage"
 _NAV_TO_POSE_FEEDBACK_BODY = "nav2_msgs/action/NavigateToPose_Feedback"
+#: the feedback message of Nav2's navigate_through_poses action (``<action>/_action/feedback``)
+NAV_THROUGH_POSES_FEEDBACK = "nav2_msgs/action/NavigateThroughPoses_FeedbackMessage"
+_NAV_THROUGH_POSES_FEEDBACK_BODY = "nav2_msgs/action/NavigateThroughPoses_Feedback"
 #: action messages (encoded and decoded like messages; no type hash here)
-ACTION_TYPES: tuple[str, ...] = (NAV_TO_POSE_FEEDBACK,)
+ACTION_TYPES: tuple[str, ...] = (NAV_TO_POSE_FEEDBACK, NAV_THROUGH_POSES_FEEDBACK)
 
 #: the cancel service every ROS 2 action has (``<action>/_action/cancel_goal``), e.g. Nav2's navigate_to_pose
 CANCEL_GOAL = "action_msgs/srv/CancelGoal"
@@ -108,8 +113,15 @@ _NAV_TO_POSE_DEFS = {
 
 # nav2_msgs/action/NavigateThroughPoses of Nav2 as Humble and Jazzy define it (Kilted's goal is a
 # nav_msgs/Goals): the goal, and the request and response of the action's send_goal service as rosidl
-# generates them (the goal id, then the goal; accepted and the server's stamp)
+# generates them (the goal id, then the goal; accepted and the server's stamp); the feedback, the same in
+# both (Kilted adds tracking errors and waypoint statuses after it), and its message on
+# <action>/_action/feedback (the goal id, then the feedback)
 _NAV_THROUGH_POSES_DEFS = {
+    _NAV_THROUGH_POSES_FEEDBACK_BODY: (
+        "geometry_msgs/PoseStamped current_pose\nbuiltin_interfaces/Duration navigation_time\n"
+        "builtin_interfaces/Duration estimated_time_remaining\nint16 number_of_recoveries\n"
+        "float32 distance_remaining\nint16 number_of_poses_remaining\n"),
+    NAV_THROUGH_POSES_FEEDBACK: f"unique_identifier_msgs/UUID goal_id\n{_NAV_THROUGH_POSES_FEEDBACK_BODY} feedback\n",
     _NAV_THROUGH_POSES_GOAL: "geometry_msgs/PoseStamped[] poses\nstring behavior_tree\n",
     NAV_THROUGH_POSES_SEND_GOAL_REQUEST: f"unique_identifier_msgs/UUID goal_id\n{_NAV_THROUGH_POSES_GOAL} goal\n",
     NAV_THROUGH_POSES_SEND_GOAL_RESPONSE: "bool accepted\nbuiltin_interfaces/Time stamp\n",
@@ -798,4 +810,76 @@ def nav_feedback_from_msg(msg) -> NavFeedback:
     _finite("feedback values", out.x_m, out.y_m, out.theta_rad, out.distance_remaining_m)
     if out.distance_remaining_m < 0.0:
         raise ValueError(f"distance_remaining must be >= 0 m, got {out.distance_remaining_m}")
+    return out
+
+
+@dataclass(frozen=True)
+class ThroughPosesFeedback:
+    """The feedback of Nav2's ``navigate_through_poses`` action for one goal (Humble and Jazzy alike).
+
+    Attributes
+    ----------
+    goal_id : bytes
+        The goal's 16-byte UUID.
+    x_m, y_m, theta_rad : float
+        ``current_pose`` in ``frame_id`` [m, m, rad].
+    frame_id : str
+        Frame of ``current_pose``.
+    navigation_time_s, estimated_time_remaining_s : float
+        Time since the goal started and Nav2's estimate of the time left [s].
+    number_of_recoveries : int
+        Recovery behaviours run for this goal.
+    distance_remaining_m : float
+        Length of the rest of the global path to the pose being driven to [m].
+    poses_remaining : int
+        ``number_of_poses_remaining``: the goal's poses not yet passed, the one being driven to included
+        (Nav2's ``RemovePassedGoals`` drops a pose once the robot is within its radius, never the last).
+    """
+
+    goal_id: bytes
+    x_m: float
+    y_m: float
+    theta_rad: float
+    frame_id: str
+    navigation_time_s: float
+    estimated_time_remaining_s: float
+    number_of_recoveries: int
+    distance_remaining_m: float
+    poses_remaining: int
+
+
+def navigate_through_poses_feedback(goal_id: bytes, x_m: float, y_m: float, theta_rad: float,
+                                    distance_remaining_m: float, poses_remaining: int,
+                                    navigation_time_s: float = 0.0, estimated_time_remaining_s: float = 0.0,
+                                    number_of_recoveries: int = 0, t_s: float = 0.0, frame_id: str = "map"):
+    """Build a ``nav2_msgs/action/NavigateThroughPoses_FeedbackMessage`` (as Nav2's BT navigator publishes it)."""
+    _finite("feedback values", x_m, y_m, theta_rad, distance_remaining_m)
+    fb = _cls(_NAV_THROUGH_POSES_FEEDBACK_BODY)(
+        current_pose=pose_stamped(x_m, y_m, theta_rad, t_s, frame_id), navigation_time=_duration(navigation_time_s),
+        estimated_time_remaining=_duration(estimated_time_remaining_s), number_of_recoveries=int(number_of_recoveries),
+        distance_remaining=float(distance_remaining_m), number_of_poses_remaining=int(poses_remaining))
+    return _cls(NAV_THROUGH_POSES_FEEDBACK)(goal_id=_uuid(goal_id), feedback=fb)
+
+
+def through_poses_feedback_from_msg(msg) -> ThroughPosesFeedback:
+    """The :class:`ThroughPosesFeedback` of a decoded ``NavigateThroughPoses_FeedbackMessage``.
+
+    Raises
+    ------
+    ValueError
+        A non-finite value, a negative ``distance_remaining`` or a negative ``number_of_poses_remaining``.
+    """
+    fb = msg.feedback
+    pose, frame, _ = pose2d_from_pose_stamped(fb.current_pose)
+    out = ThroughPosesFeedback(
+        goal_id=bytes(np.asarray(msg.goal_id.uuid, dtype=np.uint8)), x_m=pose.x, y_m=pose.y, theta_rad=pose.theta,
+        frame_id=frame, navigation_time_s=stamp_s(fb.navigation_time),
+        estimated_time_remaining_s=stamp_s(fb.estimated_time_remaining),
+        number_of_recoveries=int(fb.number_of_recoveries), distance_remaining_m=float(fb.distance_remaining),
+        poses_remaining=int(fb.number_of_poses_remaining))
+    _finite("feedback values", out.x_m, out.y_m, out.theta_rad, out.distance_remaining_m)
+    if out.distance_remaining_m < 0.0:
+        raise ValueError(f"distance_remaining must be >= 0 m, got {out.distance_remaining_m}")
+    if out.poses_remaining < 0:
+        raise ValueError(f"number_of_poses_remaining must be >= 0, got {out.poses_remaining}")
     return out

@@ -239,6 +239,32 @@ def test_navigate_to_pose_feedback_layout_and_round_trip():
     assert math.isclose(fb.theta_rad, 0.5)
 
 
+def test_navigate_through_poses_feedback_layout_and_round_trip():
+    msg = rm.navigate_through_poses_feedback(b"\x02" * 16, 1.0, 2.0, 0.5, 3.25, 4, navigation_time_s=4.5,
+                                             estimated_time_remaining_s=6.0, number_of_recoveries=2, t_s=7.0)
+    data = rm.encode(msg, rm.NAV_THROUGH_POSES_FEEDBACK)
+    # as NavigateToPose's, then int16 number_of_poses_remaining right after the float32 (Humble and Jazzy)
+    assert struct.unpack("<h2xfh", data[-10:]) == (2, 3.25, 4)
+    assert struct.unpack("<iIiI", data[-26:-10]) == (4, 500_000_000, 6, 0)
+    assert data[4:20] == b"\x02" * 16
+    # the same bytes as a NavigateToPose feedback with two bytes more
+    to_pose = rm.encode(rm.navigate_to_pose_feedback(b"\x02" * 16, 1.0, 2.0, 0.5, 3.25, navigation_time_s=4.5,
+                                                     estimated_time_remaining_s=6.0, number_of_recoveries=2,
+                                                     t_s=7.0), rm.NAV_TO_POSE_FEEDBACK)
+    assert data[:-2] == to_pose
+    fb = rm.through_poses_feedback_from_msg(rm.decode(data, rm.NAV_THROUGH_POSES_FEEDBACK))
+    assert (fb.goal_id, fb.x_m, fb.y_m, fb.frame_id, fb.distance_remaining_m, fb.poses_remaining) == (
+        b"\x02" * 16, 1.0, 2.0, "map", 3.25, 4)
+    assert (fb.navigation_time_s, fb.estimated_time_remaining_s, fb.number_of_recoveries) == (4.5, 6.0, 2)
+    assert math.isclose(fb.theta_rad, 0.5)
+    msg.feedback.number_of_poses_remaining = -1
+    with pytest.raises(ValueError, match="number_of_poses_remaining must be >= 0"):
+        rm.through_poses_feedback_from_msg(rm.decode(rm.encode(msg, rm.NAV_THROUGH_POSES_FEEDBACK),
+                                                     rm.NAV_THROUGH_POSES_FEEDBACK))
+    with pytest.raises(rm.CdrError, match="NavigateThroughPoses_FeedbackMessage"):
+        rm.decode(data[:-2], rm.NAV_THROUGH_POSES_FEEDBACK)
+
+
 def test_negative_or_nan_distance_remaining_is_refused():
     msg = rm.navigate_to_pose_feedback(bytes(16), 0.0, 0.0, 0.0, 1.0)
     for bad, match in ((-1.0, ">= 0 m"), (math.nan, "finite")):
