@@ -35,7 +35,9 @@ FAKE_TOPICS = [("odom", rm.ODOMETRY, False), ("cmd_vel", rm.TWIST, False), ("sca
                ("map", rm.OCCUPANCY_GRID, False), ("plan", rm.PATH, False), ("local_plan", rm.PATH, False),
                ("tf", rm.TF_MESSAGE, False), ("tf_static", rm.TF_MESSAGE, True),
                ("navigate_to_pose/_action/status", rm.GOAL_STATUS_ARRAY, True),
-               ("navigate_to_pose/_action/feedback", rm.NAV_TO_POSE_FEEDBACK, False)]
+               ("navigate_to_pose/_action/feedback", rm.NAV_TO_POSE_FEEDBACK, False),
+               ("navigate_through_poses/_action/status", rm.GOAL_STATUS_ARRAY, True),
+               ("navigate_through_poses/_action/feedback", rm.NAV_THROUGH_POSES_FEEDBACK, False)]
 
 
 class FakeRmwNode:
@@ -312,16 +314,6 @@ def test_a_mission_reaches_nav2_as_one_navigate_through_poses_goal(served, type_
     ents = [rz.parse_token(str(rep.ok.key_expr)) for rep in replies if rep.ok is not None]
     assert any(e.kind == "SC" and e.topic == "/tb3_0/navigate_through_poses/_action/send_goal" for e in ents)
 
-    # what the action cannot honour is refused with the reason, and nothing is sent
-    n = len(sent)
-    looped = {**mission, "loop": True}
-    r = server.http.post("/api/robots/tb3_0/mission", json=looped, headers=server.control())
-    assert r.status_code == 409 and "loop" in r.json()["reason"]
-    waiting = {"waypoints": [{"x_m": 2.0, "y_m": 1.0, "wait_s": 2.0}, {"x_m": 3.0, "y_m": 1.0}]}
-    r = server.http.post("/api/robots/tb3_0/mission", json=waiting, headers=server.control())
-    assert r.status_code == 409 and "waypoint(s) 1" in r.json()["reason"]
-    assert len(sent) == n
-
     # cancel stops the mission's action (navigate_to_pose, with nothing to cancel, is no refusal then)
     through = node.serve_action_service(
         "navigate_through_poses", "cancel_goal", rm.CANCEL_GOAL,
@@ -340,6 +332,205 @@ def test_a_mission_reaches_nav2_as_one_navigate_through_poses_goal(served, type_
     accept[0] = False
     r = server.http.post("/api/robots/tb3_0/mission", json=mission, headers=server.control())
     assert r.status_code == 409 and "rejected the mission" in r.json()["reason"]
+
+
+class FakeThroughPoses:
+    """Nav2's ``navigate_through_poses`` action server as rmw_zenoh carries it: ``send_goal`` answered
+    (accepting while :attr:`accept`), ``cancel_goal`` answered and recorded; the test drives each goal's
+    state on the action's status (the whole array, transient local) and its feedback."""
+
+    def __init__(self, node: FakeRmwNode, type_hash: str = f"RIHS01_{'4' * 64}"):
+        self.node = node
+        self.accept = True
+        self.requests: list[tuple[bytes, list[tuple[float, float, float]], bool]] = []
+        self.states: dict[bytes, int] = {}
+        self.cancels: list[bytes] = []
+        node.serve_action_service("navigate_through_poses", "send_goal", rm.NAV_THROUGH_POSES_SEND_GOAL,
+                                  self._on_goal, type_hash)
+        node.serve_action_service("navigate_through_poses", "cancel_goal", rm.CANCEL_GOAL, self._on_cancel, type_hash)
+
+    def _on_goal(self, body: bytes) -> bytes:
+        gid, poses = rm.navigate_through_poses_from_request(rm.decode(body, rm.NAV_THROUGH_POSES_SEND_GOAL_REQUEST))
+        self.requests.append((gid, [(p.x, p.y, p.theta) for p, _ in poses], self.accept))
+        return rm.encode(rm.navigate_through_poses_response(self.accept, 5.0), rm.NAV_THROUGH_POSES_SEND_GOAL_RESPONSE)
+
+    def _on_cancel(self, body: bytes) -> bytes:
+        gid = bytes(rm.decode(body, rm.CANCEL_GOAL_REQUEST).goal_info.goal_id.uuid)
+        self.cancels.append(gid)
+        running = [g for g, st in self.states.items() if st in rm.GOAL_ACTIVE and gid in (bytes(16), g)]
+        return rm.encode(rm.cancel_goal_response(0 if running else 3, running), rm.CANCEL_GOAL_RESPONSE)
+
+    @property
+    def goals(self) -> list[tuple[bytes, list[tuple[float, float, float]]]]:
+        return [(g, poses) for g, poses, ok in self.requests if ok]
+
+    def goal(self, n: int) -> tuple[bytes, list[tuple[float, float, float]]]:
+        """The ``n``-th accepted goal (1-based), once it came."""
+        return wait_for(lambda: len(self.goals) >= n and self.goals[n - 1], 10, f"goal {n} of the mission")
+
+    def set(self, gid: bytes, status: int) -> None:
+        self.states[gid] = status
+        self.node.publish("navigate_through_poses/_action/status", rm.goal_status_array(
+            [rm.GoalState(g, 10.0 + i, st) for i, (g, st) in enumerate(self.states.items())]))
+
+    def feedback(self, gid: bytes, remaining: int, distance_m: float = 1.5) -> None:
+        self.node.publish("navigate_through_poses/_action/feedback",
+                          rm.navigate_through_poses_feedback(gid, 1.0, 1.4, 0.0, distance_m, remaining))
+
+
+def _appear(server, node):
+    wait_for(lambda: (_drive(node, 2) or True) and server.http.get("/api/robots/tb3_0").status_code == 200,
+             20, "the ROS 2 robot to appear")
+    _drive(node, 10)  # the robot's map pose is (1, 1.4)
+    wait_for(lambda: next(a for a in server.app.state.adapters if a.name == "ros2").bridge._by_id["tb3_0"].map_pose
+             is not None, 10, "the robot's map pose")
+
+
+def _post_mission(server, mission):
+    r = wait_for(lambda: (x := server.http.post("/api/robots/tb3_0/mission", json=mission, headers=server.control()))
+                 .status_code in (200, 409) and x, 10, "the mission to be answered")
+    assert r.status_code == 200, r.text
+    return r.json()["detail"]
+
+
+def _mission(server):
+    return (_get(server, "/api/robots/tb3_0")["status"] or {}).get("mission") or {}
+
+
+def _wait_mission(server, what, **want):
+    return wait_for(lambda: (m := _mission(server)) and all(m.get(k) == v for k, v in want.items()) and m, 10, what)
+
+
+def _mission_events(server, n):
+    def got():
+        evs = [e for e in _get(server, "/api/robots/tb3_0/events", limit=500)["events"]
+               if e["kind"].startswith("mission_") or e["kind"] == "waypoint_reached"]
+        return len(evs) >= n and evs
+    return wait_for(got, 10, f"{n} mission events")
+
+
+def _xy(poses):
+    return [(x, y) for x, y, _ in poses]
+
+
+@pytest.mark.parametrize("type_hash", [f"RIHS01_{'4' * 64}", rz.NO_TYPE_HASH], ids=["jazzy", "humble"])
+def test_a_ros2_robots_waypoint_comes_from_nav2s_feedback(served, type_hash):
+    server, node = served
+    _appear(server, node)
+    fake = FakeThroughPoses(node, type_hash)
+    wps = [{"x_m": 2.0, "y_m": 1.0}, {"x_m": 3.0, "y_m": 1.0}, {"x_m": 3.0, "y_m": 2.0}]
+    detail = _post_mission(server, {"mission_id": "tour", "waypoints": wps})
+    assert detail["legs"] == [[0, 2]] and detail["mission_id"] == "tour" and detail["count"] == 3
+    gid, poses = fake.goal(1)
+    assert _xy(poses) == [(2.0, 1.0), (3.0, 1.0), (3.0, 2.0)]
+    m = _wait_mission(server, "the mission in the status", phase="driving", index=0)
+    assert (m["count"], m["loop"], m["lap"]) == (3, False, 0)
+    fake.set(gid, 2)  # executing
+    # number_of_poses_remaining 3, 2, 1 of the goal's 3 poses: waypoints 0, 1, 2
+    for remaining, index in ((3, 0), (2, 1), (1, 2)):
+        wait_for(lambda k=remaining, i=index: (fake.feedback(gid, k) or True) and _mission(server)["index"] == i, 10,
+                 f"waypoint {index} from {remaining} poses remaining")
+    st = _robot(server)["status"]
+    assert st["nav_state"] == "following" and st["kind"] == "real"
+    assert (st["goal"]["x_m"], st["goal"]["y_m"]) == (3.0, 2.0) and math.isclose(st["goal"]["theta_rad"], math.pi / 2)
+    # feedback of another goal changes nothing; the leg's distance remaining is the telemetry's
+    fake.feedback(bytes(16), 3)
+    fake.feedback(gid, 1, 0.75)
+    wait_for(lambda: (_drive(node, 1, t0=500.0) or True) and _robot(server)["telemetry"].get("distance_to_goal_m")
+             == 0.75, 10, "the distance to the mission's goal")
+    assert _mission(server)["index"] == 2
+    fake.set(gid, 4)  # succeeded
+    m = _wait_mission(server, "the mission completed", phase="completed")
+    assert m["index"] == 2 and "reason" not in m
+    assert _robot(server)["status"]["nav_state"] == "goal_reached"
+    evs = _mission_events(server, 5)
+    assert [(e["kind"], e["detail"].get("index")) for e in evs] == [
+        ("mission_started", None), ("waypoint_reached", 0), ("waypoint_reached", 1), ("waypoint_reached", 2),
+        ("mission_completed", 2)]
+    assert evs[0]["detail"]["count"] == 3 and evs[0]["detail"]["mission_id"] == "tour"
+    assert [(e["detail"]["x_m"], e["detail"]["y_m"]) for e in evs[1:4]] == [(2.0, 1.0), (3.0, 1.0), (3.0, 2.0)]
+    assert len(fake.goals) == 1
+
+
+def test_waits_and_a_loop_are_sequenced_as_legs_and_cancel_stops_a_wait(served):
+    server, node = served
+    _appear(server, node)
+    fake = FakeThroughPoses(node)
+    wps = [{"x_m": 2.0, "y_m": 1.0}, {"x_m": 3.0, "y_m": 1.0, "wait_s": 0.5}, {"x_m": 3.0, "y_m": 2.0},
+           {"x_m": 2.0, "y_m": 2.0}]
+    detail = _post_mission(server, {"mission_id": "patrol", "waypoints": wps, "loop": True})
+    assert detail["legs"] == [[0, 1], [2, 3]]
+    # leg 1: up to and including the waypoint with the wait
+    g1, p1 = fake.goal(1)
+    assert _xy(p1) == [(2.0, 1.0), (3.0, 1.0)]
+    assert math.isclose(p1[0][2], math.atan2(1.0 - 1.4, 2.0 - 1.0))  # from the robot at (1, 1.4)
+    fake.set(g1, 2)
+    wait_for(lambda: (fake.feedback(g1, 1) or True) and _mission(server)["index"] == 1, 10, "waypoint 1")
+    t_done = time.monotonic()
+    fake.set(g1, 4)
+    m = _wait_mission(server, "the wait at waypoint 1", phase="waiting")
+    assert m["index"] == 1 and _robot(server)["status"]["nav_state"] == "goal_reached"
+    # leg 2 once the wait is over: the rest of the waypoints
+    g2, p2 = fake.goal(2)
+    assert time.monotonic() - t_done >= 0.5
+    assert _xy(p2) == [(3.0, 2.0), (2.0, 2.0)]
+    _wait_mission(server, "driving to waypoint 2", phase="driving", index=2)
+    fake.set(g2, 2)
+    wait_for(lambda: (fake.feedback(g2, 1) or True) and _mission(server)["index"] == 3, 10, "waypoint 3")
+    fake.set(g2, 4)
+    # the loop: leg 1 again, its first waypoint now faced from the last one (2, 2)
+    g3, p3 = fake.goal(3)
+    assert _xy(p3) == [(2.0, 1.0), (3.0, 1.0)] and math.isclose(p3[0][2], -math.pi / 2)
+    _wait_mission(server, "lap 1", phase="driving", index=0, lap=1)
+    fake.set(g3, 2)
+    fake.set(g3, 4)
+    _wait_mission(server, "the wait of lap 1", phase="waiting", index=1, lap=1)
+    # cancel during the wait: the mission ends there and no leg follows
+    node.serve_cancel(3, [])  # navigate_to_pose has nothing to cancel
+    r = server.http.post("/api/robots/tb3_0/cancel", headers=server.control())
+    assert r.status_code == 200, r.text
+    m = _wait_mission(server, "the mission cancelled", phase="cancelled")
+    assert (m["index"], m["lap"], m["reason"]) == (1, 1, "cancelled")
+    st = _robot(server)["status"]
+    assert st["nav_state"] == "idle" and "goal" not in st
+    assert fake.cancels == [bytes(16)]
+    time.sleep(1.0)  # twice the wait
+    assert len(fake.requests) == 3
+    evs = _mission_events(server, 9)
+    assert [(e["kind"], e["detail"].get("index"), e["detail"].get("lap")) for e in evs] == [
+        ("mission_started", None, None), ("waypoint_reached", 0, 0), ("waypoint_reached", 1, 0),
+        ("waypoint_reached", 2, 0), ("waypoint_reached", 3, 0), ("mission_lap", None, 1),
+        ("waypoint_reached", 0, 1), ("waypoint_reached", 1, 1), ("mission_cancelled", 1, 1)]
+    assert evs[2]["detail"]["wait_s"] == 0.5
+
+
+def test_a_mission_ends_with_the_reason_when_nav2_rejects_or_aborts_a_leg(served):
+    server, node = served
+    _appear(server, node)
+    fake = FakeThroughPoses(node)
+    wps = [{"x_m": 2.0, "y_m": 1.0, "wait_s": 0.2}, {"x_m": 3.0, "y_m": 1.0}]
+    _post_mission(server, {"mission_id": "first", "waypoints": wps})
+    g1, _ = fake.goal(1)
+    fake.accept = False  # the second leg is rejected
+    fake.set(g1, 4)
+    m = _wait_mission(server, "the mission failed", phase="failed")
+    assert m["index"] == 1 and m["reason"].startswith("waypoint 2 of 2: Nav2 rejected the mission")
+    st = _robot(server)["status"]
+    assert st["nav_state"] == "failed" and st["failure_reason"] == m["reason"]
+    assert [ok for _, _, ok in fake.requests] == [True, False]
+    fake.accept = True
+    _post_mission(server, {"mission_id": "second", "waypoints": [{"x_m": 3.0, "y_m": 2.0}, {"x_m": 2.0, "y_m": 2.0}]})
+    g2, _ = fake.goal(2)
+    _wait_mission(server, "the second mission", mission_id="second", phase="driving")
+    fake.set(g2, 2)
+    fake.set(g2, 6)  # aborted
+    m = _wait_mission(server, "the second mission failed", mission_id="second", phase="failed")
+    assert m["reason"] == f"waypoint 1 of 2: Nav2 aborted goal {g2.hex()} of navigate_through_poses"
+    evs = _mission_events(server, 5)
+    assert [(e["kind"], e["detail"]["mission_id"]) for e in evs] == [
+        ("mission_started", "first"), ("waypoint_reached", "first"), ("mission_failed", "first"),
+        ("mission_started", "second"), ("mission_failed", "second")]
+    assert evs[-1]["detail"]["reason"] == m["reason"]
 
 
 def test_bad_samples_are_counted_and_the_bridge_carries_on(served):
@@ -735,6 +926,9 @@ def test_the_service_is_listed_as_a_subscriber_of_the_robots_topics(served):
         return len(out) == len(TOPICS) and out
 
     ms = wait_for(subs, 10, "the service's subscription tokens")
+    through = ms["/tb3_0/navigate_through_poses/_action/status"]
+    assert through.ros_type == rm.GOAL_STATUS_ARRAY and through.qos == rz.Qos(durability=1, depth=1)
+    assert ms["/tb3_0/navigate_through_poses/_action/feedback"].ros_type == rm.NAV_THROUGH_POSES_FEEDBACK
     assert set(ms) == {f"/tb3_0/{name}" for name in TOPICS}
     assert ms["/tb3_0/odom"].ros_type == rm.ODOMETRY and ms["/tb3_0/odom"].type_hash == rm.type_hash(rm.ODOMETRY)
     assert ms["/tb3_0/odom"].qos == rz.Qos()

@@ -14,12 +14,15 @@ from typing import Any
 from interop import rmw_zenoh as rz
 from interop import ros2msg as rm
 from protocol import keys
-from protocol.messages import Event, Goal, Message, NavState, Path, Pose2D, Status, Telemetry
+from protocol.messages import Event, Goal, Message, MissionState, NavState, Path, Pose2D, Status, Telemetry
 
 SOURCE = "ros2"
 #: Nav2's navigate_to_pose action: its status and feedback topics (relative to the robot's namespace)
 NAV_STATUS = "navigate_to_pose/_action/status"
 NAV_FEEDBACK = "navigate_to_pose/_action/feedback"
+#: Nav2's navigate_through_poses action (a mission's legs): its status and feedback topics
+THROUGH_STATUS = "navigate_through_poses/_action/status"
+THROUGH_FEEDBACK = "navigate_through_poses/_action/feedback"
 #: topic name relative to the robot's namespace -> the message type the bridge expects on it
 TOPICS: dict[str, str] = {
     "odom": rm.ODOMETRY,
@@ -32,6 +35,8 @@ TOPICS: dict[str, str] = {
     "tf_static": rm.TF_MESSAGE,
     NAV_STATUS: rm.GOAL_STATUS_ARRAY,
     NAV_FEEDBACK: rm.NAV_TO_POSE_FEEDBACK,
+    THROUGH_STATUS: rm.GOAL_STATUS_ARRAY,
+    THROUGH_FEEDBACK: rm.NAV_THROUGH_POSES_FEEDBACK,
 }
 #: the navigator state of each terminal goal status (see :func:`nav_state_of`)
 TERMINAL_NAV_STATE: dict[int, NavState] = {4: "goal_reached", 5: "idle", 6: "failed"}
@@ -116,6 +121,9 @@ class RobotState:
     sent_goal: Goal | None = None  # a goal published on goal_pose and not yet seen accepted
     status_seq: int = 0
     feedback: tuple[bytes, float, float] | None = None  # (goal id, distance remaining [m], monotonic time)
+    through_feedback: rm.ThroughPosesFeedback | None = None  # the newest navigate_through_poses feedback
+    mission: MissionState | None = None  # the mission the robot runs or last ran (None: none yet)
+    mission_goal_id: bytes | None = None  # the navigate_through_poses goal of the mission's leg in flight
 
 
 @dataclass
@@ -215,7 +223,8 @@ def status_of(r: RobotState, goals: list[rm.GoalState], now: float,
         events.append(Event(t_s=t_s, kind="nav_state", detail=detail))
     failure = f"Nav2 aborted goal {gid.hex()} of {action}" if state == "failed" and gid is not None else None
     st = Status(robot_id=r.robot_id, seq=r.status_seq + 1, t_robot_s=t_s, t_wall_s=now, nav_state=state,
-                goal=goal if state != "idle" else None, failure_reason=failure, kind="real", events=events)
+                goal=goal if state != "idle" else None, failure_reason=failure, kind="real", events=events,
+                mission=r.mission)
     r.nav_state, r.goal_id, r.goal = state, gid, goal
     r.status_seq += 1
     return st, take_sent
@@ -244,7 +253,7 @@ def _odometry(r: RobotState, msg, mono: float, now: float, telemetry_hz: float) 
     if r.nav_state is not None:
         d["nav_state"] = r.nav_state
     fb = r.feedback
-    if (r.nav_state == "following" and fb is not None and fb[0] == r.goal_id
+    if (r.nav_state == "following" and fb is not None and fb[0] in (r.goal_id, r.mission_goal_id)
             and mono - fb[2] <= FEEDBACK_FRESH_S):
         d["distance_to_goal_m"] = fb[1]
     return Decoded(True, telemetry=Telemetry(**d).__dict__)
@@ -316,6 +325,12 @@ def apply(r: RobotState, base: str, msg, mono: float, now: float, telemetry_hz: 
     if base == NAV_FEEDBACK:
         fb = rm.nav_feedback_from_msg(msg)
         r.feedback = (fb.goal_id, fb.distance_remaining_m, mono)
+        return Decoded(True)
+    if base == THROUGH_FEEDBACK:  # the mission's waypoint comes from it (backend.adapters.ros2.mission)
+        tfb = rm.through_poses_feedback_from_msg(msg)
+        r.through_feedback = tfb
+        if tfb.goal_id == r.mission_goal_id:
+            r.feedback = (tfb.goal_id, tfb.distance_remaining_m, mono)
         return Decoded(True)
     if base in ("plan", "local_plan"):
         path = path_in_map(r, msg)

@@ -1,6 +1,7 @@
-"""Commands to a ROS 2 robot's Nav2 over rmw_zenoh: a goal on ``goal_pose``, a mission as a goal of the
-``navigate_through_poses`` action (its ``send_goal`` service), a cancel through the actions'
-``cancel_goal`` services (:class:`Nav2Client`)."""
+"""Commands to a ROS 2 robot's Nav2 over rmw_zenoh: a goal on ``goal_pose``, a mission as goals of the
+``navigate_through_poses`` action (its ``send_goal`` service; one per leg, sequenced by
+:mod:`backend.adapters.ros2.mission`), a cancel through the actions' ``cancel_goal`` services
+(:class:`Nav2Client`)."""
 
 from __future__ import annotations
 
@@ -32,18 +33,6 @@ def mission_poses(mission: MissionCommand, start: tuple[float, float] | None) ->
         out.append((w.x_m, w.y_m, theta))
         prev = (w.x_m, w.y_m)
     return out
-
-
-def mission_refusal(mission: MissionCommand) -> str | None:
-    """Why Nav2's ``navigate_through_poses`` cannot carry ``mission`` out as given, or None."""
-    if mission.loop:
-        return ("Nav2's navigate_through_poses drives its poses once; a looping mission (patrol) is not "
-                "supported for ROS 2 robots: send it with loop false")
-    waits = [i + 1 for i, w in enumerate(mission.waypoints) if w.wait_s > 0]
-    if waits:
-        return (f"Nav2's navigate_through_poses does not stop at its poses, so the wait at waypoint(s) "
-                f"{', '.join(map(str, waits))} cannot be honoured: set wait_s to 0")
-    return None
 
 
 class Nav2Client:
@@ -126,23 +115,25 @@ class Nav2Client:
         entry[2] += 1
         return rz.encode_attachment(rz.Attachment(entry[2], time.time_ns(), entry[1])), entry[1]
 
-    def send_mission(self, r, mission: MissionCommand, timeout_s: float) -> CommandReply:
-        """Send ``mission`` as a goal of the namespace's ``navigate_through_poses`` action: a
-        ``NavigateThroughPoses_SendGoal_Request`` (a new goal id, the waypoints as ``PoseStamped`` in
-        ``map``) queried on ``<namespace>/navigate_through_poses/_action/send_goal``, which Humble's and
-        Jazzy's action servers answer alike (the selector takes any type hash). A loop or a wait, which the
-        action cannot honour, is refused with the reason.
+    def send_through_poses(self, r, poses: list[tuple[float, float, float]],
+                           timeout_s: float) -> tuple[CommandReply, bytes | None]:
+        """Send one goal of the namespace's ``navigate_through_poses`` action through ``poses`` (each
+        ``(x_m, y_m, theta_rad)``, as ``PoseStamped`` in ``map``): a ``NavigateThroughPoses_SendGoal_Request``
+        with a new goal id queried on ``<namespace>/navigate_through_poses/_action/send_goal``, which Humble's
+        and Jazzy's action servers answer alike (the selector takes any type hash). A mission is one or
+        more such goals (:class:`backend.adapters.ros2.mission.MissionRun`).
+
+        Returns
+        -------
+        (reply, goal_id)
+            The reply (refused with the reason when Nav2 rejects the goal or answers garbage) and the goal's
+            16-byte id when accepted.
 
         Raises
         ------
         RobotTimeout
             No action server answered within ``timeout_s`` [s].
         """
-        refusal = mission_refusal(mission)
-        if refusal is not None:
-            return CommandReply(accepted=False, reason=refusal)
-        p = r.map_pose
-        poses = mission_poses(mission, None if p is None else (p.x, p.y))
         service = rz.join_name(r.namespace, f"{THROUGH_POSES}/_action/send_goal")
         goal_id = os.urandom(16)
         with self._lock:
@@ -157,17 +148,32 @@ class Nav2Client:
             try:
                 answer = rm.decode(reply.ok.payload.to_bytes(), rm.NAV_THROUGH_POSES_SEND_GOAL_RESPONSE)
             except rm.CdrError as exc:
-                return CommandReply(accepted=False, reason=f"{service} answered with a bad SendGoal response: {exc}")
+                return CommandReply(accepted=False, reason=f"{service} answered with a bad SendGoal response: "
+                                    f"{exc}"), None
             if not answer.accepted:
                 return CommandReply(accepted=False, reason=f"Nav2 rejected the mission: {service} did not accept "
-                                    f"the goal through {len(poses)} poses")
+                                    f"the goal through {len(poses)} poses"), None
             with self._lock:
                 r.through_poses_goal = goal_id
             return CommandReply(accepted=True, detail={
-                "action": rz.join_name(r.namespace, THROUGH_POSES), "goal_id": goal_id.hex(), "count": len(poses),
-                "frame_id": "map", "theta_rad": [th for _, _, th in poses]})
+                "action": rz.join_name(r.namespace, THROUGH_POSES), "goal_id": goal_id.hex(), "poses": len(poses),
+                "frame_id": "map"}), goal_id
         raise RobotTimeout(f"no {THROUGH_POSES} action server of robot {r.robot_id} answered {service} within "
                            f"{timeout_s:g} s (is Nav2's bt_navigator running in namespace {r.namespace}?)")
+
+    def cancel_through_poses_goal(self, r, goal_id: bytes, timeout_s: float) -> CommandReply:
+        """Cancel one goal of the namespace's ``navigate_through_poses`` action (a leg of a mission that
+        was stopped or replaced); a goal already ended is no refusal.
+
+        Raises
+        ------
+        RobotTimeout
+            No action server answered within ``timeout_s`` [s].
+        """
+        service = rz.join_name(r.namespace, f"{THROUGH_POSES}/_action/cancel_goal")
+        with self._lock:
+            att, _ = self._service_client(r, service, rm.CANCEL_GOAL)
+        return self._cancel_query(r, service, att, timeout_s, nothing_left_ok=True, goal_id=goal_id)
 
     def cancel(self, r, timeout_s: float) -> CommandReply:
         """Cancel every goal of the namespace's ``navigate_to_pose`` action (its ``cancel_goal`` service),
@@ -218,10 +224,10 @@ class Nav2Client:
         return self._cancel_query(r, service, att, timeout_s, nothing_left_ok)
 
     def _cancel_query(self, r, service: str, att: bytes, timeout_s: float,
-                      nothing_left_ok: bool = False) -> CommandReply:
-        """Ask ``service`` to cancel every goal; with ``nothing_left_ok`` a server with no goal to cancel
-        (return codes 1 to 3) answers an accepted reply with no goals canceling."""
-        payload = rm.encode(rm.cancel_goal_request(), rm.CANCEL_GOAL_REQUEST)
+                      nothing_left_ok: bool = False, goal_id: bytes = bytes(16)) -> CommandReply:
+        """Ask ``service`` to cancel every goal (the zero ``goal_id``) or one; with ``nothing_left_ok`` a
+        server with no goal to cancel (return codes 1 to 3) answers an accepted reply with no goals canceling."""
+        payload = rm.encode(rm.cancel_goal_request(goal_id), rm.CANCEL_GOAL_REQUEST)
         replies = self.session.get(rz.service_selector(self.domain_id, service, rm.CANCEL_GOAL), payload=payload,
                                    attachment=att, timeout=timeout_s)
         for reply in replies:

@@ -63,8 +63,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from backend.adapters.ros2 import decode as D
-from backend.adapters.ros2.decode import NAV_STATUS, SOURCE, TOPICS, RobotState
-from backend.adapters.ros2.nav2 import Nav2Client
+from backend.adapters.ros2.decode import (
+    NAV_STATUS,
+    SOURCE,
+    THROUGH_FEEDBACK,
+    THROUGH_STATUS,
+    TOPICS,
+    RobotState,
+)
+from backend.adapters.ros2.mission import MISSION_NAV_STATE, MissionRun, mission_legs
+from backend.adapters.ros2.nav2 import Nav2Client, mission_poses
 from backend.core.events import EventLog
 from backend.core.ingest import Ingest
 from backend.core.registry import RobotRegistry
@@ -73,7 +81,16 @@ from backend.core.storage import WriteBatch
 from interop import rmw_zenoh as rz
 from interop import ros2msg as rm
 from protocol import keys
-from protocol.messages import CommandReply, GoalCommand, Message, MissionCommand
+from protocol.messages import (
+    CommandReply,
+    Event,
+    Goal,
+    GoalCommand,
+    Message,
+    MissionCommand,
+    MissionState,
+    Status,
+)
 
 log = logging.getLogger("abhsmc.ros2")
 
@@ -81,7 +98,7 @@ log = logging.getLogger("abhsmc.ros2")
 #: transform publisher its transforms once, an action server its newest status): their subscriber asks
 #: the publishers' caches for the newest sample, as rmw_zenoh's transient-local subscriptions do with
 #: zenoh's advanced publisher/subscriber
-TRANSIENT_LOCAL = ("map", "tf_static", NAV_STATUS)
+TRANSIENT_LOCAL = ("map", "tf_static", NAV_STATUS, THROUGH_STATUS)
 #: the QoS each subscription announces in its liveliness token (what the usual ROS subscriber of the
 #: topic asks for); the default profile for the others
 SUBSCRIPTION_QOS: dict[str, rz.Qos] = {
@@ -90,6 +107,7 @@ SUBSCRIPTION_QOS: dict[str, rz.Qos] = {
     "tf": rz.QOS_TF,
     "tf_static": rz.QOS_TF_STATIC,
     NAV_STATUS: rz.QOS_LATCHED,
+    THROUGH_STATUS: rz.QOS_LATCHED,
 }
 #: samples waiting for the bridge's thread; more are dropped and counted (bounded memory)
 QUEUE_CAPACITY = 4_096
@@ -124,8 +142,10 @@ class _Robot(RobotState):
     sub_tokens: list = field(default_factory=list)
     #: service clients other than navigate_to_pose's cancel: service -> [liveliness token, gid, sequence]
     clients: dict = field(default_factory=dict)
-    #: the goal id of the last mission sent to navigate_through_poses (None: none, or cancelled)
+    #: the goal id of the last mission leg sent to navigate_through_poses (None: none, or cancelled)
     through_poses_goal: bytes | None = None
+    #: the robot's mission, running or ended (None: none sent by this service)
+    mission_run: MissionRun | None = None
 
 
 class Inbox:
@@ -236,6 +256,10 @@ class Ros2Bridge:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
+        #: a robot's status is built and published under it (Nav2's status on the bridge's thread, a
+        #: mission's progress on its own): one sequence, one nav_state
+        self._status_lock = threading.Lock()
+        self._missions_sent = itertools.count(1)
         self._robots: dict[str, _Robot] = {}  # by namespace
         self._by_id: dict[str, _Robot] = {}
         self.counts: dict[str, int] = {k: 0 for k in (
@@ -288,6 +312,9 @@ class Ros2Bridge:
         self._stop.set()
         with self._lock:
             robots = list(self._robots.values())
+        for r in robots:
+            if r.mission_run is not None:
+                r.mission_run.stop("the service stopped", report=False)
         for obj in [*self._subs, *self._tokens, *[r.goal_pub for r in robots], *[r.goal_token for r in robots],
                     *[r.cancel_token for r in robots], *[t for r in robots for t in r.sub_tokens],
                     *[c[0] for r in robots for c in r.clients.values()]]:
@@ -474,16 +501,26 @@ class Ros2Bridge:
         if base == NAV_STATUS:
             with self._lock:  # send_goal sets sent_goal on a request's thread
                 sent = r.sent_goal
-            got = D.status_of(r, rm.goal_states_from_msg(msg), now, sent)
-            if got is not None:
-                st, took = got
-                if took:
-                    with self._lock:
-                        if r.sent_goal is sent:
-                            r.sent_goal = None
-                self._latest(r, "status", st, now)
+            goals = rm.goal_states_from_msg(msg)
+            with self._status_lock:
+                got = D.status_of(r, goals, now, sent)
+                if got is not None:
+                    st, took = got
+                    if took:
+                        with self._lock:
+                            if r.sent_goal is sent:
+                                r.sent_goal = None
+                    self._latest(r, "status", st, now)
+            return True
+        if base == THROUGH_STATUS:  # a mission's legs end here
+            goals = rm.goal_states_from_msg(msg)
+            run = r.mission_run
+            if run is not None:
+                run.on_status(goals)
             return True
         out = D.apply(r, base, msg, mono, now, self.settings.ros2_telemetry_hz)
+        if base == THROUGH_FEEDBACK and r.mission_run is not None and r.through_feedback is not None:
+            r.mission_run.on_feedback(r.through_feedback.goal_id, r.through_feedback.poses_remaining)
         if out.skipped is not None:
             self.counts[out.skipped] += 1
         if out.missing_laser_tf is not None:
@@ -547,9 +584,8 @@ class Ros2Bridge:
         """
         if topic == keys.CMD_CANCEL:
             return self.cancel(robot_id)
-        if topic == keys.CMD_MISSION and isinstance(cmd, MissionCommand):  # one navigate_through_poses goal
-            r = self._commandable(robot_id)
-            return self._nav2.send_mission(r, cmd, self.settings.command_timeout_s) if r else _not_ros2(robot_id)
+        if topic == keys.CMD_MISSION and isinstance(cmd, MissionCommand):  # navigate_through_poses goals
+            return self.send_mission(robot_id, cmd)
         if topic != keys.CMD_GOAL or not isinstance(cmd, GoalCommand):
             return CommandReply(accepted=False, reason=f"robot {robot_id} is a ROS 2 robot: "
                                 + D.REFUSED.get(topic, f"{topic} is not supported for ROS 2 robots"))
@@ -585,7 +621,85 @@ class Ros2Bridge:
         reply = None
         for thash in hashes:  # one, unless Jazzy and Humble nodes share the namespace
             reply = self._nav2.send_goal(r, goal, thash)
+        run = r.mission_run
+        if run is not None and run.active:
+            # Nav2's bt_navigator refuses a navigate_to_pose goal while navigate_through_poses runs
+            self._stop_mission(r, run, "a new goal replaced it")
         return reply
+
+    def send_mission(self, robot_id: str, mission: MissionCommand) -> CommandReply:
+        """Start ``mission`` on the robot's Nav2: its first leg (:func:`~backend.adapters.ros2.mission.mission_legs`:
+        up to the first waypoint with a wait, or all) as a ``navigate_through_poses`` goal now, the rest
+        sequenced by a :class:`~backend.adapters.ros2.mission.MissionRun` (waits, loop). A mission already
+        running is replaced once Nav2 accepts the new goal; a refused one leaves it running.
+
+        Raises
+        ------
+        RobotTimeout
+            No ``navigate_through_poses`` action server answered within ``ABHSMC_COMMAND_TIMEOUT_S``.
+        """
+        r = self._commandable(robot_id)
+        if r is None:
+            return _not_ros2(robot_id)
+        timeout_s = self.settings.command_timeout_s
+        p = r.map_pose
+        first = mission_poses(mission, None if p is None else (p.x, p.y))
+        last = mission.waypoints[-1]
+        again = mission_poses(mission, (last.x_m, last.y_m)) if mission.loop else first
+        legs = mission_legs(mission.waypoints)
+        reply, goal_id = self._nav2.send_through_poses(r, first[legs[0].first:legs[0].last + 1], timeout_s)
+        if not reply.accepted:
+            return reply
+        mission_id = mission.mission_id or f"mission-{next(self._missions_sent)}"
+
+        def send_leg(poses):
+            rep, gid = self._nav2.send_through_poses(r, poses, timeout_s)
+            return rep.accepted, rep.reason, gid
+
+        run = MissionRun(mission_id, mission.waypoints, mission.loop, first, again, send_leg,
+                         lambda gid: self._nav2.cancel_through_poses_goal(r, gid, timeout_s),
+                         lambda state, events, pose: self._publish_mission(r, run, state, events, pose))
+        with self._lock:
+            old, r.mission_run = r.mission_run, run
+        if old is not None and old.active:
+            old.stop(f"mission {mission_id} replaced it")  # Nav2 preempted its goal by accepting the new one
+        run.start(goal_id)
+        return CommandReply(accepted=True, detail={
+            **reply.detail, "mission_id": mission_id, "count": len(mission.waypoints), "loop": mission.loop,
+            "legs": [[leg.first, leg.last] for leg in legs], "theta_rad": [th for _, _, th in first]})
+
+    def _stop_mission(self, r: _Robot, run: MissionRun, reason: str) -> None:
+        """End ``run`` as cancelled and cancel its leg in flight (best effort: the reason is logged)."""
+        gid = run.stop(reason)
+        if gid is None:
+            return
+        try:
+            self._nav2.cancel_through_poses_goal(r, gid, self.settings.command_timeout_s)
+        except Exception as exc:  # noqa: BLE001 - the mission is stopped here whatever Nav2 answers
+            log.warning("robot %s: the mission's goal %s was not cancelled: %s", r.robot_id, gid.hex(), exc)
+
+    def _publish_mission(self, r: _Robot, run: MissionRun, state: MissionState,
+                         events: list[tuple[str, dict[str, Any]]], pose: tuple[float, float, float] | None) -> None:
+        """A status with the mission's ``state``, its ``events`` and the navigator state of its phase
+        (:data:`~backend.adapters.ros2.mission.MISSION_NAV_STATE`, with a ``nav_state`` event on a change)."""
+        now = time.time()
+        with self._status_lock:
+            nav = MISSION_NAV_STATE[state.phase]
+            goal = None if pose is None or nav == "idle" else Goal(x_m=pose[0], y_m=pose[1], theta_rad=pose[2])
+            t_s = max(0.0, r.t_robot_s or 0.0)
+            evs = []
+            if nav != r.nav_state:
+                evs.append(Event(t_s=t_s, kind="nav_state", detail={
+                    "from": r.nav_state, "to": nav, "action": rz.join_name(r.namespace, "navigate_through_poses"),
+                    "mission_id": state.mission_id}))
+            evs += [Event(t_s=t_s, kind=kind, detail=detail) for kind, detail in events]
+            failure = state.reason if state.phase == "failed" else None
+            st = Status(robot_id=r.robot_id, seq=r.status_seq + 1, t_robot_s=t_s, t_wall_s=now, nav_state=nav,
+                        goal=goal, failure_reason=failure, kind="real", events=evs, mission=state)
+            r.status_seq += 1
+            r.nav_state, r.goal, r.mission = nav, goal, state
+            r.mission_goal_id = run.goal_id if state.phase == "driving" else None
+            self._latest(r, "status", st, now)
 
     def cancel(self, robot_id: str) -> CommandReply:
         """Cancel every goal of the robot's Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.cancel`);
@@ -593,6 +707,9 @@ class Ros2Bridge:
         r = self._commandable(robot_id)
         if r is None:
             return _not_ros2(robot_id)
+        run = r.mission_run
+        if run is not None:
+            run.stop("cancelled")  # no further leg or wait; Nav2's goals are cancelled below
         return self._nav2.cancel(r, self.settings.command_timeout_s)
 
     # ------------------------------------------------------------------ diagnostics
