@@ -31,6 +31,14 @@ and of Nav2's ``navigate_to_pose`` action:
 ``navigate_to_pose/_action/feedback`` (``nav2_msgs/action/NavigateToPose_FeedbackMessage``)
     ``distance_remaining`` of the running goal, as the telemetry's ``distance_to_goal_m``
 
+and of its ``navigate_through_poses`` action, for the missions this service sends
+(:class:`~backend.adapters.ros2.mission.MissionRun`, one goal per leg between waits, a loop sent again):
+
+``navigate_through_poses/_action/status`` (``action_msgs/msg/GoalStatusArray``)
+    the end of each leg (succeeded: the wait, then the next leg; aborted or canceled: the mission ends)
+``navigate_through_poses/_action/feedback`` (``nav2_msgs/action/NavigateThroughPoses_FeedbackMessage``)
+    ``number_of_poses_remaining``: the waypoint the robot is on, in the status's ``mission``
+
 The service appears in the ROS graph as node ``abhsmc_service``: a subscription token (``MS``) per topic
 above and watched namespace, declared as rmw_zenoh declares its subscriptions, so ``ros2 topic info``
 lists it.
@@ -41,8 +49,9 @@ by ``ABHSMC_ROS2_NAMESPACES`` or, when that is empty, automatically (``/tb3_0`` 
 streamed like any other (:class:`backend.core.ingest.Ingest`).
 
 Goals go back as Nav2 expects them: a ``geometry_msgs/msg/PoseStamped`` (frame ``map``, stamp now)
-on the namespace's ``goal_pose``, from a publisher whose liveliness token ROS tools see. Cancel calls
-the ``cancel_goal`` service of Nav2's ``navigate_to_pose`` action (every goal of it). Gains, controller
+on the namespace's ``goal_pose``, from a publisher whose liveliness token ROS tools see. Cancel stops the
+mission, if one runs, and calls the ``cancel_goal`` service of Nav2's ``navigate_to_pose`` action (every
+goal of it; after a mission, of ``navigate_through_poses`` too). Gains, controller
 switching and obstacles are refused with the reason.
 
 Every sample that cannot be used — a key that is not rmw_zenoh's, a namespace without a robot id,
