@@ -89,9 +89,19 @@ NAV_THROUGH_POSES_SEND_GOAL = "nav2_msgs/action/NavigateThroughPoses_SendGoal"
 NAV_THROUGH_POSES_SEND_GOAL_REQUEST = "nav2_msgs/action/NavigateThroughPoses_SendGoal_Request"
 NAV_THROUGH_POSES_SEND_GOAL_RESPONSE = "nav2_msgs/action/NavigateThroughPoses_SendGoal_Response"
 _NAV_THROUGH_POSES_GOAL = "nav2_msgs/action/NavigateThroughPoses_Goal"
+#: the result service of Nav2's navigate_through_poses action (``<action>/_action/get_result``): the request,
+#: and the response as Jazzy (``uint16 error_code``, ``string error_msg``) and Humble (``std_msgs/Empty``)
+#: define it (the bytes on the wire name no type: :func:`through_poses_result_from_response` tells them apart)
+NAV_THROUGH_POSES_GET_RESULT = "nav2_msgs/action/NavigateThroughPoses_GetResult"
+NAV_THROUGH_POSES_GET_RESULT_REQUEST = "nav2_msgs/action/NavigateThroughPoses_GetResult_Request"
+NAV_THROUGH_POSES_GET_RESULT_RESPONSE = "nav2_msgs/action/NavigateThroughPoses_GetResult_Response"
+NAV_THROUGH_POSES_GET_RESULT_RESPONSE_HUMBLE = "nav2_msgs/action/NavigateThroughPosesHumble_GetResult_Response"
+_NAV_THROUGH_POSES_RESULT = "nav2_msgs/action/NavigateThroughPoses_Result"
+_NAV_THROUGH_POSES_RESULT_HUMBLE = "nav2_msgs/action/NavigateThroughPosesHumble_Result"
 #: service request and response types (encoded and decoded like messages; no type hash here)
 SERVICE_TYPES: tuple[str, ...] = (CANCEL_GOAL_REQUEST, CANCEL_GOAL_RESPONSE, NAV_THROUGH_POSES_SEND_GOAL_REQUEST,
-                                  NAV_THROUGH_POSES_SEND_GOAL_RESPONSE)
+                                  NAV_THROUGH_POSES_SEND_GOAL_RESPONSE, NAV_THROUGH_POSES_GET_RESULT_REQUEST,
+                                  NAV_THROUGH_POSES_GET_RESULT_RESPONSE, NAV_THROUGH_POSES_GET_RESULT_RESPONSE_HUMBLE)
 #: ``CancelGoal_Response.return_code`` values and what they mean
 CANCEL_RETURN_CODES = {0: "none (the goals are being canceled)", 1: "rejected", 2: "unknown goal id",
                        3: "goal already terminated"}
@@ -125,6 +135,11 @@ _NAV_THROUGH_POSES_DEFS = {
     _NAV_THROUGH_POSES_GOAL: "geometry_msgs/PoseStamped[] poses\nstring behavior_tree\n",
     NAV_THROUGH_POSES_SEND_GOAL_REQUEST: f"unique_identifier_msgs/UUID goal_id\n{_NAV_THROUGH_POSES_GOAL} goal\n",
     NAV_THROUGH_POSES_SEND_GOAL_RESPONSE: "bool accepted\nbuiltin_interfaces/Time stamp\n",
+    _NAV_THROUGH_POSES_RESULT: "uint16 NONE=0\nuint16 error_code\nstring error_msg\n",
+    _NAV_THROUGH_POSES_RESULT_HUMBLE: "std_msgs/Empty result\n",
+    NAV_THROUGH_POSES_GET_RESULT_REQUEST: "unique_identifier_msgs/UUID goal_id\n",
+    NAV_THROUGH_POSES_GET_RESULT_RESPONSE: f"int8 status\n{_NAV_THROUGH_POSES_RESULT} result\n",
+    NAV_THROUGH_POSES_GET_RESULT_RESPONSE_HUMBLE: f"int8 status\n{_NAV_THROUGH_POSES_RESULT_HUMBLE} result\n",
 }
 
 #: largest CDR payload :func:`decode` accepts [bytes] (a 4000 x 4000 grid is 16 MB)
@@ -677,6 +692,42 @@ def navigate_through_poses_from_request(msg) -> tuple[bytes, list[tuple[Pose2D, 
     """``(goal_id, [(pose, frame_id), ...])`` of a decoded ``NavigateThroughPoses_SendGoal_Request``."""
     poses = [pose2d_from_pose_stamped(p)[:2] for p in msg.goal.poses]
     return bytes(np.asarray(msg.goal_id.uuid, dtype=np.uint8)), poses
+
+
+def navigate_through_poses_result_request(goal_id: bytes):
+    """``NavigateThroughPoses_GetResult_Request`` for the goal ``goal_id`` (16 bytes)."""
+    return _cls(NAV_THROUGH_POSES_GET_RESULT_REQUEST)(goal_id=_uuid(goal_id))
+
+
+def navigate_through_poses_result_response(status: int, error_code: int | None = None, error_msg: str = ""):
+    """``NavigateThroughPoses_GetResult_Response`` as Nav2's action server answers: Jazzy's with
+    ``error_code`` and ``error_msg``, Humble's (an empty result) when ``error_code`` is None; encode it with
+    :data:`NAV_THROUGH_POSES_GET_RESULT_RESPONSE` or :data:`NAV_THROUGH_POSES_GET_RESULT_RESPONSE_HUMBLE`."""
+    if error_code is None:
+        result = _cls(_NAV_THROUGH_POSES_RESULT_HUMBLE)(result=_cls("std_msgs/msg/Empty")())
+        return _cls(NAV_THROUGH_POSES_GET_RESULT_RESPONSE_HUMBLE)(status=int(status), result=result)
+    result = _cls(_NAV_THROUGH_POSES_RESULT)(error_code=int(error_code), error_msg=str(error_msg))
+    return _cls(NAV_THROUGH_POSES_GET_RESULT_RESPONSE)(status=int(status), result=result)
+
+
+def through_poses_result_from_response(payload: bytes) -> tuple[int, int | None, str | None]:
+    """``(status, error_code, error_msg)`` of a ``NavigateThroughPoses_GetResult_Response`` in CDR: Jazzy's
+    layout first, then Humble's (``error_code`` and ``error_msg`` None: its result is empty).
+
+    Raises
+    ------
+    CdrError
+        The payload is neither.
+    """
+    try:
+        msg = decode(payload, NAV_THROUGH_POSES_GET_RESULT_RESPONSE)
+    except CdrError as jazzy:
+        try:
+            msg = decode(payload, NAV_THROUGH_POSES_GET_RESULT_RESPONSE_HUMBLE)
+        except CdrError:
+            raise jazzy from None
+        return int(msg.status), None, None
+    return int(msg.status), int(msg.result.error_code), str(msg.result.error_msg)
 
 
 # --------------------------------------------------------------------------- action status and feedback

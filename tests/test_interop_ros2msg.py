@@ -265,6 +265,21 @@ def test_navigate_through_poses_feedback_layout_and_round_trip():
         rm.decode(data[:-2], rm.NAV_THROUGH_POSES_FEEDBACK)
 
 
+def test_navigate_through_poses_results_of_jazzy_and_humble_are_told_apart():
+    jazzy = rm.encode(rm.navigate_through_poses_result_response(6, 104, "no valid path"),
+                      rm.NAV_THROUGH_POSES_GET_RESULT_RESPONSE)
+    # int8 status, one byte of padding, uint16 error_code, then the string: length (with its NUL) and bytes
+    assert jazzy[4:] == struct.pack("<bxHI", 6, 104, 14) + b"no valid path\x00"
+    humble = rm.encode(rm.navigate_through_poses_result_response(4), rm.NAV_THROUGH_POSES_GET_RESULT_RESPONSE_HUMBLE)
+    assert humble[4:] == b"\x04\x00"  # int8 status and std_msgs/Empty's one placeholder byte
+    assert rm.through_poses_result_from_response(jazzy) == (6, 104, "no valid path")
+    assert rm.through_poses_result_from_response(humble) == (4, None, None)
+    with pytest.raises(rm.CdrError, match="NavigateThroughPoses_GetResult_Response"):
+        rm.through_poses_result_from_response(jazzy[:4])
+    req = rm.encode(rm.navigate_through_poses_result_request(b"\x07" * 16), rm.NAV_THROUGH_POSES_GET_RESULT_REQUEST)
+    assert req[4:] == b"\x07" * 16
+
+
 def test_negative_or_nan_distance_remaining_is_refused():
     msg = rm.navigate_to_pose_feedback(bytes(16), 0.0, 0.0, 0.0, 1.0)
     for bad, match in ((-1.0, ">= 0 m"), (math.nan, "finite")):

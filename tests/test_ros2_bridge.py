@@ -348,6 +348,21 @@ class FakeThroughPoses:
         node.serve_action_service("navigate_through_poses", "send_goal", rm.NAV_THROUGH_POSES_SEND_GOAL,
                                   self._on_goal, type_hash)
         node.serve_action_service("navigate_through_poses", "cancel_goal", rm.CANCEL_GOAL, self._on_cancel, type_hash)
+        #: the result get_result answers (Jazzy's error code and message; None: Humble's empty result)
+        self.error: tuple[int, str] | None = None
+        self.humble = type_hash == rz.NO_TYPE_HASH
+        node.serve_action_service("navigate_through_poses", "get_result", rm.NAV_THROUGH_POSES_GET_RESULT,
+                                  self._on_result, type_hash)
+
+    def _on_result(self, body: bytes) -> bytes:
+        gid = bytes(rm.decode(body, rm.NAV_THROUGH_POSES_GET_RESULT_REQUEST).goal_id.uuid)
+        status = self.states.get(gid, 0)
+        if self.humble:
+            return rm.encode(rm.navigate_through_poses_result_response(status),
+                             rm.NAV_THROUGH_POSES_GET_RESULT_RESPONSE_HUMBLE)
+        code, text = self.error or (0, "")
+        return rm.encode(rm.navigate_through_poses_result_response(status, code, text),
+                         rm.NAV_THROUGH_POSES_GET_RESULT_RESPONSE)
 
     def _on_goal(self, body: bytes) -> bytes:
         gid, poses = rm.navigate_through_poses_from_request(rm.decode(body, rm.NAV_THROUGH_POSES_SEND_GOAL_REQUEST))
@@ -504,10 +519,12 @@ def test_waits_and_a_loop_are_sequenced_as_legs_and_cancel_stops_a_wait(served):
     assert evs[2]["detail"]["wait_s"] == 0.5
 
 
-def test_a_mission_ends_with_the_reason_when_nav2_rejects_or_aborts_a_leg(served):
+@pytest.mark.parametrize("type_hash", [f"RIHS01_{'4' * 64}", rz.NO_TYPE_HASH], ids=["jazzy", "humble"])
+def test_a_mission_ends_with_the_reason_when_nav2_rejects_or_aborts_a_leg(served, type_hash):
     server, node = served
     _appear(server, node)
-    fake = FakeThroughPoses(node)
+    fake = FakeThroughPoses(node, type_hash)
+    fake.error = (104, "no valid path found")
     wps = [{"x_m": 2.0, "y_m": 1.0, "wait_s": 0.2}, {"x_m": 3.0, "y_m": 1.0}]
     _post_mission(server, {"mission_id": "first", "waypoints": wps})
     g1, _ = fake.goal(1)
@@ -525,7 +542,9 @@ def test_a_mission_ends_with_the_reason_when_nav2_rejects_or_aborts_a_leg(served
     fake.set(g2, 2)
     fake.set(g2, 6)  # aborted
     m = _wait_mission(server, "the second mission failed", mission_id="second", phase="failed")
-    assert m["reason"] == f"waypoint 1 of 2: Nav2 aborted goal {g2.hex()} of navigate_through_poses"
+    # with Jazzy's error from the action's result; Humble's result is empty
+    why = "" if fake.humble else " (error 104: no valid path found)"
+    assert m["reason"] == f"waypoint 1 of 2: Nav2 aborted goal {g2.hex()} of navigate_through_poses{why}"
     evs = _mission_events(server, 5)
     assert [(e["kind"], e["detail"]["mission_id"]) for e in evs] == [
         ("mission_started", "first"), ("waypoint_reached", "first"), ("mission_failed", "first"),

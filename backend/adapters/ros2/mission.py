@@ -103,6 +103,9 @@ class MissionRun:
         ``(kind, detail)`` and the pose of the waypoint it is on (None once cancelled); called in order.
     clock : callable
         Monotonic time [s].
+    explain : callable, optional
+        ``explain(goal_id) -> str | None``: why Nav2 aborted a goal (its result's error), added to the
+        reason; errors are ignored.
     """
 
     def __init__(self, mission_id: str, waypoints: Sequence[Waypoint], loop: bool,
@@ -110,13 +113,15 @@ class MissionRun:
                  send_leg: Callable[[list[tuple[float, float, float]]], tuple[bool, str | None, bytes | None]],
                  cancel_leg: Callable[[bytes], Any],
                  publish: Callable[[MissionState, list[tuple[str, dict[str, Any]]], tuple | None], None],
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic,
+                 explain: Callable[[bytes], str | None] | None = None):
         self.mission_id = mission_id
         self.waypoints = list(waypoints)
         self.loop = bool(loop)
         self.legs = mission_legs(self.waypoints)
         self._poses = (poses_first, poses_loop)
         self._send_leg, self._cancel_leg, self._publish, self._clock = send_leg, cancel_leg, publish, clock
+        self._explain = explain
         self._cond = threading.Condition()
         self._stopped = False
         self._thread: threading.Thread | None = None
@@ -208,6 +213,12 @@ class MissionRun:
         while True:
             leg = self.legs[self._leg]
             outcome = self._await_goal()
+            why = None
+            if outcome == ABORTED and self._explain is not None and self.goal_id is not None:
+                try:
+                    why = self._explain(self.goal_id)
+                except Exception as exc:  # noqa: BLE001 - the reason is then the abort alone
+                    log.info("mission %s: no result for the aborted goal: %s", self.mission_id, exc)
             with self._cond:
                 if self._stopped:
                     return
@@ -218,7 +229,8 @@ class MissionRun:
                               f"within {STATUS_SILENCE_S:g} s")
                     return
                 if outcome == ABORTED:
-                    self._end("failed", f"{where}: Nav2 aborted goal {gid} of navigate_through_poses")
+                    self._end("failed", f"{where}: Nav2 aborted goal {gid} of navigate_through_poses"
+                              + (f" ({why})" if why else ""))
                     return
                 if outcome == CANCELED:
                     self._end("cancelled", f"{where}: Nav2 canceled goal {gid} of navigate_through_poses")

@@ -161,6 +161,28 @@ class Nav2Client:
         raise RobotTimeout(f"no {THROUGH_POSES} action server of robot {r.robot_id} answered {service} within "
                            f"{timeout_s:g} s (is Nav2's bt_navigator running in namespace {r.namespace}?)")
 
+    def through_poses_result(self, r, goal_id: bytes, timeout_s: float) -> str | None:
+        """Why Nav2 ended a ``navigate_through_poses`` goal, from the action's ``get_result`` service: Jazzy's
+        ``error_code`` and ``error_msg`` as ``"error 104: ..."``; None from Humble (an empty result), for
+        a zero error code, or when no usable answer comes within ``timeout_s`` [s]."""
+        service = rz.join_name(r.namespace, f"{THROUGH_POSES}/_action/get_result")
+        with self._lock:
+            att, _ = self._service_client(r, service, rm.NAV_THROUGH_POSES_GET_RESULT)
+        payload = rm.encode(rm.navigate_through_poses_result_request(goal_id), rm.NAV_THROUGH_POSES_GET_RESULT_REQUEST)
+        replies = self.session.get(rz.service_selector(self.domain_id, service, rm.NAV_THROUGH_POSES_GET_RESULT),
+                                   payload=payload, attachment=att, timeout=timeout_s)
+        for reply in replies:
+            if reply.ok is None:
+                continue
+            try:
+                _status, code, text = rm.through_poses_result_from_response(reply.ok.payload.to_bytes())
+            except rm.CdrError:
+                return None
+            if not code:
+                return None
+            return f"error {code}: {text[:500]}" if text else f"error {code}"
+        return None
+
     def cancel_through_poses_goal(self, r, goal_id: bytes, timeout_s: float) -> CommandReply:
         """Cancel one goal of the namespace's ``navigate_through_poses`` action (a leg of a mission that
         was stopped or replaced); a goal already ended is no refusal.

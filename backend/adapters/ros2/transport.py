@@ -667,7 +667,8 @@ class Ros2Bridge:
 
         run = MissionRun(mission_id, mission.waypoints, mission.loop, first, again, send_leg,
                          lambda gid: self._nav2.cancel_through_poses_goal(r, gid, timeout_s),
-                         lambda state, events, pose: self._publish_mission(r, run, state, events, pose))
+                         lambda state, events, pose: self._publish_mission(r, run, state, events, pose),
+                         explain=lambda gid: self._nav2.through_poses_result(r, gid, min(timeout_s, 2.0)))
         with self._lock:
             old, r.mission_run = r.mission_run, run
         if old is not None and old.active:
