@@ -27,7 +27,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from protocol.messages import MissionState, Waypoint
+from backend.adapters.ros2.nav2 import Nav2Client, mission_poses
+from interop import rmw_zenoh as rz
+from protocol.messages import CommandReply, Event, Goal, MissionCommand, MissionState, Status, Waypoint
 
 log = logging.getLogger("abhsmc.ros2")
 
@@ -344,4 +346,108 @@ class MissionRun:
             log.warning("mission %s: status not published: %s", self.mission_id, exc)
 
 
-__all__ = ["Leg", "MISSION_NAV_STATE", "MissionRun", "leg_index", "mission_legs"]
+class Missions:
+    """The missions of one bridge's robots: started on Nav2, replaced, stopped, and reported as the robots'
+    status.
+
+    Parameters
+    ----------
+    nav2 : Nav2Client
+        Sends the legs, cancels, asks for results.
+    timeout_s : float
+        How long Nav2 may take to answer a query [s] (``ABHSMC_COMMAND_TIMEOUT_S``).
+    lock : threading.Lock
+        Guards each robot's ``mission_run`` (the bridge's lock).
+    status_lock : threading.Lock
+        A robot's status is built and published under it, also by the bridge for Nav2's navigate_to_pose
+        status: one sequence, one ``nav_state``.
+    latest : callable
+        ``latest(robot, status, now)`` stores and streams a status.
+    """
+
+    def __init__(self, nav2: Nav2Client, timeout_s: float, lock: threading.Lock, status_lock: threading.Lock,
+                 latest: Callable[[Any, Status, float], None]):
+        self._nav2, self._timeout_s, self._lock, self._status_lock = nav2, timeout_s, lock, status_lock
+        self._latest = latest
+        self._sent = 0
+
+    def send(self, r, mission: MissionCommand) -> CommandReply:
+        """Start ``mission`` on robot ``r``'s Nav2: its first leg (:func:`mission_legs`: up to the first
+        waypoint with a wait, or all) as a ``navigate_through_poses`` goal now, the rest sequenced by a
+        :class:`MissionRun` (waits, loop). A mission already running is replaced once Nav2 accepts the new
+        goal; a refused one leaves it running.
+
+        Raises
+        ------
+        RobotTimeout
+            No ``navigate_through_poses`` action server answered within ``timeout_s``.
+        """
+        timeout_s = self._timeout_s
+        p = r.map_pose
+        first = mission_poses(mission, None if p is None else (p.x, p.y))
+        last = mission.waypoints[-1]
+        again = mission_poses(mission, (last.x_m, last.y_m)) if mission.loop else first
+        legs = mission_legs(mission.waypoints)
+        reply, goal_id = self._nav2.send_through_poses(r, first[legs[0].first:legs[0].last + 1], timeout_s)
+        if not reply.accepted:
+            return reply
+        with self._lock:
+            self._sent += 1
+            mission_id = mission.mission_id or f"mission-{self._sent}"
+
+        def send_leg(poses):
+            rep, gid = self._nav2.send_through_poses(r, poses, timeout_s)
+            return rep.accepted, rep.reason, gid
+
+        run = MissionRun(mission_id, mission.waypoints, mission.loop, first, again, send_leg,
+                         lambda gid: self._nav2.cancel_through_poses_goal(r, gid, timeout_s),
+                         lambda state, events, pose: self._publish(r, run, state, events, pose),
+                         explain=lambda gid: self._nav2.through_poses_result(r, gid, min(timeout_s, 2.0)))
+        with self._lock:
+            old, r.mission_run = r.mission_run, run
+        if old is not None and old.active:
+            old.stop(f"mission {mission_id} replaced it")  # Nav2 preempted its goal by accepting the new one
+        run.start(goal_id)
+        return CommandReply(accepted=True, detail={
+            **reply.detail, "mission_id": mission_id, "count": len(mission.waypoints), "loop": mission.loop,
+            "legs": [[leg.first, leg.last] for leg in legs], "theta_rad": [th for _, _, th in first]})
+
+    def stop(self, r, reason: str, cancel_leg: bool = False) -> None:
+        """End robot ``r``'s running mission, if any, as cancelled; with ``cancel_leg`` also ask Nav2 to
+        cancel its leg in flight (best effort: a failure is logged)."""
+        run = r.mission_run
+        if run is None or not run.active:
+            return
+        gid = run.stop(reason)
+        if gid is None or not cancel_leg:
+            return
+        try:
+            self._nav2.cancel_through_poses_goal(r, gid, self._timeout_s)
+        except Exception as exc:  # noqa: BLE001 - the mission is stopped here whatever Nav2 answers
+            log.warning("robot %s: the mission's goal %s was not cancelled: %s", r.robot_id, gid.hex(), exc)
+
+    def _publish(self, r, run: MissionRun, state: MissionState, events: list[tuple[str, dict[str, Any]]],
+                 pose: tuple[float, float, float] | None) -> None:
+        """A status with the mission's ``state``, its ``events`` and the navigator state of its phase
+        (:data:`MISSION_NAV_STATE`, with a ``nav_state`` event on a change)."""
+        now = time.time()
+        with self._status_lock:
+            nav = MISSION_NAV_STATE[state.phase]
+            goal = None if pose is None or nav == "idle" else Goal(x_m=pose[0], y_m=pose[1], theta_rad=pose[2])
+            t_s = max(0.0, r.t_robot_s or 0.0)
+            evs = []
+            if nav != r.nav_state:
+                evs.append(Event(t_s=t_s, kind="nav_state", detail={
+                    "from": r.nav_state, "to": nav, "action": rz.join_name(r.namespace, "navigate_through_poses"),
+                    "mission_id": state.mission_id}))
+            evs += [Event(t_s=t_s, kind=kind, detail=detail) for kind, detail in events]
+            failure = state.reason if state.phase == "failed" else None
+            st = Status(robot_id=r.robot_id, seq=r.status_seq + 1, t_robot_s=t_s, t_wall_s=now, nav_state=nav,
+                        goal=goal, failure_reason=failure, kind="real", events=evs, mission=state)
+            r.status_seq += 1
+            r.nav_state, r.goal, r.mission = nav, goal, state
+            r.mission_goal_id = run.goal_id if state.phase == "driving" else None
+            self._latest(r, st, now)
+
+
+__all__ = ["Leg", "MISSION_NAV_STATE", "MissionRun", "Missions", "leg_index", "mission_legs"]

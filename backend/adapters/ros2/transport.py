@@ -72,6 +72,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from backend.adapters.ros2 import decode as D
+from backend.adapters.ros2.commands import Ros2Commands
 from backend.adapters.ros2.decode import (
     NAV_STATUS,
     SOURCE,
@@ -80,8 +81,8 @@ from backend.adapters.ros2.decode import (
     TOPICS,
     RobotState,
 )
-from backend.adapters.ros2.mission import MISSION_NAV_STATE, MissionRun, mission_legs
-from backend.adapters.ros2.nav2 import Nav2Client, mission_poses
+from backend.adapters.ros2.mission import MissionRun, Missions
+from backend.adapters.ros2.nav2 import Nav2Client
 from backend.core.events import EventLog
 from backend.core.ingest import Ingest
 from backend.core.registry import RobotRegistry
@@ -91,14 +92,7 @@ from interop import rmw_zenoh as rz
 from interop import ros2msg as rm
 from protocol import keys
 from protocol.messages import (
-    CommandReply,
-    Event,
-    Goal,
-    GoalCommand,
     Message,
-    MissionCommand,
-    MissionState,
-    Status,
 )
 
 log = logging.getLogger("abhsmc.ros2")
@@ -233,11 +227,7 @@ class Inbox:
                 self.counts["replayed"] += 1
 
 
-def _not_ros2(robot_id: str) -> CommandReply:
-    return CommandReply(accepted=False, reason=f"robot {robot_id} is not a ROS 2 robot of this service")
-
-
-class Ros2Bridge:
+class Ros2Bridge(Ros2Commands):
     """Subscribes to the ROS 2 topics of every watched namespace and publishes goals.
 
     Parameters
@@ -268,7 +258,7 @@ class Ros2Bridge:
         #: a robot's status is built and published under it (Nav2's status on the bridge's thread, a
         #: mission's progress on its own): one sequence, one nav_state
         self._status_lock = threading.Lock()
-        self._missions_sent = itertools.count(1)
+        self._missions: Missions | None = None
         self._robots: dict[str, _Robot] = {}  # by namespace
         self._by_id: dict[str, _Robot] = {}
         self.counts: dict[str, int] = {k: 0 for k in (
@@ -292,6 +282,8 @@ class Ros2Bridge:
         self.session = session
         self._zid = str(session.info.zid())
         self._nav2 = Nav2Client(session, self.domain_id, self._zid, NODE_NAME, self._entity_ids, self._lock)
+        self._missions = Missions(self._nav2, self.settings.command_timeout_s, self._lock, self._status_lock,
+                                  lambda r, st, now: self._latest(r, "status", st, now))
         import zenoh.ext
 
         for name in TOPICS:
@@ -580,147 +572,6 @@ class Ros2Bridge:
                 r = self._robot_for(ns, create=True)
                 if r is not None:
                     self._seen(r, time.time())
-
-    # ------------------------------------------------------------------ commands
-    def command(self, robot_id: str, topic: str, cmd: Message) -> CommandReply:
-        """Carry out a command for a ROS 2 robot: a goal is published, a mission and a cancel sent to Nav2's
-        actions (:meth:`backend.adapters.ros2.nav2.Nav2Client.send_mission`), the rest refused.
-
-        Raises
-        ------
-        RobotTimeout
-            No ``navigate_to_pose`` (or ``navigate_through_poses``) action server answered in time.
-        """
-        if topic == keys.CMD_CANCEL:
-            return self.cancel(robot_id)
-        if topic == keys.CMD_MISSION and isinstance(cmd, MissionCommand):  # navigate_through_poses goals
-            return self.send_mission(robot_id, cmd)
-        if topic != keys.CMD_GOAL or not isinstance(cmd, GoalCommand):
-            return CommandReply(accepted=False, reason=f"robot {robot_id} is a ROS 2 robot: "
-                                + D.REFUSED.get(topic, f"{topic} is not supported for ROS 2 robots"))
-        return self.send_goal(robot_id, cmd)
-
-    def _commandable(self, robot_id: str) -> _Robot | None:
-        with self._lock:
-            r = self._by_id.get(robot_id)
-        return None if r is None or self._nav2 is None else r
-
-    def goal_type_hashes(self, namespace: str) -> list[str]:
-        """Type hashes announced by the subscribers of ``<namespace>/goal_pose`` (``MS`` liveliness tokens
-        for ``geometry_msgs/msg/PoseStamped``): Jazzy's ``RIHS01_...``, Humble's ``TypeHashNotSupported``."""
-        topic = rz.join_name(namespace, "goal_pose")
-        with self._diag_lock:
-            ents = list(self.entities.values())
-        return sorted({e.type_hash for e in ents if e.kind == "MS" and e.topic == topic
-                       and e.ros_type == rm.POSE_STAMPED and e.zid != self._zid and e.type_hash})
-
-    def send_goal(self, robot_id: str, goal: GoalCommand) -> CommandReply:
-        """Publish ``goal`` to Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.send_goal`) on the key of
-        the robot's ``goal_pose`` subscriber; refused (never "accepted") when no subscriber is seen, since a
-        goal on a key nobody listens to is lost."""
-        r = self._commandable(robot_id)
-        if r is None:
-            return _not_ros2(robot_id)
-        hashes = self.goal_type_hashes(r.namespace)
-        if not hashes:
-            topic = rz.join_name(r.namespace, "goal_pose")
-            return CommandReply(accepted=False, reason=f"no subscriber of {topic} ({rm.POSE_STAMPED}) is seen in the "
-                                f"ROS graph of domain {self.domain_id}, so a goal would reach nobody: is Nav2's "
-                                "bt_navigator running in that namespace?")
-        reply = None
-        for thash in hashes:  # one, unless Jazzy and Humble nodes share the namespace
-            reply = self._nav2.send_goal(r, goal, thash)
-        run = r.mission_run
-        if run is not None and run.active:
-            # Nav2's bt_navigator refuses a navigate_to_pose goal while navigate_through_poses runs
-            self._stop_mission(r, run, "a new goal replaced it")
-        return reply
-
-    def send_mission(self, robot_id: str, mission: MissionCommand) -> CommandReply:
-        """Start ``mission`` on the robot's Nav2: its first leg (:func:`~backend.adapters.ros2.mission.mission_legs`:
-        up to the first waypoint with a wait, or all) as a ``navigate_through_poses`` goal now, the rest
-        sequenced by a :class:`~backend.adapters.ros2.mission.MissionRun` (waits, loop). A mission already
-        running is replaced once Nav2 accepts the new goal; a refused one leaves it running.
-
-        Raises
-        ------
-        RobotTimeout
-            No ``navigate_through_poses`` action server answered within ``ABHSMC_COMMAND_TIMEOUT_S``.
-        """
-        r = self._commandable(robot_id)
-        if r is None:
-            return _not_ros2(robot_id)
-        timeout_s = self.settings.command_timeout_s
-        p = r.map_pose
-        first = mission_poses(mission, None if p is None else (p.x, p.y))
-        last = mission.waypoints[-1]
-        again = mission_poses(mission, (last.x_m, last.y_m)) if mission.loop else first
-        legs = mission_legs(mission.waypoints)
-        reply, goal_id = self._nav2.send_through_poses(r, first[legs[0].first:legs[0].last + 1], timeout_s)
-        if not reply.accepted:
-            return reply
-        mission_id = mission.mission_id or f"mission-{next(self._missions_sent)}"
-
-        def send_leg(poses):
-            rep, gid = self._nav2.send_through_poses(r, poses, timeout_s)
-            return rep.accepted, rep.reason, gid
-
-        run = MissionRun(mission_id, mission.waypoints, mission.loop, first, again, send_leg,
-                         lambda gid: self._nav2.cancel_through_poses_goal(r, gid, timeout_s),
-                         lambda state, events, pose: self._publish_mission(r, run, state, events, pose),
-                         explain=lambda gid: self._nav2.through_poses_result(r, gid, min(timeout_s, 2.0)))
-        with self._lock:
-            old, r.mission_run = r.mission_run, run
-        if old is not None and old.active:
-            old.stop(f"mission {mission_id} replaced it")  # Nav2 preempted its goal by accepting the new one
-        run.start(goal_id)
-        return CommandReply(accepted=True, detail={
-            **reply.detail, "mission_id": mission_id, "count": len(mission.waypoints), "loop": mission.loop,
-            "legs": [[leg.first, leg.last] for leg in legs], "theta_rad": [th for _, _, th in first]})
-
-    def _stop_mission(self, r: _Robot, run: MissionRun, reason: str) -> None:
-        """End ``run`` as cancelled and cancel its leg in flight (best effort: the reason is logged)."""
-        gid = run.stop(reason)
-        if gid is None:
-            return
-        try:
-            self._nav2.cancel_through_poses_goal(r, gid, self.settings.command_timeout_s)
-        except Exception as exc:  # noqa: BLE001 - the mission is stopped here whatever Nav2 answers
-            log.warning("robot %s: the mission's goal %s was not cancelled: %s", r.robot_id, gid.hex(), exc)
-
-    def _publish_mission(self, r: _Robot, run: MissionRun, state: MissionState,
-                         events: list[tuple[str, dict[str, Any]]], pose: tuple[float, float, float] | None) -> None:
-        """A status with the mission's ``state``, its ``events`` and the navigator state of its phase
-        (:data:`~backend.adapters.ros2.mission.MISSION_NAV_STATE`, with a ``nav_state`` event on a change)."""
-        now = time.time()
-        with self._status_lock:
-            nav = MISSION_NAV_STATE[state.phase]
-            goal = None if pose is None or nav == "idle" else Goal(x_m=pose[0], y_m=pose[1], theta_rad=pose[2])
-            t_s = max(0.0, r.t_robot_s or 0.0)
-            evs = []
-            if nav != r.nav_state:
-                evs.append(Event(t_s=t_s, kind="nav_state", detail={
-                    "from": r.nav_state, "to": nav, "action": rz.join_name(r.namespace, "navigate_through_poses"),
-                    "mission_id": state.mission_id}))
-            evs += [Event(t_s=t_s, kind=kind, detail=detail) for kind, detail in events]
-            failure = state.reason if state.phase == "failed" else None
-            st = Status(robot_id=r.robot_id, seq=r.status_seq + 1, t_robot_s=t_s, t_wall_s=now, nav_state=nav,
-                        goal=goal, failure_reason=failure, kind="real", events=evs, mission=state)
-            r.status_seq += 1
-            r.nav_state, r.goal, r.mission = nav, goal, state
-            r.mission_goal_id = run.goal_id if state.phase == "driving" else None
-            self._latest(r, "status", st, now)
-
-    def cancel(self, robot_id: str) -> CommandReply:
-        """Cancel every goal of the robot's Nav2 (:meth:`backend.adapters.ros2.nav2.Nav2Client.cancel`);
-        :class:`RobotTimeout` when no action server answers within ``ABHSMC_COMMAND_TIMEOUT_S``."""
-        r = self._commandable(robot_id)
-        if r is None:
-            return _not_ros2(robot_id)
-        run = r.mission_run
-        if run is not None:
-            run.stop("cancelled")  # no further leg or wait; Nav2's goals are cancelled below
-        return self._nav2.cancel(r, self.settings.command_timeout_s)
 
     # ------------------------------------------------------------------ diagnostics
     def stats(self) -> dict[str, Any]:
