@@ -24,7 +24,8 @@ Scenarios, each printed against the goal and against the same measurement withou
    delay [s] (goal <= 1 s) and the samples it dropped at its byte bound.
 6. ``heavy``: 8 concurrent history reads and 10 CSV/MCAP exports, 12 of them stalled (never read), over
    300,000 rows, while a robot posts at 50 Hz; server RSS growth [MB], how many reads got 503, the
-   robot's posts that got through (goal: all) and ``/api/health`` p99.
+   robot's posts that got through (goal: all) and ``/api/health`` p99, probed from a process of its own
+   (as a monitor would), so that the load's client threads here do not delay the probe.
 7. ``rings``: two 15 s floods over 20 new robot ids each (HTTP ingest at the per-robot limit), then
    100 more new ids; server RSS growth [MB] per flood, samples left in the rings once the flooding
    robots are idle, and the new ids refused with 409 past ``ABHSMC_MAX_ROBOTS_PER_TOKEN``.
@@ -127,6 +128,21 @@ def health_latencies_ms(port: int, n: int, pause_s: float = 0.01) -> list[float]
         out.append(dt)
         time.sleep(pause_s)
     return out
+
+
+def health_prober():
+    """A separate interpreter that runs :func:`health_latencies_ms`, warmed up.
+
+    The heavy scenario's own client threads (18 readers and a robot, all in this process) hold this
+    process's GIL for long stretches while they parse answers; a prober among them measures their
+    scheduling as much as the server. A monitoring client is its own process, so the prober is too.
+    """
+    import concurrent.futures
+    import multiprocessing
+
+    pool = concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+    pool.submit(time.sleep, 0).result()
+    return pool
 
 
 def pct(values: list[float], q: float) -> float:
@@ -559,7 +575,8 @@ def run_heavy(args, loop: Loop) -> None:
             t0 = _load_rows(port, rid, args.rows)
             q = f"start_s={t0 - 1}"
             httpx.get(f"http://127.0.0.1:{port}/api/robots/{rid}/telemetry?{q}&max_points=100", timeout=60)
-            quiet = health_latencies_ms(port, 50)
+            prober = health_prober()
+            quiet = prober.submit(health_latencies_ms, port, 50).result()
             base = rss_mb(proc.pid)
             mon = RssSampler(proc.pid)
             mon.start()
@@ -601,7 +618,8 @@ def run_heavy(args, loop: Loop) -> None:
             t = time.perf_counter()
             for th in ths:
                 th.start()
-            lat = health_latencies_ms(port, 50)
+            lat = prober.submit(health_latencies_ms, port, 50).result()
+            prober.shutdown()
             for th in ths:
                 th.join()
             took = time.perf_counter() - t

@@ -7,14 +7,23 @@ their lease until their last byte has been sent or the client has gone, so stall
 too, until the client has read nothing for ``export_send_timeout_s``: then :class:`LeasedStreamingResponse`
 gives the slot back and closes the connection. Ingest never takes a lease: robots are served whatever the readers do, and the few reads allowed
 at once leave the server's worker threads and the database to them.
+
+The reads themselves run on the budget's own few threads (:data:`READER_THREADS`; :meth:`ReadBudget.run`,
+:meth:`Lease.stream`), which the reads allowed at once share chunk by chunk. Their Python work holds the
+GIL, so more threads would read no faster together and only make the event loop (health, live
+websockets, ingest) wait longer for the GIL after each of its system calls. (A lower scheduling priority
+for these threads was tried and made it worse on a loaded machine: a reader preempted while it holds the
+GIL keeps the event loop waiting.)
 """
 
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import logging
 import threading
-from collections.abc import AsyncIterator, Iterable
+from collections.abc import AsyncIterator, Callable, Iterable
+from typing import Any, TypeVar
 
 from fastapi import HTTPException
 from fastapi.responses import StreamingResponse
@@ -28,6 +37,16 @@ HISTORY_VALUE_BYTES = 40
 STREAM_BYTES = 8 * 1024 * 1024
 #: ``Retry-After`` of a refused read [s]
 RETRY_AFTER_S = 2
+#: threads the heavy reads run on, at most: their Python work holds the GIL, so more threads than this
+#: read no faster together and only make the event loop wait longer for the GIL between its system calls
+READER_THREADS = 2
+
+T = TypeVar("T")
+_END = object()
+
+
+def _next(it):
+    return next(it, _END)
 
 
 class Lease:
@@ -56,10 +75,10 @@ class Lease:
         """``chunks`` (a blocking iterator, advanced in the thread pool) as an async iterator; the lease is
         released when they end or fail, or when the client goes away: the response's coroutine is cancelled
         and the cancellation reaches this frame, so nothing waits for a garbage collection."""
-        from starlette.concurrency import iterate_in_threadpool
-
+        loop = asyncio.get_running_loop()
+        it = iter(chunks)
         try:
-            async for chunk in iterate_in_threadpool(chunks):
+            while (chunk := await loop.run_in_executor(self._budget.executor, _next, it)) is not _END:
                 yield chunk
         finally:
             self.release()
@@ -95,6 +114,28 @@ class ReadBudget:
         self.refused = 0
         self.admitted = 0
         self._lock = threading.RLock()  # re-entrant: a lease's __del__ may run inside take()
+        self._executor: concurrent.futures.ThreadPoolExecutor | None = None
+
+    @property
+    def executor(self) -> concurrent.futures.ThreadPoolExecutor:
+        """The readers' threads (:data:`READER_THREADS` at most), started when first used;
+        the reads allowed at once share them chunk by chunk."""
+        with self._lock:
+            if self._executor is None:
+                self._executor = concurrent.futures.ThreadPoolExecutor(
+                    max(1, min(self.max_reads, READER_THREADS)), thread_name_prefix="heavy-read")
+            return self._executor
+
+    def run(self, fn: Callable[..., T], *args: Any) -> T:
+        """``fn(*args)`` on a reader thread; the calling (worker) thread waits for it, its answer or error."""
+        return self.executor.submit(fn, *args).result()
+
+    def close(self) -> None:
+        """Stop the readers' threads (at shutdown); a read still running finishes on its own."""
+        with self._lock:
+            ex, self._executor = self._executor, None
+        if ex is not None:
+            ex.shutdown(wait=False, cancel_futures=True)
 
     def take(self, nbytes: int, what: str) -> Lease:
         """A lease for a read of about ``nbytes`` bytes, or ``HTTPException(503)`` with ``Retry-After``."""

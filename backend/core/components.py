@@ -25,6 +25,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -44,6 +45,13 @@ from backend.core.retention import retention_loop
 from backend.core.settings import Settings
 from backend.core.storage import Storage
 from backend.core.writer import BatchWriter
+
+#: the interpreter's GIL switch interval while the service runs [s] (Python's default is 5 ms). The event
+#: loop takes the GIL back after every system call; with reader or writer threads busy in Python it waits
+#: up to one interval each time, and one answer needs several: at 5 ms a health check behind a few
+#: exports waited 90-190 ms (``bench/bench_security.py --only heavy``); at 1 ms each wait is a fifth as
+#: long, for more frequent switches between busy threads (a few microseconds each).
+GIL_SWITCH_INTERVAL_S = 0.001
 
 log = logging.getLogger("abhsmc.components")
 
@@ -94,6 +102,7 @@ class Components:
 
     async def start(self) -> None:
         """Writer thread, zenoh bridge (its batches go to :meth:`Ingest.handle_batch`), retention."""
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL_S))
         self.hub.loop = asyncio.get_running_loop()
         self.registry.load(await asyncio.to_thread(self.storage.list_robots))
         self.writer.start()
@@ -129,6 +138,7 @@ class Components:
             c.disconnect(1001, "server shutting down")
         await self.gateway.stop()
         await asyncio.to_thread(self.writer.stop)
+        self.reads.close()
 
     def stats(self) -> dict[str, Any]:
         out: dict[str, Any] = {"writer": self.writer.stats(), "hub": self.hub.stats(), "zenoh": self.gateway.stats(),

@@ -43,17 +43,21 @@ def replay(
         rec = stored_recording(storage, robot_id, start, end, run_id)
     except NothingToRecord as exc:
         raise HTTPException(404, str(exc)) from None
-    out: dict[str, list[dict[str, Any]]] = {"plan/global": [], "plan/local": [], "scan": []}
-    n, truncated = 0, False
-    with reads.take(REPLAY_BYTES, "replay"):  # 503 with Retry-After past the heavy-read budget
+
+    def collect() -> tuple[dict[str, list[dict[str, Any]]], bool]:
+        out: dict[str, list[dict[str, Any]]] = {"plan/global": [], "plan/local": [], "scan": []}
+        n = 0
         for t_s, topic, m in rec.messages():
             if topic not in out or isinstance(m, dict):
                 continue
             if n >= MAX_REPLAY_ITEMS:
-                truncated = True
-                break
+                return out, True
             out[topic].append({"t_s": t_s, **m.model_dump(mode="json", exclude_none=True)})
             n += 1
+        return out, False
+
+    with reads.take(REPLAY_BYTES, "replay"):  # 503 with Retry-After past the heavy-read budget
+        out, truncated = reads.run(collect)  # on a reader thread, below the event loop's priority
     return {"robot_id": robot_id, "run_id": run_id, "first_s": rec.first_s, "last_s": rec.last_s,
             "samples": rec.samples, "global": out["plan/global"], "local": out["plan/local"],
             "scans": out["scan"], "truncated": truncated}

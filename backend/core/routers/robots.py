@@ -243,7 +243,7 @@ def telemetry(
     for c in cols:
         if _column_of(c) not in qcols:
             qcols.append(_column_of(c))
-    arr, truncated = _read_columns(storage, robot_id, start, end, qcols, run_id, reads)
+    arr, truncated = reads.run(_read_columns, storage, robot_id, start, end, qcols, run_id, reads)
     series: dict[str, Any] = {}
     if arr.shape[0]:
         x = arr[:, 0] if time_axis == "wall" else arr[:, 1]
