@@ -19,6 +19,9 @@ token, right or wrong, until its budget refills at ``auth_failure_rate_hz`` (its
 compared meanwhile, so guessing is slowed to that rate). A request without any token is not a guess: it
 gets its 401 and costs nothing.
 
+``GET /api/auth/token`` (:func:`token_scopes`) says what a token is good for with a 200 answer, right or
+wrong, so a page can check the token a user typed without a refused request.
+
 A role whose token is unset in the settings is open (``abhsmc serve`` always sets ingest and control
 tokens, generating them if the environment has none). Comparison is constant-time
 (:func:`hmac.compare_digest`). A missing or wrong token answers 401 with a JSON body saying which token
@@ -141,6 +144,47 @@ def check_token(role: str, settings, headers, query_params, conn: Any = None) ->
         detail=f"{what} {role} token: send the value of {env} as {how}",
         headers={"WWW-Authenticate": "Bearer"},
     )
+
+
+#: what each role's token is good for, as :func:`token_scopes` names it
+SCOPE_OF_ROLE = {"viewer": "read", "control": "control", "ingest": "ingest"}
+
+
+def token_scopes(settings, headers, conn: Any = None) -> dict[str, Any]:
+    """What the ``Authorization: Bearer`` token of a request is good for, never refusing it.
+
+    Returns ``{"presented", "valid", "roles", "scopes", "open", "robots"}``: ``roles`` the token roles
+    whose (set) token it is (the control token is also good for reading), ``scopes`` what a request with it
+    may do (``read``, ``control``, ``ingest``: its roles' and those of open roles, whose token is unset),
+    ``open`` the scopes that need no token. Tokens are service-wide, so ``robots`` is ``"all"``. Each
+    secret is compared in constant time (:func:`hmac.compare_digest`), all of them every time. A token that
+    is none of them counts against the client's address like any wrong token, and an address past its
+    budget gets HTTPException(429) with ``Retry-After`` before anything is compared (:class:`AuthFailures`).
+    """
+    given = _bearer(headers)
+    failures = auth_failures(conn) if conn is not None and given else None
+    if failures is not None:
+        wait = failures.retry_after_s(client_address(conn))
+        if wait > 0:
+            raise failures.refusal(client_address(conn), wait)
+    secrets = {role: getattr(settings, attr) for role, (attr, _, _) in _ROLES.items()}
+    matched = {role: given is not None and secret is not None and _matches(given, secret)
+               for role, secret in secrets.items()}  # every secret compared: no early exit
+    roles = {role for role, hit in matched.items() if hit}
+    if "control" in roles and secrets["viewer"] is not None:
+        roles.add("viewer")  # whoever may command may also read
+    open_roles = {role for role, secret in secrets.items() if secret is None}
+    if given is not None and not roles and len(open_roles) < len(secrets) and failures is not None:
+        failures.failed(client_address(conn))
+    order = ["viewer", "control", "ingest"]
+    return {
+        "presented": given is not None,
+        "valid": bool(roles),
+        "roles": [r for r in order if r in roles],
+        "scopes": [SCOPE_OF_ROLE[r] for r in order if r in roles | open_roles],
+        "open": [SCOPE_OF_ROLE[r] for r in order if r in open_roles],
+        "robots": "all",
+    }
 
 
 def require_ingest(request: Request) -> None:

@@ -39,7 +39,7 @@ from backend.core.early_auth import TokenBeforeBody
 from backend.core.errors import RateLimited, ServiceError, StorageUnavailable
 from backend.core.hosts import HostCheck, HostPolicy
 from backend.core.openapi import install_openapi
-from backend.core.routers import commands, export, ingest, mailbox, robotmap, robots, ws
+from backend.core.routers import commands, export, ingest, mailbox, robotmap, robots, tokens, ws
 from backend.core.settings import Settings
 from backend.core.storage import SqliteStorage, Storage
 from protocol.keys import InvalidRobotId
@@ -364,6 +364,7 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
     app.include_router(ingest.router)
     app.include_router(ws.router)
     app.include_router(export.router)
+    app.include_router(tokens.router)
 
     plotly_js = plotly_js_path()
 

@@ -71,6 +71,22 @@ class IngestStored(BaseModel):
     robot_id: str
 
 
+# ---------------------------------------------------------------------------------------- tokens
+Scope = Literal["read", "control", "ingest"]
+
+
+class TokenInfo(BaseModel):
+    """What the token sent as ``Authorization: Bearer`` is good for (the token itself is never echoed)."""
+
+    presented: bool = Field(description="a Bearer token was sent")
+    valid: bool = Field(description="it is one of the service's tokens (ingest, control or viewer)")
+    roles: list[Literal["viewer", "control", "ingest"]] = Field(
+        description="whose token it is; the control token is also good for reading (viewer)")
+    scopes: list[Scope] = Field(description="what a request with this token may do: its roles' and the open ones")
+    open: list[Scope] = Field(description="what needs no token on this service (that role's token is unset)")
+    robots: Literal["all"] = Field(description="tokens are service-wide: they cover every robot")
+
+
 # ---------------------------------------------------------------------------------------- read
 class Health(_Open):
     status: Literal["ok", "degraded"] = Field(description="degraded while the database cannot store or serve")
@@ -177,4 +193,4 @@ def ok(model: type[BaseModel], description: str = "OK") -> dict[int, dict[str, A
 
 __all__ = ["CommandReplyBody", "ErrorBody", "Events", "Health", "IngestStored", "MapBody", "Plans",
            "RateLimitedBody", "RefusedCommandBody", "RobotGains", "RobotInfo", "RobotList", "RobotPlans",
-           "RobotState", "Runs", "Scan", "Series", "TelemetryHistory", "ValidationErrorBody", "ok"]
+           "RobotState", "Runs", "Scan", "Series", "TelemetryHistory", "TokenInfo", "ValidationErrorBody", "ok"]

@@ -32,6 +32,8 @@ const enc = encodeURIComponent;
 
 export const routes = {
   robots: () => "/api/robots",
+  // what the token sent is good for, answered 200 whether it is right or wrong (docs/service.md)
+  token: () => "/api/auth/token",
   goal: (/** @type {string} */ id) => `/api/robots/${enc(id)}/goal`,
   gains: (/** @type {string} */ id) => `/api/robots/${enc(id)}/gains`,
   controller: (/** @type {string} */ id) => `/api/robots/${enc(id)}/controller`,
@@ -50,6 +52,12 @@ export const routes = {
   replay: (/** @type {string} */ id, /** @type {Query} */ q) => `/api/robots/${enc(id)}/replay?${new URLSearchParams(q)}`,
   ws: () => `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws`,
 };
+
+/**
+ * The service's answer on a token: whether it is one of its tokens and what it may do ("read", "control",
+ * "ingest": its own and those that need no token on this service).
+ * @typedef {{presented: boolean, valid: boolean, roles: string[], scopes: string[], open: string[], robots: string}} TokenInfo
+ */
 
 /** Error carrying the HTTP status and the parsed body, so the page can point at the faulty field. */
 export class ApiError extends Error {
@@ -204,6 +212,6 @@ export const api = {
   replay: (id, q) => request("GET", routes.replay(id, q)),
   /** attach a map (an OccupancyGrid, or {yaml, pgm_base64}) to a robot that serves none @param {string} id @param {Record<string, any>} body */
   attachMap: (id, body) => request("PUT", routes.attachMap(id), body, { auth: true }),
-  /** a control call that can change nothing (no coordinates): 401 = token refused, 422 = token good @param {string} id */
-  probeControl: (id) => request("POST", routes.goal(id), {}, { auth: true }),
+  /** what the page's token is good for (200, right or wrong; never a refused call) @returns {Promise<TokenInfo>} */
+  tokenInfo: () => request("GET", routes.token(), undefined, { auth: true }),
 };

@@ -5,13 +5,15 @@ import { ApiError, api, getToken, setToken } from "./api.js";
 import { $, feedback } from "./dom.js";
 
 /** "ok" (the service accepted it for control), "refused", "needed" (a control call without a token),
+ * "notcontrol" (one of the service's tokens, but not the control token),
  * "saved" (kept from an earlier visit, checked by the next control call), "unchecked", "recheck", "checking", "none"
- * @typedef {"ok" | "refused" | "needed" | "saved" | "unchecked" | "recheck" | "checking" | "none"} TokenState */
+ * @typedef {"ok" | "refused" | "needed" | "notcontrol" | "saved" | "unchecked" | "recheck" | "checking" | "none"} TokenState */
 
 /** @type {Record<TokenState, string>} */
 const TEXT = {
   ok: "accepted by the service for control",
   refused: "refused by the service: this token is wrong (a new demo prints new tokens)",
+  notcontrol: "a token of the service, but not the control token: control needs the control token",
   needed: "control needs a token: paste the control token that abhsmc demo / abhsmc serve printed",
   saved: "saved in this browser; the next control action checks it",
   unchecked: "saved in this browser; not checked yet (the service is not reachable)",
@@ -34,8 +36,7 @@ export class TokenView {
     // a token passed in the URL fragment (#token=...) is stored and removed from the address bar; also
     // when the link is pasted into a tab that is already open (hashchange)
     window.addEventListener("hashchange", () => this.fromHash());
-    // a token kept from an earlier visit is not probed at every page load (the probe's answer for a good
-    // token is a 422, a red line in the console each time): the next control call checks it
+    // a token kept from an earlier visit is not checked at every page load: the next control call checks it
     if (!this.fromHash()) this.set(getToken() ? "saved" : "none");
   }
 
@@ -50,8 +51,9 @@ export class TokenView {
     $("token-state").dataset.state = state;
     const chip = $("token-chip");
     chip.textContent = state === "refused" ? "wrong" : state === "needed" ? "needed" : state === "ok" ? "ok" :
-      state === "none" ? "not set" : "";
-    chip.className = `chip ${state === "refused" || state === "needed" ? "error" : state === "ok" ? "ok" : ""}`;
+      state === "notcontrol" ? "not control" : state === "none" ? "not set" : "";
+    const bad = state === "refused" || state === "needed" || state === "notcontrol";
+    chip.className = `chip ${bad ? "error" : state === "ok" ? "ok" : ""}`;
   }
 
   /** A control call went through: the token is good. */
@@ -88,9 +90,8 @@ export class TokenView {
   }
 
   /**
-   * Ask the service whether the stored token is good for control, without changing anything: a goal
-   * with no coordinates is refused as malformed (422) when the token is good, and with 401 when not
-   * (the token is checked before the body).
+   * Ask the service what the stored token is good for (GET /api/auth/token answers 200 whether it is
+   * right or wrong, so checking it costs no refused request and no red line in the console).
    */
   async check() {
     if (!getToken()) {
@@ -99,11 +100,12 @@ export class TokenView {
     }
     this.set("checking");
     try {
-      await api.probeControl(this.store.selected || "robot1");
-      this.set("ok");
+      const info = await api.tokenInfo();
+      if (info.scopes.includes("control")) this.set("ok");
+      else if (info.valid) this.set("notcontrol", `(it is the ${info.roles.join(" and ")} token)`);
+      else this.set("refused");
     } catch (err) {
-      if (err instanceof ApiError && err.status === 401) this.set("refused");
-      else if (err instanceof ApiError && err.status !== 403) this.set("ok");
+      if (err instanceof ApiError && err.status === 429) this.set("unchecked", "(too many wrong tokens: wait a moment)");
       else this.set("unchecked");
     }
   }
@@ -117,7 +119,7 @@ export class TokenView {
     setToken(token);
     $("token-input").value = getToken();
     this.check().then(() => {
-      if (why && this.state === "refused") $("token-box").open = true;
+      if (why && (this.state === "refused" || this.state === "notcontrol")) $("token-box").open = true;
     });
     const conn = this.store.conn;
     if (conn && conn.ws) {

@@ -82,9 +82,8 @@ def test_page_loads_offline_without_console_errors(dashboard):
     wait_until(page, lambda: js(page, "() => window.__abhsmc.map.gridDraws") >= 1, 30, "the map grid drawn")
     page.wait_for_timeout(1500)
     assert watch.page_errors == []
-    # the one expected entry: the token check's 422 (a goal without coordinates: the token was good)
-    assert [e for e in watch.console_errors if "status of 422" not in e] == []
-    assert len(watch.console_errors) <= 1, watch.console_errors
+    # the token check answers 200 (GET /api/auth/token): not even a refused request is logged
+    assert watch.console_errors == [], watch.console_errors
     assert page.get_attribute("#token-state", "data-state") == "ok"
     assert watch.requests, "the page made requests"
     assert watch.foreign_requests() == [], "nothing may be fetched from outside the machine"
