@@ -318,7 +318,11 @@ class RobotNode:
         self._put_message(keys.GAINS, "gains", lambda: wire.gains_message(self.sim, self.robot_id, self._specs.specs))
 
     def _publish(self, topic: str) -> None:
-        """Publish the latched ``topic`` (``plan/global``, ``gains`` or ``status``) again now."""
+        """Publish the latched ``topic`` (``plan/global``, ``gains`` or ``status``) again now. A status
+        carries the events the command caused (a goal's ``nav_state`` transition rides with the state it
+        shows, not a step later)."""
+        if topic == keys.STATUS:
+            self._collect_events()
         {keys.PLAN_GLOBAL: self._publish_global_plan, keys.GAINS: self._publish_gains,
          keys.STATUS: self._publish_status}[topic]()
 

@@ -80,6 +80,9 @@ class Ingest:
         self._invalid_noted: dict[tuple[str, str], float] = {}
         self._key_cache: dict[str, tuple[str, str]] = {}
         self._scan_stored: dict[str, float] = {}  # robot id -> receive time of its last stored scan
+        # robots that report their navigator's transitions themselves: the service adds none of its own for
+        # them (their status may show a new state a message before the transition's event arrives)
+        self._own_transitions: set[str] = set()
         #: plans (and frames) stored each time they change, at most plan_store_hz per robot and topic
         self.changes = ChangeGate(settings.plan_store_hz)
         #: the batches of this turn of the event loop, their callers' futures, the loop (see commit_soon)
@@ -206,9 +209,12 @@ class Ingest:
             self.hub.publish(StatusUpdate(robot_id=robot_id, status=m))
             for ev in m.events:
                 self.events.add(robot_id, ev.kind, ev.detail, ev.t_s, "robot", t_wall_s=m.t_wall_s or now)
-            if prev is not None and prev.nav_state != m.nav_state and not any(
-                ev.kind == "nav_state" for ev in m.events
-            ):
+            if any(ev.kind == "nav_state" for ev in m.events):
+                if robot_id not in self._own_transitions:
+                    if len(self._own_transitions) >= 100_000:
+                        self._own_transitions.clear()
+                    self._own_transitions.add(robot_id)
+            elif prev is not None and prev.nav_state != m.nav_state and robot_id not in self._own_transitions:
                 self.events.add(robot_id, "nav_state", {"from": prev.nav_state, "to": m.nav_state},
                                 m.t_robot_s, "service")
             self.maps.notice(robot_id, m.map_revision, source)

@@ -156,7 +156,8 @@ const transition = (d, a, b) => `${(d && (d[a] ?? d.previous)) || ""}>${(d && (d
 
 /**
  * One entry per event, on one time base. The same happening can reach the page twice: a navigator
- * transition the robot reports and the service also infers from its status (`from`/`to`), and a
+ * transition the robot reports and the service also inferred from its status (`from`/`to`; recordings
+ * stored before the service kept one entry per transition), and a
  * command the service records on the wall clock while the robot reports what it did in robot time.
  * The service's copy is left out where the robot's own event says it; a service event without robot
  * time gets one from the wall-clock offset of the robot's events around it (`t_est_s`).
