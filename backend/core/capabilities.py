@@ -9,13 +9,20 @@ says what else it accepts (``PUT /api/robots/{id}/capabilities`` with the ingest
 mailbox (:mod:`backend.core.mailbox`). Such a robot has a map once it posted one (``PUT /api/robots/{id}/map``)
 or the page attached one (:meth:`Capabilities.mark_map`).
 
+What a robot declared is stored (the ``latest`` table, topic :data:`STORED_TOPIC`), and so is the map it
+posted or the page attached (topic ``map``): a restarted service reads both back
+(:meth:`Capabilities.load`, called at start-up) and offers the same controls and the map before the robot
+posts again.
+
 Every absent capability comes with the reason the page shows where the control would be, e.g. "this robot
 posts telemetry over HTTP and has not said it accepts goals".
 """
 
 from __future__ import annotations
 
+import json
 import threading
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from common.hints import did_you_mean
@@ -33,6 +40,9 @@ INFERRED: dict[str, tuple[str, ...]] = {
     "http": ("telemetry",),
     "firebase": ("telemetry",),
 }
+
+#: the ``latest`` topic a robot's declaration is stored under, as ``{"accepts": [names]}``
+STORED_TOPIC = "capabilities"
 
 #: sources whose robots are commanded through the mailbox
 MAILBOX_SOURCES: tuple[str, ...] = ("http", "firebase")
@@ -98,21 +108,61 @@ def parse_declaration(accepts: Any) -> tuple[str, ...]:
     return tuple(c for c in CAPABILITIES if c == "telemetry" or c in names)
 
 
-class Capabilities:
-    """Declared capabilities by robot (thread-safe); :meth:`of` adds the inferred ones and the reasons."""
+def stored_declaration(names: tuple[str, ...]) -> str:
+    """A declaration as it is stored (JSON text under :data:`STORED_TOPIC`)."""
+    return json.dumps({"accepts": list(names)})
 
-    def __init__(self) -> None:
+
+def parse_stored(text: str) -> tuple[str, ...]:
+    """The capabilities of a stored declaration (:func:`stored_declaration`).
+
+    Raises
+    ------
+    CapabilityError
+        Not the stored form, or a name that is not declarable (the message says which).
+    """
+    try:
+        body = json.loads(text)
+    except ValueError as exc:
+        raise CapabilityError(f"not JSON: {exc}") from None
+    if not isinstance(body, dict) or "accepts" not in body:
+        raise CapabilityError('expected {"accepts": [names]}')
+    return parse_declaration(body["accepts"])
+
+
+class Capabilities:
+    """Declared capabilities by robot (thread-safe); :meth:`of` adds the inferred ones and the reasons.
+
+    Parameters
+    ----------
+    persist : callable, optional
+        Called with ``(robot_id, names)`` after a declaration changed what a robot accepts (the service
+        stores it; :meth:`load` reads it back after a restart).
+    """
+
+    def __init__(self, persist: Callable[[str, tuple[str, ...]], None] | None = None) -> None:
         self._declared: dict[str, tuple[str, ...]] = {}
         #: robots posting over HTTP or Firebase whose map the service holds (posted or attached)
         self._mapped: set[str] = set()
         self._lock = threading.Lock()
+        self.persist = persist
 
     def declare(self, robot_id: str, names: tuple[str, ...]) -> bool:
-        """Record what ``robot_id`` says it accepts; True if that changed anything."""
+        """Record what ``robot_id`` says it accepts (and store it); True if that changed anything."""
         with self._lock:
             before = self._declared.get(robot_id)
             self._declared[robot_id] = names
-        return before != names
+        changed = before != names
+        if changed and self.persist is not None:
+            self.persist(robot_id, names)
+        return changed
+
+    def load(self, declared: dict[str, tuple[str, ...]], mapped: Iterable[str]) -> None:
+        """What an earlier run stored: each robot's declaration, and the robots whose map it holds (nothing
+        is stored again)."""
+        with self._lock:
+            self._declared.update(declared)
+            self._mapped.update(mapped)
 
     def mark_map(self, robot_id: str) -> bool:
         """The service holds a map of ``robot_id`` now (posted or attached); True if that is news."""

@@ -25,12 +25,20 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from backend.core.budget import ReadBudget
-from backend.core.capabilities import Capabilities
+from backend.core.capabilities import (
+    MAILBOX_SOURCES,
+    STORED_TOPIC,
+    Capabilities,
+    CapabilityError,
+    parse_stored,
+    stored_declaration,
+)
 from backend.core.events import EventLog
 from backend.core.gateway import CommandGateway
 from backend.core.hub import Hub
@@ -79,6 +87,12 @@ class Components:
         hub = Hub(settings)
         capabilities = Capabilities()
         registry = RobotRegistry(hub, settings.online_timeout_s, capabilities)
+
+        def persist(robot_id: str, names: tuple[str, ...]) -> None:
+            writer.put_latest(robot_id, STORED_TOPIC, time.time(), stored_declaration(names),
+                              registry.source_of(robot_id) or "http", None)
+
+        capabilities.persist = persist
         events = EventLog(writer, hub)
         gateway = CommandGateway(settings, events)
         mailbox = Mailbox(events, settings.command_ttl_s, settings.mailbox_max_commands, settings.mailbox_max_bytes)
@@ -96,6 +110,7 @@ class Components:
         """Writer thread, zenoh bridge (its batches go to :meth:`Ingest.handle_batch`), retention."""
         self.hub.loop = asyncio.get_running_loop()
         self.registry.load(await asyncio.to_thread(self.storage.list_robots))
+        await asyncio.to_thread(self._load_capabilities)
         self.writer.start()
         await self.gateway.start(self.ingest.handle_batch)
         if self.settings.retention_days > 0:
@@ -103,6 +118,18 @@ class Components:
         self._pruner = asyncio.create_task(self._prune_rings())
         self.mailbox.loop = self.hub.loop
         self._sweeper = asyncio.create_task(self._sweep_mailboxes())
+
+    def _load_capabilities(self) -> None:
+        """The declarations and maps of HTTP and Firebase robots stored by an earlier run (blocking)."""
+        mailbox_robots = {r for r in self.storage.robots_with_latest("map")
+                          if self.registry.source_of(r) in MAILBOX_SOURCES}
+        declared = {}
+        for robot_id, _, text in self.storage.latest_of(STORED_TOPIC):
+            try:
+                declared[robot_id] = parse_stored(text)
+            except CapabilityError as exc:  # a damaged row: the robot declares again when it posts
+                log.warning("stored capabilities of robot %s not read: %s", robot_id, exc)
+        self.capabilities.load(declared, mailbox_robots)
 
     async def _prune_rings(self, period_s: float = 5.0) -> None:
         """The telemetry rings of robots that stopped sending are emptied even when nothing else is sent."""

@@ -13,7 +13,10 @@ What is kept
   it added at open (``ALTER TABLE ... ADD COLUMN``; older rows hold NULL there).
 * ``events``: goals, gain changes, controller switches, navigator transitions, refusals.
 * ``latest``: the newest message per robot and topic (``map``, ``plan/global``, ``plan/local``,
-  ``status``, ``gains``, ``scan``) as JSON text.
+  ``status``, ``gains``, ``scan``) as JSON text, and what an HTTP or Firebase robot declared it accepts
+  (topic ``capabilities``, ``{"accepts": [...]}``), so a restarted service offers the same controls.
+  :meth:`Storage.latest_of` reads one topic of every robot, :meth:`Storage.robots_with_latest` only which
+  robots have it.
 
 The SQL in the methods is portable (``INSERT ... ON CONFLICT ... DO UPDATE``, ``?`` placeholders become
 ``%s`` in a PostgreSQL driver); only the DDL and the PRAGMAs are SQLite-specific.
