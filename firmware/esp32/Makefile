@@ -2,10 +2,10 @@
 CXX ?= g++
 CXXFLAGS ?= -std=c++11 -O2 -Wall -Wextra -Werror -pedantic
 OUT ?= build
-SRC = abhsmc_esp32/telemetry_link.cpp host/board_host.cpp host/host_main.cpp
+SRC = abhsmc_esp32/telemetry_link.cpp abhsmc_esp32/map_upload.cpp host/board_host.cpp host/host_main.cpp
 INC = -Iabhsmc_esp32 -Ihost -I../common
 
-$(OUT)/abhsmc_esp32_host: $(SRC) abhsmc_esp32/telemetry_link.h abhsmc_esp32/board.h host/board_host.h ../common/abhsmc_i2c_frame.h
+$(OUT)/abhsmc_esp32_host: $(SRC) abhsmc_esp32/telemetry_link.h abhsmc_esp32/map_upload.h abhsmc_esp32/example_map.h abhsmc_esp32/board.h host/board_host.h ../common/abhsmc_i2c_frame.h
 	mkdir -p $(OUT)
 	$(CXX) $(CXXFLAGS) $(INC) $(SRC) -o $@ -pthread
 

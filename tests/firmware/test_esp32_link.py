@@ -42,8 +42,8 @@ def link_exe(tmp_path_factory) -> Path:
     if cxx is None:
         pytest.fail("g++ is needed for the ESP32 host build: apt-get install g++")
     exe = tmp_path_factory.mktemp("esp32") / "abhsmc_esp32_host"
-    src = [ESP32 / "abhsmc_esp32" / "telemetry_link.cpp", ESP32 / "host" / "board_host.cpp",
-           ESP32 / "host" / "host_main.cpp"]
+    src = [ESP32 / "abhsmc_esp32" / "telemetry_link.cpp", ESP32 / "abhsmc_esp32" / "map_upload.cpp",
+           ESP32 / "host" / "board_host.cpp", ESP32 / "host" / "host_main.cpp"]
     subprocess.run([cxx, "-std=c++11", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic",
                     f"-I{ESP32 / 'abhsmc_esp32'}", f"-I{ESP32 / 'host'}", f"-I{REPO / 'firmware' / 'common'}",
                     *map(str, src), "-o", str(exe), "-pthread"], check=True)

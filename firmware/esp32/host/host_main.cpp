@@ -2,12 +2,14 @@
 // posted to a running `abhsmc serve`. The ingest token comes from the environment
 // (ABHSMC_INGEST_TOKEN), never from the command line (other users can read a process's arguments).
 //
-//   abhsmc_esp32_host --host 127.0.0.1 --port 8000 --robot esp32-1 [--api rest|firebase] < frames.bin
+//   abhsmc_esp32_host --host 127.0.0.1 --port 8000 --robot esp32-1 [--api rest|firebase] [--map example] < frames.bin
 //
-// Runs until its input has ended and every sample has been posted (or --drain-timeout-s passed since
-// the end of input), or until SIGINT/SIGTERM; then prints the firmware status JSON (the link's
-// counters and the Mega's last status) as one line on stdout. Exit status 0; 2 on a usage error;
-// 3 when samples were still buffered at the end.
+// With --map example it first sends the sketch's map (example_map.h) as the sketch does with UPLOAD_MAP
+// (map_upload.h), beside the telemetry. Runs until its input has ended, every sample has been posted and
+// the map is sent (or --drain-timeout-s passed since the end of input), or until SIGINT/SIGTERM; then
+// prints the firmware status JSON (the link's counters and the Mega's last status) as one line on stdout.
+// Exit status 0; 2 on a usage error; 3 when samples were still buffered at the end; 4 when --map was
+// given and the service did not store the map.
 #include <errno.h>
 #include <fcntl.h>
 #include <signal.h>
@@ -19,6 +21,8 @@
 #include <string>
 
 #include "board_host.h"
+#include "example_map.h"
+#include "map_upload.h"
 #include "telemetry_link.h"
 
 namespace {
@@ -30,8 +34,9 @@ void on_signal(int) { g_stop = 1; }
 const char kUsage[] =
     "usage: abhsmc_esp32_host --port PORT [--host HOST] [--robot ID] [--api rest|firebase] [--batch N]\n"
     "         [--batch-wait-ms MS] [--buffer N] [--backoff-min-ms MS] [--backoff-max-ms MS]\n"
-    "         [--status-period-ms MS] [--drain-timeout-s S] [--input FILE]\n"
+    "         [--status-period-ms MS] [--drain-timeout-s S] [--input FILE] [--map example]\n"
     "  reads I2C transactions (one length byte, then the bytes) from stdin or FILE;\n"
+    "  --map example: send the sketch's map (example_map.h) to PUT /api/robots/<id>/map at start-up;\n"
     "  the ingest token is taken from the environment variable ABHSMC_INGEST_TOKEN\n";
 
 [[noreturn]] void usage_error(const char *what, const char *value) {
@@ -56,6 +61,7 @@ unsigned long number(const char *opt, const char *text, unsigned long lo, unsign
 int main(int argc, char **argv) {
   abhsmc::LinkConfig cfg;
   std::string host = "127.0.0.1", input;
+  bool send_map = false;
   unsigned long port = 0, drain_timeout_s = 30;
   for (int i = 1; i < argc; i++) {
     const char *opt = argv[i];
@@ -97,6 +103,11 @@ int main(int argc, char **argv) {
       drain_timeout_s = number(opt, val, 0, 86400);
     } else if (strcmp(opt, "--input") == 0) {
       input = val;
+    } else if (strcmp(opt, "--map") == 0) {
+      if (strcmp(val, "example") != 0) {
+        usage_error("--map takes 'example' (the sketch's map, example_map.h), got", val);
+      }
+      send_map = true;
     } else {
       usage_error("unknown option", opt);
     }
@@ -123,16 +134,22 @@ int main(int argc, char **argv) {
 
   abhsmc::HostBoard board(host, (uint16_t)port, fd);
   static abhsmc::TelemetryLink link(board, cfg);  // static: the FIFO is large for a stack
+  static abhsmc::MapUpload map_upload(board, cfg.robot_id, cfg.token, abhsmc::kExampleMap, cfg.backoff_min_ms,
+                                      cfg.backoff_max_ms);
   link.begin();
   bool ended = false;
   uint32_t ended_ms = 0;
   while (!g_stop) {
+    if (send_map) {
+      map_upload.poll();
+    }
     link.poll();
     if (board.input_done()) {
       if (!ended) {
         ended = true;
         ended_ms = board.millis();
-      } else if (link.idle() || board.millis() - ended_ms >= drain_timeout_s * 1000u) {
+      } else if ((link.idle() && (!send_map || map_upload.done())) ||
+                 board.millis() - ended_ms >= drain_timeout_s * 1000u) {
         link.poll();
         break;
       }
@@ -147,5 +164,8 @@ int main(int argc, char **argv) {
   fwrite(out, 1, n, stdout);
   fputc('\n', stdout);
   fflush(stdout);
-  return link.buffered() == 0 ? 0 : 3;
+  if (link.buffered() != 0) {
+    return 3;
+  }
+  return send_map && !map_upload.stored() ? 4 : 0;
 }
