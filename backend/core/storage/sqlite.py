@@ -31,6 +31,7 @@ from backend.core.storage.interface import (
     Transaction,
     WriteBatch,
 )
+from backend.core.storage.latest import LatestReads
 
 
 def _column_type(column: str) -> str:
@@ -243,7 +244,7 @@ _ROBOT_COLUMNS = ("robot_id", "kind", "source", "first_seen_s", "last_seen_s")
 _EVENT_COLUMNS = ("id", "robot_id", "t_wall_s", "t_robot_s", "kind", "detail", "source")
 
 
-class SqliteStorage(ChangeReads):
+class SqliteStorage(ChangeReads, LatestReads):
     """SQLite (WAL) implementation of :class:`Storage`.
 
     Parameters
@@ -639,16 +640,3 @@ class SqliteStorage(ChangeReads):
     def tree_leaves(self) -> list[tuple[str, str]]:
         """Every leaf of the JSON tree as ``(path, JSON text)``."""
         return self.query("SELECT path, value FROM firebase_nodes")
-
-    def get_latest(self, robot_id: str, topic: str) -> tuple[float, str] | None:
-        rows = self.query("SELECT t_s, payload FROM latest WHERE robot_id = ? AND topic = ?", (robot_id, topic))
-        return (rows[0][0], rows[0][1]) if rows else None
-
-    def latest_of(self, topic: str) -> list[tuple[str, float, str]]:
-        """``(robot_id, t_s, payload)`` of every robot's newest ``topic``, by robot id."""
-        rows = self.query("SELECT robot_id, t_s, payload FROM latest WHERE topic = ? ORDER BY robot_id", (topic,))
-        return [(r[0], r[1], r[2]) for r in rows]
-
-    def robots_with_latest(self, topic: str) -> list[str]:
-        """The ids of the robots that have a newest ``topic`` stored (its payload is not read), sorted."""
-        return [r[0] for r in self.query("SELECT robot_id FROM latest WHERE topic = ? ORDER BY robot_id", (topic,))]
