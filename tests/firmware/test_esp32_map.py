@@ -14,11 +14,12 @@ import httpx
 import numpy as np
 import pytest
 from support import free_port
-from test_esp32_link import ESP32, TOKEN, Link, Service, f32
+from test_esp32_link import ESP32, Link, Service, f32
 
 from protocol.messages import OccupancyGrid
 
 HEADER = ESP32 / "abhsmc_esp32" / "example_map.h"
+PLAIN_SKETCH = ESP32.parents[1] / "examples" / "esp32" / "http_telemetry" / "http_telemetry.ino"
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +43,19 @@ def sketch_map() -> tuple[np.ndarray, float, tuple[float, float, float]]:
     value = {"#": 100, ".": 0, "?": -1}
     cells = np.array([[value[ch] for ch in row] for row in rows], dtype=np.int8)[::-1]
     return cells, res, (ox, oy, oth)
+
+
+def test_the_plain_http_sketch_draws_the_same_map():
+    """examples/esp32/http_telemetry sends the map of example_map.h too (its own code, Arduino's String):
+    the same rows, resolution and origin, so what the host build is tested with is what it sends."""
+    text = PLAIN_SKETCH.read_text()
+    rows = re.findall(r'"([#.?]+)"', re.search(r"MAP_ROWS\[\] = \{(.*?)\};", text, re.S).group(1))
+    value = {"#": 100, ".": 0, "?": -1}
+    cells, res, origin = sketch_map()
+    np.testing.assert_array_equal(np.array([[value[ch] for ch in row] for row in rows], dtype=np.int8)[::-1], cells)
+    consts = dict(re.findall(r"(MAP_\w+_(?:M|RAD)) = (-?[\d.]+)f", text))
+    assert float(consts["MAP_RESOLUTION_M"]) == res
+    assert tuple(float(consts[k]) for k in ("MAP_ORIGIN_X_M", "MAP_ORIGIN_Y_M", "MAP_ORIGIN_THETA_RAD")) == origin
 
 
 def _map(svc: Service, robot: str) -> httpx.Response:

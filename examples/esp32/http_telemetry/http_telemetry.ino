@@ -23,6 +23,13 @@
 // The page shows each command as pending, delivered, then acknowledged (or refused with the reason); one
 // not acknowledged within ABHSMC_COMMAND_TTL_S (60 s) expires and must not be carried out.
 // Needs the ArduinoJson library (v6 or v7) to read the commands.
+//
+// The robot's map (optional, UPLOAD_MAP): once, after its first sample, the sketch sends the small map drawn
+// in MAP_ROWS below as an OccupancyGrid body to
+//     PUT /api/robots/<ROBOT_ID>/map   {"info":{"resolution":..,"width":..,"height":..,"origin":{..}},"data":[..]}
+// so the page draws the trail on it; it tries again with the next sample until the service stored it (or
+// refused it for good: a 422 names the field). The same map and JSON as firmware/esp32/abhsmc_esp32 (map_upload.cpp), whose
+// host build the tests run against a live service.
 
 #include <WiFi.h>
 #include <HTTPClient.h>
@@ -34,6 +41,36 @@ const char *SERVICE_HOST = "192.168.1.10";  // the machine running `abhsmc serve
 const uint16_t SERVICE_PORT = 8000;
 const char *ROBOT_ID = "esp32-1";           // letters, digits, '_' and '-', at most 64
 const char *INGEST_TOKEN = "paste-ABHSMC_INGEST_TOKEN-here";
+const bool UPLOAD_MAP = true;               // false: no map (or attach one from the page's map panel)
+
+// The map, as seen from above, the TOP row (largest y) first: '#' occupied, '.' free, '?' unknown. A 6 m x 4 m
+// room of 0.2 m cells whose lower-left corner is at (-0.4, -0.4) m: the robot starts 0.4 m in from it.
+const float MAP_RESOLUTION_M = 0.2f;        // [m/cell]
+const float MAP_ORIGIN_X_M = -0.4f, MAP_ORIGIN_Y_M = -0.4f, MAP_ORIGIN_THETA_RAD = 0.0f;
+const char *const MAP_ROWS[] = {
+    "##############################",
+    "#............................#",
+    "#.....................??????.#",
+    "#.....................??????.#",
+    "#.....................??????.#",
+    "#.....####...................#",
+    "#.....####...................#",
+    "#.....####...................#",
+    "#.....####........#..........#",
+    "#.................#..........#",
+    "#.................#..........#",
+    "#.................#..........#",
+    "#.................#..........#",
+    "#.................#..........#",
+    "#.................#..........#",
+    "#.................#..........#",
+    "#.................#..........#",
+    "#.................#..........#",
+    "#.................#..........#",
+    "##############################",
+};
+const int MAP_HEIGHT = sizeof(MAP_ROWS) / sizeof(MAP_ROWS[0]);
+volatile bool mapSent = false;
 
 HTTPClient http;
 String url;
@@ -99,6 +136,42 @@ bool declareCapabilities() {
   int code = h.PUT("{\"accepts\":[\"goal\",\"cancel\",\"gains\"]}");
   h.end();
   return code == 200;
+}
+
+// The OccupancyGrid JSON of MAP_ROWS: cells row-major from the LOWER-left (the last text row first).
+String mapJson() {
+  const int width = strlen(MAP_ROWS[0]);
+  char head[200];
+  snprintf(head, sizeof(head),
+           "{\"info\":{\"resolution\":%.9g,\"width\":%d,\"height\":%d,"
+           "\"origin\":{\"x\":%.9g,\"y\":%.9g,\"theta\":%.9g}},\"data\":[",
+           MAP_RESOLUTION_M, width, MAP_HEIGHT, MAP_ORIGIN_X_M, MAP_ORIGIN_Y_M, MAP_ORIGIN_THETA_RAD);
+  String body = head;
+  body.reserve(body.length() + 4 * width * MAP_HEIGHT + 2);
+  for (int r = MAP_HEIGHT - 1; r >= 0; r--) {
+    for (int c = 0; c < width; c++) {
+      char ch = MAP_ROWS[r][c];
+      if (r != MAP_HEIGHT - 1 || c != 0) {
+        body += ',';
+      }
+      body += ch == '#' ? "100" : ch == '.' ? "0" : "-1";
+    }
+  }
+  body += "]}";
+  return body;
+}
+
+// Send the map; true once the service stored it (a 4xx other than 401/429 will not change on a retry: given up).
+bool uploadMap() {
+  HTTPClient h;
+  h.begin(base + "/map");
+  h.addHeader("Authorization", String("Bearer ") + INGEST_TOKEN);
+  int code = h.PUT(mapJson());
+  if (code != 200) {
+    Serial.printf("map: %d %s\n", code, h.getString().c_str());
+  }
+  h.end();
+  return code == 200 || (code >= 400 && code < 500 && code != 401 && code != 429);
 }
 
 void ack(const char *commandId, bool accepted, const String &reason) {
@@ -179,6 +252,9 @@ void loop() {
   if (WiFi.status() == WL_CONNECTED && post(s)) {
     if (!declared) {
       declared = declareCapabilities();
+    }
+    if (UPLOAD_MAP && !mapSent) {
+      mapSent = uploadMap();
     }
     if (pendingCount > 0 && ++cycle % 10 == 0) {
       // resend what failed earlier as one batch (all or nothing on the server)
