@@ -119,7 +119,51 @@ EARLY_ANSWER_CLOSE_S = 1.0
 MAX_CONNECTIONS_PER_CLIENT = 512
 
 
-class TitleCaseH11Protocol(H11Protocol):
+class ConnectionCap:
+    """The cap of connections open at once from one client address, for a uvicorn HTTP protocol.
+
+    The protocol class has ``max_connections_per_client`` and its own ``_open_by_address`` table (client
+    address -> its open transports; weak, so a closed connection leaves by itself), shared by the
+    connections of one server (see :func:`protocol_class`)."""
+
+    max_connections_per_client: int = MAX_CONNECTIONS_PER_CLIENT
+    _open_by_address: dict[str, weakref.WeakSet] = {}
+
+    def _admit_address(self, transport) -> str | None:  # noqa: ANN001
+        """None if one more connection from the peer's address is allowed, else the reason."""
+        peer = transport.get_extra_info("peername")
+        if not isinstance(peer, tuple) or not peer:
+            return None
+        address = str(peer[0])
+        table = self._open_by_address
+        open_ = table.get(address)
+        if open_ is None:
+            open_ = table[address] = weakref.WeakSet()
+        # a closed transport leaves the weak set once freed: its size is the count, scanned only near the cap
+        if len(open_) >= self.max_connections_per_client:
+            live = sum(1 for t in list(open_) if not t.is_closing())
+            if live >= self.max_connections_per_client:
+                return (f"{live} connections are open from {address}, the limit is "
+                        f"{self.max_connections_per_client} (ABHSMC_MAX_CONNECTIONS_PER_CLIENT); close some")
+        open_.add(transport)
+        if len(table) > 1024:  # forget addresses whose connections are all gone
+            for a in [a for a, ts in table.items() if not len(ts)]:
+                del table[a]
+        return None
+
+    def refuse_if_over_cap(self, transport) -> bool:  # noqa: ANN001
+        """Answer 503 with the reason and close if the peer's address has too many connections open."""
+        refused = self._admit_address(transport)
+        if refused is None:
+            return False
+        body = b'{"detail":"too many connections: %s"}' % refused.encode()
+        transport.write(b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\n"
+                        b"Retry-After: 1\r\nContent-Length: %d\r\nConnection: close\r\n\r\n%s" % (len(body), body))
+        transport.close()
+        return True
+
+
+class TitleCaseH11Protocol(ConnectionCap, H11Protocol):
     """uvicorn's h11 protocol, writing Title-Case response header names, with a request-header time-out.
 
     h11 has no time-out of its own, and uvicorn's keep-alive time-out only covers a connection that
@@ -157,38 +201,10 @@ class TitleCaseH11Protocol(H11Protocol):
         self._header_bytes = 0
         self.header_timeouts = 0
 
-    # ------------------------------------------------------------------ connections per client address
-    def _admit_address(self, transport) -> str | None:  # noqa: ANN001
-        """None if one more connection from the peer's address is allowed, else the reason."""
-        peer = transport.get_extra_info("peername")
-        if not isinstance(peer, tuple) or not peer:
-            return None
-        address = str(peer[0])
-        table = self._open_by_address
-        open_ = table.get(address)
-        if open_ is None:
-            open_ = table[address] = weakref.WeakSet()
-        # a closed transport leaves the weak set once freed: its size is the count, scanned only near the cap
-        if len(open_) >= self.max_connections_per_client:
-            live = sum(1 for t in list(open_) if not t.is_closing())
-            if live >= self.max_connections_per_client:
-                return (f"{live} connections are open from {address}, the limit is "
-                        f"{self.max_connections_per_client} (ABHSMC_MAX_CONNECTIONS_PER_CLIENT); close some")
-        open_.add(transport)
-        if len(table) > 1024:  # forget addresses whose connections are all gone
-            for a in [a for a, ts in table.items() if not len(ts)]:
-                del table[a]
-        return None
-
     # ------------------------------------------------------------------ request-header time-out
     def connection_made(self, transport) -> None:  # noqa: ANN001
         super().connection_made(transport)
-        refused = self._admit_address(transport)
-        if refused is not None:
-            body = b'{"detail":"too many connections: %s"}' % refused.encode()
-            transport.write(b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\n"
-                            b"Retry-After: 1\r\nContent-Length: %d\r\nConnection: close\r\n\r\n%s" % (len(body), body))
-            transport.close()
+        if self.refuse_if_over_cap(transport):
             return
         self._arm_header_timer()
 
@@ -279,27 +295,54 @@ class TitleCaseH11Protocol(H11Protocol):
         self.transport.close()
 
 
-def protocol_class(header_timeout_s: float = HEADER_TIMEOUT_S, body_timeout_s: float = BODY_TIMEOUT_S,
-                   max_connections_per_client: int = MAX_CONNECTIONS_PER_CLIENT) -> type[TitleCaseH11Protocol]:
-    """:class:`TitleCaseH11Protocol` with its time-outs [s] and its cap of connections per client address.
+#: the request parsers :func:`build_config` can serve with (see :data:`DEFAULT_PARSER`)
+PARSERS = ("httptools", "h11")
 
-    Each call makes a new class, with its own table of open connections (one per server)."""
+
+def _default_parser() -> str:
+    try:
+        import httptools  # noqa: F401
+    except ImportError:  # pragma: no cover - httptools is a dependency; h11 is the pure-Python fallback
+        return "h11"
+    return "httptools"
+
+
+#: the parser served by default: httptools (llhttp, in C; :mod:`backend.http_tools`) when it is installed
+DEFAULT_PARSER = _default_parser()
+
+
+def protocol_class(header_timeout_s: float = HEADER_TIMEOUT_S, body_timeout_s: float = BODY_TIMEOUT_S,
+                   max_connections_per_client: int = MAX_CONNECTIONS_PER_CLIENT, parser: str = "h11") -> type:
+    """The service's HTTP protocol with its time-outs [s] and its cap of connections per client address.
+
+    ``parser`` is ``"h11"`` (:class:`TitleCaseH11Protocol`) or ``"httptools"``
+    (:class:`backend.http_tools.TitleCaseHttpToolsProtocol`, the same guards). Each call makes a new
+    class, with its own table of open connections (one per server)."""
     for name, value in (("header_timeout_s", header_timeout_s), ("body_timeout_s", body_timeout_s),
                         ("max_connections_per_client", max_connections_per_client)):
         if not value > 0:
             raise ValueError(f"{name} must be > 0, got {value!r}")
-    return type("TitleCaseH11Protocol", (TitleCaseH11Protocol,), {
+    if parser == "h11":
+        base: type = TitleCaseH11Protocol
+    elif parser == "httptools":
+        from backend.http_tools import TitleCaseHttpToolsProtocol
+
+        base = TitleCaseHttpToolsProtocol
+    else:
+        raise ValueError(f"parser must be one of {', '.join(PARSERS)}, got {parser!r}")
+    return type(base.__name__, (base,), {
         "header_timeout_s": float(header_timeout_s), "body_timeout_s": float(body_timeout_s),
         "max_connections_per_client": int(max_connections_per_client), "_open_by_address": {}})
 
 
 def build_config(app: Any, host: str = "127.0.0.1", port: int = 8000,
-                 header_timeout_s: float | None = None, **kwargs: Any):
-    """A :class:`uvicorn.Config` serving ``app`` with :class:`TitleCaseH11Protocol`.
+                 header_timeout_s: float | None = None, parser: str | None = None, **kwargs: Any):
+    """A :class:`uvicorn.Config` serving ``app`` with the service's HTTP protocol.
 
-    ``header_timeout_s`` [s] is the request-header time-out (default: the app's
-    ``settings.header_timeout_s`` when it has one, else :data:`HEADER_TIMEOUT_S`); the body time-out and
-    the connections per client address are the app's ``settings.body_timeout_s`` and
+    ``parser`` is ``"httptools"`` or ``"h11"`` (default :data:`DEFAULT_PARSER`); both write Title-Case
+    header names and carry the same guards. ``header_timeout_s`` [s] is the request-header time-out
+    (default: the app's ``settings.header_timeout_s`` when it has one, else :data:`HEADER_TIMEOUT_S`); the
+    body time-out and the connections per client address are the app's ``settings.body_timeout_s`` and
     ``settings.max_connections_per_client`` (else :data:`BODY_TIMEOUT_S`, :data:`MAX_CONNECTIONS_PER_CLIENT`).
 
     Every request goes through the whole application, middleware included (the Host check, the
@@ -310,12 +353,13 @@ def build_config(app: Any, host: str = "127.0.0.1", port: int = 8000,
     import uvicorn
 
     if "http" in kwargs:
-        raise TypeError("build_config fixes http= to TitleCaseH11Protocol; do not pass it")
+        raise TypeError("build_config fixes http= to the service's protocol; choose it with parser=")
     settings = getattr(getattr(app, "state", None), "settings", None)
     if header_timeout_s is None:
         header_timeout_s = getattr(settings, "header_timeout_s", HEADER_TIMEOUT_S)
     protocol = protocol_class(header_timeout_s, getattr(settings, "body_timeout_s", BODY_TIMEOUT_S),
-                              getattr(settings, "max_connections_per_client", MAX_CONNECTIONS_PER_CLIENT))
+                              getattr(settings, "max_connections_per_client", MAX_CONNECTIONS_PER_CLIENT),
+                              parser or DEFAULT_PARSER)
     kwargs.setdefault("access_log", False)
     kwargs.setdefault("lifespan", "on")
     return uvicorn.Config(app, host=host, port=port, http=protocol, workers=1, **kwargs)
@@ -329,7 +373,7 @@ def run(app: Any, host: str = "127.0.0.1", port: int = 8000, **kwargs: Any) -> N
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m backend.http11 [--host H] [--port P] [--data-dir D]``: the service, settings from ``ABHSMC_*``.
+    """``python -m backend.http11 [--host H] [--port P] [--data-dir D] [--parser P]``: the service, settings from ``ABHSMC_*``.
 
     A minimal launcher (no token generation, no banner) used by the durability test and the HTTP
     ingest benchmark; ``abhsmc serve`` is the user-facing command.
@@ -340,6 +384,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--host", default=None)
     parser.add_argument("--port", type=int, default=None)
     parser.add_argument("--data-dir", default=None)
+    parser.add_argument("--parser", choices=PARSERS, default=None,
+                        help=f"HTTP request parser (default {DEFAULT_PARSER})")
     args = parser.parse_args(argv)
     from backend.app import create_app
     from backend.core.settings import Settings
@@ -348,7 +394,7 @@ def main(argv: list[str] | None = None) -> int:
                  if v is not None}
     settings = Settings(**overrides)
     run(create_app(settings), settings.host, settings.port, log_level="warning",
-        header_timeout_s=settings.header_timeout_s)
+        header_timeout_s=settings.header_timeout_s, parser=args.parser)
     return 0
 
 

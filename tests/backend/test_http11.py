@@ -1,4 +1,5 @@
-"""Title-Case response headers on the wire, read the way the Firebase-ESP-Client library reads them."""
+"""Title-Case response headers on the wire, read the way the Firebase-ESP-Client library reads them, with
+each of the service's two HTTP protocols (h11 and httptools)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from fastapi.responses import JSONResponse, Response
 from service_support import AppServer, EspClient
 from support import wait_for
 
-from backend.http11 import TitleCaseH11Protocol, build_config, title_case
+from backend.http11 import DEFAULT_PARSER, PARSERS, TitleCaseH11Protocol, build_config, title_case
+from backend.http_tools import TitleCaseHttpToolsProtocol
 
 
 def _mini_app() -> FastAPI:
@@ -60,8 +62,9 @@ def test_plain_uvicorn_h11_writes_lower_case_headers():
         sock.close()
 
 
-def test_title_case_headers_on_the_wire_with_keep_alive():
-    with AppServer(_mini_app(), lifespan="off") as srv:
+@pytest.mark.parametrize("parser", PARSERS)
+def test_title_case_headers_on_the_wire_with_keep_alive(parser):
+    with AppServer(_mini_app(), lifespan="off", parser=parser) as srv:
         client = EspClient(srv.port)
         for i in range(3):  # several requests on one keep-alive connection
             body = f'{{"n":{i}}}'.encode()
@@ -77,12 +80,22 @@ def test_title_case_headers_on_the_wire_with_keep_alive():
         client.close()
 
 
-def test_protocol_class_is_used():
+@pytest.mark.parametrize("parser,base", [("h11", TitleCaseH11Protocol), ("httptools", TitleCaseHttpToolsProtocol)])
+def test_protocol_class_is_used(parser, base):
+    cfg = build_config(_mini_app(), port=0, parser=parser)
+    cfg.load()
+    assert issubclass(cfg.http_protocol_class, base)
+    assert cfg.http_protocol_class.header_timeout_s == 5.0  # the defaults, one class per server
+    assert cfg.http_protocol_class._open_by_address is not base._open_by_address
+
+
+def test_httptools_is_the_default_parser_and_an_unknown_one_is_refused():
+    assert DEFAULT_PARSER == "httptools"
     cfg = build_config(_mini_app(), port=0)
     cfg.load()
-    assert issubclass(cfg.http_protocol_class, TitleCaseH11Protocol)
-    assert cfg.http_protocol_class.header_timeout_s == 5.0  # the defaults, one class per server
-    assert cfg.http_protocol_class._open_by_address is not TitleCaseH11Protocol._open_by_address
+    assert issubclass(cfg.http_protocol_class, TitleCaseHttpToolsProtocol)
+    with pytest.raises(ValueError, match="parser must be one of httptools, h11, got 'llhttp'"):
+        build_config(_mini_app(), port=0, parser="llhttp")
 
 
 def _read_response(sock: socket.socket, timeout_s: float = 5.0) -> bytes:
@@ -104,7 +117,8 @@ def _read_response(sock: socket.socket, timeout_s: float = 5.0) -> bytes:
     return head + b"\r\n\r\n" + body
 
 
-def test_an_answer_given_before_its_body_does_not_close_the_next_request():
+@pytest.mark.parametrize("parser", PARSERS)
+def test_an_answer_given_before_its_body_does_not_close_the_next_request(parser):
     """A request answered before its body was in (GET /hello with a body) schedules a close in case the
     body never comes; once it has come, the same connection serves the next request, whose answer must not
     be lost when that close comes due (here: its body is still on its way after the first one's second)."""
@@ -112,7 +126,7 @@ def test_an_answer_given_before_its_body_does_not_close_the_next_request():
 
     from backend.http11 import EARLY_ANSWER_CLOSE_S
 
-    with AppServer(_mini_app(), lifespan="off") as srv:
+    with AppServer(_mini_app(), lifespan="off", parser=parser) as srv:
         sock = socket.create_connection(("127.0.0.1", srv.port), timeout=5)
         try:
             sock.sendall(b"GET /hello HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 5\r\n\r\n")
