@@ -313,6 +313,7 @@ def test_hostile_inputs_get_no_server_error(target, capsys):
         b"POST /api/robots/robot1/telemetry HTTP/1.1\r\nHost: localhost\r\nContent-Length: 100\r\n\r\n{}",
         b"POST /api/robots/robot1/telemetry HTTP/1.1\r\nHost: localhost\r\nContent-Length: 99999999999999999999"
         b"\r\n\r\n{}",
+        b"POST /api/robots/robot1/telemetry HTTP/1.1\r\nHost: localhost\r\nContent-Length: 2000000\r\n\r\n{}",
         b"POST /hostile.json HTTP/1.1\r\nHost: localhost\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\n{}\r\n0\r\n\r\n",
         b"POST /hostile.json HTTP/1.1\r\nHost: localhost\r\nTransfer-Encoding: chunked\r\n\r\n"
         b"fffffffffffffff\r\n{}",
