@@ -12,6 +12,7 @@ tree's.
 
     git archive <rev> | tar -x -C /tmp/before        # the earlier code, anywhere
     .venv/bin/python bench/bench_http_ab.py --other /tmp/before [--slices 6] [--slice-s 1]
+    .venv/bin/python bench/bench_http_ab.py --other-parser h11  # this tree on h11 against httptools
 """
 
 from __future__ import annotations
@@ -40,14 +41,14 @@ SCENARIOS = {
 }
 
 
-def _serve(root: Path, data_dir: str) -> tuple[subprocess.Popen, int]:
+def _serve(root: Path, data_dir: str, parser: str | None = None) -> tuple[subprocess.Popen, int]:
     port = free_ports(1)[0]
     env = {**os.environ, "PYTHONPATH": str(root), "ABHSMC_INGEST_TOKEN": b.TOKEN,
            "ABHSMC_CONTROL_TOKEN": "bench-control", "ABHSMC_ZENOH_ENABLED": "false",
            "ABHSMC_FOXGLOVE_ENABLED": "false", "ABHSMC_INGEST_RATE_HZ": "0", "ABHSMC_RETENTION_DAYS": "0",
            "ABHSMC_MAX_ROBOTS_PER_TOKEN": "100000"}
     proc = subprocess.Popen([sys.executable, "-m", "backend.http11", "--host", "127.0.0.1", "--port", str(port),
-                             "--data-dir", data_dir], cwd=root, env=env)
+                             "--data-dir", data_dir, *(["--parser", parser] if parser else [])], cwd=root, env=env)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         if proc.poll() is not None:
@@ -77,12 +78,17 @@ def _slice(port: int, make_request, seconds: float, base_idx: int, connections: 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--other", required=True, type=Path, help="source tree of the version to compare with")
+    parser.add_argument("--other", type=Path, default=None,
+                        help="source tree of the version to compare with (default: this tree)")
+    parser.add_argument("--parser", choices=("httptools", "h11"), default=None,
+                        help="HTTP parser of this tree's service (default: its default)")
+    parser.add_argument("--other-parser", choices=("httptools", "h11"), default=None,
+                        help="HTTP parser of the other service (a tree that has the option)")
     parser.add_argument("--slices", type=int, default=6, help="slices per version and scenario")
     parser.add_argument("--slice-s", type=float, default=1.0, help="length of one slice [s]")
     parser.add_argument("--connections", type=int, default=16, help="concurrent keep-alive connections")
     args = parser.parse_args(argv)
-    other = args.other.resolve()
+    other = (args.other or b.ROOT).resolve()
     if not (other / "backend" / "http11.py").is_file():
         parser.error(f"{other} is not a source tree of this project (no backend/http11.py in it)")
     if args.slices < 1 or args.slice_s <= 0 or args.connections < 1:
@@ -90,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     trees = {"other": other, "this": b.ROOT}
     load = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="abhsmc-ab-") as tmp:
-        servers = {k: _serve(root, os.path.join(tmp, k)) for k, root in trees.items()}
+        parsers = {"other": args.other_parser, "this": args.parser}
+        servers = {k: _serve(root, os.path.join(tmp, k), parsers[k]) for k, root in trees.items()}
         rows = []
         try:
             for name, fn in SCENARIOS.items():
@@ -114,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
                     proc.wait(15)
                 except subprocess.TimeoutExpired:
                     proc.kill()
-    print(f"\nHTTP ingest, this tree ({trees['this']}) against {other}, side by side: {args.slices} slices of "
+    names = {k: f"{trees[k]}{' (' + parsers[k] + ')' if parsers[k] else ''}" for k in trees}
+    print(f"\nHTTP ingest, this tree ({names['this']}) against {names['other']}, side by side: {args.slices} slices of "
           f"{args.slice_s:g} s per version and scenario, {args.connections} keep-alive connections")
     print(f"load average at start: {load[0]:.2f} on {os.cpu_count()} CPUs")
     print(f"{'scenario':50s} {'other ms/req':>12s} {'this ms/req':>11s} {'other/this':>10s} {'1-core req/s this':>17s}")

@@ -20,7 +20,7 @@ from typing import Any
 from pydantic import TypeAdapter, ValidationError
 
 from backend.core.changes import ChangeGate, path_identity
-from backend.core.errors import BatchTooLarge, NotFound, RateLimited, SourceConflict, TooManyRobots
+from backend.core.errors import BatchTooLarge, RateLimited, SourceConflict, TooManyRobots
 from backend.core.events import EventLog
 from backend.core.hub import Hub
 from backend.core.maps import MapCache
@@ -317,12 +317,9 @@ class Ingest:
         """Refuse samples for ``robot_id`` from ``source`` while the robot is online over zenoh or ROS 2
         (:class:`SourceConflict`): its stream comes from there, and a second writer would mix into it
         (the page would take the foreign samples for a restart of the robot)."""
-        try:
-            info = self.registry.info(robot_id)
-        except NotFound:
-            return
-        if info["online"] and info["source"] in self.LIVE_SOURCES and source != info["source"]:
-            raise SourceConflict(f"robot {robot_id!r} is online over {info['source']} and its telemetry comes from "
+        live = self.registry.online_source(robot_id)
+        if live in self.LIVE_SOURCES and source != live:
+            raise SourceConflict(f"robot {robot_id!r} is online over {live} and its telemetry comes from "
                                  f"there; nothing of this request was stored; send this device's samples under "
                                  f"another robot id")
 

@@ -60,6 +60,18 @@ class RobotRegistry:
             for fn in self.on_new:
                 fn(robot_id, source)
 
+    def online_source(self, robot_id: str) -> str | None:
+        """The transport ``robot_id`` was last heard over if it is online now, else None (also if unknown).
+
+        What :meth:`info` says in ``source`` and ``online``, without building the rest of it (the ingest
+        routes ask on every request)."""
+        with self._lock:
+            r = self._robots.get(robot_id)
+            if r is None:
+                return None
+            last_seen_s, source = r["last_seen_s"], r["source"]
+        return source if time.time() - last_seen_s <= self.online_timeout_s else None
+
     def info(self, robot_id: str) -> dict[str, Any]:
         """Robot row + ``online`` + newest ``nav_state`` / ``controller_id`` + ``capabilities``
         (:meth:`backend.core.capabilities.Capabilities.of`; REST and snapshots).
