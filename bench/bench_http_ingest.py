@@ -1,20 +1,22 @@
 """HTTP ingest throughput: ESP32 route and Firebase PUT, one server process, keep-alive, loopback.
 
-The server is the real service (``python -m backend.http11``: create_app + uvicorn/h11 with
-Title-Case headers, SQLite WAL in a temporary data directory, zenoh off, per-robot rate limit off)
+The server is the real service (``python -m backend.http11``: create_app + uvicorn with the service's
+Title-Case HTTP protocol on httptools, or on h11 with ``--parser h11``; SQLite WAL in a temporary data directory, zenoh off, per-robot rate limit off)
 in its own process.  This process generates the load with asyncio over raw keep-alive sockets
 (``--connections`` concurrent connections, each sending its next request as soon as the previous
 answer arrived), so the client is cheap and the measurement is of the server.  Every counted request
 got a 2xx; afterwards the stored telemetry row count is compared with the acknowledged count.
 
-Printed: requests/s per scenario, the ratio to the target of 1,500 req/s and to the anchor
+Printed: requests/s per scenario, the ratio to the target of 3,000 req/s and to the anchor
 Firebase documents for a Realtime Database (about 1,000 writes/s per database).  Because the
 machine may be shared, the server's CPU time per request (user + system, all its threads, from
 /proc) is printed too, with the request rate one fully available core would give at that cost
 (``1-core req/s`` = 1000 / CPU ms per request): wall-clock req/s falls when other processes take the
 CPU, CPU per request does not.
 
-    .venv/bin/python bench/bench_http_ingest.py [--seconds 5] [--connections 16]
+    .venv/bin/python bench/bench_http_ingest.py [--seconds 5] [--connections 16] [--parser h11]
+
+Both parsers of this tree side by side, CPU per request of each and the ratio: ``bench_http_ab.py --other-parser h11``.
 """
 
 from __future__ import annotations
@@ -33,21 +35,24 @@ from pathlib import Path
 
 from abhsmc.launcher import free_ports
 
-TARGET_RPS = 1500.0
+TARGET_RPS = 3000.0
 FIREBASE_ANCHOR_WPS = 1000.0
 TOKEN = "bench-token"
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def start_server(data_dir: str, port: int, extra_env: dict[str, str] | None = None) -> subprocess.Popen:
+def start_server(data_dir: str, port: int, extra_env: dict[str, str] | None = None,
+                 parser: str | None = None) -> subprocess.Popen:
     """The service (``python -m backend.http11``) in its own process, once it accepts connections;
-    ``extra_env`` overrides the ``ABHSMC_*`` settings below."""
+    ``extra_env`` overrides the ``ABHSMC_*`` settings below, ``parser`` is its HTTP parser (default: the
+    service's)."""
     env = {**os.environ, "ABHSMC_INGEST_TOKEN": TOKEN, "ABHSMC_CONTROL_TOKEN": "bench-control",
            "ABHSMC_ZENOH_ENABLED": "false", "ABHSMC_FOXGLOVE_ENABLED": "false", "ABHSMC_INGEST_RATE_HZ": "0", "ABHSMC_RETENTION_DAYS": "0",
            # every scenario sends under its own robot ids (warm-up ones included): more than the default cap
            "ABHSMC_MAX_ROBOTS_PER_TOKEN": "10000", **(extra_env or {})}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "backend.http11", "--host", "127.0.0.1", "--port", str(port), "--data-dir", data_dir],
+        [sys.executable, "-m", "backend.http11", "--host", "127.0.0.1", "--port", str(port), "--data-dir", data_dir,
+         *(["--parser", parser] if parser else [])],
         cwd=ROOT, env=env,
     )
     deadline = time.monotonic() + 30
@@ -149,11 +154,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=5.0, help="measured duration per scenario [s]")
     parser.add_argument("--connections", type=int, default=16, help="concurrent keep-alive connections")
+    parser.add_argument("--parser", choices=("httptools", "h11"), default=None,
+                        help="the service's HTTP parser (default: its default, httptools)")
     args = parser.parse_args(argv)
     load = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="abhsmc-bench-") as data_dir:
         port = free_ports(1)[0]
-        proc = start_server(data_dir, port)
+        proc = start_server(data_dir, port, parser=args.parser)
         try:
             results = []
             for name, fn, source, prefix in (
@@ -176,12 +183,13 @@ def main(argv: list[str] | None = None) -> int:
             except subprocess.TimeoutExpired:
                 proc.kill()
         db = Path(data_dir) / "abhsmc.sqlite3"
-        print(f"\nHTTP ingest, one server process (uvicorn + h11 Title-Case), {args.connections} keep-alive "
+        print(f"\nHTTP ingest, one server process (uvicorn, Title-Case protocol on {args.parser or 'the default parser'}), "
+              f"{args.connections} keep-alive "
               f"connections, {args.seconds:g} s per scenario, load from a separate process on loopback")
         print(f"load average at start: {load[0]:.2f} on {os.cpu_count()} CPUs (a shared machine makes req/s noisy; "
               "the server CPU time per request is the steadier figure)")
-        print(f"{'scenario':54s} {'req/s':>7s} {'/1500':>6s} {'/1000 FB':>8s} {'srv CPU ms/req':>14s} "
-              f"{'1-core req/s':>12s} {'/1500':>6s}  stored check")
+        print(f"{'scenario':54s} {'req/s':>7s} {'/3000':>6s} {'/1000 FB':>8s} {'srv CPU ms/req':>14s} "
+              f"{'1-core req/s':>12s} {'/3000':>6s}  stored check")
         for name, rps, counts, source, prefix, cpu_ms in results:
             check = ""
             if source is not None:
