@@ -199,9 +199,10 @@ class TitleCaseHttpToolsProtocol(ConnectionCap, HttpToolsProtocol):
         return self._phase in (_IDLE, _DONE) and (self.cycle is None or self.cycle.response_complete)
 
     def data_received(self, data: bytes) -> None:
-        in_head = self._phase == _HEAD or self._between_requests()
-        if in_head:
+        # bytes that are not a body's (or a websocket's) belong to a request's head: this one's, or the next one's
+        if self._phase not in (_BODY, _UPGRADE):
             self._header_bytes += len(data)
+        between = self._between_requests()
         super().data_received(data)
         if self.transport.get_protocol() is not self:  # upgraded to a websocket: no time-out of ours any more
             self._cancel_timers()
@@ -209,16 +210,22 @@ class TitleCaseHttpToolsProtocol(ConnectionCap, HttpToolsProtocol):
         if self.transport.is_closing():
             return
         phase = self._phase
-        if phase == _HEAD or (in_head and self._between_requests()):
+        if phase == _HEAD or (between and self._between_requests()):
             if self._header_bytes > self.max_header_bytes:
                 self.transport.write(_answer(b"431 Request Header Fields Too Large",
                                              b"request line and headers longer than %d bytes" % self.max_header_bytes))
                 self.transport.close()
                 return
-            if self._header_timer is None:  # first bytes of a further request on a kept-alive connection
+            # first bytes of a further request on a kept-alive connection, timed once every earlier answer
+            # is out (a pipelined head waits for those like h11's, untimed; see on_response_complete)
+            if self._header_timer is None and (self.cycle is None or self.cycle.response_complete):
                 self._header_timer = self.loop.call_later(self.header_timeout_s, self._on_header_timeout)
-        elif phase == _BODY and self._body_timer is None:
+        elif phase == _BODY and self._body_timer is None and not self._queued():
             self._body_timer = self.loop.call_later(self.body_timeout_s, self._on_body_timeout)
+
+    def _queued(self) -> bool:
+        """True if the request being read waits behind earlier ones (pipelined; reading is paused then)."""
+        return any(c is self.cycle for c, _ in self.pipeline) if self.pipeline else False
 
     def send_400_response(self, msg: str) -> None:
         content = [STATUS_LINE[400]]
@@ -297,13 +304,22 @@ class TitleCaseHttpToolsProtocol(ConnectionCap, HttpToolsProtocol):
         super().on_message_complete()
 
     def on_response_complete(self) -> None:
-        super().on_response_complete()
-        # answered before the request's body was all in: see TitleCaseH11Protocol.on_response_complete
-        if self._phase == _BODY and not self.transport.is_closing():
-            if self._body_timer is not None:
-                self._body_timer.cancel()
-                self._body_timer = None
-            self.loop.call_later(EARLY_ANSWER_CLOSE_S, self._close_unless_done, self.cycle)
+        super().on_response_complete()  # starts the next pipelined request, if one waits
+        if self.transport.is_closing():
+            return
+        cycle = self.cycle  # the request the parser is in (or was last in)
+        if self._phase == _BODY:
+            if cycle.response_complete:
+                # answered before its body was all in: see TitleCaseH11Protocol.on_response_complete
+                if self._body_timer is not None:
+                    self._body_timer.cancel()
+                    self._body_timer = None
+                self.loop.call_later(EARLY_ANSWER_CLOSE_S, self._close_unless_done, cycle)
+            elif self._body_timer is None and not self._queued():  # a pipelined request has started
+                self._body_timer = self.loop.call_later(self.body_timeout_s, self._on_body_timeout)
+        elif self._phase == _HEAD and self._header_timer is None and (cycle is None or cycle.response_complete):
+            # a pipelined head still coming, now that every earlier answer is out
+            self._header_timer = self.loop.call_later(self.header_timeout_s, self._on_header_timeout)
 
     def _close_unless_done(self, cycle) -> None:  # noqa: ANN001
         if not self.transport.is_closing() and self.cycle is cycle and self._phase == _BODY:
@@ -312,7 +328,8 @@ class TitleCaseHttpToolsProtocol(ConnectionCap, HttpToolsProtocol):
     # ------------------------------------------------------------------ time-outs
     def _on_header_timeout(self) -> None:
         self._header_timer = None
-        if self.transport.is_closing() or not (self._phase == _HEAD or self._between_requests()):
+        if self.transport.is_closing() or not (self._phase in (_HEAD, _IDLE, _DONE) and
+                                               (self.cycle is None or self.cycle.response_complete)):
             return
         self.header_timeouts += 1
         if self._header_bytes:

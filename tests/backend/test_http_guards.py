@@ -6,6 +6,7 @@ time-out. (The same guards on the whole service: test_limits.py, test_floods.py,
 
 from __future__ import annotations
 
+import asyncio
 import json
 import socket
 import time
@@ -34,6 +35,11 @@ def _app(**settings) -> FastAPI:
     @app.post("/early")
     async def early():  # answers without reading its body (as a refused token does)
         return JSONResponse({"early": True}, status_code=401)
+
+    @app.get("/slow")
+    async def slow():
+        await asyncio.sleep(1.0)  # longer than the time-outs of the tests (0.5 s)
+        return JSONResponse({"slow": True})
 
     @app.get("/hello")
     async def hello():
@@ -196,6 +202,24 @@ def test_pipelined_requests_are_answered_in_order(parser):
                   b"GET /hello HTTP/1.1\r\nHost: x\r\n\r\n")
         answers = [_read_response(s) for _ in range(3)]
         assert [a.rsplit(b"\r\n\r\n", 1)[1] for a in answers] == [b'{"n":3}', b'{"n":1}', b'{"hello":"world"}']
+        s.close()
+
+
+def test_a_request_pipelined_behind_a_slow_answer_is_not_timed_while_it_waits(parser):
+    """Its head and body are timed from when the answers before it are out, as if it came then."""
+    with AppServer(_app(), lifespan="off", parser=parser, header_timeout_s=0.5) as srv:
+        s = _raw(srv.port)
+        s.sendall(b"GET /slow HTTP/1.1\r\nHost: x\r\n\r\n"
+                  b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 7\r\n\r\n{\"a\"")
+        time.sleep(0.8)  # past the body time-out, while /slow is still being answered
+        s.sendall(b":1}")
+        assert _read_response(s).endswith(b'{"slow":true}')
+        assert _read_response(s).endswith(b'{"n":7}')
+        s.sendall(b"GET /slow HTTP/1.1\r\nHost: x\r\n\r\nGET /hello HTTP/1.1\r\nHo")
+        time.sleep(0.8)  # past the header time-out, while /slow is still being answered
+        s.sendall(b"st: x\r\n\r\n")
+        assert _read_response(s).endswith(b'{"slow":true}')
+        assert _read_response(s).endswith(b'{"hello":"world"}')
         s.close()
 
 
