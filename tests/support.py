@@ -107,7 +107,7 @@ async def wait_for_async(predicate: Callable[[], T], timeout_s: float = 10.0, wh
 
 
 class AppServer:
-    """Run an ASGI app with :func:`backend.http11.build_config` (Title-Case h11) on a free 127.0.0.1 port
+    """Run an ASGI app with :func:`backend.http11.build_config` (the service's Title-Case HTTP protocol) on a free 127.0.0.1 port
     in a thread; a context manager."""
 
     def __init__(self, app, **kwargs) -> None:

@@ -1,4 +1,4 @@
-"""Firebase RTDB REST compatibility over a real server (uvicorn + h11 Title-Case) and a real SQLite file.
+"""Firebase RTDB REST compatibility over a real server (uvicorn with the service's Title-Case HTTP protocol) and a real SQLite file.
 
 Each case states the request and the response Firebase gives (status, exact body), and what the tree
 holds afterwards.

@@ -1,4 +1,4 @@
-"""ESP32 ingest route ``POST /api/robots/{id}/telemetry`` on the real service (uvicorn + h11, SQLite file)."""
+"""ESP32 ingest route ``POST /api/robots/{id}/telemetry`` on the real service (uvicorn with the service's Title-Case HTTP protocol, SQLite file)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Limits that keep one client from growing the service's memory or stalling it.
 
-Each test runs the real service (uvicorn with the Title-Case h11 protocol, a real SQLite file, the
+Each test runs the real service (uvicorn with the service's Title-Case HTTP protocol, a real SQLite file, the
 zenoh bridge) on loopback and talks to it over real sockets: byte-bounded websocket outboxes, a
 second subscribe replacing the unsent snapshot, the caps on websockets and Firebase event streams,
 the paginated CSV export streamed from the database cursor, and the request-header time-out.
