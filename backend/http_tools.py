@@ -21,7 +21,9 @@ h11 protocol adds, so :class:`TitleCaseHttpToolsProtocol` carries them all:
   uvicorn config, the limit h11 enforces: 16 KiB by default), answered ``431`` with the reason; llhttp
   has no limit of its own;
 * after a websocket upgrade, no time-out of this protocol fires on the connection (the websocket
-  protocol owns it).
+  protocol owns it);
+* the request rules h11 enforces and llhttp does not: exactly one ``Host`` in an HTTP/1.1 request,
+  no transfer coding but ``chunked`` (400 with the reason, as h11's 400).
 
 Request parsing, keep-alive, pipelining, ``Expect: 100-continue`` and flow control are uvicorn's.
 Token before body, the body limit, the Host check and the token-in-URL refusal are ASGI middleware and
@@ -147,6 +149,25 @@ class TitleCaseCycle(httptools_impl.RequestResponseCycle):
             raise RuntimeError(f"Unexpected ASGI message '{message['type']}' sent, after response already completed.")
 
 
+def _refusal(headers: list[tuple[bytes, bytes]], http_version: str) -> str | None:
+    """Why h11 would refuse a request with these (lower-case) headers that llhttp lets through, else None.
+
+    An HTTP/1.1 request names exactly one ``Host`` (RFC 9112 section 3.2: with two, the Host check and a
+    proxy in front could each read a different one), and the only transfer coding is ``chunked``
+    (anything else, ``gzip, chunked`` included, would reach the route still encoded)."""
+    hosts = 0
+    for name, value in headers:
+        if name == b"host":
+            hosts += 1
+        elif name == b"transfer-encoding" and value.strip().lower() != b"chunked":
+            return "the only Transfer-Encoding supported is chunked"
+    if hosts > 1:
+        return "more than one Host header; send one"
+    if hosts == 0 and http_version == "1.1":
+        return "an HTTP/1.1 request needs a Host header"
+    return None
+
+
 def _answer(status: bytes, detail: bytes) -> bytes:
     body = b'{"detail":"%s"}' % detail
     return (b"HTTP/1.1 %s\r\nContent-Type: application/json\r\nContent-Length: %d\r\nConnection: close\r\n\r\n%s"
@@ -227,7 +248,11 @@ class TitleCaseHttpToolsProtocol(ConnectionCap, HttpToolsProtocol):
         """True if the request being read waits behind earlier ones (pipelined; reading is paused then)."""
         return any(c is self.cycle for c, _ in self.pipeline) if self.pipeline else False
 
+    _refused: str | None = None
+
     def send_400_response(self, msg: str) -> None:
+        if self._refused is not None:  # a request h11 refuses too, with the reason
+            msg, self._refused = f"Invalid HTTP request received: {self._refused}.", None
         content = [STATUS_LINE[400]]
         for name, value in self.server_state.default_headers:
             content.extend([_title_cached(name), b": ", value, b"\r\n"])
@@ -249,6 +274,10 @@ class TitleCaseHttpToolsProtocol(ConnectionCap, HttpToolsProtocol):
             self._header_timer = None
         self._header_bytes = 0
         http_version = self.parser.get_http_version()
+        refused = _refusal(self.headers, http_version)
+        if refused is not None:
+            self._refused = refused
+            raise ValueError(refused)  # stops the parser: uvicorn answers 400 (send_400_response below)
         method = self.parser.get_method()
         self.scope["method"] = method.decode("ascii")
         if http_version != "1.1":

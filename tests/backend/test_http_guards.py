@@ -231,3 +231,25 @@ def test_a_websocket_outlives_the_header_and_body_time_outs(parser):
             time.sleep(1.5)  # three time-outs of each kind
             ws.send("two")
             assert json.loads(ws.recv(5)) == {"echo": "two"}
+
+
+@pytest.mark.parametrize("head", [
+    b"GET /hello HTTP/1.1\r\nHost: 127.0.0.1\r\nHost: evil.example\r\n\r\n",
+    b"GET /hello HTTP/1.1\r\nX-A: 1\r\n\r\n",
+    b"POST /echo HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: gzip, chunked\r\n\r\n0\r\n\r\n",
+    b"POST /echo HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: identity\r\n\r\n",
+])
+def test_requests_h11_refuses_are_refused(parser, head):
+    """Two Host headers (the Host check and a proxy could each read another), none in HTTP/1.1, a transfer
+    coding other than chunked: 400 on either parser, nothing of it reaches a route."""
+    with AppServer(_app(), lifespan="off", parser=parser) as srv:
+        s = _raw(srv.port)
+        s.sendall(head)
+        data, _ = _read_all(s)
+        assert data.startswith(b"HTTP/1.1 400 "), data
+        assert b"Invalid HTTP request received" in data
+        s.close()
+        s = _raw(srv.port)  # HTTP/1.0 needs no Host
+        s.sendall(b"GET /hello HTTP/1.0\r\n\r\n")
+        assert _read_all(s)[0].endswith(b'{"hello":"world"}')
+        s.close()
