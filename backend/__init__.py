@@ -10,7 +10,8 @@ Layout: a core and adapters
   shutdown work through ``Adapter``; none imports another.
 * :mod:`backend.app` — ``create_app(settings=None, storage=None, adapters=None) -> FastAPI``: the core with
   :func:`backend.adapters.default_adapters` (or the adapters given).
-* :mod:`backend.http11` — the HTTP/1.1 server the CLI runs the app under.
+* :mod:`backend.http11` — the HTTP/1.1 server the CLI runs the app under (:mod:`backend.http_tools`: its
+  protocol on httptools, the default parser).
 
 Parts, one job each, are on ``app.state`` and are ``Annotated`` dependencies in :mod:`backend.core.deps`.
 Errors (:mod:`backend.core.errors`): ``NotFound`` 404, ``RobotRefused`` 409, ``RateLimited`` 429,

@@ -1,4 +1,4 @@
-"""Serve the ASGI app over HTTP/1.1 (h11) with Title-Case response header names.
+"""Serve the ASGI app over HTTP/1.1 with Title-Case response header names (on httptools by default, or h11).
 
 Why
 ---
@@ -23,6 +23,10 @@ also closes a connection that does not complete its request line and headers
 within ``header_timeout_s`` (408; see :class:`TitleCaseH11Protocol`).  Request
 parsing, keep-alive, pipelining and flow control are uvicorn's and h11's,
 untouched.  Nothing else in the process is patched.
+
+The same guards on uvicorn's httptools protocol (llhttp, a C parser: a request costs less CPU) are
+:class:`backend.http_tools.TitleCaseHttpToolsProtocol`, which :func:`build_config` serves by default
+(``parser="h11"`` selects this module's protocol).
 
 Use :func:`run` to serve, or :func:`build_config` for a
 :class:`uvicorn.Config` (tests start a :class:`uvicorn.Server` from it in a thread).
