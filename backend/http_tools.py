@@ -23,7 +23,8 @@ h11 protocol adds, so :class:`TitleCaseHttpToolsProtocol` carries them all:
 * after a websocket upgrade, no time-out of this protocol fires on the connection (the websocket
   protocol owns it);
 * the request rules h11 enforces and llhttp does not: exactly one ``Host`` in an HTTP/1.1 request,
-  no transfer coding but ``chunked`` (400 with the reason, as h11's 400).
+  no transfer coding but ``chunked`` (400 with the reason, as h11's 400), and a request target that is
+  a path (an absolute URL is refused, where llhttp would serve its path under the ``Host`` header).
 
 Request parsing, keep-alive, pipelining, ``Expect: 100-continue`` and flow control are uvicorn's.
 Token before body, the body limit, the Host check and the token-in-URL refusal are ASGI middleware and
@@ -275,6 +276,10 @@ class TitleCaseHttpToolsProtocol(ConnectionCap, HttpToolsProtocol):
         self._header_bytes = 0
         http_version = self.parser.get_http_version()
         refused = _refusal(self.headers, http_version)
+        if refused is None and self.url[:1] != b"/" and self.url != b"*":
+            # an absolute URL (or a CONNECT authority): llhttp would serve its path under the Host header's
+            # name, where h11 hands the whole URL on and no route matches it
+            refused = "the request target must be a path starting with /, not a full URL"
         if refused is not None:
             self._refused = refused
             raise ValueError(refused)  # stops the parser: uvicorn answers 400 (send_400_response below)

@@ -253,3 +253,15 @@ def test_requests_h11_refuses_are_refused(parser, head):
         s.sendall(b"GET /hello HTTP/1.0\r\n\r\n")
         assert _read_all(s)[0].endswith(b'{"hello":"world"}')
         s.close()
+
+
+def test_an_absolute_url_is_not_served_under_the_host_header(parser):
+    """h11 hands ``http://evil.example/hello`` on as the path (no route has it); llhttp would split off the
+    path and serve ``/hello`` for the name in Host: refused there (400), not answered on either."""
+    with AppServer(_app(), lifespan="off", parser=parser) as srv:
+        s = _raw(srv.port)
+        s.sendall(b"GET http://evil.example/hello HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        data, _ = _read_all(s)
+        assert data[9:12] in (b"400", b"404"), data
+        assert b"world" not in data
+        s.close()
