@@ -17,7 +17,8 @@ import operator
 import time
 from typing import Any
 
-from pydantic import TypeAdapter, ValidationError
+from pydantic import ValidationError
+from pydantic_core import SchemaValidator, core_schema
 
 from backend.core.changes import ChangeGate, path_identity
 from backend.core.errors import BatchTooLarge, NotFound, RateLimited, SourceConflict, TooManyRobots
@@ -40,9 +41,38 @@ LATEST_MODELS: dict[str, type[Message]] = {
     t: TOPIC_MODELS[t] for t in ("plan/global", "plan/local", "scan", "status", "gains", "map")
 }
 
-_TELEMETRY_LIST = TypeAdapter(list[Telemetry])
-#: a sample's stored values in column order (a validated model's field dict holds every column)
+
+
+def telemetry_dict_validator(model: type[Message] = Telemetry) -> SchemaValidator:
+    """A validator of a JSON array of ``model`` objects that returns each as a plain dict of every field.
+
+    It is made of the model's own core schema (each field's validator, default and constraints, and the
+    model's config: unknown fields forbidden, no NaN or infinity), so it accepts and refuses exactly what
+    ``model.model_validate_json`` does and yields the same values (``model_dump()`` of the model); it only
+    skips building a model instance per element (an object the garbage collector tracks, and a set of
+    the fields given), a third of the cost of a sample on the zenoh path.
+    """
+    schema = model.__pydantic_core_schema__
+    if schema["type"] == "definitions":  # pragma: no cover - a model with recursive parts
+        raise TypeError(f"{model.__name__} refers to other schemas; validate it as a model")
+    fields = schema["schema"]
+    if schema["type"] != "model" or fields["type"] != "model-fields" or fields.get("computed_fields"):
+        raise TypeError(f"{model.__name__} is not a plain model of fields")
+    td = core_schema.typed_dict_schema(
+        {name: core_schema.typed_dict_field(f["schema"], required=f["schema"]["type"] != "default")
+         for name, f in fields["fields"].items()},
+        extra_behavior=fields.get("extra_behavior") or schema["config"].get("extra_fields_behavior"),
+        config=schema["config"],  # the model's own: what its fields' validators read (allow_inf_nan, ...)
+    )
+    return SchemaValidator(core_schema.list_schema(td), schema["config"])
+
+
+#: a JSON array of telemetry samples -> a list of dicts of every field (as :class:`Telemetry` validates)
+_TELEMETRY_DICTS = telemetry_dict_validator(Telemetry)
+#: a sample's stored values in column order (a validated sample's dict holds every column)
 _STORED_VALUES = operator.itemgetter(*TELEMETRY_COLUMNS)
+_FIRST_BYTE = operator.itemgetter(0)
+_LAST_BYTE = operator.itemgetter(-1)
 #: most telemetry payloads validated in one pydantic call: a call holds the interpreter lock throughout,
 #: so the storage writer never waits longer than one such call (about a millisecond) to go on
 VALIDATE_CHUNK = 250
@@ -59,6 +89,25 @@ def single_flat_object(payload: bytes) -> bool:
     """
     p = payload.strip()
     return p[:1] == b"{" and p[-1:] == b"}" and p.count(b"{") == 1 and p.count(b"}") == 1
+
+
+def joined_flat_objects(payloads: list[bytes]) -> bytes | None:
+    """The JSON array ``[p0,p1,...]`` of ``payloads`` if every one is :func:`single_flat_object`, else None.
+
+    The common case costs two passes in C over the list and two over the joined bytes: every payload
+    begins with '{' and ends with '}', and the whole holds as many of each as there are payloads, so
+    each payload holds exactly one of each. Payloads with surrounding white space take the slow check.
+    """
+    blob = b"[" + b",".join(payloads) + b"]"
+    n = len(payloads)
+    try:
+        fast = (set(map(_FIRST_BYTE, payloads)) == {0x7B} and set(map(_LAST_BYTE, payloads)) == {0x7D}
+                and blob.count(b"{") == n and blob.count(b"}") == n)
+    except IndexError:  # an empty payload
+        return None
+    if fast or all(single_flat_object(p) for p in payloads):
+        return blob
+    return None
 
 
 class Ingest:
@@ -128,16 +177,19 @@ class Ingest:
         if tel_payloads:
             self._handle_telemetry(tel_rids, tel_payloads, source, now)
 
-    def _validate_telemetry(self, rids: list[str], payloads: list[bytes], now: float) -> list[Telemetry | None]:
-        """The models of ``payloads`` (None for an invalid one, which is noted), in chunks of
-        :data:`VALIDATE_CHUNK` validated in one call each."""
-        models: list[Telemetry | None] = []
+    def _validate_telemetry(self, rids: list[str], payloads: list[bytes], now: float) -> list[dict | None]:
+        """Every field of each of ``payloads`` as a dict (None for an invalid one, which is noted), in
+        chunks of :data:`VALIDATE_CHUNK` validated in one call each (:data:`_TELEMETRY_DICTS`, the
+        Telemetry model's own validators); a chunk with an invalid payload is validated one by one with
+        the model, which names the field."""
+        out: list[dict | None] = []
         for i in range(0, len(payloads), VALIDATE_CHUNK):
             part = payloads[i:i + VALIDATE_CHUNK]
             got = None
-            if len(part) > 1 and all(single_flat_object(p) for p in part):
+            blob = joined_flat_objects(part) if len(part) > 1 else None
+            if blob is not None:
                 try:
-                    got = _TELEMETRY_LIST.validate_json(b"[" + b",".join(part) + b"]")
+                    got = _TELEMETRY_DICTS.validate_json(blob)
                 except ValidationError:
                     got = None  # at least one is invalid: validate one by one to name it
                 if got is not None and len(got) != len(part):
@@ -146,22 +198,21 @@ class Ingest:
                 got = []
                 for rid, p in zip(rids[i:i + VALIDATE_CHUNK], part, strict=True):
                     try:
-                        got.append(Telemetry.model_validate_json(p))
+                        got.append(Telemetry.model_validate_json(p).__dict__)
                     except ValidationError as exc:
                         self._invalid(rid, keys.TELEMETRY, exc, now)
                         got.append(None)
-            models.extend(got)
-        return models
+            out.extend(got)
+        return out
 
     def _handle_telemetry(self, rids: list[str], payloads: list[bytes], source: str, now: float) -> None:
-        models = self._validate_telemetry(rids, payloads, now)
+        samples = self._validate_telemetry(rids, payloads, now)
         out: list[tuple[str, dict[str, Any]]] = []
         rows: list[tuple] = []
         head = (source, now)
-        for rid, m in zip(rids, models, strict=True):
-            if m is None:
+        for rid, d in zip(rids, samples, strict=True):
+            if d is None:
                 continue
-            d = m.__dict__  # the model object is discarded: reuse its field dict
             d["robot_id"] = rid
             if d["t_wall_s"] is None:
                 d["t_wall_s"] = now
