@@ -48,6 +48,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from protocol.live import Dropped, LiveMessage, dumps, telemetry_text
+from protocol.messages import TELEMETRY_FIELDS
 
 log = logging.getLogger("abhsmc.hub")
 
@@ -63,6 +64,28 @@ SNAPSHOT_SHARE_S = 1.0
 SNAPSHOT_CACHE_MAX = 256
 #: latest-state topics replaced continuously; they do not invalidate a shared snapshot
 STREAMED_TOPICS = ("scan", "plan/local")
+
+
+#: the fields of a sample row after its ``(source, t_recv_s)``: the telemetry fields but the wire version
+#: (the storage's column order, :data:`backend.core.storage.TELEMETRY_COLUMNS`)
+ROW_FIELDS: tuple[str, ...] = tuple(f for f in TELEMETRY_FIELDS if f != "schema_version")
+_ROW_T_WALL = 2 + ROW_FIELDS.index("t_wall_s")
+_ROW_ROBOT = 2 + ROW_FIELDS.index("robot_id")
+
+
+def sample_row(source: str, t_recv_s: float, robot_id: str, sample: dict[str, Any]) -> tuple:
+    """A sample as the rings keep it (and the storage inserts it): ``(source, t_recv_s, *values of
+    ROW_FIELDS)``, with the robot id given and a missing ``t_wall_s`` taken as ``t_recv_s``."""
+    row = [source, t_recv_s, *map(sample.get, ROW_FIELDS)]
+    row[_ROW_ROBOT] = robot_id
+    if row[_ROW_T_WALL] is None:
+        row[_ROW_T_WALL] = t_recv_s
+    return tuple(row)
+
+
+def row_sample(row: tuple) -> dict[str, Any]:
+    """The sample dict of a ring row (every field of :data:`ROW_FIELDS`, ``None`` where not given)."""
+    return dict(zip(ROW_FIELDS, row[2:], strict=True))
 
 
 def compact_sample(sample: dict[str, Any]) -> dict[str, Any]:
@@ -86,8 +109,13 @@ class LiveListener(Protocol):
 
 @dataclass
 class _Ring:
-    """Recent telemetry of one robot: ``(t_wall_s, n, sample_dict, source)``; ``n`` increases by one per
-    sample."""
+    """Recent telemetry of one robot: ``(t_wall_s, n, row)`` with the sample's :func:`sample_row`; ``n``
+    increases by one per sample.
+
+    Rows hold only numbers, strings and None, so the garbage collector stops tracking them (and the
+    tuples holding them) after one pass: a ring of 100,000 samples costs it nothing, where one of dicts
+    in tuples was traversed on every full collection. The dicts are made again when read (snapshots).
+    """
 
     items: deque
     n: int = 0
@@ -473,52 +501,44 @@ class Hub:
         Call after the sample is accepted (HTTP: after commit). ``source`` is ``zenoh``, ``http`` or
         ``firebase``. Never blocks on clients.
         """
-        now = time.time()
-        t = sample.get("t_wall_s") or now
-        ring_s = self.settings.ws_ring_s
-        with self._lock:
-            ring = self._rings.get(robot_id)
-            if ring is None:
-                ring = self._rings[robot_id] = _Ring(deque(maxlen=20_000))
-            ring.n += 1
-            n = ring.n
-            d = sample if sample.get("robot_id") == robot_id else {**sample, "robot_id": robot_id}
-            ring.items.append((t, n, d, source))
-            while ring.items and ring.items[0][0] < now - ring_s:
-                ring.items.popleft()
-        self._maybe_prune(now)
-        self.published += 1
-        if self._listeners:
-            self._notify("on_telemetry", [(robot_id, d)])
-        if self._n_clients and self.loop is not None:
-            text = telemetry_text(robot_id, source, compact_sample(d))
-            self._call(self._fan_telemetry, robot_id, n, text)
+        self.publish_telemetry_many([(robot_id, sample)], source)
 
-    def publish_telemetry_many(self, items: list[tuple[str, dict[str, Any]]], source: str = "zenoh") -> None:
-        """:meth:`publish_telemetry` for many ``(robot_id, sample)`` pairs (one lock, one loop wake-up)."""
+    def publish_telemetry_many(self, items: list[tuple[str, dict[str, Any]]], source: str = "zenoh",
+                               rows: list[tuple] | None = None) -> None:
+        """:meth:`publish_telemetry` for many ``(robot_id, sample)`` pairs (one lock, one loop wake-up).
+
+        ``rows`` are the samples' :func:`sample_row` (the zenoh ingest has made them for the storage
+        already), else they are made here.
+        """
         now = time.time()
         cutoff = now - self.settings.ws_ring_s
-        numbered = []
+        if rows is None:
+            rows = [sample_row(source, now, rid, d) for rid, d in items]
+        live = bool(self._n_clients and self.loop is not None)
+        numbered: list[tuple[str, int, dict[str, Any]]] = []
         with self._lock:
-            for robot_id, d in items:
-                ring = self._rings.get(robot_id)
+            rings = self._rings
+            for (robot_id, d), row in zip(items, rows, strict=True):
+                ring = rings.get(robot_id)
                 if ring is None:
-                    ring = self._rings[robot_id] = _Ring(deque(maxlen=20_000))
-                ring.n += 1
-                if d.get("robot_id") != robot_id:
-                    d = {**d, "robot_id": robot_id}
-                ring.items.append((d.get("t_wall_s") or now, ring.n, d, source))
-                numbered.append((robot_id, ring.n, d))
+                    ring = rings[robot_id] = _Ring(deque(maxlen=20_000))
+                n = ring.n = ring.n + 1
+                ring.items.append((row[_ROW_T_WALL] or now, n, row))
+                if live:
+                    numbered.append((robot_id, n, d))
             for robot_id in {r for r, _ in items}:
-                ring = self._rings[robot_id]
-                while ring.items and ring.items[0][0] < cutoff:
-                    ring.items.popleft()
+                ring_items = rings[robot_id].items
+                while ring_items and ring_items[0][0] < cutoff:
+                    ring_items.popleft()
         self._maybe_prune(now)
         self.published += len(items)
         if self._listeners:
-            self._notify("on_telemetry", [(rid, d) for rid, _n, d in numbered])
-        if self._n_clients and self.loop is not None:
-            msgs = [(rid, n, telemetry_text(rid, source, compact_sample(d))) for rid, n, d in numbered]
+            self._notify("on_telemetry", [(rid, d if d.get("robot_id") == rid else {**d, "robot_id": rid})
+                                          for rid, d in items])
+        if live:
+            msgs = [(rid, n, telemetry_text(rid, source, compact_sample(d if d.get("robot_id") == rid
+                                                                        else {**d, "robot_id": rid})))
+                    for rid, n, d in numbered]
             self._call(self._fan_telemetry_many, msgs)
 
     def _fan_telemetry_many(self, msgs: list[tuple[str, int, str]]) -> None:
@@ -604,7 +624,7 @@ class Hub:
                 if item[1] <= n:
                     break
                 newer.append(item)
-        return [(k, telemetry_text(robot_id, src, compact_sample(d))) for _t, k, d, src in reversed(newer)]
+        return [(k, telemetry_text(robot_id, row[0], compact_sample(row_sample(row)))) for _t, k, row in reversed(newer)]
 
     def get_latest(self, robot_id: str, topic: str) -> Any:
         with self._lock:
@@ -616,7 +636,9 @@ class Hub:
             ring = self._rings.get(robot_id)
             if ring is None:
                 return [], 0
-            return [it[2] for it in ring.items if it[0] >= since_s], ring.n
+            rows = [it[2] for it in ring.items if it[0] >= since_s]
+            n = ring.n
+        return [row_sample(row) for row in rows], n
 
     def _call(self, fn, *args) -> None:
         loop = self.loop
@@ -629,13 +651,6 @@ class Hub:
             pass
 
     # ---------------------------------------------------------------- fan-out (loop thread)
-    def _fan_telemetry(self, robot_id: str, n: int, text: str) -> None:
-        now = time.monotonic()
-        nb = text_bytes(text)
-        for c in list(self.clients):
-            if c.wants(robot_id):
-                c.offer_telemetry(robot_id, n, text, now, nb)
-
     def _fan(self, type_: str, robot_id: str, key: str, text: str, map_encoding: str | None = None) -> None:
         for c in list(self.clients):
             if c.wants(robot_id) and (map_encoding is None or c.map_encoding == map_encoding):

@@ -23,7 +23,7 @@ from pydantic_core import SchemaValidator, core_schema
 from backend.core.changes import ChangeGate, path_identity
 from backend.core.errors import BatchTooLarge, NotFound, RateLimited, SourceConflict, TooManyRobots
 from backend.core.events import EventLog
-from backend.core.hub import Hub
+from backend.core.hub import ROW_FIELDS, Hub
 from backend.core.maps import MapCache
 from backend.core.ratelimit import TokenBucket
 from backend.core.registry import RobotRegistry
@@ -71,6 +71,8 @@ def telemetry_dict_validator(model: type[Message] = Telemetry) -> SchemaValidato
 _TELEMETRY_DICTS = telemetry_dict_validator(Telemetry)
 #: a sample's stored values in column order (a validated sample's dict holds every column)
 _STORED_VALUES = operator.itemgetter(*TELEMETRY_COLUMNS)
+if ROW_FIELDS != TELEMETRY_COLUMNS:  # pragma: no cover - the rings keep the stored rows as they are
+    raise ImportError("the hub's ring rows and the storage's telemetry columns differ in order")
 _FIRST_BYTE = operator.itemgetter(0)
 _LAST_BYTE = operator.itemgetter(-1)
 #: most telemetry payloads validated in one pydantic call: a call holds the interpreter lock throughout,
@@ -224,7 +226,7 @@ class Ingest:
         for rid in robots:
             self.registry.seen(rid, source, None, now)
         self.writer.put_telemetry_rows(rows, robots, source, now)
-        self.hub.publish_telemetry_many(out, source)
+        self.hub.publish_telemetry_many(out, source, rows)
 
     def record_latest(self, robot_id: str, topic: str, m: Message, source: str, now: float) -> None:
         """Store and publish a plan/scan/status/gains/map message of a robot."""
