@@ -93,9 +93,9 @@ _INSERT_TELEMETRY = (
     f"INSERT INTO telemetry (source, t_recv_s, {', '.join(TELEMETRY_COLUMNS)}) "
     f"VALUES ({', '.join('?' for _ in range(len(TELEMETRY_COLUMNS) + 2))})"
 )
-#: rows per multi-row INSERT (x 31 parameters, under SQLite's limit of 32,766)
-INSERT_ROWS_PER_STATEMENT = 256
-#: ``INSERT ... VALUES (...), (...)`` of k rows, for k = 256 and every power of two below it
+#: rows per multi-row INSERT (x 31 parameters = 31,744, under SQLite's default limit of 32,766)
+INSERT_ROWS_PER_STATEMENT = 1024
+#: ``INSERT ... VALUES (...), (...)`` of k rows, for k = 1024 and every power of two below it
 _INSERT_TELEMETRY_ROWS = {
     k: _INSERT_TELEMETRY + "".join(f", ({', '.join('?' for _ in range(len(TELEMETRY_COLUMNS) + 2))})"
                                    for _ in range(k - 1))
@@ -109,7 +109,10 @@ def insert_telemetry_rows(conn: sqlite3.Connection, rows: Sequence[tuple]) -> No
 
     One statement per row (``executemany``) gives the interpreter lock away and takes it back once per
     row; under concurrent reads each take-back waits for the readers' threads, and a commit of thousands
-    of rows waited seconds. A multi-row statement does so once per few hundred rows.
+    of rows waited seconds. A multi-row statement does so once per thousand rows: while the zenoh receive
+    thread validates, the interpreter hands the lock back only every switch interval (5 ms), so with
+    statements of 256 rows the writer could not commit more than about 50,000 rows/s however fast SQLite
+    was.
     """
     i, n = 0, len(rows)
     while i < n:
