@@ -26,6 +26,7 @@ from backend.core.storage.health import (
 from backend.core.storage.interface import (
     TELEMETRY_COLUMNS,
     TEXT_COLUMNS,
+    RobotSeen,
     TelemetryCursor,
     TelemetryPage,
     Transaction,
@@ -126,6 +127,31 @@ _UPSERT_ROBOT = (
     "ON CONFLICT (robot_id) DO UPDATE SET last_seen_s = MAX(robots.last_seen_s, excluded.last_seen_s), "
     "source = excluded.source, kind = COALESCE(?, robots.kind)"
 )
+#: robots per multi-row upsert (x 5 parameters)
+UPSERT_ROBOTS_PER_STATEMENT = 1000
+
+
+def upsert_robots(conn: sqlite3.Connection, robots: Iterable[RobotSeen]) -> None:
+    """Note ``robots`` as seen (:data:`_UPSERT_ROBOT` for each) in one statement per
+    :data:`UPSERT_ROBOTS_PER_STATEMENT` robots of an unknown kind, and one per as many of a known kind.
+
+    One statement per robot took the interpreter lock back once per robot (a commit of ten robots' samples
+    waited up to ten switch intervals for it while the zenoh receive thread validated)."""
+    robots = list(robots)
+    unknown = [r for r in robots if r.kind is None]
+    known = [r for r in robots if r.kind is not None]
+    for group, set_kind in ((unknown, ""), (known, ", kind = excluded.kind")):
+        for i in range(0, len(group), UPSERT_ROBOTS_PER_STATEMENT):
+            part = group[i:i + UPSERT_ROBOTS_PER_STATEMENT]
+            conn.execute(
+                "INSERT INTO robots (robot_id, kind, source, first_seen_s, last_seen_s) VALUES "
+                + ", ".join(["(?, ?, ?, ?, ?)"] * len(part))
+                + " ON CONFLICT (robot_id) DO UPDATE SET last_seen_s = MAX(robots.last_seen_s, excluded.last_seen_s), "
+                "source = excluded.source" + set_kind,
+                [v for r in part for v in (r.robot_id, r.kind or "sim", r.source, r.t_s, r.t_s)],
+            )
+
+
 _UPSERT_LATEST = (
     "INSERT INTO latest (robot_id, topic, t_s, payload) VALUES (?, ?, ?, ?) "
     "ON CONFLICT (robot_id, topic) DO UPDATE SET t_s = excluded.t_s, payload = excluded.payload"
@@ -236,10 +262,7 @@ class _SqliteTransaction:
                 [(r, tw, tr, k, json.dumps(d, separators=(",", ":")), s) for r, tw, tr, k, d, s in batch.events],
             )
         if batch.robots:
-            c.executemany(
-                _UPSERT_ROBOT,
-                [(r.robot_id, r.kind or "sim", r.source, r.t_s, r.t_s, r.kind) for r in batch.robots.values()],
-            )
+            upsert_robots(c, batch.robots.values())
 
 
 _ROBOT_COLUMNS = ("robot_id", "kind", "source", "first_seen_s", "last_seen_s")
