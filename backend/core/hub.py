@@ -40,6 +40,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import operator
 import threading
 import time
 from collections import deque
@@ -71,6 +72,7 @@ STREAMED_TOPICS = ("scan", "plan/local")
 ROW_FIELDS: tuple[str, ...] = tuple(f for f in TELEMETRY_FIELDS if f != "schema_version")
 _ROW_T_WALL = 2 + ROW_FIELDS.index("t_wall_s")
 _ROW_ROBOT = 2 + ROW_FIELDS.index("robot_id")
+_ROBOT_OF_ROW = operator.itemgetter(_ROW_ROBOT)
 
 
 def sample_row(source: str, t_recv_s: float, robot_id: str, sample: dict[str, Any]) -> tuple:
@@ -503,42 +505,49 @@ class Hub:
         """
         self.publish_telemetry_many([(robot_id, sample)], source)
 
-    def publish_telemetry_many(self, items: list[tuple[str, dict[str, Any]]], source: str = "zenoh",
+    def publish_telemetry_many(self, items: list[tuple[str, dict[str, Any]]] | None, source: str = "zenoh",
                                rows: list[tuple] | None = None) -> None:
         """:meth:`publish_telemetry` for many ``(robot_id, sample)`` pairs (one lock, one loop wake-up).
 
         ``rows`` are the samples' :func:`sample_row` (the zenoh ingest has made them for the storage
-        already), else they are made here.
+        already), else they are made here from ``items``. Given rows, ``items`` may be None: the sample
+        dicts are then made from the rows only if a listener or a websocket client takes them.
         """
         now = time.time()
         cutoff = now - self.settings.ws_ring_s
         if rows is None:
             rows = [sample_row(source, now, rid, d) for rid, d in items]
         live = bool(self._n_clients and self.loop is not None)
-        numbered: list[tuple[str, int, dict[str, Any]]] = []
+        numbered: list[tuple[str, int, int]] = []
+        touched: set[str] = set()
         with self._lock:
             rings = self._rings
-            for (robot_id, d), row in zip(items, rows, strict=True):
+            for k, row in enumerate(rows):
+                robot_id = row[_ROW_ROBOT]
                 ring = rings.get(robot_id)
                 if ring is None:
                     ring = rings[robot_id] = _Ring(deque(maxlen=20_000))
                 n = ring.n = ring.n + 1
                 ring.items.append((row[_ROW_T_WALL] or now, n, row))
                 if live:
-                    numbered.append((robot_id, n, d))
-            for robot_id in {r for r, _ in items}:
+                    numbered.append((robot_id, n, k))
+            touched.update(map(_ROBOT_OF_ROW, rows))
+            for robot_id in touched:
                 ring_items = rings[robot_id].items
                 while ring_items and ring_items[0][0] < cutoff:
                     ring_items.popleft()
         self._maybe_prune(now)
-        self.published += len(items)
+        self.published += len(rows)
+        if not (self._listeners or live):
+            return
+        if items is None:
+            items = [(row[_ROW_ROBOT], row_sample(row)) for row in rows]
+        else:
+            items = [(rid, d if d.get("robot_id") == rid else {**d, "robot_id": rid}) for rid, d in items]
         if self._listeners:
-            self._notify("on_telemetry", [(rid, d if d.get("robot_id") == rid else {**d, "robot_id": rid})
-                                          for rid, d in items])
+            self._notify("on_telemetry", items)
         if live:
-            msgs = [(rid, n, telemetry_text(rid, source, compact_sample(d if d.get("robot_id") == rid
-                                                                        else {**d, "robot_id": rid})))
-                    for rid, n, d in numbered]
+            msgs = [(rid, n, telemetry_text(rid, source, compact_sample(items[k][1]))) for rid, n, k in numbered]
             self._call(self._fan_telemetry_many, msgs)
 
     def _fan_telemetry_many(self, msgs: list[tuple[str, int, str]]) -> None:

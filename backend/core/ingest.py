@@ -17,6 +17,7 @@ import operator
 import time
 from typing import Any
 
+import msgspec
 from pydantic import ValidationError
 from pydantic_core import SchemaValidator, core_schema
 
@@ -29,6 +30,7 @@ from backend.core.ratelimit import TokenBucket
 from backend.core.registry import RobotRegistry
 from backend.core.settings import Settings
 from backend.core.storage import TELEMETRY_COLUMNS, WriteBatch
+from backend.core.telemetry_decoder import strict_decoder
 from backend.core.writer import BatchWriter
 from protocol import keys
 from protocol.live import GainsUpdate, PlanUpdate, ScanUpdate, StatusUpdate
@@ -71,8 +73,11 @@ def telemetry_dict_validator(model: type[Message] = Telemetry) -> SchemaValidato
 _TELEMETRY_DICTS = telemetry_dict_validator(Telemetry)
 #: a sample's stored values in column order (a validated sample's dict holds every column)
 _STORED_VALUES = operator.itemgetter(*TELEMETRY_COLUMNS)
-if ROW_FIELDS != TELEMETRY_COLUMNS:  # pragma: no cover - the rings keep the stored rows as they are
-    raise ImportError("the hub's ring rows and the storage's telemetry columns differ in order")
+#: the strict first reader of a batch: a struct per sample whose fields after the wire version are the row
+_STRICT_STRUCT, _STRICT_TELEMETRY = strict_decoder(Telemetry)
+_astuple = msgspec.structs.astuple
+if ROW_FIELDS != TELEMETRY_COLUMNS or _STRICT_STRUCT.__struct_fields__[1:] != TELEMETRY_COLUMNS:  # pragma: no cover
+    raise ImportError("the hub's ring rows, the strict reader's fields and the storage's columns differ in order")
 _FIRST_BYTE = operator.itemgetter(0)
 _LAST_BYTE = operator.itemgetter(-1)
 #: most telemetry payloads validated in one pydantic call: a call holds the interpreter lock throughout,
@@ -179,54 +184,65 @@ class Ingest:
         if tel_payloads:
             self._handle_telemetry(tel_rids, tel_payloads, source, now)
 
-    def _validate_telemetry(self, rids: list[str], payloads: list[bytes], now: float) -> list[dict | None]:
-        """Every field of each of ``payloads`` as a dict (None for an invalid one, which is noted), in
-        chunks of :data:`VALIDATE_CHUNK` validated in one call each (:data:`_TELEMETRY_DICTS`, the
-        Telemetry model's own validators); a chunk with an invalid payload is validated one by one with
-        the model, which names the field."""
-        out: list[dict | None] = []
-        for i in range(0, len(payloads), VALIDATE_CHUNK):
-            part = payloads[i:i + VALIDATE_CHUNK]
-            got = None
-            blob = joined_flat_objects(part) if len(part) > 1 else None
-            if blob is not None:
-                try:
-                    got = _TELEMETRY_DICTS.validate_json(blob)
-                except ValidationError:
-                    got = None  # at least one is invalid: validate one by one to name it
-                if got is not None and len(got) != len(part):
-                    got = None
-            if got is None:
-                got = []
-                for rid, p in zip(rids[i:i + VALIDATE_CHUNK], part, strict=True):
-                    try:
-                        got.append(Telemetry.model_validate_json(p).__dict__)
-                    except ValidationError as exc:
-                        self._invalid(rid, keys.TELEMETRY, exc, now)
-                        got.append(None)
-            out.extend(got)
-        return out
+    def _telemetry_rows(self, rids: list[str], payloads: list[bytes], source: str, now: float) -> list[tuple]:
+        """The stored rows of the valid ones of ``payloads`` (each invalid one is noted), in chunks of
+        :data:`VALIDATE_CHUNK` payloads joined into one JSON array each.
 
-    def _handle_telemetry(self, rids: list[str], payloads: list[bytes], source: str, now: float) -> None:
-        samples = self._validate_telemetry(rids, payloads, now)
-        out: list[tuple[str, dict[str, Any]]] = []
+        A chunk is read by the strict decoder (:mod:`backend.core.telemetry_decoder`) in one call; one it
+        refuses, by the Telemetry model's own validators into dicts in one call; one with an invalid
+        sample, payload by payload by the model, which names the field.
+        """
         rows: list[tuple] = []
         head = (source, now)
-        for rid, d in zip(rids, samples, strict=True):
-            if d is None:
-                continue
-            d["robot_id"] = rid
-            if d["t_wall_s"] is None:
-                d["t_wall_s"] = now
-            out.append((rid, d))
-            rows.append(head + _STORED_VALUES(d))  # decoded once, here: the writer only inserts
-        if not out:
+        for i in range(0, len(payloads), VALIDATE_CHUNK):
+            part = payloads[i:i + VALIDATE_CHUNK]
+            part_rids = rids[i:i + VALIDATE_CHUNK]
+            blob = joined_flat_objects(part)
+            if blob is not None:
+                try:
+                    got = _STRICT_TELEMETRY.decode(blob)
+                except msgspec.MsgspecError:
+                    got = None  # something the strict reader refuses: the model decides
+                if got is not None and len(got) == len(part):
+                    for rid, o in zip(part_rids, got, strict=True):
+                        o.robot_id = rid
+                        if o.t_wall_s is None:
+                            o.t_wall_s = now
+                        rows.append(head + _astuple(o)[1:])  # the fields but the wire version
+                    continue
+            dicts = None
+            if blob is not None:
+                try:
+                    dicts = _TELEMETRY_DICTS.validate_json(blob)
+                except ValidationError:
+                    dicts = None  # at least one is invalid: validate one by one to name it
+                if dicts is not None and len(dicts) != len(part):
+                    dicts = None
+            if dicts is None:
+                dicts = []
+                for rid, p in zip(part_rids, part, strict=True):
+                    try:
+                        dicts.append(Telemetry.model_validate_json(p).__dict__)
+                    except ValidationError as exc:
+                        self._invalid(rid, keys.TELEMETRY, exc, now)
+                        dicts.append(None)
+            for rid, d in zip(part_rids, dicts, strict=True):
+                if d is not None:
+                    d["robot_id"] = rid
+                    if d["t_wall_s"] is None:
+                        d["t_wall_s"] = now
+                    rows.append(head + _STORED_VALUES(d))
+        return rows
+
+    def _handle_telemetry(self, rids: list[str], payloads: list[bytes], source: str, now: float) -> None:
+        rows = self._telemetry_rows(rids, payloads, source, now)  # decoded once, here: the writer only inserts
+        if not rows:
             return
         robots = set(rids)
         for rid in robots:
             self.registry.seen(rid, source, None, now)
         self.writer.put_telemetry_rows(rows, robots, source, now)
-        self.hub.publish_telemetry_many(out, source, rows)
+        self.hub.publish_telemetry_many(None, source, rows)  # dicts made only for a listener or a client
 
     def record_latest(self, robot_id: str, topic: str, m: Message, source: str, now: float) -> None:
         """Store and publish a plan/scan/status/gains/map message of a robot."""

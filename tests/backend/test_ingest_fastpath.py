@@ -1,7 +1,9 @@
-"""The zenoh path validates a receive batch of telemetry in one call into plain dicts
-(``backend.core.ingest._TELEMETRY_DICTS``): it must accept and refuse exactly what the Telemetry model
-accepts and refuses, name the same fields in its errors, and yield the model's values; and a batch
-through ``Ingest.handle_batch`` must store what validating each payload with the model would."""
+"""The zenoh path reads a receive batch of telemetry in one call: first by the strict decoder
+(``backend.core.ingest._STRICT_TELEMETRY``), which may refuse what the model accepts but must never accept
+what it refuses, nor yield other values; then by the model's own validators into plain dicts
+(``_TELEMETRY_DICTS``), which must accept and refuse exactly what the Telemetry model does and name the
+same fields. A batch through ``Ingest.handle_batch`` must store what validating each payload with the
+model would."""
 
 from __future__ import annotations
 
@@ -9,13 +11,14 @@ import itertools
 import json
 import math
 
+import msgspec
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from backend.core.components import Components
-from backend.core.ingest import _TELEMETRY_DICTS, joined_flat_objects, single_flat_object
+from backend.core.ingest import _STRICT_TELEMETRY, _TELEMETRY_DICTS, joined_flat_objects, single_flat_object
 from backend.core.settings import Settings
 from backend.core.storage import TELEMETRY_COLUMNS, SqliteStorage
 from protocol.messages import TELEMETRY_FIELDS, Telemetry
@@ -29,6 +32,8 @@ HOSTILE_VALUES = [
     '"' + "r" * 64 + '"', '"' + "r" * 65 + '"', '"robot-1"', '"-robot"', '"\\u00e9t\\u00e9"', '"\\ud800"',
     "[]", "[1]", "{}", '{"a":1}', "2", "100.0", "100.000001", "-100.5", "200", "1000.5", "1e4", "10000.1",
     "1e9", "1000000000.5", "3.14159", '"20261216T193542Z-3fa9c1"', '"run:1.2"', "12.0", "-7",
+    '"abhsmc\\n"', '"r1\\n"', '"\\u0061bhsmc"', '"idle "', '"\\u0000"', "0.1", "1E2", "-1e-7", "5e-324",
+    "999999.99999999999", "1000000.00000000001", "1e-400", "0e0", "2.5e+2", '"goal_reached"', '"bhsmc"',
 ]
 _ROBOTS = itertools.count()
 FIELD_NAMES = [*TELEMETRY_FIELDS, "v", "t", "unknown", "X_M", ""]
@@ -38,16 +43,27 @@ def _json_key(k: str) -> str:
     return json.dumps(k)
 
 
+#: a valid value of each field, as JSON text (a sample near the boundary between accepted and refused)
+VALID = {"schema_version": "1", "robot_id": '"r1"', "seq": "3", "t_robot_s": "1.5", "t_wall_s": "1.8e9",
+         "controller_id": '"abhsmc"', "nav_state": '"following"', "run_id": '"20261216T193542Z-3fa9c1"'}
+
+
 @st.composite
 def payloads(draw) -> bytes:
-    """A JSON object of telemetry-like fields, each given a hostile value, sometimes a field twice, sometimes
-    the robot time left out; or a text that is not one flat object."""
+    """A JSON object of telemetry fields: mostly valid values with one to three fields given a hostile
+    value (or an unknown or repeated field), sometimes the robot time left out; or a text that is not
+    one flat object."""
     kind = draw(st.integers(0, 9))
-    fields = draw(st.lists(st.sampled_from(FIELD_NAMES), max_size=12))
-    if kind < 7 and "t_robot_s" not in fields and draw(st.booleans()):
-        fields.append("t_robot_s")
-    parts = [f"{_json_key(k)}:{draw(st.sampled_from(HOSTILE_VALUES))}" for k in fields]
-    text = "{" + ",".join(parts) + "}"
+    names = draw(st.lists(st.sampled_from(TELEMETRY_FIELDS), max_size=10, unique=True))
+    if "t_robot_s" not in names and kind < 8:
+        names.append("t_robot_s")
+    parts = {k: VALID.get(k, draw(st.sampled_from(["0.25", "-3", "0", "12.5"]))) for k in names}
+    for _ in range(draw(st.integers(0 if kind < 5 else 1, 3))):
+        parts[draw(st.sampled_from(FIELD_NAMES))] = draw(st.sampled_from(HOSTILE_VALUES))
+    items = [f"{_json_key(k)}:{v}" for k, v in parts.items()]
+    if kind == 6 and items:
+        items.append(items[0].split(":")[0] + ":" + draw(st.sampled_from(HOSTILE_VALUES)))  # a key twice
+    text = "{" + ",".join(items) + "}"
     if kind == 7:
         text = draw(st.sampled_from(["[", "", " ", "null", "1", "[]", '"x"', text[:-1], text + "}", " " + text]))
     elif kind == 8:
@@ -60,6 +76,16 @@ def _model(p: bytes):
         return Telemetry.model_validate_json(p).model_dump(), None
     except ValidationError as exc:
         return None, [(tuple(e["loc"]), e["type"]) for e in exc.errors()]
+
+
+def _strict(p: bytes):
+    try:
+        got = _STRICT_TELEMETRY.decode(b"[" + p + b"]")
+    except msgspec.MsgspecError:
+        return None
+    if len(got) != 1:  # "" or "{},{}": the count check refuses it (and joined_flat_objects first)
+        return None
+    return dict(zip(got[0].__struct_fields__, msgspec.structs.astuple(got[0]), strict=True))
 
 
 def _fast(p: bytes):
@@ -86,6 +112,9 @@ def _same(a, b) -> bool:
 def test_batch_validator_accepts_and_refuses_what_the_model_does(p):
     model_ok, model_err = _model(p)
     fast_ok, fast_err = _fast(p)
+    strict_ok = _strict(p)
+    if strict_ok is not None:  # the strict reader accepts only what the model accepts, with its values
+        assert model_ok is not None and _same(model_ok, strict_ok), (p, model_err, strict_ok)
     if not single_flat_object(p):
         # never joined with others; only the acceptance of a lone flat object matters
         assert (fast_ok is None) or (model_ok is not None and _same(model_ok, fast_ok))
@@ -98,6 +127,20 @@ def test_batch_validator_accepts_and_refuses_what_the_model_does(p):
         # twice by the dict validator; its errors are never shown: a refused batch is validated again
         # one by one with the model, which names them)
         assert set(model_err) == set(fast_err), (p, model_err, fast_err)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.sampled_from(["robot_id", "controller_id", "run_id", "nav_state"]),
+       st.one_of(st.text(alphabet="ab1_-.:Z \n\r\t\u00e9\u0130\u212a{}\"\\", max_size=70),
+                 st.sampled_from(["idle", "following", "abhsmc", "r" * 64, "r" * 65, "a\n", "idle\n", "\u212a"])))
+def test_strict_reader_checks_strings_as_the_model_does(field, value):
+    p = json.dumps({"t_robot_s": 1.0, field: value}).encode()
+    model_ok, _ = _model(p)
+    strict_ok = _strict(p)
+    if strict_ok is not None:
+        assert model_ok is not None and _same(model_ok, strict_ok), (p, strict_ok)
+    # the strict reader takes every string the model takes (none of them needs a lax conversion)
+    assert (strict_ok is None) == (model_ok is None), p
 
 
 def test_known_answers_of_the_batch_validator():
@@ -113,6 +156,22 @@ def test_known_answers_of_the_batch_validator():
         with pytest.raises(ValidationError) as exc:
             _TELEMETRY_DICTS.validate_json(b"[" + bad + b"]")
         assert [e["loc"] for e in exc.value.errors()] == [(0, field)], bad
+
+
+def test_known_answers_of_the_strict_reader():
+    ok = b'{"t_robot_s": 1, "seq": 7, "x_m": -2.5, "nav_state": "following", "run_id": "r1", "x_m": 3}'
+    (got,) = _STRICT_TELEMETRY.decode(b"[" + ok + b"]")
+    assert got.x_m == 3.0 and got.t_robot_s == 1.0 and type(got.t_robot_s) is float and got.seq == 7
+    assert msgspec.structs.astuple(got) == tuple(Telemetry.model_validate_json(ok).model_dump().values())
+    # refused here; the model accepts some of them (lax JSON), and decides
+    for p, model_accepts in ((b'{"t_robot_s": "1"}', True), (b'{"t_robot_s": true}', True),
+                             (b'{"t_robot_s": 1, "seq": 2.0}', True), (b'{"t_robot_s": 1, "run_id": "r\n"}', False),
+                             (b'{"t_robot_s": 1, "run_id": "\xff"}', False), (b'{"t_robot_s": 1e309}', False),
+                             (b'{"t_robot_s": NaN}', False), (b'{"t_robot_s": 1, "x_m": 1000000.1}', False),
+                             (b'{"t_robot_s": 1, "nav_state": "Idle"}', False)):
+        with pytest.raises(msgspec.MsgspecError):
+            _STRICT_TELEMETRY.decode(b"[" + p + b"]")
+        assert (_model(p)[0] is not None) == model_accepts, p
 
 
 def test_joined_flat_objects_refuses_what_could_spill():
@@ -150,4 +209,9 @@ def test_a_receive_batch_stores_what_the_model_accepts(service, batch):
     assert ing.invalid_messages - before_invalid == len(batch) - len(good)
     cols = [c for c in TELEMETRY_COLUMNS if c not in ("robot_id", "t_wall_s")]
     rows = service.storage.telemetry(rid, None, None, cols)
-    assert sorted(map(repr, (r[1:] for r in rows))) == sorted(repr(tuple(d[c] for c in cols)) for d in good)
+    # (SQLite gives -0.0 back as 0.0)
+    assert sorted(map(_key, (r[1:] for r in rows))) == sorted(_key(tuple(d[c] for c in cols)) for d in good)
+
+
+def _key(row: tuple) -> str:
+    return repr(tuple(v + 0.0 if isinstance(v, float) else v for v in row))
