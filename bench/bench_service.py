@@ -287,10 +287,12 @@ def ingest_run(rate: float, seconds: float, max_batch: int, label: str, **overri
             received = svc.svc.gateway.bridge.received
             br = svc.svc.gateway.bridge
             cpu_us = (br.handle_cpu_s + st["write_cpu_s"]) / max(sent, 1) * 1e6
+            rx_cpu_s = getattr(br, "thread_cpu_s", br.handle_cpu_s) - br.handle_cpu_s
             print(f"   [{label}] {br.batches} receive batches; validate+route {br.handle_s:.2f} s wall / "
                   f"{br.handle_cpu_s:.2f} s CPU, storage writes {st['write_s']:.2f} s wall / {st['write_cpu_s']:.2f} s "
-                  f"CPU -> {cpu_us:.1f} us CPU per sample in these two threads (= {1e6 / max(cpu_us, 1e-9):,.0f} "
-                  "samples/s per free core)", file=sys.stderr)
+                  f"CPU -> {cpu_us:.1f} us CPU per sample in these two (= {1e6 / max(cpu_us, 1e-9):,.0f} "
+                  f"samples/s per free core); taking the samples from zenoh {rx_cpu_s:.2f} s CPU "
+                  f"({rx_cpu_s / max(sent, 1) * 1e6:.1f} us per sample)", file=sys.stderr)
         finally:
             svc.stop()
     total_s = res["elapsed_s"] + max(0.0, drain_s)

@@ -56,6 +56,8 @@ class ZenohBridge:
         self.batches = 0
         self.handle_s = 0.0
         self.handle_cpu_s = 0.0
+        #: CPU time of the receive thread, handling included [s] (receiving = this - handle_cpu_s)
+        self.thread_cpu_s = 0.0
 
     def start(self) -> None:
         import zenoh
@@ -90,6 +92,7 @@ class ZenohBridge:
 
     def _drain(self) -> None:
         sub = self._sub
+        c_start = time.thread_time()
         while not self._stop.is_set():
             try:
                 first = sub.recv()
@@ -111,8 +114,10 @@ class ZenohBridge:
                 self.on_batch(batch, "zenoh")
             except Exception:  # never let one bad message kill the receive thread
                 log.exception("failed to handle a batch of %d zenoh samples", len(batch))
+            c1 = time.thread_time()
             self.handle_s += time.perf_counter() - t0
-            self.handle_cpu_s += time.thread_time() - c0
+            self.handle_cpu_s += c1 - c0
+            self.thread_cpu_s = c1 - c_start
             self.batches += 1
 
     # ------------------------------------------------------------------ queries
