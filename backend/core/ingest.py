@@ -52,7 +52,7 @@ def telemetry_dict_validator(model: type[Message] = Telemetry) -> SchemaValidato
     model's config: unknown fields forbidden, no NaN or infinity), so it accepts and refuses exactly what
     ``model.model_validate_json`` does and yields the same values (``model_dump()`` of the model); it only
     skips building a model instance per element (an object the garbage collector tracks, and a set of
-    the fields given), a third of the cost of a sample on the zenoh path.
+    the fields given).
     """
     schema = model.__pydantic_core_schema__
     if schema["type"] == "definitions":  # pragma: no cover - a model with recursive parts
@@ -80,8 +80,8 @@ if ROW_FIELDS != TELEMETRY_COLUMNS or _STRICT_STRUCT.__struct_fields__[1:] != TE
     raise ImportError("the hub's ring rows, the strict reader's fields and the storage's columns differ in order")
 _FIRST_BYTE = operator.itemgetter(0)
 _LAST_BYTE = operator.itemgetter(-1)
-#: most telemetry payloads validated in one pydantic call: a call holds the interpreter lock throughout,
-#: so the storage writer never waits longer than one such call (about a millisecond) to go on
+#: most telemetry payloads read in one call: a call holds the interpreter lock throughout, so the storage
+#: writer never waits longer than one such call (well under a millisecond) to go on
 VALIDATE_CHUNK = 250
 #: an invalid message of a robot and topic is logged and noted as an event at most this often [s]
 INVALID_NOTE_S = 10.0
@@ -156,8 +156,8 @@ class Ingest:
     def handle_batch(self, items: list[tuple[str, bytes]], source: str = "zenoh") -> None:
         """Validate and route published messages ``(key_expr, payload)`` (called on the bridge thread).
 
-        Telemetry payloads of a batch are validated in one pydantic call (about 3x less CPU than one call
-        per sample); everything else one by one. Invalid messages are counted, logged (rate-limited) and
+        Telemetry payloads of a batch are read in chunks joined into one JSON array each (see
+        :meth:`_telemetry_rows`); everything else one by one. Invalid messages are counted, logged (rate-limited) and
         noted as ``invalid_message`` events; nothing of them is stored.
         """
         now = time.time()
