@@ -157,18 +157,20 @@ class Ingest:
         """Validate and route published messages ``(key_expr, payload)`` (called on the bridge thread).
 
         Telemetry payloads of a batch are read in chunks joined into one JSON array each (see
-        :meth:`_telemetry_rows`); everything else one by one. Invalid messages are counted, logged (rate-limited) and
-        noted as ``invalid_message`` events; nothing of them is stored.
+        :meth:`_telemetry_rows`); everything else one by one. Invalid messages are counted, logged
+        (rate-limited) and noted as ``invalid_message`` events; nothing of them is stored.
         """
         now = time.time()
         tel_rids: list[str] = []
         tel_payloads: list[bytes] = []
+        known = self._key_cache.get  # the key of a sample seen before: one lookup, no call
+        telemetry = keys.TELEMETRY
         for key_expr, payload in items:
-            parsed = self._parse_key(key_expr)
+            parsed = known(key_expr) or self._parse_key(key_expr)
             if parsed is None:
                 continue
             robot_id, topic = parsed
-            if topic == keys.TELEMETRY:
+            if topic == telemetry:
                 tel_rids.append(robot_id)
                 tel_payloads.append(payload)
                 continue
