@@ -19,7 +19,7 @@ EXIT_DATA_STORE = 3
 #: alone is the algorithm core)
 EXTRA_OF_MODULE: dict[str, tuple[str, ...]] = {
     **{m: ("service",) for m in ("fastapi", "fastapi_offline", "starlette", "uvicorn", "h11", "websockets",
-                                 "pydantic_settings")},
+                                 "pydantic_settings", "msgspec")},
     "zenoh": ("robot", "service"),
     **{m: ("ros",) for m in ("rosbags", "mcap", "foxglove")},
     **{m: ("cluster",) for m in ("dask", "distributed", "pandas")},
