@@ -17,17 +17,20 @@ import operator
 import time
 from typing import Any
 
-from pydantic import TypeAdapter, ValidationError
+import msgspec
+from pydantic import ValidationError
+from pydantic_core import SchemaValidator, core_schema
 
 from backend.core.changes import ChangeGate, path_identity
 from backend.core.errors import BatchTooLarge, RateLimited, SourceConflict, TooManyRobots
 from backend.core.events import EventLog
-from backend.core.hub import Hub
+from backend.core.hub import ROW_FIELDS, Hub
 from backend.core.maps import MapCache
 from backend.core.ratelimit import TokenBucket
 from backend.core.registry import RobotRegistry
 from backend.core.settings import Settings
 from backend.core.storage import TELEMETRY_COLUMNS, WriteBatch
+from backend.core.telemetry_decoder import strict_decoder
 from backend.core.writer import BatchWriter
 from protocol import keys
 from protocol.live import GainsUpdate, PlanUpdate, ScanUpdate, StatusUpdate
@@ -40,11 +43,45 @@ LATEST_MODELS: dict[str, type[Message]] = {
     t: TOPIC_MODELS[t] for t in ("plan/global", "plan/local", "scan", "status", "gains", "map")
 }
 
-_TELEMETRY_LIST = TypeAdapter(list[Telemetry])
-#: a sample's stored values in column order (a validated model's field dict holds every column)
+
+
+def telemetry_dict_validator(model: type[Message] = Telemetry) -> SchemaValidator:
+    """A validator of a JSON array of ``model`` objects that returns each as a plain dict of every field.
+
+    It is made of the model's own core schema (each field's validator, default and constraints, and the
+    model's config: unknown fields forbidden, no NaN or infinity), so it accepts and refuses exactly what
+    ``model.model_validate_json`` does and yields the same values (``model_dump()`` of the model); it only
+    skips building a model instance per element (an object the garbage collector tracks, and a set of
+    the fields given).
+    """
+    schema = model.__pydantic_core_schema__
+    if schema["type"] == "definitions":  # pragma: no cover - a model with recursive parts
+        raise TypeError(f"{model.__name__} refers to other schemas; validate it as a model")
+    fields = schema["schema"]
+    if schema["type"] != "model" or fields["type"] != "model-fields" or fields.get("computed_fields"):
+        raise TypeError(f"{model.__name__} is not a plain model of fields")
+    td = core_schema.typed_dict_schema(
+        {name: core_schema.typed_dict_field(f["schema"], required=f["schema"]["type"] != "default")
+         for name, f in fields["fields"].items()},
+        extra_behavior=fields.get("extra_behavior") or schema["config"].get("extra_fields_behavior"),
+        config=schema["config"],  # the model's own: what its fields' validators read (allow_inf_nan, ...)
+    )
+    return SchemaValidator(core_schema.list_schema(td), schema["config"])
+
+
+#: a JSON array of telemetry samples -> a list of dicts of every field (as :class:`Telemetry` validates)
+_TELEMETRY_DICTS = telemetry_dict_validator(Telemetry)
+#: a sample's stored values in column order (a validated sample's dict holds every column)
 _STORED_VALUES = operator.itemgetter(*TELEMETRY_COLUMNS)
-#: most telemetry payloads validated in one pydantic call: a call holds the interpreter lock throughout,
-#: so the storage writer never waits longer than one such call (about a millisecond) to go on
+#: the strict first reader of a batch: a struct per sample whose fields after the wire version are the row
+_STRICT_STRUCT, _STRICT_TELEMETRY = strict_decoder(Telemetry)
+_astuple = msgspec.structs.astuple
+if ROW_FIELDS != TELEMETRY_COLUMNS or _STRICT_STRUCT.__struct_fields__[1:] != TELEMETRY_COLUMNS:  # pragma: no cover
+    raise ImportError("the hub's ring rows, the strict reader's fields and the storage's columns differ in order")
+_FIRST_BYTE = operator.itemgetter(0)
+_LAST_BYTE = operator.itemgetter(-1)
+#: most telemetry payloads read in one call: a call holds the interpreter lock throughout, so the storage
+#: writer never waits longer than one such call (well under a millisecond) to go on
 VALIDATE_CHUNK = 250
 #: an invalid message of a robot and topic is logged and noted as an event at most this often [s]
 INVALID_NOTE_S = 10.0
@@ -59,6 +96,25 @@ def single_flat_object(payload: bytes) -> bool:
     """
     p = payload.strip()
     return p[:1] == b"{" and p[-1:] == b"}" and p.count(b"{") == 1 and p.count(b"}") == 1
+
+
+def joined_flat_objects(payloads: list[bytes]) -> bytes | None:
+    """The JSON array ``[p0,p1,...]`` of ``payloads`` if every one is :func:`single_flat_object`, else None.
+
+    The common case costs two passes in C over the list and two over the joined bytes: every payload
+    begins with '{' and ends with '}', and the whole holds as many of each as there are payloads, so
+    each payload holds exactly one of each. Payloads with surrounding white space take the slow check.
+    """
+    blob = b"[" + b",".join(payloads) + b"]"
+    n = len(payloads)
+    try:
+        fast = (set(map(_FIRST_BYTE, payloads)) == {0x7B} and set(map(_LAST_BYTE, payloads)) == {0x7D}
+                and blob.count(b"{") == n and blob.count(b"}") == n)
+    except IndexError:  # an empty payload
+        return None
+    if fast or all(single_flat_object(p) for p in payloads):
+        return blob
+    return None
 
 
 class Ingest:
@@ -103,19 +159,21 @@ class Ingest:
     def handle_batch(self, items: list[tuple[str, bytes]], source: str = "zenoh") -> None:
         """Validate and route published messages ``(key_expr, payload)`` (called on the bridge thread).
 
-        Telemetry payloads of a batch are validated in one pydantic call (about 3x less CPU than one call
-        per sample); everything else one by one. Invalid messages are counted, logged (rate-limited) and
-        noted as ``invalid_message`` events; nothing of them is stored.
+        Telemetry payloads of a batch are read in chunks joined into one JSON array each (see
+        :meth:`_telemetry_rows`); everything else one by one. Invalid messages are counted, logged
+        (rate-limited) and noted as ``invalid_message`` events; nothing of them is stored.
         """
         now = time.time()
         tel_rids: list[str] = []
         tel_payloads: list[bytes] = []
+        known = self._key_cache.get  # the key of a sample seen before: one lookup, no call
+        telemetry = keys.TELEMETRY
         for key_expr, payload in items:
-            parsed = self._parse_key(key_expr)
+            parsed = known(key_expr) or self._parse_key(key_expr)
             if parsed is None:
                 continue
             robot_id, topic = parsed
-            if topic == keys.TELEMETRY:
+            if topic == telemetry:
                 tel_rids.append(robot_id)
                 tel_payloads.append(payload)
                 continue
@@ -131,52 +189,65 @@ class Ingest:
         if tel_payloads:
             self._handle_telemetry(tel_rids, tel_payloads, source, now)
 
-    def _validate_telemetry(self, rids: list[str], payloads: list[bytes], now: float) -> list[Telemetry | None]:
-        """The models of ``payloads`` (None for an invalid one, which is noted), in chunks of
-        :data:`VALIDATE_CHUNK` validated in one call each."""
-        models: list[Telemetry | None] = []
-        for i in range(0, len(payloads), VALIDATE_CHUNK):
-            part = payloads[i:i + VALIDATE_CHUNK]
-            got = None
-            if len(part) > 1 and all(single_flat_object(p) for p in part):
-                try:
-                    got = _TELEMETRY_LIST.validate_json(b"[" + b",".join(part) + b"]")
-                except ValidationError:
-                    got = None  # at least one is invalid: validate one by one to name it
-                if got is not None and len(got) != len(part):
-                    got = None
-            if got is None:
-                got = []
-                for rid, p in zip(rids[i:i + VALIDATE_CHUNK], part, strict=True):
-                    try:
-                        got.append(Telemetry.model_validate_json(p))
-                    except ValidationError as exc:
-                        self._invalid(rid, keys.TELEMETRY, exc, now)
-                        got.append(None)
-            models.extend(got)
-        return models
+    def _telemetry_rows(self, rids: list[str], payloads: list[bytes], source: str, now: float) -> list[tuple]:
+        """The stored rows of the valid ones of ``payloads`` (each invalid one is noted), in chunks of
+        :data:`VALIDATE_CHUNK` payloads joined into one JSON array each.
 
-    def _handle_telemetry(self, rids: list[str], payloads: list[bytes], source: str, now: float) -> None:
-        models = self._validate_telemetry(rids, payloads, now)
-        out: list[tuple[str, dict[str, Any]]] = []
+        A chunk is read by the strict decoder (:mod:`backend.core.telemetry_decoder`) in one call; one it
+        refuses, by the Telemetry model's own validators into dicts in one call; one with an invalid
+        sample, payload by payload by the model, which names the field.
+        """
         rows: list[tuple] = []
         head = (source, now)
-        for rid, m in zip(rids, models, strict=True):
-            if m is None:
-                continue
-            d = m.__dict__  # the model object is discarded: reuse its field dict
-            d["robot_id"] = rid
-            if d["t_wall_s"] is None:
-                d["t_wall_s"] = now
-            out.append((rid, d))
-            rows.append(head + _STORED_VALUES(d))  # decoded once, here: the writer only inserts
-        if not out:
+        for i in range(0, len(payloads), VALIDATE_CHUNK):
+            part = payloads[i:i + VALIDATE_CHUNK]
+            part_rids = rids[i:i + VALIDATE_CHUNK]
+            blob = joined_flat_objects(part)
+            if blob is not None:
+                try:
+                    got = _STRICT_TELEMETRY.decode(blob)
+                except msgspec.MsgspecError:
+                    got = None  # something the strict reader refuses: the model decides
+                if got is not None and len(got) == len(part):
+                    for rid, o in zip(part_rids, got, strict=True):
+                        o.robot_id = rid
+                        if o.t_wall_s is None:
+                            o.t_wall_s = now
+                        rows.append(head + _astuple(o)[1:])  # the fields but the wire version
+                    continue
+            dicts = None
+            if blob is not None:
+                try:
+                    dicts = _TELEMETRY_DICTS.validate_json(blob)
+                except ValidationError:
+                    dicts = None  # at least one is invalid: validate one by one to name it
+                if dicts is not None and len(dicts) != len(part):
+                    dicts = None
+            if dicts is None:
+                dicts = []
+                for rid, p in zip(part_rids, part, strict=True):
+                    try:
+                        dicts.append(Telemetry.model_validate_json(p).__dict__)
+                    except ValidationError as exc:
+                        self._invalid(rid, keys.TELEMETRY, exc, now)
+                        dicts.append(None)
+            for rid, d in zip(part_rids, dicts, strict=True):
+                if d is not None:
+                    d["robot_id"] = rid
+                    if d["t_wall_s"] is None:
+                        d["t_wall_s"] = now
+                    rows.append(head + _STORED_VALUES(d))
+        return rows
+
+    def _handle_telemetry(self, rids: list[str], payloads: list[bytes], source: str, now: float) -> None:
+        rows = self._telemetry_rows(rids, payloads, source, now)  # decoded once, here: the writer only inserts
+        if not rows:
             return
         robots = set(rids)
         for rid in robots:
             self.registry.seen(rid, source, None, now)
         self.writer.put_telemetry_rows(rows, robots, source, now)
-        self.hub.publish_telemetry_many(out, source)
+        self.hub.publish_telemetry_many(None, source, rows)  # dicts made only for a listener or a client
 
     def record_latest(self, robot_id: str, topic: str, m: Message, source: str, now: float) -> None:
         """Store and publish a plan/scan/status/gains/map message of a robot."""
