@@ -247,7 +247,7 @@ def hold(x, T1, T2, P, t, plant_dt, n_sub, g, nd, D):
     return g
 
 
-@njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)
 def record_signals(out, C, B, m, nd, sig):
     """Fill one row ``sig`` (:data:`N_SIG`) from the law's outputs and its RBF network (``m`` neurons,
     ``nd`` inputs; ``nd = 0``: no network, the summaries are NaN)."""
@@ -280,40 +280,16 @@ def record_signals(out, C, B, m, nd, sig):
     sig[SIG_B_MAX] = bmax
 
 
-@njit(cache=True, error_model="numpy", fastmath=FASTMATH)
-def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq, phase, nd, C0, B0,
-            n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
-            rec_state, rec_torque, rec_fhat, rec_wnorm, rec_delta, rec_sig, ctl):
-    """Simulate one run through the closed-loop core; fills the record rows and returns the number of
-    valid records (negative if the run diverged: ``-(valid + 1)``).
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)
+def run_loop(kind, variant, G, b1n, b2n, P, ref, x, noise, has_noise, nd, D, m, W, C, B, st, h, z, out, xm,
+             n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
+             rec_state, rec_torque, rec_fhat, rec_wnorm, rec_delta, rec_sig, ctl):
+    """The closed-loop periods of :func:`run_one` on its allocated state; returns what :func:`run_one` returns.
 
-    ``rec_delta`` (rows as the other records, 4 columns): the lumped estimates ``dv_hat, dw_hat`` of the law
-    (NaN unless ABHSMC with the lumped adaptation) and the true lumped terms of the period that follows the
-    record, ``dv = (v_{k+1} - v_k)/control_dt - b2n u2``, ``dw = (omega_{k+1} - omega_k)/control_dt - b1n u1``
-    with the true state and the applied (clipped) inputs ``u2 = T1 + T2``, ``u1 = T1 - T2``: what the law's
-    nominal model ``v' = b2n u2 + dv``, ``omega' = b1n u1 + dw`` misses, averaged over the period.
-
-    ``ctl`` (length :data:`N_CTL`) accumulates, over every control period that is held (at the control
-    rate, whatever ``rec_every`` is): the sum of ``T1^2 + T2^2`` [N^2 m^2], the number of periods with a
-    commanded wheel torque at or beyond ``tlim`` [N m] (inf: none; capped by the law's allocation or
-    clipped by the plant), the peak ``|T|`` commanded [N m] and the
-    number of held periods."""
-    # RBF arrays padded to whole SIMD vectors (padding neurons: centre 0, width 1, h = 0)
-    m = C0.shape[1]
-    mp = (m + SIMD_PAD - 1) // SIMD_PAD * SIMD_PAD
-    W = np.zeros((2, mp))
-    C = np.zeros((D_MAX, mp))
-    C[:, :m] = C0
-    B = np.ones(mp)
-    B[:m] = B0
-    st = np.zeros(N_ST)
-    h = np.zeros(2 * M_MAX)
-    z = np.zeros(D_MAX)
-    out = np.zeros(N_OUT)
-    x = x0.copy()
-    xm = np.zeros(5)
-    D = np.empty((nd, ND_COLS))
-    disturbance_table(amp, freq, phase, nd, plant_dt, D)
+    Compiled without reference counting: the loop takes views of its arrays at every period (the reference
+    row, the record rows), and with it each view was an atomic increment and decrement of the parent's
+    count, on a count that every thread's run of the same trajectory shares.
+    """
     g = 0
     r = 0
     rec_left = 0
@@ -368,6 +344,47 @@ def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq,
             rec_delta[r - 1, 2] = (x[3] - v0) / control_dt - b2n * (T1 + T2)
             rec_delta[r - 1, 3] = (x[4] - w0) / control_dt - b1n * (T1 - T2)
     return r
+
+
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq, phase, nd, C0, B0,
+            n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
+            rec_state, rec_torque, rec_fhat, rec_wnorm, rec_delta, rec_sig, ctl):
+    """Simulate one run through the closed-loop core; fills the record rows and returns the number of
+    valid records (negative if the run diverged: ``-(valid + 1)``).
+
+    ``rec_delta`` (rows as the other records, 4 columns): the lumped estimates ``dv_hat, dw_hat`` of the law
+    (NaN unless ABHSMC with the lumped adaptation) and the true lumped terms of the period that follows the
+    record, ``dv = (v_{k+1} - v_k)/control_dt - b2n u2``, ``dw = (omega_{k+1} - omega_k)/control_dt - b1n u1``
+    with the true state and the applied (clipped) inputs ``u2 = T1 + T2``, ``u1 = T1 - T2``: what the law's
+    nominal model ``v' = b2n u2 + dv``, ``omega' = b1n u1 + dw`` misses, averaged over the period.
+
+    ``ctl`` (length :data:`N_CTL`) accumulates, over every control period that is held (at the control
+    rate, whatever ``rec_every`` is): the sum of ``T1^2 + T2^2`` [N^2 m^2], the number of periods with a
+    commanded wheel torque at or beyond ``tlim`` [N m] (inf: none; capped by the law's allocation or
+    clipped by the plant), the peak ``|T|`` commanded [N m] and the
+    number of held periods.
+
+    Allocates the run's state, then runs its periods in :func:`run_loop`."""
+    # RBF arrays padded to whole SIMD vectors (padding neurons: centre 0, width 1, h = 0)
+    m = C0.shape[1]
+    mp = (m + SIMD_PAD - 1) // SIMD_PAD * SIMD_PAD
+    W = np.zeros((2, mp))
+    C = np.zeros((D_MAX, mp))
+    C[:, :m] = C0
+    B = np.ones(mp)
+    B[:m] = B0
+    st = np.zeros(N_ST)
+    h = np.zeros(2 * M_MAX)
+    z = np.zeros(D_MAX)
+    out = np.zeros(N_OUT)
+    x = x0.copy()
+    xm = np.zeros(5)
+    D = np.empty((nd, ND_COLS))
+    disturbance_table(amp, freq, phase, nd, plant_dt, D)
+    return run_loop(kind, variant, G, b1n, b2n, P, ref, x, noise, has_noise, nd, D, m, W, C, B, st, h, z, out, xm,
+                    n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
+                    rec_state, rec_torque, rec_fhat, rec_wnorm, rec_delta, rec_sig, ctl)
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
