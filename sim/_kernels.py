@@ -36,13 +36,17 @@ from numba import njit, prange
 from common.jitcache import stamp_covers
 from controller import kernel_abi
 from controller.kernel_abi import (
+    ADAPT_LUMPED,
     D_MAX,
     FASTMATH,
+    G_ADAPT,
     G_N_INPUTS,
     G_N_NEURONS,
+    KIND_ABHSMC,
     M_MAX,
     N_OUT,
     N_ST,
+    OUT_B2,
     OUT_DV,
     OUT_DW,
     OUT_F1,
@@ -60,6 +64,7 @@ from sim.dynamics import COULOMB_SMOOTHING_RAD_S
 
 law = kernel_abi.compiled_law()
 control_step = law.control_step
+paper_step = law.paper_step
 # before the first @njit(cache=True): the kernels inline the law and read the plant constants
 stamp_covers(__file__, law.__file__, dynamics.__file__)
 
@@ -295,10 +300,20 @@ def run_loop(kind, variant, G, b1n, b2n, P, ref, x, noise, has_noise, nd, D, m, 
     rec_left = 0
     err_bound2 = err_bound * err_bound
     m_rbf = int(G[G_N_NEURONS])
+    # control_step's dispatch, decided once per run: the lumped adaptation, or the paper's law (whose three
+    # outputs it does not write are set here once, as control_step sets them at every call)
+    lumped = kind == KIND_ABHSMC and G[G_ADAPT] == ADAPT_LUMPED
+    if not lumped:
+        out[OUT_DV] = np.nan
+        out[OUT_DW] = np.nan
+        out[OUT_B2] = b2n
     for k in range(n_ctrl + 1):
         measure(x, noise, k, has_noise, xm)
         rk = ref[k]
-        control_step(kind, variant, G, b1n, b2n, xm, rk, control_dt, W, C, B, st, h, z, out)
+        if lumped:
+            control_step(kind, variant, G, b1n, b2n, xm, rk, control_dt, W, C, B, st, h, z, out)
+        else:
+            paper_step(kind, variant, G, b1n, b2n, xm, rk, control_dt, W, C, B, st, h, z, out)
         T1 = out[OUT_T1]
         T2 = out[OUT_T2]
         recorded = rec_left == 0
