@@ -13,7 +13,14 @@ figure is the median of ``--reps`` repetitions, printed with its spread):
   inputs) per call.  That layer (30 distances, exponents, exponentials, a normalisation) is work every
   ABHSMC step must do, whatever the engine; the rest of the step is the scalar law, the adaptation
   (eq. 43) and the RK4 plant.  The law alone (``control_step`` in a compiled loop, no plant, no
-  engine) is measured beside it and printed as the same ratio: the engine cannot go below it.
+  engine) is measured beside it and printed as the same ratio, and so is one RK4 plant step: law plus plant
+  is the least a closed-loop step can cost, whatever the engine does around them.  Measured, that bound is
+  ~3.5x the floor (the law alone ~3.1x: its libm calls, sincos of the heading and of the reference
+  heading, cos(steer_max), atan, and its scalar arithmetic and adaptation beside the layer), so <= 2x is not
+  reachable by the engine: it would need a faster law, and under the fast-math flags (reassociation,
+  contraction) any edit of the law's compiled function (its trigonometry passed in precomputed, for one)
+  moves its results in the last bits (measured: up to 3e-13 in the law's outputs, 1.5e-8 relative in the
+  paper study's metrics), which the study's bit-for-bit reproducibility does not allow.
 * throughput (runs per second of wall time, two threads) rises or holds with batch size 1, 10, 100,
   ``--runs``.  Printed beside it: the cores the process obtained (CPU time / wall time); on a loaded
   machine that, not the engine, sets the wall rate.
@@ -116,11 +123,15 @@ def ours(n_runs: int, dt: float, duration_s: float, reps: int):
 
 
 def rbf_floor_and_law(n_calls: int = 400_000):
-    """CPU ns per call of the RBF hidden layer (the floor) and of the whole control law, one thread."""
+    """CPU ns per call of the RBF hidden layer (the floor), of the whole control law and of one RK4 plant
+    step (``sim._kernels.rk4``, the bench's dt), one thread."""
     from numba import njit
 
     from controller import kernel_abi as K
     from controller.gains import ABHSMCGains
+    from sim import _kernels as SK
+    from sim.dynamics import RobotParams
+    from sim.engine import plant_row
 
     law = K.compiled_law()
     rbf, step = law.rbf_hidden_padded, law.control_step
@@ -142,6 +153,19 @@ def rbf_floor_and_law(n_calls: int = 400_000):
             ref[0] = 5e-4 * k
             step(K.KIND_ABHSMC, K.VARIANT_CORRECTED, G, 10.0, 2.0, xm, ref, 1e-3, W, C, B, st, h, z, out)
             acc += out[K.OUT_T1]
+        return acc
+
+    rk4 = SK.rk4
+
+    @njit
+    def plant_loop(n, x, P):
+        acc = 0.0
+        for k in range(n):
+            x[2] = 0.7 + 1e-6 * (k & 7)  # the heading varies (and the state stays put), so nothing is hoisted
+            x[3] = 0.5
+            x[4] = 0.1
+            rk4(x, 0.3, 0.2, P, 1e-3)
+            acc += x[0]
         return acc
 
     g = ABHSMCGains()
@@ -170,7 +194,13 @@ def rbf_floor_and_law(n_calls: int = 400_000):
     c0 = time.process_time()
     law_loop(n_calls, *a)
     t_law = (time.process_time() - c0) / n_calls * 1e9
-    return t_rbf, t_law
+    P = plant_row(RobotParams(), False)
+    xp = np.zeros(5)
+    plant_loop(10, xp, P)
+    c0 = time.process_time()
+    plant_loop(n_calls, xp, P)
+    t_plant = (time.process_time() - c0) / n_calls * 1e9
+    return t_rbf, t_law, t_plant
 
 
 def _med(xs) -> str:
@@ -206,15 +236,16 @@ def main(argv=None) -> int:
             print("could not reach 1e-4 agreement; the python-control ratio below is NOT at equal accuracy")
 
     sizes = sorted({1, 10, 100, args.runs} if args.runs >= 100 else {1, args.runs})
-    floor, lawc = [], []
+    floor, lawc, plant = [], [], []
     per_step = {n: [] for n in sizes}
     rate = {n: [] for n in sizes}
     cores = {n: [] for n in sizes}
     n_steps = int(round(args.duration / dt))
     for _ in range(args.reps):  # interleaved, so a burst of load on the shared machine hits all alike
-        f, lw = rbf_floor_and_law()
+        f, lw, pl = rbf_floor_and_law()
         floor.append(f)
         lawc.append(lw)
+        plant.append(pl)
         for n in sizes:
             wall, cpu, _, n_steps = ours(n, dt, args.duration, reps=1)
             per_step[n].append(cpu / (n * n_steps) * 1e9 / f)  # ratio to this repetition's floor
@@ -223,6 +254,8 @@ def main(argv=None) -> int:
     print(f"RBF floor (rbf_hidden_padded, 30 neurons): {_med(floor)} ns CPU per call")
     print(f"control law alone (control_step, ABHSMC corrected): {_med(lawc)} ns CPU per call, "
           f"{_med([a / b for a, b in zip(lawc, floor, strict=True)])}x the floor")
+    print(f"one RK4 plant step (rk4): {_med(plant)} ns CPU per call; law + plant, the least a closed-loop step "
+          f"costs: {_med([(a + p) / b for a, p, b in zip(lawc, plant, floor, strict=True)])}x the floor")
     # cores obtained = CPU time / wall time: below 2 the machine's other load, not the engine, sets the wall rate
     print(f"{'runs':>6} {'CPU per step / RBF floor':>34} {'runs/s (wall, 2 threads)':>36} {'cores obtained':>30}")
     for n in sizes:

@@ -22,8 +22,13 @@ stage arithmetic is the same as :func:`sim.dynamics.dynamics` and :func:`sim.int
 (to rounding: the stage headings' sin/cos come from the step's first by angle addition).
 
 Speed notes (measured, ``docs/controllers.md`` §5): the stages never allocate and are compiled with
-``_nrt=False``; the batch kernel pads the RBF arrays to whole SIMD vectors (:data:`SIMD_PAD`) so the
-law's neuron loops have no scalar remainder.
+``_nrt=False``, and so is the batch loop's time loop (:func:`run_loop`; :func:`run_one` only allocates):
+with reference counting every period's view of the reference row was an atomic increment and decrement
+of a count shared by all threads' runs of that trajectory; the loop calls the law's function directly
+(``paper_step``, or ``control_step`` for the lumped adaptation), decided once per run; the batch kernel
+pads the RBF arrays to whole SIMD vectors (:data:`SIMD_PAD`) so the law's neuron loops have no scalar
+remainder.  The law's own compiled function is left as it is: under the fast-math flags any edit of it
+moves its results in the last bits.
 """
 
 from __future__ import annotations
