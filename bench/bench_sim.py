@@ -15,7 +15,7 @@ figure is the median of ``--reps`` repetitions, printed with its spread):
   (eq. 43) and the RK4 plant.  The law alone (``control_step`` in a compiled loop, no plant, no
   engine) is measured beside it and printed as the same ratio, and so is one RK4 plant step: law plus plant
   is the least a closed-loop step can cost, whatever the engine does around them.  Measured, that bound is
-  ~3.5x the floor (the law alone ~3.1x: its libm calls, sincos of the heading and of the reference
+  ~3.6x the floor (the law alone ~3.2x: its libm calls, sincos of the heading and of the reference
   heading, cos(steer_max), atan, and its scalar arithmetic and adaptation beside the layer), so <= 2x is not
   reachable by the engine: it would need a faster law, and under the fast-math flags (reassociation,
   contraction) any edit of the law's compiled function (its trigonometry passed in precomputed, for one)
