@@ -22,8 +22,13 @@ stage arithmetic is the same as :func:`sim.dynamics.dynamics` and :func:`sim.int
 (to rounding: the stage headings' sin/cos come from the step's first by angle addition).
 
 Speed notes (measured, ``docs/controllers.md`` §5): the stages never allocate and are compiled with
-``_nrt=False``; the batch kernel pads the RBF arrays to whole SIMD vectors (:data:`SIMD_PAD`) so the
-law's neuron loops have no scalar remainder.
+``_nrt=False``, and so is the batch loop's time loop (:func:`run_loop`; :func:`run_one` only allocates):
+with reference counting every period's view of the reference row was an atomic increment and decrement
+of a count shared by all threads' runs of that trajectory; the loop calls the law's function directly
+(``paper_step``, or ``control_step`` for the lumped adaptation), decided once per run; the batch kernel
+pads the RBF arrays to whole SIMD vectors (:data:`SIMD_PAD`) so the law's neuron loops have no scalar
+remainder.  The law's own compiled function is left as it is: under the fast-math flags any edit of it
+moves its results in the last bits.
 """
 
 from __future__ import annotations
@@ -36,13 +41,17 @@ from numba import njit, prange
 from common.jitcache import stamp_covers
 from controller import kernel_abi
 from controller.kernel_abi import (
+    ADAPT_LUMPED,
     D_MAX,
     FASTMATH,
+    G_ADAPT,
     G_N_INPUTS,
     G_N_NEURONS,
+    KIND_ABHSMC,
     M_MAX,
     N_OUT,
     N_ST,
+    OUT_B2,
     OUT_DV,
     OUT_DW,
     OUT_F1,
@@ -60,6 +69,7 @@ from sim.dynamics import COULOMB_SMOOTHING_RAD_S
 
 law = kernel_abi.compiled_law()
 control_step = law.control_step
+paper_step = law.paper_step
 # before the first @njit(cache=True): the kernels inline the law and read the plant constants
 stamp_covers(__file__, law.__file__, dynamics.__file__)
 
@@ -247,7 +257,7 @@ def hold(x, T1, T2, P, t, plant_dt, n_sub, g, nd, D):
     return g
 
 
-@njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)
 def record_signals(out, C, B, m, nd, sig):
     """Fill one row ``sig`` (:data:`N_SIG`) from the law's outputs and its RBF network (``m`` neurons,
     ``nd`` inputs; ``nd = 0``: no network, the summaries are NaN)."""
@@ -280,49 +290,35 @@ def record_signals(out, C, B, m, nd, sig):
     sig[SIG_B_MAX] = bmax
 
 
-@njit(cache=True, error_model="numpy", fastmath=FASTMATH)
-def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq, phase, nd, C0, B0,
-            n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
-            rec_state, rec_torque, rec_fhat, rec_wnorm, rec_delta, rec_sig, ctl):
-    """Simulate one run through the closed-loop core; fills the record rows and returns the number of
-    valid records (negative if the run diverged: ``-(valid + 1)``).
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH, _nrt=False)
+def run_loop(kind, variant, G, b1n, b2n, P, ref, x, noise, has_noise, nd, D, m, W, C, B, st, h, z, out, xm,
+             n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
+             rec_state, rec_torque, rec_fhat, rec_wnorm, rec_delta, rec_sig, ctl):
+    """The closed-loop periods of :func:`run_one` on its allocated state; returns what :func:`run_one` returns.
 
-    ``rec_delta`` (rows as the other records, 4 columns): the lumped estimates ``dv_hat, dw_hat`` of the law
-    (NaN unless ABHSMC with the lumped adaptation) and the true lumped terms of the period that follows the
-    record, ``dv = (v_{k+1} - v_k)/control_dt - b2n u2``, ``dw = (omega_{k+1} - omega_k)/control_dt - b1n u1``
-    with the true state and the applied (clipped) inputs ``u2 = T1 + T2``, ``u1 = T1 - T2``: what the law's
-    nominal model ``v' = b2n u2 + dv``, ``omega' = b1n u1 + dw`` misses, averaged over the period.
-
-    ``ctl`` (length :data:`N_CTL`) accumulates, over every control period that is held (at the control
-    rate, whatever ``rec_every`` is): the sum of ``T1^2 + T2^2`` [N^2 m^2], the number of periods with a
-    commanded wheel torque at or beyond ``tlim`` [N m] (inf: none; capped by the law's allocation or
-    clipped by the plant), the peak ``|T|`` commanded [N m] and the
-    number of held periods."""
-    # RBF arrays padded to whole SIMD vectors (padding neurons: centre 0, width 1, h = 0)
-    m = C0.shape[1]
-    mp = (m + SIMD_PAD - 1) // SIMD_PAD * SIMD_PAD
-    W = np.zeros((2, mp))
-    C = np.zeros((D_MAX, mp))
-    C[:, :m] = C0
-    B = np.ones(mp)
-    B[:m] = B0
-    st = np.zeros(N_ST)
-    h = np.zeros(2 * M_MAX)
-    z = np.zeros(D_MAX)
-    out = np.zeros(N_OUT)
-    x = x0.copy()
-    xm = np.zeros(5)
-    D = np.empty((nd, ND_COLS))
-    disturbance_table(amp, freq, phase, nd, plant_dt, D)
+    Compiled without reference counting: the loop takes views of its arrays at every period (the reference
+    row, the record rows), and with it each view was an atomic increment and decrement of the parent's
+    count, on a count that every thread's run of the same trajectory shares.
+    """
     g = 0
     r = 0
     rec_left = 0
     err_bound2 = err_bound * err_bound
     m_rbf = int(G[G_N_NEURONS])
+    # control_step's dispatch, decided once per run: the lumped adaptation, or the paper's law (whose three
+    # outputs it does not write are set here once, as control_step sets them at every call)
+    lumped = kind == KIND_ABHSMC and G[G_ADAPT] == ADAPT_LUMPED
+    if not lumped:
+        out[OUT_DV] = np.nan
+        out[OUT_DW] = np.nan
+        out[OUT_B2] = b2n
     for k in range(n_ctrl + 1):
         measure(x, noise, k, has_noise, xm)
         rk = ref[k]
-        control_step(kind, variant, G, b1n, b2n, xm, rk, control_dt, W, C, B, st, h, z, out)
+        if lumped:
+            control_step(kind, variant, G, b1n, b2n, xm, rk, control_dt, W, C, B, st, h, z, out)
+        else:
+            paper_step(kind, variant, G, b1n, b2n, xm, rk, control_dt, W, C, B, st, h, z, out)
         T1 = out[OUT_T1]
         T2 = out[OUT_T2]
         recorded = rec_left == 0
@@ -368,6 +364,47 @@ def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq,
             rec_delta[r - 1, 2] = (x[3] - v0) / control_dt - b2n * (T1 + T2)
             rec_delta[r - 1, 3] = (x[4] - w0) / control_dt - b1n * (T1 - T2)
     return r
+
+
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+def run_one(kind, variant, G, b1n, b2n, P, ref, x0, noise, has_noise, amp, freq, phase, nd, C0, B0,
+            n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
+            rec_state, rec_torque, rec_fhat, rec_wnorm, rec_delta, rec_sig, ctl):
+    """Simulate one run through the closed-loop core; fills the record rows and returns the number of
+    valid records (negative if the run diverged: ``-(valid + 1)``).
+
+    ``rec_delta`` (rows as the other records, 4 columns): the lumped estimates ``dv_hat, dw_hat`` of the law
+    (NaN unless ABHSMC with the lumped adaptation) and the true lumped terms of the period that follows the
+    record, ``dv = (v_{k+1} - v_k)/control_dt - b2n u2``, ``dw = (omega_{k+1} - omega_k)/control_dt - b1n u1``
+    with the true state and the applied (clipped) inputs ``u2 = T1 + T2``, ``u1 = T1 - T2``: what the law's
+    nominal model ``v' = b2n u2 + dv``, ``omega' = b1n u1 + dw`` misses, averaged over the period.
+
+    ``ctl`` (length :data:`N_CTL`) accumulates, over every control period that is held (at the control
+    rate, whatever ``rec_every`` is): the sum of ``T1^2 + T2^2`` [N^2 m^2], the number of periods with a
+    commanded wheel torque at or beyond ``tlim`` [N m] (inf: none; capped by the law's allocation or
+    clipped by the plant), the peak ``|T|`` commanded [N m] and the
+    number of held periods.
+
+    Allocates the run's state, then runs its periods in :func:`run_loop`."""
+    # RBF arrays padded to whole SIMD vectors (padding neurons: centre 0, width 1, h = 0)
+    m = C0.shape[1]
+    mp = (m + SIMD_PAD - 1) // SIMD_PAD * SIMD_PAD
+    W = np.zeros((2, mp))
+    C = np.zeros((D_MAX, mp))
+    C[:, :m] = C0
+    B = np.ones(mp)
+    B[:m] = B0
+    st = np.zeros(N_ST)
+    h = np.zeros(2 * M_MAX)
+    z = np.zeros(D_MAX)
+    out = np.zeros(N_OUT)
+    x = x0.copy()
+    xm = np.zeros(5)
+    D = np.empty((nd, ND_COLS))
+    disturbance_table(amp, freq, phase, nd, plant_dt, D)
+    return run_loop(kind, variant, G, b1n, b2n, P, ref, x, noise, has_noise, nd, D, m, W, C, B, st, h, z, out, xm,
+                    n_sub, plant_dt, control_dt, n_ctrl, rec_every, err_bound, tlim,
+                    rec_state, rec_torque, rec_fhat, rec_wnorm, rec_delta, rec_sig, ctl)
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
