@@ -4,6 +4,7 @@ it with the core alone into a new virtual environment."""
 
 from __future__ import annotations
 
+import email.parser
 import importlib.metadata
 import json
 import os
@@ -12,6 +13,7 @@ import shutil
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 import pytest
 
@@ -83,6 +85,43 @@ print(json.dumps({"present": present, "imported": imported, "failed": failed,
 """
 
 
+def _requirement_closure(wheel: Path) -> list[importlib.metadata.Distribution]:
+    """The installed distributions that the wheel's requirements without an extra name, and theirs in turn."""
+    import zipfile
+
+    from packaging.requirements import Requirement
+
+    with zipfile.ZipFile(wheel) as zf:
+        (meta,) = [n for n in zf.namelist() if n.endswith(".dist-info/METADATA")]
+        todo = [v for k, v in email.parser.Parser().parsestr(zf.read(meta).decode()).items() if k == "Requires-Dist"]
+    seen: dict[str, importlib.metadata.Distribution] = {}
+    while todo:
+        req = Requirement(todo.pop())
+        if req.marker is not None and not req.marker.evaluate({"extra": ""}):
+            continue
+        name = _name(req.name)
+        if name in seen:
+            continue
+        dist = importlib.metadata.distribution(name)
+        assert req.specifier.contains(dist.version, prereleases=True), (str(req), dist.version)
+        seen[name] = dist
+        todo.extend(dist.requires or ())
+    return list(seen.values())
+
+
+def _link_distributions(dists, site: Path) -> None:
+    """Symlink every file the distributions installed into ``site`` (what pip's RECORD lists there)."""
+    for dist in dists:
+        root = Path(dist.locate_file(""))
+        for f in dist.files or ():
+            if f.parts[0] == "..":  # scripts and data outside site-packages: not needed to import
+                continue
+            target = site / f
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if not target.exists():
+                target.symlink_to(root / f)
+
+
 @pytest.mark.slow
 def test_the_wheel_with_the_core_alone_imports_the_algorithms(tmp_path):
     # build from a copy of the sources, so the build leaves nothing in the checkout
@@ -103,9 +142,16 @@ def test_the_wheel_with_the_core_alone_imports_the_algorithms(tmp_path):
     run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path / "dist"), str(src)])
     (wheel,) = (tmp_path / "dist").glob("abhsmc-*.whl")
     venv = tmp_path / "venv"
-    run([sys.executable, "-m", "venv", str(venv)])
+    run([sys.executable, "-m", "venv", "--without-pip", str(venv)])  # this pip installs into it (--python)
     py = venv / "bin" / "python"
-    run([str(py), "-m", "pip", "install", "-q", "-c", str(REPO_ROOT / "constraints.txt"), str(wheel)])
+    pip = [sys.executable, "-m", "pip", "--python", str(py)]
+    # the core's dependencies, as the wheel declares them (and theirs), are the distributions of this test
+    # environment (installed from constraints.txt), linked file by file instead of downloaded again; the wheel
+    # itself is installed by pip, which then checks that every requirement it declares is met
+    site = Path(run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"]).stdout.strip())
+    _link_distributions(_requirement_closure(wheel), site)
+    run([*pip, "install", "-q", "--no-index", "--no-deps", str(wheel)])
+    run([*pip, "check"])
 
     res = run([str(py), "-c", IMPORT_ALL, json.dumps(sorted(EXTRA_OF_MODULE)), json.dumps(CORE_PACKAGES)],
               cwd=tmp_path)
