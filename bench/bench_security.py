@@ -585,11 +585,19 @@ def run_heavy(args, loop: Loop) -> None:
                                       f"/api/robots/{rid}/export.mcap?{q}", held) for i in range(12)])
             codes: list[int] = []
 
+            go = threading.Event()
+            ready = threading.Semaphore(0)
+
             def reader(path: str) -> None:
-                with httpx.Client(timeout=300) as c, c.stream("GET", f"http://127.0.0.1:{port}{path}") as r:
-                    for _ in r.iter_bytes():
-                        pass
-                    codes.append(r.status_code)
+                # the client is made (its TLS context, tens of ms of CPU each) before the readers go, so the
+                # burst the server meets is the requests, not this process setting up 18 clients
+                with httpx.Client(timeout=300) as c:
+                    ready.release()
+                    go.wait()
+                    with c.stream("GET", f"http://127.0.0.1:{port}{path}") as r:
+                        for _ in r.iter_bytes():
+                            pass
+                        codes.append(r.status_code)
 
             posts = {"ok": 0, "tried": 0}
             stop = threading.Event()
@@ -618,6 +626,10 @@ def run_heavy(args, loop: Loop) -> None:
             t = time.perf_counter()
             for th in ths:
                 th.start()
+            for _ in ths:
+                ready.acquire()
+            t = time.perf_counter()
+            go.set()
             lat = prober.submit(health_latencies_ms, port, 50).result()
             prober.shutdown()
             for th in ths:

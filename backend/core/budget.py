@@ -137,22 +137,37 @@ class ReadBudget:
         if ex is not None:
             ex.shutdown(wait=False, cancel_futures=True)
 
+    def _refuse(self, reason: str) -> HTTPException:
+        self.refused += 1
+        return HTTPException(503, f"busy: {reason}; retry after {RETRY_AFTER_S} s",
+                             headers={"Retry-After": str(RETRY_AFTER_S)})
+
+    def _no_slot(self) -> str | None:
+        if self.reads >= self.max_reads:
+            return (f"{self.reads} history reads and exports are running, the limit is {self.max_reads} "
+                    "(ABHSMC_MAX_HEAVY_READS)")
+        return None
+
+    def precheck(self) -> None:
+        """``HTTPException(503)`` with ``Retry-After`` at once when every read slot is taken, before a read
+        counts its rows or checks its pages: a crowd of refused requests then costs the database (and the
+        cores the event loop needs) nothing. :meth:`take` still decides, once the size is known."""
+        with self._lock:
+            reason = self._no_slot()
+            if reason is not None:
+                raise self._refuse(reason)
+
     def take(self, nbytes: int, what: str) -> Lease:
         """A lease for a read of about ``nbytes`` bytes, or ``HTTPException(503)`` with ``Retry-After``."""
         nbytes = max(0, int(nbytes))
         with self._lock:
-            reason = None
-            if self.reads >= self.max_reads:
-                reason = (f"{self.reads} history reads and exports are running, the limit is {self.max_reads} "
-                          "(ABHSMC_MAX_HEAVY_READS)")
-            elif self.reads and self.bytes + nbytes > self.max_bytes:
+            reason = self._no_slot()
+            if reason is None and self.reads and self.bytes + nbytes > self.max_bytes:
                 reason = (f"the running reads hold about {self.bytes // 2**20} MiB and this {what} needs about "
                           f"{nbytes // 2**20} MiB, over the budget of {self.max_bytes // 2**20} MiB "
                           "(ABHSMC_HEAVY_READ_BYTES); a narrower time range or fewer fields need less")
             if reason is not None:
-                self.refused += 1
-                raise HTTPException(503, f"busy: {reason}; retry after {RETRY_AFTER_S} s",
-                                    headers={"Retry-After": str(RETRY_AFTER_S)})
+                raise self._refuse(reason)
             self.reads += 1
             self.bytes += nbytes
             self.admitted += 1

@@ -72,3 +72,45 @@ def test_the_running_service_switches_threads_at_most_every_millisecond(tmp_path
             server.stop()
     finally:
         sys.setswitchinterval(before)
+
+
+def test_with_every_slot_taken_heavy_reads_are_refused_before_the_database_is_asked(tmp_path):
+    from service_support import INGEST, LiveServer
+
+    srv = LiveServer(tmp_path, max_heavy_reads=1, ingest_rate_hz=0, ingest_token_rate_hz=0, zenoh_enabled=False)
+    storage = srv.parts.storage
+    asked: list[str] = []
+    names = ("telemetry_page", "check_readable", "telemetry_span", "telemetry_rows_after", "iter_telemetry")
+    real = {n: getattr(storage, n) for n in names}
+
+    def counted(name):
+        def call(*a, **k):
+            asked.append(name)
+            return real[name](*a, **k)
+        return call
+
+    try:
+        for i in range(20):
+            r = srv.http.post("/api/robots/p1/telemetry", json={"t": 1.0 + i * 0.1, "v": 0.1},
+                              headers={"Authorization": f"Bearer {INGEST}"})
+            assert r.status_code == 200
+        paths = ["/api/robots/p1/telemetry", "/api/robots/p1/telemetry.csv", "/api/robots/p1/export.mcap",
+                 "/api/robots/p1/replay"]
+        for n in names:
+            setattr(storage, n, counted(n))
+        held = srv.parts.reads.take(0, "export")  # the one slot, taken
+        for path in paths:
+            r = srv.http.get(path)
+            assert r.status_code == 503, (path, r.text)
+            assert r.headers["Retry-After"].isdigit()
+            assert "ABHSMC_MAX_HEAVY_READS" in r.json()["detail"]
+        assert asked == []  # nothing counted, no page checked: the refusals cost the database nothing
+        held.release()
+        for path in paths:
+            assert srv.http.get(path).status_code == 200, path
+        assert asked  # and once a slot is free the reads reach the database as before
+        assert srv.parts.reads.stats()["running"] == 0
+    finally:
+        for n, f in real.items():
+            setattr(storage, n, f)
+        srv.stop()

@@ -39,6 +39,7 @@ def replay(
     holds. At most :data:`MAX_REPLAY_ITEMS` of them (``truncated`` says when more were stored)."""
     registry.require(robot_id)
     start, end = span.bounds()
+    reads.precheck()  # refused before the range is counted when no slot is free
     try:
         rec = stored_recording(storage, robot_id, start, end, run_id)
     except NothingToRecord as exc:
@@ -89,14 +90,19 @@ def export_mcap(
 
     registry.require(robot_id)
     start, end = span.bounds()
-    storage.check_readable(robot_id, start, end, run_id)  # a corrupt page answers 503 here, not mid-file
+    # 503 with Retry-After past the heavy-read budget, before the range is checked or counted
+    lease = reads.take(STREAM_BYTES, "MCAP export")
     try:
+        storage.check_readable(robot_id, start, end, run_id)  # a corrupt page answers 503 here, not mid-file
         rec = stored_recording(storage, robot_id, start, end, run_id)
     except NothingToRecord as exc:
+        lease.release()
         raise HTTPException(404, str(exc)) from None
+    except BaseException:
+        lease.release()
+        raise
     meta = {"first_s": repr(rec.first_s), "last_s": repr(rec.last_s), "samples": str(rec.samples),
             **({"run_id": run_id} if run_id else {})}
-    lease = reads.take(STREAM_BYTES, "MCAP export")  # 503 with Retry-After past the heavy-read budget
     body = iter_recording(robot_id, rec.telemetry(), rec.events(), rec.messages(), metadata=meta, records=records)
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", f"{robot_id}-{run_id}" if run_id else robot_id)
     headers = {"Content-Disposition": f'attachment; filename="{name}.mcap"', "X-Rows": str(rec.samples)}

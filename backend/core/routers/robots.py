@@ -116,6 +116,8 @@ def _read_columns(storage, robot_id: str, start: float | None, end: float | None
     allocated once: memory is 8 bytes per value, not a Python tuple per row. With a ``budget`` the read
     takes its lease once the rows are counted, before any is read (503 past the budget).
     """
+    if budget is not None:
+        budget.precheck()  # refused before the rows are counted when no slot is free
     page = storage.telemetry_page(robot_id, start, end, MAX_ROWS, run_id=run_id)
     lease = None
     if budget is not None:
