@@ -110,7 +110,7 @@ def test_never_reading_websocket_queue_stays_under_its_byte_bound(tmp_path):
 
 def test_second_subscribe_replaces_the_pending_snapshot():
     """The outbox alone: a snapshot not sent yet is replaced by the next subscribe's, not added to."""
-    from backend.core.hub import Client
+    from backend.core.outbox import Client
 
     settings = SimpleNamespace(ws_queue=16, ws_queue_bytes=10_000, ws_telemetry_hz=0.0, ws_overflow_s=1.0)
     c = Client(SimpleNamespace(settings=settings, loop=None), send_text=None, client_id=1)
@@ -416,7 +416,8 @@ def test_a_sample_in_the_catch_up_and_in_a_queued_fan_out_is_sent_once():
     fan-out queued on the loop, delivered after the release: each must reach the client once."""
     import asyncio
 
-    from backend.core.hub import Client, Hub
+    from backend.core.hub import Hub
+    from backend.core.outbox import Client
     from backend.core.settings import Settings
 
     loop = asyncio.new_event_loop()

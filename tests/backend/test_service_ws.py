@@ -395,7 +395,7 @@ def test_full_queue_drops_oldest_telemetry_never_status_or_events():
     overflow that lasts longer than ws_overflow_s disconnects with 1013."""
     from types import SimpleNamespace
 
-    from backend.core.hub import Client
+    from backend.core.outbox import Client
 
     settings = SimpleNamespace(ws_queue=4, ws_telemetry_hz=0.0, ws_overflow_s=1.0)
     c = Client(SimpleNamespace(settings=settings, loop=None), send_text=None, client_id=1)

@@ -15,8 +15,8 @@ from backend.core.auth import token_in_url, websocket_needs_token, websocket_tok
 from backend.core.deps import HubDep, LatestDep, RegistryDep, SettingsDep
 from backend.core.errors import NotFound
 from backend.core.hosts import close_if_foreign_origin
-from backend.core.hub import Client
 from backend.core.latest import LatestState
+from backend.core.outbox import Client
 from backend.core.registry import RobotRegistry
 from backend.core.samples import json_constant
 from backend.core.settings import Settings

@@ -112,9 +112,9 @@ def insert_telemetry_rows(conn: sqlite3.Connection, rows: Sequence[tuple]) -> No
     One statement per row (``executemany``) gives the interpreter lock away and takes it back once per
     row; under concurrent reads each take-back waits for the readers' threads, and a commit of thousands
     of rows waited seconds. A multi-row statement does so once per thousand rows: while the zenoh receive
-    thread validates, the interpreter hands the lock back only every switch interval (5 ms), so with
-    statements of 256 rows the writer could not commit more than about 50,000 rows/s however fast SQLite
-    was.
+    thread validates, the interpreter hands the lock back only every switch interval (5 ms by default,
+    1 ms while the service runs), so with statements of 256 rows the writer could not commit more than
+    about 50,000 rows/s however fast SQLite was (measured at 5 ms).
     """
     i, n = 0, len(rows)
     while i < n:
