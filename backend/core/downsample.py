@@ -51,3 +51,16 @@ def minmax_downsample(t: np.ndarray, v: np.ndarray, max_points: int) -> tuple[np
     ends = np.r_[starts[1:], n] - 1
     keep = np.unique(np.concatenate([order[starts], order[ends]]))  # sorted indices = time order
     return t[keep], v[keep]
+
+
+def row_stride_indices(n: int, max_points: int) -> np.ndarray:
+    """Indices of at most ``max_points`` of ``n`` rows, evenly spread, the first and the last included.
+
+    Unlike :func:`minmax_downsample`, which picks each series' own extremes, this picks whole rows: the
+    same indices serve every field, so the i-th points of all series are one sample (a pose, its time).
+    """
+    if max_points < 2:
+        raise ValueError("max_points must be at least 2")
+    if n <= max_points:
+        return np.arange(n)
+    return np.unique(np.rint(np.linspace(0.0, n - 1.0, max_points)).astype(np.int64))

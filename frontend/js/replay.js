@@ -1,15 +1,16 @@
 // @ts-check
 // The replay of a stored run (or range) on the map: a time slider and play at 1× / 4× move the robot, its
 // trail up to that time, the plans in force then and the scan stored last before it, in step with a
-// vertical cursor on every history plot. Data: the telemetry history (x, y, theta at full rate up to
-// MAX_SAMPLES samples) and GET /api/robots/{id}/replay (each stored plan change and scan, at its time).
+// vertical cursor on every history plot. Data: the telemetry history (x, y, theta, robot time at full
+// rate up to MAX_SAMPLES samples, past it whole samples evenly thinned, so each pose keeps its own robot
+// time) and GET /api/robots/{id}/replay (each stored plan change and scan, at its time).
 import { api } from "./api.js";
 import { $ } from "./dom.js";
 import { pathXY, scanXY } from "./mappanel.js";
 import { PANELS } from "./plots.js";
 import { RingBuffer } from "./ring.js";
 
-/** samples of the run asked for (beyond it the service thins them, min/max per bucket) */
+/** samples of the run asked for (beyond it the service keeps this many whole samples, evenly spread) */
 export const MAX_SAMPLES = 20000;
 
 /**
@@ -58,6 +59,7 @@ export class Replay {
     this.now = NaN; // the replay time [unix s]
     /** @type {number | null} */ this.timer = null;
     this.seeks = 0;
+    this.thinNote = "";
     $("replay-slider").addEventListener("input", () => {
       this.pause();
       this.seek(this.t0() + Number(/** @type {HTMLInputElement} */ ($("replay-slider")).value) / 1000);
@@ -81,7 +83,8 @@ export class Replay {
   async load(id, query, axis) {
     this.pause();
     const [hist, rep] = await Promise.all([
-      api.history(id, { ...query, fields: "x_m,y_m,theta_rad,t_robot_s", max_points: String(MAX_SAMPLES), time: "wall" }),
+      api.history(id, { ...query, fields: "x_m,y_m,theta_rad,t_robot_s", max_points: String(MAX_SAMPLES), time: "wall",
+        sampling: "rows" }),
       api.replay(id, query).catch(() => /** @type {any} */ (null)), // no stored plans or scans (or a refusal): the pose still replays
     ]);
     const s = (hist && hist.series) || {};
@@ -105,6 +108,9 @@ export class Replay {
     slider.max = String(Math.max(0, Math.round((this.t[this.t.length - 1] - this.t0()) * 1000) || 0));
     slider.value = "0";
     box.dataset.samples = String(this.t.length);
+    box.dataset.thinned = String(Boolean(sx.downsampled));
+    // a run longer than MAX_SAMPLES is replayed on evenly spread samples: say so beside the time
+    this.thinNote = sx.downsampled ? `, ${sx.t.length.toLocaleString()} of ${Number(sx.n).toLocaleString()} samples` : "";
     box.dataset.plans = String(this.global.items.length + this.local.items.length);
     box.dataset.scans = String(this.scans.items.length);
     if (this.t.length) this.seek(this.t0());
@@ -148,8 +154,9 @@ export class Replay {
     const box = $("replay");
     box.dataset.t = String(t);
     box.dataset.index = String(i);
+    box.dataset.sampleT = String(this.t[i]); // the time of the sample shown (at or before t)
     $("replay-time").textContent = `${new Date(t * 1000).toLocaleTimeString()} (+${(t - this.t0()).toFixed(1)} s of ` +
-      `${(tEnd - this.t0()).toFixed(1)} s)`;
+      `${(tEnd - this.t0()).toFixed(1)} s${this.thinNote})`;
     this.cursor(this.axis === "robot" ? this.tr[i] : localMs(t));
   }
 

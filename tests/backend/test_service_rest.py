@@ -88,6 +88,38 @@ def test_telemetry_round_trip_fields_and_downsampling(live, robot_factory):
     assert st["status"]["nav_state"] == "idle"
 
 
+def test_history_of_whole_rows_keeps_each_sample_together(live, robot_factory):
+    """sampling=rows (the replay's): the i-th points of every series are one stored sample, evenly thinned;
+    min/max per series (the plots') would pair one row's x with another row's robot time."""
+    robot = robot_factory("rows1")
+    t0 = time.time() - 20.0
+    samples = [Telemetry(seq=i, t_robot_s=100.0 + i * 0.02, t_wall_s=t0 + i * 0.02,
+                         x_m=float(np.sin(i / 7.0)), y_m=float(np.cos(i / 11.0)), controller_id="abhsmc")
+               for i in range(500)]
+    samples[200] = samples[200].model_copy(update={"y_m": float("nan")})  # a row with a non-finite field
+    _publish(live, robot, samples)
+    by_t = {round(s.t_wall_s, 6): s for s in samples}
+    q = {"fields": "x_m,y_m,t_robot_s", "start_s": t0 - 1, "end_s": t0 + 100, "max_points": 50}
+    body = live.http.get("/api/robots/rows1/telemetry", params={**q, "sampling": "rows"}).json()
+    sx, sy, sr = (body["series"][f] for f in ("x_m", "y_m", "t_robot_s"))
+    assert sx["n"] == 499 and sx["downsampled"] and len(sx["t"]) == 50  # the NaN row left out of all three
+    assert sx["t"] == sy["t"] == sr["t"]
+    assert sx["t"][0] == pytest.approx(t0) and sx["t"][-1] == pytest.approx(samples[-1].t_wall_s)
+    for t, x, y, tr in zip(sx["t"], sx["v"], sy["v"], sr["v"], strict=True):
+        s = by_t[round(t, 6)]
+        assert (x, y, tr) == (s.x_m, s.y_m, s.t_robot_s)
+    gaps = np.diff(sx["t"])
+    assert gaps.max() < 1.2 * gaps.min() + 0.021  # evenly spread (one sample's period of rounding)
+    # the plots' min/max sampling does mix rows here: the series' times differ
+    mm = live.http.get("/api/robots/rows1/telemetry", params=q).json()["series"]
+    assert mm["x_m"]["t"] != mm["t_robot_s"]["t"]
+    # full rate below max_points: every finite row, in order
+    body = live.http.get("/api/robots/rows1/telemetry", params={**q, "sampling": "rows", "max_points": 1000}).json()
+    assert not body["series"]["x_m"]["downsampled"] and len(body["series"]["x_m"]["t"]) == 499
+    r = live.http.get("/api/robots/rows1/telemetry", params={**q, "sampling": "every"})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "sampling"]
+
+
 def test_csv_export(live, robot_factory):
     robot = robot_factory("csv1")
     t0 = time.time() - 5

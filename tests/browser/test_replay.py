@@ -26,7 +26,8 @@ def slide_to(page, fraction: float) -> dict:
         const box = document.getElementById('replay');
         const map = window.__abhsmc.map;
         return {t: Number(box.dataset.t), robot: map.layers.robot, trail: map.layers.ring.length,
-                index: Number(box.dataset.index),
+                index: Number(box.dataset.index), sample_t: Number(box.dataset.sampleT),
+                thinned: box.dataset.thinned === "true",
                 cursors: (document.getElementById('plots').layout.shapes || []).map(s => s.x0)};
     }""", fraction)
 
@@ -56,7 +57,13 @@ def test_replay_slider_moves_the_robot_to_the_stored_poses_and_mcap_is_named(das
 
     shown = [slide_to(page, f) for f in (0.25, 0.75)]
     for s in shown:
-        t, x, y, t_robot = stored_at(s["t"])
+        # the sample shown is a stored row, at or before the slider's time: the last one before it at full
+        # rate; in a run longer than the page asks for, one of evenly spread whole samples (its pose and its
+        # robot time from the same row, never a mix of rows)
+        assert s["sample_t"] <= s["t"] + 1e-6
+        if not s["thinned"]:
+            assert abs(s["sample_t"] - stored_at(s["t"])[0]) < 1e-6
+        (t, x, y, t_robot), = [r for r in stored if abs(r[0] - s["sample_t"]) < 1e-6]
         assert abs(s["robot"]["x"] - x) < 1e-9 and abs(s["robot"]["y"] - y) < 1e-9, (s, (t, x, y))
         assert s["trail"] == s["index"] + 1  # the trail holds the samples up to the time shown
         assert len(s["cursors"]) == 5 and all(abs(c - t_robot) < 1e-9 for c in s["cursors"])  # run: robot time
@@ -65,7 +72,10 @@ def test_replay_slider_moves_the_robot_to_the_stored_poses_and_mcap_is_named(das
     assert b["t"] > a["t"]
     # the marker is at each time's stored pose (checked above to 1e-9); where the robot stood in two places
     # it moved with the slider (an earlier test may have left it at rest over both times)
-    if stored_at(a["t"])[1:3] != stored_at(b["t"])[1:3]:
+    def row(s: dict) -> tuple:
+        return next(r for r in stored if abs(r[0] - s["sample_t"]) < 1e-6)
+
+    if row(a)[1:3] != row(b)[1:3]:
         assert (a["robot"]["x"], a["robot"]["y"]) != (b["robot"]["x"], b["robot"]["y"])
 
     # play at 4x runs the replay forward at about 4 s per second

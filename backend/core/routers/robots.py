@@ -25,7 +25,7 @@ from backend.core.deps import (
     TimeRangeDep,
     TimeSpanDep,
 )
-from backend.core.downsample import minmax_downsample
+from backend.core.downsample import minmax_downsample, row_stride_indices
 from backend.core.schemas import (
     Events,
     Health,
@@ -229,9 +229,16 @@ def telemetry(
     max_points: Annotated[int, Query(ge=2, le=100_000, description="at most this many points per series")] = 2000,
     time_axis: Annotated[Literal["wall", "robot"], Query(alias="time")] = "wall",
     run_id: RunIdQuery = None,
+    sampling: Annotated[Literal["minmax", "rows"], Query(
+        description="minmax: each series keeps its own per-bucket min and max (for plots); rows: whole "
+                    "samples evenly spread, the same for every field (for a replay)")] = "minmax",
 ) -> dict[str, Any]:
     """Telemetry over a time range (``t_wall_s``, unix s), one series per field, each downsampled to at
     most ``max_points`` points keeping every bucket's min and max (spikes survive).
+
+    ``sampling=rows`` keeps whole samples instead: the rows where every field asked for is finite,
+    evenly thinned to ``max_points`` (the first and last kept), so the i-th points of all series are the
+    same sample.
 
     Default range: the last 60 s, or the whole run when ``run_id`` is given (``run_id`` with a range:
     that run's samples in the range). ``time=robot`` uses ``t_robot_s`` as the x values of the series.
@@ -247,7 +254,21 @@ def telemetry(
             qcols.append(_column_of(c))
     arr, truncated = reads.run(_read_columns, storage, robot_id, start, end, qcols, run_id, reads)
     series: dict[str, Any] = {}
-    if arr.shape[0]:
+    if arr.shape[0] and sampling == "rows":
+        x = arr[:, 0] if time_axis == "wall" else arr[:, 1]
+        values = [_served(c, arr[:, 1 + qcols.index(_column_of(c))]) for c in cols]
+        ok = np.isfinite(x)
+        for v in values:
+            ok &= np.isfinite(v)
+        idx = np.flatnonzero(ok)
+        if time_axis == "robot" and idx.size > 1 and np.any(np.diff(x[idx]) < 0):
+            idx = idx[np.argsort(x[idx], kind="stable")]
+        n = idx.size
+        idx = idx[row_stride_indices(n, max_points)]
+        tx = x[idx].tolist()
+        series = {c: {"t": tx, "v": v[idx].tolist(), "n": int(n), "downsampled": bool(idx.size < n)}
+                  for c, v in zip(cols, values, strict=True)}
+    elif arr.shape[0]:
         x = arr[:, 0] if time_axis == "wall" else arr[:, 1]
         for c in cols:
             v = _served(c, arr[:, 1 + qcols.index(_column_of(c))])
