@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from backend.core.downsample import minmax_downsample
+from backend.core.downsample import minmax_downsample, row_stride_indices
 from backend.core.storage import TELEMETRY_COLUMNS, SqliteStorage, Storage, WriteBatch
 from backend.core.writer import BatchWriter
 from protocol.messages import TELEMETRY_FIELDS
@@ -187,6 +187,18 @@ def test_minmax_downsample_edge_cases():
     assert tt.size <= 10 and vv.min() == 0 and vv.max() == 99
     with pytest.raises(ValueError):
         minmax_downsample(t, v, 1)
+
+
+def test_row_stride_keeps_the_ends_and_spreads_evenly():
+    assert row_stride_indices(0, 10).tolist() == []
+    assert row_stride_indices(7, 10).tolist() == list(range(7))
+    for n, m in ((1000, 7), (20_001, 20_000), (12_345, 100), (3, 2)):
+        idx = row_stride_indices(n, m)
+        assert idx[0] == 0 and idx[-1] == n - 1 and len(idx) == m and np.all(np.diff(idx) > 0)
+        gaps = np.diff(idx)
+        assert gaps.max() - gaps.min() <= 1, (n, m)
+    with pytest.raises(ValueError):
+        row_stride_indices(10, 1)
 
 
 def test_zenoh_path_commits_within_100_ms(storage):
