@@ -582,7 +582,7 @@ def run_heavy(args, loop: Loop) -> None:
             mon.start()
             held: list = []
             loop.gather([_stalled_get(port, f"/api/robots/{rid}/telemetry.csv?{q}" if i % 2 else
-                                      f"/api/robots/{rid}/export.mcap?{q}", held) for i in range(12)])
+                                      f"/api/robots/{rid}/export.mcap?{q}", held) for i in range(args.stalled)])
             codes: list[int] = []
 
             go = threading.Event()
@@ -640,7 +640,7 @@ def run_heavy(args, loop: Loop) -> None:
             mon.stop.set()
             mon.join()
             hr = _stats(port)["heavy_reads"]
-            print(f"heavy: 12 stalled exports held, then 8 history reads + 10 exports of {args.rows} rows at once "
+            print(f"heavy: {args.stalled} stalled exports held, then 8 history reads + 10 exports of {args.rows} rows at once "
                   f"({took:.1f} s); answers {sorted(set(codes))}: {codes.count(200)} served, {codes.count(503)} "
                   f"got 503 (budget: {hr['max_reads']} reads, {hr['max_bytes'] // 2**20} MiB; refused {hr['refused']})")
             print(f"    server RSS {base:.1f} MB before, peak {mon.peak:.1f} MB: growth {mon.peak - base:.1f} MB")
@@ -831,6 +831,8 @@ def main() -> None:
     ap.add_argument("--streams", type=int, default=128)
     ap.add_argument("--slow", type=int, default=2000)
     ap.add_argument("--rows", type=int, default=300_000, help="rows behind the history read and CSV exports")
+    ap.add_argument("--stalled", type=int, default=12,
+                    help="heavy: exports whose client never reads, held before the reads (0: the reads take the slots)")
     ap.add_argument("--ws-queue-bytes", type=int, default=4 * 1024 * 1024, help="ABHSMC_WS_QUEUE_BYTES")
     ap.add_argument("--only", choices=["ws", "sse", "slow", "reads", "zenoh", "heavy", "rings", "slowbody",
                                        "wsauth"], default=None)
