@@ -319,10 +319,13 @@ def test_goal_commands(robot):
     candidates = [tuple(sim.world.goal[:2]), tuple(sim.world.robot.start[:2])]
     gx, gy = max(candidates, key=lambda g: math.hypot(g[0] - x_now, g[1] - y_now))
     assert math.hypot(gx - x_now, gy - y_now) > 1.0, "one of start and goal is more than 1 m from the robot"
-    t0 = time.monotonic()
     reply = rec.command(keys.CMD_GOAL, {"x_m": gx, "y_m": gy, "theta_rad": 0.0})
     assert reply.accepted, reply.reason
-    st = Status.from_bytes(rec.wait_for(keys.STATUS, lambda p: Status.from_bytes(p).goal is not None, since=t0))
+    # the robot publishes the status of an applied command before its reply; a status that left before the
+    # command arrived (a heartbeat, the old goal's transitions) may still come in after the request went out,
+    # so the statuses after the reply are the ones that must all carry the new goal
+    t_reply = time.monotonic()
+    st = Status.from_bytes(rec.wait_for(keys.STATUS, lambda p: Status.from_bytes(p).goal is not None, since=t_reply))
     assert (st.goal.x_m, st.goal.y_m, st.goal.theta_rad) == (gx, gy, 0.0)
     assert st.nav_state in ("planning", "following", "replanning", "blocked")
 
