@@ -1115,7 +1115,9 @@ def test_event_lines_are_plain_language_collapsed_and_filterable(dashboard):
     kinds = js(page, "() => [...document.querySelectorAll('#events li')].map(li => li.dataset.kind)")
     assert kinds and set(kinds) == {"nav_state"}, kinds
     page.select_option("#events-filter", "")
-    assert len(js(page, "() => [...document.querySelectorAll('#events li')]")) > len(kinds)
+    # the panel lists at most 40 lines, which a long run's navigator events alone can fill: the kinds tell
+    everything = js(page, "() => [...document.querySelectorAll('#events li')].map(li => li.dataset.kind)")
+    assert {"nav_state", "global_plan", "run_started"} <= set(everything), everything
 
 
 def test_wrong_token_is_shown_and_a_pasted_link_works_without_reload(demo, browser):
