@@ -73,8 +73,8 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any, BinaryIO, Literal
 
+from interop import cdr_planar, ros2msg
 from interop import foxglove_json as fj
-from interop import ros2msg
 from protocol.messages import TELEMETRY_FIELDS, Gains, LaserScan, Message, OccupancyGrid, Path, Status
 
 #: bytes of uncompressed messages per MCAP chunk (the memory a writer holds, besides the chunk index)
@@ -97,15 +97,38 @@ _TEXT_FIELDS = ("robot_id", "controller_id", "nav_state", "run_id")
 _INT_FIELDS = ("seq",)
 
 
+#: the fields of ``abhsmc_msgs/msg/Telemetry`` in order, with their ROS types
+TELEMETRY_CDR_FIELDS: tuple[tuple[str, cdr_planar.FieldKind], ...] = tuple(
+    (f, "string" if f in _TEXT_FIELDS else ("int64" if f in _INT_FIELDS else "float64"))
+    for f in TELEMETRY_FIELDS if f != "schema_version")
+
+
 def _telemetry_msg() -> str:
     lines = ["# One telemetry sample of an ABHSMC robot (protocol.messages.Telemetry); SI units in the names.",
              "# A number the sample did not carry is NaN, a missing seq -1, a missing string empty."]
-    for f in TELEMETRY_FIELDS:
-        if f == "schema_version":
-            continue
-        kind = "string" if f in _TEXT_FIELDS else ("int64" if f in _INT_FIELDS else "float64")
-        lines.append(f"{kind} {f}")
+    lines += [f"{kind} {f}" for f, kind in TELEMETRY_CDR_FIELDS]
     return "\n".join(lines) + "\n"
+
+
+def telemetry_cdr_values(sample: dict[str, Any]) -> dict[str, Any]:
+    """The ``abhsmc_msgs/msg/Telemetry`` field values of a sample: a number it did not carry is NaN, a
+    missing ``seq`` -1, a missing string empty."""
+    out: dict[str, Any] = {}
+    for f, kind in TELEMETRY_CDR_FIELDS:
+        v = sample.get(f)
+        if kind == "string":
+            out[f] = "" if v is None else str(v)
+        elif kind == "int64":
+            out[f] = -1 if v is None else int(v)
+        else:
+            out[f] = math.nan if v is None else float(v)
+    return out
+
+
+@lru_cache(maxsize=1)
+def telemetry_encoder() -> Callable[[dict[str, Any]], bytes]:
+    """The CDR encoder of :func:`telemetry_cdr_values` (:func:`interop.cdr_planar.flat_encoder`)."""
+    return cdr_planar.flat_encoder(TELEMETRY_CDR_FIELDS)
 
 
 #: ``ros2msg`` definition of ``abhsmc_msgs/msg/Telemetry``
@@ -304,30 +327,20 @@ class _Recorder:
         if self.frames is not None and _has(d, "x_m", "y_m", "theta_rad"):
             self._own_frames_pose(t, d)
         elif _has(d, "x_m", "y_m", "theta_rad"):
+            # the per-sample messages packed directly (interop.cdr_planar: the type store's bytes, faster)
             x, y, th = d["x_m"], d["y_m"], d["theta_rad"]
             if _has(d, "v_mps", "omega_radps"):
-                self.ros("/odom", t, ros2msg.odometry(x, y, th, d["v_mps"], d["omega_radps"], t, frame_id="map",
-                                                      child_frame_id="base_link"))
-            self.ros("/tf", t, ros2msg.tf_message([ros2msg.Transform2D("map", "base_link", x, y, th, t)]))
+                self.add("/odom", t, cdr_planar.odometry(x, y, th, d["v_mps"], d["omega_radps"], t, frame_id="map",
+                                                         child_frame_id="base_link"))
+            self.add("/tf", t, cdr_planar.tf_message([ros2msg.Transform2D("map", "base_link", x, y, th, t)]))
         if _has(d, "v_r_mps", "omega_r_radps"):
-            self.ros("/cmd_vel", t, ros2msg.twist(d["v_r_mps"], d["omega_r_radps"]))
+            self.add("/cmd_vel", t, cdr_planar.twist(d["v_r_mps"], d["omega_r_radps"]))
         if _has(d, "x_r_m", "y_r_m", "theta_r_rad"):
-            self.ros("/reference", t, ros2msg.pose_stamped(d["x_r_m"], d["y_r_m"], d["theta_r_rad"], t, "map"))
+            self.add("/reference", t, cdr_planar.pose_stamped(d["x_r_m"], d["y_r_m"], d["theta_r_rad"], t, "map"))
         if self.records == "json":
             self.js("/telemetry", t, sample)
         else:
-            fields: dict[str, Any] = {}
-            for f in TELEMETRY_FIELDS:
-                if f == "schema_version":
-                    continue
-                v = sample.get(f)
-                if f in _TEXT_FIELDS:
-                    fields[f] = "" if v is None else str(v)
-                elif f in _INT_FIELDS:
-                    fields[f] = -1 if v is None else int(v)
-                else:
-                    fields[f] = math.nan if v is None else float(v)
-            self.cdr("/telemetry", t, TELEMETRY_TYPE, **fields)
+            self.add("/telemetry", t, telemetry_encoder()(telemetry_cdr_values(sample)))
         self.stats.telemetry += 1
 
     def _own_frames_pose(self, t: float, d: dict[str, Any]) -> None:

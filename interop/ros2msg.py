@@ -242,14 +242,20 @@ def message_definition(typename: str) -> str:
 # --------------------------------------------------------------------------- small pieces
 
 
-def stamp(t_s: float):
-    """``builtin_interfaces/msg/Time`` of a non-negative time ``t_s`` [s]."""
+def stamp_parts(t_s: float) -> tuple[int, int]:
+    """``(sec, nanosec)`` of a ``builtin_interfaces/msg/Time`` of a non-negative time ``t_s`` [s]."""
     if not math.isfinite(t_s) or t_s < 0.0:
         raise ValueError(f"a stamp must be a finite, non-negative time in seconds, got {t_s}")
     sec = int(math.floor(t_s))
     nanosec = int(round((t_s - sec) * 1e9))
     if nanosec >= 1_000_000_000:
         sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    return sec, nanosec
+
+
+def stamp(t_s: float):
+    """``builtin_interfaces/msg/Time`` of a non-negative time ``t_s`` [s]."""
+    sec, nanosec = stamp_parts(t_s)
     return _cls("builtin_interfaces/msg/Time")(sec=sec, nanosec=nanosec)
 
 
