@@ -548,9 +548,12 @@ def test_service_killed_and_restarted_page_reconnects(dashboard, demo):
     # the service came back (it could be a new one with new tokens): the token is no longer vouched for
     assert page.get_attribute("#token-state", "data-state") == "recheck"
     # while the service is down, the browser logs the refused websocket and REST connections (and a
-    # request in flight when it was killed is reset); nothing else may appear
+    # request in flight when it was killed is reset, closed empty, or finds its socket no longer
+    # connected): Chromium's network errors of a service that went away; nothing else may appear
+    gone = ("ERR_CONNECTION_REFUSED", "ERR_CONNECTION_RESET", "ERR_CONNECTION_CLOSED", "ERR_EMPTY_RESPONSE",
+            "ERR_SOCKET_NOT_CONNECTED")
     other = [e for e in watch.console_errors[n_errors:]
-             if "WebSocket" not in e and "ERR_CONNECTION_REFUSED" not in e and "ERR_CONNECTION_RESET" not in e]
+             if "WebSocket" not in e and not any(g in e for g in gone)]
     assert other == []
 
 
