@@ -35,6 +35,8 @@ MAX_INT_DIGITS = strictjson.MAX_INT_DIGITS
 json_depth = strictjson.json_depth
 
 _KNOWN_NAMES = sorted(set(TELEMETRY_FIELDS) | set(TELEMETRY_ALIASES))
+#: the sample's field names (a set: the model's own ``model_fields`` is a descriptor call per lookup)
+_FIELD_NAMES = frozenset(Telemetry.model_fields)
 
 
 class SampleValidationError(ValueError):
@@ -134,7 +136,7 @@ def _sample_errors(robot_id: str, raw: Any, loc0: list, now_s: float) -> tuple[T
             errors.append({"loc": [*loc0, key], "msg": f"field {full!r} given twice (as {spelled[full]!r} and "
                            f"{key!r}); send only one", "type": "duplicate"})
             continue
-        if full not in Telemetry.model_fields:
+        if full not in _FIELD_NAMES:
             hint = closest(key, _KNOWN_NAMES)
             msg = f"unknown field {key!r}" + (f"; did you mean {hint!r}?" if hint else "")
             errors.append({"loc": [*loc0, key], "msg": msg, "type": "extra_forbidden"})

@@ -59,10 +59,13 @@ class JsonRefused(ValueError):
 def json_depth(text: str, stop: int | None = None) -> int:
     """The deepest nesting of arrays/objects in ``text`` (brackets inside strings do not count).
 
-    Linear in the length of ``text``; with ``stop`` it returns as soon as the depth exceeds ``stop``.
+    Linear in the length of ``text``. With ``stop`` it answers only whether the depth exceeds ``stop``:
+    it returns as soon as it does, and a text with no more than ``stop`` opening brackets (which cannot
+    nest deeper than that) gets their count without being scanned.
     """
-    if text.count("[") + text.count("{") <= 1:
-        return 1 if text.count("[") + text.count("{") else 0
+    opens = text.count("[") + text.count("{")
+    if opens <= 1 or (stop is not None and opens <= stop):
+        return opens
     brackets = _NOT_BRACKET.sub("", _JSON_STRING.sub("", text))
     depth = deepest = 0
     for c in brackets:
