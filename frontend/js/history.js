@@ -59,7 +59,11 @@ export class HistoryView {
     $("hist-to").dataset.auto = "1";
     store.subscribe((c) => {
       if (c.kind === "selected") {
-        if ($("hist-run").dataset.robot !== c.robot.id) $("hist-run").value = ""; // a run of another robot does not carry over
+        if ($("hist-run").dataset.robot !== c.robot.id) {
+          // another robot's runs cannot be picked while this robot's are loaded
+          $("hist-run").replaceChildren(new Option("by time range", ""));
+          $("hist-run").dataset.robot = "";
+        }
         this.loadRuns();
         this.updateCsvLink();
       } else if (c.kind === "mode" && store.mode === "live") {

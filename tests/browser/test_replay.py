@@ -37,8 +37,9 @@ def test_replay_slider_moves_the_robot_to_the_stored_poses_and_mcap_is_named(das
     demo.wait_robots_moving([ROBOT], 60)
     select_robot(page, ROBOT)  # the shared page may show another robot after the tests before
     page.focus("#hist-run")
-    wait_until(page, lambda: js(page, "() => document.getElementById('hist-run').options.length") >= 2, 15,
-               "the robot's runs in the picker")
+    wait_until(page, lambda: js(page, """(id) => { const s = document.getElementById('hist-run');
+                                       return s.dataset.robot === id && s.options.length >= 2; }""", ROBOT),
+               15, "the robot's runs in the picker")
     run_id = js(page, "() => document.getElementById('hist-run').options[1].value")
     page.select_option("#hist-run", run_id)
     page.click("#history-form button[type=submit]")
