@@ -50,10 +50,37 @@ def test_sweep_values_reach_the_runs_and_bad_paths_are_named():
         sw.run_sweep(SHORT, {"controller.gains.k2": [-1]})
 
 
+def in_a_new_process(fn, *args):
+    """``fn(*args)`` in a new interpreter (spawned), as a Dask worker process runs it.
+
+    numba's freshly compiled kernels and the ones it loads from its cache agree to rounding, not bit for
+    bit (docs/controllers.md). A worker process loads the kernels from the cache; the test process may
+    hold kernels it compiled itself (a cold cache). Run first in this process (which saves the kernels to
+    the cache if it compiled them), the reference in a new process is served the same machine code as the
+    workers, so the comparison can be exact."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(fn, *args).result()
+
+
+def _records_close(a, b):
+    assert [r["params"] for r in a] == [r["params"] for r in b]
+    for ra, rb in zip(a, b, strict=True):
+        for k, v in ra.items():
+            if isinstance(v, float):
+                assert rb[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+            else:
+                assert rb[k] == v, k
+
+
 @pytest.mark.slow
 def test_dask_local_cluster_equals_in_process():
     sets = {"controller.gains.k2": [10, 25, 40], "plant.true_params.mass_kg": [10, 15]}
-    here = sw.run_sweep(SHORT, sets)
+    warm = sw.run_sweep(SHORT, sets)
+    here = in_a_new_process(sw.run_sweep, SHORT, sets)
+    _records_close(warm, here)  # this process's kernels: the same to rounding
     there = sw.run_sweep(SHORT, sets, workers=2, chunk_runs=2)
     assert there == here
 
@@ -94,8 +121,10 @@ def test_scheduler_of_a_running_cluster_gives_the_in_process_files(tmp_path, cap
     sweep = ["sweep", str(scen), "--set", "controller.gains.k2=10,25,40", "--set", "plant.true_params.mass_kg=10,15",
              "--quiet", "--out"]
     mc = ["montecarlo", "--spec", str(spec), "--quiet", "--out"]
-    assert main([*sweep, str(tmp_path / "sw_here")]) == 0
-    assert main([*mc, str(tmp_path / "mc_here")]) == 0
+    assert main([*sweep, str(tmp_path / "sw_warm")]) == 0  # the kernels in numba's cache
+    assert main([*mc, str(tmp_path / "mc_warm")]) == 0
+    assert in_a_new_process(main, [*sweep, str(tmp_path / "sw_here")]) == 0  # served from it, as the workers are
+    assert in_a_new_process(main, [*mc, str(tmp_path / "mc_here")]) == 0
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:0",
                       processes=True) as cluster:
         address = cluster.scheduler_address
