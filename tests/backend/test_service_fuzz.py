@@ -12,11 +12,17 @@ from protocol.messages import Gains, Telemetry
 
 pytestmark = pytest.mark.slow
 
+#: the fuzzing client's time-out per request [s]
+CLIENT_TIMEOUT_S = 10.0
+
 
 @pytest.fixture(scope="module")
 def fuzz_server(tmp_path_factory):
+    # a robot's long poll of its mailbox is answered within commands_max_wait_s (longer waits are refused
+    # with 422): kept below the client's time-out, or a generated wait_s of 11 s (the default limit is 30 s)
+    # would fail as a time-out of the client, not of the service
     srv = LiveServer(tmp_path_factory.mktemp("fuzz"), ingest_token=None, control_token=None,
-                     command_timeout_s=0.5, ingest_rate_hz=0)
+                     command_timeout_s=0.5, ingest_rate_hz=0, commands_max_wait_s=CLIENT_TIMEOUT_S / 4)
     robots = []
     for rid in ("robot1", "a", "0"):  # ids the fuzzer is likely to produce, so routes go past the 404
         r = connect_robot(srv, rid)
@@ -55,7 +61,7 @@ def test_no_server_error_anywhere(fuzz_server):
         @given(case=op.as_strategy())
         @settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck), database=None)
         def run(case):
-            response = case.call(base_url=fuzz_server.url, timeout=10)
+            response = case.call(base_url=fuzz_server.url, timeout=CLIENT_TIMEOUT_S)
             codes[response.status_code] = codes.get(response.status_code, 0) + 1
             _check(case, response, fuzz_server.url)
 
