@@ -4,6 +4,7 @@
 // what is shown on the map (replay.js).
 import { ApiError, api, routes } from "./api.js";
 import { $, feedback } from "./dom.js";
+import { plotlyReady } from "./plotlyjs.js";
 import { PLOT_FIELDS } from "./plots.js";
 import { Replay } from "./replay.js";
 
@@ -192,6 +193,7 @@ export class HistoryView {
       return;
     }
     try {
+      if (!plotlyReady()) $("hist-info").textContent = "loading the plotting library for the history (once per page)…";
       const fields = PLOT_FIELDS.filter((f) => f !== "t_robot_s");
       // one run on its robot time; a wall-clock range on the wall clock, where runs follow each other
       const axis = run ? "robot" : "wall";

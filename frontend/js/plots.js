@@ -1,6 +1,7 @@
 // @ts-check
 // The history view: the paper's monitor panels as ONE Plotly figure with five subplots (one Plotly
 // call draws them all), filled from the REST history. The live view is charts.js.
+import { loadPlotly } from "./plotlyjs.js";
 import { chartColours, isDark, onThemeChange } from "./theme.js";
 import { fmtNum } from "./format.js";
 import { OI, STYLE } from "./palette.js";
@@ -298,7 +299,8 @@ export class TimePlots {
   async _draw() {
     this.layout.datarevision += 1;
     themed(this.layout);
-    await Plotly.react(this.el, this.data, this.layout, CONFIG);
+    const plotly = await loadPlotly();
+    await plotly.react(this.el, this.data, this.layout, CONFIG);
   }
 
   /** Save the figure as PNG or SVG (Plotly's own export, at the size shown). @param {"png" | "svg"} format */
@@ -306,7 +308,7 @@ export class TimePlots {
     if (!this.layout) return Promise.resolve();
     const name = `history-${new Date().toISOString().replace(/[:.]/g, "-").slice(0, 19)}`;
     this.lastDownload = `${name}.${format}`;
-    return Plotly.downloadImage(this.el, { format, filename: name });
+    return loadPlotly().then((plotly) => plotly.downloadImage(this.el, { format, filename: name }));
   }
 
   /**

@@ -7,6 +7,7 @@
 import { api } from "./api.js";
 import { $ } from "./dom.js";
 import { pathXY, scanXY } from "./mappanel.js";
+import { plotlyReady } from "./plotlyjs.js";
 import { PANELS } from "./plots.js";
 import { RingBuffer } from "./ring.js";
 
@@ -163,7 +164,7 @@ export class Replay {
   /** A vertical line at `x` (the plots' x units) on every history panel. @param {number} x */
   cursor(x) {
     const el = /** @type {any} */ (this.plot.el);
-    if (!this.plot.layout || !Number.isFinite(x) || typeof Plotly === "undefined") return;
+    if (!this.plot.layout || !Number.isFinite(x) || !plotlyReady()) return;
     const shapes = PANELS.map((_p, pi) => ({
       type: "line", xref: pi ? `x${pi + 1}` : "x", yref: `${pi ? `y${pi + 1}` : "y"} domain`, x0: x, x1: x, y0: 0, y1: 1,
       line: { color: "#d62728", width: 1.5 }, name: "replay",

@@ -87,7 +87,8 @@ def test_page_loads_offline_without_console_errors(dashboard):
     assert page.get_attribute("#token-state", "data-state") == "ok"
     assert watch.requests, "the page made requests"
     assert watch.foreign_requests() == [], "nothing may be fetched from outside the machine"
-    assert any(u.endswith("/static/plotly.min.js") for u in watch.requests)
+    # plotly.js (4.8 MB) draws the history only: the first screen does not load it (see the history test)
+    assert not any(u.endswith("/static/plotly.min.js") for u in watch.requests)
     assert any(u.endswith("/js/hooks.js") for u in watch.requests), "asked for (?hooks): the hooks are loaded"
     # the page holds the control token, yet no URL it opened (websocket included) carries it
     assert any(u.startswith("ws://") for u in watch.requests)
@@ -382,9 +383,11 @@ def test_controller_switch_and_cancel_from_the_page(dashboard):
 
 
 def test_history_view_and_csv_export(dashboard):
-    page, _ = dashboard
+    page, watch = dashboard
     page.click("#history-form button[type=submit]")
     wait_until(page, lambda: page.inner_text("#hist-info").startswith("history:"), 20, "the history answer")
+    # plotly.js was loaded for it, from the service (/static, from the installed plotly package)
+    assert [u for u in watch.requests if u.endswith("/static/plotly.min.js")] == [f"{page.url.split('/?')[0]}/static/plotly.min.js"]
     info = page.inner_text("#hist-info")
     assert "samples" in info, info
     assert js(page, "() => document.getElementById('charts').hidden") is True
