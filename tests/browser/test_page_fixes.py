@@ -274,21 +274,25 @@ def test_a_panel_downloads_as_png_and_svg(dashboard):
 
 @pytest.mark.parametrize("scheme", ["light", "dark"])
 def test_the_page_follows_the_system_colour_scheme(demo, browser, scheme):
-    for w, h in ((1366, 768), (390, 844)):
-        context, page = open_page(demo, browser, w, h, scheme=scheme)
-        try:
-            wait_until(page, lambda p=page: js(p, "() => window.__abhsmc.map.gridDraws") >= 1, 30, "the map drawn")
+    """The page opened in one scheme, then the system switching to the other while it is open."""
+    other = {"light": "dark", "dark": "light"}[scheme]
+    context, page = open_page(demo, browser, 1366, 768, scheme=scheme)
+    try:
+        wait_until(page, lambda: js(page, "() => window.__abhsmc.map.gridDraws") >= 1, 30, "the map drawn")
+        for now, (w, h) in ((scheme, (1366, 768)), (other, (390, 844))):
+            page.emulate_media(color_scheme=now)
+            page.set_viewport_size({"width": w, "height": h})
             page.wait_for_timeout(800)
             bg = js(page, "() => getComputedStyle(document.querySelector('.panel')).backgroundColor")
             text = js(page, "() => window.__abhsmc.charts.charts[0].colours.text")
             mapf = js(page, "() => getComputedStyle(document.getElementById('map-base')).filter")
-            if scheme == "dark":
+            if now == "dark":
                 assert bg == "rgb(28, 32, 38)" and text == "#d9dde3" and "invert" in mapf, (bg, text, mapf)
             else:
                 assert bg == "rgb(255, 255, 255)" and text == "#222" and mapf == "none", (bg, text, mapf)
-            page.screenshot(path=str(ARTIFACTS / f"page-fixes-{scheme}-{w}x{h}.png"))
-        finally:
-            context.close()
+            page.screenshot(path=str(ARTIFACTS / f"page-fixes-{now}-{w}x{h}.png"))
+    finally:
+        context.close()
 
 
 def test_notices_and_the_distance_to_the_goal_on_the_first_screen(demo, browser):
