@@ -2,7 +2,7 @@
 # One entry point for a fresh machine.
 #   bash scripts/dev.sh demo [abhsmc demo options]   set up .venv, run the demo
 #   bash scripts/dev.sh test [pytest options]         set up .venv (+ Chromium, the AVR toolchain, simavr), run lint and all tests,
-#                                                     on every core (pytest-xdist; -n 0 runs them in one process)
+#                                                     two workers per core (pytest-xdist; -n 0 runs them in one process)
 #   bash scripts/dev.sh setup                         set up .venv only (with the benchmarks' peers)
 # Every command installs the whole product (the extra "all"; `pip install abhsmc` alone is the algorithm core).
 #   bash scripts/dev.sh lock                          re-resolve the newest versions into constraints.txt
@@ -96,18 +96,21 @@ case "$cmd" in
     echo "== ruff"
     "$VENV/bin/ruff" check .
     echo "== pytest"
-    # one worker per core; each test module stays on one worker (tests/conftest.py). The real-browser
+    # two workers per core (ABHSMC_TEST_WORKERS overrides): many tests spend their time waiting for servers,
+    # robots and subprocesses, so a second worker per core fills the wait (on two cores: 5.5 min with four
+    # workers where two took more than 7); each test module stays on one worker (tests/conftest.py). The real-browser
     # tests measure the page's latency and frame rate, so a whole-suite run keeps them for afterwards,
     # with the machine to themselves. pytest's exit 5 ("no test collected" in one of the two parts, e.g.
     # with a -k that selects none there) is not a failure.
+    workers=${ABHSMC_TEST_WORKERS:-$(( $(nproc) * 2 ))}
     for arg in "$@"; do
       case "$arg" in
         tests*|*.py|*::*)  # paths named: one run over just those
-          exec "$VENV/bin/python" -m pytest -n "${ABHSMC_TEST_WORKERS:-auto}" --dist loadfile "$@" ;;
+          exec "$VENV/bin/python" -m pytest -n "$workers" --dist loadfile "$@" ;;
       esac
     done
     rc=0
-    "$VENV/bin/python" -m pytest -n "${ABHSMC_TEST_WORKERS:-auto}" --dist loadfile --ignore=tests/browser "$@" || rc=$?
+    "$VENV/bin/python" -m pytest -n "$workers" --dist loadfile --ignore=tests/browser "$@" || rc=$?
     [ "$rc" = 5 ] && rc=0
     echo "== pytest: the real-browser tests"
     brc=0
