@@ -63,16 +63,16 @@ def pytest_xdist_make_scheduler(config, log):
     return ModuleScheduling(config, log)
 
 
-# The modules that take longest (about a minute of one worker each, measured with --durations) are handed
+# The modules that take longest (15 s to 90 s of one worker each, measured with --durations=0) are handed
 # out first, so that a parallel run does not end with one worker finishing a long module alone while the
 # others wait. An ordering hint only: a module missing from the list runs after these, in the usual order.
 LONGEST_FIRST = (
-    "tests/test_jit_cache.py", "tests/firmware/test_firmware_law.py", "tests/test_mcap_export.py",
-    "tests/test_robot_node.py", "tests/test_ros2_bridge.py", "tests/test_architecture.py",
-    "tests/backend/test_hostile_inputs.py", "tests/test_zenoh_security.py", "tests/test_map_cli.py",
-    "tests/test_nav_worlds.py", "tests/test_astar_movingai.py", "tests/test_sweep.py",
-    "tests/backend/test_service_fuzz.py", "tests/test_packaging.py", "tests/test_demo_restart.py",
-    "tests/firmware/test_pil.py",
+    "tests/test_jit_cache.py", "tests/firmware/test_firmware_law.py", "tests/test_ros2_bridge.py",
+    "tests/test_nav_worlds.py", "tests/test_astar_movingai.py", "tests/backend/test_http_guards.py",
+    "tests/firmware/test_esp32_link.py", "tests/backend/test_hostile_inputs.py", "tests/test_sweep.py",
+    "tests/test_demo_restart.py", "tests/backend/test_service_fuzz.py", "tests/test_literal_transcription.py",
+    "tests/firmware/test_pil.py", "tests/test_map_cli.py", "tests/backend/test_service_ws.py",
+    "tests/backend/test_map_refresh.py", "tests/test_packaging.py", "tests/test_robot_node.py",
 )
 
 
