@@ -75,6 +75,27 @@ setup_firmware() {
   fi
 }
 
+warm_kernels() {
+  # numba compiles each kernel on its first call and keeps it in its cache (__pycache__ beside the code).
+  # On a fresh clone the test workers that start together would each compile the same kernels; here they
+  # are compiled once, two processes at a time, by short runs whose results are thrown away (a run that
+  # fails leaves its kernels to the tests). Skipped once the simulator's batch loop is in the cache.
+  if [ -n "${NUMBA_CACHE_DIR:-}" ] || compgen -G "sim/__pycache__/_kernels.run_batch-*.nbi" >/dev/null; then return; fi
+  local t0=$SECONDS tmp nav
+  tmp=$(mktemp -d)
+  echo "== compiling the numba kernels once (short runs of nav, run and map; the test workers load them)"
+  "$VENV/bin/abhsmc" nav examples/worlds/paper_experiment_scan_matching.yaml --max-time-s 2 --quiet --no-figure \
+    --out "$tmp/nav" >/dev/null 2>&1 &
+  nav=$!
+  "$VENV/bin/abhsmc" run examples/scenarios/line_nominal_abhsmc.yaml --duration-s 0.1 --quiet \
+    --out "$tmp/run.json" >/dev/null 2>&1 || true
+  "$VENV/bin/abhsmc" map examples/worlds/paper_experiment_mapping.yaml --max-time-s 2 --quiet --no-figure \
+    --out "$tmp/map" >/dev/null 2>&1 || true
+  wait "$nav" || true
+  rm -rf "$tmp"
+  echo "   in $((SECONDS - t0)) s"
+}
+
 cmd=${1:-}
 shift || true
 case "$cmd" in
@@ -95,6 +116,7 @@ case "$cmd" in
     fi
     echo "== ruff"
     "$VENV/bin/ruff" check .
+    warm_kernels
     echo "== pytest"
     # two workers per core (ABHSMC_TEST_WORKERS overrides): many tests spend their time waiting for servers,
     # robots and subprocesses, so a second worker per core fills the wait (on two cores: 5.5 min with four
