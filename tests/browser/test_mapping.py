@@ -86,6 +86,12 @@ def test_the_occupied_cell_count_grows_while_the_robot_maps(mapping_page):
     assert js(page, "() => window.__abhsmc.map.gridDraws") >= len(counts)  # redrawn once per new map
 
 
+def _yellow(rgba) -> bool:
+    """The estimate's opaque yellow fill (#F0E442), not its outline nor the heading line's edge."""
+    r, g, b, a = rgba
+    return r > 200 and g > 190 and b < 120 and a > 200
+
+
 def _pose_pixels(page) -> dict:
     """Pixels of the overlay around the two pose markers of the last frame: the true pose's dashed ring
     (blue) and the estimate's filled disc (yellow)."""
@@ -106,10 +112,15 @@ def _pose_pixels(page) -> dict:
             if (d[2] > 120 && d[0] < 60 && d[3] > 200) blue += 1;   // #0072B2
         }
         const rEst = Math.max(5, m.robotRadius * m.view.s) / m.view.s;
-        const th = L.robot.theta + Math.PI / 2;   // half a radius beside the heading line
-        const d = px(L.robot.x + 0.5 * rEst * Math.cos(th), L.robot.y + 0.5 * rEst * Math.sin(th));
+        // half a radius from the centre, on either side of the heading line and behind it: at a small zoom
+        // the disc is 5 px wide, and one pixel can take the anti-aliased edge of the heading line
+        const estimates = [Math.PI / 2, -Math.PI / 2, Math.PI].map((da) => {
+            const th = L.robot.theta + da;
+            const d = px(L.robot.x + 0.5 * rEst * Math.cos(th), L.robot.y + 0.5 * rEst * Math.sin(th));
+            return [d[0], d[1], d[2], d[3]];
+        });
         const gap = Math.hypot(L.robot.x - L.truePose.x, L.robot.y - L.truePose.y);
-        return {blue, estimate: [d[0], d[1], d[2], d[3]], gap};
+        return {blue, estimates, gap};
     }""")
 
 
@@ -129,14 +140,13 @@ def test_the_estimated_and_the_true_pose_are_both_drawn(mapping_page):
         pix = _pose_pixels(page)
         if pix is not None:
             seen.append(pix)
-        return pix if pix is not None and pix["blue"] >= 6 else None
+        # one frame with both: the true pose's ring and the estimate's yellow disc (#F0E442)
+        return pix if pix is not None and pix["blue"] >= 6 and any(map(_yellow, pix["estimates"])) else None
 
     try:
-        pix = wait_until(page, ring_found, 10, "the dashed ring of the true pose")
+        pix = wait_until(page, ring_found, 10, "the dashed ring of the true pose and the estimate's yellow disc")
     except AssertionError as exc:
         raise AssertionError(f"{exc}; last reads: {seen[-5:]}") from None
-    r, g, b, a = pix["estimate"]
-    assert r > 200 and g > 190 and b < 120 and a > 200, pix  # the estimate's yellow disc
     assert pix["gap"] < 0.3, pix  # scan matching keeps the estimate near the truth
 
 
