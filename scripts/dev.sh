@@ -119,8 +119,9 @@ case "$cmd" in
     warm_kernels
     echo "== pytest"
     # two workers per core (ABHSMC_TEST_WORKERS overrides): many tests spend their time waiting for servers,
-    # robots and subprocesses, so a second worker per core fills the wait (on two cores: 5.5 min with four
-    # workers where two took more than 7); each test module stays on one worker (tests/conftest.py). The real-browser
+    # robots and subprocesses, so a second worker per core fills the wait (a clean clone on two cores: 6 min
+    # 51 s with four workers, 7 min 17 s to 8 min 29 s with two); each test module stays on one worker
+    # (tests/conftest.py). The real-browser
     # tests measure the page's latency and frame rate, so a whole-suite run keeps them for afterwards,
     # with the machine to themselves. pytest's exit 5 ("no test collected" in one of the two parts, e.g.
     # with a -k that selects none there) is not a failure.
