@@ -445,6 +445,10 @@ def load_map(yaml_path: str | FsPath) -> OccupancyMap:
         text = yaml_path.read_text()
     except OSError as exc:
         raise MapFormatError(f"cannot read map file {yaml_path}: {exc.strerror}") from exc
+    except UnicodeDecodeError:
+        hint = (f"; pass the map's YAML file (the one whose 'image' names {yaml_path.name}), not the image"
+                if yaml_path.suffix.lower() in (".pgm", ".pnm", ".png") else "")
+        raise MapFormatError(f"map file {yaml_path} is not a ROS map YAML: it is not UTF-8 text{hint}") from None
     meta = parse_map_yaml(text, str(yaml_path))
     image_path = FsPath(meta["image"])
     if not image_path.is_absolute():

@@ -69,6 +69,12 @@ def test_plan_failures_typed_messages(arena, tmp_path, capsys):
         assert needle in err
     rc = main(["plan", str(tmp_path / "missing.yaml"), "--start", "0", "0", "--goal", "1", "1", "--out", str(out)])
     assert rc == 2 and "cannot read map file" in capsys.readouterr().err
+    # the map's image given instead of its YAML (binary, not text): said so, no traceback
+    pgm = tmp_path / "image.pgm"
+    pgm.write_bytes(b"P5\n2 2\n255\n\xcd\xff\x00\x80")
+    rc = main(["plan", str(pgm), "--start", "0", "0", "--goal", "1", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "is not a ROS map YAML" in err and "pass the map's YAML file" in err, err
 
 
 def test_plan_subprocess_no_traceback(arena, tmp_path):
