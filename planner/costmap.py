@@ -151,6 +151,7 @@ class Costmap2D:
             self._static_unknown[:] = False
         elif self.unknown_as == "free":
             self._static_unknown[:] = False
+        self._any_static_unknown = bool(self._static_unknown.any())
         # static layer inflated once; observations are stamped on top (cost is monotone in distance,
         # so cost(min(d_static, d_dynamic)) = max(cost(d_static), cost(d_dynamic)))
         if self._static_lethal.any():
@@ -331,27 +332,19 @@ class Costmap2D:
 
         Supercover-free DDA: each segment is sampled at ``max(|du|, |dv|)`` evenly
         spaced points in cell units (one sample per column or row crossed), the
-        line-drawing rule Bresenham's algorithm implements.
+        line-drawing rule Bresenham's algorithm implements. The samples are walked by a
+        compiled loop (:func:`_clear_segments`); a scan of 360 beams of a few metres
+        crosses thousands of cells, which as whole-array temporaries cost milliseconds.
         """
         if ex.size == 0:
             return
         u0, v0 = self.map.world_to_map_continuous(sx, sy)
         u1, v1 = self.map.world_to_map_continuous(ex, ey)
-        c0u, c0v = np.floor(u0), np.floor(v0)
-        c1u, c1v = np.floor(u1), np.floor(v1)
+        c0u, c0v = float(np.floor(u0)), float(np.floor(v0))
+        c1u = np.floor(np.asarray(u1, dtype=float))
+        c1v = np.floor(np.asarray(v1, dtype=float))
         steps = np.maximum(np.abs(c1u - c0u), np.abs(c1v - c0v)).astype(np.int64)
-        n = int(steps.max(initial=0))
-        if n == 0:
-            return
-        k = np.arange(n, dtype=float)  # sample 0..steps-1: excludes the end (hit) cell
-        t = k[None, :] / np.maximum(steps, 1)[:, None]
-        cu = np.floor(c0u + 0.5 + t * (c1u - c0u)[:, None]).astype(np.int64)
-        cv = np.floor(c0v + 0.5 + t * (c1v - c0v)[:, None]).astype(np.int64)
-        valid = (k[None, :] < steps[:, None]) & (cu >= 0) & (cu < self.map.width) & (cv >= 0)
-        valid &= cv < self.map.height
-        iy, ix = cv[valid], cu[valid]
-        self._dynamic[iy, ix] = False
-        self._seen_free[iy, ix] = True
+        _clear_segments(self._dynamic, self._seen_free, c0u, c0v, c1u, c1v, steps)
 
     # ------------------------------------------------------------- inflation
     def inflation_cost(self, distance_m: np.ndarray) -> np.ndarray:
@@ -375,18 +368,66 @@ class Costmap2D:
         dist = self._static_dist_m
         costs = self._static_costs.copy()
         if dyn.any():
-            iy, ix = np.nonzero(dyn)
+            iy, ix = _nonzero_cells(dyn)
             r_cells = int(math.ceil(self.dynamic_distance_limit_m / res))
             dist = dist.copy()
             _stamp_min_distance(dist, iy, ix, r_cells, res, self.dynamic_distance_limit_m)
             lo_y, hi_y = max(iy.min() - r_cells, 0), iy.max() + r_cells + 1
             lo_x, hi_x = max(ix.min() - r_cells, 0), ix.max() + r_cells + 1
             window = (slice(lo_y, hi_y), slice(lo_x, hi_x))
-            costs[window] = np.maximum(costs[window], self.inflation_cost(dist[window]))
-        unknown = self._static_unknown & ~self._seen_free & ~self._dynamic
-        costs[unknown & (costs < INSCRIBED_INFLATED_OBSTACLE)] = NO_INFORMATION
+            # only the cells an observation brought closer to an obstacle change: elsewhere the distance is
+            # the static one, whose cost the copy already holds
+            nearer = dist[window] < self._static_dist_m[window]
+            part = costs[window]
+            part[nearer] = np.maximum(part[nearer], self.inflation_cost(dist[window][nearer]))
+        if self._any_static_unknown:
+            unknown = self._static_unknown & ~self._seen_free & ~self._dynamic
+            costs[unknown & (costs < INSCRIBED_INFLATED_OBSTACLE)] = NO_INFORMATION
         self._dist_m = dist
         self._costs = costs
+
+
+@njit(cache=True)
+def _clear_segments(dynamic, seen_free, c0u, c0v, c1u, c1v, steps):
+    """Mark free the cells of each segment from cell ``(c0u, c0v)`` to ``(c1u[b], c1v[b])`` (cell units,
+    floored), end cell excluded: sample ``k = 0 .. steps[b] - 1`` lies at ``t = k / steps[b]`` of the way,
+    in the cell ``floor(c0 + 0.5 + t (c1 - c0))``; samples outside the grid are skipped."""
+    h, w = dynamic.shape
+    bu = c0u + 0.5
+    bv = c0v + 0.5
+    for b in range(steps.shape[0]):
+        n = steps[b]
+        du = c1u[b] - c0u
+        dv = c1v[b] - c0v
+        den = float(max(n, 1))
+        for k in range(n):
+            t = float(k) / den
+            cu = int(math.floor(bu + t * du))
+            cv = int(math.floor(bv + t * dv))
+            if 0 <= cu < w and 0 <= cv < h:
+                dynamic[cv, cu] = False
+                seen_free[cv, cu] = True
+
+
+@njit(cache=True)
+def _nonzero_cells(mask):
+    """``np.nonzero`` of a 2-D boolean grid, as ``(iy, ix)`` int64 arrays in row-major order."""
+    h, w = mask.shape
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            if mask[y, x]:
+                n += 1
+    iy = np.empty(n, dtype=np.int64)
+    ix = np.empty(n, dtype=np.int64)
+    k = 0
+    for y in range(h):
+        for x in range(w):
+            if mask[y, x]:
+                iy[k] = y
+                ix[k] = x
+                k += 1
+    return iy, ix
 
 
 @njit(cache=True)

@@ -193,3 +193,61 @@ def test_rotated_map_scan_and_numpy_parameters():
     ix, iy = m.world_to_cell(hx, hy)
     assert (int(ix), int(iy)) == (50, 30)
     assert cm.lethal_mask.sum() == 1
+
+
+def _cells_crossed(m, sx, sy, ex, ey):
+    """The cells the clearing rule crosses on the segments (sx, sy) -> (ex[b], ey[b]), one beam and one
+    sample at a time: samples k = 0 .. n - 1 of n = max(|du|, |dv|) (cell units, floored ends) at
+    t = k / n, in cell floor(c0 + 0.5 + t (c1 - c0)); samples off the grid are dropped."""
+    u0, v0 = m.world_to_map_continuous(sx, sy)
+    a, b = math.floor(u0), math.floor(v0)
+    cells = set()
+    for x, y in zip(ex, ey, strict=True):
+        u1, v1 = m.world_to_map_continuous(x, y)
+        c, d = math.floor(u1), math.floor(v1)
+        n = int(max(abs(c - a), abs(d - b)))
+        for k in range(n):
+            t = k / max(n, 1)
+            cu, cv = math.floor(a + 0.5 + t * (c - a)), math.floor(b + 0.5 + t * (d - b))
+            if 0 <= cu < m.width and 0 <= cv < m.height:
+                cells.add((cv, cu))
+    return cells
+
+
+def test_scans_clear_and_mark_the_cells_of_a_beam_by_beam_reference():
+    """A sequence of random scans (hits, no returns, beams leaving the map, a sensor outside it) on a map of
+    unknown space with walls: after each scan the costs are those the documented rules give, walked beam
+    by beam in plain Python: crossed cells lose their marks and become seen, then the hits are marked."""
+    rng = np.random.default_rng(11)
+    grid = np.full((40, 56), -1, dtype=np.int8)
+    grid[10, 5:30] = 100
+    grid[20:35, 40] = 100
+    m = OccupancyMap(grid, 0.05, (-0.3, 0.2, 0.0))
+    cm = Costmap2D.from_map(m, robot_radius_m=0.0, inflation_radius_m=0.0, unknown_as="unknown")
+    static = grid == 100
+    marked, seen = set(), set()
+    range_max = 2.0
+    poses = [(0.6, 0.9, 0.3), (2.0, 1.6, -2.0), (1.0, 1.1, 1.2), (-0.5, 0.5, 0.0), (2.4, 0.4, 2.9)]
+    for sx, sy, sth in poses:
+        angles = rng.uniform(-math.pi, math.pi, 120)
+        ranges = rng.uniform(0.05, 2.5, 120)  # past range_max: no return
+        ranges[rng.random(120) < 0.15] = np.inf
+        cm.update_scan((sx, sy, sth), angles, ranges, range_max_m=range_max)
+        hit = np.isfinite(ranges) & (ranges < range_max)
+        length = np.where(hit, ranges, range_max)
+        a = sth + angles
+        crossed = _cells_crossed(m, sx, sy, sx + length * np.cos(a), sy + length * np.sin(a))
+        marked -= crossed
+        seen |= crossed
+        hx, hy = sx + ranges[hit] * np.cos(a[hit]), sy + ranges[hit] * np.sin(a[hit])
+        ix, iy = m.world_to_cell(hx, hy)
+        inside = m.in_bounds(ix, iy)
+        marked |= set(zip(iy[inside].tolist(), ix[inside].tolist(), strict=True))
+        expected = np.full(grid.shape, NO_INFORMATION, dtype=np.uint8)
+        for cells, cost in ((seen, 0), (marked, LETHAL_OBSTACLE)):
+            if cells:
+                rows, cols = zip(*cells, strict=True)
+                expected[list(rows), list(cols)] = cost
+        expected[static] = LETHAL_OBSTACLE
+        np.testing.assert_array_equal(cm.costs, expected)
+    assert len(seen) > 500 and len(marked) > 50  # the scans did reach into the map
