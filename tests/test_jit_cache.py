@@ -3,7 +3,7 @@
 The batch loop (``sim/_kernels.py``) inlines the control law (``controller/_kernels.py``).  numba stamps
 a cached function with its own file only, so without the rule an edit of the law leaves the batch
 loop's cache entry fresh and the old law keeps running.  Here the packages are copied into a temporary
-directory, a subprocess simulates through the batch kernel with ``NUMBA_CACHE_DIR`` in that directory,
+directory with the numba cache beside them, a subprocess simulates through the batch kernel of the copy,
 and the copy's ``sat`` is edited between runs.
 """
 
@@ -41,9 +41,19 @@ SAT_BOUNDS = "        return 1.0\n    if s < -1.0:\n        return -1.0\n"
 SAT_HALVED = "        return 0.5\n    if s < -1.0:\n        return -0.5\n"
 
 
+def _copy_packages(tree: Path) -> None:
+    """The packages the batch loop is built from, with the numba cache files the project's own runs left in
+    their ``__pycache__`` (the test command compiles the kernels before the tests start). The copies keep
+    their files' times, and a cache entry is stamped with those times and sizes, so the entries stay valid
+    for the copies and only what the test changes is compiled again."""
+    for pkg in ("common", "controller", "sim"):
+        shutil.copytree(ROOT / pkg, tree / pkg, ignore=shutil.ignore_patterns("*.pyc", "*.lock"))
+
+
 def _run(tree: Path) -> dict:
+    # numba's cache of the copy: its own __pycache__ folders (a NUMBA_CACHE_DIR would put it elsewhere)
     env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
-    env.update(PYTHONPATH=str(tree), NUMBA_CACHE_DIR=str(tree / "numba_cache"))
+    env.update(PYTHONPATH=str(tree))
     out = subprocess.run([sys.executable, "-c", SCRIPT], cwd=tree, env=env, capture_output=True, text=True,
                          timeout=540, check=False)
     assert out.returncode == 0, out.stderr
@@ -52,15 +62,18 @@ def _run(tree: Path) -> dict:
 
 @pytest.mark.slow
 def test_editing_an_inlined_function_of_the_law_recompiles_the_batch_loop(tmp_path):
-    for pkg in ("common", "controller", "sim"):
-        shutil.copytree(ROOT / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
-    first = _run(tmp_path)
-    assert first["misses"] == 1 and first["hits"] == 0  # compiled (empty cache)
-
-    again = _run(tmp_path)
-    assert again["hits"] == 1 and again["misses"] == 0  # nothing changed: loaded from the cache
-    # (numba's freshly linked code and the code it loads from its cache agree to rounding, not bit for bit)
-    assert np.allclose(again["torque"], first["torque"], rtol=1e-12, atol=1e-12)
+    _copy_packages(tmp_path)
+    before = _run(tmp_path)
+    if before["misses"]:
+        # the project's cache did not hold the batch loop (kernels never run in this checkout, or a
+        # NUMBA_CACHE_DIR elsewhere): compiled now, then found by the next process
+        assert before["misses"] == 1 and before["hits"] == 0
+        again = _run(tmp_path)
+        assert again["hits"] == 1 and again["misses"] == 0
+        # (numba's freshly linked code and the code it loads from its cache agree to rounding, not bit for bit)
+        assert np.allclose(again["torque"], before["torque"], rtol=1e-12, atol=1e-12)
+        before = again
+    assert before["hits"] == 1 and before["misses"] == 0  # nothing changed: loaded from the cache
 
     law = tmp_path / "controller" / "_kernels.py"
     text = law.read_text()
@@ -70,7 +83,7 @@ def test_editing_an_inlined_function_of_the_law_recompiles_the_batch_loop(tmp_pa
     edited = _run(tmp_path)
     assert edited["misses"] == 1 and edited["hits"] == 0  # the caller's cache entry is stale: recompiled
     # and the caller runs the edited sat: u2 loses eta2 sat / 2 / den, T1 = (u1 + u2) / 2 about 0.1 N m
-    assert abs(edited["torque"][0][0] - again["torque"][0][0]) > 1e-2
+    assert abs(edited["torque"][0][0] - before["torque"][0][0]) > 1e-2
 
 
 def test_the_stamp_of_the_batch_loop_covers_the_law_its_layout_and_the_plant_constants():
