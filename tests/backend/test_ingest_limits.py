@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 
 import httpx
 import pytest
@@ -107,17 +106,27 @@ def test_token_refusal_gives_back_the_robots_budget(tmp_path):
 
 
 @pytest.mark.parametrize("field,value", [("seq", 2**63), ("seq", -1), ("seq", 10**99), ("t", -1)])
-def test_out_of_range_number_is_422_before_the_writer(server, client, field, value):
-    t0 = time.monotonic()
+def test_out_of_range_number_is_422_before_the_writer(server, client, field, value, caplog):
+    writer = server.app.state.components.writer
+    enqueued = writer.stats()["enqueued_telemetry"]
     r = post(client, "esp1", {"t": 1.0, field: value} if field != "t" else {"t": value})
-    assert time.monotonic() - t0 < 1.0  # refused by validation, never retried by the writer
+    # refused by validation: the writer was never handed the row, so it never failed on it nor retried it
+    assert writer.stats()["enqueued_telemetry"] == enqueued
+    assert not _failed_writes(caplog)
     assert r.status_code == 422, r.text
     assert r.json()["detail"][0]["loc"][:2] == ["body", field]
     assert rows(server.db, "esp1") == []
 
 
-def test_bad_rows_of_one_robot_never_cost_another_robot_a_sample(server):
-    """Two robots post concurrently; one sends only out-of-range rows, the other's every sample is stored."""
+def _failed_writes(caplog) -> list[str]:
+    """The writer's "storage write failed" reports (each failed attempt of a commit is retried after
+    0.2 s or more: a row that reached SQLite and failed there would cost every request of its commit)."""
+    return [r.getMessage() for r in caplog.records if r.name == "abhsmc.writer" and "write failed" in r.getMessage()]
+
+
+def test_bad_rows_of_one_robot_never_cost_another_robot_a_sample(server, caplog):
+    """Two robots post concurrently; one sends only out-of-range rows, the other's every sample is stored
+    and no commit it waited for ever failed (so none was retried or delayed)."""
     stop = threading.Event()
     bad_answers: list[int] = []
 
@@ -132,13 +141,10 @@ def test_bad_rows_of_one_robot_never_cost_another_robot_a_sample(server):
     th = threading.Thread(target=bad_robot, daemon=True)
     th.start()
     sent = 0
-    slow = 0
     try:
         with httpx.Client(base_url=server.url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=30) as c:
             for i in range(300):
-                t0 = time.monotonic()
                 r = post(c, "good", [{"t": i * 0.01, "seq": 2 * i}, {"t": i * 0.01 + 0.005, "seq": 2 * i + 1}])
-                slow += time.monotonic() - t0 > 0.5
                 assert r.status_code == 200, r.text
                 assert r.json()["stored"] == 2
                 sent += 2
@@ -148,7 +154,9 @@ def test_bad_rows_of_one_robot_never_cost_another_robot_a_sample(server):
     assert len(bad_answers) > 10 and set(bad_answers) == {422}
     assert rows(server.db, "bad") == []
     assert [x["seq"] for x in rows(server.db, "good")] == list(range(sent))
-    assert slow == 0
+    writer = server.app.state.components.writer.stats()
+    assert writer["failed_telemetry"] == 0 and writer["last_error"] is None
+    assert not _failed_writes(caplog)
 
 
 @pytest.mark.parametrize("body,says", [
