@@ -204,6 +204,36 @@ def test_sampler_derivatives_match_finite_differences() -> None:
     assert checked >= 15, checked  # the check above must not be skipped for (nearly) every sample
 
 
+def test_sampler_is_bit_identical_to_scipy_cubic_splines() -> None:
+    """The sampler's own spline arithmetic gives exactly the values of three clamped ``CubicSpline`` objects."""
+    from scipy.interpolate import CubicSpline
+
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        n = int(rng.integers(2, 45))
+        times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.01, 0.6, n - 1))])
+        poses = np.column_stack([np.cumsum(rng.normal(0, 0.1, n)), np.cumsum(rng.normal(0, 0.1, n)),
+                                 rng.uniform(-np.pi, np.pi, n)])
+        v, w = rng.normal(0, 0.3, n), rng.normal(0, 0.5, n)
+        if trial % 5 == 0:
+            v[0], w[-1] = 0.0, -0.0
+        traj = TebTrajectory(poses, times, v, w, v[:-1], w[:-1])
+        th = np.unwrap(poses[:, 2])
+        splines = [CubicSpline(times, poses[:, 0], bc_type=((1, v[0] * np.cos(th[0])), (1, v[-1] * np.cos(th[-1])))),
+                   CubicSpline(times, poses[:, 1], bc_type=((1, v[0] * np.sin(th[0])), (1, v[-1] * np.sin(th[-1])))),
+                   CubicSpline(times, th, bc_type=((1, w[0]), (1, w[-1])))]
+        end = np.array([poses[-1, 0], poses[-1, 1], th[-1]])
+        ts = np.concatenate([times, rng.uniform(-0.5, times[-1] + 0.5, 10), [-0.0, np.nextafter(times[-1], 0.0)]])
+        sampler = TrajectorySampler(traj)
+        for t in (*ts, ts[:, None]):  # every scalar, then all at once as an array
+            tc = np.clip(t, 0.0, times[-1])
+            after = (np.asarray(t) >= times[-1])[..., None]
+            want = [np.where(after, end if k == 0 else 0.0, np.stack([s(tc, k) for s in splines], axis=-1))
+                    for k in range(3)]
+            for got, exp in zip(sampler.sample(t), want, strict=True):
+                assert got.shape == exp.shape and got.tobytes() == exp.tobytes(), (trial, t)
+
+
 def test_compute_command_is_first_segment_and_within_limits() -> None:
     cfg = TebConfig()
     teb = TebLocalPlanner(cfg)

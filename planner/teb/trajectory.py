@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.linalg.lapack import dgtsv as _dgtsv
 
 from planner.teb.band import TimedElasticBand
 from planner.teb.terms._common import segment_velocities
@@ -106,6 +107,12 @@ class TrajectorySampler:
 
     ``sample(t)`` returns ``(q, dq, ddq)`` as arrays of shape (3,) in sim/trajectories' order
     ``[x, y, θ]`` (``θ`` not wrapped, continuous in time).
+
+    The splines are those of ``scipy.interpolate.CubicSpline(t, ·, bc_type=((1, ·), (1, ·)))``
+    with the same floating-point operations in the same order (bit-identical values, tested):
+    building three ``CubicSpline`` objects and calling each three times per sample cost more
+    than the rest of a control cycle's reference handling, almost all of it Python overhead
+    (argument checks and array wrapping) on bands of a few dozen poses.
     """
 
     def __init__(self, traj: TebTrajectory) -> None:
@@ -120,11 +127,14 @@ class TrajectorySampler:
         v1, w1 = float(traj.v[-1]), float(traj.omega[-1])
         self._t0 = float(t[0])
         self._t1 = float(t[-1])
-        self._splines = [
-            CubicSpline(t, p[:, 0], bc_type=((1, v0 * c0), (1, v1 * c1))),
-            CubicSpline(t, p[:, 1], bc_type=((1, v0 * s0), (1, v1 * s1))),
-            CubicSpline(t, th, bc_type=((1, w0), (1, w1))),
-        ]
+        y = np.column_stack([p[:, 0], p[:, 1], th]).astype(float)
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
+            raise ValueError("TrajectorySampler needs finite poses and times_s")
+        self._t = np.ascontiguousarray(t)
+        self._c = _clamped_cubic_coefficients(self._t, y, [v0 * c0, v0 * s0, w0], [v1 * c1, v1 * s1, w1])
+        self._t_list = self._t.tolist()
+        # per interval the 12 coefficients [x: c3 c2 c1 c0, y: …, θ: …] (constant term first) as floats
+        self._rows = np.ascontiguousarray(self._c[::-1].transpose(1, 2, 0)).reshape(len(t) - 1, 12).tolist()
         self._end = np.array([p[-1, 0], p[-1, 1], th[-1]])
         self._start = np.array([p[0, 0], p[0, 1], th[0]])
 
@@ -139,15 +149,94 @@ class TrajectorySampler:
         (vectorised like :mod:`sim.trajectories`).
         """
         t = np.asarray(t_s, dtype=float)
+        if t.ndim == 0 and np.isfinite(t):
+            return self._sample_scalar(float(t))
         tc = np.clip(t, self._t0, self._t1)
         after = t >= self._t1
-        q = np.stack([s(tc) for s in self._splines], axis=-1)
-        dq = np.stack([s(tc, 1) for s in self._splines], axis=-1)
-        ddq = np.stack([s(tc, 2) for s in self._splines], axis=-1)
+        q, dq, ddq = _evaluate(self._t, self._c, tc.reshape(-1))
+        shape = tc.shape + (3,)
+        q, dq, ddq = q.reshape(shape), dq.reshape(shape), ddq.reshape(shape)
         q = np.where(after[..., None], self._end, q)
         dq = np.where(after[..., None], 0.0, dq)
         ddq = np.where(after[..., None], 0.0, ddq)
         return q, dq, ddq
+
+    def _sample_scalar(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sample` of one finite time in Python floats (the per-control-step call)."""
+        if t >= self._t1:
+            return self._end.copy(), np.zeros(3), np.zeros(3)
+        tc = max(t, self._t0)
+        # the interval with t_i <= tc < t_{i+1} (tc < t1 here, so i <= n - 2)
+        i = bisect_right(self._t_list, tc) - 1
+        s = tc - self._t_list[i]
+        s2 = s * s
+        s3 = s2 * s
+        row = self._rows[i]
+        q = []
+        dq = []
+        ddq = []
+        for j in (0, 4, 8):
+            a0, a1, a2, a3 = row[j], row[j + 1], row[j + 2], row[j + 3]
+            # the order of scipy's power-basis evaluation (constant term first, x^k by repeated products)
+            q.append(0.0 + a0 + a1 * s + a2 * s2 + a3 * s3)
+            dq.append(0.0 + a1 + a2 * s * 2.0 + a3 * s2 * 3.0)
+            ddq.append(0.0 + a2 * 2.0 + a3 * s * 6.0)
+        return np.array(q), np.array(dq), np.array(ddq)
+
+
+def _clamped_cubic_coefficients(t: np.ndarray, y: np.ndarray, d0, d1) -> np.ndarray:
+    """Power-basis coefficients ``c`` (4, n − 1, k) of the C² cubic splines through ``y`` (n, k) at ``t`` (n,)
+    with first derivatives ``d0`` (k,) at ``t[0]`` and ``d1`` (k,) at ``t[-1]`` (highest order first).
+
+    The arithmetic of ``scipy.interpolate.CubicSpline`` with ``bc_type=((1, d0), (1, d1))`` per column:
+    the tridiagonal slope system solved by LAPACK ``dgtsv`` one column at a time (as ``solve_banded``
+    does for each spline), then the Hermite coefficients of ``CubicHermiteSpline``.
+    """
+    n, k = y.shape
+    dx = np.diff(t)
+    dxr = dx[:, None]
+    slope = np.diff(y, axis=0) / dxr
+    A = np.zeros((3, n))
+    A[1, 1:-1] = 2 * (dx[:-1] + dx[1:])
+    A[0, 2:] = dx[:-1]
+    A[-1, :-2] = dx[1:]
+    A[1, 0] = 1
+    A[0, 1] = 0
+    A[1, -1] = 1
+    A[-1, -2] = 0
+    b = np.empty((n, k))
+    b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
+    b[0] = d0
+    b[-1] = d1
+    s = np.empty((n, k))
+    for j in range(k):
+        _, _, _, x, info = _dgtsv(A[2, :-1], A[1, :], A[0, 1:], b[:, j:j + 1])
+        if info > 0:
+            raise np.linalg.LinAlgError("singular matrix")
+        if info < 0:
+            raise ValueError(f"illegal value in {-info}-th argument of internal gtsv")
+        s[:, j] = x[:, 0]
+    if not np.all(np.isfinite(s)):
+        raise ValueError("TrajectorySampler: the spline slopes are not finite")
+    tt = (s[:-1] + s[1:] - 2 * slope) / dxr
+    return np.stack((tt / dxr, (slope - s[:-1]) / dxr - tt, s[:-1], y[:-1]))
+
+
+def _evaluate(t: np.ndarray, c: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Values and first two derivatives (each (len(x), k)) of the splines ``c`` at ``x`` within ``[t[0], t[-1]]``.
+
+    The interval rule (half-open, the last one closed) and the power-basis sums of scipy's
+    ``PPoly`` evaluation, vectorised over the points.
+    """
+    i = np.clip(np.searchsorted(t, x, side="right") - 1, 0, len(t) - 2)
+    s = (x - t[i])[:, None]
+    a = c[:, i, :]
+    s2 = s * s
+    s3 = s2 * s
+    q = 0.0 + a[3] + a[2] * s + a[1] * s2 + a[0] * s3
+    dq = 0.0 + a[2] + a[1] * s * 2.0 + a[0] * s2 * 3.0
+    ddq = 0.0 + a[1] * 2.0 + a[0] * s * 6.0
+    return q, dq, ddq
 
 
 class TebReference:
