@@ -115,10 +115,15 @@ def auto_resize(band: TimedElasticBand, dt_ref: float, dt_hysteresis: float, min
     one with ``ΔT < dt_ref − dt_hysteresis`` is merged with the next (the pose between them is
     removed), never touching the fixed start and goal poses. Returns whether the band changed.
     """
-    poses = [p for p in band.poses]
-    dts = [float(d) for d in band.dts]
     hi = dt_ref + dt_hysteresis
     lo = dt_ref - dt_hysteresis
+    # a converged band usually needs no change: skip building the per-pose lists of the passes below
+    can_split = len(band.poses) < max_samples and bool(np.any(band.dts > hi))
+    can_merge = len(band.poses) > min_samples and bool(np.any(band.dts[:-1] < lo))
+    if not (can_split or can_merge):
+        return False
+    poses = [p for p in band.poses]
+    dts = [float(d) for d in band.dts]
     any_change = False
     for _ in range(max_passes):
         changed = False
