@@ -234,6 +234,30 @@ def test_sampler_is_bit_identical_to_scipy_cubic_splines() -> None:
                 assert got.shape == exp.shape and got.tobytes() == exp.tobytes(), (trial, t)
 
 
+def test_obstacle_links_and_components_match_the_full_distance_matrix_and_scipy() -> None:
+    """The pruned link matrix equals the full surface-distance test, the labels scipy's connected components."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from planner.teb.homotopy import _component_labels, _linked
+
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        k = int(rng.integers(1, 120))
+        if trial % 2:  # grid-aligned points (costmap cells): many exact ties in |Δx|, |Δy|
+            c = np.round(rng.uniform(-3, 3, (k, 2)) / 0.05) * 0.05
+        else:
+            c = rng.uniform(-2, 2, (k, 2)) * rng.uniform(0.1, 3)
+        r = np.zeros(k) if trial % 3 == 0 else rng.uniform(0, 0.3, k)
+        gap = float(rng.choice([0.05, 0.3, 0.6]))
+        full = np.hypot(*(c[:, None, :] - c[None, :, :]).transpose(2, 0, 1)) - r[:, None] - r[None, :] < gap
+        links = _linked(c, r, gap)
+        assert np.array_equal(links, full)
+        count, labels = _component_labels(links)
+        want_count, want_labels = connected_components(csr_matrix(full), directed=False)
+        assert count == want_count and np.array_equal(labels, want_labels)
+
+
 def test_compute_command_is_first_segment_and_within_limits() -> None:
     cfg = TebConfig()
     teb = TebLocalPlanner(cfg)

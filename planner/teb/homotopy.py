@@ -18,8 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
+from numba import njit
 
 from common.angles import wrap_angle
 from planner.teb.problem import ObstacleSet
@@ -42,6 +41,52 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tupl
     return np.hypot(*(p - proj).T), t
 
 
+def _linked(centres: np.ndarray, radii: np.ndarray, gap_m: float) -> np.ndarray:
+    """``links[i, j]``: the surfaces of obstacles ``i`` and ``j`` are closer than ``gap_m`` (``‖c_i − c_j‖ − ρ_i − ρ_j``).
+
+    The distance is only computed for pairs whose axis offsets ``|Δx|``, ``|Δy|`` do not already rule the
+    link out (``hypot`` dominated the clustering): ``‖Δ‖ ≥ |Δx|`` holds for the rounded ``hypot`` too, and
+    the subtractions round monotonically, so a pair skipped here would have failed the test anyway.
+    """
+    dx = centres[:, 0, None] - centres[None, :, 0]
+    dy = centres[:, 1, None] - centres[None, :, 1]
+    ri, rj = radii[:, None], radii[None, :]
+    maybe = (np.abs(dx) - ri - rj < gap_m) & (np.abs(dy) - ri - rj < gap_m)
+    i, j = np.nonzero(maybe)
+    links = np.zeros(maybe.shape, dtype=bool)
+    links[i, j] = np.hypot(dx[i, j], dy[i, j]) - radii[i] - radii[j] < gap_m
+    return links
+
+
+@njit(cache=True)
+def _component_labels(links):
+    """Connected components of the undirected graph ``links | linksᵀ`` (k, k): ``(count, labels (k,))``.
+
+    Components are numbered in the order of their lowest node, as ``scipy.sparse.csgraph.connected_components``
+    numbers them (a depth-first search from every node not yet labelled, in index order).
+    """
+    k = links.shape[0]
+    labels = np.full(k, -1, np.int64)
+    stack = np.empty(k, np.int64)
+    count = 0
+    for v in range(k):
+        if labels[v] >= 0:
+            continue
+        labels[v] = count
+        stack[0] = v
+        top = 1
+        while top > 0:
+            top -= 1
+            u = stack[top]
+            for w in range(k):
+                if labels[w] < 0 and (links[u, w] or links[w, u]):
+                    labels[w] = count
+                    stack[top] = w
+                    top += 1
+        count += 1
+    return count, labels
+
+
 def blocking_clusters(obstacles: ObstacleSet, start_xy: np.ndarray, goal_xy: np.ndarray, *,
                       corridor_m: float, gap_m: float) -> list[Cluster]:
     """Clusters of obstacles whose clearance to the straight segment start→goal is below ``corridor_m``.
@@ -59,8 +104,7 @@ def blocking_clusters(obstacles: ObstacleSet, start_xy: np.ndarray, goal_xy: np.
     if len(idx) == 0:
         return []
     cc, rr = c[idx], r[idx]
-    D = np.hypot(*(cc[:, None, :] - cc[None, :, :]).transpose(2, 0, 1)) - rr[:, None] - rr[None, :]
-    ncomp, labels = connected_components(csr_matrix(D < gap_m), directed=False)
+    ncomp, labels = _component_labels(_linked(cc, rr, gap_m))
     L = float(np.hypot(*(goal_xy - start_xy)))
     out = []
     for k in range(ncomp):
