@@ -191,3 +191,18 @@ def test_obstacle_set_refuses_negative_or_nan_radii(radii) -> None:
 
     with pytest.raises(ValueError, match="radii must be finite and >= 0"):
         ObstacleSet(OBST, np.array(radii))
+
+
+def test_close_pairs_equal_the_thresholded_clearance_matrix() -> None:
+    rng = np.random.default_rng(11)
+    for trial in range(300):
+        n, m = int(rng.integers(1, 60)), int(rng.integers(1, 150))
+        poses = rng.uniform(-2, 2, (n, 2))
+        centres = rng.uniform(-3, 3, (m, 2))
+        if trial % 2:  # costmap cells and poses on a grid: exact ties in |Δx|, |Δy|
+            poses, centres = np.round(poses / 0.05) * 0.05, np.round(centres / 0.05) * 0.05
+        radii = np.zeros(m) if trial % 3 == 0 else rng.uniform(0, 0.3, m)
+        robot, cutoff = float(rng.choice([0.0, 0.22])), float(rng.choice([0.1, 1.0, 0.30000000000000004]))
+        want = np.nonzero(obstacle.clearance(poses, centres, radii, robot) < cutoff)
+        got = obstacle.close_pairs(poses, centres, radii, robot, cutoff)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])

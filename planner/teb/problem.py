@@ -77,9 +77,8 @@ class BandProblem:
         n = len(poses)
         interior = np.arange(1, n - 1)
         if len(self.obstacles) and len(interior):
-            d = obstacle.clearance(poses[interior, :2], self.obstacles.centres, self.obstacles.radii,
-                                   cfg.footprint_radius_m)
-            pi, oj = np.nonzero(d < cfg.obstacle_association_cutoff_m)
+            pi, oj = obstacle.close_pairs(poses[interior, :2], self.obstacles.centres, self.obstacles.radii,
+                                          cfg.footprint_radius_m, cfg.obstacle_association_cutoff_m)
             self._obs_pose = interior[pi]
             self._obs_c = self.obstacles.centres[oj]
             self._obs_r = self.obstacles.radii[oj]

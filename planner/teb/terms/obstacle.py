@@ -33,6 +33,22 @@ def clearance(poses_xy: np.ndarray, centres: np.ndarray, radii: np.ndarray, robo
     return np.hypot(diff[..., 0], diff[..., 1]) - robot_radius - radii[None, :]
 
 
+def close_pairs(poses_xy: np.ndarray, centres: np.ndarray, radii: np.ndarray, robot_radius: float,
+                cutoff: float) -> tuple[np.ndarray, np.ndarray]:
+    """``np.nonzero(clearance(...) < cutoff)``: (pose, obstacle) index pairs closer than ``cutoff`` [m], row-major.
+
+    ``hypot`` is only evaluated for pairs whose axis offsets leave the test open (it dominated the
+    association): the rounded ``hypot`` is never below ``|Δx|`` or ``|Δy|`` and the subtractions round
+    monotonically, so a skipped pair would have failed the same test.
+    """
+    dx = poses_xy[:, 0, None] - centres[None, :, 0]
+    dy = poses_xy[:, 1, None] - centres[None, :, 1]
+    maybe = (np.abs(dx) - robot_radius - radii < cutoff) & (np.abs(dy) - robot_radius - radii < cutoff)
+    i, j = np.nonzero(maybe)
+    keep = np.hypot(dx[i, j], dy[i, j]) - robot_radius - radii[j] < cutoff
+    return i[keep], j[keep]
+
+
 @njit(cache=True)
 def kernel(poses, pose_idx, centres, radii, robot_radius, dmin, dinf, eps, swo, swi):
     m = len(pose_idx)
