@@ -206,3 +206,18 @@ def test_close_pairs_equal_the_thresholded_clearance_matrix() -> None:
         want = np.nonzero(obstacle.clearance(poses, centres, radii, robot) < cutoff)
         got = obstacle.close_pairs(poses, centres, radii, robot, cutoff)
         assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+
+
+@pytest.mark.parametrize("weights", [{}, {"weight_viapoint": 0.0, "weight_inflation": 0.0, "weight_optimaltime": 0.0},
+                                     {"weight_max_vel_x": 0.0, "weight_max_vel_theta": 0.0, "weight_obstacle": 0.0}])
+def test_cost_breakdown_is_exactly_the_per_term_sum_of_squares(weights) -> None:
+    from planner.teb.config import TebConfig
+    from planner.teb.problem import BandProblem, ObstacleSet
+
+    band = _random_band(np.random.default_rng(13), n=15)
+    for goal_velocity in [(0.0, 0.0), None]:
+        prob = BandProblem(TebConfig(**weights), (0.3, -0.1), goal_velocity,
+                           ObstacleSet(OBST, np.array([0.0, 0.05, 0.1])), via_points=np.array([[0.5, 0.0], [1.0, 0.1]]))
+        prob.associate(band.poses)
+        want = {name: float(np.sum(f(band.poses, band.dts).r ** 2)) for name, f in prob.term_functions().items()}
+        assert prob.cost_breakdown(band.poses, band.dts) == want

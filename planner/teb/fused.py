@@ -47,8 +47,13 @@ def pack_params(problem) -> tuple[np.ndarray, bool, bool]:
 
 
 @njit(cache=True)
-def evaluate(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose, via_pts):
-    """Residuals and full-vector COO Jacobian of the band ``z`` (row-major, rows non-decreasing)."""
+def term_residuals(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose, via_pts):
+    """Residuals, rows, columns and values of each term of :func:`evaluate`, in its order, not concatenated.
+
+    A term that :meth:`~planner.teb.problem.BandProblem.term_functions` skips (zero weight, nothing
+    associated) has no residuals here, except velocity, acceleration and kinematics, which are always
+    evaluated (zero residuals for zero weights).
+    """
     n = (len(z) + 1) // 4
     buf = np.zeros(4 * n)
     buf[: len(z)] = z
@@ -56,22 +61,25 @@ def evaluate(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose, via_
     poses = np.ascontiguousarray(M[:, :3])
     dts = np.ascontiguousarray(M[:-1, 3])
     eps = prm[3]
-    r1, a1, b1, v1 = vel_kernel(poses, dts, prm[0], prm[1], prm[2], eps, prm[4], prm[5])
-    r2, a2, b2, v2 = acc_kernel(poses, dts, prm[6], prm[7], eps, prm[8], prm[9], has_start, prm[10], prm[11],
-                                has_goal, prm[12], prm[13])
-    r3, a3, b3, v3 = kin_kernel(poses, prm[14], prm[15])
-    if prm[16] > 0:
-        r4, a4, b4, v4 = time_kernel(dts, prm[16])
-    else:
-        r4, a4, b4, v4 = np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    t1 = vel_kernel(poses, dts, prm[0], prm[1], prm[2], eps, prm[4], prm[5])
+    t2 = acc_kernel(poses, dts, prm[6], prm[7], eps, prm[8], prm[9], has_start, prm[10], prm[11], has_goal, prm[12],
+                    prm[13])
+    t3 = kin_kernel(poses, prm[14], prm[15])
+    none = (np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    t4 = time_kernel(dts, prm[16]) if prm[16] > 0 else none
     if len(obs_pose) > 0 and (prm[20] > 0 or prm[21] > 0):
-        r5, a5, b5, v5 = obs_kernel(poses, obs_pose, obs_c, obs_r, prm[17], prm[18], prm[19], eps, prm[20], prm[21])
+        t5 = obs_kernel(poses, obs_pose, obs_c, obs_r, prm[17], prm[18], prm[19], eps, prm[20], prm[21])
     else:
-        r5, a5, b5, v5 = np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-    if len(via_pose) > 0 and prm[22] > 0:
-        r6, a6, b6, v6 = via_kernel(poses, via_pose, via_pts, prm[22])
-    else:
-        r6, a6, b6, v6 = np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+        t5 = none
+    t6 = via_kernel(poses, via_pose, via_pts, prm[22]) if len(via_pose) > 0 and prm[22] > 0 else none
+    return t1, t2, t3, t4, t5, t6
+
+
+@njit(cache=True)
+def evaluate(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose, via_pts):
+    """Residuals and full-vector COO Jacobian of the band ``z`` (row-major, rows non-decreasing)."""
+    (r1, a1, b1, v1), (r2, a2, b2, v2), (r3, a3, b3, v3), (r4, a4, b4, v4), (r5, a5, b5, v5), (r6, a6, b6, v6) = \
+        term_residuals(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose, via_pts)
     o2 = len(r1)
     o3 = o2 + len(r2)
     o4 = o3 + len(r3)

@@ -14,6 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from planner.teb.config import TebConfig
+from planner.teb.fused import pack_params, term_residuals
 from planner.teb.terms import acceleration, kinematics, obstacle, time_optimal, velocity, via_point
 from planner.teb.terms._common import TermBlock
 
@@ -41,6 +42,9 @@ class ObstacleSet:
 
 
 TermFn = Callable[[np.ndarray, np.ndarray], TermBlock]
+
+#: The terms in the order of :meth:`BandProblem.term_functions` and :func:`planner.teb.fused.term_residuals`.
+_TERM_ORDER = ("velocity", "acceleration", "kinematics", "time_optimal", "obstacle", "via_point")
 
 
 class BandProblem:
@@ -155,5 +159,14 @@ class BandProblem:
         return r, J
 
     def cost_breakdown(self, poses: np.ndarray, dts: np.ndarray) -> dict[str, float]:
-        """Sum of squared weighted residuals per term (the TEB chi² per edge type)."""
-        return {name: float(np.sum(f(poses, dts).r ** 2)) for name, f in self.term_functions().items()}
+        """Sum of squared weighted residuals per term (the TEB chi² per edge type).
+
+        The residuals come from one compiled call of :func:`planner.teb.fused.term_residuals` (the same
+        kernels as :meth:`term_functions`, so the same values) instead of one Python dispatch per term.
+        """
+        z = np.zeros((len(poses), 4))
+        z[:, :3] = poses
+        z[:-1, 3] = dts
+        prm, hs, hg = pack_params(self)
+        blocks = term_residuals(z.reshape(-1)[:-1], prm, hs, hg, *self.associations())
+        return {name: float(np.sum(blocks[_TERM_ORDER.index(name)][0] ** 2)) for name in self.term_functions()}
