@@ -37,16 +37,44 @@ def close_pairs(poses_xy: np.ndarray, centres: np.ndarray, radii: np.ndarray, ro
                 cutoff: float) -> tuple[np.ndarray, np.ndarray]:
     """``np.nonzero(clearance(...) < cutoff)``: (pose, obstacle) index pairs closer than ``cutoff`` [m], row-major.
 
-    ``hypot`` is only evaluated for pairs whose axis offsets leave the test open (it dominated the
-    association): the rounded ``hypot`` is never below ``|Δx|`` or ``|Δy|`` and the subtractions round
-    monotonically, so a skipped pair would have failed the same test.
+    ``hypot`` (numpy's, as in :func:`clearance`) is only evaluated for the pairs a compiled pass over all
+    pairs leaves open by their axis offsets (the full matrix dominated the association): the rounded
+    ``hypot`` is never below ``|Δx|`` or ``|Δy|`` and the subtractions round monotonically, so a skipped
+    pair would have failed the same test.
     """
-    dx = poses_xy[:, 0, None] - centres[None, :, 0]
-    dy = poses_xy[:, 1, None] - centres[None, :, 1]
-    maybe = (np.abs(dx) - robot_radius - radii < cutoff) & (np.abs(dy) - robot_radius - radii < cutoff)
-    i, j = np.nonzero(maybe)
-    keep = np.hypot(dx[i, j], dy[i, j]) - robot_radius - radii[j] < cutoff
+    i, j, dx, dy = _axis_candidates(np.ascontiguousarray(poses_xy, dtype=float), np.ascontiguousarray(centres, dtype=float),
+                                    np.ascontiguousarray(radii, dtype=float), float(robot_radius), float(cutoff))
+    keep = np.hypot(dx, dy) - robot_radius - radii[j] < cutoff
     return i[keep], j[keep]
+
+
+@njit(cache=True)
+def _axis_candidates(poses_xy, centres, radii, robot_radius, cutoff):
+    """Pairs ``(i, j)`` in row-major order with ``|Δx| − R − ρ_j < cutoff`` and ``|Δy| − R − ρ_j < cutoff``, and their
+    ``Δx = x_i − x_j``, ``Δy`` (the same subtractions as numpy's; no products, so nothing to round differently)."""
+    n = poses_xy.shape[0]
+    m = centres.shape[0]
+    ii = np.empty(n * m, np.int64)
+    jj = np.empty(n * m, np.int64)
+    dxs = np.empty(n * m)
+    dys = np.empty(n * m)
+    q = 0
+    for a in range(n):
+        px = poses_xy[a, 0]
+        py = poses_xy[a, 1]
+        for b in range(m):
+            dx = px - centres[b, 0]
+            if abs(dx) - robot_radius - radii[b] >= cutoff:
+                continue
+            dy = py - centres[b, 1]
+            if abs(dy) - robot_radius - radii[b] >= cutoff:
+                continue
+            ii[q] = a
+            jj[q] = b
+            dxs[q] = dx
+            dys[q] = dy
+            q += 1
+    return ii[:q], jj[:q], dxs[:q], dys[:q]
 
 
 @njit(cache=True)
