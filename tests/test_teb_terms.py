@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -221,3 +223,53 @@ def test_cost_breakdown_is_exactly_the_per_term_sum_of_squares(weights) -> None:
         prob.associate(band.poses)
         want = {name: float(np.sum(f(band.poses, band.dts).r ** 2)) for name, f in prob.term_functions().items()}
         assert prob.cost_breakdown(band.poses, band.dts) == want
+
+
+def _column_banded_cholesky_solve(ab, b, lam):
+    """Reference: the banded Cholesky solve on column-wise storage ``L[i − j, j]``, in plain Python floats."""
+    bw, n = ab.shape[0] - 1, ab.shape[1]
+    L = ab.tolist()
+    for j in range(n):
+        L[0][j] += lam * ab[0, j] + lam * 1e-6 + 1e-12
+    for j in range(n):
+        s = L[0][j]
+        for k in range(max(0, j - bw), j):
+            s -= L[j - k][k] * L[j - k][k]
+        d = math.sqrt(s)
+        L[0][j] = d
+        for i in range(j + 1, min(j + bw + 1, n)):
+            s = L[i - j][j]
+            for k in range(max(0, i - bw), j):
+                s -= L[i - k][k] * L[j - k][k]
+            L[i - j][j] = s / d
+    y = [0.0] * n
+    for i in range(n):
+        s = float(b[i])
+        for k in range(max(0, i - bw), i):
+            s -= L[i - k][k] * y[k]
+        y[i] = s / L[0][i]
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, min(i + bw + 1, n)):
+            s -= L[k - i][i] * x[k]
+        x[i] = s / L[0][i]
+    return np.array(x)
+
+
+def test_banded_cholesky_solve_is_bit_identical_to_column_storage() -> None:
+    """The row-wise factor storage of the solver must not change a single bit of the step."""
+    from planner.teb.config import TebConfig
+    from planner.teb.problem import BandProblem, ObstacleSet
+    from planner.teb.solver import banded_cholesky_solve, normal_equations
+
+    for seed in range(4):
+        band = _random_band(np.random.default_rng(seed), n=14)
+        prob = BandProblem(TebConfig(), (0.2, 0.0), (0.0, 0.0), ObstacleSet(OBST, np.zeros(3)),
+                           via_points=np.array([[0.5, 0.0]]))
+        prob.associate(band.poses)
+        z = band.to_vector()
+        ab, g = normal_equations(*prob.evaluate_triplets(z), 4 * band.n - 7, 3)
+        for lam in (1e-9, 1e-2, 10.0):
+            x, ok = banded_cholesky_solve(ab, -g, lam)
+            assert ok and x.tobytes() == _column_banded_cholesky_solve(ab, -g, lam).tobytes()

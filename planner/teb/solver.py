@@ -81,37 +81,42 @@ def banded_cholesky_solve(ab, b, lam):
     """Solve ``(A + λ diag(A) + λ·10⁻⁶ + 10⁻¹²) x = b`` for banded SPD ``A`` (lower storage).
 
     Returns ``(x, ok)``; ``ok`` is False if the damped matrix is not positive definite.
+    The factor is kept row-wise (``R[i, d] = L[i, i − d]``) so that the products of every inner sum
+    read consecutive memory; the sums themselves run in the same order as column-wise storage would.
     """
     bw = ab.shape[0] - 1
     n = ab.shape[1]
-    L = ab.copy()
+    R = np.zeros((n, bw + 1))
+    for d in range(bw + 1):
+        for j in range(n - d):
+            R[j + d, d] = ab[d, j]
     for j in range(n):
-        L[0, j] += lam * ab[0, j] + lam * 1e-6 + 1e-12
+        R[j, 0] += lam * ab[0, j] + lam * 1e-6 + 1e-12
     for j in range(n):
-        s = L[0, j]
+        s = R[j, 0]
         for k in range(max(0, j - bw), j):
-            s -= L[j - k, k] * L[j - k, k]
+            s -= R[j, j - k] * R[j, j - k]
         if s <= 0.0:
             return np.zeros(n), False
         d = np.sqrt(s)
-        L[0, j] = d
+        R[j, 0] = d
         for i in range(j + 1, min(j + bw + 1, n)):
-            s = L[i - j, j]
+            s = R[i, i - j]
             for k in range(max(0, i - bw), j):
-                s -= L[i - k, k] * L[j - k, k]
-            L[i - j, j] = s / d
+                s -= R[i, i - k] * R[j, j - k]
+            R[i, i - j] = s / d
     y = np.empty(n)
     for i in range(n):
         s = b[i]
         for k in range(max(0, i - bw), i):
-            s -= L[i - k, k] * y[k]
-        y[i] = s / L[0, i]
+            s -= R[i, i - k] * y[k]
+        y[i] = s / R[i, 0]
     x = np.empty(n)
     for i in range(n - 1, -1, -1):
         s = y[i]
         for k in range(i + 1, min(i + bw + 1, n)):
-            s -= L[k - i, i] * x[k]
-        x[i] = s / L[0, i]
+            s -= R[k, k - i] * x[k]
+        x[i] = s / R[i, 0]
     return x, True
 
 
