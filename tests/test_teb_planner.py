@@ -11,6 +11,7 @@ from planner.teb import (
     TebConfig,
     TebLocalPlanner,
     TebTrajectory,
+    TimedElasticBand,
     TrajectorySampler,
     costmap_lookup,
     init_band,
@@ -109,6 +110,23 @@ def test_auto_resize_preserves_total_time_and_end_poses() -> None:
     np.testing.assert_allclose(band.poses[0], p0)
     np.testing.assert_allclose(band.poses[-1], p1)
     assert np.all(band.dts <= 0.4 + 1e-12)
+
+
+def test_auto_resize_split_is_the_numpy_midpoint_with_wrapped_heading() -> None:
+    """A split pose is exactly ``0.5 (a + b)`` with heading ``θ_a + 0.5 · wrap_angle(θ_b − θ_a)``, as on numpy rows."""
+    from common.angles import wrap_angle
+
+    rng = np.random.default_rng(4)
+    heads = [np.pi, -np.pi, 0.0, -0.0, 3.0, -3.0, *rng.uniform(-4.0, 4.0, 40)]
+    for th_a in heads:
+        for th_b in heads[::7]:
+            a, b = np.array([rng.normal(), rng.normal(), th_a]), np.array([rng.normal(), rng.normal(), th_b])
+            band = TimedElasticBand(np.stack([a, b]), [0.5])
+            assert auto_resize(band, 0.3, 0.1, 2, 10) and band.n == 3
+            want = 0.5 * (a + b)
+            want[2] = a[2] + 0.5 * wrap_angle(b[2] - a[2])
+            want[2] = wrap_angle(want[2])
+            assert band.poses[1].tobytes() == want.tobytes() and band.dts.tolist() == [0.25, 0.25]
 
 
 def _run(planner, pose, v, path, obs, cycles, step=True):

@@ -6,6 +6,7 @@ Mirrors teb_local_planner's ``TimedElasticBand`` (``initTrajectoryToGoal``, ``au
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,8 +123,10 @@ def auto_resize(band: TimedElasticBand, dt_ref: float, dt_hysteresis: float, min
     can_merge = len(band.poses) > min_samples and bool(np.any(band.dts[:-1] < lo))
     if not (can_split or can_merge):
         return False
-    poses = [p for p in band.poses]
-    dts = [float(d) for d in band.dts]
+    # plain floats: the split arithmetic below is the same IEEE operations as on numpy rows, without
+    # numpy's per-call overhead on 3-vectors
+    poses = band.poses.tolist()
+    dts = band.dts.tolist()
     any_change = False
     for _ in range(max_passes):
         changed = False
@@ -131,9 +134,9 @@ def auto_resize(band: TimedElasticBand, dt_ref: float, dt_hysteresis: float, min
         while k < len(dts):
             if dts[k] > hi and len(poses) < max_samples:
                 a, b = poses[k], poses[k + 1]
-                mid = 0.5 * (a + b)
-                mid[2] = a[2] + 0.5 * wrap_angle(b[2] - a[2])
-                poses.insert(k + 1, mid)
+                # wrap_angle's formula (Python's float % and numpy's both take fmod, then the divisor's sign)
+                dth = (b[2] - a[2] + math.pi) % (2.0 * math.pi) - math.pi
+                poses.insert(k + 1, [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), a[2] + 0.5 * dth])
                 half = 0.5 * dts[k]
                 dts[k] = half
                 dts.insert(k + 1, half)
@@ -151,7 +154,7 @@ def auto_resize(band: TimedElasticBand, dt_ref: float, dt_hysteresis: float, min
         if not changed:
             break
     if any_change:
-        band.poses = np.asarray(poses)
+        band.poses = np.array(poses, dtype=float)
         band.poses[:, 2] = wrap_angle(band.poses[:, 2])
         band.dts = np.asarray(dts)
     return any_change
