@@ -162,9 +162,11 @@ class TebLocalPlanner:
         self._dedupe(clusters)
         order = self._select()
         if cost_at is not None:
-            feasible = [c for c in order if first_infeasible(
-                c.band.poses, cost_at, n_poses=cfg.feasibility_check_no_poses, lethal_cost=cfg.lethal_cost) is None]
-            if not feasible:
+            # only the first feasible band in the order of preference is used: the ones after it are not checked
+            best = next((c for c in order if first_infeasible(
+                c.band.poses, cost_at, n_poses=cfg.feasibility_check_no_poses, lethal_cost=cfg.lethal_cost) is None),
+                None)
+            if best is None:
                 hit = first_infeasible(order[0].band.poses, cost_at, n_poses=cfg.feasibility_check_no_poses,
                                        lethal_cost=cfg.lethal_cost)
                 self.reset()
@@ -172,9 +174,8 @@ class TebLocalPlanner:
                     f"TEB: all {len(order)} local plan(s) infeasible; the best reaches cost {hit[2]} "
                     f"(>= {cfg.lethal_cost}) at ({hit[0]:.2f}, {hit[1]:.2f}) m within its first "
                     f"{cfg.feasibility_check_no_poses} poses — path blocked near the robot, replan or recover")
-            if feasible[0] is not order[0]:
-                self._selected = feasible[0].ident
-            best = feasible[0]
+            if best is not order[0]:
+                self._selected = best.ident
         else:
             best = order[0]
         self._last_goal = goal.copy()
