@@ -79,21 +79,21 @@ class BandProblem:
         """Attach obstacles (clearance below the cut-off) and via-points (nearest pose) to interior poses."""
         cfg = self.cfg
         n = len(poses)
-        interior = np.arange(1, n - 1)
-        if len(self.obstacles) and len(interior):
-            pi, oj = obstacle.close_pairs(poses[interior, :2], self.obstacles.centres, self.obstacles.radii,
+        n_interior = max(n - 2, 0)
+        if len(self.obstacles) and n_interior:
+            pi, oj = obstacle.close_pairs(poses[1:n - 1, :2], self.obstacles.centres, self.obstacles.radii,
                                           cfg.footprint_radius_m, cfg.obstacle_association_cutoff_m)
-            self._obs_pose = interior[pi]
+            self._obs_pose = pi + 1  # index among all poses
             self._obs_c = self.obstacles.centres[oj]
             self._obs_r = self.obstacles.radii[oj]
         else:
             self._obs_pose = np.zeros(0, np.int64)
             self._obs_c = np.zeros((0, 2))
             self._obs_r = np.zeros(0)
-        if len(self.via_points) and len(interior) and cfg.weight_viapoint > 0:
-            diff = poses[interior, None, :2] - self.via_points[None, :, :]
+        if len(self.via_points) and n_interior and cfg.weight_viapoint > 0:
+            diff = poses[1:n - 1, None, :2] - self.via_points[None, :, :]
             nearest = np.argmin(np.hypot(diff[..., 0], diff[..., 1]), axis=0)
-            self._via_pose = interior[nearest]
+            self._via_pose = nearest + 1
             self._via_pts = self.via_points
         else:
             self._via_pose = np.zeros(0, np.int64)
