@@ -52,11 +52,13 @@ class TimedElasticBand:
         return m[:, :3], m[:-1, 3]
 
 
-def _estimate_dt(p0: np.ndarray, p1: np.ndarray, max_vel_x: float, max_vel_theta: float) -> float:
-    """TEB ``estimateDeltaT``: the slower of translation at max_vel_x and rotation at max_vel_theta."""
-    d = float(np.hypot(p1[0] - p0[0], p1[1] - p0[1]))
-    dth = abs(float(wrap_angle(p1[2] - p0[2])))
-    return max(d / max_vel_x, dth / max_vel_theta, 1e-3)
+def _estimate_dts(poses: np.ndarray, max_vel_x: float, max_vel_theta: float) -> np.ndarray:
+    """TEB ``estimateDeltaT`` of every segment: the slower of translation at max_vel_x and rotation at
+    max_vel_theta, at least 1 ms [s] (elementwise, the same operations as one segment at a time)."""
+    dp = poses[1:] - poses[:-1]
+    d = np.hypot(dp[:, 0], dp[:, 1])
+    dth = np.abs(wrap_angle(dp[:, 2]))
+    return np.maximum(np.maximum(d / max_vel_x, dth / max_vel_theta), 1e-3)
 
 
 def init_band(
@@ -104,7 +106,7 @@ def init_band(
     poses[0] = start
     poses[-1] = goal
     poses[:, 2] = wrap_angle(poses[:, 2])
-    dts = np.array([_estimate_dt(poses[k], poses[k + 1], max_vel_x, max_vel_theta) for k in range(n - 1)])
+    dts = _estimate_dts(poses, max_vel_x, max_vel_theta)
     return TimedElasticBand(poses, dts)
 
 
