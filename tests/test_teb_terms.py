@@ -273,3 +273,14 @@ def test_banded_cholesky_solve_is_bit_identical_to_column_storage() -> None:
         for lam in (1e-9, 1e-2, 10.0):
             x, ok = banded_cholesky_solve(ab, -g, lam)
             assert ok and x.tobytes() == _column_banded_cholesky_solve(ab, -g, lam).tobytes()
+
+
+def test_segment_speeds_are_the_velocities_of_segment_velocities() -> None:
+    from planner.teb.terms._common import segment_speeds, segment_velocities
+
+    for seed in range(20):
+        band = _random_band(np.random.default_rng(seed), n=int(3 + seed))
+        band.poses[seed % band.n, :2] = band.poses[(seed + 1) % band.n, :2]  # a zero-length segment too
+        v, w = segment_speeds(band.poses, band.dts)
+        sv = segment_velocities(band.poses, band.dts)
+        assert v.tobytes() == sv.v.tobytes() and w.tobytes() == sv.w.tobytes()

@@ -9,7 +9,7 @@ import numpy as np
 from scipy.linalg.lapack import dgtsv as _dgtsv
 
 from planner.teb.band import TimedElasticBand
-from planner.teb.terms._common import segment_velocities
+from planner.teb.terms._common import segment_speeds
 
 
 @dataclass(frozen=True)
@@ -56,18 +56,18 @@ class TebTrajectory:
     @classmethod
     def from_band(cls, band: TimedElasticBand, start_velocity, goal_velocity, **kw) -> TebTrajectory:
         """Build from an optimised band (``goal_velocity`` ``None`` = free: last segment's)."""
-        sv = segment_velocities(band.poses, band.dts)
+        sv, sw = segment_speeds(band.poses, band.dts)
         times = np.concatenate([[0.0], np.cumsum(band.dts)])
         v = np.empty(band.n)
         w = np.empty(band.n)
         v[0], w[0] = start_velocity
-        v[1:-1] = 0.5 * (sv.v[:-1] + sv.v[1:])
-        w[1:-1] = 0.5 * (sv.w[:-1] + sv.w[1:])
+        v[1:-1] = 0.5 * (sv[:-1] + sv[1:])
+        w[1:-1] = 0.5 * (sw[:-1] + sw[1:])
         if goal_velocity is None:
-            v[-1], w[-1] = sv.v[-1], sv.w[-1]
+            v[-1], w[-1] = sv[-1], sw[-1]
         else:
             v[-1], w[-1] = goal_velocity
-        return cls(band.poses.copy(), times, v, w, sv.v.copy(), sv.w.copy(), **kw)
+        return cls(band.poses.copy(), times, v, w, sv, sw, **kw)
 
     @staticmethod
     def saturated_timing(band: TimedElasticBand, max_vel_x: float, max_vel_x_backwards: float,
@@ -80,10 +80,10 @@ class TebTrajectory:
         with ``v_lim = max_vel_x`` forward and ``max_vel_x_backwards`` backward.
         """
         out = band.copy()
-        sv = segment_velocities(band.poses, band.dts)
-        d = np.abs(sv.v) * band.dts
-        dth = np.abs(sv.w) * band.dts
-        vlim = np.where(sv.v >= 0, max_vel_x, max(max_vel_x_backwards, 1e-9))
+        sv, sw = segment_speeds(band.poses, band.dts)
+        d = np.abs(sv) * band.dts
+        dth = np.abs(sw) * band.dts
+        vlim = np.where(sv >= 0, max_vel_x, max(max_vel_x_backwards, 1e-9))
         out.dts = np.maximum(band.dts, np.maximum(d / vlim, dth / max_vel_theta) * (1.0 + 1e-12))
         return out
 

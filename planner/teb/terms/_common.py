@@ -107,6 +107,17 @@ def segment_velocities(poses: np.ndarray, dts: np.ndarray) -> SegmentVelocities:
     return SegmentVelocities(v, dv_ddx, dv_ddy, dv_dth, dv_ddt, w, inv_dt, -w * inv_dt)
 
 
+def segment_speeds(poses: np.ndarray, dts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(v, ω)`` of :func:`segment_velocities` (same operations, same values) without the partials,
+    for callers that only need the velocities (the trajectory built once per cycle)."""
+    dx = poses[1:, 0] - poses[:-1, 0]
+    dy = poses[1:, 1] - poses[:-1, 1]
+    th = poses[:-1, 2]
+    sig = np.tanh(SIGN_GAIN * (dx * np.cos(th) + dy * np.sin(th)))
+    inv_dt = 1.0 / dts
+    return sig * np.hypot(dx, dy) * inv_dt, wrap_angle(poses[1:, 2] - th) * inv_dt
+
+
 # --- scalar kernels shared by the numba-compiled terms ------------------------------------------
 # The term modules compute their residual rows with these (one edge at a time, row-major
 # COO output) so the same code serves the tests (via TermBlock) and the solver's fast path.
