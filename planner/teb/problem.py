@@ -73,6 +73,14 @@ class BandProblem:
         self._obs_r = np.zeros(0)
         self._via_pose = np.zeros(0, np.int64)
         self._via_pts = np.zeros((0, 2))
+        self._packed: tuple[np.ndarray, bool, bool] | None = None
+
+    def packed_params(self) -> tuple[np.ndarray, bool, bool]:
+        """:func:`planner.teb.fused.pack_params` of this problem, packed on first use: the settings and the
+        start/goal velocities are fixed at construction, and the solver asks every outer iteration."""
+        if self._packed is None:
+            self._packed = pack_params(self)
+        return self._packed
 
     # -- association ---------------------------------------------------------------------------
     def associate(self, poses: np.ndarray) -> None:
@@ -84,7 +92,7 @@ class BandProblem:
             pi, oj = obstacle.close_pairs(poses[1:n - 1, :2], self.obstacles.centres, self.obstacles.radii,
                                           cfg.footprint_radius_m, cfg.obstacle_association_cutoff_m)
             self._obs_pose = pi + 1  # index among all poses
-            self._obs_c = self.obstacles.centres[oj]
+            self._obs_c = np.take(self.obstacles.centres, oj, axis=0)  # the rows of centres[oj], gathered faster
             self._obs_r = self.obstacles.radii[oj]
         else:
             self._obs_pose = np.zeros(0, np.int64)
@@ -167,6 +175,6 @@ class BandProblem:
         z = np.zeros((len(poses), 4))
         z[:, :3] = poses
         z[:-1, 3] = dts
-        prm, hs, hg = pack_params(self)
+        prm, hs, hg = self.packed_params()
         blocks = term_residuals(z.reshape(-1)[:-1], prm, hs, hg, *self.associations())
         return {name: float(np.sum(blocks[_TERM_ORDER.index(name)][0] ** 2)) for name in self.term_functions()}

@@ -26,7 +26,7 @@ from numba import njit
 
 from common.jitcache import stamp_covers
 from planner.teb import fused
-from planner.teb.fused import evaluate, pack_params
+from planner.teb.fused import evaluate
 from planner.teb.problem import BandProblem
 
 # before the first @njit(cache=True): these kernels inline compiled code of the fused cost evaluation
@@ -172,7 +172,7 @@ def lm_solve(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose, via_
 def levenberg_marquardt(problem: BandProblem, z: np.ndarray, *, max_iterations: int, lam0: float,
                         rel_cost_tol: float, min_dt: float) -> tuple[np.ndarray, SolveInfo, float]:
     """Minimise ``‖r(z)‖²`` over the free part ``z[3 : 4n − 4]``; returns ``(z, info, final λ)``."""
-    prm, hs, hg = pack_params(problem)
+    prm, hs, hg = problem.packed_params()
     op, oc, orad, vp, vpts = problem.associations()
     z, it, c0, cost, lam = lm_solve(np.ascontiguousarray(z, dtype=float), prm, hs, hg, op, oc, orad, vp, vpts,
                                     int(max_iterations), float(lam0), float(rel_cost_tol), float(min_dt))
