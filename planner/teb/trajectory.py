@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_right
 from dataclasses import dataclass, field
 
@@ -148,6 +149,8 @@ class TrajectorySampler:
         Scalar ``t_s`` gives arrays of shape (3,); an array gives ``t_s.shape + (3,)``
         (vectorised like :mod:`sim.trajectories`).
         """
+        if isinstance(t_s, float) and math.isfinite(t_s):  # the per-control-step call (numpy floats included)
+            return self._sample_scalar(float(t_s))
         t = np.asarray(t_s, dtype=float)
         if t.ndim == 0 and np.isfinite(t):
             return self._sample_scalar(float(t))
