@@ -76,6 +76,13 @@ def term_residuals(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose
 
 
 @njit(cache=True)
+def term_residual_vectors(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose, via_pts):
+    """Only the residual vector of each term of :func:`term_residuals` (six arrays handed back instead of 24)."""
+    t1, t2, t3, t4, t5, t6 = term_residuals(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose, via_pts)
+    return t1[0], t2[0], t3[0], t4[0], t5[0], t6[0]
+
+
+@njit(cache=True)
 def evaluate(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose, via_pts):
     """Residuals and full-vector COO Jacobian of the band ``z`` (row-major, rows non-decreasing)."""
     (r1, a1, b1, v1), (r2, a2, b2, v2), (r3, a3, b3, v3), (r4, a4, b4, v4), (r5, a5, b5, v5), (r6, a6, b6, v6) = \

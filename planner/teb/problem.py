@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from planner.teb.config import TebConfig
-from planner.teb.fused import pack_params, term_residuals
+from planner.teb.fused import pack_params, term_residual_vectors
 from planner.teb.terms import acceleration, kinematics, obstacle, time_optimal, velocity, via_point
 from planner.teb.terms._common import TermBlock
 
@@ -169,12 +169,12 @@ class BandProblem:
     def cost_breakdown(self, poses: np.ndarray, dts: np.ndarray) -> dict[str, float]:
         """Sum of squared weighted residuals per term (the TEB chi² per edge type).
 
-        The residuals come from one compiled call of :func:`planner.teb.fused.term_residuals` (the same
+        The residuals come from one compiled call of :func:`planner.teb.fused.term_residual_vectors` (the same
         kernels as :meth:`term_functions`, so the same values) instead of one Python dispatch per term.
         """
         z = np.zeros((len(poses), 4))
         z[:, :3] = poses
         z[:-1, 3] = dts
         prm, hs, hg = self.packed_params()
-        blocks = term_residuals(z.reshape(-1)[:-1], prm, hs, hg, *self.associations())
-        return {name: float(np.sum(blocks[_TERM_ORDER.index(name)][0] ** 2)) for name in self.term_functions()}
+        rs = term_residual_vectors(z.reshape(-1)[:-1], prm, hs, hg, *self.associations())
+        return {name: float(np.sum(rs[_TERM_ORDER.index(name)] ** 2)) for name in self.term_functions()}
