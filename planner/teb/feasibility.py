@@ -21,11 +21,12 @@ def first_infeasible(poses: np.ndarray, cost_at: Callable[[float, float], int], 
     for k in range(last):
         a, b = poses[k, :2], poses[k + 1, :2]
         m = max(int(np.ceil(np.hypot(*(b - a)) / step_m)), 1)
-        for s in np.arange(1, m + 1) / m:
-            x, y = a + s * (b - a)
-            c = int(cost_at(float(x), float(y)))
+        # all sample points of the segment at once (the same a + s·(b − a) per point), then looked up in order
+        pts = a + (np.arange(1, m + 1) / m)[:, None] * (b - a)
+        for x, y in pts.tolist():
+            c = int(cost_at(x, y))
             if c >= lethal_cost:
-                return float(x), float(y), c
+                return x, y, c
     return None
 
 
