@@ -11,6 +11,7 @@ from planner.teb import (
     TebConfig,
     TebLocalPlanner,
     TebTrajectory,
+    TimedElasticBand,
     TrajectorySampler,
     costmap_lookup,
     init_band,
@@ -111,6 +112,23 @@ def test_auto_resize_preserves_total_time_and_end_poses() -> None:
     assert np.all(band.dts <= 0.4 + 1e-12)
 
 
+def test_auto_resize_split_is_the_numpy_midpoint_with_wrapped_heading() -> None:
+    """A split pose is exactly ``0.5 (a + b)`` with heading ``θ_a + 0.5 · wrap_angle(θ_b − θ_a)``, as on numpy rows."""
+    from common.angles import wrap_angle
+
+    rng = np.random.default_rng(4)
+    heads = [np.pi, -np.pi, 0.0, -0.0, 3.0, -3.0, *rng.uniform(-4.0, 4.0, 40)]
+    for th_a in heads:
+        for th_b in heads[::7]:
+            a, b = np.array([rng.normal(), rng.normal(), th_a]), np.array([rng.normal(), rng.normal(), th_b])
+            band = TimedElasticBand(np.stack([a, b]), [0.5])
+            assert auto_resize(band, 0.3, 0.1, 2, 10) and band.n == 3
+            want = 0.5 * (a + b)
+            want[2] = a[2] + 0.5 * wrap_angle(b[2] - a[2])
+            want[2] = wrap_angle(want[2])
+            assert band.poses[1].tobytes() == want.tobytes() and band.dts.tolist() == [0.25, 0.25]
+
+
 def _run(planner, pose, v, path, obs, cycles, step=True):
     plans = []
     for _ in range(cycles):
@@ -202,6 +220,60 @@ def test_sampler_derivatives_match_finite_differences() -> None:
             assert abs((q[2] - ang + np.pi) % (2 * np.pi) - np.pi) < 0.1
             checked += 1
     assert checked >= 15, checked  # the check above must not be skipped for (nearly) every sample
+
+
+def test_sampler_is_bit_identical_to_scipy_cubic_splines() -> None:
+    """The sampler's own spline arithmetic gives exactly the values of three clamped ``CubicSpline`` objects."""
+    from scipy.interpolate import CubicSpline
+
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        n = int(rng.integers(2, 45))
+        times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.01, 0.6, n - 1))])
+        poses = np.column_stack([np.cumsum(rng.normal(0, 0.1, n)), np.cumsum(rng.normal(0, 0.1, n)),
+                                 rng.uniform(-np.pi, np.pi, n)])
+        v, w = rng.normal(0, 0.3, n), rng.normal(0, 0.5, n)
+        if trial % 5 == 0:
+            v[0], w[-1] = 0.0, -0.0
+        traj = TebTrajectory(poses, times, v, w, v[:-1], w[:-1])
+        th = np.unwrap(poses[:, 2])
+        splines = [CubicSpline(times, poses[:, 0], bc_type=((1, v[0] * np.cos(th[0])), (1, v[-1] * np.cos(th[-1])))),
+                   CubicSpline(times, poses[:, 1], bc_type=((1, v[0] * np.sin(th[0])), (1, v[-1] * np.sin(th[-1])))),
+                   CubicSpline(times, th, bc_type=((1, w[0]), (1, w[-1])))]
+        end = np.array([poses[-1, 0], poses[-1, 1], th[-1]])
+        ts = np.concatenate([times, rng.uniform(-0.5, times[-1] + 0.5, 10), [-0.0, np.nextafter(times[-1], 0.0)]])
+        sampler = TrajectorySampler(traj)
+        for t in (*ts, ts[:, None]):  # every scalar, then all at once as an array
+            tc = np.clip(t, 0.0, times[-1])
+            after = (np.asarray(t) >= times[-1])[..., None]
+            want = [np.where(after, end if k == 0 else 0.0, np.stack([s(tc, k) for s in splines], axis=-1))
+                    for k in range(3)]
+            for got, exp in zip(sampler.sample(t), want, strict=True):
+                assert got.shape == exp.shape and got.tobytes() == exp.tobytes(), (trial, t)
+
+
+def test_obstacle_links_and_components_match_the_full_distance_matrix_and_scipy() -> None:
+    """The pruned link matrix equals the full surface-distance test, the labels scipy's connected components."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from planner.teb.homotopy import _component_labels, _linked
+
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        k = int(rng.integers(1, 120))
+        if trial % 2:  # grid-aligned points (costmap cells): many exact ties in |Δx|, |Δy|
+            c = np.round(rng.uniform(-3, 3, (k, 2)) / 0.05) * 0.05
+        else:
+            c = rng.uniform(-2, 2, (k, 2)) * rng.uniform(0.1, 3)
+        r = np.zeros(k) if trial % 3 == 0 else rng.uniform(0, 0.3, k)
+        gap = float(rng.choice([0.05, 0.3, 0.6]))
+        full = np.hypot(*(c[:, None, :] - c[None, :, :]).transpose(2, 0, 1)) - r[:, None] - r[None, :] < gap
+        links = _linked(c, r, gap)
+        assert np.array_equal(links, full)
+        count, labels = _component_labels(links)
+        want_count, want_labels = connected_components(csr_matrix(full), directed=False)
+        assert count == want_count and np.array_equal(labels, want_labels)
 
 
 def test_compute_command_is_first_segment_and_within_limits() -> None:

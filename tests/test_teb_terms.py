@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -191,3 +193,94 @@ def test_obstacle_set_refuses_negative_or_nan_radii(radii) -> None:
 
     with pytest.raises(ValueError, match="radii must be finite and >= 0"):
         ObstacleSet(OBST, np.array(radii))
+
+
+def test_close_pairs_equal_the_thresholded_clearance_matrix() -> None:
+    rng = np.random.default_rng(11)
+    for trial in range(300):
+        n, m = int(rng.integers(1, 60)), int(rng.integers(1, 150))
+        poses = rng.uniform(-2, 2, (n, 2))
+        centres = rng.uniform(-3, 3, (m, 2))
+        if trial % 2:  # costmap cells and poses on a grid: exact ties in |Δx|, |Δy|
+            poses, centres = np.round(poses / 0.05) * 0.05, np.round(centres / 0.05) * 0.05
+        radii = np.zeros(m) if trial % 3 == 0 else rng.uniform(0, 0.3, m)
+        robot, cutoff = float(rng.choice([0.0, 0.22])), float(rng.choice([0.1, 1.0, 0.30000000000000004]))
+        want = np.nonzero(obstacle.clearance(poses, centres, radii, robot) < cutoff)
+        got = obstacle.close_pairs(poses, centres, radii, robot, cutoff)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+
+
+@pytest.mark.parametrize("weights", [{}, {"weight_viapoint": 0.0, "weight_inflation": 0.0, "weight_optimaltime": 0.0},
+                                     {"weight_max_vel_x": 0.0, "weight_max_vel_theta": 0.0, "weight_obstacle": 0.0}])
+def test_cost_breakdown_is_exactly_the_per_term_sum_of_squares(weights) -> None:
+    from planner.teb.config import TebConfig
+    from planner.teb.problem import BandProblem, ObstacleSet
+
+    band = _random_band(np.random.default_rng(13), n=15)
+    for goal_velocity in [(0.0, 0.0), None]:
+        prob = BandProblem(TebConfig(**weights), (0.3, -0.1), goal_velocity,
+                           ObstacleSet(OBST, np.array([0.0, 0.05, 0.1])), via_points=np.array([[0.5, 0.0], [1.0, 0.1]]))
+        prob.associate(band.poses)
+        want = {name: float(np.sum(f(band.poses, band.dts).r ** 2)) for name, f in prob.term_functions().items()}
+        assert prob.cost_breakdown(band.poses, band.dts) == want
+
+
+def _column_banded_cholesky_solve(ab, b, lam):
+    """Reference: the banded Cholesky solve on column-wise storage ``L[i − j, j]``, in plain Python floats."""
+    bw, n = ab.shape[0] - 1, ab.shape[1]
+    L = ab.tolist()
+    for j in range(n):
+        L[0][j] += lam * ab[0, j] + lam * 1e-6 + 1e-12
+    for j in range(n):
+        s = L[0][j]
+        for k in range(max(0, j - bw), j):
+            s -= L[j - k][k] * L[j - k][k]
+        d = math.sqrt(s)
+        L[0][j] = d
+        for i in range(j + 1, min(j + bw + 1, n)):
+            s = L[i - j][j]
+            for k in range(max(0, i - bw), j):
+                s -= L[i - k][k] * L[j - k][k]
+            L[i - j][j] = s / d
+    y = [0.0] * n
+    for i in range(n):
+        s = float(b[i])
+        for k in range(max(0, i - bw), i):
+            s -= L[i - k][k] * y[k]
+        y[i] = s / L[0][i]
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, min(i + bw + 1, n)):
+            s -= L[k - i][i] * x[k]
+        x[i] = s / L[0][i]
+    return np.array(x)
+
+
+def test_banded_cholesky_solve_is_bit_identical_to_column_storage() -> None:
+    """The row-wise factor storage of the solver must not change a single bit of the step."""
+    from planner.teb.config import TebConfig
+    from planner.teb.problem import BandProblem, ObstacleSet
+    from planner.teb.solver import banded_cholesky_solve, normal_equations
+
+    for seed in range(4):
+        band = _random_band(np.random.default_rng(seed), n=14)
+        prob = BandProblem(TebConfig(), (0.2, 0.0), (0.0, 0.0), ObstacleSet(OBST, np.zeros(3)),
+                           via_points=np.array([[0.5, 0.0]]))
+        prob.associate(band.poses)
+        z = band.to_vector()
+        ab, g = normal_equations(*prob.evaluate_triplets(z), 4 * band.n - 7, 3)
+        for lam in (1e-9, 1e-2, 10.0):
+            x, ok = banded_cholesky_solve(ab, -g, lam)
+            assert ok and x.tobytes() == _column_banded_cholesky_solve(ab, -g, lam).tobytes()
+
+
+def test_segment_speeds_are_the_velocities_of_segment_velocities() -> None:
+    from planner.teb.terms._common import segment_speeds, segment_velocities
+
+    for seed in range(20):
+        band = _random_band(np.random.default_rng(seed), n=int(3 + seed))
+        band.poses[seed % band.n, :2] = band.poses[(seed + 1) % band.n, :2]  # a zero-length segment too
+        v, w = segment_speeds(band.poses, band.dts)
+        sv = segment_velocities(band.poses, band.dts)
+        assert v.tobytes() == sv.v.tobytes() and w.tobytes() == sv.w.tobytes()

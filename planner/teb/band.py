@@ -6,6 +6,7 @@ Mirrors teb_local_planner's ``TimedElasticBand`` (``initTrajectoryToGoal``, ``au
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,11 +52,13 @@ class TimedElasticBand:
         return m[:, :3], m[:-1, 3]
 
 
-def _estimate_dt(p0: np.ndarray, p1: np.ndarray, max_vel_x: float, max_vel_theta: float) -> float:
-    """TEB ``estimateDeltaT``: the slower of translation at max_vel_x and rotation at max_vel_theta."""
-    d = float(np.hypot(p1[0] - p0[0], p1[1] - p0[1]))
-    dth = abs(float(wrap_angle(p1[2] - p0[2])))
-    return max(d / max_vel_x, dth / max_vel_theta, 1e-3)
+def _estimate_dts(poses: np.ndarray, max_vel_x: float, max_vel_theta: float) -> np.ndarray:
+    """TEB ``estimateDeltaT`` of every segment: the slower of translation at max_vel_x and rotation at
+    max_vel_theta, at least 1 ms [s] (elementwise, the same operations as one segment at a time)."""
+    dp = poses[1:] - poses[:-1]
+    d = np.hypot(dp[:, 0], dp[:, 1])
+    dth = np.abs(wrap_angle(dp[:, 2]))
+    return np.maximum(np.maximum(d / max_vel_x, dth / max_vel_theta), 1e-3)
 
 
 def init_band(
@@ -103,7 +106,7 @@ def init_band(
     poses[0] = start
     poses[-1] = goal
     poses[:, 2] = wrap_angle(poses[:, 2])
-    dts = np.array([_estimate_dt(poses[k], poses[k + 1], max_vel_x, max_vel_theta) for k in range(n - 1)])
+    dts = _estimate_dts(poses, max_vel_x, max_vel_theta)
     return TimedElasticBand(poses, dts)
 
 
@@ -115,10 +118,17 @@ def auto_resize(band: TimedElasticBand, dt_ref: float, dt_hysteresis: float, min
     one with ``ΔT < dt_ref − dt_hysteresis`` is merged with the next (the pose between them is
     removed), never touching the fixed start and goal poses. Returns whether the band changed.
     """
-    poses = [p for p in band.poses]
-    dts = [float(d) for d in band.dts]
     hi = dt_ref + dt_hysteresis
     lo = dt_ref - dt_hysteresis
+    # a converged band usually needs no change: skip building the per-pose lists of the passes below
+    can_split = len(band.poses) < max_samples and bool(np.any(band.dts > hi))
+    can_merge = len(band.poses) > min_samples and bool(np.any(band.dts[:-1] < lo))
+    if not (can_split or can_merge):
+        return False
+    # plain floats: the split arithmetic below is the same IEEE operations as on numpy rows, without
+    # numpy's per-call overhead on 3-vectors
+    poses = band.poses.tolist()
+    dts = band.dts.tolist()
     any_change = False
     for _ in range(max_passes):
         changed = False
@@ -126,9 +136,9 @@ def auto_resize(band: TimedElasticBand, dt_ref: float, dt_hysteresis: float, min
         while k < len(dts):
             if dts[k] > hi and len(poses) < max_samples:
                 a, b = poses[k], poses[k + 1]
-                mid = 0.5 * (a + b)
-                mid[2] = a[2] + 0.5 * wrap_angle(b[2] - a[2])
-                poses.insert(k + 1, mid)
+                # wrap_angle's formula (Python's float % and numpy's both take fmod, then the divisor's sign)
+                dth = (b[2] - a[2] + math.pi) % (2.0 * math.pi) - math.pi
+                poses.insert(k + 1, [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), a[2] + 0.5 * dth])
                 half = 0.5 * dts[k]
                 dts[k] = half
                 dts.insert(k + 1, half)
@@ -146,7 +156,7 @@ def auto_resize(band: TimedElasticBand, dt_ref: float, dt_hysteresis: float, min
         if not changed:
             break
     if any_change:
-        band.poses = np.asarray(poses)
+        band.poses = np.array(poses, dtype=float)
         band.poses[:, 2] = wrap_angle(band.poses[:, 2])
         band.dts = np.asarray(dts)
     return any_change

@@ -14,6 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from planner.teb.config import TebConfig
+from planner.teb.fused import pack_params, term_residual_vectors
 from planner.teb.terms import acceleration, kinematics, obstacle, time_optimal, velocity, via_point
 from planner.teb.terms._common import TermBlock
 
@@ -42,6 +43,9 @@ class ObstacleSet:
 
 TermFn = Callable[[np.ndarray, np.ndarray], TermBlock]
 
+#: The terms in the order of :meth:`BandProblem.term_functions` and :func:`planner.teb.fused.term_residuals`.
+_TERM_ORDER = ("velocity", "acceleration", "kinematics", "time_optimal", "obstacle", "via_point")
+
 
 class BandProblem:
     """Residuals and sparse Jacobian of one band for fixed associations.
@@ -69,28 +73,35 @@ class BandProblem:
         self._obs_r = np.zeros(0)
         self._via_pose = np.zeros(0, np.int64)
         self._via_pts = np.zeros((0, 2))
+        self._packed: tuple[np.ndarray, bool, bool] | None = None
+
+    def packed_params(self) -> tuple[np.ndarray, bool, bool]:
+        """:func:`planner.teb.fused.pack_params` of this problem, packed on first use: the settings and the
+        start/goal velocities are fixed at construction, and the solver asks every outer iteration."""
+        if self._packed is None:
+            self._packed = pack_params(self)
+        return self._packed
 
     # -- association ---------------------------------------------------------------------------
     def associate(self, poses: np.ndarray) -> None:
         """Attach obstacles (clearance below the cut-off) and via-points (nearest pose) to interior poses."""
         cfg = self.cfg
         n = len(poses)
-        interior = np.arange(1, n - 1)
-        if len(self.obstacles) and len(interior):
-            d = obstacle.clearance(poses[interior, :2], self.obstacles.centres, self.obstacles.radii,
-                                   cfg.footprint_radius_m)
-            pi, oj = np.nonzero(d < cfg.obstacle_association_cutoff_m)
-            self._obs_pose = interior[pi]
-            self._obs_c = self.obstacles.centres[oj]
+        n_interior = max(n - 2, 0)
+        if len(self.obstacles) and n_interior:
+            pi, oj = obstacle.close_pairs(poses[1:n - 1, :2], self.obstacles.centres, self.obstacles.radii,
+                                          cfg.footprint_radius_m, cfg.obstacle_association_cutoff_m)
+            self._obs_pose = pi + 1  # index among all poses
+            self._obs_c = np.take(self.obstacles.centres, oj, axis=0)  # the rows of centres[oj], gathered faster
             self._obs_r = self.obstacles.radii[oj]
         else:
             self._obs_pose = np.zeros(0, np.int64)
             self._obs_c = np.zeros((0, 2))
             self._obs_r = np.zeros(0)
-        if len(self.via_points) and len(interior) and cfg.weight_viapoint > 0:
-            diff = poses[interior, None, :2] - self.via_points[None, :, :]
+        if len(self.via_points) and n_interior and cfg.weight_viapoint > 0:
+            diff = poses[1:n - 1, None, :2] - self.via_points[None, :, :]
             nearest = np.argmin(np.hypot(diff[..., 0], diff[..., 1]), axis=0)
-            self._via_pose = interior[nearest]
+            self._via_pose = nearest + 1
             self._via_pts = self.via_points
         else:
             self._via_pose = np.zeros(0, np.int64)
@@ -156,5 +167,14 @@ class BandProblem:
         return r, J
 
     def cost_breakdown(self, poses: np.ndarray, dts: np.ndarray) -> dict[str, float]:
-        """Sum of squared weighted residuals per term (the TEB chi² per edge type)."""
-        return {name: float(np.sum(f(poses, dts).r ** 2)) for name, f in self.term_functions().items()}
+        """Sum of squared weighted residuals per term (the TEB chi² per edge type).
+
+        The residuals come from one compiled call of :func:`planner.teb.fused.term_residual_vectors` (the same
+        kernels as :meth:`term_functions`, so the same values) instead of one Python dispatch per term.
+        """
+        z = np.zeros((len(poses), 4))
+        z[:, :3] = poses
+        z[:-1, 3] = dts
+        prm, hs, hg = self.packed_params()
+        rs = term_residual_vectors(z.reshape(-1)[:-1], prm, hs, hg, *self.associations())
+        return {name: float(np.sum(rs[_TERM_ORDER.index(name)] ** 2)) for name in self.term_functions()}

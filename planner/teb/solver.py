@@ -26,7 +26,7 @@ from numba import njit
 
 from common.jitcache import stamp_covers
 from planner.teb import fused
-from planner.teb.fused import evaluate, pack_params
+from planner.teb.fused import evaluate
 from planner.teb.problem import BandProblem
 
 # before the first @njit(cache=True): these kernels inline compiled code of the fused cost evaluation
@@ -81,37 +81,42 @@ def banded_cholesky_solve(ab, b, lam):
     """Solve ``(A + λ diag(A) + λ·10⁻⁶ + 10⁻¹²) x = b`` for banded SPD ``A`` (lower storage).
 
     Returns ``(x, ok)``; ``ok`` is False if the damped matrix is not positive definite.
+    The factor is kept row-wise (``R[i, d] = L[i, i − d]``) so that the products of every inner sum
+    read consecutive memory; the sums themselves run in the same order as column-wise storage would.
     """
     bw = ab.shape[0] - 1
     n = ab.shape[1]
-    L = ab.copy()
+    R = np.zeros((n, bw + 1))
+    for d in range(bw + 1):
+        for j in range(n - d):
+            R[j + d, d] = ab[d, j]
     for j in range(n):
-        L[0, j] += lam * ab[0, j] + lam * 1e-6 + 1e-12
+        R[j, 0] += lam * ab[0, j] + lam * 1e-6 + 1e-12
     for j in range(n):
-        s = L[0, j]
+        s = R[j, 0]
         for k in range(max(0, j - bw), j):
-            s -= L[j - k, k] * L[j - k, k]
+            s -= R[j, j - k] * R[j, j - k]
         if s <= 0.0:
             return np.zeros(n), False
         d = np.sqrt(s)
-        L[0, j] = d
+        R[j, 0] = d
         for i in range(j + 1, min(j + bw + 1, n)):
-            s = L[i - j, j]
+            s = R[i, i - j]
             for k in range(max(0, i - bw), j):
-                s -= L[i - k, k] * L[j - k, k]
-            L[i - j, j] = s / d
+                s -= R[i, i - k] * R[j, j - k]
+            R[i, i - j] = s / d
     y = np.empty(n)
     for i in range(n):
         s = b[i]
         for k in range(max(0, i - bw), i):
-            s -= L[i - k, k] * y[k]
-        y[i] = s / L[0, i]
+            s -= R[i, i - k] * y[k]
+        y[i] = s / R[i, 0]
     x = np.empty(n)
     for i in range(n - 1, -1, -1):
         s = y[i]
         for k in range(i + 1, min(i + bw + 1, n)):
-            s -= L[k - i, i] * x[k]
-        x[i] = s / L[0, i]
+            s -= R[k, k - i] * x[k]
+        x[i] = s / R[i, 0]
     return x, True
 
 
@@ -167,7 +172,7 @@ def lm_solve(z, prm, has_start, has_goal, obs_pose, obs_c, obs_r, via_pose, via_
 def levenberg_marquardt(problem: BandProblem, z: np.ndarray, *, max_iterations: int, lam0: float,
                         rel_cost_tol: float, min_dt: float) -> tuple[np.ndarray, SolveInfo, float]:
     """Minimise ``‖r(z)‖²`` over the free part ``z[3 : 4n − 4]``; returns ``(z, info, final λ)``."""
-    prm, hs, hg = pack_params(problem)
+    prm, hs, hg = problem.packed_params()
     op, oc, orad, vp, vpts = problem.associations()
     z, it, c0, cost, lam = lm_solve(np.ascontiguousarray(z, dtype=float), prm, hs, hg, op, oc, orad, vp, vpts,
                                     int(max_iterations), float(lam0), float(rel_cost_tol), float(min_dt))
