@@ -71,10 +71,7 @@ def teb_config(cfg: NavigatorConfig, overrides: dict | None = None) -> TebConfig
 def _cost_lookup(costmap):
     """``cost_at(x_m, y_m) -> int`` on the live costmap (TEB's feasibility check of its first poses)."""
 
-    def cost_at(x_m: float, y_m: float) -> int:
-        return int(costmap.cost_at(x_m, y_m))
-
-    return cost_at
+    return costmap.cost_at_point
 
 
 def world_local_planner(world: WorldConfig, costmap, planner_id: str) -> LocalPlanner:

@@ -222,6 +222,15 @@ class Costmap2D:
         out[inside] = self._costs[iy[inside], ix[inside]]
         return int(out) if out.ndim == 0 else out
 
+    def cost_at_point(self, x_m: float, y_m: float) -> int:
+        """:meth:`cost_at` of ONE point as a Python int: the same cell (``OccupancyMap.world_to_cell_scalar``),
+        without numpy's per-call overhead (the local planner's feasibility check asks it for every sample
+        along its first poses, thousands a second)."""
+        ix, iy = self.map.world_to_cell_scalar(x_m, y_m)
+        if 0 <= ix < self.map.width and 0 <= iy < self.map.height:
+            return int(self._costs[iy, ix])
+        return NO_INFORMATION
+
     def is_free(self, x_m, y_m, max_cost: int = INSCRIBED_INFLATED_OBSTACLE - 1):
         """True where the robot centred at the point does not collide (cost <= ``max_cost``, inside the map)."""
         c = np.asarray(self.cost_at(x_m, y_m))

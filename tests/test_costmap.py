@@ -251,3 +251,21 @@ def test_scans_clear_and_mark_the_cells_of_a_beam_by_beam_reference():
         expected[static] = LETHAL_OBSTACLE
         np.testing.assert_array_equal(cm.costs, expected)
     assert len(seen) > 500 and len(marked) > 50  # the scans did reach into the map
+
+
+def test_the_cost_of_one_point_is_the_vectorised_lookups():
+    """cost_at_point (one point, Python floats) gives cost_at's cell on a rotated map: inside, on cell
+    edges, outside, and for NaN and infinite coordinates."""
+    rng = np.random.default_rng(3)
+    grid = np.zeros((30, 40), dtype=np.int8)
+    grid[5:9, 10:30] = 100
+    grid[20, :] = -1
+    m = OccupancyMap(grid, 0.05, (0.4, -0.2, 0.3))
+    cm = Costmap2D.from_map(m, robot_radius_m=0.1, inflation_radius_m=0.3, unknown_as="unknown")
+    cm.mark_points(np.array([[1.0, 0.8], [1.5, 1.2]]))
+    xs = np.concatenate([rng.uniform(-0.5, 2.8, 400), [0.4, 0.45, np.nan, np.inf, -np.inf, 1e300]])
+    ys = np.concatenate([rng.uniform(-0.8, 2.2, 400), [-0.2, -0.15, 0.5, 0.5, np.nan, -1e300]])
+    expected = cm.cost_at(xs, ys)
+    got = [cm.cost_at_point(float(x), float(y)) for x, y in zip(xs, ys, strict=True)]
+    assert got == expected.tolist()
+    assert len(set(got)) >= 4  # free, inflated, lethal and unknown cells were all asked
