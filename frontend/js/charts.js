@@ -12,6 +12,7 @@ import { firstAtOrAfter } from "./ring.js";
 import { alignZeros, niceTicks, robustRange } from "./scale.js";
 import { SvgContext } from "./svgctx.js";
 import { chartColours, onThemeChange } from "./theme.js";
+import { frameClock } from "./frameclock.js";
 
 /** @typedef {import("./ring.js").RingBuffer} RingBuffer */
 /** @typedef {(typeof PANELS)[number]} Panel */
@@ -363,11 +364,10 @@ export class LiveCharts {
     this.tEnd = 0;
     this.pendingSince = null; // receipt time of the oldest sample not drawn yet
     this.pendingCount = 0;
-    this.frameRequested = false;
     this.frames = 0;
     this.hoverT = null;
     this.lastFrameAt = -Infinity;
-    this.minFrameGapMs = 50;
+    this._draw = () => this._frame();
     /** @type {{t0: number, t1: number} | null} a zoomed or panned time range [s] shown instead of the live window */
     this.view = null;
     /** @type {{x: number, t0: number, t1: number, moved: boolean, id: number, chart: Chart} | null} */
@@ -456,15 +456,12 @@ export class LiveCharts {
     this.request();
   }
 
+  /** Redraw in the page's next frame (frameclock.js): at most 20 per second, so telemetry at 50 Hz is
+   * batched and the page leaves CPU to the rest of the machine (the budget is receipt-to-draw < 100 ms);
+   * `force` (a zoom, a resize, a new ring) draws at the next animation frame. */
   request(force = false) {
     if (force) this.forced = true;
-    if (this.frameRequested) return;
-    this.frameRequested = true;
-    // at most one redraw per minFrameGapMs (20 per second): telemetry at 50 Hz is batched, and the
-    // page leaves CPU to the rest of the machine (the budget is receipt-to-draw < 100 ms)
-    const wait = this.lastFrameAt + this.minFrameGapMs - performance.now();
-    if (wait > 0 && !force) setTimeout(() => requestAnimationFrame(() => this._frame()), wait);
-    else requestAnimationFrame(() => this._frame());
+    frameClock.request(this._draw, force);
   }
 
   points() {
@@ -523,7 +520,6 @@ export class LiveCharts {
   }
 
   _frame() {
-    this.frameRequested = false;
     const t0 = performance.now();
     this.lastFrameAt = t0;
     const ring = this.ring;

@@ -6,6 +6,7 @@ import { gridImage, knownBounds, normaliseGrid } from "./mapgrid.js";
 import { drawWaypoints } from "./mission.js";
 import { STYLE } from "./palette.js";
 import { firstAtOrAfter } from "./ring.js";
+import { frameClock } from "./frameclock.js";
 
 const MARGIN = { l: 48, r: 10, t: 10, b: 34 };
 /** Without a map, the frame is the trail's extent widened by this fraction of its size on each side, */
@@ -137,7 +138,10 @@ export class MapView {
     /** @type {any} the drag under way (goal, obstacle or pan), or null */
     this.drag = null;
     this.dirty = true;
-    this.frameRequested = false;
+    this._draw = () => {
+      this.lastDrawAt = performance.now();
+      if (this.dirty) this._drawOverlay();
+    };
     this.gridDraws = 0; // how many times the grid was rendered (tests assert it stays at 1 per map)
     this.mapsSet = 0; // how many maps were handed to setMap (a robot selection or a map message)
     this.overlayDraws = 0;
@@ -218,18 +222,9 @@ export class MapView {
 
   requestDraw() {
     this.dirty = true;
-    if (this.frameRequested) return;
-    this.frameRequested = true;
-    const go = () =>
-      requestAnimationFrame(() => {
-        this.frameRequested = false;
-        this.lastDrawAt = performance.now();
-        if (this.dirty) this._drawOverlay();
-      });
-    // overlays change at the lidar/TEB rate (10 Hz) and with the pose: 20 redraws per second at most
-    const wait = (this.lastDrawAt ?? -Infinity) + 50 - performance.now();
-    if (wait > 0 && !this.drag) setTimeout(go, wait);
-    else go();
+    // overlays change at the lidar/TEB rate (10 Hz) and with the pose: drawn in the page's frames (20 per
+    // second at most, with the plots: frameclock.js), at once while something is dragged
+    frameClock.request(this._draw, Boolean(this.drag));
   }
 
   /** @param {number} x @param {number} y [m] @returns {[number, number]} canvas [px] */

@@ -4,6 +4,7 @@
 // or goes silent (and when it is back).
 import { $ } from "./dom.js";
 import { fmtNum } from "./format.js";
+import { frameClock } from "./frameclock.js";
 
 /** how long a notice stays [ms] */
 export const TOAST_MS = 6000;
@@ -21,6 +22,7 @@ export class NoticesView {
     /** @type {{kind: string, text: string}[]} every notice shown (newest last) */
     this.shown = [];
     this.goalText = "";
+    this._showGoal = () => this.showGoal();
     store.subscribe((c) => {
       switch (c.kind) {
         case "status":
@@ -30,7 +32,8 @@ export class NoticesView {
           break;
         case "telemetry":
           if (this.offline.delete(c.robot.id)) this.toast("online", `${c.robot.id} is sending again`);
-          if (c.robot.id === store.selected) this.showGoal();
+          // the distance changes with every sample: shown in the page's next frame, with the plots
+          if (c.robot.id === store.selected) frameClock.request(this._showGoal);
           break;
         case "selected":
           this.showGoal();
