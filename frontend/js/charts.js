@@ -366,7 +366,6 @@ export class LiveCharts {
     this.pendingCount = 0;
     this.frames = 0;
     this.hoverT = null;
-    this.lastFrameAt = -Infinity;
     this._draw = () => this._frame();
     /** @type {{t0: number, t1: number} | null} a zoomed or panned time range [s] shown instead of the live window */
     this.view = null;
@@ -521,7 +520,6 @@ export class LiveCharts {
 
   _frame() {
     const t0 = performance.now();
-    this.lastFrameAt = t0;
     const ring = this.ring;
     if (!this.paused && ring && ring.length) this.tEnd = ring.last(T);
     let end = Math.max(this.windowS, this.tEnd);

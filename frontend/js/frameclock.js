@@ -18,7 +18,6 @@ class FrameClock {
     this.frameRequested = false;
     /** @type {ReturnType<typeof setTimeout> | null} */
     this.timer = null;
-    this.frames = 0;
   }
 
   /**
@@ -51,7 +50,6 @@ class FrameClock {
     requestAnimationFrame(() => {
       this.frameRequested = false;
       this.lastFrameAt = performance.now();
-      this.frames += 1;
       const due = [...this.due];
       this.due.clear();
       for (const draw of due) draw();

@@ -133,13 +133,10 @@ export class MapView {
     this.trailFits = 0; // how many times the frame was widened to the trail (no map)
     /** @type {Bounds | null} what zoom and pan ask to show (null: the known part) */
     this.zoomBounds = null;
-    /** @type {number | undefined} performance.now() of the last overlay draw [ms] */
-    this.lastDrawAt = undefined;
     /** @type {any} the drag under way (goal, obstacle or pan), or null */
     this.drag = null;
     this.dirty = true;
     this._draw = () => {
-      this.lastDrawAt = performance.now();
       if (this.dirty) this._drawOverlay();
     };
     this.gridDraws = 0; // how many times the grid was rendered (tests assert it stays at 1 per map)
