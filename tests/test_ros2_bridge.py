@@ -319,10 +319,17 @@ def test_a_mission_reaches_nav2_as_one_navigate_through_poses_goal(served, type_
         "navigate_through_poses", "cancel_goal", rm.CANCEL_GOAL,
         lambda body: rm.encode(rm.cancel_goal_response(0, [goal_id]), rm.CANCEL_GOAL_RESPONSE), type_hash)
     single = node.serve_cancel(3, [])
-    r = server.http.post("/api/robots/tb3_0/cancel", headers=server.control())
-    assert r.status_code == 200, r.text
-    assert r.json()["detail"]["goals_canceling"] == 1 and len(through) == 1 and len(single) == 1
-    assert bytes(rm.decode(through[0][0], rm.CANCEL_GOAL_REQUEST).goal_info.goal_id.uuid) == bytes(16)
+
+    def cancel_once():
+        # the two queryables were declared just now: on a loaded machine the first cancel may reach the
+        # service before they do (a 504 that names the action server); each try counts its own requests
+        before = (len(through), len(single))
+        r = server.http.post("/api/robots/tb3_0/cancel", headers=server.control())
+        return r.status_code == 200 and (r, before)
+
+    r, (n_through, n_single) = wait_for(cancel_once, 20, "the cancel to be answered")
+    assert r.json()["detail"]["goals_canceling"] == 1 and len(through) == n_through + 1 and len(single) == n_single + 1
+    assert bytes(rm.decode(through[-1][0], rm.CANCEL_GOAL_REQUEST).goal_info.goal_id.uuid) == bytes(16)
     # without a mission in force, a cancel with nothing to cancel is refused as before
     r = server.http.post("/api/robots/tb3_0/cancel", headers=server.control())
     assert r.status_code == 409 and "return code 3" in r.text
