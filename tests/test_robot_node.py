@@ -420,7 +420,13 @@ def test_robot_process_survives_service_restart_and_stops_on_sigterm(repo_root, 
         assert reply.accepted
         rec.close()
         proc.send_signal(signal.SIGTERM)
-        out, _ = proc.communicate(timeout=15)
+        try:
+            out, _ = proc.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+            raise AssertionError("the robot did not stop within 15 s of SIGTERM; its output:\n"
+                                 + out.decode(errors="replace")) from None
         assert proc.returncode == 0, out.decode(errors="replace")
         assert b"stopped at t =" in out
     finally:
