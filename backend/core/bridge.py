@@ -74,21 +74,21 @@ class ZenohBridge:
 
     def close(self) -> None:
         self._stop.set()
-        if self._sub is not None:
-            try:
-                self._sub.undeclare()
-            except Exception:  # session already closing
-                pass
-            self._sub = None
-        if self._thread is not None:
-            self._thread.join(2.0)
-            self._thread = None
+        # closing the session closes the subscriber's channel, which ends the receive thread's blocking
+        # recv() at once (undeclaring the subscriber while recv() holds it is refused: "Already borrowed",
+        # and the join then waited its whole timeout at every shutdown)
         if self.session is not None:
             try:
                 self.session.close()
-            except Exception:
+            except Exception:  # noqa: BLE001 - closing already
                 pass
-            self.session = None
+        if self._thread is not None:
+            self._thread.join(2.0)
+            if self._thread.is_alive():
+                log.warning("the zenoh receive thread did not end within 2 s of the session closing")
+            self._thread = None
+        self._sub = None
+        self.session = None
 
     def _drain(self) -> None:
         sub = self._sub

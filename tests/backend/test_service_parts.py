@@ -79,6 +79,29 @@ def test_the_bridge_gets_a_callback_and_imports_no_part_of_the_service():
     assert got == [([("robots/r1/status", b"{}")], "zenoh")]
 
 
+def test_closing_the_bridge_ends_its_receive_thread_instead_of_waiting_out_the_join(tmp_path):
+    """The receive thread blocks in the subscriber's ``recv()``; closing the bridge ends it at once (the
+    session closes the channel) rather than after the join's timeout, which every shutdown waited."""
+    from abhsmc.launcher import free_ports
+
+    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+    bridge = ZenohBridge(Settings(data_dir=tmp_path, zenoh_listen=[ep], retention_days=0), lambda batch, source: None)
+    bridge.start()
+    thread = bridge._thread
+    assert thread is not None and thread.is_alive()
+    alive_after_join = []
+    real_join = thread.join
+
+    def join(timeout=None):
+        real_join(timeout)
+        alive_after_join.append(thread.is_alive())
+
+    thread.join = join
+    bridge.close()
+    assert alive_after_join == [False], "the join timed out with the thread still blocked in recv()"
+    assert bridge.session is None and bridge._thread is None
+
+
 def test_the_firebase_service_is_made_in_the_lifespan_from_settings(tmp_path):
     settings = Settings(data_dir=tmp_path, zenoh_enabled=False, retention_days=0, firebase_keepalive_s=7.5,
                         firebase_max_pushes=123, stream_queue_bytes=65_536, max_streams=9)
