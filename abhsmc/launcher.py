@@ -3,7 +3,9 @@
 * Every child is started with ``PR_SET_PDEATHSIG = SIGTERM`` (Linux), so it is told to stop even if
   the launcher itself is killed with SIGKILL.
 * :meth:`Launcher.stop_all` sends SIGTERM to every child (in reverse start order), waits up to a
-  timeout, then SIGKILLs what is left and reaps everything.
+  timeout, then SIGKILLs what is left and reaps everything. Children named ``first`` are stopped (and
+  waited for) before the others are told: the demo's robots say their last words (a final status, the
+  samples an ESP32 still buffers) to a service that is still there.
 * A child may be marked ``restart=True``: if it exits on its own it is started again after a back-off
   pause of 1, 2, 4, ... s (``backoff_first_s`` doubling up to ``backoff_max_s``), which starts again from
   the first pause once the child had run ``stable_s`` before exiting. Each restart is logged on one line
@@ -222,20 +224,29 @@ class Launcher:
     def running(self) -> list[Child]:
         return [c for c in self.children if c.proc is not None and c.proc.poll() is None]
 
-    def stop_all(self, timeout_s: float = 10.0) -> None:
-        """SIGTERM every child (last started first), wait up to ``timeout_s``, SIGKILL the rest, reap all."""
+    def stop_all(self, timeout_s: float = 10.0, first: Iterable[Child] = ()) -> None:
+        """SIGTERM every child (last started first), wait up to ``timeout_s``, SIGKILL the rest, reap all.
+
+        The children in ``first`` go through all of that (each group with its own ``timeout_s``) before
+        the others are signalled."""
         for child in self.children:
             child.restart = False
             child.next_start = None
             child.pending = None
-        for child in reversed(self.children):
+        early = [c for c in reversed(self.children) if any(c is f for f in first)]
+        late = [c for c in reversed(self.children) if not any(c is f for f in early)]
+        for group in (early, late):
+            self._stop_group(group, timeout_s)
+
+    def _stop_group(self, group: list[Child], timeout_s: float) -> None:
+        for child in group:
             if child.proc is not None and child.proc.poll() is None:
                 try:
                     child.proc.send_signal(signal.SIGTERM)
                 except ProcessLookupError:
                     pass
         deadline = time.monotonic() + timeout_s
-        for child in reversed(self.children):
+        for child in group:
             if child.proc is None:
                 continue
             try:

@@ -60,6 +60,33 @@ def test_stop_all_kills_a_child_that_ignores_sigterm():
     assert launcher.running() == []
 
 
+def test_stop_all_stops_the_first_group_before_it_signals_the_others(tmp_path):
+    """The demo's robots are stopped (and reaped) while the service still runs: the service is told
+    only after the last robot exited."""
+    def child(name: str, linger_s: float) -> list[str]:
+        # on SIGTERM: note the time, linger (a robot's last words), note the time, exit
+        return [sys.executable, "-c",
+                "import signal, sys, time\n"
+                f"def stop(*_):\n open({str(tmp_path / name)!r} + '.term', 'w').write(repr(time.time()))\n"
+                f" time.sleep({linger_s})\n open({str(tmp_path / name)!r} + '.exit', 'w').write(repr(time.time()))\n"
+                " sys.exit(0)\n"
+                "signal.signal(signal.SIGTERM, stop)\n"
+                f"open({str(tmp_path / name)!r} + '.ready', 'w').close()\n"
+                "time.sleep(60)\n"]
+
+    launcher = Launcher(log=lambda m: None)
+    service = launcher.start("service", child("service", 0.0))
+    robots = [launcher.start(f"robot{i}", child(f"robot{i}", 0.3)) for i in range(2)]
+    wait_for(lambda: all((tmp_path / f"{n}.ready").exists() for n in ("service", "robot0", "robot1")), 30,
+             "the children to install their handlers")
+    pids = [c.pid for c in (service, *robots)]
+    launcher.stop_all(timeout_s=10.0, first=robots)
+    stamp = {p.name: float(p.read_text()) for p in tmp_path.glob("*.*") if p.suffix in (".term", ".exit")}
+    assert set(stamp) == {f"{n}.{w}" for n in ("service", "robot0", "robot1") for w in ("term", "exit")}, stamp
+    assert stamp["service.term"] >= max(stamp["robot0.exit"], stamp["robot1.exit"]), stamp
+    assert not any(_alive(pid) for pid in pids) and launcher.running() == []
+
+
 def test_restart_child_is_restarted_after_it_dies():
     launcher = Launcher(log=lambda m: None)
     child = launcher.start("svc", [sys.executable, "-c", "import time; time.sleep(60)"], restart=True)

@@ -2,7 +2,9 @@
 
 Everything runs as child processes of this command (``abhsmc serve`` and ``abhsmc robot`` each), on
 explicit loopback endpoints chosen free at start; Ctrl-C (or SIGTERM) stops them all and waits for
-them (SIGKILL after a timeout), and each child is also told to stop if this process dies.
+them (SIGKILL after a timeout): the robots first, so their final status and the samples an ESP32 still
+buffers reach a service that is still running, then the service. Each child is also told to stop if
+this process dies.
 
 The robots share one simulated world (``--fleet``, :mod:`robot.fleet`): each is a moving obstacle of
 its footprint in the others' lidar and costmap; robot ``k`` starts beside the world's start and drives
@@ -283,6 +285,7 @@ def run(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     launcher = Launcher(log=lambda m: print(f"demo: {m}", file=sys.stderr, flush=True))
     state_dir = None
+    robots: list = []
     try:
         service = launcher.start(
             "service",
@@ -294,7 +297,6 @@ def run(args: argparse.Namespace) -> int:
             robot_env[ENV_OPEN_LOOPBACK] = "true"
         else:
             robot_env[ENV_LOCAL_DIR] = str(secrets_dir)
-        robots = []
         # one simulated world for all robots (each an obstacle in the others' lidar), and each robot's
         # accepted commands, which a restarted robot gets back
         from robot.fleet import create_fleet_file
@@ -352,7 +354,8 @@ def run(args: argparse.Namespace) -> int:
         print("demo: stopping…", file=sys.stderr, flush=True)
         return 0
     finally:
-        launcher.stop_all(timeout_s=args.stop_timeout)
+        # the robots first, while the service still takes their final status (and an ESP32's buffer)
+        launcher.stop_all(timeout_s=args.stop_timeout, first=robots)
         for s, h in old.items():
             signal.signal(s, h)
         if secrets_dir is not None:
