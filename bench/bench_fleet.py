@@ -15,7 +15,14 @@ Per fleet size, printed:
 * post latency p50/p99 [ms], measured from the time the post was *due* (not when it was sent), so a
   service that falls behind shows it instead of hiding it by sending later;
 * the service process's CPU [% of one core] over the run (user + system, all threads, psutil), its CPU
-  per stored sample [us], and its RSS at the start and the end [MiB].
+  per stored sample [us], and its RSS [MiB] sampled every second: at the start, at half time and at the
+  end, with the growth over the second half [MiB/min] (flat = the memory a run needs is taken in its first
+  half; the live view's recent-sample ring, ``ABHSMC_WS_RING_S`` = 60 s by default, fills over its first
+  minute, so a run longer than two minutes shows whether anything grows past it);
+* the live path while the fleet runs (``--live``, the default): one more robot publishes its telemetry
+  over zenoh at 50 Hz (``bench_service.py``'s publisher, stamping ``t_wall_s`` just before each put) and
+  a websocket client of the service subscribed to that robot takes its time of receipt; p50/p99 of
+  receipt - ``t_wall_s`` (same host clock) [ms], target p99 <= 30 ms.
 
 A fleet size "fits" one core when every sample is stored, p99 <= 50 ms and the service's CPU stays below
 70 %; the last line states the largest size that fits and the ceiling the CPU per sample implies
@@ -38,6 +45,7 @@ import json
 import os
 import socket
 import sqlite3
+import subprocess
 import sys
 import tempfile
 import time
@@ -53,6 +61,15 @@ from abhsmc.launcher import free_ports  # noqa: E402
 #: a fleet size fits one core below these
 P99_LIMIT_MS = 50.0
 CPU_LIMIT_PCT = 70.0
+#: target of the live path (zenoh publish -> websocket receipt) while the fleet runs [ms]
+LIVE_P99_LIMIT_MS = 30.0
+BENCH_SERVICE = Path(__file__).resolve().parent / "bench_service.py"
+
+
+def _child(args: list[str]) -> subprocess.Popen:
+    """``bench_service.py`` in a role of its own (publisher or websocket client) in a separate process."""
+    return subprocess.Popen([sys.executable, str(BENCH_SERVICE), *args], stdout=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
 
 
 def _request(robot_id: str, k: int, batch: int, period_s: float) -> bytes:
@@ -108,31 +125,63 @@ def _pct(xs: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(round(q / 100.0 * (len(s) - 1))))]
 
 
-def run_fleet(n: int, duration_s: float, period_s: float, batch: int, token_rate: float) -> dict:
+def run_fleet(n: int, duration_s: float, period_s: float, batch: int, token_rate: float, live: bool = True) -> dict:
     """One fleet size against a fresh service; the figures of the module documentation."""
     with tempfile.TemporaryDirectory(prefix="abhsmc-fleet-") as data_dir:
-        port = free_ports(1)[0]
-        proc = start_server(data_dir, port, {"ABHSMC_INGEST_RATE_HZ": "1000", "ABHSMC_FOXGLOVE_ENABLED": "false",
-                                             "ABHSMC_INGEST_TOKEN_RATE_HZ": f"{token_rate:g}",
-                                             "ABHSMC_INGEST_TOKEN_BURST": str(max(10_000, int(token_rate)))})
+        port, zport = free_ports(2)
+        endpoint = f"tcp/127.0.0.1:{zport}"
+        env = {"ABHSMC_INGEST_RATE_HZ": "1000", "ABHSMC_FOXGLOVE_ENABLED": "false",
+               "ABHSMC_INGEST_TOKEN_RATE_HZ": f"{token_rate:g}",
+               "ABHSMC_INGEST_TOKEN_BURST": str(max(10_000, int(token_rate)))}
+        if live:
+            env |= {"ABHSMC_ZENOH_ENABLED": "true", "ABHSMC_ZENOH_LISTEN": endpoint}
+        proc = start_server(data_dir, port, env)
+        children: list[subprocess.Popen] = []
+        live_lat: list[float] = []
         try:
             ps = psutil.Process(proc.pid)
             out = {"lat": [], "posts": 0, "ok": 0, "r429": 0, "bad": 0}
+            if live:
+                # the websocket client first (it says when it is subscribed), then the zenoh robot
+                viewer = _child(["--role", "browsers", "--url", f"ws://127.0.0.1:{port}/ws", "--clients", "1",
+                                 "--subscribe", "bench0", "--seconds", f"{duration_s + 3:g}"])
+                children.append(viewer)
+                line = viewer.stdout.readline()
+                if not line or not json.loads(line).get("ready"):
+                    raise RuntimeError(f"the websocket client did not subscribe: {line!r}")
+                children.append(_child(["--role", "publisher", "--endpoint", endpoint, "--robots", "1", "--rate", "50",
+                                        "--seconds", f"{max(1.0, duration_s - 1.5):g}", "--stamp"]))
+            rss: list[tuple[float, float]] = []
 
-            async def main() -> tuple[float, float, float, float]:
+            async def sample_rss(t0: float, stop: float) -> None:
+                while time.perf_counter() < stop:
+                    rss.append((time.perf_counter() - t0, ps.memory_info().rss / 2**20))
+                    await asyncio.sleep(1.0)
+
+            async def main() -> tuple[float, float]:
                 t_start = time.perf_counter() + 0.5
                 stop = t_start + duration_s
-                rss0 = ps.memory_info().rss
                 cpu0 = sum(ps.cpu_times()[:2])
                 w0 = time.perf_counter()
+                sampler = asyncio.create_task(sample_rss(w0, stop))
                 # the robots start spread over one period, as real ones would
                 await asyncio.gather(*(_robot(port, f"fleet{n}r{i}", t_start + period_s * i / n, stop, period_s,
                                               batch, out) for i in range(n)))
                 cpu = sum(ps.cpu_times()[:2]) - cpu0
-                return cpu, time.perf_counter() - w0, rss0, ps.memory_info().rss
+                await sampler
+                rss.append((time.perf_counter() - w0, ps.memory_info().rss / 2**20))
+                return cpu, time.perf_counter() - w0
 
-            cpu_s, wall_s, rss0, rss1 = asyncio.run(main())
+            cpu_s, wall_s = asyncio.run(main())
+            for child in children:
+                text, _ = child.communicate(timeout=duration_s + 60)
+                last = json.loads(text.strip().splitlines()[-1]) if text.strip() else {}
+                live_lat.extend(last.get("latencies", []))
         finally:
+            for child in children:
+                if child.poll() is None:
+                    child.kill()
+                    child.wait()
             proc.terminate()
             try:
                 proc.wait(15)
@@ -150,7 +199,25 @@ def run_fleet(n: int, duration_s: float, period_s: float, batch: int, token_rate
             "r429": out["r429"], "bad": out["bad"], "stored": stored,
             "p50_ms": _pct(out["lat"], 50) * 1e3, "p99_ms": _pct(out["lat"], 99) * 1e3,
             "cpu_pct": 100.0 * cpu_s / wall_s, "us_per_sample": 1e6 * cpu_s / max(1, stored),
-            "rss0_mib": rss0 / 2**20, "rss1_mib": rss1 / 2**20, "rate": out["posts"] * batch / wall_s}
+            **_rss_figures(rss), "rate": out["posts"] * batch / wall_s,
+            "live": live, "live_n": len(live_lat), "live_p50_ms": _pct(live_lat, 50) * 1e3,
+            "live_p99_ms": _pct(live_lat, 99) * 1e3}
+
+
+def _rss_figures(rss: list[tuple[float, float]]) -> dict:
+    """RSS at the start, at half time and at the end [MiB] and its growth over the second half [MiB/min]
+    (a least-squares slope of the samples taken there)."""
+    t_end = rss[-1][0]
+    mid = min(rss, key=lambda p: abs(p[0] - t_end / 2))
+    late = [p for p in rss if p[0] >= t_end / 2]
+    if len(late) >= 2:
+        mt = sum(t for t, _ in late) / len(late)
+        mr = sum(r for _, r in late) / len(late)
+        den = sum((t - mt) ** 2 for t, _ in late)
+        slope = 60.0 * sum((t - mt) * (r - mr) for t, r in late) / den if den > 0 else 0.0
+    else:
+        slope = float("nan")
+    return {"rss0_mib": rss[0][1], "rss_mid_mib": mid[1], "rss1_mib": rss[-1][1], "rss_slope_mib_min": slope}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -161,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batch", type=int, default=5, help="samples per post")
     parser.add_argument("--token-rate", type=float, default=20_000.0,
                         help="per-token ingest limit for the run [samples/s]")
+    parser.add_argument("--live", action=argparse.BooleanOptionalAction, default=True,
+                        help="measure the live path (zenoh publish -> websocket) while the fleet runs")
     args = parser.parse_args(argv)
     try:
         sizes = [int(x) for x in args.robots.split(",") if x.strip()]
@@ -171,7 +240,8 @@ def main(argv: list[str] | None = None) -> int:
     load = os.getloadavg()
     rows = []
     for n in sizes:
-        r = run_fleet(n, args.duration, args.period, args.batch, args.token_rate)
+        print(f"{n} robots for {args.duration:g} s ...", file=sys.stderr, flush=True)
+        r = run_fleet(n, args.duration, args.period, args.batch, args.token_rate, args.live)
         rows.append(r)
         print(f"{n} robots: {r['rate']:,.0f} samples/s sent, stored {r['stored']} of {r['acked']} acked, "
               f"p99 {r['p99_ms']:.1f} ms, service CPU {r['cpu_pct']:.0f} %", file=sys.stderr)
@@ -180,16 +250,19 @@ def main(argv: list[str] | None = None) -> int:
           f"one keep-alive connection, {args.duration:g} s per fleet size, a fresh service each")
     print(f"load average at start: {load[0]:.2f} on {os.cpu_count()} CPUs (the client shares the machine)")
     print(f"{'robots':>6s} {'samples/s':>9s} {'posts':>7s} {'acked':>8s} {'stored':>8s} {'429':>5s} {'other':>5s} "
-          f"{'due':>7s} {'p50 ms':>7s} {'p99 ms':>8s} {'CPU %':>6s} {'us/sample':>9s} {'RSS MiB start->end':>19s}  fits")
+          f"{'due':>7s} {'p50 ms':>7s} {'p99 ms':>8s} {'CPU %':>6s} {'us/sample':>9s} "
+          f"{'RSS MiB start/half/end':>23s} {'MiB/min':>7s} {'live p50/p99 ms':>16s}  fits")
     fits_n = None
     for r in rows:
         ok = (r["stored"] == r["acked"] == r["sent"] and r["posts"] == r["scheduled"] and r["p99_ms"] <= P99_LIMIT_MS
               and r["cpu_pct"] < CPU_LIMIT_PCT)
         if ok:
             fits_n = r["n"]
+        live = f"{r['live_p50_ms']:6.1f} /{r['live_p99_ms']:7.1f}" if r["live"] else "-"
         print(f"{r['n']:6d} {r['rate']:9,.0f} {r['posts']:7d} {r['acked']:8d} {r['stored']:8d} {r['r429']:5d} "
               f"{r['bad']:5d} {r['scheduled']:7d} {r['p50_ms']:7.1f} {r['p99_ms']:8.1f} {r['cpu_pct']:6.0f} {r['us_per_sample']:9.1f} "
-              f"{r['rss0_mib']:8.1f} -> {r['rss1_mib']:7.1f}  {'yes' if ok else 'no'}")
+              f"{r['rss0_mib']:7.1f}/{r['rss_mid_mib']:6.1f}/{r['rss1_mib']:7.1f} {r['rss_slope_mib_min']:+7.1f} "
+              f"{live:>16s}  {'yes' if ok else 'no'}")
     busiest = max(rows, key=lambda r: r["n"])
     ceiling = 1e6 / busiest["us_per_sample"] if busiest["us_per_sample"] > 0 else float("inf")
     print(f"\nfits one core (every sample stored, p99 <= {P99_LIMIT_MS:g} ms, CPU < {CPU_LIMIT_PCT:g} %): "
@@ -197,6 +270,14 @@ def main(argv: list[str] | None = None) -> int:
           f"service spends {busiest['us_per_sample']:.1f} us of CPU per sample, so one fully available core "
           f"ends near {ceiling:,.0f} samples/s = {ceiling / rate:,.0f} robots at {rate:g} samples/s "
           f"({ceiling / args.batch:,.0f} posts/s)")
+    if args.live:
+        for r in rows:
+            if r["live_n"] == 0:
+                print(f"live path at {r['n']} robots: no sample of the zenoh robot reached the websocket client")
+            else:
+                met = "MET" if r["live_p99_ms"] <= LIVE_P99_LIMIT_MS else "NOT MET"
+                print(f"live path at {r['n']} robots: {r['live_n']} samples of the zenoh robot received, "
+                      f"p99 {r['live_p99_ms']:.1f} ms (target <= {LIVE_P99_LIMIT_MS:g} ms: {met})")
     return 0
 
 

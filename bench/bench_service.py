@@ -88,13 +88,13 @@ def run_publisher(endpoint: str, n_robots: int, rate_hz: float, seconds: float, 
 
 
 # ----------------------------------------------------------------------------- child: browsers
-def run_browsers(url: str, n_clients: int, seconds: float) -> None:
+def run_browsers(url: str, n_clients: int, seconds: float, robots: str = "*") -> None:
     import asyncio
 
     from websockets.asyncio.client import connect
 
     async def client(lat: list[float], ready: asyncio.Event, counts: list[int]):
-        async with connect(url + "?robots=*", max_queue=None) as ws:
+        async with connect(f"{url}?robots={robots}", max_queue=None) as ws:
             ready.set()
             end = time.time() + seconds
             while time.time() < end:
@@ -474,12 +474,13 @@ def main() -> int:
     ap.add_argument("--stamp", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--url", help=argparse.SUPPRESS)
     ap.add_argument("--clients", type=int, default=5, help=argparse.SUPPRESS)
+    ap.add_argument("--subscribe", default="*", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.role == "publisher":
         run_publisher(a.endpoint, a.robots, a.rate, a.seconds, a.stamp)
         return 0
     if a.role == "browsers":
-        run_browsers(a.url, a.clients, a.seconds)
+        run_browsers(a.url, a.clients, a.seconds, a.subscribe)
         return 0
     ok = True
     if a.part in ("all", "ingest"):
