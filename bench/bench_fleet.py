@@ -15,7 +15,7 @@ Per fleet size, printed:
 * post latency p50/p99 [ms], measured from the time the post was *due* (not when it was sent), so a
   service that falls behind shows it instead of hiding it by sending later;
 * the service process's CPU [% of one core] over the run (user + system, all threads, psutil), its CPU
-  per stored sample [us], and its RSS [MiB] sampled every second: at the start, at half time and at the
+  per stored sample [us] (the zenoh robot's of ``--live`` counted), and its RSS [MiB] sampled every second: at the start, at half time and at the
   end, with the growth over the second half [MiB/min] (flat = the memory a run needs is taken in its first
   half; the live view's recent-sample ring, ``ABHSMC_WS_RING_S`` = 60 s by default, fills over its first
   minute, so a run longer than two minutes shows whether anything grows past it);
@@ -191,6 +191,7 @@ def run_fleet(n: int, duration_s: float, period_s: float, batch: int, token_rate
         try:
             stored = int(conn.execute("SELECT COUNT(*) FROM telemetry WHERE robot_id LIKE ?",
                                       (f"fleet{n}r%",)).fetchone()[0])
+            stored_live = int(conn.execute("SELECT COUNT(*) FROM telemetry WHERE robot_id = 'bench0'").fetchone()[0])
         finally:
             conn.close()
     # posts due in the run (robot i starts i/n of a period late); fewer sent = the fleet fell behind
@@ -198,9 +199,10 @@ def run_fleet(n: int, duration_s: float, period_s: float, batch: int, token_rate
     return {"n": n, "scheduled": scheduled, "posts": out["posts"], "sent": out["posts"] * batch, "acked": out["ok"] * batch,
             "r429": out["r429"], "bad": out["bad"], "stored": stored,
             "p50_ms": _pct(out["lat"], 50) * 1e3, "p99_ms": _pct(out["lat"], 99) * 1e3,
-            "cpu_pct": 100.0 * cpu_s / wall_s, "us_per_sample": 1e6 * cpu_s / max(1, stored),
+            # the zenoh robot's samples are stored too: the CPU per sample counts them
+            "cpu_pct": 100.0 * cpu_s / wall_s, "us_per_sample": 1e6 * cpu_s / max(1, stored + stored_live),
             **_rss_figures(rss), "rate": out["posts"] * batch / wall_s,
-            "live": live, "live_n": len(live_lat), "live_p50_ms": _pct(live_lat, 50) * 1e3,
+            "live": live, "live_n": len(live_lat), "live_stored": stored_live, "live_p50_ms": _pct(live_lat, 50) * 1e3,
             "live_p99_ms": _pct(live_lat, 99) * 1e3}
 
 
@@ -276,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"live path at {r['n']} robots: no sample of the zenoh robot reached the websocket client")
             else:
                 met = "MET" if r["live_p99_ms"] <= LIVE_P99_LIMIT_MS else "NOT MET"
-                print(f"live path at {r['n']} robots: {r['live_n']} samples of the zenoh robot received, "
+                print(f"live path at {r['n']} robots: the zenoh robot's {r['live_stored']} samples stored, "
+                      f"{r['live_n']} streamed to the websocket client (at most 30 a second), "
                       f"p99 {r['live_p99_ms']:.1f} ms (target <= {LIVE_P99_LIMIT_MS:g} ms: {met})")
     return 0
 
