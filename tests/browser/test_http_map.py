@@ -68,6 +68,9 @@ def test_an_http_robots_trail_is_framed_and_its_posted_map_is_drawn(demo, esp_pa
         page.click("#map-attach-form button[type=submit]")
         page.wait_for_function("() => { const g = window.__abhsmc.map.grid; return g && g.x0 === 11 && "
                                "g.width === 4 && g.height === 3; }", timeout=10_000)
+        # the map reaches the page over the websocket, possibly before the attach request's own answer
+        page.wait_for_function("() => document.getElementById('map-attach-feedback').textContent"
+                               ".includes('map attached')", timeout=10_000)
         assert "map attached: 4×3 cells of 0.5 m" in page.inner_text("#map-attach-feedback")
         got = esp.get(f"/api/robots/{RID}/map").json()
         assert got["data"] == [0, 0, 100, 0] * 3 and got["info"]["resolution"] == 0.5
