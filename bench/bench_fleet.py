@@ -24,6 +24,12 @@ Per fleet size, printed:
   a websocket client of the service subscribed to that robot takes its time of receipt; p50/p99 of
   receipt - ``t_wall_s`` (same host clock) [ms], target p99 <= 30 ms.
 
+The machine's own speed moves (on the shared two-core machine the same command measured 105 and 222 us
+per sample twenty minutes apart), so a peer is measured just before each fleet size, in this process:
+raw SQLite inserting prebuilt rows into the service's own telemetry table, ``--batch`` rows per commit
+(what one post stores), printed as its time per row (inserts and commits, the rows built beforehand) and
+as the ratio of the service's CPU per sample to it.
+
 A fleet size "fits" one core when every sample is stored, p99 <= 50 ms and the service's CPU stays below
 70 %; the last line states the largest size that fits and the ceiling the CPU per sample implies
 (samples/s of one fully available core). The client shares the machine (two cores here) with the
@@ -55,6 +61,7 @@ import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_http_ingest import TOKEN, start_server  # noqa: E402
+from bench_service import raw_sqlite_run  # noqa: E402
 
 from abhsmc.launcher import free_ports  # noqa: E402
 
@@ -243,7 +250,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for n in sizes:
         print(f"{n} robots for {args.duration:g} s ...", file=sys.stderr, flush=True)
+        peer_us = 1e6 / raw_sqlite_run(1.0, batch=args.batch)["rate"]  # the inserts and commits alone
         r = run_fleet(n, args.duration, args.period, args.batch, args.token_rate, args.live)
+        r["peer_us"] = peer_us
         rows.append(r)
         print(f"{n} robots: {r['rate']:,.0f} samples/s sent, stored {r['stored']} of {r['acked']} acked, "
               f"p99 {r['p99_ms']:.1f} ms, service CPU {r['cpu_pct']:.0f} %", file=sys.stderr)
@@ -253,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average at start: {load[0]:.2f} on {os.cpu_count()} CPUs (the client shares the machine)")
     print(f"{'robots':>6s} {'samples/s':>9s} {'posts':>7s} {'acked':>8s} {'stored':>8s} {'429':>5s} {'other':>5s} "
           f"{'due':>7s} {'p50 ms':>7s} {'p99 ms':>8s} {'CPU %':>6s} {'us/sample':>9s} "
-          f"{'RSS MiB start/half/end':>23s} {'MiB/min':>7s} {'live p50/p99 ms':>16s}  fits")
+          f"{'x peer':>6s} {'RSS MiB start/half/end':>23s} {'MiB/min':>7s} {'live p50/p99 ms':>16s}  fits")
     fits_n = None
     for r in rows:
         ok = (r["stored"] == r["acked"] == r["sent"] and r["posts"] == r["scheduled"] and r["p99_ms"] <= P99_LIMIT_MS
@@ -263,8 +272,10 @@ def main(argv: list[str] | None = None) -> int:
         live = f"{r['live_p50_ms']:6.1f} /{r['live_p99_ms']:7.1f}" if r["live"] else "-"
         print(f"{r['n']:6d} {r['rate']:9,.0f} {r['posts']:7d} {r['acked']:8d} {r['stored']:8d} {r['r429']:5d} "
               f"{r['bad']:5d} {r['scheduled']:7d} {r['p50_ms']:7.1f} {r['p99_ms']:8.1f} {r['cpu_pct']:6.0f} {r['us_per_sample']:9.1f} "
-              f"{r['rss0_mib']:7.1f}/{r['rss_mid_mib']:6.1f}/{r['rss1_mib']:7.1f} {r['rss_slope_mib_min']:+7.1f} "
+              f"{r['us_per_sample'] / r['peer_us']:6.1f} {r['rss0_mib']:7.1f}/{r['rss_mid_mib']:6.1f}/{r['rss1_mib']:7.1f} {r['rss_slope_mib_min']:+7.1f} "
               f"{live:>16s}  {'yes' if ok else 'no'}")
+    print("peer, raw SQLite into the same table, " + str(args.batch) + " rows per commit, just before each size: "
+          + ", ".join(f"{r['peer_us']:.1f}" for r in rows) + " us per row")
     busiest = max(rows, key=lambda r: r["n"])
     ceiling = 1e6 / busiest["us_per_sample"] if busiest["us_per_sample"] > 0 else float("inf")
     print(f"\nfits one core (every sample stored, p99 <= {P99_LIMIT_MS:g} ms, CPU < {CPU_LIMIT_PCT:g} %): "
