@@ -83,7 +83,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "telemetry goes over I2C to the ESP32 link, which posts it as robot<N>-esp32 "
                              f"(abhsmc robot --firmware; default world {FIRMWARE_WORLD}, docs/firmware.md)")
     parser.add_argument("--stop-timeout", type=_positive_float, default=10.0, metavar="S",
-                        help="on exit, wait this long for the children before killing them (default 10 s)")
+                        help="on exit, wait this long for the robots, then as long for the service, before killing "
+                             "them (default 10 s)")
 
 
 FOXGLOVE_HINT = "Foxglove app: Open connection > Foxglove WebSocket; layout examples/foxglove/abhsmc-layout.json"
