@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import urllib.error
 import urllib.request
 
 from .conftest import ARTIFACTS
@@ -16,8 +17,9 @@ KINDS = ("mission_started", "waypoint_reached", "mission_lap", "mission_complete
          "mission_failed")
 
 #: a gentle arc of three free waypoints ahead of the robot: legs of ``leg`` m, each turning 45 degrees, every
-#: waypoint with ``clear`` m of known free map around it and 0.5 m from every obstacle
-FORWARD_ARC = """([rid, leg, clear]) => {
+#: waypoint with ``clear`` m of known free map around it, 0.5 m from every obstacle and 1 m from every other
+#: robot (each is an obstacle in this one's lidar: a waypoint where one stands cannot be planned)
+FORWARD_ARC = """([rid, leg, clear, others]) => {
     const app = window.__abhsmc.app, g = window.__abhsmc.map.grid;
     const r = app.robots.get(rid), s = r.lastSample;
     const free = (x, y) => {
@@ -30,7 +32,8 @@ FORWARD_ARC = """([rid, leg, clear]) => {
             if (c < 0 || c >= 50) return false;
         }
         return (r.obstacles || []).every(o => Math.hypot(o.x_m - x, o.y_m - y) >
-            (o.radius_m || Math.hypot(o.width_m || 0, o.height_m || 0) / 2) + 0.5);
+            (o.radius_m || Math.hypot(o.width_m || 0, o.height_m || 0) / 2) + 0.5)
+            && others.every(([ox, oy]) => Math.hypot(ox - x, oy - y) > 1.0);
     };
     for (let k = 0; k < 16; k++) {
         const a0 = (s.theta_rad || 0) + (k % 2 ? 1 : -1) * Math.ceil(k / 2) * Math.PI / 8;
@@ -50,6 +53,27 @@ FORWARD_ARC = """([rid, leg, clear]) => {
 }"""
 
 
+def _cancel(demo, rid: str) -> None:
+    """Cancel ``rid``'s goal (its automatic one too); a robot with nothing to cancel may refuse (409)."""
+    req = urllib.request.Request(f"{demo.url}api/robots/{rid}/cancel", data=b"", method="POST",
+                                 headers={"Authorization": f"Bearer {demo.control_token}"})
+    try:
+        with urllib.request.urlopen(req, timeout=15):
+            pass
+    except urllib.error.HTTPError as exc:
+        if exc.code != 409:
+            raise
+
+
+def _at_rest(demo, rid: str) -> list[float] | None:
+    """``[x_m, y_m]`` of ``rid`` once its newest telemetry shows it idle and standing, else None."""
+    with urllib.request.urlopen(f"{demo.url}api/robots/{rid}", timeout=10) as resp:
+        tel = json.loads(resp.read()).get("telemetry") or {}
+    if tel.get("nav_state") == "idle" and tel.get("v_mps") is not None and abs(tel["v_mps"]) < 0.01:
+        return [tel["x_m"], tel["y_m"]]
+    return None
+
+
 def _stored_events(demo) -> list[dict]:
     with urllib.request.urlopen(f"{demo.url}api/robots/{ROBOT}/events?last_s=600&limit=2000", timeout=10) as resp:
         return json.loads(resp.read())["events"]
@@ -60,11 +84,13 @@ def test_a_mission_of_three_waypoints_set_on_the_map_is_completed_in_order(dashb
     select_robot(page, ROBOT)
     wait_until(page, lambda: js(page, "() => !!window.__abhsmc.map.grid") and robot_state(page, ROBOT)["last"],
                30, "robot2's map and pose")
-    # from rest: stop the demo's automatic goal first
+    # the other robot stays where it is (it must not drive into the arc), and this one starts from rest
+    _cancel(demo, "robot1")
+    other = wait_until(page, lambda: _at_rest(demo, "robot1"), 30, "robot1 at rest")
     page.click("#cancel-btn")
     wait_until(page, lambda: (s := robot_state(page, ROBOT))["status"]["nav_state"] == "idle"
                and abs(s["last"]["v_mps"]) < 0.01, 30, "robot2 at rest")
-    wps = js(page, FORWARD_ARC, [ROBOT, 0.8, 0.45])
+    wps = js(page, FORWARD_ARC, [ROBOT, 0.8, 0.45, [other]])
     assert wps, "three free waypoints ahead of the robot"
     set_mode(page, "mission")
     assert js(page, "() => document.getElementById('mission-box').open")
