@@ -3,7 +3,7 @@
 * Every child is started with ``PR_SET_PDEATHSIG = SIGTERM`` (Linux), so it is told to stop even if
   the launcher itself is killed with SIGKILL.
 * :meth:`Launcher.stop_all` sends SIGTERM to every child (in reverse start order), waits up to a
-  timeout, then SIGKILLs what is left and reaps everything. Children named ``first`` are stopped (and
+  timeout, then SIGKILLs what is left and reaps everything. The children passed as ``first`` are stopped (and
   waited for) before the others are told: the demo's robots say their last words (a final status, the
   samples an ESP32 still buffers) to a service that is still there.
 * A child may be marked ``restart=True``: if it exits on its own it is started again after a back-off
