@@ -3,9 +3,9 @@
 * Every child is started with ``PR_SET_PDEATHSIG = SIGTERM`` (Linux), so it is told to stop even if
   the launcher itself is killed with SIGKILL.
 * :meth:`Launcher.stop_all` sends SIGTERM to every child (in reverse start order), waits up to a
-  timeout, then SIGKILLs what is left and reaps everything. The children passed as ``first`` are stopped (and
-  waited for) before the others are told: the demo's robots say their last words (a final status, the
-  samples an ESP32 still buffers) to a service that is still there.
+  timeout, then SIGKILLs what is left and reaps everything. The children passed as ``first`` are
+  stopped (and waited for) before the others are told: the demo's robots say their last words (a final
+  status, the samples an ESP32 still buffers) to a service that is still there.
 * A child may be marked ``restart=True``: if it exits on its own it is started again after a back-off
   pause of 1, 2, 4, ... s (``backoff_first_s`` doubling up to ``backoff_max_s``), which starts again from
   the first pause once the child had run ``stable_s`` before exiting. Each restart is logged on one line
