@@ -296,7 +296,7 @@ class AStarPlanner:
         thing = "a wall" if static_m <= dist_m + 1e-9 else "an obstacle the lidar sees"
         if cost == NO_INFORMATION or (map_value == -1 and dist_m <= 0.0):
             return (f"{where} is in an unmapped part of the map: unknown cells are impassable here "
-                    f"(unknown cells count as {cm.unknown_as}); choose a goal in mapped free space")
+                    f"(unknown cells count as {cm.unknown_as}); choose a {which} in mapped free space")
         if cost == LETHAL_OBSTACLE or dist_m <= 0.0:
             return f"{where} is on {thing}; choose a point in free space at least " \
                    f"{cm.robot_radius_m:.2f} m from walls and obstacles"

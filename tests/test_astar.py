@@ -170,9 +170,13 @@ def test_refusals_name_the_obstacle_and_the_distance_in_metres():
         planner.create_plan(start, Pose2D(2.15, 1.05))
     with pytest.raises(GoalOccupied, match=r"is on an obstacle the lidar sees"):
         planner.create_plan(start, Pose2D(2.05, 1.05))
-    with pytest.raises(GoalOccupied, match=r"is in an unmapped part of the map") as exc:
+    with pytest.raises(GoalOccupied, match=r"is in an unmapped part of the map.*; choose a goal in mapped") as exc:
         planner.create_plan(start, Pose2D(3.55, 3.55))
     assert exc.value.reason == "goal_occupied"
+    # a start there names the start as what to move
+    with pytest.raises(StartOccupied, match=r"^start \(3\.550 m, 3\.550 m\) is in an unmapped part of the map.*; "
+                                            r"choose a start in mapped free space$"):
+        planner.create_plan(Pose2D(3.55, 3.55), start)
 
 
 def test_goal_tolerance():
