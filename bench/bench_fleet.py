@@ -51,6 +51,7 @@ import json
 import os
 import socket
 import sqlite3
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -61,7 +62,7 @@ import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_http_ingest import TOKEN, start_server  # noqa: E402
-from bench_service import raw_sqlite_run  # noqa: E402
+from bench_service import _child, raw_sqlite_run  # noqa: E402 - _child: its publisher or websocket role
 
 from abhsmc.launcher import free_ports  # noqa: E402
 
@@ -70,13 +71,6 @@ P99_LIMIT_MS = 50.0
 CPU_LIMIT_PCT = 70.0
 #: target of the live path (zenoh publish -> websocket receipt) while the fleet runs [ms]
 LIVE_P99_LIMIT_MS = 30.0
-BENCH_SERVICE = Path(__file__).resolve().parent / "bench_service.py"
-
-
-def _child(args: list[str]) -> subprocess.Popen:
-    """``bench_service.py`` in a role of its own (publisher or websocket client) in a separate process."""
-    return subprocess.Popen([sys.executable, str(BENCH_SERVICE), *args], stdout=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
 
 
 def _request(robot_id: str, k: int, batch: int, period_s: float) -> bytes:
@@ -219,13 +213,8 @@ def _rss_figures(rss: list[tuple[float, float]]) -> dict:
     t_end = rss[-1][0]
     mid = min(rss, key=lambda p: abs(p[0] - t_end / 2))
     late = [p for p in rss if p[0] >= t_end / 2]
-    if len(late) >= 2:
-        mt = sum(t for t, _ in late) / len(late)
-        mr = sum(r for _, r in late) / len(late)
-        den = sum((t - mt) ** 2 for t, _ in late)
-        slope = 60.0 * sum((t - mt) * (r - mr) for t, r in late) / den if den > 0 else 0.0
-    else:
-        slope = float("nan")
+    slope = (60.0 * statistics.linear_regression([t for t, _ in late], [r for _, r in late]).slope
+             if len(late) >= 2 else float("nan"))
     return {"rss0_mib": rss[0][1], "rss_mid_mib": mid[1], "rss1_mib": rss[-1][1], "rss_slope_mib_min": slope}
 
 
@@ -290,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 met = "MET" if r["live_p99_ms"] <= LIVE_P99_LIMIT_MS else "NOT MET"
                 print(f"live path at {r['n']} robots: the zenoh robot's {r['live_stored']} samples stored, "
-                      f"{r['live_n']} streamed to the websocket client (at most 30 a second), "
+                      f"{r['live_n']} streamed to the websocket client (the service's default websocket limit: at most 30 a second), "
                       f"p99 {r['live_p99_ms']:.1f} ms (target <= {LIVE_P99_LIMIT_MS:g} ms: {met})")
     return 0
 
