@@ -259,6 +259,25 @@ def test_a_service_that_goes_down_and_comes_back_loses_nothing_within_the_buffer
     assert_stored_exactly(service.rows("esp32-outage"), before + during)
 
 
+@pytest.mark.parametrize("clock_start_ms", [2**31 - 600, 2**32 - 600], ids=["24.9 days up", "49.7 days up"])
+def test_a_board_up_for_weeks_keeps_posting_across_its_clock_sign_and_wrap(link_exe, service, clock_start_ms):
+    """millis() passes 2^31 after 24.9 days and wraps to 0 after 49.7: the link's waits are differences
+    of readings, so posting goes on through both (a comparison with a never-set deadline of 0 stopped every
+    post from day 24.9 on, while the status kept coming)."""
+    service.start()
+    samples = make_samples(30, seed=9)
+    link = Link(link_exe, service.port, "esp32-weeks", "--batch", "5", "--batch-wait-ms", "100",
+                "--status-period-ms", "200", "--clock-start-ms", str(clock_start_ms))
+    try:
+        feed(link, samples)  # 30 samples over 1.2 s: the clock crosses the boundary half-way
+        counters = link.finish()
+    finally:
+        link.kill()
+    esp = counters["esp32"]
+    assert esp["samples_posted"] == 30 and esp["samples_dropped"] == 0 and esp["posts_failed"] == 0, esp
+    assert_stored_exactly(service.rows("esp32-weeks"), samples)
+
+
 @pytest.mark.slow
 def test_beyond_the_buffer_bound_the_oldest_samples_are_dropped_and_counted(link_exe, service):
     samples = make_samples(25, seed=6)

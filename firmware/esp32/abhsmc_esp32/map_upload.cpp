@@ -10,7 +10,9 @@ namespace abhsmc {
 
 namespace {
 
-bool before(uint32_t now, uint32_t when) { return (int32_t)(now - when) < 0; }
+// whether less than ``ms`` has passed since ``since`` (millis() wraps every 49.7 days: the difference of two
+// readings is right across the wrap, a comparison of the readings themselves is not)
+bool within(uint32_t now, uint32_t since, uint32_t ms) { return (uint32_t)(now - since) < ms; }
 
 // snprintf that appends at *pos and never runs past cap; false when the output was cut.
 bool append(char *out, size_t cap, size_t *pos, const char *fmt, ...) {
@@ -98,7 +100,7 @@ size_t grid_map_json(const GridMap &m, char *out, size_t cap) {
 MapUpload::MapUpload(Board &board, const char *robot_id, const char *token, const GridMap &map,
                      uint32_t backoff_min_ms, uint32_t backoff_max_ms)
     : board_(board), map_(map), backoff_min_ms_(backoff_min_ms == 0 ? 1 : backoff_min_ms),
-      backoff_max_ms_(backoff_max_ms), done_(false), stored_(false), attempts_(0), last_status_(0), next_ms_(0),
+      backoff_max_ms_(backoff_max_ms), done_(false), stored_(false), attempts_(0), last_status_(0), failed_at_ms_(0),
       backoff_ms_(0), len_(0) {
   reply_[0] = '\0';
   snprintf(target_, sizeof target_, "/api/robots/%s/map", robot_id);
@@ -119,7 +121,7 @@ MapUpload::MapUpload(Board &board, const char *robot_id, const char *token, cons
 
 void MapUpload::poll() {
   uint32_t now = board_.millis();
-  if (done_ || !board_.wifi_connected() || before(now, next_ms_)) {
+  if (done_ || !board_.wifi_connected() || (backoff_ms_ != 0 && within(now, failed_at_ms_, backoff_ms_))) {
     return;
   }
   const HttpHeader headers[] = {{"Authorization", auth_}};
@@ -139,7 +141,7 @@ void MapUpload::poll() {
   }
   backoff_ms_ = backoff_ms_ == 0 ? backoff_min_ms_
                                  : (backoff_ms_ >= backoff_max_ms_ / 2 ? backoff_max_ms_ : 2 * backoff_ms_);
-  next_ms_ = board_.millis() + backoff_ms_;
+  failed_at_ms_ = board_.millis();
   if (status <= 0) {
     logf("map: no answer from the service (%d); retry in %lu ms", status, (unsigned long)backoff_ms_);
   } else {

@@ -64,7 +64,7 @@ class MapUpload {
   bool done_, stored_;
   uint32_t attempts_;
   int last_status_;
-  uint32_t next_ms_, backoff_ms_;
+  uint32_t failed_at_ms_, backoff_ms_;  // the last failed attempt, and the wait after it (0: none)
   size_t len_;
   char body_[ABHSMC_MAP_BODY_BYTES];
   char reply_[256];

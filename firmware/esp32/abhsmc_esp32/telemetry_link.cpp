@@ -44,7 +44,9 @@ bool append(char *out, size_t cap, size_t *pos, const char *fmt, ...) {
   return true;
 }
 
-bool before(uint32_t now, uint32_t when) { return (int32_t)(now - when) < 0; }
+// whether less than ``ms`` has passed since ``since`` (millis() wraps every 49.7 days: the difference of two
+// readings is right across the wrap, a comparison of the readings themselves is not)
+bool within(uint32_t now, uint32_t since, uint32_t ms) { return (uint32_t)(now - since) < ms; }
 
 }  // namespace
 
@@ -70,15 +72,16 @@ TelemetryLink::TelemetryLink(Board &board, const LinkConfig &config)
   head_ = 0;
   count_ = 0;
   oldest_since_ms_ = 0;
-  next_post_ms_ = 0;
+  failed_at_ms_ = 0;
   backoff_ms_ = 0;
   isolate_left_ = 0;
-  next_status_ms_ = 0;
+  status_at_ms_ = 0;
+  status_due_ = true;
   snprintf(auth_, sizeof auth_, "Bearer %s", config_.token);
 }
 
 bool TelemetryLink::begin(uint8_t address) {
-  next_status_ms_ = board_.millis();
+  status_due_ = true;  // the first status goes out at the first poll
   return board_.i2c_slave_begin(address, &TelemetryLink::i2c_trampoline, this);
 }
 
@@ -113,7 +116,7 @@ void TelemetryLink::poll() {
   counters_.i2c_transactions = rx_count_.load(std::memory_order_relaxed);
   counters_.i2c_overflow = rx_overflow_.load(std::memory_order_relaxed);
   uint32_t now = board_.millis();
-  if (pending_open_ && !before(now, pending_since_ms_ + config_.partial_wait_ms)) {
+  if (pending_open_ && !within(now, pending_since_ms_, config_.partial_wait_ms)) {
     finish_pending();
   }
   post_samples(board_.millis());
@@ -271,7 +274,7 @@ void TelemetryLink::after_failure(uint32_t now, int status, const char *what) {
   counters_.posts_failed++;
   backoff_ms_ = backoff_ms_ == 0 ? config_.backoff_min_ms
                                  : (backoff_ms_ >= config_.backoff_max_ms / 2 ? config_.backoff_max_ms : 2 * backoff_ms_);
-  next_post_ms_ = now + backoff_ms_;
+  failed_at_ms_ = now;
   if (status <= 0) {
     logf("%s: no answer from the service (%d); %lu samples buffered, retry in %lu ms", what, status,
          (unsigned long)count_, (unsigned long)backoff_ms_);
@@ -281,10 +284,10 @@ void TelemetryLink::after_failure(uint32_t now, int status, const char *what) {
 }
 
 void TelemetryLink::post_samples(uint32_t now) {
-  if (count_ == 0 || !board_.wifi_connected() || before(now, next_post_ms_)) {
+  if (count_ == 0 || !board_.wifi_connected() || (backoff_ms_ != 0 && within(now, failed_at_ms_, backoff_ms_))) {
     return;
   }
-  if (backoff_ms_ == 0 && count_ < config_.batch_max && before(now, oldest_since_ms_ + config_.batch_wait_ms)) {
+  if (backoff_ms_ == 0 && count_ < config_.batch_max && within(now, oldest_since_ms_, config_.batch_wait_ms)) {
     return;  // wait for a full batch, or until the oldest sample has waited batch_wait_ms
   }
   size_t cap = config_.buffer_samples;
@@ -355,10 +358,11 @@ void TelemetryLink::post_samples(uint32_t now) {
 
 void TelemetryLink::post_status(uint32_t now) {
   if (config_.status_period_ms == 0 || backoff_ms_ != 0 || !board_.wifi_connected() ||
-      before(now, next_status_ms_)) {
+      (!status_due_ && within(now, status_at_ms_, config_.status_period_ms))) {
     return;  // not while samples fail: a dead service would cost a time-out twice per pass
   }
-  next_status_ms_ = now + config_.status_period_ms;
+  status_due_ = false;
+  status_at_ms_ = now;
   post_status_now();
 }
 

@@ -141,10 +141,11 @@ class TelemetryLink {
   uint32_t oldest_since_ms_;
 
   abhsmc_frame_t status_;
-  uint32_t next_post_ms_;
+  uint32_t failed_at_ms_;  // the last failed post (the next waits backoff_ms_ after it)
   uint32_t backoff_ms_;
   uint16_t isolate_left_;  // samples still to post one by one after a refused batch
-  uint32_t next_status_ms_;
+  uint32_t status_at_ms_;  // the last status post
+  bool status_due_;        // a status post is due at the next poll whatever the time
   char body_[ABHSMC_LINK_BODY_BYTES];
   char reply_[256];
   char target_[160];

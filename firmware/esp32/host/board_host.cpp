@@ -56,8 +56,9 @@ bool write_full(int fd, const char *buf, size_t n) {
 
 }  // namespace
 
-HostBoard::HostBoard(const std::string &host, uint16_t port, int input_fd)
-    : host_(host), port_(port), input_fd_(input_fd), input_done_(false), start_ms_(monotonic_ms()) {}
+HostBoard::HostBoard(const std::string &host, uint16_t port, int input_fd, uint32_t clock_start_ms)
+    : host_(host), port_(port), input_fd_(input_fd), input_done_(false), start_ms_(monotonic_ms()),
+      clock_start_ms_(clock_start_ms) {}
 
 HostBoard::~HostBoard() {
   if (reader_.joinable()) {
@@ -65,7 +66,7 @@ HostBoard::~HostBoard() {
   }
 }
 
-uint32_t HostBoard::millis() { return (uint32_t)(monotonic_ms() - start_ms_); }
+uint32_t HostBoard::millis() { return (uint32_t)(clock_start_ms_ + (monotonic_ms() - start_ms_)); }
 
 bool HostBoard::i2c_slave_begin(uint8_t address, I2cReceiveFn fn, void *ctx) {
   (void)address;  // the input carries only the transactions addressed to us

@@ -15,7 +15,8 @@ namespace abhsmc {
 
 class HostBoard : public Board {
  public:
-  HostBoard(const std::string &host, uint16_t port, int input_fd);
+  // millis() starts at clock_start_ms (a board that has been up for a while: its clock wraps after 49.7 days)
+  HostBoard(const std::string &host, uint16_t port, int input_fd, uint32_t clock_start_ms = 0);
   ~HostBoard() override;
   uint32_t millis() override;
   bool wifi_connected() override { return true; }
@@ -35,6 +36,7 @@ class HostBoard : public Board {
   std::thread reader_;
   std::atomic<bool> input_done_;
   uint64_t start_ms_;
+  uint32_t clock_start_ms_;
 };
 
 }  // namespace abhsmc

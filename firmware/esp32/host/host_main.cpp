@@ -35,8 +35,10 @@ const char kUsage[] =
     "usage: abhsmc_esp32_host --port PORT [--host HOST] [--robot ID] [--api rest|firebase] [--batch N]\n"
     "         [--batch-wait-ms MS] [--buffer N] [--backoff-min-ms MS] [--backoff-max-ms MS]\n"
     "         [--status-period-ms MS] [--drain-timeout-s S] [--input FILE] [--map example]\n"
+    "         [--clock-start-ms MS]\n"
     "  reads I2C transactions (one length byte, then the bytes) from stdin or FILE;\n"
     "  --map example: send the sketch's map (example_map.h) to PUT /api/robots/<id>/map at start-up;\n"
+    "  --clock-start-ms: the board's millis() at start (default 0), e.g. 4294962296 to cross its wrap;\n"
     "  the ingest token is taken from the environment variable ABHSMC_INGEST_TOKEN\n";
 
 [[noreturn]] void usage_error(const char *what, const char *value) {
@@ -63,6 +65,7 @@ int main(int argc, char **argv) {
   std::string host = "127.0.0.1", input;
   bool send_map = false;
   unsigned long port = 0, drain_timeout_s = 30;
+  uint32_t clock_start_ms = 0;
   for (int i = 1; i < argc; i++) {
     const char *opt = argv[i];
     if (strcmp(opt, "-h") == 0 || strcmp(opt, "--help") == 0) {
@@ -101,6 +104,8 @@ int main(int argc, char **argv) {
       cfg.status_period_ms = (uint32_t)number(opt, val, 0, 600000);
     } else if (strcmp(opt, "--drain-timeout-s") == 0) {
       drain_timeout_s = number(opt, val, 0, 86400);
+    } else if (strcmp(opt, "--clock-start-ms") == 0) {
+      clock_start_ms = (uint32_t)number(opt, val, 0, 4294967295ul);
     } else if (strcmp(opt, "--input") == 0) {
       input = val;
     } else if (strcmp(opt, "--map") == 0) {
@@ -132,7 +137,7 @@ int main(int argc, char **argv) {
   signal(SIGTERM, on_signal);
   signal(SIGPIPE, SIG_IGN);
 
-  abhsmc::HostBoard board(host, (uint16_t)port, fd);
+  abhsmc::HostBoard board(host, (uint16_t)port, fd, clock_start_ms);
   static abhsmc::TelemetryLink link(board, cfg);  // static: the FIFO is large for a stack
   static abhsmc::MapUpload map_upload(board, cfg.robot_id, cfg.token, abhsmc::kExampleMap, cfg.backoff_min_ms,
                                       cfg.backoff_max_ms);
