@@ -55,11 +55,12 @@ class Service:
 
     def __init__(self, data_dir: Path, port: int) -> None:
         self.data_dir, self.port, self.proc = data_dir, port, None
+        self.env_extra: dict[str, str] = {}  # settings of this service (ABHSMC_*)
         self.url = f"http://127.0.0.1:{port}"
 
     def start(self) -> Service:
         env = {**os.environ, "ABHSMC_INGEST_TOKEN": TOKEN, "ABHSMC_CONTROL_TOKEN": "control",
-               "ABHSMC_ZENOH_ENABLED": "false", "ABHSMC_RETENTION_DAYS": "0"}
+               "ABHSMC_ZENOH_ENABLED": "false", "ABHSMC_RETENTION_DAYS": "0", **self.env_extra}
         self.proc = subprocess.Popen([sys.executable, "-m", "abhsmc.cli", "serve", "--host", "127.0.0.1",
                                       "--port", str(self.port), "--data-dir", str(self.data_dir)],
                                      cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -276,6 +277,28 @@ def test_a_board_up_for_weeks_keeps_posting_across_its_clock_sign_and_wrap(link_
     esp = counters["esp32"]
     assert esp["samples_posted"] == 30 and esp["samples_dropped"] == 0 and esp["posts_failed"] == 0, esp
     assert_stored_exactly(service.rows("esp32-weeks"), samples)
+
+
+def test_a_batch_larger_than_the_services_burst_is_sent_in_halves_and_nothing_is_lost(link_exe, tmp_path):
+    """A service whose ingest burst is 3 answers 413 to a post of 5 (no wait can admit it): the link halves
+    its batch and keeps the size that fits, instead of dropping each batch as refused."""
+    svc = Service(tmp_path / "data", free_port())
+    svc.env_extra = {"ABHSMC_INGEST_BURST": "3"}
+    svc.start()
+    try:
+        samples = make_samples(20, seed=10)
+        link = Link(link_exe, svc.port, "esp32-burst", "--batch", "5", "--batch-wait-ms", "100",
+                    "--status-period-ms", "0")
+        try:
+            feed(link, samples)
+            counters = link.finish()
+        finally:
+            link.kill()
+        esp = counters["esp32"]
+        assert esp["samples_posted"] == 20 and esp["samples_rejected"] == 0 and esp["samples_dropped"] == 0, esp
+        assert_stored_exactly(svc.rows("esp32-burst"), samples)
+    finally:
+        svc.stop()
 
 
 @pytest.mark.slow

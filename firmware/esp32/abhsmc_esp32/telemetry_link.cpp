@@ -75,6 +75,7 @@ TelemetryLink::TelemetryLink(Board &board, const LinkConfig &config)
   failed_at_ms_ = 0;
   backoff_ms_ = 0;
   isolate_left_ = 0;
+  batch_cap_ = config_.batch_max;
   status_at_ms_ = 0;
   status_due_ = true;
   snprintf(auth_, sizeof auth_, "Bearer %s", config_.token);
@@ -287,7 +288,7 @@ void TelemetryLink::post_samples(uint32_t now) {
   if (count_ == 0 || !board_.wifi_connected() || (backoff_ms_ != 0 && within(now, failed_at_ms_, backoff_ms_))) {
     return;
   }
-  if (backoff_ms_ == 0 && count_ < config_.batch_max && within(now, oldest_since_ms_, config_.batch_wait_ms)) {
+  if (backoff_ms_ == 0 && count_ < batch_cap_ && within(now, oldest_since_ms_, config_.batch_wait_ms)) {
     return;  // wait for a full batch, or until the oldest sample has waited batch_wait_ms
   }
   size_t cap = config_.buffer_samples;
@@ -316,7 +317,7 @@ void TelemetryLink::post_samples(uint32_t now) {
     oldest_since_ms_ = board_.millis();
     return;
   }
-  size_t n = count_ < config_.batch_max ? count_ : config_.batch_max;
+  size_t n = count_ < batch_cap_ ? count_ : batch_cap_;
   if (isolate_left_ > 0) {
     n = 1;  // a batch was refused: find the sample the service refuses, one at a time
   }
@@ -336,6 +337,13 @@ void TelemetryLink::post_samples(uint32_t now) {
   if (status >= 200 && status < 300) {
     counters_.samples_posted += (uint32_t)n;
     counters_.posts_ok++;
+  } else if (status == 413 && n > 1) {
+    // more samples than the service takes in one request (its ingest burst): halve the batch until a
+    // post fits, and keep that size; nothing of the refused post was stored, so it is sent again
+    batch_cap_ = (uint16_t)(n / 2);
+    logf("batch of %lu refused as too large: HTTP 413 %s; posting at most %u samples at a time from now on",
+         (unsigned long)n, reply_, (unsigned)batch_cap_);
+    return;
   } else if (permanent_refusal(status) && n > 1 && status == 422) {
     isolate_left_ = (uint16_t)n;  // all or nothing: retry these one by one so only the bad one is lost
     logf("batch refused: HTTP %d %s; resending its %lu samples one by one", status, reply_, (unsigned long)n);

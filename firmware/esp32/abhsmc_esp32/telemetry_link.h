@@ -12,7 +12,8 @@
 //                               (the Firebase Realtime Database REST call)
 //              with "Authorization: Bearer <ingest token>". A sample leaves the FIFO only when the
 //              service acknowledged it (2xx: committed) or refused it for good (400, 404, 409, 413,
-//              422: counted as rejected, logged); any other outcome (no network, 401, 429, 5xx) keeps
+//              422: counted as rejected, logged; a batch refused with 422 is resent one sample at a
+//              time, one refused with 413 in halves); any other outcome (no network, 401, 429, 5xx) keeps
 //              it and waits backoff_min_ms, doubling to backoff_max_ms, before the next try.
 //              Every status_period_ms the Mega's status frame and the link's counters are written
 //              to PUT /robots/<id>/firmware.json (a plain node of the Firebase-compatible tree).
@@ -144,6 +145,7 @@ class TelemetryLink {
   uint32_t failed_at_ms_;  // the last failed post (the next waits backoff_ms_ after it)
   uint32_t backoff_ms_;
   uint16_t isolate_left_;  // samples still to post one by one after a refused batch
+  uint16_t batch_cap_;     // samples per REST post: batch_max, halved by each 413 (too large) until one fits
   uint32_t status_at_ms_;  // the last status post
   bool status_due_;        // a status post is due at the next poll whatever the time
   char body_[ABHSMC_LINK_BODY_BYTES];
