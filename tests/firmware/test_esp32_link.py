@@ -287,7 +287,8 @@ def test_a_batch_larger_than_the_services_burst_is_sent_in_halves_and_nothing_is
     svc.start()
     try:
         samples = make_samples(20, seed=10)
-        link = Link(link_exe, svc.port, "esp32-burst", "--batch", "5", "--batch-wait-ms", "100",
+        # batches wait to be full (5), each one more than the burst
+        link = Link(link_exe, svc.port, "esp32-burst", "--batch", "5", "--batch-wait-ms", "5000",
                     "--status-period-ms", "0")
         try:
             feed(link, samples)
