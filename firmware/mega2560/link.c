@@ -325,10 +325,16 @@ static int find_range(uint8_t kind, int i, law_gain_range *out)
 
 static int gains_hold(uint8_t kind, const float g[LINK_NG])
 {
+    /* one pass over the kind's range table (one entry per gain stored as itself): a lookup per gain
+     * read the table from flash 40 times, some 7 ms at 16 MHz, which delayed the next control step */
+    int n;
+    const law_gain_range *t = ranges_of(kind, &n);
     law_gain_range r;
-    for (int i = 0; i < LINK_NG; i++)
-        if (find_range(kind, i, &r) && !range_holds(&r, g[i]))
+    for (int k = 0; k < n; k++) {
+        ROM_READ(&r, &t[k], sizeof(r));
+        if (r.index >= 0 && r.index < LINK_NG && !range_holds(&r, g[(int)r.index]))
             return 0;
+    }
     /* entries derived from several gains, or fixed by the law: checked here */
     if (!(g[LAW_G_TLIM] > 0))
         return 0; /* +inf (none) or a positive limit [N m] */

@@ -175,3 +175,38 @@ def test_a_flood_at_full_baud_brakes_on_time_out_and_the_link_recovers(chip, cle
         ev = chip.run_frames(1, 3 * P_CYC)
         again += [m for _, m in ev.messages() if isinstance(m, L.Output)]
     assert [o.torque_nm for o in again[1:]] == clean_torques[11:]
+
+
+def test_a_gain_checked_in_the_slack_of_a_long_step_does_not_delay_the_next(mega_build):
+    """ABHSMC with 30 neurons at the firmware's 16 ms takes most of the period; a GAIN frame that comes
+    with each STATE is checked against the whole gain range table in what is left, and every step still
+    starts on its tick (the check once read the table from flash for each of the 40 gains: some 7 ms, and
+    the next step started that much late)."""
+    from controller.gains import gains_from_dict
+    from controller.kernel_abi import G_C1
+
+    period_us = 16_000
+    p_cyc = period_us * F_CPU // 1_000_000
+    gains = tuple(float(g) for g in gains_from_dict("abhsmc", None).to_array("corrected"))
+    cfg = L.Config(kind=1, variant=1, n_neurons=30, period_us=period_us, gains=gains, b1=0.19 / (0.07 * 3.818),
+                   b2=1 / (0.07 * 10), width0=1.0, timeout_periods=5)
+    with SimulatedMega(mega_build.elf, mega_build.runner, F_CPU) as chip:
+        chip.send(cfg, 0)
+        assert query_status(chip, 1).configured
+        for _ in range(3):
+            if any(isinstance(m, L.Output) for _, m in chip.run_frames(1, F_CPU).messages()):
+                break
+        outs = []
+        for k, st in enumerate(states(12)):
+            chip.write(L.encode(L.Gain(G_C1, 50.0 + (k % 2))))  # c1 50, 51, 50, ...
+            chip.send(st, k & 0xFF)
+            ev = chip.run_frames(1, 3 * p_cyc)
+            outs += [m for _, m in ev.messages() if isinstance(m, L.Output)]
+        assert len(outs) == 12
+        status = query_status(chip, 2)
+    assert status.gains_applied == 12 and status.overruns == 0, status
+    assert all(not (o.status & (L.ST_OVERRUN | L.ST_BRAKE)) and o.age_periods == 0 for o in outs), outs
+    assert max(o.step_cycles for o in outs) > p_cyc // 2  # the step does take most of the period
+    r0 = chip.pulses[-12][0]
+    for n, (rise, _fall) in enumerate(chip.pulses[-12:]):
+        assert abs(rise - (r0 + n * p_cyc)) < p_cyc // 20, (n, rise - (r0 + n * p_cyc))
