@@ -465,6 +465,23 @@ def test_auto_goals_need_a_goal_or_a_mapping_route(repo_root, tmp_path, capsys):
     assert "has no 'goal:' to drive to (nor a mapping.route)" in err and "drop --auto-goals" in err
 
 
+def test_a_world_whose_goal_cannot_be_planned_is_refused_before_any_zenoh_user_is_made(repo_root, tmp_path, capsys,
+                                                                                       monkeypatch):
+    from abhsmc import cli
+
+    local = tmp_path / "zenoh-local"
+    monkeypatch.setenv("ABHSMC_ZENOH_LOCAL_DIR", str(local))
+    world = tmp_path / "far_goal.yaml"
+    world.write_text(f"map: {repo_root / 'examples/worlds/maps/linorobot_lab.yaml'}\n"
+                     "map_crop: [-6.0, 0.0, 4.0, 10.0]\nrobot:\n  start: [-3.275, 4.975, 0.0]\n"
+                     "goal: [500.0, 500.0, 0.0]\n")
+    assert cli.main(["robot", "--world", str(world), "--id", "unplannable",
+                     "--zenoh-connect", "tcp/127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{world}: cannot plan: goal (500.000 m, 500.000 m)" in err and "Traceback" not in err, err
+    assert not (local / "users.txt").exists() or "unplannable" not in (local / "users.txt").read_text()
+
+
 def test_speed_must_be_positive(capsys):
     from abhsmc import cli
 

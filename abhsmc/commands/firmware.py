@@ -100,7 +100,7 @@ def _is_world(path: Path) -> bool:
 
     try:
         doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError):
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
         return False  # load_scenario says what is wrong
     return isinstance(doc, dict) and "map" in doc
 

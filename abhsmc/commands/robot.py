@@ -171,19 +171,6 @@ def run(args: argparse.Namespace) -> int:
     world_path = Path(args.world)
     if not world_path.is_file():
         raise UserError(f"--world: file {world_path} not found (try examples/worlds/paper_experiment.yaml)")
-    # multicast scouting is off, so a peer with nothing to dial would never find the service: by default
-    # dial the endpoint 'abhsmc serve' listens on by default
-    connect = args.zenoh_connect or ([DEFAULT_ENDPOINT] if args.zenoh_mode == "peer" else [])
-    try:
-        security = robot_security(args)
-        if security is None:
-            security = local_security(args, connect)
-        settings = make_config_dict(args.zenoh_mode, args.zenoh_listen or None, connect or None, security=security)
-        config = make_config(args.zenoh_mode, listen=args.zenoh_listen or None, connect=connect or None,
-                             security=security)
-    except ValueError as exc:
-        raise UserError(f"zenoh settings: {exc}") from None
-
     from robot.node import run_robot_process
 
     fleet = journal = None
@@ -201,12 +188,30 @@ def run(args: argparse.Namespace) -> int:
                 journal.clear()  # a first start begins afresh
     except (ValueError, OSError) as exc:
         raise UserError(f"--fleet/--journal: {exc}") from None
+    from planner.errors import PlannerError
+
     try:
         nav, home = _simulation(world_path, fleet, args.fleet_slot)
         if args.controller:
             nav.set_controller(args.controller)
     except (ValueError, OSError) as exc:
         raise UserError(f"{world_path}: {exc}") from None
+    except PlannerError as exc:
+        raise UserError(f"{world_path}: cannot plan: {exc}") from None
+    # the zenoh settings after the world: a robot that cannot start registers no local zenoh user
+
+    # multicast scouting is off, so a peer with nothing to dial would never find the service: by default
+    # dial the endpoint 'abhsmc serve' listens on by default
+    connect = args.zenoh_connect or ([DEFAULT_ENDPOINT] if args.zenoh_mode == "peer" else [])
+    try:
+        security = robot_security(args)
+        if security is None:
+            security = local_security(args, connect)
+        settings = make_config_dict(args.zenoh_mode, args.zenoh_listen or None, connect or None, security=security)
+        config = make_config(args.zenoh_mode, listen=args.zenoh_listen or None, connect=connect or None,
+                             security=security)
+    except ValueError as exc:
+        raise UserError(f"zenoh settings: {exc}") from None
     board = _start_board(args, nav) if args.firmware else None
     auto = None
     if args.auto_goals:

@@ -51,9 +51,12 @@ def load_config_file(path: str) -> dict:
 
     p = Path(path)
     try:
-        data = safe_load_unique(p.read_text()) or {}
+        data = safe_load_unique(p.read_text(encoding="utf-8")) or {}
     except OSError as exc:
         raise UserError(f"cannot read config file {path}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"config file {path} is not UTF-8 text: give a YAML mapping of setting names to "
+                        "values (docs/service.md lists them)") from None
     except yaml.YAMLError as exc:
         raise UserError(f"config file {path} is not valid YAML: {exc}") from None
     if not isinstance(data, dict):

@@ -105,6 +105,10 @@ def test_serve_user_errors(tmp_path, repo_root):
     p = _start(["--config", str(cfg)], env, tmp_path)
     out, err = p.communicate(timeout=30)
     assert p.returncode == 2 and "did you mean 'zenoh_mode'" in err and "Traceback" not in err
+    cfg.write_bytes(bytes(range(128, 256)) * 8)  # not text: a binary file given by mistake
+    p = _start(["--config", str(cfg)], env, tmp_path)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 2 and f"config file {cfg} is not UTF-8 text" in err and "Traceback" not in err, err
     cfg.write_text("zenoh_mode: client\n")  # client mode without a router endpoint
     p = _start(["--config", str(cfg)], {"PYTHONPATH": str(repo_root)}, tmp_path)
     out, err = p.communicate(timeout=30)

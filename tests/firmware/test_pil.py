@@ -183,3 +183,13 @@ def test_cli_refuses_a_world_whose_gains_the_period_breaks_in_one_line(tmp_path)
     assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert "--control-dt 0.032" in res.stderr and "gain c1 = 50.0" in res.stderr
     assert not (tmp_path / "build").exists()
+
+
+def test_cli_names_a_file_that_is_not_text(tmp_path, capsys):
+    from abhsmc import cli
+
+    junk = tmp_path / "junk.yaml"
+    junk.write_bytes(bytes(range(128, 256)) * 20)  # a binary file given by mistake
+    assert cli.main(["firmware", "pil", str(junk), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"{junk}: cannot read the file" in err and "Traceback" not in err, err
