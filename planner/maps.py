@@ -8,8 +8,10 @@ Conventions (the same as ``nav_msgs/OccupancyGrid``)
   in the OccupancyGrid data array; the PGM image stores the top row first, so
   rows are flipped exactly once, when reading or writing the image.
 * Values: ``-1`` unknown, ``0`` free, ``100`` occupied; ``mode: scale`` also
-  produces ``1..99``; ``mode: raw`` stores the (negated) pixel value, as int8
-  (255 becomes -1, like map_server).
+  produces ``1..99``; ``mode: raw`` stores the (negated) pixel value when it is a valid
+  occupancy (``0..100``) and ``-1`` (unknown) for every other value (101..255), as Nav2's
+  map_server does; ROS 1's map_server wrote them as int8 (200 became -56, free to a reader
+  that compares signed values, lethal to costmap_2d, which reads the byte unsigned).
 * ``origin = (x_m, y_m, yaw_rad)`` is the pose of the lower-left corner of the
   lower-left cell (map_server's "pose of the lower-left pixel").
 * Every public function takes and returns metres and radians. Cell centres are
@@ -216,7 +218,9 @@ def pixel_lut(negate: bool, occupied_thresh: float, free_thresh: float, mode: st
     if negate:
         pix = 255.0 - pix
     if mode == "raw":
-        return pix.astype(np.uint8).view(np.int8)
+        raw = pix.astype(np.int16)
+        raw[raw > OCCUPIED] = UNKNOWN  # no occupancy value: unknown, as Nav2's map_server reads it
+        return raw.astype(np.int8)
     occ = (255.0 - pix) / 255.0
     out = np.full(256, UNKNOWN, dtype=np.int16)
     if mode == "scale":

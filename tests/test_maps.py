@@ -66,7 +66,28 @@ def test_negate_and_scale_and_raw_modes():
     assert scale[128] == int(1 + 98 * ((127 / 255) - 0.196) / (0.65 - 0.196))
     assert scale[0] == OCCUPIED and scale[254] == FREE
     raw = pixel_lut(False, 0.65, 0.196, "raw")
-    assert raw[37] == 37 and raw[255] == -1  # int8 wrap as in map_server
+    assert raw[37] == 37 and raw[100] == OCCUPIED and raw[255] == UNKNOWN
+    # no occupancy value (101..254): unknown, as Nav2 reads raw maps (never a negative int8 that reads as free)
+    assert all(raw[p] == UNKNOWN for p in range(101, 256))
+    assert pixel_lut(True, 0.65, 0.196, "raw")[255 - 200] == UNKNOWN  # negated: pixel 55 is value 200
+
+
+def test_a_raw_map_wall_of_value_200_blocks_the_planner(tmp_path):
+    from planner.astar import AStarPlanner
+    from planner.costmap import Costmap2D
+    from planner.errors import PlannerError
+    from planner.types import Pose2D
+
+    img = np.zeros((20, 40), np.uint8)  # raw mode: pixel 0 = free
+    img[0, :] = img[-1, :] = img[:, 0] = img[:, -1] = 100
+    img[:, 20] = 200  # a wall across the room, of a value no occupancy has
+    (tmp_path / "r.pgm").write_bytes(b"P5\n40 20\n255\n" + img.tobytes())
+    (tmp_path / "r.yaml").write_text("image: r.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nmode: raw\n")
+    m = load_map(tmp_path / "r.yaml")
+    assert (m.grid[:, 20] == UNKNOWN).all()
+    planner = AStarPlanner(Costmap2D(m, robot_radius_m=0.0))
+    with pytest.raises(PlannerError):
+        planner.create_plan(Pose2D(0.5, 0.5, 0.0), Pose2D(3.5, 0.5, 0.0))
 
 
 @pytest.mark.parametrize("name", sorted(REAL_MAPS))
