@@ -4,11 +4,17 @@ PyYAML's ``safe_load`` keeps the *last* of two equal keys in a mapping without a
 sets ``goal:`` twice, or ``resolution:`` twice, silently runs with one of them.  Every file format here
 refuses unknown keys with a hint; a duplicate is the same kind of mistake and is refused the same way, as
 a :class:`yaml.YAMLError` whose message names the key and both lines (callers already turn YAML errors
-into their own typed, readable errors).  No other difference from ``yaml.safe_load``.
+into their own typed, readable errors).
+
+PyYAML reads YAML 1.1, where a float needs a dot and a signed exponent: ``1e-1``, ``1e5`` and ``1.0e5`` are
+strings there, and a file written by a YAML 1.2 tool (yaml-cpp, which ROS's map_server uses, writes
+``1e-05``) would be refused as "expected a number". Here they are floats, as in YAML 1.2. No other
+difference from ``yaml.safe_load``.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +51,10 @@ def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, 
 
 
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
+#: a YAML 1.2 float with an exponent, which YAML 1.1 reads as a string (``1e-1``, ``1e5``, ``1.0e5``)
+YAML12_FLOAT = re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+\Z")
+# tried after the YAML 1.1 rules, so ints stay ints
+_UniqueKeyLoader.add_implicit_resolver("tag:yaml.org,2002:float", YAML12_FLOAT, list("-+0123456789."))
 
 
 def safe_load_unique(text: str) -> Any:
@@ -79,4 +89,4 @@ def read_yaml_file(path: str | Path, error: type[Exception], hint: str = "") -> 
         raise error(f"{p}: {describe_yaml_error(exc)}") from None
 
 
-__all__ = ["DuplicateKeyError", "describe_yaml_error", "read_yaml_file", "safe_load_unique"]
+__all__ = ["YAML12_FLOAT", "DuplicateKeyError", "describe_yaml_error", "read_yaml_file", "safe_load_unique"]

@@ -47,7 +47,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from common.config import ConfigError, Number, PositiveNumber, StrictModel, parse, report, unknown_key_line
-from common.yamlio import read_yaml_file
+from common.yamlio import YAML12_FLOAT, read_yaml_file
 from sim.world import ControllerId, PlantMode
 
 TrajectoryKind = Literal["line", "sine", "waypoints", "expression", "timed_waypoints", "circle", "lemniscate",
@@ -338,7 +338,6 @@ def scenario_from_data(data: Any, source: str = "scenario", base_dir: str | Path
 
 #: keys whose text values stay text (names, ids, expressions, paths)
 _TEXT_KEYS = frozenset({"name", "kind", "id", "variant", "mode", "relative_to", "x", "y", "theta", "csv"})
-_YAML12_FLOAT = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)\Z")
 
 
 def yaml12_numbers(data: Any, key: str | None = None) -> Any:
@@ -348,6 +347,6 @@ def yaml12_numbers(data: Any, key: str | None = None) -> Any:
         return {k: yaml12_numbers(v, k) for k, v in data.items()}
     if isinstance(data, list):
         return [yaml12_numbers(v, key) for v in data]
-    if isinstance(data, str) and key not in _TEXT_KEYS and _YAML12_FLOAT.match(data.strip()):
+    if isinstance(data, str) and key not in _TEXT_KEYS and YAML12_FLOAT.match(data.strip()):
         return float(data)
     return data

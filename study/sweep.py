@@ -20,6 +20,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from common.yamlio import safe_load_unique
 from study.scenario import ScenarioError, scenario_from_data, yaml12_numbers
 
 #: fields of a sweep record that are not written to the CSV (not scalars)
@@ -49,7 +50,7 @@ def parse_set_option(text: str) -> tuple[str, list[Any]]:
         if not v:
             raise ScenarioError(f"--set {text!r}: value {i + 1} is empty; separate values by single commas")
         try:
-            out.append(yaml12_numbers(yaml.safe_load(v)))
+            out.append(yaml12_numbers(safe_load_unique(v)))
         except yaml.YAMLError:
             out.append(v)
     return path, out

@@ -72,3 +72,17 @@ def test_read_yaml_file_errors_are_one_line_of_the_callers_type(tmp_path):
     empty = tmp_path / "empty.yaml"
     empty.write_text("")
     assert read_yaml_file(empty, FileError) is None
+
+
+def test_yaml_1_2_floats_with_an_exponent_are_numbers(tmp_path):
+    """``1e-1``, ``1e5``, ``1.0e5`` are strings to YAML 1.1 (PyYAML) but floats to YAML 1.2 (yaml-cpp, which
+    writes ``1e-05``): read as numbers; ints, quoted strings and words stay what they were."""
+    got = safe_load_unique("a: 1e-1\nb: 1e5\nc: 1.0e5\nd: -2.5E-3\ne: .5e1\nf: 7\ng: '1e5'\nh: 1e\ni: 0x10\n")
+    assert got == {"a": 0.1, "b": 1e5, "c": 1e5, "d": -2.5e-3, "e": 5.0, "f": 7, "g": "1e5", "h": "1e", "i": 16}
+    assert type(got["f"]) is int
+    from planner.maps import load_map
+
+    (tmp_path / "m.pgm").write_bytes(b"P5\n2 2\n255\n" + bytes([254, 0, 254, 254]))
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 5e-2\norigin: [1e-05, -2e1, 0]\n")
+    m = load_map(tmp_path / "m.yaml")
+    assert m.resolution_m == 0.05 and m.origin == (1e-05, -20.0, 0.0)
