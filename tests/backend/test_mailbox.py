@@ -295,9 +295,53 @@ def test_a_firebase_robot_gets_its_commands_in_its_tree_and_acks_there(svc):
     assert (row["state"], row["accepted"], row["reason"]) == ("acknowledged", False, "battery low")
     node = svc.http.get(f"/robots/fb1/commands/{cid}.json", params=auth).json()
     assert node["ack"] == {"accepted": False, "reason": "battery low"} and node["accepted"] is False
-    # an ack of a command the mailbox does not hold changes nothing
-    assert svc.http.put("/robots/fb1/commands/c42/ack.json", params=auth, content=b"true").status_code == 200
+    # an ack of a command that is not there is refused, and changes nothing
+    r = svc.http.put("/robots/fb1/commands/c42/ack.json", params=auth, content=b"true")
+    assert r.status_code == 403 and "there is no command 'c42' for robot 'fb1'" in r.json()["error"], r.text
     assert len(svc.http.get("/api/robots/fb1/mailbox").json()["commands"]) == 1
+    assert svc.http.get("/robots/fb1/commands/c42.json", params=auth).json() is None
+
+
+def test_the_ingest_token_cannot_forge_or_change_a_firebase_robots_commands(svc):
+    """robots/<id>/commands is the service's mirror of the mailbox: with the ingest token a client may write a
+    command's ack, nothing else there, and no write above it that would replace it."""
+    auth = {"auth": INGEST}
+    assert svc.http.put("/robots/fb2/state.json", params=auth, content=b'{"t": 1.0, "v": 0.1}').status_code == 200
+    assert svc.http.put("/robots/fb2/capabilities.json", params=auth, content=b'["goal"]').status_code == 200
+    wait_for(lambda: "goal" in svc.http.get("/api/robots/fb2/capabilities").json()["can"], 5.0, "declared goal")
+    r = svc.http.post("/api/robots/fb2/goal", json={"x_m": 2.0, "y_m": 2.0}, headers=CTL)
+    assert r.status_code == 200, r.text
+    cid = r.json()["detail"]["command_id"]
+    wait_for(lambda: svc.http.get(f"/robots/fb2/commands/{cid}.json", params=auth).json() is not None, 5.0,
+             "the command in the tree")
+    node = svc.http.get(f"/robots/fb2/commands/{cid}.json", params=auth).json()
+    forged = {"command_id": "c4242", "kind": "goal", "payload": {"x_m": 8, "y_m": 8}, "state": "pending", "seq": 1}
+    refused = [
+        ("PUT", "/robots/fb2/commands/c4242.json", forged),
+        ("PUT", f"/robots/fb2/commands/{cid}/payload.json", {"x_m": 55, "y_m": 55}),
+        ("PATCH", f"/robots/fb2/commands/{cid}.json", {"payload": {"x_m": 55}}),
+        ("POST", "/robots/fb2/commands.json", forged),
+        ("DELETE", f"/robots/fb2/commands/{cid}.json", None),
+        ("PATCH", "/.json", {"robots/fb2/commands/c4243": forged}),
+        ("PATCH", "/robots.json", {"fb2/commands/c4244": forged}),
+        ("PUT", "/robots/fb2.json", {"state": {"t": 2.0}}),  # would delete the commands with the rest
+        ("DELETE", "/robots/fb2.json", None),
+        ("PUT", "/robots/fb3.json", {"commands": {"c1": forged}}),
+        ("POST", "/robots.json", {"commands": {"c1": forged}}),
+    ]
+    for method, path, body in refused:
+        r = svc.http.request(method, path, params=auth, json=body)
+        assert r.status_code == 403 and "only the service writes it" in r.json()["error"], (method, path, r.text)
+    assert svc.http.get(f"/robots/fb2/commands/{cid}.json", params=auth).json() == node  # unchanged
+    assert svc.http.get("/robots/fb2/commands/c4242.json", params=auth).json() is None
+    assert svc.http.get("/robots/fb3.json", params=auth).json() is None
+    [row] = svc.http.get("/api/robots/fb2/mailbox").json()["commands"]
+    assert row["payload"] == {"x_m": 2.0, "y_m": 2.0}
+    # what the robot may write: its ack, as a PUT of the ack or a PATCH of the command with only the ack
+    r = svc.http.patch(f"/robots/fb2/commands/{cid}.json", params=auth, json={"ack": True})
+    assert r.status_code == 200, r.text
+    wait_for(lambda: svc.http.get("/api/robots/fb2/mailbox").json()["commands"][0]["state"] == "acknowledged",
+             5.0, "acknowledged")
 
 
 def test_a_zenoh_robots_capabilities_are_inferred_and_it_has_no_mailbox(svc):

@@ -175,6 +175,8 @@ async def _handle(request: Request, path: str) -> Response:
             body = _parse(raw, lenient, keys, request.app.state.settings.max_json_depth)
         except T.FirebaseError as exc:
             return _error(exc.status, exc.message)
+    if (why := _commands_refusal(service, method, keys, body)) is not None:
+        return _error(403, why)
     try:
         result = await service.write(method, keys, body, if_match=if_match)
     except PreconditionFailed as exc:
@@ -192,6 +194,51 @@ async def _handle(request: Request, path: str) -> Response:
     if printing == "silent":
         return Response(status_code=204, headers=headers)
     return _render(result, request, headers=headers)
+
+
+_COMMANDS_ARE_THE_SERVICES = ("robots/<id>/commands holds the commands the service queued for the robot and "
+                              "only the service writes it; a robot answers one by writing "
+                              "robots/<id>/commands/<command_id>/ack (true, false or {\"accepted\": ..., "
+                              "\"reason\": ...})")
+
+
+def _holds_commands(value: Any, depth: int) -> bool:
+    """Whether ``value``, the node at a path ``depth`` segments deep (0: the root, 1: ``robots``, 2:
+    ``robots/<id>``), has a ``robots/<id>/commands`` child below it."""
+    if not isinstance(value, dict):
+        return False
+    if depth == 2:
+        return "commands" in value
+    children = [value.get("robots")] if depth == 0 else list(value.values())
+    return any(_holds_commands(c, depth + 1) for c in children)
+
+
+def _commands_refusal(service: FirebaseService, method: str, keys: T.Path, body: Any) -> str | None:
+    """Why a client's write may not be made, when it touches a robot's commands (None: it may).
+
+    The service mirrors each Firebase robot's mailbox to ``robots/<id>/commands`` (firebase/commands.py);
+    a client may write only the ``ack`` of a command that is there. Writing anything else there, or
+    replacing or deleting an ancestor that holds commands, would forge or change a command with the
+    ingest token, which cannot command."""
+    if method == "PATCH" and isinstance(body, dict):
+        targets = [((*keys, *str(k).split("/")), v) for k, v in body.items()]
+    elif method == "POST":  # a push: a new child under the path
+        targets = [((*keys, "<push id>"), body)]
+    else:
+        targets = [(keys, body)]
+    for path, value in targets:
+        if len(path) >= 3 and path[0] == "robots" and path[2] == "commands":
+            if len(path) < 5 or path[4] != "ack":
+                return f"Permission denied: {T.path_str(path)}: {_COMMANDS_ARE_THE_SERVICES}"
+            if service.get(path[:4]) is None:
+                return (f"Permission denied: {T.path_str(path)}: there is no command {path[3]!r} for robot "
+                        f"{path[1]!r} to answer; {_COMMANDS_ARE_THE_SERVICES}")
+        elif len(path) < 3 and (path[:1] in ((), ("robots",))) and (
+                _holds_commands(T.export(service.get(path)), len(path))
+                or (method != "DELETE" and _holds_commands(value, len(path)))):
+            return (f"Permission denied: writing {T.path_str(path) or '/'} would replace a robot's commands; "
+                    f"write below robots/<id>/ instead. {_COMMANDS_ARE_THE_SERVICES}")
+    return None
 
 
 def _parse(raw: bytes, lenient: bool, keys: T.Path, max_depth: int) -> Any:
