@@ -204,6 +204,12 @@ def test_one_ingest_token_creates_at_most_max_robots_per_token(tmp_path):
         assert body["limit"] == "robots" and body["max_robots"] == 2 and "ABHSMC_MAX_ROBOTS_PER_TOKEN" in body["detail"]
         r = srv.http.put("/robots/c4/telemetry/a.json", json={"t": 1.0}, headers=AUTH)  # Firebase ingest
         assert r.status_code == 409, r.text
+        # a map of a new robot creates that robot as its telemetry would: refused the same way
+        grid = {"info": {"resolution": 0.05, "width": 2, "height": 2, "origin": {"x": 0.0, "y": 0.0, "theta": 0.0}},
+                "data": [0, 0, 0, 100]}
+        r = srv.http.put("/api/robots/c5/map", json=grid, headers=AUTH)
+        assert r.status_code == 409 and r.json()["limit"] == "robots", r.text
+        assert srv.http.put("/api/robots/c1/map", json=grid, headers=AUTH).status_code == 200  # a known robot's
         assert srv.http.post("/api/robots/c1/telemetry", json={"t": 2.0}, headers=AUTH).status_code == 200
         ids = {x["robot_id"] for x in srv.http.get("/api/robots").json()["robots"]}
         assert ids == {"c1", "c2"}

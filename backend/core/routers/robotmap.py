@@ -37,7 +37,15 @@ from pydantic import BaseModel, Field, ValidationError
 
 from backend.core.auth import ControlAuth, IngestAuth
 from backend.core.capabilities import MAILBOX_SOURCES
-from backend.core.deps import RobotId, get_capabilities, get_hub, get_maps, get_registry, get_settings
+from backend.core.deps import (
+    RobotId,
+    get_capabilities,
+    get_hub,
+    get_ingest,
+    get_maps,
+    get_registry,
+    get_settings,
+)
 from backend.core.samples import SampleValidationError, body_limit, parse_body_json, read_limited_body
 from planner.maps import MapFormatError, map_from_image, parse_map_yaml, parse_pgm
 from protocol.live import RobotAdded, RobotInfo
@@ -93,7 +101,8 @@ _BODY_SCHEMA = {"oneOf": [_inline(OccupancyGrid), _inline(RosMapBody)]}
 _RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {"model": MapStored, "description": "the map is stored (or waits its turn: `pending`)"},
     404: {"description": "unknown robot (attach only: the robot must have been heard from)"},
-    409: {"description": "the robot is reached over zenoh or ROS 2; its map comes from there"},
+    409: {"description": "the robot is reached over zenoh or ROS 2 (its map comes from there), or it is new and "
+                         "the ingest token has created ABHSMC_MAX_ROBOTS_PER_TOKEN robots (`limit: \"robots\"`)"},
     413: {"description": "body over the size limit (1 MiB)"},
     422: {"description": "not a map: each error names the field"},
 }
@@ -216,6 +225,8 @@ async def put_map(robot_id: RobotId, request: Request, _: IngestAuth) -> JSONRes
     a robot not heard from yet is registered as posting over HTTP."""
     registry = get_registry(request)
     source = _refuse_other_transport(registry, robot_id)
+    # a new robot counts against the ingest token's robots, as its first telemetry would (409 past them)
+    get_ingest(request).check_new_robot(robot_id)
     return await _take(request, robot_id, source or "http")
 
 
