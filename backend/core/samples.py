@@ -123,7 +123,14 @@ def _field_label(client_key: str) -> str:
     return f"'{client_key}' ({full})" if full else f"'{client_key}'"
 
 
-def _sample_errors(robot_id: str, raw: Any, loc0: list, now_s: float) -> tuple[Telemetry | None, list[dict]]:
+#: problems one refusal lists at most; validation stops past them (a body of 80,000 unknown keys, each given
+#: its "did you mean", held the event loop for 11 s and answered 9 MB)
+MAX_LISTED_ERRORS = 50
+
+
+def _sample_errors(robot_id: str, raw: Any, loc0: list, now_s: float,
+                   room: int = MAX_LISTED_ERRORS) -> tuple[Telemetry | None, list[dict]]:
+    """The sample, or its problems: at most ``room`` + 1 of them (more than ``room``: there were more)."""
     if not isinstance(raw, dict):
         return None, [{"loc": loc0, "msg": f"a sample must be a JSON object, got {type(raw).__name__}",
                        "type": "model_type"}]
@@ -131,6 +138,8 @@ def _sample_errors(robot_id: str, raw: Any, loc0: list, now_s: float) -> tuple[T
     data: dict[str, Any] = {}
     spelled: dict[str, str] = {}
     for key, value in raw.items():
+        if len(errors) > room:
+            break
         full = TELEMETRY_ALIASES.get(key, key)
         if full in data:
             errors.append({"loc": [*loc0, key], "msg": f"field {full!r} given twice (as {spelled[full]!r} and "
@@ -213,11 +222,16 @@ def parse_samples(robot_id: str, payload: Any, now_s: float | None = None) -> li
         items = [(["body"], payload)]
     samples: list[Telemetry] = []
     errors: list[dict] = []
-    for loc0, raw in items:
-        sample, errs = _sample_errors(robot_id, raw, loc0, now_s)
-        errors.extend(errs)
+    for n, (loc0, raw) in enumerate(items, 1):
+        room = MAX_LISTED_ERRORS - len(errors)
+        sample, errs = _sample_errors(robot_id, raw, loc0, now_s, room)
+        errors.extend(errs[:room])
         if sample is not None:
             samples.append(sample)
+        if len(errors) >= MAX_LISTED_ERRORS and (len(errs) > room or n < len(items)):
+            errors.append({"loc": ["body"], "msg": f"validation stopped after the first {MAX_LISTED_ERRORS} "
+                           "problems (listed above); fix them and send again", "type": "too_many_errors"})
+            break
     if errors:
         raise SampleValidationError(errors)
     return samples

@@ -181,3 +181,26 @@ def test_integers_beyond_int64_are_refused_before_storage():
     with pytest.raises(SampleValidationError) as err:
         parse_samples("esp1", {"t": 1.0, "seq": 2**63})
     assert err.value.errors[0]["loc"] == ["body", "seq"]
+
+
+def test_a_refusal_lists_at_most_fifty_problems_and_says_it_stopped():
+    """80,000 unknown keys in one sample, or 2,000 bad samples: the first 50 problems and a line that
+    validation stopped (each unknown key got its "did you mean" and the list had no end: 11 s on the event
+    loop and a 9 MB answer for one 869 kB body)."""
+    from backend.core.samples import MAX_LISTED_ERRORS
+
+    wide = {"t": 1.0, **{f"k{i}": 1 for i in range(80_000)}}
+    firsts = []
+    for payload in (wide, [{"t": 1.0, "vv": 1.0}] * 2000, [{"t": 1.0}] * 10 + [{"t": "x"}] * 100):
+        with pytest.raises(SampleValidationError) as ei:
+            parse_samples("r", payload, now_s=1.7e9)
+        errors = ei.value.errors
+        assert len(errors) == MAX_LISTED_ERRORS + 1 == 51
+        assert errors[-1]["type"] == "too_many_errors" and "stopped after the first 50 problems" in errors[-1]["msg"]
+        firsts.append(errors[0])
+    assert firsts[0]["loc"] == ["body", "k0"] and firsts[1]["loc"] == ["body", 0, "vv"]
+    assert "did you mean" in firsts[1]["msg"] and firsts[2]["loc"] == ["body", 10, "t"]
+    # exactly 50 problems: all listed, no stop line
+    with pytest.raises(SampleValidationError) as ei:
+        parse_samples("r", [{"t": "x"}] * 50, now_s=1.7e9)
+    assert len(ei.value.errors) == 50 and ei.value.errors[-1]["type"] != "too_many_errors"
