@@ -339,6 +339,11 @@ def protocol_class(header_timeout_s: float = HEADER_TIMEOUT_S, body_timeout_s: f
         "max_connections_per_client": int(max_connections_per_client), "_open_by_address": {}})
 
 
+#: the longest websocket message a client may send [bytes, after permessage-deflate]: the app's limit of
+#: 64 Ki characters at up to 4 bytes each (longer messages are closed with 1009, "message too big")
+WS_MAX_MESSAGE_BYTES = 4 * 64 * 1024
+
+
 def build_config(app: Any, host: str = "127.0.0.1", port: int = 8000,
                  header_timeout_s: float | None = None, parser: str | None = None, **kwargs: Any):
     """A :class:`uvicorn.Config` serving ``app`` with the service's HTTP protocol.
@@ -366,6 +371,9 @@ def build_config(app: Any, host: str = "127.0.0.1", port: int = 8000,
                               parser or DEFAULT_PARSER)
     kwargs.setdefault("access_log", False)
     kwargs.setdefault("lifespan", "on")
+    # a client's websocket message is read whole (and inflated) before the app sees it: 16 MiB by default,
+    # where the app refuses anything over 64 Ki characters (backend/core/routers/ws.py)
+    kwargs.setdefault("ws_max_size", WS_MAX_MESSAGE_BYTES)
     return uvicorn.Config(app, host=host, port=port, http=protocol, workers=1, **kwargs)
 
 

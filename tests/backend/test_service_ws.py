@@ -436,3 +436,40 @@ def test_a_websocket_outlives_the_request_body_time_out(tmp_path):
             assert reply["type"] == "subscribed" and "r2" in reply["robots"], reply
     finally:
         srv.stop()
+
+
+def test_a_subscription_holds_at_most_1000_ids_across_its_messages(live):
+    """Each subscribe may name 1000 ids; adding them up over several messages is refused the same way (one
+    client had reached 183,000 ids, each reply listing them all)."""
+    from protocol.live import MAX_SUBSCRIBE_ROBOTS
+
+    with connect(live.ws_url, open_timeout=5) as ws:
+        json.loads(ws.recv(timeout=5))  # hello
+        ws.send(json.dumps({"type": "subscribe", "robots": [f"d{j}" for j in range(600)], "snapshot_s": 0}))
+        first = _recv_until(ws, lambda m: m["type"] == "subscribed")[-1]
+        assert len(first["robots"]) == 600
+        ws.send(json.dumps({"type": "subscribe", "robots": [f"d{j}" for j in range(300, 1100)], "snapshot_s": 0}))
+        err = _recv_until(ws, lambda m: m["type"] == "error")[-1]
+        assert f"at most {MAX_SUBSCRIBE_ROBOTS} robot ids: it has 600, this subscribe adds 500" in err["message"]
+        ws.send(json.dumps({"type": "subscribe", "robots": [f"d{j}" for j in range(300, 1000)], "snapshot_s": 0}))
+        again = _recv_until(ws, lambda m: m["type"] == "subscribed")[-1]
+        assert len(again["robots"]) == 1000  # up to the cap it is taken
+
+
+def test_a_websocket_message_far_over_the_limit_is_closed_before_it_is_held_whole(live):
+    """The transport takes at most WS_MAX_MESSAGE_BYTES of one message (instead of 16 MiB, inflated): a
+    longer one closes the socket with 1009, a message just over the app's 64 Ki characters gets its error."""
+    from websockets.exceptions import ConnectionClosed
+
+    from backend.http11 import WS_MAX_MESSAGE_BYTES
+
+    with connect(live.ws_url, open_timeout=5, max_size=None) as ws:
+        json.loads(ws.recv(timeout=5))
+        ws.send("x" * (64 * 1024 + 10))
+        err = _recv_until(ws, lambda m: m["type"] == "error")[-1]
+        assert "message too large" in err["message"]
+        ws.send("y" * (WS_MAX_MESSAGE_BYTES + 1))
+        with pytest.raises(ConnectionClosed) as ei:
+            while True:
+                ws.recv(timeout=5)
+    assert ei.value.rcvd is not None and ei.value.rcvd.code == 1009, ei.value

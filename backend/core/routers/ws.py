@@ -21,6 +21,7 @@ from backend.core.registry import RobotRegistry
 from backend.core.samples import json_constant
 from backend.core.settings import Settings
 from protocol.live import (
+    MAX_SUBSCRIBE_ROBOTS,
     AuthRequest,
     ClientMessageError,
     Error,
@@ -157,7 +158,13 @@ async def _subscribe(settings: Settings, registry: RobotRegistry, latest: Latest
         client.all_robots = True
         targets = [r["robot_id"] for r in registry.list()]
     else:
-        targets = [r for r in robots if r not in client.robots]
+        targets = list(dict.fromkeys(r for r in robots if r not in client.robots))
+        if not client.all_robots and len(client.robots) + len(targets) > MAX_SUBSCRIBE_ROBOTS:
+            # the ids of one subscribe are capped by the message model; their sum across messages is here
+            _error(client, f"a subscription holds at most {MAX_SUBSCRIBE_ROBOTS} robot ids: it has "
+                           f"{len(client.robots)}, this subscribe adds {len(targets)}; unsubscribe some first, "
+                           "or subscribe to \"*\" for every robot; nothing was added")
+            return
         client.robots.update(robots)
     known = [r for r in targets if registry.known(r)]
     unknown = [r for r in targets if not registry.known(r)]
