@@ -16,7 +16,8 @@ import time
 from typing import Any
 
 from pydantic import ValidationError
-from starlette.requests import Request
+from starlette.exceptions import HTTPException
+from starlette.requests import ClientDisconnect, Request
 
 from backend.core import strictjson
 from common.hints import closest
@@ -250,9 +251,14 @@ async def read_limited_body(request: Request, limit: int) -> bytes | None:
         return None
     chunks = []
     size = 0
-    async for chunk in request.stream():
-        size += len(chunk)
-        if size > limit:
-            return None
-        chunks.append(chunk)
+    try:
+        async for chunk in request.stream():
+            size += len(chunk)
+            if size > limit:
+                return None
+            chunks.append(chunk)
+    except ClientDisconnect:
+        # the client left, or the body time-out or a malformed chunk ended the request: nobody reads an
+        # answer, and nothing was stored (400, not an error of the service with its traceback in the log)
+        raise HTTPException(400, "the connection ended before the whole body came; nothing was stored") from None
     return b"".join(chunks)

@@ -359,3 +359,38 @@ def test_a_socket_that_does_not_subscribe_in_time_is_closed(tmp_path):
             assert msg["id"] == 7
     finally:
         srv.stop()
+
+
+@pytest.mark.parametrize("path, token", [("/api/robots/cut1/telemetry", INGEST), ("/robots/cut1/state.json", INGEST),
+                                         ("/api/robots/cut1/map", INGEST)])
+def test_a_body_cut_short_is_logged_in_no_traceback_and_stores_nothing(tmp_path, caplog, path, token):
+    """A client that sends part of a body and leaves, one whose body the time-out ends, and one whose chunk
+    size is malformed: no 'Exception in ASGI application' with its traceback in the log, nothing stored."""
+    import logging
+
+    srv = LiveServer(tmp_path, body_timeout_s=0.5, zenoh_enabled=False)
+    caplog.set_level(logging.WARNING)
+    uvicorn_log = logging.getLogger("uvicorn.error")  # uvicorn's loggers do not propagate to the root
+    uvicorn_log.addHandler(caplog.handler)
+    head = (f"{'PUT' if path.endswith(('.json', '/map')) else 'POST'} {path} HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\n"
+            f"Authorization: Bearer {token}\r\n")
+    try:
+        s = _raw(srv.port)  # part of the body, then gone
+        s.sendall((head + "Content-Length: 100\r\n\r\n{\"t\": 1").encode())
+        time.sleep(0.1)
+        s.close()
+        s = _raw(srv.port)  # part of the body, then the body time-out
+        s.sendall((head + "Content-Length: 100\r\n\r\n[").encode())
+        assert _read_response(s).startswith(b"HTTP/1.1 408")
+        s.close()
+        s = _raw(srv.port)  # a malformed chunk size
+        s.sendall((head + "Transfer-Encoding: chunked\r\n\r\n-1\r\n").encode())
+        _read_response(s)
+        s.close()
+        wait_for(lambda: srv.http.get("/api/health").status_code == 200, 5, "health")
+        assert srv.http.get("/api/robots/cut1/telemetry", headers=AUTH).status_code == 404  # nothing stored
+    finally:
+        srv.stop()
+        uvicorn_log.removeHandler(caplog.handler)
+    bad = [r for r in caplog.records if r.levelno >= logging.ERROR or r.exc_info]
+    assert not bad, [(r.name, r.getMessage()) for r in bad]
