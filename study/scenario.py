@@ -188,6 +188,11 @@ class DisturbanceConfig(StrictModel):
         return self
 
 
+#: plant steps of one run at most (duration_s / plant_dt_s): a tiny plant_dt_s ran for hours, and one below
+#: about 1e-16 s overflowed the step counter of the batch loop
+MAX_PLANT_STEPS = 100_000_000
+
+
 class SimulationConfig(StrictModel):
     """Time settings of the run: length [s], RK4 plant step [s], control period [s] (zero-order held; a
     whole multiple of the plant step; None = the mode's default), recording every ``record_every``-th
@@ -208,6 +213,13 @@ class SimulationConfig(StrictModel):
 
     @model_validator(mode="after")
     def _check_steps(self) -> SimulationConfig:
+        steps = self.duration_s / self.plant_dt_s
+        if steps > MAX_PLANT_STEPS:
+            raise ValueError(
+                f"duration_s / plant_dt_s is {steps:.3g} plant steps, more than {MAX_PLANT_STEPS:,} (about a "
+                f"minute of computing a run); use plant_dt_s >= {self.duration_s / MAX_PLANT_STEPS:.3g} s for "
+                f"this duration_s (the default is 0.001 s), or a shorter duration_s"
+            )
         if self.control_dt_s is not None:
             ratio = self.control_dt_s / self.plant_dt_s
             if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:

@@ -219,3 +219,19 @@ def test_every_scenario_problem_is_reported_at_once():
     with pytest.raises(sc.ScenarioError) as exc:
         sc.parse_scenario({"trajectory": {"kind": "expression", "x": "0.1*t", "y": "sin(("}})
     assert [ln.strip().split(":")[0] for ln in str(exc.value).splitlines()[1:]] == ["trajectory.y"]
+
+
+def test_a_run_of_more_than_1e8_plant_steps_is_refused_with_the_step_that_fits(tmp_path, capsys):
+    """plant_dt_s has no useful lower bound of its own: 1e-300 overflowed the batch loop's step counter (a
+    numba traceback), 1e-12 ran for hours. duration_s / plant_dt_s is bounded instead, also for
+    ``--duration-s``."""
+    from abhsmc import cli
+
+    with pytest.raises(sc.ScenarioError, match=r"1e\+300 plant steps, more than 100,000,000.*plant_dt_s >= 1e-08 s"):
+        sc.parse_scenario({"simulation": {"duration_s": 1.0, "plant_dt_s": 1e-300}})
+    assert sc.parse_scenario({"simulation": {"duration_s": 100.0, "plant_dt_s": 1e-6}}).simulation.plant_dt_s == 1e-6
+    p = tmp_path / "fine.yaml"
+    p.write_text("trajectory:\n  kind: line\nsimulation: {duration_s: 1.0, plant_dt_s: 1.0e-5}\n")
+    assert cli.main(["run", str(p), "--quiet", "--duration-s", "3600", "--out", str(tmp_path / "o.json")]) == 2
+    err = capsys.readouterr().err
+    assert "--duration-s 3600: duration_s / plant_dt_s is 3.6e+08 plant steps" in err and "Traceback" not in err

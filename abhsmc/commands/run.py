@@ -48,7 +48,16 @@ def run(args: argparse.Namespace) -> int:
     if args.duration_s is not None:
         if not (math.isfinite(args.duration_s) and 0 < args.duration_s <= 3600):
             raise UserError(f"--duration-s must be in (0, 3600] seconds, got {args.duration_s}")
-        cfg = cfg.model_copy(update={"simulation": cfg.simulation.model_copy(update={"duration_s": args.duration_s})})
+        from pydantic import ValidationError
+
+        from study.scenario import SimulationConfig
+
+        try:  # validated again with the new length (its plant steps are bounded)
+            sim = SimulationConfig.model_validate({**cfg.simulation.model_dump(), "duration_s": args.duration_s})
+        except ValidationError as exc:
+            raise UserError(f"--duration-s {args.duration_s:g}: "
+                            + "; ".join(e["msg"].removeprefix("Value error, ") for e in exc.errors())) from None
+        cfg = cfg.model_copy(update={"simulation": sim})
     for opt, p, eg in (("--out", args.out, "metrics.json"), ("--trace", args.trace, "trace.csv"),
                        ("--figure", args.figure, "run.html"), ("--mat", args.mat, "trace.mat"),
                        ("--mcap", args.mcap, "run.mcap")):
