@@ -112,6 +112,31 @@ def query_status(chip: SimulatedMega, seq: int) -> L.Status:
             raise PilError("the simulated chip did not answer a QUERY within 1 s")
 
 
+def step_refusal(o, period_s: float, f_cpu_hz: int, frame_cycles: int) -> str:
+    """Why a control step's answer ``o`` (:class:`firmware.link.Output`) ends the run, from its status bits
+    and its time: the law too slow for the period, a braked step, or a step late after another."""
+    took = f"{o.step_cycles} cycles ({o.step_cycles / f_cpu_hz * 1e3:.3f} ms)"
+    flags = [name for bit, name in ((L.ST_BRAKE, "braked"), (L.ST_TIMEOUT, "link timed out"),
+                                    (L.ST_OVERRUN, "overrun"), (L.ST_NONFINITE, "non-finite torque"))
+             if o.status & bit]
+    status = f"status 0x{o.status:02x}: {', '.join(flags) or 'none'}"
+    longer = "use a longer control_dt_s (the firmware runs the paper's law at 0.016 s)"
+    if o.step_cycles >= period_s * f_cpu_hz:
+        return (f"the control step took {took}, over the period of {period_s * 1e3:g} ms ({status}); the law "
+                f"is too slow for this control_dt_s on a {f_cpu_hz / 1e6:g} MHz chip; {longer}")
+    if o.status & L.ST_NONFINITE:
+        return f"the law returned a non-finite torque and the chip braked ({status}); the step took {took}"
+    why = []
+    if o.status & (L.ST_BRAKE | L.ST_TIMEOUT):
+        why.append(f"no fresh STATE frame had come when the step ran (one takes "
+                   f"{frame_cycles / f_cpu_hz * 1e3:.2f} ms on the line at {LINK_BAUD} baud, the period is "
+                   f"{period_s * 1e3:g} ms)")
+    if o.status & L.ST_OVERRUN:
+        why.append("a step before this one ended after its period (the CONFIG frame's check and the law's "
+                   "start count there too)")
+    return f"the chip's answer says {status}: {'; '.join(why)}; the step itself took {took}; {longer}"
+
+
 def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
     """Run ``spec`` (:class:`sim.engine.RunSpec`) with the law on ``chip``; the records of every period."""
     from sim.engine import ClosedLoop, _plant_row
@@ -178,10 +203,7 @@ def run_in_loop(spec, chip: SimulatedMega, progress=None) -> PilRun:
                            "delay loads the chip with encoder interrupts until its steps miss their period")
         o = outs[-1]
         if o.status & (L.ST_OVERRUN | L.ST_BRAKE | L.ST_TIMEOUT) or o.step_cycles >= P_cyc:
-            raise PilError(f"period {k}: the control step took {o.step_cycles} cycles "
-                           f"({o.step_cycles / chip.f_cpu_hz * 1e3:.3f} ms), over the period of {P * 1e3:g} ms "
-                           f"(status 0x{o.status:02x}); the law is too slow for this control_dt_s on a "
-                           f"{chip.f_cpu_hz / 1e6:g} MHz chip")
+            raise PilError(f"period {k}: " + step_refusal(o, P, chip.f_cpu_hz, tx_cyc))
         if o.state_seq != (k & 0xFF) or o.age_periods != 0:
             prev = (f"the previous step put its torques out {delay_cyc[k - 1] / chip.f_cpu_hz * 1e3:.2f} ms after "
                     f"its tick, then its answer" if k else "the answer of the step before")

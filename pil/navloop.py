@@ -26,7 +26,7 @@ import numpy as np
 from controller.controllers import KIND_OF
 from controller.kernel_abi import G_N_NEURONS, G_TLIM
 from firmware import link as L
-from pil.loop import COUNTS_PER_REV, TELEMETRY_HZ, PilError, configure
+from pil.loop import COUNTS_PER_REV, LINK_BAUD, TELEMETRY_HZ, PilError, configure, step_refusal
 
 #: the firmware's control period for a navigation world [s] (62.5 Hz: ABHSMC with 30 neurons keeps it)
 NAV_PERIOD_S = 0.016
@@ -106,8 +106,8 @@ class ChipController:
             raise PilError(f"period {k}: the chip sent no torques within {3 * P:g} s")
         o = outs[-1]
         if o.status & (L.ST_OVERRUN | L.ST_BRAKE | L.ST_TIMEOUT) or o.step_cycles >= self.P_cyc:
-            raise PilError(f"period {k}: the control step took {o.step_cycles} cycles, over the period of "
-                           f"{P * 1e3:g} ms (status 0x{o.status:02x})")
+            frame_cycles = len(L.encode(L.State(0, (0.0,) * 5, (0.0,) * 9))) * 10 * chip.f_cpu_hz // LINK_BAUD
+            raise PilError(f"period {k}: " + step_refusal(o, P, chip.f_cpu_hz, frame_cycles))
         if o.state_seq != (k & 0xFF) or o.age_periods != 0:
             raise PilError(f"period {k}: the frame of this period came after the tick")
         if o.frames_bad:

@@ -66,10 +66,25 @@ def test_the_lumped_adaptation_on_the_chip_ends_within_1_mm_of_the_python_law(me
     assert 8192 > rec["sram_bytes"]
 
 
-def test_a_step_that_overruns_the_period_fails_the_run(mega_build):
+def test_a_period_too_short_for_the_link_fails_the_run_and_says_why(mega_build):
+    """At 2 ms a STATE frame (0.84 ms on the line) and the steps after the CONFIG's check do not fit: the run
+    stops at period 0 and names what the chip's status bits say, not a law too slow (its step is 0.6 ms)."""
     cfg, spec = short("line_firmware_bhsmc", 0.2, control_dt_s=0.002, plant_dt_s=0.001)
-    with pytest.raises(PilError, match="period 0: the control step took .* over the period of 2 ms"):
+    with pytest.raises(PilError, match=r"period 0: the chip's answer says status 0x0b: braked, overrun: no fresh "
+                                       r"STATE frame had come .* 0\.84 ms on the line .* the period is 2 ms.*use a "
+                                       r"longer control_dt_s") as ei:
         pil_record(cfg, spec, mega_build.elf.parent.parent)
+    assert "too slow" not in str(ei.value)
+
+
+def test_a_law_slower_than_its_period_is_named_so():
+    from firmware import link as L
+    from pil.loop import step_refusal
+
+    slow = L.Output(step=1, state_seq=0, status=L.ST_CONFIGURED | L.ST_OVERRUN, age_periods=0, step_cycles=40_000,
+                    torque_nm=(0.0, 0.0), enc_counts=(0, 0), wheel_rad_s=(0.0, 0.0), frames_ok=1, frames_bad=0)
+    msg = step_refusal(slow, 0.002, 16_000_000, 13_440)
+    assert msg.startswith("the control step took 40000 cycles (2.500 ms), over the period of 2 ms") and "too slow" in msg
 
 
 def test_the_i2c_telemetry_decodes_with_the_esp32_codec(mega_build):
