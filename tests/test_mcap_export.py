@@ -446,6 +446,41 @@ def test_cli_export_needs_a_data_dir_and_an_mcap_name(tmp_path, data_dir, capsys
     assert rc == 2 and "ending in .mcap" in capsys.readouterr().err
 
 
+def test_cli_export_changes_nothing_in_the_file_it_reads(tmp_path, data_dir, capsys):
+    """An export opens the database read-only: the service's own file comes out byte for byte the same, and
+    an empty file or another program's SQLite file are refused (exit 3) and left as they were, where the
+    export once wrote the service's tables into them."""
+    import hashlib
+    import shutil
+    import sqlite3
+
+    from abhsmc import cli
+
+    own = tmp_path / "own"
+    shutil.copytree(data_dir, own)
+    db = own / "abhsmc.sqlite3"
+    before = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in own.iterdir()}
+    assert cli.main(["export", "--data-dir", str(own), "--robot", "robot-7", "--out", str(tmp_path / "a.mcap"),
+                     "--quiet"]) == 0
+    assert {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in own.iterdir()} == before
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "abhsmc.sqlite3").write_bytes(b"")
+    other = tmp_path / "other"
+    other.mkdir()
+    with sqlite3.connect(other / "abhsmc.sqlite3") as conn:
+        conn.execute("CREATE TABLE foo (x)")
+    other_bytes = (other / "abhsmc.sqlite3").read_bytes()
+    for d in (empty, other):
+        capsys.readouterr()
+        rc = cli.main(["export", "--data-dir", str(d), "--robot", "r1", "--out", str(tmp_path / "b.mcap"), "--quiet"])
+        err = capsys.readouterr().err
+        assert rc == 3 and "holds no data of this service" in err and "Traceback" not in err, err
+    assert (empty / "abhsmc.sqlite3").read_bytes() == b""
+    assert (other / "abhsmc.sqlite3").read_bytes() == other_bytes
+    assert db.is_file()
+
+
 # --------------------------------------------------------------------------- simulated runs
 
 

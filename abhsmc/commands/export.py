@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     from backend.core.storage import SqliteStorage
     from interop.mcap_export import RecordingStats, iter_recording
 
-    storage = SqliteStorage(db)
+    storage = SqliteStorage(db, read_only=True)  # an export changes nothing in the data it reads
     try:
         if storage.get_robot(args.robot) is None:
             known = [r["robot_id"] for r in storage.list_robots()]

@@ -289,8 +289,10 @@ class SqliteStorage(ChangeReads, LatestReads):
         cannot be created or written; the message says which and what to do. Nothing has been changed then.
     """
 
-    def __init__(self, path: str | Path, integrity_check: str = "off"):
+    def __init__(self, path: str | Path, integrity_check: str = "off", read_only: bool = False):
         self.path = Path(path)
+        #: opened for reading only (exports): nothing is created, migrated or checkpointed, writes fail
+        self.read_only = read_only
         self._lock = threading.RLock()
         self._local = threading.local()
         self._readers: list[sqlite3.Connection] = []
@@ -298,13 +300,18 @@ class SqliteStorage(ChangeReads, LatestReads):
         self._closed = False
         self._health = Health(self.path)
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            if not read_only:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
             self._w = self._connect()
         except (OSError, sqlite3.Error) as exc:
             raise unusable_reason(self.path, exc) from None
+        self._ckpt = None
         try:
             if integrity_check != "off":
                 check_integrity(self._w, self.path, integrity_check == "full")
+            if read_only:
+                self._check_schema()
+                return
             self._w.execute("PRAGMA journal_mode=WAL")
             # checkpoints (copying the WAL into the database file, with an fsync) run on their own thread
             # and connection, so a commit never waits for one
@@ -326,6 +333,19 @@ class SqliteStorage(ChangeReads, LatestReads):
         self._ckpt = threading.Thread(target=self._checkpointer, name="abhsmc-sqlite-checkpoint", daemon=True)
         self._ckpt.start()
 
+    def _check_schema(self) -> None:
+        """A file opened read-only must be one this service wrote, at this version (nothing is added to it)."""
+        tables = {r[0] for r in self._w.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        missing = sorted({"robots", "telemetry", "events", "latest"} - tables)
+        if missing:
+            raise StorageUnusable(self.path, "schema", f"{self.path} holds no data of this service (no "
+                                  f"{', '.join(missing)} table); give the data directory abhsmc serve writes to")
+        have = {r[1] for r in self._w.execute("PRAGMA table_info(telemetry)").fetchall()}
+        if lacking := [c for c in TELEMETRY_COLUMNS if c not in have]:
+            raise StorageUnusable(self.path, "schema", f"{self.path} was written by an older version (its "
+                                  f"telemetry has no {', '.join(lacking)}); start abhsmc serve on it once to bring "
+                                  "it up to date, then read it again")
+
     def _migrate(self) -> None:
         """Bring a file written by an older version up to date: add each telemetry column it lacks
         (``run_id`` came later; old rows keep NULL there)."""
@@ -337,6 +357,11 @@ class SqliteStorage(ChangeReads, LatestReads):
 
     # ------------------------------------------------------------------ connections
     def _connect(self) -> sqlite3.Connection:
+        if self.read_only:
+            from urllib.parse import quote
+
+            return sqlite3.connect(f"file:{quote(str(self.path.resolve()))}?mode=ro", uri=True, timeout=30.0,
+                                   check_same_thread=False, isolation_level=None)
         conn = sqlite3.connect(self.path, timeout=30.0, check_same_thread=False, isolation_level=None)
         conn.execute("PRAGMA busy_timeout=30000")
         conn.execute("PRAGMA synchronous=NORMAL")  # WAL + NORMAL: a commit survives a process crash
@@ -416,15 +441,17 @@ class SqliteStorage(ChangeReads, LatestReads):
             return self._reader().execute(sql, tuple(params)).fetchall()
 
     def close(self) -> None:
-        self._stop_ckpt.set()
-        self._ckpt.join(5.0)
+        if self._ckpt is not None:
+            self._stop_ckpt.set()
+            self._ckpt.join(5.0)
         with self._lock:
             if self._closed:
                 return
             self._closed = True
-            with contextlib.suppress(sqlite3.Error):
-                self._w.execute("PRAGMA optimize")
-                self._w.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+            if not self.read_only:
+                with contextlib.suppress(sqlite3.Error):
+                    self._w.execute("PRAGMA optimize")
+                    self._w.execute("PRAGMA wal_checkpoint(TRUNCATE)")
             self._w.close()
         with self._readers_lock:
             for c in self._readers:
