@@ -23,6 +23,7 @@ import logging
 import math
 import threading
 import time
+from collections import OrderedDict
 
 from backend.core.gateway import CommandGateway
 from backend.core.hub import Hub
@@ -42,6 +43,10 @@ REFRESH_S = 1.0
 #: the next fetch of a robot's map waits at least this many times the CPU time the last one cost, so
 #: refreshing one robot's map takes at most about 1/20 of a core however large the map is
 REFRESH_CPU_FACTOR = 20.0
+#: the encoded maps kept for the next reader, all robots together [bytes, estimated]; the least recently
+#: read go first, and a map larger than this alone is encoded again for each reader (a 4000 x 4000 map in
+#: ``list`` form is some 150 MB, and one was kept for every robot ever read)
+FORMS_MAX_BYTES = 64 * 1024 * 1024
 
 
 class MapCache:
@@ -58,7 +63,9 @@ class MapCache:
         self._fetching: set[str] = set()
         #: monotonic time before which no new fetch of the robot's map starts
         self._not_before: dict[str, float] = {}
-        self._forms: dict[tuple[str, str], tuple[OccupancyGrid, OccupancyGrid, str]] = {}
+        self._forms: OrderedDict[tuple[str, str], tuple[OccupancyGrid, OccupancyGrid, str, int]] = OrderedDict()
+        self._forms_bytes = 0
+        self._forms_lock = threading.Lock()
         #: published maps: monotonic time of the last store, and the newest map waiting for its turn
         self._offered_at: dict[str, float] = {}
         self._pending: dict[str, tuple[OccupancyGrid, str]] = {}
@@ -173,16 +180,33 @@ class MapCache:
         if grid is None:
             return None
         key = (robot_id, encoding)
-        hit = self._forms.get(key)
-        if hit is not None and hit[0] is grid:
-            return hit[1], hit[2]
+        with self._forms_lock:
+            hit = self._forms.get(key)
+            if hit is not None and hit[0] is grid:
+                self._forms.move_to_end(key)
+                return hit[1], hit[2]
         if encoding == "list" and grid.data is None:
             form = grid.model_copy(update={"data": [int(v) for v in grid.cells().ravel()], "data_zlib_b64": None})
         else:
             form = grid.compressed()
         text = form.to_json()
-        self._forms[key] = (grid, form, text)
+        # the text, and for a list of cells the list too (a pointer per cell, about four times the text)
+        cost = len(text) * (5 if form.data is not None else 1)
+        with self._forms_lock:
+            old = self._forms.pop(key, None)
+            if old is not None:
+                self._forms_bytes -= old[3]
+            if cost <= FORMS_MAX_BYTES:
+                self._forms[key] = (grid, form, text, cost)
+                self._forms_bytes += cost
+                while self._forms_bytes > FORMS_MAX_BYTES:
+                    _, (*_, dropped) = self._forms.popitem(last=False)
+                    self._forms_bytes -= dropped
         return form, text
+
+    def forms_bytes(self) -> int:
+        """The estimated bytes of the encoded maps kept (at most :data:`FORMS_MAX_BYTES`)."""
+        return self._forms_bytes
 
     def form(self, robot_id: str, encoding: str = "list") -> OccupancyGrid | None:
         """The newest map in ``list`` (plain ``data``) or ``zlib_b64`` encoding; cached per map."""

@@ -167,3 +167,30 @@ def test_the_routes_are_documented_with_their_tokens_and_a_body_schema_that_reso
     forms = put["requestBody"]["content"]["application/json"]["schema"]["oneOf"]
     assert {"info"} <= set(forms[0]["properties"]) and set(forms[1]["required"]) == {"yaml", "pgm_base64"}
     assert forms[0]["properties"]["info"]["properties"]["origin"]["properties"]["x"]["type"] == "number"
+
+
+def test_the_encoded_maps_kept_for_readers_stay_within_their_bytes(tmp_path, monkeypatch):
+    """Each first read of a large map in ``list`` form once kept that form for good (some 150 MB for a
+    4000 x 4000 map, for every robot read); the cache now holds the most recently read up to FORMS_MAX_BYTES,
+    and a read after an eviction gives the same text."""
+    from backend.core import maps as maps_mod
+
+    monkeypatch.setattr(maps_mod, "FORMS_MAX_BYTES", 3_000_000)  # a small budget, the same rule
+    srv = LiveServer(tmp_path, zenoh_enabled=False)
+    try:
+        w = 400  # 160,000 cells: the list JSON about 0.5 MB, ~2.5 MB kept with its list of cells
+        cells = np.zeros(w * w, np.uint8)
+        cells[::7] = 100
+        grid = {"info": {"resolution": 0.05, "width": w, "height": w, "origin": {"x": 0.0, "y": 0.0, "theta": 0.0}},
+                "data_zlib_b64": base64.b64encode(zlib.compress(cells.tobytes(), 9)).decode()}
+        texts = {}
+        for i in range(4):
+            assert srv.http.put(f"/api/robots/big{i}/map", json=grid, headers=ING).status_code == 200
+            r = srv.http.get(f"/api/robots/big{i}/map", headers={"Authorization": f"Bearer {CONTROL}"})
+            assert r.status_code == 200 and len(r.json()["data"]) == w * w
+            texts[i] = r.text
+            assert 0 < srv.parts.maps.forms_bytes() <= 3_000_000
+        r = srv.http.get("/api/robots/big0/map", headers={"Authorization": f"Bearer {CONTROL}"})  # evicted: made again
+        assert r.text == texts[0]
+    finally:
+        srv.stop()
