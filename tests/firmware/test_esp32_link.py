@@ -333,17 +333,27 @@ def test_usage_errors_say_what_is_wrong(link_exe):
     assert r.returncode == 2 and b"--api is 'rest' or 'firebase'" in r.stderr
     r = run("--port", "8000", "--bogus", "1")
     assert r.returncode == 2 and b"unknown option: --bogus" in r.stderr
+    # what would go into the request line or be cut from the header silently
+    for robot in ("bad/id", "r?x=1", "-r", "r" * 65, "r\r\nX: y"):
+        r = run("--port", "8000", "--robot", robot)
+        assert r.returncode == 2 and b"the robot id " in r.stderr, (robot, r.stderr)
+    r = run("--port", "8000", token="t" * 151)
+    assert r.returncode == 2 and b"longer than the 150 characters" in r.stderr
+    r = run("--port", "8000", "--robot", "esp32-ok", "--drain-timeout-s", "0", token="t" * 150)
+    assert r.returncode == 0, r.stderr
 
 
 @pytest.mark.slow
 def test_refused_samples_are_dropped_and_counted_but_a_wrong_token_keeps_them(link_exe, service):
     service.start()
     samples = make_samples(7, seed=7)
-    # a robot id the service refuses (over 64 characters): 422 for every post, which resending cannot
-    # change; the batch is retried one sample at a time, then each is dropped as rejected
-    link = Link(link_exe, service.port, "r" * 65, "--batch", "5", "--status-period-ms", "0")
+    # a speed the frame codec passes (finite) but the service refuses (beyond its physical range of 100
+    # m/s): 422 for every post, which resending cannot change; the batch is retried one sample at a time,
+    # then each is dropped as rejected
+    too_fast = [(seq, t_ms, {**values, "v_mps": 500.0}) for seq, t_ms, values in samples]
+    link = Link(link_exe, service.port, "esp32-refused", "--batch", "5", "--status-period-ms", "0")
     try:
-        feed(link, samples)
+        feed(link, too_fast)
         esp = link.finish()["esp32"]
     finally:
         link.kill()

@@ -1,6 +1,7 @@
 // telemetry_link.cpp - see telemetry_link.h.
 #include "telemetry_link.h"
 
+#include <ctype.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
@@ -81,7 +82,32 @@ TelemetryLink::TelemetryLink(Board &board, const LinkConfig &config)
   snprintf(auth_, sizeof auth_, "Bearer %s", config_.token);
 }
 
+const char *link_config_problem(const LinkConfig &config) {
+  const char *id = config.robot_id != nullptr ? config.robot_id : "";
+  size_t n = strlen(id);
+  if (n == 0 || n > 64 || !isalnum((unsigned char)id[0])) {
+    return "the robot id must be 1 to 64 letters, digits, '_' or '-', starting with a letter or digit";
+  }
+  for (size_t i = 0; i < n; i++) {
+    if (!isalnum((unsigned char)id[i]) && id[i] != '_' && id[i] != '-') {
+      return "the robot id may hold only letters, digits, '_' and '-'";
+    }
+  }
+  size_t t = config.token != nullptr ? strlen(config.token) : 0;
+  if (t == 0) {
+    return "the ingest token is empty: set it to the service's ABHSMC_INGEST_TOKEN";
+  }
+  if (t > kMaxTokenChars) {
+    return "the ingest token is longer than the 150 characters the Authorization header holds";
+  }
+  return nullptr;
+}
+
 bool TelemetryLink::begin(uint8_t address) {
+  if (const char *problem = link_config_problem(config_)) {
+    logf("not started: %s", problem);
+    return false;
+  }
   status_due_ = true;  // the first status goes out at the first poll
   return board_.i2c_slave_begin(address, &TelemetryLink::i2c_trampoline, this);
 }

@@ -77,11 +77,20 @@ struct Sample {
   float f[8];        // v, v_r, omega, omega_r, e_x, e_y, e_theta, distance
 };
 
+// The longest ingest token the link sends (its Authorization header is "Bearer " + the token).
+const size_t kMaxTokenChars = 150;
+
+// Why `config` cannot be used (nullptr: it can): a robot id that is not 1 to 64 letters, digits, '_' or '-'
+// starting with a letter or digit (the service's rule; it goes into the request path), or a token empty or
+// longer than the Authorization header holds. One line, for the serial log.
+const char *link_config_problem(const LinkConfig &config);
+
 class TelemetryLink {
  public:
   TelemetryLink(Board &board, const LinkConfig &config);
 
-  // Start the I2C slave (board.i2c_slave_begin) at `address`.
+  // Start the I2C slave (board.i2c_slave_begin) at `address`; false, with the reason logged, when the
+  // configuration cannot be used (link_config_problem) and nothing would ever be posted.
   bool begin(uint8_t address = ABHSMC_I2C_ADDRESS);
   // One received I2C transaction (any context, one producer).
   void on_i2c(const uint8_t *data, size_t len);
@@ -151,7 +160,7 @@ class TelemetryLink {
   char body_[ABHSMC_LINK_BODY_BYTES];
   char reply_[256];
   char target_[160];
-  char auth_[160];
+  char auth_[kMaxTokenChars + 8];  // "Bearer " + the token
 };
 
 }  // namespace abhsmc

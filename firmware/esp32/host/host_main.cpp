@@ -125,6 +125,9 @@ int main(int argc, char **argv) {
     usage_error("set ABHSMC_INGEST_TOKEN to the service's ingest token", nullptr);
   }
   cfg.token = token;
+  if (const char *problem = abhsmc::link_config_problem(cfg)) {
+    usage_error(problem, nullptr);
+  }
   int fd = 0;
   if (!input.empty()) {
     fd = open(input.c_str(), O_RDONLY);
