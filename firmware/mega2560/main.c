@@ -381,6 +381,9 @@ static void handle_block(uint8_t *block, uint16_t n)
         count_bad(e);
 }
 
+/* One telemetry sample to the ESP32: motion, errors and status frames; ``xm`` NULL (a braked step that
+ * ran no law: no fresh STATE, so no measured state to report) sends the status frame alone, and the
+ * sample is posted without motion and error values instead of with zeros */
 static void telemetry(const float xm[5], const link_state_t *st, uint8_t flags, uint32_t period_cycles)
 {
     if (i2c_busy) {
@@ -392,15 +395,19 @@ static void telemetry(const float xm[5], const link_state_t *st, uint8_t flags, 
     fr.flags = flags;
     fr.seq = telemetry_seq++;
     fr.t_ms = t_ms;
-    fr.kind = ABHSMC_KIND_MOTION;
-    fr.f[0] = xm[3]; fr.f[1] = st->v_r; fr.f[2] = xm[4]; fr.f[3] = st->w_r;
-    abhsmc_frame_encode(&fr, i2c_buf[0]);
-    fr.kind = ABHSMC_KIND_ERRORS;
-    float eth = xm[2] - st->ref[2];
-    eth -= 6.2831853f * floorf((eth + 3.14159265f) / 6.2831853f);
-    fr.f[0] = xm[0] - st->ref[0]; fr.f[1] = xm[1] - st->ref[1]; fr.f[2] = eth;
-    fr.f[3] = hypotf(st->goal[0] - xm[0], st->goal[1] - xm[1]);
-    abhsmc_frame_encode(&fr, i2c_buf[1]);
+    uint8_t n = 0; /* frames in i2c_buf */
+    if (xm) {
+        fr.kind = ABHSMC_KIND_MOTION;
+        fr.f[0] = xm[3]; fr.f[1] = st->v_r; fr.f[2] = xm[4]; fr.f[3] = st->w_r;
+        abhsmc_frame_encode(&fr, i2c_buf[n++]);
+        fr.kind = ABHSMC_KIND_ERRORS;
+        float eth = xm[2] - st->ref[2];
+        eth -= 6.2831853f * floorf((eth + 3.14159265f) / 6.2831853f);
+        fr.f[0] = xm[0] - st->ref[0]; fr.f[1] = xm[1] - st->ref[1]; fr.f[2] = eth;
+        fr.f[3] = hypotf(st->goal[0] - xm[0], st->goal[1] - xm[1]);
+        abhsmc_frame_encode(&fr, i2c_buf[n++]);
+        memset(fr.f, 0, sizeof(fr.f));
+    }
     fr.kind = ABHSMC_KIND_STATUS;
     fr.controller = configured ? (uint8_t)(cfg.kind + 1u) : ABHSMC_CTRL_NONE;
     fr.neurons = configured ? cfg.n_neurons : 0;
@@ -412,10 +419,10 @@ static void telemetry(const float xm[5], const link_state_t *st, uint8_t flags, 
     fr.serial_bad = (uint16_t)frames_bad_total();
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { fr.overruns = overruns; fr.i2c_failed = i2c_failed; }
     fr.link_losses = timeouts;
-    abhsmc_frame_encode(&fr, i2c_buf[2]);
+    abhsmc_frame_encode(&fr, i2c_buf[n++]);
     load_cycles_max_interval = 0;
     i2c_frame = 0;
-    i2c_frames_left = 3;
+    i2c_frames_left = n;
     i2c_busy = 1;
     i2c_start();
 }
@@ -452,8 +459,10 @@ static void control_step(void)
         status |= LINK_ST_OVERRUN;
         overruns_seen = overruns_now;
     }
+    uint8_t measured = 0; /* xm holds this period's measured state */
     if (configured && have_state && age < cfg.timeout_periods) {
         timed_out = 0;
+        measured = 1;
         memcpy(xm, last_state.xm, sizeof(xm));
         if (cfg.flags & LINK_CFG_ENCODER_VELOCITY) {
             xm[3] = cfg.wheel_radius_m * 0.5f * (w[0] + w[1]);
@@ -515,7 +524,7 @@ static void control_step(void)
         if (status & LINK_ST_BRAKE) fl |= ABHSMC_FLAG_BRAKING;
         if (status & LINK_ST_TIMEOUT) fl |= ABHSMC_FLAG_LINK_LOST;
         if (status & LINK_ST_OVERRUN) fl |= ABHSMC_FLAG_OVERRUN;
-        telemetry(xm, &last_state, fl, period_cycles);
+        telemetry(measured ? xm : 0, &last_state, fl, period_cycles);
     }
     /* eq. 43 for this period, after the torques are out (nothing pending after a braked or refused step:
      * law_init clears it) */

@@ -210,3 +210,29 @@ def test_a_gain_checked_in_the_slack_of_a_long_step_does_not_delay_the_next(mega
     r0 = chip.pulses[-12][0]
     for n, (rise, _fall) in enumerate(chip.pulses[-12:]):
         assert abs(rise - (r0 + n * p_cyc)) < p_cyc // 20, (n, rise - (r0 + n * p_cyc))
+
+
+def test_a_braked_step_sends_its_status_alone_not_a_zero_state(mega_build):
+    """While the link is lost the chip brakes and has no measured state: its telemetry is the status frame
+    alone (braking, link lost), which the ESP32 does not post as a sample, instead of motion and error
+    frames of zeros (a spike to v = 0 and e = -reference on the page at every link loss)."""
+    import dataclasses
+
+    from firmware.common import i2c_frame as F
+
+    cfg = dataclasses.replace(bhsmc_config(), telemetry_every=1)
+    with SimulatedMega(mega_build.elf, mega_build.runner, F_CPU) as chip:
+        drive(chip, states(8), cfg=cfg)
+        frames = []
+        for _ in range(12):  # no STATE: the link times out after 5 periods and the chip brakes
+            ev = chip.run_frames(1, 3 * P_CYC)
+            frames += [F.decode(b) for b in ev.i2c]
+    by_seq: dict[int, list] = {}
+    for f in frames:
+        by_seq.setdefault(f.seq, []).append(f)
+    braked = {s: fs for s, fs in by_seq.items() if any(f.flags & F.FLAG_BRAKING for f in fs)}
+    live = {s: fs for s, fs in by_seq.items() if s not in braked}
+    assert len(braked) >= 5 and live, (len(braked), len(live))
+    assert all([f.kind for f in fs] == [F.KIND_STATUS] and fs[0].flags & F.FLAG_LINK_LOST for fs in braked.values())
+    assert all(sorted(f.kind for f in fs) == sorted((F.KIND_MOTION, F.KIND_ERRORS, F.KIND_STATUS))
+               for fs in live.values())
