@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -97,6 +98,9 @@ def test_cli_errors_are_messages(tmp_path, capsys):
         ([src, "--set", "controller.gains.kk=10", "--out", out], "did you mean 'k2'"),
         ([src, "--set", "simulation.seed=-1", "--out", out], "simulation.seed: must be a whole number >= 0"),
         ([src, "--set", "plant.mass_kg=10,20", "--out", out], "goes under true_params (plant.true_params.mass_kg)"),
+        ([src, "--set", "controller.gains.k2=1", "--workers", "99999", "--out", out],
+         f"--workers must be 1 to {8 * (os.cpu_count() or 1)} (8 per CPU of this machine), got 99999"),
+        ([src, "--set", "controller.gains.k2=1", "--workers", "0", "--out", out], "--workers must be 1 to"),
     ]
     for argv, needle in cases:
         assert main(["sweep", *argv]) == 2

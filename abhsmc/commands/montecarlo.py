@@ -57,10 +57,9 @@ def _spec(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.scheduler is not None and args.workers is not None:
-        raise UserError("give either --scheduler (an existing cluster) or --workers (a local one), not both")
-    if args.workers is not None and args.workers < 1:
-        raise UserError(f"--workers must be at least 1, got {args.workers}")
+    from abhsmc.commands._cluster import check_cluster_options
+
+    check_cluster_options(args)
     spec = _spec(args)
     if args.out is not None:
         from abhsmc.commands._output import ensure_output_dir

@@ -36,10 +36,9 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.sets:
         raise UserError("give at least one --set PATH=v1,v2,... (e.g. --set controller.gains.k2=10,25,50)")
-    if args.scheduler is not None and args.workers is not None:
-        raise UserError("give either --scheduler (an existing cluster) or --workers (a local one), not both")
-    if args.workers is not None and args.workers < 1:
-        raise UserError(f"--workers must be at least 1, got {args.workers}")
+    from abhsmc.commands._cluster import check_cluster_options
+
+    check_cluster_options(args)
     sets: dict = {}
     for text in args.sets:
         path, values = sw.parse_set_option(text)
