@@ -342,6 +342,36 @@ def protocol_class(header_timeout_s: float = HEADER_TIMEOUT_S, body_timeout_s: f
 #: the longest websocket message a client may send [bytes, after permessage-deflate]: the app's limit of
 #: 64 Ki characters at up to 4 bytes each (longer messages are closed with 1009, "message too big")
 WS_MAX_MESSAGE_BYTES = 4 * 64 * 1024
+#: the pongs a websocket may have waiting in its write buffer [bytes] before its pings are no longer read
+WS_PONG_BUFFER_BYTES = 256 * 1024
+
+
+def websocket_protocol():
+    """uvicorn's websocket protocol, whose answers to pings wait for the peer to read.
+
+    The protocol writes a pong for every ping without looking at its write buffer: a client that sends pings
+    and never reads grew the service's memory by 15 MB/s. Here, once :data:`WS_PONG_BUFFER_BYTES` are
+    waiting, reading from that socket pauses until the buffer drains (TCP's own back-pressure on the peer).
+    """
+    from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
+
+    class PongsWaitForTheReader(WebSocketsSansIOProtocol):
+        paused_for_pongs = False
+
+        def handle_ping(self) -> None:
+            super().handle_ping()
+            if not self.paused_for_pongs and self.transport.get_write_buffer_size() > WS_PONG_BUFFER_BYTES:
+                self.paused_for_pongs = True
+                self.transport.pause_reading()
+
+        def resume_writing(self) -> None:
+            super().resume_writing()
+            if self.paused_for_pongs:
+                self.paused_for_pongs = False
+                if not self.read_paused:  # (the app's own pause, while its queue is full, stays)
+                    self.transport.resume_reading()
+
+    return PongsWaitForTheReader
 
 
 def build_config(app: Any, host: str = "127.0.0.1", port: int = 8000,
@@ -374,6 +404,7 @@ def build_config(app: Any, host: str = "127.0.0.1", port: int = 8000,
     # a client's websocket message is read whole (and inflated) before the app sees it: 16 MiB by default,
     # where the app refuses anything over 64 Ki characters (backend/core/routers/ws.py)
     kwargs.setdefault("ws_max_size", WS_MAX_MESSAGE_BYTES)
+    kwargs.setdefault("ws", websocket_protocol())
     return uvicorn.Config(app, host=host, port=port, http=protocol, workers=1, **kwargs)
 
 

@@ -394,3 +394,48 @@ def test_a_body_cut_short_is_logged_in_no_traceback_and_stores_nothing(tmp_path,
         uvicorn_log.removeHandler(caplog.handler)
     bad = [r for r in caplog.records if r.levelno >= logging.ERROR or r.exc_info]
     assert not bad, [(r.name, r.getMessage()) for r in bad]
+
+
+def test_a_ping_flood_from_a_client_that_never_reads_holds_a_bounded_buffer(tmp_path):
+    """Every ping is answered with a pong; a client that sends pings and never reads once grew the service
+    by 15 MB/s. Once WS_PONG_BUFFER_BYTES of pongs wait, the service stops reading that socket until they
+    drain: the client's sends block instead."""
+    import base64
+    import os
+    import struct
+
+    from backend.http11 import WS_PONG_BUFFER_BYTES
+
+    srv = LiveServer(tmp_path, zenoh_enabled=False)
+    s = _raw(srv.port)
+    try:
+        key = base64.b64encode(os.urandom(16)).decode()
+        s.sendall(f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                  f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n".encode())
+        head = b""
+        while b"\r\n\r\n" not in head:
+            head += s.recv(4096)
+        assert head.startswith(b"HTTP/1.1 101"), head
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # and never read again
+        payload = b"p" * 125
+        mask = b"\x01\x02\x03\x04"
+        frame = struct.pack("!BB", 0x89, 0x80 | len(payload)) + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+        s.settimeout(0.2)
+        sent = 0
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline:
+            try:
+                sent += s.send(frame * 200)
+            except (TimeoutError, BlockingIOError):
+                pass  # the service stopped reading: the flood is held back here
+        conns = [c for c in srv.server.server_state.connections if hasattr(c, "handle_ping")]  # the websocket
+        assert len(conns) == 1
+        held = conns[0].transport.get_write_buffer_size()
+        # each ping read gets a pong of about its size, and one read takes at most 256 KiB (asyncio's
+        # read size) before the pause: the bound plus one read, where the client pushed many times more
+        assert held <= WS_PONG_BUFFER_BYTES + 256 * 1024, (held, sent)
+        assert sent > 4 * WS_PONG_BUFFER_BYTES, sent
+        assert srv.http.get("/api/health").status_code == 200
+    finally:
+        s.close()
+        srv.stop()
