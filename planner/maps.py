@@ -331,8 +331,9 @@ def parse_pgm(data: bytes, path: str = "<map image>", max_pixels: int | None = N
             raise MapFormatError(f"{path}: P2 pixel values outside 0..{maxval}")
         img = values.reshape(height, width)
     if maxval != 255:
-        # map_server (SDL_image) scales to 8 bit; do the same, exactly for 255
-        img = np.rint(img.astype(float) * 255.0 / maxval)
+        # map_server reads the image with SDL_image, which scales to 8 bits as ``value * 255 / maxval`` in
+        # integer arithmetic (truncated): the same, so a pixel lands in the same cell class as there
+        img = img.astype(np.int32) * 255 // maxval
     return np.ascontiguousarray(img, dtype=np.uint8)
 
 

@@ -144,6 +144,13 @@ def test_maxval_scaling(tmp_path):
     (tmp_path / "y.pgm").write_bytes(b"P5\n2 1\n15\n\x00\x0f")
     np.testing.assert_array_equal(read_pgm(tmp_path / "y.pgm"), [[0, 255]])
     np.testing.assert_array_equal(read_pgm(tmp_path / "x.pgm"), [[0, 255]])
+    # SDL_image (map_server's reader) truncates: 21 * 255 / 26 = 205.96 -> 205, unknown at the standard
+    # thresholds (rounded to 206 it was free)
+    (tmp_path / "z.pgm").write_bytes(b"P5\n3 1\n26\n" + bytes([21, 13, 26]))
+    np.testing.assert_array_equal(read_pgm(tmp_path / "z.pgm"), [[205, 127, 255]])
+    for maxval in range(1, 255):
+        (tmp_path / "w.pgm").write_bytes(b"P5\n%d 1\n%d\n" % (maxval + 1, maxval) + bytes(range(maxval + 1)))
+        np.testing.assert_array_equal(read_pgm(tmp_path / "w.pgm")[0], [v * 255 // maxval for v in range(maxval + 1)])
 
 
 def test_world_cell_transforms_vectorised_and_inverse():
