@@ -16,6 +16,7 @@ the last line of defence).
 from __future__ import annotations
 
 import json
+import math
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -27,6 +28,7 @@ from pydantic import (
     PlainSerializer,
     TypeAdapter,
     ValidationError,
+    field_validator,
 )
 from pydantic_core import PydanticCustomError
 
@@ -340,7 +342,25 @@ class PingRequest(ClientMessage):
     """``{"type": "ping", "id": ...}``: answered by :class:`Pong` carrying the same ``id``."""
 
     type: Literal["ping"]
-    id: Any = Field(None, description="any JSON value, echoed in the pong")
+    id: Any = Field(None, description="any JSON value, echoed in the pong (no NaN or Infinity: JSON has none)")
+
+    @field_validator("id")
+    @classmethod
+    def _finite(cls, value: Any) -> Any:
+        if not _finite_json(value):
+            raise ValueError("the id holds NaN or Infinity, which a pong cannot echo in JSON; use a finite "
+                             "number or a string")
+        return value
+
+
+def _finite_json(value: Any) -> bool:
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, dict):
+        return all(_finite_json(v) for v in value.values())
+    if isinstance(value, list):
+        return all(_finite_json(v) for v in value)
+    return True
 
 
 #: a message from the browser, told apart by ``type``
@@ -361,6 +381,8 @@ _FIELD_REFUSALS: dict[tuple[str, str], str] = {
                                  "the snapshot; leave it out for the default), got {got}",
     ("subscribe", "map_encoding"): "subscribe: map_encoding must be 'list' or 'zlib_b64', got {got}",
     ("unsubscribe", "robots"): "unsubscribe: 'robots' must be a list of robot ids or [\"*\"] for all, got {got}",
+    ("ping", "id"): "ping: 'id' holds NaN or Infinity, which the pong cannot echo in JSON; use a finite number or "
+                    "a string, got {got}",
 }
 
 

@@ -147,6 +147,12 @@ def test_ping_echoes_any_json_id():
     assert parse_client_message({"type": "ping", "id": "abc", "extra": 1}).id == "abc"
 
 
+@pytest.mark.parametrize("bad", [float("inf"), float("-inf"), float("nan"), [1, float("inf")], {"a": float("nan")}])
+def test_a_ping_id_json_cannot_carry_is_refused(bad):
+    # (it was echoed as null: the client could not match its pong)
+    assert "ping: 'id' holds NaN or Infinity" in str(refusal({"type": "ping", "id": bad}))
+
+
 # ---- the envelope
 
 @pytest.mark.parametrize("data, text", [

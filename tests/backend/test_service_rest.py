@@ -76,6 +76,11 @@ def test_telemetry_round_trip_fields_and_downsampling(live, robot_factory):
     r = live.http.get("/api/robots/rest1/telemetry", params={"fields": "v_mpss"})
     assert r.status_code == 422 and "did you mean 'v_mps'" in r.json()["detail"][0]["msg"]
     assert r.json()["detail"][0]["loc"] == ["query", "fields"]
+    for blank in (",,,", " , "):  # a list naming nothing (an empty one is the default fields)
+        r = live.http.get("/api/robots/rest1/telemetry", params={"fields": blank})
+        assert r.status_code == 422 and "names no field" in r.json()["detail"][0]["msg"], r.text
+    r = live.http.get("/api/robots/rest1/telemetry.csv", params={"fields": ",,,"})
+    assert r.status_code == 422 and "names no field" in r.text
     r = live.http.get("/api/robots/rest1/telemetry", params={"start_s": 10, "end_s": 5})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "end_s"]
     r = live.http.get("/api/robots/rest1/telemetry", params={"start_s": 10, "last_s": 5})

@@ -104,6 +104,10 @@ def _parse_fields(fields: str | None, allowed: tuple[str, ...], default: tuple[s
             )
         if f not in out:
             out.append(f)
+    if not out:  # only commas: a list that names nothing is a mistake, not a request for no series
+        raise HTTPException(422, [{"loc": ["query", "fields"], "type": "value_error",
+                                   "msg": f"fields {fields!r} names no field; give names separated by commas "
+                                   f"(e.g. {','.join(default[:2])}), or leave fields out for the default"}])
     return out
 
 
