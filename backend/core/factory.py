@@ -136,6 +136,8 @@ class BodySizeLimit:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
         limit = self.max_bytes
+        # the Firebase REST paths (``/<path>.json``) answer as Firebase does, with an "error" member
+        key = "error" if scope.get("path", "").endswith(".json") else "detail"
         for name, value in scope.get("headers", []):
             if name == b"content-length":
                 try:
@@ -143,12 +145,12 @@ class BodySizeLimit:
                 except ValueError:
                     length = -1
                 if length < 0:
-                    resp = JSONResponse({"detail": "invalid Content-Length header"}, status_code=400)
+                    resp = JSONResponse({key: "invalid Content-Length header"}, status_code=400)
                     return await resp(scope, receive, send)
                 if length > limit:
                     resp = JSONResponse(
-                        {"detail": f"request body of {length} bytes is larger than the limit of {limit} bytes; "
-                                   "send smaller batches"},
+                        {key: f"request body of {length} bytes is larger than the limit of {limit} bytes; "
+                              "send smaller batches"},
                         status_code=413,
                     )
                     return await resp(scope, receive, send)

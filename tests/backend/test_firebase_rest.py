@@ -189,7 +189,7 @@ def test_body_over_1_mib_is_413(client):
     big = json.dumps({"k": "x" * (1024 * 1024)})
     r = client.put("/big.json", content=big)
     assert r.status_code == 413  # answered by the app's body-size middleware before the route runs
-    assert "1048576" in r.text
+    assert "1048576" in r.json()["error"]  # Firebase's error member, which its client libraries read
     assert tree(client, "/big") is None
 
 
