@@ -52,6 +52,7 @@ variable                        default                    meaning
                                                            stream only from these hosts (docs/security.md)
 ``ABHSMC_FIREBASE_KEEPALIVE_S`` ``30``                     keep-alive interval of idle Firebase event streams
 ``ABHSMC_FIREBASE_MAX_PUSHES``  ``10000``                  pushes kept per ``robots/<id>/telemetry`` node
+``ABHSMC_FIREBASE_MAX_VALUES``  ``1000000``                values the tree holds outside the telemetry nodes
 **ROS 2 robots over rmw_zenoh**
 ``ABHSMC_ROS2_ENABLED``         ``false``                  watch ROS 2 robots on the service's zenoh session
                                                            (needs ``ABHSMC_ZENOH_ENABLED=true``)
@@ -272,6 +273,9 @@ class Settings(BaseSettings):
                                         description="keep-alive event interval of idle Firebase streams [s]")
     firebase_max_pushes: int = Field(10_000, ge=1, description="pushes kept per robots/<id>/telemetry node "
                                      "(older ones stay in the telemetry table)")
+    firebase_max_values: int = Field(1_000_000, ge=1, description="values (leaves) the Firebase tree holds "
+                                     "outside robots/<id>/telemetry (bounded by firebase_max_pushes); a write "
+                                     "past it gets 507")
 
     # ROS 2 robots over rmw_zenoh (backend/adapters/ros2/)
     ros2_enabled: bool = Field(False, description="watch ROS 2 robots (rmw_zenoh) on the zenoh session")

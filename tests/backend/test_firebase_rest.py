@@ -450,3 +450,27 @@ def test_state_without_robot_time_is_stored_and_stamped_with_receive_time(server
     assert r.status_code == 200, r.text
     rid, s = stored_samples(server.db)[-1]
     assert rid == "r9" and s["v_mps"] == 0.7 and t2 - 0.01 <= s["t_robot_s"] <= time.time() + 0.01
+
+
+def test_the_tree_holds_at_most_max_values_outside_the_telemetry_nodes(tmp_path):
+    """Writes past ABHSMC_FIREBASE_MAX_VALUES get 507 and store nothing (22 writes of 70,000 keys once took
+    the service from 224 to 395 MB, with no bound); pushes under robots/<id>/telemetry do not count (they are
+    trimmed to max_pushes), deleting makes room, and the count survives a restart."""
+    with LiveServer(make_app(tmp_path, firebase_max_values=100)) as srv, \
+            httpx.Client(base_url=srv.url, params={"auth": TOKEN}, timeout=10) as c:
+        assert put(c, "/a", {f"k{i}": i for i in range(60)}).status_code == 200
+        assert put(c, "/robots/r1/state", {"t": 1.0, "v": 0.1}).status_code == 200  # 2 more: 62
+        r = put(c, "/b", {f"k{i}": i for i in range(50)})
+        assert r.status_code == 507, r.text
+        assert "holds 62 values" in r.json()["error"] and "adds 50" in r.json()["error"]
+        assert tree(c, "/b") is None
+        for i in range(150):  # telemetry pushes are not counted
+            assert c.post("/robots/r1/telemetry.json", content=json.dumps({"t": float(i), "v": 0.1})).status_code == 200
+        assert put(c, "/a/k0", "replaced").status_code == 200  # a value for a value: no growth
+        assert c.delete("/a.json").status_code == 200
+        assert put(c, "/b", {f"k{i}": i for i in range(50)}).status_code == 200  # room again: 52
+    with LiveServer(make_app(tmp_path, firebase_max_values=100)) as srv, \
+            httpx.Client(base_url=srv.url, params={"auth": TOKEN}, timeout=10) as c:
+        r = put(c, "/c", {f"k{i}": i for i in range(49)})
+        assert r.status_code == 507 and "holds 52 values" in r.json()["error"], r.text
+        assert put(c, "/c", {f"k{i}": i for i in range(48)}).status_code == 200

@@ -104,12 +104,13 @@ def test_closing_the_bridge_ends_its_receive_thread_instead_of_waiting_out_the_j
 
 def test_the_firebase_service_is_made_in_the_lifespan_from_settings(tmp_path):
     settings = Settings(data_dir=tmp_path, zenoh_enabled=False, retention_days=0, firebase_keepalive_s=7.5,
-                        firebase_max_pushes=123, stream_queue_bytes=65_536, max_streams=9)
+                        firebase_max_pushes=123, firebase_max_values=4567, stream_queue_bytes=65_536, max_streams=9)
     app = create_app(settings)
     assert not hasattr(app.state, "firebase"), "nothing is made before the app starts"
     with TestClient(app, base_url="http://localhost"):
         fb = app.state.firebase
-        assert (fb.keepalive_s, fb.max_pushes, fb.stream_queue_bytes, fb.max_streams) == (7.5, 123, 65_536, 9)
+        assert (fb.keepalive_s, fb.max_pushes, fb.max_values, fb.stream_queue_bytes, fb.max_streams) == (
+            7.5, 123, 4567, 65_536, 9)
     # and no module of the Firebase package keeps a lock or settings of its own at module level
     for path in sorted((BACKEND / "adapters" / "firebase").glob("*.py")):
         for node in ast.parse(path.read_text(encoding="utf-8")).body:

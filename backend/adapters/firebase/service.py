@@ -131,6 +131,19 @@ def etag(value: Any) -> str:
     return base64.urlsafe_b64encode(hashlib.sha1(canon).digest()).decode()
 
 
+def counted_values(node: T.Node | None, path: T.Path) -> int:
+    """The values (leaves) of ``node``, the node at ``path``, that count against the tree's bound: those
+    outside ``robots/<id>/telemetry``, whose pushes are trimmed to ``max_pushes`` instead."""
+    if node is None:
+        return 0
+    if len(path) >= 3 and path[0] == "robots" and path[2] == "telemetry":
+        return 0
+    if len(path) < 3 and isinstance(node, dict) and path[:1] in ((), ("robots",)):
+        # an ancestor of the telemetry nodes: count it child by child, leaving them out
+        return sum(counted_values(child, (*path, key)) for key, child in node.items())
+    return sum(1 for _ in T.leaves(node, path))
+
+
 def sse_event(name: str, data: Any) -> bytes:
     """One server-sent event in Firebase's framing: ``event: <name>\\ndata: <json>\\n\\n``."""
     return b"event: " + name.encode() + b"\ndata: " + T.dumps_compact(data) + b"\n\n"
@@ -157,6 +170,8 @@ class _Item:
     updates: list[T.Update]
     samples: list[tuple[str, Any]]
     done: asyncio.Future
+    #: values (leaves) the write adds to the tree outside the telemetry nodes (negative: it removes some)
+    values: int = 0
 
 
 class CommitFailed(Exception):
@@ -263,6 +278,7 @@ class FirebaseService:
         trim_slack: int = 100,
         stream_queue_bytes: int = STREAM_QUEUE_BYTES,
         max_streams: int | None = None,
+        max_values: int | None = None,
     ) -> None:
         self.backend = backend
         self.publish = publish
@@ -273,6 +289,11 @@ class FirebaseService:
         self.max_pushes = int(max_pushes)
         self.trim_slack = int(trim_slack)
         self.tree = FirebaseTree(backend.load_tree())
+        #: values the tree may hold outside robots/<id>/telemetry (None: any); those it holds, committed,
+        #: and what the writes in flight add
+        self.max_values = max_values
+        self.values = counted_values(self.tree.get(()), ())
+        self._pending_values = 0
         self.listeners: set[Listener] = set()
         self.stream_queue_bytes = int(stream_queue_bytes)
         self.max_streams = max_streams
@@ -404,13 +425,22 @@ class FirebaseService:
             if etag(current) != if_match:
                 raise PreconditionFailed(current)
         updates, response = self.plan(method, path, body)
+        added = sum(counted_values(v, p) - counted_values(self._view(p), p) for p, v in updates)
+        if (self.max_values is not None and added > 0
+                and self.values + self._pending_values + added > self.max_values):
+            raise T.FirebaseError(
+                f"The database is full: it holds {self.values + self._pending_values} values outside "
+                f"robots/<id>/telemetry and this write adds {added}, past the limit of {self.max_values} "
+                "(ABHSMC_FIREBASE_MAX_VALUES); delete what is no longer needed, nothing of this write was stored",
+                status=507)
         samples = self.telemetry_for(updates)
         if samples and self.admit is not None:
             self.admit(samples)
         loop = asyncio.get_running_loop()
-        item = _Item(self._next_seq, method, path, body, updates, samples, loop.create_future())
+        item = _Item(self._next_seq, method, path, body, updates, samples, loop.create_future(), added)
         self._next_seq += 1
         self._pending_updates.extend(updates)
+        self._pending_values += added
         # the writes of one turn of the event loop go to the committer together (one wake-up of its thread)
         turn = self._turn
         if turn is None or turn[0] is not loop:
@@ -437,6 +467,8 @@ class FirebaseService:
                     log.exception("firebase: snapshot for streams failed")
                     watched = {}
                 self.tree.apply(item.updates)
+                self.values += item.values
+                self._pending_values -= item.values
                 self._tree_version += 1
                 self._snapshots.clear()
                 try:
@@ -461,6 +493,7 @@ class FirebaseService:
             # every write planned on top of the failed ones is refused too (the committer skips them)
             self._committer.fail_before = self._next_seq
             self._pending_updates.clear()
+            self._pending_values = 0
             self._committer.resume.set()
 
     # ------------------------------------------------------------------ streaming

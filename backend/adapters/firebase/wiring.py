@@ -76,6 +76,7 @@ def make_firebase_service(settings: Settings, storage: Storage, ingest: Ingest) 
 
     return FirebaseService(StorageCommitBackend(storage), publish=publish, admit=admit,
                            keepalive_s=settings.firebase_keepalive_s, max_pushes=settings.firebase_max_pushes,
+                           max_values=settings.firebase_max_values,
                            stream_queue_bytes=settings.stream_queue_bytes, max_streams=settings.max_streams)
 
 
