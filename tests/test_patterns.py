@@ -27,7 +27,7 @@ PACKAGES = ["abhsmc", "backend", "common", "controller", "interop", "nav", "plan
     ("interop.rmw_zenoh", "_ROS_TYPE_RE", "nav_msgs/msg/Odometry"),
     ("interop.rmw_zenoh", "_NAME_TOKEN_RE", "cmd_vel"),
     ("abhsmc.commands.export", "_RUN_ID", "20261216T232600Z-ab12"),
-    ("study.scenario", "_YAML12_FLOAT", "5e1"),
+    ("common.yamlio", "YAML12_FLOAT", "5e1"),
 ])
 def test_a_trailing_newline_does_not_pass(module, name, good):
     import importlib

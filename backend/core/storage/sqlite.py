@@ -270,6 +270,30 @@ _ROBOT_COLUMNS = ("robot_id", "kind", "source", "first_seen_s", "last_seen_s")
 _EVENT_COLUMNS = ("id", "robot_id", "t_wall_s", "t_robot_s", "kind", "detail", "source")
 
 
+def check_schema(conn: sqlite3.Connection, path: Path) -> None:
+    """A file opened read-only must be one this service wrote, at this version (nothing is added to it)."""
+    tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    missing = sorted({"robots", "telemetry", "events", "latest"} - tables)
+    if missing:
+        raise StorageUnusable(path, "schema", f"{path} holds no data of this service (no {', '.join(missing)} "
+                              "table); give the data directory abhsmc serve writes to")
+    have = {r[1] for r in conn.execute("PRAGMA table_info(telemetry)").fetchall()}
+    if lacking := [c for c in TELEMETRY_COLUMNS if c not in have]:
+        raise StorageUnusable(path, "schema", f"{path} was written by an older version (its telemetry has no "
+                              f"{', '.join(lacking)}); start abhsmc serve on it once to bring it up to date, "
+                              "then read it again")
+
+
+def migrate(conn: sqlite3.Connection, path: Path) -> None:
+    """Bring a file written by an older version up to date: add each telemetry column it lacks
+    (``run_id`` came later; old rows keep NULL there)."""
+    have = {r[1] for r in conn.execute("PRAGMA table_info(telemetry)").fetchall()}
+    for c in TELEMETRY_COLUMNS:
+        if c not in have:
+            logging.getLogger("abhsmc.storage").info("adding column telemetry.%s to %s", c, path)
+            conn.execute(f"ALTER TABLE telemetry ADD COLUMN {c} {_column_type(c)}")
+
+
 class SqliteStorage(ChangeReads, LatestReads):
     """SQLite (WAL) implementation of :class:`Storage`.
 
@@ -310,14 +334,14 @@ class SqliteStorage(ChangeReads, LatestReads):
             if integrity_check != "off":
                 check_integrity(self._w, self.path, integrity_check == "full")
             if read_only:
-                self._check_schema()
+                check_schema(self._w, self.path)
                 return
             self._w.execute("PRAGMA journal_mode=WAL")
             # checkpoints (copying the WAL into the database file, with an fsync) run on their own thread
             # and connection, so a commit never waits for one
             self._w.execute("PRAGMA wal_autocheckpoint=0")
             self._w.executescript(_DDL)
-            self._migrate()
+            migrate(self._w, self.path)
             self._w.executescript(_DDL_AFTER_MIGRATION)
             self._w.commit()
             probe_write(self._w)
@@ -333,34 +357,10 @@ class SqliteStorage(ChangeReads, LatestReads):
         self._ckpt = threading.Thread(target=self._checkpointer, name="abhsmc-sqlite-checkpoint", daemon=True)
         self._ckpt.start()
 
-    def _check_schema(self) -> None:
-        """A file opened read-only must be one this service wrote, at this version (nothing is added to it)."""
-        tables = {r[0] for r in self._w.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        missing = sorted({"robots", "telemetry", "events", "latest"} - tables)
-        if missing:
-            raise StorageUnusable(self.path, "schema", f"{self.path} holds no data of this service (no "
-                                  f"{', '.join(missing)} table); give the data directory abhsmc serve writes to")
-        have = {r[1] for r in self._w.execute("PRAGMA table_info(telemetry)").fetchall()}
-        if lacking := [c for c in TELEMETRY_COLUMNS if c not in have]:
-            raise StorageUnusable(self.path, "schema", f"{self.path} was written by an older version (its "
-                                  f"telemetry has no {', '.join(lacking)}); start abhsmc serve on it once to bring "
-                                  "it up to date, then read it again")
-
-    def _migrate(self) -> None:
-        """Bring a file written by an older version up to date: add each telemetry column it lacks
-        (``run_id`` came later; old rows keep NULL there)."""
-        have = {r[1] for r in self._w.execute("PRAGMA table_info(telemetry)").fetchall()}
-        for c in TELEMETRY_COLUMNS:
-            if c not in have:
-                logging.getLogger("abhsmc.storage").info("adding column telemetry.%s to %s", c, self.path)
-                self._w.execute(f"ALTER TABLE telemetry ADD COLUMN {c} {_column_type(c)}")
-
     # ------------------------------------------------------------------ connections
     def _connect(self) -> sqlite3.Connection:
-        if self.read_only:
-            from urllib.parse import quote
-
-            return sqlite3.connect(f"file:{quote(str(self.path.resolve()))}?mode=ro", uri=True, timeout=30.0,
+        if self.read_only:  # (as_uri percent-encodes the path)
+            return sqlite3.connect(self.path.resolve().as_uri() + "?mode=ro", uri=True, timeout=30.0,
                                    check_same_thread=False, isolation_level=None)
         conn = sqlite3.connect(self.path, timeout=30.0, check_same_thread=False, isolation_level=None)
         conn.execute("PRAGMA busy_timeout=30000")
