@@ -169,8 +169,11 @@ class Launcher:
         return child
 
     def _spawn(self, child: Child, extra: list[str]) -> None:
+        # each child in a process group of its own: a Ctrl-C at the terminal (SIGINT to the whole foreground
+        # group) reaches the launcher only, which stops the robots before the service (stop_all's ``first``);
+        # the service, interrupted at the same moment, lost what a robot's ESP32 still buffered
         child.proc = subprocess.Popen([*child.argv, *extra], env=child.env, preexec_fn=_die_with_parent,
-                                      stdin=subprocess.DEVNULL)
+                                      stdin=subprocess.DEVNULL, process_group=0)
         child.starts.append(time.monotonic())
         child.next_start = None
         child.last_exit = None

@@ -18,6 +18,8 @@ from support import wait_for
 from abhsmc import cli
 from abhsmc.launcher import Launcher, free_ports
 
+REPO = Path(__file__).resolve().parents[1]
+
 
 def _alive(pid: int) -> bool:
     """True if ``pid`` exists and is not a zombie."""
@@ -85,6 +87,35 @@ def test_stop_all_stops_the_first_group_before_it_signals_the_others(tmp_path):
     assert set(stamp) == {f"{n}.{w}" for n in ("service", "robot0", "robot1") for w in ("term", "exit")}, stamp
     assert stamp["service.term"] >= max(stamp["robot0.exit"], stamp["robot1.exit"]), stamp
     assert not any(_alive(pid) for pid in pids) and launcher.running() == []
+
+
+def test_a_terminals_ctrl_c_reaches_the_launcher_only(tmp_path):
+    """A terminal sends SIGINT to its whole foreground process group: the children are in groups of their
+    own, so only the launcher (the demo) hears it and stops them in order, robots first (a service that
+    heard the Ctrl-C too stopped while a robot's ESP32 still had samples to post)."""
+    (tmp_path / "child.py").write_text(
+        "import signal, sys, time\n"
+        "signal.signal(signal.SIGINT, lambda *_: open(sys.argv[1] + '/child-int', 'w').close())\n"
+        "open(sys.argv[1] + '/ready', 'w').close()\n"
+        "time.sleep(60)\n")
+    script = tmp_path / "parent.py"
+    script.write_text(
+        "import sys, time\n"
+        "from abhsmc.launcher import Launcher\n"
+        "launcher = Launcher(log=lambda m: None)\n"
+        "launcher.start('service', [sys.executable, sys.argv[1] + '/child.py', sys.argv[1]])\n"
+        "try:\n    time.sleep(60)\nexcept KeyboardInterrupt:\n    launcher.stop_all(timeout_s=10.0)\n"
+        "    open(sys.argv[1] + '/parent-int', 'w').close()\n")
+    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path)], start_new_session=True, cwd=REPO,
+                            env={**os.environ, "PYTHONPATH": str(REPO)})
+    try:
+        wait_for(lambda: (tmp_path / "ready").exists(), 30, "the child to start")
+        os.killpg(proc.pid, signal.SIGINT)  # what the terminal's Ctrl-C does
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert (tmp_path / "parent-int").exists() and not (tmp_path / "child-int").exists()
 
 
 def test_restart_child_is_restarted_after_it_dies():
