@@ -302,6 +302,67 @@ def test_a_batch_larger_than_the_services_burst_is_sent_in_halves_and_nothing_is
         svc.stop()
 
 
+class SlowService:
+    """A real HTTP server that takes ``delay_s`` to answer every request (a service on a slow network), and
+    keeps the samples posted to it."""
+
+    def __init__(self, delay_s: float) -> None:
+        import http.server
+        import threading
+
+        self.samples: list[dict] = []
+        outer = self
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"  # as the service answers (the link closes each connection)
+
+            def _answer(self) -> None:
+                body = self.rfile.read(int(self.headers.get("Content-Length") or 0))
+                time.sleep(delay_s)
+                if self.command == "POST" and self.path.endswith("/telemetry"):
+                    batch = json.loads(body)
+                    outer.samples.extend(batch)
+                    out = json.dumps({"stored": len(batch)}).encode()
+                else:
+                    out = body
+                self.send_response(200)
+                self.send_header("Content-Length", str(len(out)))
+                self.end_headers()
+                self.wfile.write(out)
+
+            do_POST = do_PUT = _answer
+
+            def log_message(self, *args) -> None:
+                pass
+
+        self.server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.port = self.server.server_address[1]
+        threading.Thread(target=self.server.serve_forever, daemon=True).start()
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+
+
+def test_a_service_slow_to_answer_loses_no_i2c_frame_and_the_backlog_catches_up(link_exe):
+    """Every request takes 0.5 s: one poll() makes one request at most (a sample post or the status, not both),
+    the I2C queue holds the frames that arrive meanwhile, and the samples buffered behind go in the largest
+    batches (ABHSMC_LINK_BATCH_MAX): 100 samples at 25 Hz all posted, none dropped, no I2C transaction lost
+    (with a post and a status PUT per poll and 64 queue slots, transactions were lost and the buffer only grew)."""
+    slow = SlowService(0.5)
+    samples = make_samples(100, seed=11)
+    link = Link(link_exe, slow.port, "esp32-slow", "--batch", "5", "--status-period-ms", "200")
+    try:
+        feed(link, samples)
+        esp = link.finish()["esp32"]
+    finally:
+        link.kill()
+        slow.close()
+    assert esp["i2c_overflow"] == 0 and esp["samples_dropped"] == 0, esp
+    assert esp["samples_posted"] == 100 and sorted(s["seq"] for s in slow.samples) == list(range(100)), esp
+    assert esp["posts_ok"] < 100 / 5  # the backlog went in batches larger than --batch
+
+
 @pytest.mark.slow
 def test_beyond_the_buffer_bound_the_oldest_samples_are_dropped_and_counted(link_exe, service):
     samples = make_samples(25, seed=6)

@@ -49,6 +49,9 @@ bool append(char *out, size_t cap, size_t *pos, const char *fmt, ...) {
 // readings is right across the wrap, a comparison of the readings themselves is not)
 bool within(uint32_t now, uint32_t since, uint32_t ms) { return (uint32_t)(now - since) < ms; }
 
+// the time one poll() may spend on Firebase pushes before it leaves the rest for the next [ms]
+const uint32_t kPassBudgetMs = 500;
+
 }  // namespace
 
 TelemetryLink::TelemetryLink(Board &board, const LinkConfig &config)
@@ -76,7 +79,7 @@ TelemetryLink::TelemetryLink(Board &board, const LinkConfig &config)
   failed_at_ms_ = 0;
   backoff_ms_ = 0;
   isolate_left_ = 0;
-  batch_cap_ = config_.batch_max;
+  batch_cap_ = ABHSMC_LINK_BATCH_MAX;
   status_at_ms_ = 0;
   status_due_ = true;
   snprintf(auth_, sizeof auth_, "Bearer %s", config_.token);
@@ -146,8 +149,11 @@ void TelemetryLink::poll() {
   if (pending_open_ && !within(now, pending_since_ms_, config_.partial_wait_ms)) {
     finish_pending();
   }
-  post_samples(board_.millis());
-  post_status(board_.millis());
+  // one request per pass at most: a pass that posted samples leaves the status for the next, so a slow
+  // service holds the loop (and the I2C frames queue up) for one request, not two
+  if (!post_samples(board_.millis())) {
+    post_status(board_.millis());
+  }
 }
 
 void TelemetryLink::handle_frame(const uint8_t *data, size_t len) {
@@ -310,19 +316,24 @@ void TelemetryLink::after_failure(uint32_t now, int status, const char *what) {
   }
 }
 
-void TelemetryLink::post_samples(uint32_t now) {
+bool TelemetryLink::post_samples(uint32_t now) {
   if (count_ == 0 || !board_.wifi_connected() || (backoff_ms_ != 0 && within(now, failed_at_ms_, backoff_ms_))) {
-    return;
+    return false;
   }
-  if (backoff_ms_ == 0 && count_ < batch_cap_ && within(now, oldest_since_ms_, config_.batch_wait_ms)) {
-    return;  // wait for a full batch, or until the oldest sample has waited batch_wait_ms
+  size_t batch = config_.batch_max < batch_cap_ ? config_.batch_max : batch_cap_;
+  if (backoff_ms_ == 0 && count_ < batch && within(now, oldest_since_ms_, config_.batch_wait_ms)) {
+    return false;  // wait for a full batch, or until the oldest sample has waited batch_wait_ms
   }
   size_t cap = config_.buffer_samples;
   const HttpHeader headers[] = {{"Authorization", auth_}};
   if (config_.api == Api::Firebase) {
-    // one push per sample, as Firebase clients do; up to batch_max of them in this pass
+    // one push per sample, as Firebase clients do; up to batch_max of them in this pass, for at most
+    // kPassBudgetMs (a slow service would otherwise hold the loop for batch_max requests)
     snprintf(target_, sizeof target_, "/robots/%s/telemetry.json?print=silent", config_.robot_id);
     for (uint16_t i = 0; i < config_.batch_max && count_ > 0; i++) {
+      if (i > 0 && !within(board_.millis(), now, kPassBudgetMs)) {
+        break;
+      }
       size_t len = sample_json(fifo_[head_], body_, sizeof body_);
       int status = board_.http("POST", target_, headers, 1, body_, len, reply_, sizeof reply_);
       if (status >= 200 && status < 300) {
@@ -334,16 +345,17 @@ void TelemetryLink::post_samples(uint32_t now) {
              (unsigned long)fifo_[head_].seq);
       } else {
         after_failure(board_.millis(), status, "push");
-        return;
+        return true;
       }
       head_ = (head_ + 1) % cap;
       count_--;
       backoff_ms_ = 0;
     }
     oldest_since_ms_ = board_.millis();
-    return;
+    return true;
   }
-  size_t n = count_ < batch_cap_ ? count_ : batch_cap_;
+  // a backlog (samples buffered while the service was slow or away) goes in the largest batches it takes
+  size_t n = count_ <= batch ? count_ : (count_ < batch_cap_ ? count_ : batch_cap_);
   if (isolate_left_ > 0) {
     n = 1;  // a batch was refused: find the sample the service refuses, one at a time
   }
@@ -369,17 +381,17 @@ void TelemetryLink::post_samples(uint32_t now) {
     batch_cap_ = (uint16_t)(n / 2);
     logf("batch of %lu refused as too large: HTTP 413 %s; posting at most %u samples at a time from now on",
          (unsigned long)n, reply_, (unsigned)batch_cap_);
-    return;
+    return true;
   } else if (permanent_refusal(status) && n > 1 && status == 422) {
     isolate_left_ = (uint16_t)n;  // all or nothing: retry these one by one so only the bad one is lost
     logf("batch refused: HTTP %d %s; resending its %lu samples one by one", status, reply_, (unsigned long)n);
-    return;
+    return true;
   } else if (permanent_refusal(status)) {
     counters_.samples_rejected += (uint32_t)n;
     logf("samples refused for good: HTTP %d %s; %lu dropped", status, reply_, (unsigned long)n);
   } else {
     after_failure(board_.millis(), status, "post");
-    return;
+    return true;
   }
   if (isolate_left_ > 0) {
     isolate_left_--;
@@ -388,6 +400,7 @@ void TelemetryLink::post_samples(uint32_t now) {
   count_ -= n;
   backoff_ms_ = 0;
   oldest_since_ms_ = board_.millis();
+  return true;
 }
 
 void TelemetryLink::post_status(uint32_t now) {

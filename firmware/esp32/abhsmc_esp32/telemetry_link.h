@@ -31,7 +31,7 @@
 #define ABHSMC_LINK_BUFFER_SAMPLES 600  // 60 s at 10 Hz; 40 bytes each
 #endif
 #ifndef ABHSMC_LINK_RX_SLOTS
-#define ABHSMC_LINK_RX_SLOTS 64  // I2C transactions waiting for poll(): 2.1 s of frames at 10 Hz
+#define ABHSMC_LINK_RX_SLOTS 256  // I2C transactions waiting for poll(): 8.5 s of frames at 10 Hz (7 KB)
 #endif
 #define ABHSMC_LINK_BATCH_MAX 20
 #define ABHSMC_LINK_BODY_BYTES (ABHSMC_LINK_BATCH_MAX * 240 + 16)
@@ -94,7 +94,7 @@ class TelemetryLink {
   bool begin(uint8_t address = ABHSMC_I2C_ADDRESS);
   // One received I2C transaction (any context, one producer).
   void on_i2c(const uint8_t *data, size_t len);
-  // The work of one loop() pass: decode, assemble, post (at most one request of each kind).
+  // The work of one loop() pass: decode, assemble, and one request at most (a post, else the status).
   void poll();
 
   const LinkCounters &counters() const { return counters_; }
@@ -122,7 +122,7 @@ class TelemetryLink {
   void handle_frame(const uint8_t *data, size_t len);
   void finish_pending();
   void push_sample(const Sample &s);
-  void post_samples(uint32_t now);
+  bool post_samples(uint32_t now);  // true when it made a request
   void post_status(uint32_t now);
   bool permanent_refusal(int status) const;
   void after_failure(uint32_t now, int status, const char *what);
@@ -154,7 +154,7 @@ class TelemetryLink {
   uint32_t failed_at_ms_;  // the last failed post (the next waits backoff_ms_ after it)
   uint32_t backoff_ms_;
   uint16_t isolate_left_;  // samples still to post one by one after a refused batch
-  uint16_t batch_cap_;     // samples per REST post: batch_max, halved by each 413 (too large) until one fits
+  uint16_t batch_cap_;     // samples per REST post at most: ABHSMC_LINK_BATCH_MAX, halved by each 413 (too large)
   uint32_t status_at_ms_;  // the last status post
   bool status_due_;        // a status post is due at the next poll whatever the time
   char body_[ABHSMC_LINK_BODY_BYTES];
