@@ -155,6 +155,16 @@ def feed(link: Link, samples, bad: dict[int, bytes] | None = None, lost: dict[in
         time.sleep(SAMPLE_PERIOD_S)
 
 
+def feed_all(link: Link, samples) -> dict:
+    """:func:`feed` the samples, end the input and return the link's final counters (the link killed if it
+    is still running)."""
+    try:
+        feed(link, samples)
+        return link.finish()
+    finally:
+        link.kill()
+
+
 def assert_stored_exactly(rows: list[dict[str, str]], samples, missing: dict[int, tuple[str, ...]] | None = None):
     """The stored rows are these samples, every value the float32 that was sent, the 16-bit counter
     unwrapped; ``missing[i]`` are the fields sample i was posted without (its frame was lost)."""
@@ -228,11 +238,7 @@ def test_firebase_path_pushes_every_sample(link_exe, service):
     service.start()
     samples = make_samples(15, seed=2, first_seq=65530)  # the Mega's 16-bit counter wraps
     link = Link(link_exe, service.port, "esp32-fb", "--api", "firebase", "--status-period-ms", "0")
-    try:
-        feed(link, samples)
-        counters = link.finish()
-    finally:
-        link.kill()
+    counters = feed_all(link, samples)
     assert counters["esp32"]["samples_posted"] == len(samples) == counters["esp32"]["posts_ok"]
     assert_stored_exactly(service.rows("esp32-fb"), samples)
     pushes = httpx.get(f"{service.url}/robots/esp32-fb/telemetry.json", timeout=10).json()
@@ -269,12 +275,7 @@ def test_a_board_up_for_weeks_keeps_posting_across_its_clock_sign_and_wrap(link_
     samples = make_samples(30, seed=9)
     link = Link(link_exe, service.port, "esp32-weeks", "--batch", "5", "--batch-wait-ms", "100",
                 "--status-period-ms", "200", "--clock-start-ms", str(clock_start_ms))
-    try:
-        feed(link, samples)  # 30 samples over 1.2 s: the clock crosses the boundary half-way
-        counters = link.finish()
-    finally:
-        link.kill()
-    esp = counters["esp32"]
+    esp = feed_all(link, samples)["esp32"]  # 30 samples over 1.2 s: the clock crosses the boundary half-way
     assert esp["samples_posted"] == 30 and esp["samples_dropped"] == 0 and esp["posts_failed"] == 0, esp
     assert_stored_exactly(service.rows("esp32-weeks"), samples)
 
@@ -290,12 +291,7 @@ def test_a_batch_larger_than_the_services_burst_is_sent_in_halves_and_nothing_is
         # batches wait to be full (5), each one more than the burst
         link = Link(link_exe, svc.port, "esp32-burst", "--batch", "5", "--batch-wait-ms", "5000",
                     "--status-period-ms", "0")
-        try:
-            feed(link, samples)
-            counters = link.finish()
-        finally:
-            link.kill()
-        esp = counters["esp32"]
+        esp = feed_all(link, samples)["esp32"]
         assert esp["samples_posted"] == 20 and esp["samples_rejected"] == 0 and esp["samples_dropped"] == 0, esp
         assert_stored_exactly(svc.rows("esp32-burst"), samples)
     finally:
@@ -353,10 +349,8 @@ def test_a_service_slow_to_answer_loses_no_i2c_frame_and_the_backlog_catches_up(
     samples = make_samples(100, seed=11)
     link = Link(link_exe, slow.port, "esp32-slow", "--batch", "5", "--status-period-ms", "200")
     try:
-        feed(link, samples)
-        esp = link.finish()["esp32"]
+        esp = feed_all(link, samples)["esp32"]
     finally:
-        link.kill()
         slow.close()
     assert esp["i2c_overflow"] == 0 and esp["samples_dropped"] == 0, esp
     assert esp["samples_posted"] == 100 and sorted(s["seq"] for s in slow.samples) == list(range(100)), esp
@@ -413,11 +407,7 @@ def test_refused_samples_are_dropped_and_counted_but_a_wrong_token_keeps_them(li
     # then each is dropped as rejected
     too_fast = [(seq, t_ms, {**values, "v_mps": 500.0}) for seq, t_ms, values in samples]
     link = Link(link_exe, service.port, "esp32-refused", "--batch", "5", "--status-period-ms", "0")
-    try:
-        feed(link, too_fast)
-        esp = link.finish()["esp32"]
-    finally:
-        link.kill()
+    esp = feed_all(link, too_fast)["esp32"]
     assert esp["samples_rejected"] == 7 and esp["samples_posted"] == 0 and esp["samples_dropped"] == 0
 
     # a wrong token (401) is the operator's to fix: the samples stay buffered, nothing is dropped
