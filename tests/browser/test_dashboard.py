@@ -1111,11 +1111,12 @@ def test_event_lines_are_plain_language_collapsed_and_filterable(dashboard):
     assert "localisation lost: too few beams matched (3 scans in a row)" in text, text
     # a new run repeats the last one's events at the same robot times with the same details: both are
     # listed; a copy of the same event within a run (status and event message) is still shown once
-    plan = {"t_wall_s": t, "t_robot_s": 9020.0, "kind": "global_plan", "detail": {"reason": "new_goal", "length_m": 4.44},
+    # (a length no path of the demo's worlds has: the real robot's own new-goal plans are listed too)
+    plan = {"t_wall_s": t, "t_robot_s": 9020.0, "kind": "global_plan", "detail": {"reason": "new_goal", "length_m": 88.8},
             "source": "robot"}
     js(page, send, [plan, {"t_wall_s": t, "t_robot_s": 0.0, "kind": "run_started", "detail": {"run_id": "r2"},
                            "source": "robot"}, plan, plan])
-    assert page.inner_text("#events").count("new global path (new goal), 4.44 m long") == 2
+    assert page.inner_text("#events").count("new global path (new goal), 88.8 m long") == 2
     # filter by kind
     page.select_option("#events-filter", "navigator")
     kinds = js(page, "() => [...document.querySelectorAll('#events li')].map(li => li.dataset.kind)")
