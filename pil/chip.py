@@ -125,6 +125,12 @@ class SimulatedMega:
         if data:
             self._send("W " + data.hex())
 
+    def write_broken(self, data: bytes) -> None:
+        """Queue bytes the receiver gets with a framing error each (a broken stop bit: line noise, or a line
+        held low, which the receiver reads as 0x00)."""
+        if data:
+            self._send("B " + data.hex())
+
     def send(self, msg, seq: int = 0) -> None:
         """Queue one link frame (:mod:`firmware.link`)."""
         self.write(L.encode(msg, seq))

@@ -99,6 +99,12 @@ ISR(USART0_RX_vect)
     }
     rx_n = 0;
     if (n == 0) {
+        /* an empty block: a broken byte here (a line held low reads as 0x00) is counted, and the next
+         * block is judged on its own (its length and CRC catch what the broken byte took from it) */
+        if (rx_over) {
+            rx_over = 0;
+            rx_overflow++;
+        }
         rx_dst = slot_len[rx_cur] ? 0 : slot_buf[rx_cur]; /* a slot may have come free */
         return;
     }

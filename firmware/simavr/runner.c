@@ -8,6 +8,8 @@
  *
  *   W <hex>                       bytes for the chip's UART0 receiver (after simavr's first XON, one per
  *                                 byte time of the line)
+ *   B <hex>                       as W, each byte received with a framing error (a broken stop bit: noise,
+ *                                 or a line held low, which reads as 0x00)
  *   E <right rad/s> <left rad/s> <counts/rev>   wheel speeds seen by the encoders
  *   A <cycle> <right counts> <left counts>      encoder positions to reach at that cycle, at a steady
  *                                 rate (kept after it, as a wheel turns on, until the next command)
@@ -46,7 +48,7 @@
 #define ENC_TICK_CYCLES 200u /* encoder update period: 12.5 us at 16 MHz */
 
 static avr_t *avr;
-static uint8_t inq[QMAX];
+static uint16_t inq[QMAX]; /* a byte, with UART_INPUT_FE if it comes with a framing error */
 static size_t inq_head, inq_tail;
 static int xon; /* the chip raises XON once its receiver is on: bytes sent before are lost */
 static int xon_seen;
@@ -109,7 +111,7 @@ static avr_cycle_count_t feed_tick(struct avr_t *a, avr_cycle_count_t when, void
 {
     (void)a; (void)param;
     if (xon_seen && inq_head != inq_tail) {
-        uint8_t b = inq[inq_tail];
+        uint16_t b = inq[inq_tail];
         inq_tail = (inq_tail + 1) % QMAX;
         uart_bytes_in++;
         avr_raise_irq(uart_in, b);
@@ -117,7 +119,7 @@ static avr_cycle_count_t feed_tick(struct avr_t *a, avr_cycle_count_t when, void
     return when + byte_cycles;
 }
 
-static void push_byte(uint8_t b)
+static void push_byte(uint16_t b)
 {
     size_t nx = (inq_head + 1) % QMAX;
     if (nx != inq_tail) {
@@ -295,9 +297,11 @@ int main(int argc, char **argv)
         unsigned frames = 0;
         unsigned long long cyc = 0;
         switch (line[0]) {
-        case 'W': {
+        case 'W':
+        case 'B': {
+            uint16_t flag = line[0] == 'B' ? UART_INPUT_FE : 0;
             for (char *p = line + 2; p[0] && p[1] && p[0] != '\n'; p += 2)
-                push_byte((uint8_t)(unhex(p[0]) << 4 | unhex(p[1])));
+                push_byte((uint16_t)(unhex(p[0]) << 4 | unhex(p[1]) | flag));
             continue;
         }
         case 'E': {

@@ -156,6 +156,25 @@ def test_a_valid_gain_does_change_the_torques(chip, clean_torques):
     assert query_status(chip, 2).gains_applied == 1
 
 
+def test_a_broken_byte_between_frames_is_counted_and_the_next_frame_is_taken(chip, clean_torques):
+    # a line held low or noise between two frames reads as 0x00 with a framing error: an empty block,
+    # counted as a broken byte; the frame after it is whole and must be taken (its CRC vouches for it)
+    sent = 0
+
+    def before(k: int) -> bytes:
+        nonlocal sent
+        if k % 3 == 1:
+            chip.write_broken(b"\x00" if k % 2 else b"\x00\x00")
+            sent += 1 if k % 2 else 2
+        return b""
+
+    outs = drive(chip, states(40), before)
+    assert [o.torque_nm for o in outs] == clean_torques  # every STATE taken, bit for bit
+    assert all(o.status == L.ST_CONFIGURED and o.age_periods == 0 for o in outs), outs
+    st = query_status(chip, 2)
+    assert st.bad[L.E_OVERFLOW] == sent == 19 and st.frames_bad == sent, st
+
+
 def test_a_flood_at_full_baud_brakes_on_time_out_and_the_link_recovers(chip, clean_torques):
     sts = states(40)
     drive(chip, sts[:10])
