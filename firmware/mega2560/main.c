@@ -275,6 +275,11 @@ static uint8_t timed_out, reset_flags;
 static uint32_t steps, step_cycles_max, t_ms, t_frac_us;
 static uint32_t load_cycles_max_interval;
 static int32_t enc_last[2];
+/* when the counters were last read: the period (ticks) and the timer count in it; enc_timed 0 until a
+ * step read them under the current period (the start, a new CONFIG) */
+static uint32_t enc_tick_last;
+static uint16_t enc_tcnt_last;
+static uint8_t enc_timed;
 static uint16_t telemetry_count, telemetry_seq;
 
 static void set_period(uint32_t period_us)
@@ -285,6 +290,7 @@ static void set_period(uint32_t period_us)
         TCNT1 = 0;
         TIFR1 = (1 << OCF1A);
     }
+    enc_timed = 0;
 }
 
 static void count_bad(enum link_error e)
@@ -437,7 +443,8 @@ static void control_step(void)
 {
     PORTB |= (1 << PB7);
     in_step = 1;
-    uint32_t now;
+    uint32_t now, read_tick;
+    uint16_t read_tcnt;
     int32_t e[2];
     uint16_t overruns_now;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
@@ -445,13 +452,33 @@ static void control_step(void)
         now = ticks;
         e[0] = enc[0];
         e[1] = enc[1];
+        /* the time of the read: the period and the timer count in it (a compare match whose interrupt
+         * waits for this block has restarted the count: its period has begun) */
+        read_tcnt = TCNT1;
+        read_tick = now;
+        if ((TIFR1 & (1 << OCF1A)) && read_tcnt < (OCR1A >> 1))
+            read_tick++;
         overruns_now = overruns;
     }
     static uint16_t overruns_seen;
     const float dt = (float)cfg.period_us * 1e-6f;
+    /* the wheel speeds over the time between two reads, not over one nominal period: a step that starts
+     * late (a frame being checked at the tick) or a missed period would read the counts of a longer or
+     * shorter span */
+    float dt_enc = dt;
+    if (enc_timed) {
+        const float us_per_count = (float)TIMER1_PRESCALE * 1e6f / (float)F_CPU;
+        float span_us = (float)(read_tick - enc_tick_last) * (float)cfg.period_us
+                        + (float)((int32_t)read_tcnt - (int32_t)enc_tcnt_last) * us_per_count;
+        if (span_us > 0.0f)
+            dt_enc = span_us * 1e-6f;
+    }
+    enc_tick_last = read_tick;
+    enc_tcnt_last = read_tcnt;
+    enc_timed = 1;
     float w[2];
     for (uint8_t i = 0; i < 2; i++) {
-        w[i] = (float)(e[i] - enc_last[i]) * (6.2831853f / (float)cfg.counts_per_rev) / dt;
+        w[i] = (float)(e[i] - enc_last[i]) * (6.2831853f / (float)cfg.counts_per_rev) / dt_enc;
         enc_last[i] = e[i];
     }
     /* periods since the frame came: 0 = it came in the period that ends at this tick */
@@ -489,6 +516,9 @@ static void control_step(void)
         if (configured && have_state && !timed_out) {
             timed_out = 1;
             timeouts++;
+            /* a new start when the link returns, as a fault is for the navigator on the computer: the
+             * integrators wound up before the loss (and the predictor, the network) would kick the wheels */
+            law_init(&law, cfg.kind, gains, cfg.width0);
         }
         if (timed_out)
             status |= LINK_ST_TIMEOUT;

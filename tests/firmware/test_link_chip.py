@@ -255,3 +255,78 @@ def test_a_braked_step_sends_its_status_alone_not_a_zero_state(mega_build):
     assert all([f.kind for f in fs] == [F.KIND_STATUS] and fs[0].flags & F.FLAG_LINK_LOST for fs in braked.values())
     assert all(sorted(f.kind for f in fs) == sorted((F.KIND_MOTION, F.KIND_ERRORS, F.KIND_STATUS))
                for fs in live.values())
+
+
+@pytest.mark.parametrize("controller_id", ["rbfn_sosmc", "abhsmc"])
+def test_after_a_link_loss_the_law_starts_afresh(mega_build, controller_id):
+    """A link lost long enough to brake is a new start, as a fault is for the navigator on the computer:
+    the super-twisting integrators, the state predictor and the network restart from their initial values,
+    so the first steps after the link returns are those of a chip just configured (bit for bit), not a
+    kick from the integrators wound up before the loss."""
+    from controller.controllers import KIND_OF
+    from controller.gains import gains_from_dict
+
+    g = gains_from_dict(controller_id, None)
+    period_us = 16_000  # 30 neurons: the firmware's period (docs/firmware.md)
+    p_cyc = period_us * F_CPU // 1_000_000
+    cfg = L.Config(kind=KIND_OF[controller_id], variant=1, n_neurons=int(g.n_neurons), period_us=period_us,
+                   gains=tuple(float(v) for v in g.to_array("corrected")), b1=0.19 / (0.07 * 3.818),
+                   b2=1 / (0.07 * 10), width0=float(g.width0), timeout_periods=5)
+    sts = states(30)
+
+    def run(chip, seq0):
+        outs = []
+        for k, st in enumerate(sts[:10]):
+            chip.send(st, (seq0 + k) & 0xFF)
+            ev = chip.run_frames(1, 3 * p_cyc)
+            outs += [m for _, m in ev.messages() if isinstance(m, L.Output)]
+        return outs
+
+    with SimulatedMega(mega_build.elf, mega_build.runner, F_CPU) as fresh:
+        start(fresh, cfg)
+        first = run(fresh, 0)
+    with SimulatedMega(mega_build.elf, mega_build.runner, F_CPU) as chip:
+        start(chip, cfg)
+        for k, st in enumerate(sts[10:]):  # 20 periods of control: the integrators and the network move
+            chip.send(st, k)
+            chip.run_frames(1, 3 * p_cyc)
+        lost = []
+        for _ in range(8):  # no STATE: the link times out after 5 periods and the chip brakes
+            lost += [m for _, m in chip.run_frames(1, 3 * p_cyc).messages() if isinstance(m, L.Output)]
+        assert any(o.status & L.ST_TIMEOUT for o in lost), lost
+        again = run(chip, 100)
+        assert query_status(chip, 2).timeouts == 1
+    assert all(o.age_periods == 0 and not o.status & L.ST_BRAKE for o in first + again)
+    assert [o.torque_nm for o in again] == [o.torque_nm for o in first]
+
+
+def test_wheel_speeds_are_measured_over_the_time_between_reads(chip):
+    """The encoders turn at a steady rate; every other step starts late (a GAIN frame is being checked
+    when its tick comes). The speeds the chip reports are right for the late steps and for the steps after
+    them, not the counts of a longer or shorter span divided by one nominal period."""
+    from controller.gains import gains_from_dict
+    from controller.kernel_abi import G_C1
+
+    right, left = 40.0, -25.0  # [rad/s]
+    cfg = bhsmc_config()
+    c1 = float(gains_from_dict("bhsmc", None).to_array("corrected")[G_C1])
+    gain_wire = len(L.encode(L.Gain(G_C1, c1)))
+    chip.set_wheels(right, left, cfg.counts_per_rev)
+    start(chip, cfg)
+    outs, late = [], []
+    for k, st in enumerate(states(16)):
+        chip.send(st, k)
+        ev = chip.run_frames(1, 3 * P_CYC)
+        outs += [m for _, m in ev.messages() if isinstance(m, L.Output)]
+        rise = chip.pulses[-1][0]
+        if k % 2 == 0:  # the GAIN's last byte comes 0.1 ms before the next tick: its check holds the step
+            lead = int((gain_wire * 11e-6 + 1e-4) * F_CPU)
+            chip.run_cycles(rise + P_CYC - lead - ev.cycle)
+            chip.write(L.encode(L.Gain(G_C1, c1)))
+            late.append(rise + P_CYC)
+    delays = [r - t for (r, _f) in chip.pulses for t in late if 0 <= r - t < P_CYC // 2]
+    assert len(delays) >= 7 and min(delays) > F_CPU * 3e-4, delays  # the steps did start late (> 0.3 ms)
+    quantum = 2 * math.pi / cfg.counts_per_rev / (PERIOD_US * 1e-6)  # one count in one period [rad/s]
+    for o in outs[1:]:
+        assert abs(o.wheel_rad_s[0] - right) < 1.5 * quantum and abs(o.wheel_rad_s[1] - left) < 1.5 * quantum, o
+
