@@ -124,6 +124,27 @@ def install_docs(app: FastAPI) -> None:
         return page
 
 
+class HeadAsGet:
+    """ASGI middleware: HEAD is answered as GET without the body (RFC 9110), on every route that has a GET:
+    an uptime monitor's ``HEAD /api/health`` gets 200 and the headers a GET would, not 404."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope.get("method") != "HEAD":
+            return await self.app(scope, receive, send)
+
+        async def headers_only(message):
+            if message["type"] == "http.response.body":
+                if message.get("more_body", False):
+                    return  # the rest of a streamed body: nothing of it is sent
+                message = {"type": "http.response.body", "body": b"", "more_body": False}
+            await send(message)
+
+        return await self.app(dict(scope, method="GET"), receive, headers_only)
+
+
 class BodySizeLimit:
     """ASGI middleware: request bodies larger than ``max_bytes`` get 413 (by Content-Length, or while
     reading a chunked body). Nothing of such a request reaches a route."""
@@ -347,6 +368,7 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
                  "latest", "reads", "capabilities", "mailbox"):
         setattr(app.state, name, getattr(parts, name))
     install_error_handlers(app)
+    app.add_middleware(HeadAsGet)  # innermost: the routes see HEAD as the GET it is
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(TokenBeforeBody)  # a route's token is checked before its body is read
     app.add_middleware(NoTokenInUrl)  # outermost: a token in a URL is refused before anything else
