@@ -110,3 +110,66 @@ def test_pushes_under_robot_telemetry_are_trimmed_to_the_newest(flaky):
     stored = [r[0] for r in conn.execute("SELECT t_robot_s FROM telemetry WHERE robot_id = 'r1' ORDER BY rowid")]
     assert stored == pytest.approx([i * 0.1 for i in range(60)])  # every push became a sample; trimming made none
     assert stored_tree(conn) == svc.tree.root
+
+
+def test_a_big_read_lets_the_loop_run_and_reads_one_state_of_the_tree(flaky, monkeypatch):
+    """A read of more than BIG_READ_VALUES values is encoded a piece at a time with the event loop running
+    between pieces, and a write committed meanwhile waits for it: the read is the tree as it was when it
+    began, never half before and half after a write; the write is answered, and read, after it."""
+    import json
+
+    from backend.adapters.firebase import service as FS
+    from backend.adapters.firebase import tree as T
+
+    monkeypatch.setattr(FS, "BIG_READ_VALUES", 50)
+    monkeypatch.setattr(FS, "BIG_READ_SLICE_S", 0.0)  # a pause after every piece
+    monkeypatch.setattr(T, "RENDER_PIECE_VALUES", 4)
+    backend, conn = flaky
+    svc = FirebaseService(backend)
+    committed = []
+    arrive = svc._committed
+
+    def committed_spy(items, error):
+        committed.append(len(items))
+        arrive(items, error)
+
+    svc._committed = committed_spy
+    real_pieces = T.render_pieces
+
+    def pieces_until_a_commit_arrives(node, out, pretty=False):
+        gen = real_pieces(node, out, pretty)
+        yield next(gen)  # the first piece (k0) is encoded ...
+        while not committed:  # ... then the write's commit reaches the loop mid-read
+            yield
+        yield from gen
+
+    monkeypatch.setattr(T, "render_pieces", pieces_until_a_commit_arrives)
+
+    async def scenario():
+        await svc.write("PUT", ("big",), {f"k{i:03d}": {"a": i, "b": -i} for i in range(100)})
+        committed.clear()
+        ticks = 0
+        done = asyncio.Event()
+
+        async def ticker():
+            nonlocal ticks
+            while not done.is_set():
+                ticks += 1
+                await asyncio.sleep(0)
+
+        tick = asyncio.create_task(ticker())
+        read = asyncio.create_task(svc.render(("big",)))
+        await asyncio.sleep(0)
+        write = asyncio.create_task(svc.write("PATCH", ("big",), {"k000/a": 1000, "k099/a": 1099}))
+        body = json.loads(await read)
+        assert not write.done()  # answered once the tree moves again
+        await write
+        done.set()
+        await tick
+        return ticks, body, json.loads(await svc.render(("big",)))
+
+    ticks, before, after = asyncio.run(scenario())
+    assert ticks > 20  # the loop ran other work while the read was encoded
+    assert (before["k000"]["a"], before["k099"]["a"]) == (0, 99)  # one state: both before the write
+    assert (after["k000"]["a"], after["k099"]["a"]) == (1000, 1099)
+    assert after == T.export(svc.tree.root["big"]) and stored_tree(conn) == svc.tree.root

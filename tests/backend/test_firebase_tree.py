@@ -5,6 +5,8 @@ from __future__ import annotations
 import random
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from backend.adapters.firebase import tree as T
 from backend.adapters.firebase.pushid import PUSH_CHARS, PushIdGenerator, decode_timestamp, encode_timestamp
@@ -227,3 +229,41 @@ def test_query_by_value_and_errors():
         with pytest.raises(T.InvalidData):
             T.parse_query(bad)
     assert T.parse_query({"print": "pretty"}) is None
+
+
+# ---- a big read encoded a piece at a time: the same bytes as the one-call encoding
+
+_leaf = st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=False, allow_infinity=False) | st.text(max_size=4)
+_key = st.sampled_from(["a", "b", "zz", "0", "1", "2", "3", "5", "9", "10", "-1", "é", "k\"q"])
+_trees = st.recursive(_leaf, lambda kids: st.dictionaries(_key, kids, min_size=1, max_size=6), max_leaves=60)
+
+
+def _pieces(node, pretty, monkeypatch, piece_values):
+    monkeypatch.setattr(T, "RENDER_PIECE_VALUES", piece_values)
+    out: list[bytes] = []
+    steps = sum(1 for _ in T.render_pieces(node, out, pretty))
+    return b"".join(out), steps
+
+
+@settings(max_examples=300, deadline=None)
+@given(tree=_trees, pretty=st.booleans(), piece_values=st.sampled_from([1, 2, 3, 7, 1000]))
+def test_a_tree_encoded_in_pieces_is_the_same_json(tree, pretty, piece_values):
+    with pytest.MonkeyPatch.context() as mp:
+        got, _ = _pieces(tree, pretty, mp, piece_values)
+    want = (T.dumps_pretty if pretty else T.dumps_compact)(T.export(tree))
+    assert got == want
+
+
+def test_pieces_are_bounded_and_a_non_finite_leaf_reads_as_absent(monkeypatch):
+    tree = {f"r{i}": {"x": float(i), "y": {"a": i, "b": "s"}} for i in range(50)}  # 150 values
+    got, steps = _pieces(tree, False, monkeypatch, 10)
+    assert got == T.dumps_compact(T.export(tree)) and steps >= 11  # pieces of 10 to 12 values
+    # a row edited by hand into the database file: served as the one-call encoding serves it
+    bad = {"a": {"x": float("inf"), "y": 1.0}, "b": {"x": float("nan")}, "c": {"0": 1.0, "1": float("inf")},
+           "d": 1}
+    for pretty in (False, True):
+        got, _ = _pieces(bad, pretty, monkeypatch, 1)
+        assert got == (T.dumps_pretty if pretty else T.dumps_compact)(T.export(bad)), pretty
+    assert _pieces({"x": float("inf")}, False, monkeypatch, 0)[0] == b"null"
+    assert _pieces(None, False, monkeypatch, 10)[0] == b"null"
+    assert T.count_upto(tree, 1000) == 150 and T.count_upto(tree, 40) == 40 and T.count_upto(None, 5) == 0

@@ -157,7 +157,12 @@ async def _handle(request: Request, path: str) -> Response:
             return Response(status_code=204, headers=headers)
         if query is not None:
             return _render(T.run_query(node, query), request, headers=headers)
-        return _render(T.export_shallow(node) if shallow == "true" else T.export(node), request, headers=headers)
+        if shallow == "true":
+            return _render(T.export_shallow(node), request, headers=headers)
+        if want_etag:  # the ETag and the body of one state of the tree
+            return _render(T.export(node), request, headers=headers)
+        body = await service.render(keys, pretty=qp.get("print") == "pretty")
+        return Response(body, media_type=_JSON, headers=headers)
     if shallow == "true":
         return _error(400, "shallow=true can only be used with GET.")
     if if_match is not None and method == "POST":

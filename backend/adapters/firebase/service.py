@@ -55,6 +55,12 @@ class TelemetryRejected(Exception):
 
 #: default bound of the events queued for one stream beyond its first snapshot [bytes]
 STREAM_QUEUE_BYTES = 128 * 1024
+#: a read of more values than this is encoded a piece at a time (:meth:`FirebaseService.render`)
+BIG_READ_VALUES = 10_000
+#: the longest a big read holds the event loop between two pauses [s]
+BIG_READ_SLICE_S = 0.005
+#: big reads encoded at once (each holds its whole encoding in memory until it is sent)
+BIG_READS_AT_ONCE = 2
 
 
 @dataclass(eq=False)
@@ -308,11 +314,58 @@ class FirebaseService:
         #: called on the loop with ``(path, updates)`` of every committed write, after the streams and the
         #: live hub saw it (the command mailbox reads the robots' acknowledgements here)
         self.committed_hooks: list[Callable[[T.Path, list[T.Update]], None]] = []
+        #: big reads being encoded; while one is, commits wait in ``_deferred`` (the tree holds still)
+        self._readers = 0
+        self._deferred: list[tuple[list[_Item], BaseException | None]] = []
+        self._deferred_applied: asyncio.Event | None = None
+        self._big_reads: asyncio.Semaphore | None = None
 
     # ------------------------------------------------------------------ reads
     def get(self, path: T.Path) -> T.Node | None:
         """The committed value at ``path``."""
         return self.tree.get(path)
+
+    async def render(self, path: T.Path, pretty: bool = False) -> bytes:
+        """The committed value at ``path`` encoded as a GET answers it (:func:`tree.dumps_compact`, or
+        :func:`tree.dumps_pretty`). A value of more than :data:`BIG_READ_VALUES` values is encoded a piece
+        at a time, pausing every :data:`BIG_READ_SLICE_S` so the service keeps serving everyone else (a
+        read of a million values once held every robot's ingest and every live page for 3 s); the tree
+        holds still meanwhile: commits that arrive wait until it is encoded, and apply before the next big
+        read starts."""
+        node = self.get(path)
+        if T.count_upto(node, BIG_READ_VALUES + 1) <= BIG_READ_VALUES:
+            return (T.dumps_pretty if pretty else T.dumps_compact)(T.export(node))
+        if self._big_reads is None:
+            self._big_reads = asyncio.Semaphore(BIG_READS_AT_ONCE)
+        async with self._big_reads:
+            while self._deferred:  # writes held back by an earlier big read go first
+                if self._deferred_applied is None:
+                    self._deferred_applied = asyncio.Event()
+                await self._deferred_applied.wait()
+            out: list[bytes] = []
+            self._readers += 1
+            try:
+                node = self.get(path)
+                since = time.perf_counter()
+                for _ in T.render_pieces(node, out, pretty):
+                    if time.perf_counter() - since >= BIG_READ_SLICE_S:
+                        await asyncio.sleep(0)
+                        since = time.perf_counter()
+            finally:
+                self._readers -= 1
+                if not self._readers and self._deferred:
+                    asyncio.get_running_loop().call_soon(self._apply_deferred)
+        return b"".join(out)
+
+    def _apply_deferred(self) -> None:
+        if self._readers:
+            return
+        deferred, self._deferred = self._deferred, []
+        for items, error in deferred:
+            self._apply_committed(items, error)
+        if self._deferred_applied is not None:
+            self._deferred_applied.set()
+            self._deferred_applied = None
 
     def _view(self, target: T.Path, extra: list[T.Update] = ()) -> T.Node | None:
         """The value at ``target`` once every accepted write (committed or in flight) and ``extra`` apply."""
@@ -457,7 +510,14 @@ class FirebaseService:
         self._committer.submit_many(turn[1], turn[0])
 
     def _committed(self, items: list[_Item], error: BaseException | None) -> None:
-        """On the loop, in commit order: apply to memory, notify streams, publish, answer."""
+        """On the loop, in commit order: apply to memory, notify streams, publish, answer (once no big
+        read is being encoded: :meth:`render`)."""
+        if self._readers or self._deferred:
+            self._deferred.append((items, error))
+            return
+        self._apply_committed(items, error)
+
+    def _apply_committed(self, items: list[_Item], error: BaseException | None) -> None:
         for item in items:
             del self._pending_updates[: len(item.updates)]
             if error is None:

@@ -350,17 +350,8 @@ def ordered_keys(node: dict) -> list[str]:
 
 
 def _as_array(node: dict) -> list | None:
-    max_index = -1
-    for key in node:
-        if not _ARRAY_INDEX_RE.match(key):
-            return None
-        max_index = max(max_index, int(key))
-    if max_index >= 2 * len(node) or max_index > _INT32_MAX:
-        return None
-    out: list = [None] * (max_index + 1)
-    for key, child in node.items():
-        out[int(key)] = export(child)
-    return out
+    slots = _array_slots(node)
+    return None if slots is None else [export(child) for child in slots]
 
 
 def export(node: Node | None) -> Any:
@@ -451,6 +442,135 @@ def dumps_pretty(value: Any) -> bytes:
         text = json.dumps(finite_only(value), indent=2, separators=(",", " : "), ensure_ascii=False,
                           allow_nan=False)
     return _utf8(text)
+
+
+def count_upto(node: Node | None, limit: int) -> int:
+    """The values (leaves) of ``node``, counted up to ``limit`` at most (a big tree is not walked whole)."""
+    if not isinstance(node, dict):
+        return 0 if node is None else 1
+    n = 0
+    stack = [node]
+    while stack and n < limit:
+        for child in stack.pop().values():
+            if isinstance(child, dict):
+                stack.append(child)
+            else:
+                n += 1
+    return min(n, limit)
+
+
+#: a subtree of at most this many values is encoded in one call of the json module (about 7 ms)
+RENDER_PIECE_VALUES = 2000
+
+
+def render_pieces(node: Node | None, out: list[bytes], pretty: bool = False):
+    """Encode :func:`export` of ``node`` into ``out`` as :func:`dumps_compact` (or :func:`dumps_pretty`)
+    would, the same bytes, a piece at a time: a generator that yields after each piece of at most about
+    :data:`RENDER_PIECE_VALUES` values (the small children of a node are encoded together, in one call of
+    the json module), so its caller can let other work run between pieces (a read of a big tree then holds
+    the event loop for milliseconds at a time, not seconds)."""
+    if not (yield from _render(node, out, pretty, 0)):
+        out.append(b"null")
+
+
+def _render(node: Node | None, out: list[bytes], pretty: bool, depth: int):
+    """Append the encoding of ``node`` to ``out``; False (nothing appended) when it reads as absent."""
+    if not isinstance(node, dict) or count_upto(node, RENDER_PIECE_VALUES + 1) <= RENDER_PIECE_VALUES:
+        text = _encode_finite(export(node), pretty)
+        if text is None:
+            return False
+        if pretty and depth:
+            text = text.replace("\n", "\n" + "  " * depth)  # a JSON text has no raw newline but its own
+        out.append(_utf8(text))
+        yield
+        return True
+    slots = _array_slots(node)
+    children = enumerate(slots) if slots is not None else ((k, node[k]) for k in ordered_keys(node))
+    open_at = len(out)
+    out.append(b"[" if slots is not None else b"{")
+    units = 0  # members (or batches of members) written
+    batch: list[tuple[Any, Any]] = []
+    batch_values = 0
+
+    def sep() -> bytes:
+        return (b"," if units else b"") + (b"\n" if pretty else b"")
+
+    def flush() -> bool:
+        """Encode the batched small children in one call; False when all of them read as absent."""
+        value = [export(c) for _, c in batch] if slots is not None else {k: export(c) for k, c in batch}
+        batch.clear()
+        text = _encode_finite(value, pretty)
+        if text is None:  # every member absent
+            return False
+        inner = text[2:-2] if pretty else text[1:-1]  # the members, without the brackets
+        if pretty and depth:
+            inner = "  " * depth + inner.replace("\n", "\n" + "  " * depth)
+        out.append(sep() + _utf8(inner))
+        return True
+
+    for key, child in children:
+        n = 1 if not isinstance(child, dict) else count_upto(child, RENDER_PIECE_VALUES + 1)
+        if n <= RENDER_PIECE_VALUES:
+            batch.append((key, child))
+            batch_values += n
+            if batch_values >= RENDER_PIECE_VALUES:
+                units += flush()
+                batch_values = 0
+                yield
+            continue
+        if batch:
+            units += flush()
+            batch_values = 0
+            yield
+        mark = len(out)
+        out.append(sep() + ("  " * (depth + 1)).encode() if pretty else sep())
+        if slots is None:
+            out.append(_utf8(json.dumps(key, ensure_ascii=False) + (" : " if pretty else ":")))
+        if not (yield from _render(child, out, pretty, depth + 1)):
+            if slots is None:
+                del out[mark:]  # a member that reads as absent is left out
+                continue
+            out.append(b"null")
+        units += 1
+    if batch:
+        units += flush()
+    if not units:
+        del out[open_at:]
+        return False
+    out.append(("\n" + "  " * depth).encode() if pretty else b"")
+    out.append(b"]" if slots is not None else b"}")
+    return True
+
+
+def _encode_finite(value: Any, pretty: bool) -> str | None:
+    """The JSON text of ``value``, or of :func:`finite_only` of it if it holds a non-finite number (None:
+    it reads as absent)."""
+    try:
+        return _encode(value, pretty)
+    except ValueError:
+        value = finite_only(value)
+        return None if value is None else _encode(value, pretty)
+
+
+def _encode(value: Any, pretty: bool) -> str:
+    if pretty:
+        return json.dumps(value, indent=2, separators=(",", " : "), ensure_ascii=False, allow_nan=False)
+    return json.dumps(value, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+
+
+def _array_slots(node: dict) -> list | None:
+    """The children of ``node`` by index (None for an empty slot) when Firebase reads it as an array."""
+    max_index = -1
+    for key in node:
+        if not _ARRAY_INDEX_RE.match(key):
+            return None
+        max_index = max(max_index, int(key))
+    if max_index >= 2 * len(node) or max_index > _INT32_MAX:
+        return None
+    slots: list = [None] * (max_index + 1)
+    for key, child in node.items():
+        slots[int(key)] = child
+    return slots
 
 
 def error_body(message: str) -> bytes:
