@@ -57,6 +57,9 @@ from planner.teb import TebConfig
 from sim.lidar import LidarConfig
 from sim.world import CONTROLLER_IDS, ControllerId, ObstacleConfig, PlantConfig, WorldConfigError
 
+#: the longest ``max_time_s`` of a world [s]: a day of robot time (some hours of computing a run)
+MAX_TIME_S = 86_400.0
+
 #: the keys of a world file; each is the field of :class:`WorldConfig` of the same name, except ``map``
 #: (the path as written in the file), which becomes ``map_path`` (resolved against the file's folder)
 TOP_KEYS = ("map", "map_crop", "robot", "goal", "controller", "lidar", "navigator", "plant", "teb", "obstacles",
@@ -190,7 +193,8 @@ class WorldConfig:
     """Present in a mapping world (see :class:`MappingConfig`)."""
     teb: tuple[tuple[str, Any], ...] = ()
     """Overrides of :class:`planner.teb.TebConfig` fields (``teb:`` mapping in the file), validated at load."""
-    max_time_s: PositiveNumber = 60.0
+    max_time_s: Annotated[float, Field(gt=0, le=MAX_TIME_S)] = 60.0
+    """Robot time a navigation run (``abhsmc nav``) may take before it stops [s], at most a day."""
     name: str = "world"
     description: str = ""
     source_path: Path | None = None

@@ -482,6 +482,16 @@ def test_a_world_whose_goal_cannot_be_planned_is_refused_before_any_zenoh_user_i
     assert not (local / "users.txt").exists() or "unplannable" not in (local / "users.txt").read_text()
 
 
+def test_a_world_that_is_not_yaml_is_named_once(tmp_path, capsys):
+    from abhsmc import cli
+
+    world = tmp_path / "tab.yaml"
+    world.write_text("name: x\n\tmap: y\n")
+    assert cli.main(["robot", "--world", str(world)]) == 2
+    err = capsys.readouterr().err
+    assert f"error: {world}: not valid YAML at line 2, column 1" in err and err.count(str(world)) == 1, err
+
+
 def test_speed_must_be_positive(capsys):
     from abhsmc import cli
 

@@ -243,6 +243,8 @@ def test_every_problem_of_a_file_is_reported_at_once_one_line_each(world_dir):
     ("map: maps/m.yaml\nmap: maps/m.yaml\n", "not valid YAML at line 2, column 1: duplicate key 'map'"),
     ("map: [maps/m.yaml\n", "not valid YAML at line 2"),
     ("map: maps/m.yaml\nteb: {max_vel_x_mps: .inf, weight_obstacel: 1}\n", "teb.weight_obstacel: unknown key"),
+    # a navigation run of 1e300 s of robot time once started, its progress bar counting to 1e302 steps
+    ("map: maps/m.yaml\nmax_time_s: 1e300\n", "max_time_s: must be <= 86400, got 1e+300"),
 ])
 def test_hostile_world_files_give_one_readable_line_per_problem(world_dir, text, needle):
     f = world_dir / "w.yaml"

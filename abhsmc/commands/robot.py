@@ -189,11 +189,14 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:
         raise UserError(f"--fleet/--journal: {exc}") from None
     from planner.errors import PlannerError
+    from sim.world import WorldConfigError
 
     try:
         nav, home = _simulation(world_path, fleet, args.fleet_slot)
         if args.controller:
             nav.set_controller(args.controller)
+    except WorldConfigError as exc:  # its message names the file
+        raise UserError(str(exc)) from None
     except (ValueError, OSError) as exc:
         raise UserError(f"{world_path}: {exc}") from None
     except PlannerError as exc:
