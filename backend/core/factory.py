@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI, HTTPException, Request
+from fastapi import FastAPI, HTTPException, Request, WebSocket
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
@@ -405,6 +405,13 @@ def build_app(settings: Settings | None = None, storage: Storage | None = None,
     for adapter in adapters:
         for router in adapter.routers():
             app.include_router(router)
+
+    @app.websocket("/{path:path}")
+    async def _no_websocket_here(websocket: WebSocket, path: str):
+        # an upgrade on any other path: 404 saying where the stream is, not an empty 403
+        await websocket.send_denial_response(JSONResponse(
+            {"detail": f"no websocket at /{path}: the service's live stream is the websocket /ws "
+                       "(docs/service.md)"}, status_code=404))
 
     frontend = settings.frontend_dir or FRONTEND_DIR
     if Path(frontend).is_dir():

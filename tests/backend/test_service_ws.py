@@ -274,6 +274,21 @@ def test_open_reading_websocket_ignores_auth_and_refuses_url_tokens(live):
         assert ei.value.rcvd.code == 4401
 
 
+def test_a_websocket_on_another_path_gets_404_naming_the_stream(live):
+    """A client pointed at the wrong path (the page's address, an API route) is told where the stream is,
+    not answered an empty 403."""
+    from websockets.exceptions import InvalidStatus
+
+    base = live.ws_url.rsplit("/ws", 1)[0]
+    for path in ("/", "/api/robots", "/robots/r1.json", "/ws/extra"):
+        with pytest.raises(InvalidStatus) as ei:
+            connect(base + path, open_timeout=5)
+        response = ei.value.response
+        assert response.status_code == 404, (path, response.status_code)
+        detail = json.loads(response.body)["detail"]
+        assert detail.startswith(f"no websocket at {path}:") and "websocket /ws" in detail, detail
+
+
 def test_bad_client_messages_get_their_refusal_and_the_socket_stays_usable(live, robot_factory):
     """Over a real socket: each bad message is answered by one ``error`` with the text of its field (the
     models of protocol.live), nothing is subscribed by a refused subscribe, and good messages still work."""
