@@ -221,6 +221,8 @@ class TitleCaseHttpToolsProtocol(ConnectionCap, HttpToolsProtocol):
         return self._phase in (_IDLE, _DONE) and (self.cycle is None or self.cycle.response_complete)
 
     def data_received(self, data: bytes) -> None:
+        if self._held_400 is not None:  # the parser stopped at bad bytes: the rest is not read
+            return
         # bytes that are not a body's (or a websocket's) belong to a request's head: this one's, or the next one's
         if self._phase not in (_BODY, _UPGRADE):
             self._header_bytes += len(data)
@@ -250,10 +252,24 @@ class TitleCaseHttpToolsProtocol(ConnectionCap, HttpToolsProtocol):
         return any(c is self.cycle for c, _ in self.pipeline) if self.pipeline else False
 
     _refused: str | None = None
+    #: a 400 held back until the requests received whole before the bad bytes are answered
+    _held_400: str | None = None
 
     def send_400_response(self, msg: str) -> None:
         if self._refused is not None:  # a request h11 refuses too, with the reason
             msg, self._refused = f"Invalid HTTP request received: {self._refused}.", None
+        if self._phase in (_HEAD, _IDLE, _DONE) and not self._all_answered():
+            # bad bytes after a whole request still being answered (pipelined): that request's answer
+            # goes first, as h11 does, then the 400 and the close; nothing more is read meanwhile
+            self._held_400 = msg
+            self.flow.pause_reading()
+            return
+        self._write_400(msg)
+
+    def _all_answered(self) -> bool:
+        return (self.cycle is None or self.cycle.response_complete) and not self.pipeline
+
+    def _write_400(self, msg: str) -> None:
         content = [STATUS_LINE[400]]
         for name, value in self.server_state.default_headers:
             content.extend([_title_cached(name), b": ", value, b"\r\n"])
@@ -340,6 +356,10 @@ class TitleCaseHttpToolsProtocol(ConnectionCap, HttpToolsProtocol):
     def on_response_complete(self) -> None:
         super().on_response_complete()  # starts the next pipelined request, if one waits
         if self.transport.is_closing():
+            return
+        if self._held_400 is not None:
+            if self._all_answered():
+                self._write_400(self._held_400)
             return
         cycle = self.cycle  # the request the parser is in (or was last in)
         if self._phase == _BODY:

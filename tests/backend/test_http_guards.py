@@ -205,6 +205,21 @@ def test_pipelined_requests_are_answered_in_order(parser):
         s.close()
 
 
+def test_bad_bytes_after_whole_requests_come_after_their_answers(parser):
+    """A request received whole is answered before the 400 of the bad bytes after it (httptools once
+    answered the 400 alone and closed: a sample stored, its 200 lost, the client left to send it again)."""
+    with AppServer(_app(), lifespan="off", parser=parser) as srv:
+        s = _raw(srv.port)
+        s.sendall(b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 3\r\n\r\nabc"
+                  b"GET /hello HTTP/1.1\r\nHost: x\r\n\r\n"
+                  b"GARBAGE \x01\x02 nonsense\r\n\r\nGET /hello HTTP/1.1\r\nHost: x\r\n\r\n")
+        data, _ = _read_all(s)
+        s.close()
+    answers = data.split(b"HTTP/1.1 ")[1:]
+    assert [a.split(b"\r\n", 1)[0] for a in answers] == [b"200 OK", b"200 OK", b"400 Bad Request"], data
+    assert answers[0].endswith(b'{"n":3}') and answers[1].endswith(b'{"hello":"world"}')
+
+
 def test_a_request_pipelined_behind_a_slow_answer_is_not_timed_while_it_waits(parser):
     """Its head and body are timed from when the answers before it are out, as if it came then."""
     with AppServer(_app(), lifespan="off", parser=parser, header_timeout_s=0.5) as srv:
