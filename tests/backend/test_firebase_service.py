@@ -173,3 +173,27 @@ def test_a_big_read_lets_the_loop_run_and_reads_one_state_of_the_tree(flaky, mon
     assert (before["k000"]["a"], before["k099"]["a"]) == (0, 99)  # one state: both before the write
     assert (after["k000"]["a"], after["k099"]["a"]) == (1000, 1099)
     assert after == T.export(svc.tree.root["big"]) and stored_tree(conn) == svc.tree.root
+
+
+def test_a_stream_on_a_big_node_starts_with_the_same_snapshot_and_hears_what_follows(flaky, monkeypatch):
+    from backend.adapters.firebase import service as FS
+    from backend.adapters.firebase import tree as T
+    from backend.adapters.firebase.service import sse_event
+
+    monkeypatch.setattr(FS, "BIG_READ_VALUES", 20)
+    monkeypatch.setattr(FS, "BIG_READ_SLICE_S", 0.0)
+    monkeypatch.setattr(T, "RENDER_PIECE_VALUES", 3)
+    backend, _ = flaky
+    svc = FirebaseService(backend)
+
+    async def scenario():
+        await svc.write("PUT", ("big",), {f"k{i}": {"a": i, "b": [i, -i]} for i in range(30)})
+        want = sse_event("put", {"path": "/", "data": T.export(svc.get(("big",)))})
+        listener, _ = await asyncio.gather(svc.subscribe(("big",)), svc.write("PUT", ("big", "k1", "a"), 7))
+        first = await listener.queue.get()
+        second = await asyncio.wait_for(listener.queue.get(), 5)
+        return want, first, second
+
+    want, first, second = asyncio.run(scenario())
+    assert first == want  # the snapshot of before the write, byte for byte as a small node's
+    assert second == sse_event("put", {"path": "/k1/a", "data": 7})  # and the write after it

@@ -144,7 +144,7 @@ async def _handle(request: Request, path: str) -> Response:
         if "text/event-stream" in request.headers.get("accept", ""):
             if (why := refused_origin(request)) is not None:  # a page of another site; see backend/core/hosts.py
                 return _error(403, why)
-            return _stream(request, service, keys)
+            return await _stream(request, service, keys)
         try:
             query = T.parse_query(dict(qp))
         except T.FirebaseError as exc:
@@ -274,11 +274,11 @@ def _parse(raw: bytes, lenient: bool, keys: T.Path, max_depth: int) -> Any:
 STREAM_SLICE_BYTES = 64 * 1024
 
 
-def _stream(request: Request, service: FirebaseService, keys: T.Path) -> Response:
+async def _stream(request: Request, service: FirebaseService, keys: T.Path) -> Response:
     full = service.streams_full()
     if full is not None:
         return _error(503, full, headers={"Retry-After": "5"})
-    listener = service.subscribe(keys)
+    listener = await service.subscribe(keys)
 
     async def events():
         try:

@@ -564,8 +564,9 @@ class FirebaseService:
                     "(ABHSMC_MAX_STREAMS); try again later")
         return None
 
-    def subscribe(self, path: T.Path) -> Listener:
-        """A new stream on ``path``; its first event is the ``put`` snapshot of the node.
+    async def subscribe(self, path: T.Path) -> Listener:
+        """A new stream on ``path``; its first event is the ``put`` snapshot of the node (a big one encoded
+        a piece at a time, as :meth:`render` does; the stream hears every write committed after it).
 
         Streams opened on the same path while the tree is unchanged share one snapshot ``bytes`` object
         (a hundred clients of the root hold one copy, not a hundred).
@@ -575,7 +576,9 @@ class FirebaseService:
         if cached is not None and cached[0] == self._tree_version:
             first = cached[1]
         else:
-            first = sse_event("put", {"path": "/", "data": T.export(self.tree.get(path))})
+            data = await self.render(path)
+            # no await from here on: the commits a big render held back apply after the listener is in
+            first = b'event: put\ndata: {"path":"/","data":' + data + b"}\n\n"
             if len(self._snapshots) >= 64:
                 self._snapshots.clear()
             self._snapshots[path] = (self._tree_version, first)
