@@ -100,18 +100,31 @@ def test_a_terminals_ctrl_c_reaches_the_launcher_only(tmp_path):
         "time.sleep(60)\n")
     script = tmp_path / "parent.py"
     script.write_text(
-        "import sys, time\n"
+        "import signal, sys, time\n"
+        "log = open(sys.argv[1] + '/parent-log', 'a', buffering=1)\n"
+        "log.write(f'SIGINT {signal.getsignal(signal.SIGINT)}, blocked {signal.pthread_sigmask(signal.SIG_BLOCK, [])}\\n')\n"
         "from abhsmc.launcher import Launcher\n"
-        "launcher = Launcher(log=lambda m: None)\n"
-        "launcher.start('service', [sys.executable, sys.argv[1] + '/child.py', sys.argv[1]])\n"
-        "try:\n    time.sleep(60)\nexcept KeyboardInterrupt:\n    launcher.stop_all(timeout_s=10.0)\n"
+        "launcher = Launcher(log=log.write)\n"
+        "try:\n"
+        "    launcher.start('service', [sys.executable, sys.argv[1] + '/child.py', sys.argv[1]])\n"
+        "    log.write('child started\\n')\n"
+        "    time.sleep(60)\n"
+        "except KeyboardInterrupt:\n"
+        "    log.write('interrupted\\n')\n"
+        "    launcher.stop_all(timeout_s=10.0)\n"
+        "    log.write('children stopped\\n')\n"
         "    open(sys.argv[1] + '/parent-int', 'w').close()\n")
     proc = subprocess.Popen([sys.executable, str(script), str(tmp_path)], start_new_session=True, cwd=REPO,
                             env={**os.environ, "PYTHONPATH": str(REPO)})
+    log = tmp_path / "parent-log"
     try:
         wait_for(lambda: (tmp_path / "ready").exists(), 30, "the child to start")
         os.killpg(proc.pid, signal.SIGINT)  # what the terminal's Ctrl-C does
-        assert proc.wait(timeout=30) == 0
+        try:
+            code = proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"the launcher did not stop: {log.read_text() if log.exists() else ''}") from None
+        assert code == 0, log.read_text()
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
