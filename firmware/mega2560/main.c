@@ -275,11 +275,11 @@ static uint8_t timed_out, reset_flags;
 static uint32_t steps, step_cycles_max, t_ms, t_frac_us;
 static uint32_t load_cycles_max_interval;
 static int32_t enc_last[2];
-/* when the counters were last read: the period (ticks) and the timer count in it; enc_timed 0 until a
- * step read them under the current period (the start, a new CONFIG) */
+/* when the counters were last read: the period (ticks) and the timer count in it (a new period starts
+ * them again: set_period); the speeds of the last step */
 static uint32_t enc_tick_last;
 static uint16_t enc_tcnt_last;
-static uint8_t enc_timed;
+static float w_last[2];
 static uint16_t telemetry_count, telemetry_seq;
 
 static void set_period(uint32_t period_us)
@@ -289,8 +289,12 @@ static void set_period(uint32_t period_us)
         OCR1A = (uint16_t)(period_us * (F_CPU / 1000000UL) / TIMER1_PRESCALE - 1u);
         TCNT1 = 0;
         TIFR1 = (1 << OCF1A);
+        /* the counts from here on are timed in the new period: the next step's span starts now */
+        enc_last[0] = enc[0];
+        enc_last[1] = enc[1];
+        enc_tick_last = ticks;
+        enc_tcnt_last = 0;
     }
-    enc_timed = 0;
 }
 
 static void count_bad(enum link_error e)
@@ -465,21 +469,23 @@ static void control_step(void)
     /* the wheel speeds over the time between two reads, not over one nominal period: a step that starts
      * late (a frame being checked at the tick) or a missed period would read the counts of a longer or
      * shorter span */
-    float dt_enc = dt;
-    if (enc_timed) {
-        const float us_per_count = (float)TIMER1_PRESCALE * 1e6f / (float)F_CPU;
-        float span_us = (float)(read_tick - enc_tick_last) * (float)cfg.period_us
-                        + (float)((int32_t)read_tcnt - (int32_t)enc_tcnt_last) * us_per_count;
-        if (span_us > 0.0f)
-            dt_enc = span_us * 1e-6f;
-    }
-    enc_tick_last = read_tick;
-    enc_tcnt_last = read_tcnt;
-    enc_timed = 1;
+    const float us_per_count = (float)TIMER1_PRESCALE * 1e6f / (float)F_CPU;
+    const float dt_enc = ((float)(read_tick - enc_tick_last) * (float)cfg.period_us
+                          + (float)((int32_t)read_tcnt - (int32_t)enc_tcnt_last) * us_per_count) * 1e-6f;
     float w[2];
-    for (uint8_t i = 0; i < 2; i++) {
-        w[i] = (float)(e[i] - enc_last[i]) * (6.2831853f / (float)cfg.counts_per_rev) / dt_enc;
-        enc_last[i] = e[i];
+    if (dt_enc < 0.25f * dt) {
+        /* a span too short to count over (two reads almost together): the last speeds stand, and these
+         * counts go into the next span */
+        w[0] = w_last[0];
+        w[1] = w_last[1];
+    } else {
+        for (uint8_t i = 0; i < 2; i++) {
+            w[i] = (float)(e[i] - enc_last[i]) * (6.2831853f / (float)cfg.counts_per_rev) / dt_enc;
+            enc_last[i] = e[i];
+            w_last[i] = w[i];
+        }
+        enc_tick_last = read_tick;
+        enc_tcnt_last = read_tcnt;
     }
     /* periods since the frame came: 0 = it came in the period that ends at this tick */
     uint32_t age = have_state ? now - 1u - state_tick : 0xFFFFu;

@@ -330,3 +330,24 @@ def test_wheel_speeds_are_measured_over_the_time_between_reads(chip):
     for o in outs[1:]:
         assert abs(o.wheel_rad_s[0] - right) < 1.5 * quantum and abs(o.wheel_rad_s[1] - left) < 1.5 * quantum, o
 
+
+def test_the_first_wheel_speeds_after_a_config_are_timed_in_the_new_period(chip):
+    """A CONFIG that comes 15 ms into a 20 ms period (the period before any CONFIG) and sets 10 ms: the
+    first step after it reports the wheels' speeds, not the counts since the last read of the old period
+    divided by one new period (110 rad/s for 40 once)."""
+    right, left = 40.0, -25.0  # [rad/s]
+    cfg = bhsmc_config()
+    chip.set_wheels(right, left, cfg.counts_per_rev)
+    ev = chip.run_frames(1, F_CPU)  # a step of the 20 ms period before any CONFIG
+    assert any(isinstance(m, L.Output) for _, m in ev.messages()), ev.result
+    rise = chip.pulses[-1][0]
+    chip.run_cycles(rise + int(0.015 * F_CPU) - ev.cycle)
+    chip.send(cfg, 0)
+    outs = []
+    for _ in range(4):
+        outs += [m for _, m in chip.run_frames(1, 3 * P_CYC).messages() if isinstance(m, L.Output)]
+    assert len(outs) == 4 and all(o.status & L.ST_CONFIGURED for o in outs), outs
+    quantum = 2 * math.pi / cfg.counts_per_rev / (PERIOD_US * 1e-6)  # one count in one period [rad/s]
+    for o in outs:
+        assert abs(o.wheel_rad_s[0] - right) < 1.5 * quantum and abs(o.wheel_rad_s[1] - left) < 1.5 * quantum, o
+
