@@ -118,7 +118,7 @@ def test_a_big_read_lets_the_loop_run_and_reads_one_state_of_the_tree(flaky, mon
     began, never half before and half after a write; the write is answered, and read, after it."""
     import json
 
-    from backend.adapters.firebase import service as FS
+    from backend.adapters.firebase import readgate as FS
     from backend.adapters.firebase import tree as T
 
     monkeypatch.setattr(FS, "BIG_READ_VALUES", 50)
@@ -176,7 +176,7 @@ def test_a_big_read_lets_the_loop_run_and_reads_one_state_of_the_tree(flaky, mon
 
 
 def test_a_stream_on_a_big_node_starts_with_the_same_snapshot_and_hears_what_follows(flaky, monkeypatch):
-    from backend.adapters.firebase import service as FS
+    from backend.adapters.firebase import readgate as FS
     from backend.adapters.firebase import tree as T
     from backend.adapters.firebase.service import sse_event
 
@@ -197,3 +197,70 @@ def test_a_stream_on_a_big_node_starts_with_the_same_snapshot_and_hears_what_fol
     want, first, second = asyncio.run(scenario())
     assert first == want  # the snapshot of before the write, byte for byte as a small node's
     assert second == sse_event("put", {"path": "/k1/a", "data": 7})  # and the write after it
+
+
+def test_streams_opening_on_a_big_node_count_against_the_limit_and_share_one_encoding(flaky, monkeypatch):
+    from backend.adapters.firebase import readgate as FS
+    from backend.adapters.firebase import tree as T
+
+    monkeypatch.setattr(FS, "BIG_READ_VALUES", 50)
+    monkeypatch.setattr(FS, "BIG_READ_SLICE_S", 0.0)
+    monkeypatch.setattr(T, "RENDER_PIECE_VALUES", 4)
+    calls = []
+    real = T.render_pieces
+    monkeypatch.setattr(T, "render_pieces", lambda *a, **k: calls.append(1) or real(*a, **k))
+    backend, _ = flaky
+    svc = FirebaseService(backend, max_streams=3)
+
+    async def scenario():
+        await svc.write("PUT", ("big",), {f"k{i:03d}": {"a": i, "b": -i} for i in range(100)})
+
+        async def open_one():  # as the router opens a stream: the limit, then the subscription
+            return None if svc.streams_full() else await svc.subscribe(("big",))
+
+        return [s for s in await asyncio.gather(*(open_one() for _ in range(10))) if s is not None]
+
+    opened = asyncio.run(scenario())
+    assert len(opened) == 3 == len(svc.listeners)  # the limit holds while the snapshot is encoded
+    assert len(calls) == 1 and len({id(s.first) for s in opened}) == 1  # encoded once, one copy
+
+
+def test_a_commit_that_fails_during_a_big_read_is_refused_at_once_and_the_read_gives_up(flaky, monkeypatch):
+    """The committer waits for a failed commit's refusal before it commits anything planned on it; a big
+    read being encoded cannot hold that back: the failure applies, the writes planned on the failed one
+    are refused, and the read answers 503 (read again) instead of a tree that changed under it."""
+    from backend.adapters.firebase import readgate as FS
+    from backend.adapters.firebase import tree as T
+
+    monkeypatch.setattr(FS, "BIG_READ_VALUES", 50)
+    monkeypatch.setattr(FS, "BIG_READ_SLICE_S", 0.0)
+    monkeypatch.setattr(T, "RENDER_PIECE_VALUES", 4)
+    backend, conn = flaky
+    svc = FirebaseService(backend)
+    hold = {"on": True}
+    real = T.render_pieces
+
+    def slow(node, out, pretty=False):
+        yield from real(node, out, pretty)
+        while hold["on"]:
+            yield
+
+    monkeypatch.setattr(T, "render_pieces", slow)
+
+    async def scenario():
+        await svc.write("PUT", ("a",), 1)
+        await svc.write("PUT", ("big",), {f"k{i:03d}": i for i in range(100)})
+        read = asyncio.create_task(svc.render(("big",)))
+        await asyncio.sleep(0.01)
+        backend.fail_next = 1
+        first = asyncio.create_task(svc.write("PUT", ("a",), 5))  # fails in the database
+        planned_on_it = asyncio.create_task(svc.write("PATCH", (), {"a": {".sv": {"increment": 1}}}))
+        results = await asyncio.gather(first, planned_on_it, return_exceptions=True)
+        hold["on"] = False
+        read_result = await asyncio.gather(read, return_exceptions=True)
+        return results, read_result[0]
+
+    (first, planned), read = asyncio.run(scenario())
+    assert isinstance(first, CommitFailed) and isinstance(planned, CommitFailed), (first, planned)
+    assert isinstance(read, CommitFailed) and "read again" in str(read)
+    assert svc.get(("a",)) == 1 and stored_tree(conn)["a"] == 1  # memory and database agree

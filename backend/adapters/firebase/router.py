@@ -161,7 +161,10 @@ async def _handle(request: Request, path: str) -> Response:
             return _render(T.export_shallow(node), request, headers=headers)
         if want_etag:  # the ETag and the body of one state of the tree
             return _render(T.export(node), request, headers=headers)
-        body = await service.render(keys, pretty=qp.get("print") == "pretty")
+        try:
+            body = await service.render(keys, pretty=qp.get("print") == "pretty")
+        except CommitFailed as exc:
+            return _error(503, str(exc))
         return Response(body, media_type=_JSON, headers=headers)
     if shallow == "true":
         return _error(400, "shallow=true can only be used with GET.")
@@ -278,7 +281,10 @@ async def _stream(request: Request, service: FirebaseService, keys: T.Path) -> R
     full = service.streams_full()
     if full is not None:
         return _error(503, full, headers={"Retry-After": "5"})
-    listener = await service.subscribe(keys)
+    try:
+        listener = await service.subscribe(keys)
+    except CommitFailed as exc:
+        return _error(503, str(exc))
 
     async def events():
         try:

@@ -29,6 +29,7 @@ from typing import Any, Protocol
 
 from backend.adapters.firebase import tree as T
 from backend.adapters.firebase.pushid import PushIdGenerator
+from backend.adapters.firebase.readgate import CommitFailed, ReadGate
 from backend.adapters.firebase.store import FirebaseTree
 from backend.core.samples import SampleValidationError, parse_samples
 
@@ -55,12 +56,6 @@ class TelemetryRejected(Exception):
 
 #: default bound of the events queued for one stream beyond its first snapshot [bytes]
 STREAM_QUEUE_BYTES = 128 * 1024
-#: a read of more values than this is encoded a piece at a time (:meth:`FirebaseService.render`)
-BIG_READ_VALUES = 10_000
-#: the longest a big read holds the event loop between two pauses [s]
-BIG_READ_SLICE_S = 0.005
-#: big reads encoded at once (each holds its whole encoding in memory until it is sent)
-BIG_READS_AT_ONCE = 2
 
 
 @dataclass(eq=False)
@@ -178,10 +173,6 @@ class _Item:
     done: asyncio.Future
     #: values (leaves) the write adds to the tree outside the telemetry nodes (negative: it removes some)
     values: int = 0
-
-
-class CommitFailed(Exception):
-    """The database refused a commit (HTTP 503); nothing of the write is stored."""
 
 
 class _Committer:
@@ -314,11 +305,12 @@ class FirebaseService:
         #: called on the loop with ``(path, updates)`` of every committed write, after the streams and the
         #: live hub saw it (the command mailbox reads the robots' acknowledgements here)
         self.committed_hooks: list[Callable[[T.Path, list[T.Update]], None]] = []
-        #: big reads being encoded; while one is, commits wait in ``_deferred`` (the tree holds still)
-        self._readers = 0
-        self._deferred: list[tuple[list[_Item], BaseException | None]] = []
-        self._deferred_applied: asyncio.Event | None = None
-        self._big_reads: asyncio.Semaphore | None = None
+        #: big reads being encoded hold the commits back (the tree holds still meanwhile)
+        self._gate = ReadGate(self._apply_committed)
+        #: streams being opened (their snapshot being encoded), counted against ``max_streams``
+        self._opening = 0
+        #: paths whose stream snapshot a stream is encoding now (the others opened meanwhile wait for it)
+        self._snapshot_renders: dict[T.Path, asyncio.Future] = {}
 
     # ------------------------------------------------------------------ reads
     def get(self, path: T.Path) -> T.Node | None:
@@ -327,45 +319,9 @@ class FirebaseService:
 
     async def render(self, path: T.Path, pretty: bool = False) -> bytes:
         """The committed value at ``path`` encoded as a GET answers it (:func:`tree.dumps_compact`, or
-        :func:`tree.dumps_pretty`). A value of more than :data:`BIG_READ_VALUES` values is encoded a piece
-        at a time, pausing every :data:`BIG_READ_SLICE_S` so the service keeps serving everyone else (a
-        read of a million values once held every robot's ingest and every live page for 3 s); the tree
-        holds still meanwhile: commits that arrive wait until it is encoded, and apply before the next big
-        read starts."""
-        node = self.get(path)
-        if T.count_upto(node, BIG_READ_VALUES + 1) <= BIG_READ_VALUES:
-            return (T.dumps_pretty if pretty else T.dumps_compact)(T.export(node))
-        if self._big_reads is None:
-            self._big_reads = asyncio.Semaphore(BIG_READS_AT_ONCE)
-        async with self._big_reads:
-            while self._deferred:  # writes held back by an earlier big read go first
-                if self._deferred_applied is None:
-                    self._deferred_applied = asyncio.Event()
-                await self._deferred_applied.wait()
-            out: list[bytes] = []
-            self._readers += 1
-            try:
-                node = self.get(path)
-                since = time.perf_counter()
-                for _ in T.render_pieces(node, out, pretty):
-                    if time.perf_counter() - since >= BIG_READ_SLICE_S:
-                        await asyncio.sleep(0)
-                        since = time.perf_counter()
-            finally:
-                self._readers -= 1
-                if not self._readers and self._deferred:
-                    asyncio.get_running_loop().call_soon(self._apply_deferred)
-        return b"".join(out)
-
-    def _apply_deferred(self) -> None:
-        if self._readers:
-            return
-        deferred, self._deferred = self._deferred, []
-        for items, error in deferred:
-            self._apply_committed(items, error)
-        if self._deferred_applied is not None:
-            self._deferred_applied.set()
-            self._deferred_applied = None
+        :func:`tree.dumps_pretty`); a big one a piece at a time, one state of the tree
+        (:class:`readgate.ReadGate`)."""
+        return await self._gate.render(lambda: self.get(path), pretty)
 
     def _view(self, target: T.Path, extra: list[T.Update] = ()) -> T.Node | None:
         """The value at ``target`` once every accepted write (committed or in flight) and ``extra`` apply."""
@@ -512,10 +468,8 @@ class FirebaseService:
     def _committed(self, items: list[_Item], error: BaseException | None) -> None:
         """On the loop, in commit order: apply to memory, notify streams, publish, answer (once no big
         read is being encoded: :meth:`render`)."""
-        if self._readers or self._deferred:
-            self._deferred.append((items, error))
-            return
-        self._apply_committed(items, error)
+        if not self._gate.hold(items, error):
+            self._apply_committed(items, error)
 
     def _apply_committed(self, items: list[_Item], error: BaseException | None) -> None:
         for item in items:
@@ -559,8 +513,9 @@ class FirebaseService:
     # ------------------------------------------------------------------ streaming
     def streams_full(self) -> str | None:
         """Why one more stream is refused (``max_streams`` open already), else None."""
-        if self.max_streams is not None and len(self.listeners) >= self.max_streams:
-            return (f"too many event streams: {len(self.listeners)} open, limit {self.max_streams} "
+        open_now = len(self.listeners) + self._opening
+        if self.max_streams is not None and open_now >= self.max_streams:
+            return (f"too many event streams: {open_now} open, limit {self.max_streams} "
                     "(ABHSMC_MAX_STREAMS); try again later")
         return None
 
@@ -572,20 +527,40 @@ class FirebaseService:
         (a hundred clients of the root hold one copy, not a hundred).
         """
         listener = Listener(path, max_bytes=self.stream_queue_bytes)
-        cached = self._snapshots.get(path)
-        if cached is not None and cached[0] == self._tree_version:
-            first = cached[1]
-        else:
-            data = await self.render(path)
-            # no await from here on: the commits a big render held back apply after the listener is in
-            first = b'event: put\ndata: {"path":"/","data":' + data + b"}\n\n"
-            if len(self._snapshots) >= 64:
-                self._snapshots.clear()
-            self._snapshots[path] = (self._tree_version, first)
+        self._opening += 1
+        try:
+            first = await self._snapshot(path)
+        finally:
+            self._opening -= 1
+        # no await from here on: the commits a big snapshot held back apply after the listener is in
         listener.first = first
         listener.queue.put_nowait(first)  # not counted in queued_bytes: the snapshot is always sent
         self.listeners.add(listener)
         return listener
+
+    async def _snapshot(self, path: T.Path) -> bytes:
+        """The ``put`` event of the node at ``path`` now; one encoding shared by the streams that open on the
+        path while the tree is unchanged, including those that open while it is being encoded."""
+        while True:
+            cached = self._snapshots.get(path)
+            if cached is not None and cached[0] == self._tree_version:
+                return cached[1]
+            pending = self._snapshot_renders.get(path)
+            if pending is None:
+                break
+            await asyncio.shield(pending)  # another stream encodes it: look again when it is done
+        done = asyncio.get_running_loop().create_future()
+        self._snapshot_renders[path] = done
+        try:
+            data = await self.render(path)
+        finally:
+            del self._snapshot_renders[path]
+            done.set_result(None)
+        first = b'event: put\ndata: {"path":"/","data":' + data + b"}\n\n"
+        if len(self._snapshots) >= 64:
+            self._snapshots.clear()
+        self._snapshots[path] = (self._tree_version, first)
+        return first
 
     def unsubscribe(self, listener: Listener) -> None:
         self.listeners.discard(listener)
