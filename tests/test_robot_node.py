@@ -482,7 +482,7 @@ def test_a_world_whose_goal_cannot_be_planned_is_refused_before_any_zenoh_user_i
     assert not (local / "users.txt").exists() or "unplannable" not in (local / "users.txt").read_text()
 
 
-def test_a_world_that_is_not_yaml_is_named_once(tmp_path, capsys):
+def test_a_world_that_is_not_yaml_is_named_once(repo_root, tmp_path, capsys):
     from abhsmc import cli
 
     world = tmp_path / "tab.yaml"
@@ -490,6 +490,12 @@ def test_a_world_that_is_not_yaml_is_named_once(tmp_path, capsys):
     assert cli.main(["robot", "--world", str(world)]) == 2
     err = capsys.readouterr().err
     assert f"error: {world}: not valid YAML at line 2, column 1" in err and err.count(str(world)) == 1, err
+    # an error found after the file was read (its crop off the map) names it too
+    crop = tmp_path / "crop.yaml"
+    crop.write_text(f"map: {repo_root / 'examples/worlds/maps/linorobot_lab.yaml'}\nmap_crop: [100.0, 100.0, 104.0, 104.0]\nrobot:\n  start: [0.0, 0.0, 0.0]\n")
+    assert cli.main(["robot", "--world", str(crop)]) == 2
+    err = capsys.readouterr().err
+    assert f"error: {crop}: world.map_crop (100.0, 100.0, 104.0, 104.0) does not overlap the map" in err, err
 
 
 def test_speed_must_be_positive(capsys):

@@ -189,16 +189,14 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:
         raise UserError(f"--fleet/--journal: {exc}") from None
     from planner.errors import PlannerError
-    from sim.world import WorldConfigError
 
     try:
         nav, home = _simulation(world_path, fleet, args.fleet_slot)
         if args.controller:
             nav.set_controller(args.controller)
-    except WorldConfigError as exc:  # its message names the file
-        raise UserError(str(exc)) from None
     except (ValueError, OSError) as exc:
-        raise UserError(f"{world_path}: {exc}") from None
+        msg = str(exc)  # a world file's own errors start with its path already
+        raise UserError(msg if msg.startswith(f"{world_path}:") else f"{world_path}: {msg}") from None
     except PlannerError as exc:
         raise UserError(f"{world_path}: cannot plan: {exc}") from None
     # the zenoh settings after the world: a robot that cannot start registers no local zenoh user

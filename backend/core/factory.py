@@ -13,6 +13,7 @@ import contextlib
 import logging
 import math
 import os
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -124,9 +125,15 @@ def install_docs(app: FastAPI) -> None:
         return page
 
 
+#: GET routes that are not safe to run for a HEAD: the mailbox read hands the robot its pending commands
+#: (they count as delivered) and may wait for new ones
+_NOT_FOR_HEAD = re.compile(r"^/api/robots/[^/]+/commands/?$")
+
+
 class HeadAsGet:
     """ASGI middleware: HEAD is answered as GET without the body (RFC 9110), on every route that has a GET:
-    an uptime monitor's ``HEAD /api/health`` gets 200 and the headers a GET would, not 404."""
+    an uptime monitor's ``HEAD /api/health`` gets 200 and the headers a GET would, not 404. The mailbox
+    read, which changes what it reads, answers 405."""
 
     def __init__(self, app):
         self.app = app
@@ -134,6 +141,11 @@ class HeadAsGet:
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http" or scope.get("method") != "HEAD":
             return await self.app(scope, receive, send)
+        if _NOT_FOR_HEAD.match(scope.get("path", "")):
+            resp = JSONResponse({"detail": "HEAD is not answered here: GET on this path hands the robot its "
+                                           "pending commands (they then count as delivered)"},
+                                status_code=405, headers={"Allow": "GET"})
+            return await resp(scope, receive, send)
 
         async def headers_only(message):
             if message["type"] == "http.response.body":

@@ -65,3 +65,10 @@ def test_no_body_byte_follows_the_head_answer_on_a_kept_connection(served):
     first, rest = data.split(b"\r\n\r\n", 1)
     assert first.startswith(b"HTTP/1.1 200") and b"text/csv" in first, first
     assert rest.startswith(b"HTTP/1.1 200"), rest[:200]  # the next answer at once: no CSV in between
+
+
+def test_head_on_the_mailbox_read_is_refused_it_would_deliver_the_commands(served):
+    _, http = served
+    r = http.head("/api/robots/r1/commands", headers=ING)
+    assert r.status_code == 405 and r.headers["allow"] == "GET" and r.content == b""
+
