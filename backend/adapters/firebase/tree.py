@@ -32,6 +32,7 @@ nothing) and applied afterwards with :func:`apply_update`.
 
 from __future__ import annotations
 
+import heapq
 import json
 import math
 import re
@@ -484,8 +485,13 @@ def _render(node: Node | None, out: list[bytes], pretty: bool, depth: int):
         out.append(_utf8(text))
         yield
         return True
-    slots = _array_slots(node)
-    children = enumerate(slots) if slots is not None else ((k, node[k]) for k in ordered_keys(node))
+    # a node of a million children is classified and ordered in pieces too
+    slots = yield from _array_slots_in_pieces(node)
+    if slots is not None:
+        children: Iterable[tuple[Any, Any]] = enumerate(slots)
+    else:
+        order = yield from _ordered_in_pieces(node)
+        children = ((k, node[k]) for k in order)
     open_at = len(out)
     out.append(b"[" if slots is not None else b"{")
     units = 0  # members (or batches of members) written
@@ -550,6 +556,43 @@ def _encode_finite(value: Any, pretty: bool) -> str | None:
     except ValueError:
         value = finite_only(value)
         return None if value is None else _encode(value, pretty)
+
+
+def _array_slots_in_pieces(node: dict):
+    """:func:`_array_slots` of ``node``, a generator yielding after each piece of keys (its value)."""
+    step = 2 * RENDER_PIECE_VALUES or 1
+    if len(node) <= step:
+        return _array_slots(node)
+    keys = list(node)
+    max_index = -1
+    for i in range(0, len(keys), step):
+        for key in keys[i:i + step]:
+            if not _ARRAY_INDEX_RE.match(key):
+                return None
+            max_index = max(max_index, int(key))
+        yield
+    if max_index >= 2 * len(node) or max_index > _INT32_MAX:
+        return None
+    slots: list = [None] * (max_index + 1)
+    for i in range(0, len(keys), step):
+        for key in keys[i:i + step]:
+            slots[int(key)] = node[key]
+        yield
+    return slots
+
+
+def _ordered_in_pieces(node: dict):
+    """:func:`ordered_keys` of ``node`` as an iterator, a generator yielding after sorting each piece of the
+    keys (the pieces are merged as the iterator is read)."""
+    step = 2 * RENDER_PIECE_VALUES or 1
+    if len(node) <= step:
+        return iter(ordered_keys(node))
+    keys = list(node)
+    runs = []
+    for i in range(0, len(keys), step):
+        runs.append(sorted(keys[i:i + step], key=_order_key))
+        yield
+    return heapq.merge(*runs, key=_order_key)
 
 
 def _encode(value: Any, pretty: bool) -> str:
