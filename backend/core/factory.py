@@ -127,7 +127,7 @@ def install_docs(app: FastAPI) -> None:
 
 #: GET routes that are not safe to run for a HEAD: the mailbox read hands the robot its pending commands
 #: (they count as delivered) and may wait for new ones
-_NOT_FOR_HEAD = re.compile(r"^/api/robots/[^/]+/commands/?$")
+_NOT_FOR_HEAD = re.compile(r"^/api/robots/[^/]+/commands/?\Z")
 
 
 class HeadAsGet:

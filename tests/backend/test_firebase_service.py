@@ -118,12 +118,13 @@ def test_a_big_read_lets_the_loop_run_and_reads_one_state_of_the_tree(flaky, mon
     began, never half before and half after a write; the write is answered, and read, after it."""
     import json
 
+    from backend.adapters.firebase import pieces as P
     from backend.adapters.firebase import readgate as FS
     from backend.adapters.firebase import tree as T
 
     monkeypatch.setattr(FS, "BIG_READ_VALUES", 50)
     monkeypatch.setattr(FS, "BIG_READ_SLICE_S", 0.0)  # a pause after every piece
-    monkeypatch.setattr(T, "RENDER_PIECE_VALUES", 4)
+    monkeypatch.setattr(P, "RENDER_PIECE_VALUES", 4)
     backend, conn = flaky
     svc = FirebaseService(backend)
     committed = []
@@ -134,7 +135,7 @@ def test_a_big_read_lets_the_loop_run_and_reads_one_state_of_the_tree(flaky, mon
         arrive(items, error)
 
     svc._committed = committed_spy
-    real_pieces = T.render_pieces
+    real_pieces = P.render_pieces
 
     def pieces_until_a_commit_arrives(node, out, pretty=False):
         gen = real_pieces(node, out, pretty)
@@ -143,7 +144,7 @@ def test_a_big_read_lets_the_loop_run_and_reads_one_state_of_the_tree(flaky, mon
             yield
         yield from gen
 
-    monkeypatch.setattr(T, "render_pieces", pieces_until_a_commit_arrives)
+    monkeypatch.setattr(P, "render_pieces", pieces_until_a_commit_arrives)
 
     async def scenario():
         await svc.write("PUT", ("big",), {f"k{i:03d}": {"a": i, "b": -i} for i in range(100)})
@@ -176,13 +177,14 @@ def test_a_big_read_lets_the_loop_run_and_reads_one_state_of_the_tree(flaky, mon
 
 
 def test_a_stream_on_a_big_node_starts_with_the_same_snapshot_and_hears_what_follows(flaky, monkeypatch):
+    from backend.adapters.firebase import pieces as P
     from backend.adapters.firebase import readgate as FS
     from backend.adapters.firebase import tree as T
     from backend.adapters.firebase.service import sse_event
 
     monkeypatch.setattr(FS, "BIG_READ_VALUES", 20)
     monkeypatch.setattr(FS, "BIG_READ_SLICE_S", 0.0)
-    monkeypatch.setattr(T, "RENDER_PIECE_VALUES", 3)
+    monkeypatch.setattr(P, "RENDER_PIECE_VALUES", 3)
     backend, _ = flaky
     svc = FirebaseService(backend)
 
@@ -200,15 +202,15 @@ def test_a_stream_on_a_big_node_starts_with_the_same_snapshot_and_hears_what_fol
 
 
 def test_streams_opening_on_a_big_node_count_against_the_limit_and_share_one_encoding(flaky, monkeypatch):
+    from backend.adapters.firebase import pieces as P
     from backend.adapters.firebase import readgate as FS
-    from backend.adapters.firebase import tree as T
 
     monkeypatch.setattr(FS, "BIG_READ_VALUES", 50)
     monkeypatch.setattr(FS, "BIG_READ_SLICE_S", 0.0)
-    monkeypatch.setattr(T, "RENDER_PIECE_VALUES", 4)
+    monkeypatch.setattr(P, "RENDER_PIECE_VALUES", 4)
     calls = []
-    real = T.render_pieces
-    monkeypatch.setattr(T, "render_pieces", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = P.render_pieces
+    monkeypatch.setattr(P, "render_pieces", lambda *a, **k: calls.append(1) or real(*a, **k))
     backend, _ = flaky
     svc = FirebaseService(backend, max_streams=3)
 
@@ -229,23 +231,23 @@ def test_a_commit_that_fails_during_a_big_read_is_refused_at_once_and_the_read_g
     """The committer waits for a failed commit's refusal before it commits anything planned on it; a big
     read being encoded cannot hold that back: the failure applies, the writes planned on the failed one
     are refused, and the read answers 503 (read again) instead of a tree that changed under it."""
+    from backend.adapters.firebase import pieces as P
     from backend.adapters.firebase import readgate as FS
-    from backend.adapters.firebase import tree as T
 
     monkeypatch.setattr(FS, "BIG_READ_VALUES", 50)
     monkeypatch.setattr(FS, "BIG_READ_SLICE_S", 0.0)
-    monkeypatch.setattr(T, "RENDER_PIECE_VALUES", 4)
+    monkeypatch.setattr(P, "RENDER_PIECE_VALUES", 4)
     backend, conn = flaky
     svc = FirebaseService(backend)
     hold = {"on": True}
-    real = T.render_pieces
+    real = P.render_pieces
 
     def slow(node, out, pretty=False):
         yield from real(node, out, pretty)
         while hold["on"]:
             yield
 
-    monkeypatch.setattr(T, "render_pieces", slow)
+    monkeypatch.setattr(P, "render_pieces", slow)
 
     async def scenario():
         await svc.write("PUT", ("a",), 1)

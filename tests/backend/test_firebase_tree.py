@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from backend.adapters.firebase import pieces as P
 from backend.adapters.firebase import tree as T
 from backend.adapters.firebase.pushid import PUSH_CHARS, PushIdGenerator, decode_timestamp, encode_timestamp
 
@@ -239,9 +240,9 @@ _trees = st.recursive(_leaf, lambda kids: st.dictionaries(_key, kids, min_size=1
 
 
 def _pieces(node, pretty, monkeypatch, piece_values):
-    monkeypatch.setattr(T, "RENDER_PIECE_VALUES", piece_values)
+    monkeypatch.setattr(P, "RENDER_PIECE_VALUES", piece_values)
     out: list[bytes] = []
-    steps = sum(1 for _ in T.render_pieces(node, out, pretty))
+    steps = sum(1 for _ in P.render_pieces(node, out, pretty))
     return b"".join(out), steps
 
 
@@ -266,4 +267,4 @@ def test_pieces_are_bounded_and_a_non_finite_leaf_reads_as_absent(monkeypatch):
         assert got == (T.dumps_pretty if pretty else T.dumps_compact)(T.export(bad)), pretty
     assert _pieces({"x": float("inf")}, False, monkeypatch, 0)[0] == b"null"
     assert _pieces(None, False, monkeypatch, 10)[0] == b"null"
-    assert T.count_upto(tree, 1000) == 150 and T.count_upto(tree, 40) == 40 and T.count_upto(None, 5) == 0
+    assert P.count_upto(tree, 1000) == 150 and P.count_upto(tree, 40) == 40 and P.count_upto(None, 5) == 0

@@ -1,6 +1,6 @@
 """Big reads of the Firebase tree, encoded a piece at a time while the service keeps serving.
 
-A read of more than :data:`BIG_READ_VALUES` values is encoded with :func:`tree.render_pieces`, pausing
+A read of more than :data:`BIG_READ_VALUES` values is encoded with :func:`pieces.render_pieces`, pausing
 every :data:`BIG_READ_SLICE_S` so the event loop serves everyone else between pieces (one ``json.dumps``
 of a million values held every robot's ingest and every live page for 3 s). The read is one state of the
 tree: the commits that arrive while it is encoded wait (:meth:`ReadGate.hold`) and apply, in order, once
@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from backend.adapters.firebase import pieces as P
 from backend.adapters.firebase import tree as T
 
 #: a read of more values than this is encoded a piece at a time
@@ -45,7 +46,7 @@ class ReadGate:
     async def render(self, node_now: Callable[[], T.Node | None], pretty: bool = False) -> bytes:
         """The encoding of the node ``node_now()`` returns (the committed value, read again after any wait)."""
         node = node_now()
-        if T.count_upto(node, BIG_READ_VALUES + 1) <= BIG_READ_VALUES:
+        if P.count_upto(node, BIG_READ_VALUES + 1) <= BIG_READ_VALUES:
             return (T.dumps_pretty if pretty else T.dumps_compact)(T.export(node))
         if self._slots is None:
             self._slots = asyncio.Semaphore(BIG_READS_AT_ONCE)
@@ -60,7 +61,7 @@ class ReadGate:
             try:
                 node = node_now()
                 since = time.perf_counter()
-                for _ in T.render_pieces(node, out, pretty):
+                for _ in P.render_pieces(node, out, pretty):
                     if time.perf_counter() - since >= BIG_READ_SLICE_S:
                         await asyncio.sleep(0)
                         if self._aborts != aborts:
