@@ -103,6 +103,9 @@ def test_a_terminals_ctrl_c_reaches_the_launcher_only(tmp_path):
         "import signal, sys, time\n"
         "log = open(sys.argv[1] + '/parent-log', 'a', buffering=1)\n"
         "log.write(f'SIGINT {signal.getsignal(signal.SIGINT)}, blocked {signal.pthread_sigmask(signal.SIG_BLOCK, [])}\\n')\n"
+        # as a program started from a terminal: the test runner's worker can hand its children SIGINT
+        # ignored (seen once in a whole-suite run), which a terminal's shell never does
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "from abhsmc.launcher import Launcher\n"
         "launcher = Launcher(log=log.write)\n"
         "try:\n"
