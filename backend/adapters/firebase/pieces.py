@@ -10,15 +10,15 @@ from collections.abc import Iterable
 from typing import Any
 
 from backend.adapters.firebase.tree import (
-    _ARRAY_INDEX_RE,
-    _INT32_MAX,
     Node,
     _array_slots,
     _order_key,
     _utf8,
     export,
     finite_only,
+    max_array_index,
     ordered_keys,
+    reads_as_array,
 )
 
 
@@ -143,12 +143,12 @@ def _array_slots_in_pieces(node: dict):
     keys = list(node)
     max_index = -1
     for i in range(0, len(keys), step):
-        for key in keys[i:i + step]:
-            if not _ARRAY_INDEX_RE.match(key):
-                return None
-            max_index = max(max_index, int(key))
+        m = max_array_index(keys[i:i + step])
+        if m is None:
+            return None
+        max_index = max(max_index, m)
         yield
-    if max_index >= 2 * len(node) or max_index > _INT32_MAX:
+    if not reads_as_array(max_index, len(node)):
         return None
     slots: list = [None] * (max_index + 1)
     for i in range(0, len(keys), step):

@@ -92,9 +92,7 @@ def _render(value: Any, request: Request, status: int = 200, headers: dict | Non
 
 
 async def _handle(request: Request, path: str) -> Response:
-    method = request.method.upper()
-    if method == "HEAD":  # answered like GET; the server sends no body
-        method = "GET"
+    method = request.method.upper()  # a HEAD reaches here as GET (backend/core/factory.py, HeadAsGet)
     qp = request.query_params
     override = request.headers.get("x-http-method-override") or qp.get("x-http-method-override")
     if override:

@@ -444,14 +444,25 @@ def dumps_pretty(value: Any) -> bytes:
     return _utf8(text)
 
 
-def _array_slots(node: dict) -> list | None:
-    """The children of ``node`` by index (None for an empty slot) when Firebase reads it as an array."""
+def max_array_index(keys: Iterable[str]) -> int | None:
+    """The largest of ``keys`` read as array indices (-1 for none); None when one is not an index."""
     max_index = -1
-    for key in node:
+    for key in keys:
         if not _ARRAY_INDEX_RE.match(key):
             return None
         max_index = max(max_index, int(key))
-    if max_index >= 2 * len(node) or max_index > _INT32_MAX:
+    return max_index
+
+
+def reads_as_array(max_index: int | None, n_keys: int) -> bool:
+    """Firebase's rule: index keys only, and more than half of the slots up to the largest filled."""
+    return max_index is not None and max_index < 2 * n_keys and max_index <= _INT32_MAX
+
+
+def _array_slots(node: dict) -> list | None:
+    """The children of ``node`` by index (None for an empty slot) when Firebase reads it as an array."""
+    max_index = max_array_index(node)
+    if not reads_as_array(max_index, len(node)):
         return None
     slots: list = [None] * (max_index + 1)
     for key, child in node.items():
